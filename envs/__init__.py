@@ -1,0 +1,21 @@
+"""Inner tasks for rf_gym: specs, registry and the built-in dm-control / Gymnasium tasks.
+
+``envs`` imports nothing of rf_gym. Importing it registers every built-in task.
+"""
+
+from __future__ import annotations
+
+from envs.registry import list_tasks, make_task, register_task
+from envs.spec import StateVariable, StepResult, TaskInstance, TaskSpec
+
+from envs import builtin as _builtin  # noqa: E402,F401  (registers the built-in tasks)
+
+__all__ = [
+    "StateVariable",
+    "StepResult",
+    "TaskInstance",
+    "TaskSpec",
+    "list_tasks",
+    "make_task",
+    "register_task",
+]

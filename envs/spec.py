@@ -1,0 +1,152 @@
+"""Task specifications: what an inner task is, independent of any trainer.
+
+A :class:`TaskSpec` says how to build one copy of a simulator (:class:`TaskInstance`), what the
+designer is told about it (a description and a table of named state variables), and how the
+task's own score (its fitness) is computed from an episode. Nothing here imports torch or
+anything else of rf_gym: the trainer batches instances, the sandbox reads the variable table.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+from collections.abc import Callable, Mapping
+from typing import Literal
+
+import numpy as np
+
+ScoreReduction = Literal["sum", "max"]
+
+
+@dataclasses.dataclass(frozen=True)
+class StateVariable:
+    """One named quantity the reward code may read, computed from the simulator each step.
+
+    Attributes:
+        name: Key in the ``state`` dict handed to ``compute_reward``.
+        shape: Shape per environment, without the batch dimension (``()`` for a scalar).
+        description: What it means, in one line; shown to the designer.
+        units: Physical units, if any (``"m"``, ``"m/s"``, ``"rad"``, ``""``).
+    """
+
+    name: str
+    shape: tuple[int, ...]
+    description: str
+    units: str = ""
+
+
+@dataclasses.dataclass
+class StepResult:
+    """What one simulator copy reports after one control step.
+
+    Attributes:
+        observation: The policy's observation, float64 array of shape ``(observation_dim,)``.
+        state: Current value of every declared state variable.
+        native_reward: The task's human-designed reward (0 where the task has none).
+        sparse_reward: The task's sparse reward (1 or 0 in most tasks).
+        fitness: Per-step contribution to the task score (reduced by ``score_reduction``).
+        terminated: The episode ended in a terminal state (no bootstrapping).
+        truncated: The episode hit its time limit.
+    """
+
+    observation: np.ndarray
+    state: dict[str, np.ndarray]
+    native_reward: float
+    sparse_reward: float
+    fitness: float
+    terminated: bool
+    truncated: bool
+
+
+class TaskInstance(abc.ABC):
+    """One copy of a task's simulator. Physics always runs on the CPU, in numpy."""
+
+    @abc.abstractmethod
+    def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Starts a new episode; returns the observation and the state variables."""
+
+    @abc.abstractmethod
+    def step(self, action: np.ndarray) -> StepResult:
+        """Applies one action in ``[-1, 1]^action_dim`` and advances one control step."""
+
+    def close(self) -> None:
+        """Releases simulator resources (no-op by default)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskSpec:
+    """Everything rf_gym needs to know about one inner task.
+
+    Attributes:
+        name: Registry key, e.g. ``"cartpole-swingup"``.
+        description: One paragraph for the designer: the goal, not the reward.
+        action_dim: Size of the action vector; actions live in ``[-1, 1]``.
+        observation_dim: Size of the policy's observation vector.
+        state_variables: Named quantities the reward code may read.
+        episode_length: Control steps before truncation.
+        score_reduction: How per-step fitness becomes the episode score: ``"sum"`` (a return,
+            as dm-control scores are) or ``"max"`` (success tasks: 1 once the goal is reached).
+        score_range: ``(low, high)`` of the episode score, used to scale it to ``[0, 1]``.
+        score_name: What the score is, for reports (``"episode return"``, ``"success rate"``).
+        has_native_reward: False for novel tasks, which have no human-designed reward.
+        default_frames: Environment frames one candidate trains for by default.
+        factory: Builds one :class:`TaskInstance`.
+        source: Where the simulator comes from (``"dm_control"``, ``"gymnasium"``).
+        tags: Free-form labels (``"novel"``, ``"locomotion"``, ...).
+    """
+
+    name: str
+    description: str
+    action_dim: int
+    observation_dim: int
+    state_variables: Mapping[str, StateVariable]
+    episode_length: int
+    score_reduction: ScoreReduction
+    score_range: tuple[float, float]
+    factory: Callable[[], TaskInstance]
+    score_name: str = "episode return"
+    has_native_reward: bool = True
+    default_frames: int = 100_000
+    source: str = "dm_control"
+    tags: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.score_reduction not in ("sum", "max"):
+            raise ValueError(
+                f"task {self.name!r}: score_reduction must be 'sum' or 'max', "
+                f"got {self.score_reduction!r}"
+            )
+        low, high = self.score_range
+        if not high > low:
+            raise ValueError(f"task {self.name!r}: score_range {self.score_range} is empty")
+        for key, var in self.state_variables.items():
+            if key != var.name:
+                raise ValueError(f"task {self.name!r}: state variable key {key!r} != {var.name!r}")
+
+    def make(self) -> TaskInstance:
+        """Builds one simulator copy."""
+        return self.factory()
+
+    def scale_score(self, score: float) -> float:
+        """Maps an episode score to ``[0, 1]`` by the declared range (clipped)."""
+        low, high = self.score_range
+        return float(np.clip((score - low) / (high - low), 0.0, 1.0))
+
+    def variable_table(self) -> str:
+        """The state-variable table shown to designers, one variable a line."""
+        rows = []
+        for var in self.state_variables.values():
+            shape = "scalar" if var.shape == () else f"shape {list(var.shape)}"
+            units = f" [{var.units}]" if var.units else ""
+            rows.append(f"- state['{var.name}'] ({shape}{units}): {var.description}")
+        return "\n".join(rows)
+
+    def sample_state(self, batch: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        """A random batch of plausible state values, for smoke-testing reward code."""
+        return {
+            name: rng.normal(size=(batch, *var.shape)).astype(np.float32)
+            for name, var in self.state_variables.items()
+        }
+
+    def __repr__(self) -> str:
+        return f"TaskSpec({self.name!r}, action_dim={self.action_dim}, source={self.source!r})"

@@ -1,0 +1,5 @@
+"""rf_gym: reward-function design as a Gymnasium environment."""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"

@@ -1,0 +1,21 @@
+"""The inner trainer: batched TorchRL env, PPO from TorchRL's parts, evaluation, feedback.
+
+All TorchRL imports of rf_gym live in this package.
+"""
+
+from __future__ import annotations
+
+from rf_gym.training.batched_env import BatchedTaskEnv
+from rf_gym.training.feedback import FeedbackOptions, build_feedback
+from rf_gym.training.ppo import PPOConfig
+from rf_gym.training.trainer import TrainingResult, evaluate, train
+
+__all__ = [
+    "BatchedTaskEnv",
+    "FeedbackOptions",
+    "PPOConfig",
+    "TrainingResult",
+    "build_feedback",
+    "evaluate",
+    "train",
+]

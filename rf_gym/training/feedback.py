@@ -1,0 +1,115 @@
+"""The feedback text a designer reads about a trained candidate (DESIGN §6).
+
+For every reward component and for the task score and episode length: values at ~10 evenly
+spaced points of training, then max, mean and min; then analysis tips. A failed candidate's
+feedback is its error.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+POINTS = 10
+FLAT_RELATIVE_RANGE = 0.05
+DOMINANT_SHARE = 0.8
+NEAR_ZERO_SCORE = 0.05
+
+
+@dataclasses.dataclass(frozen=True)
+class FeedbackOptions:
+    """What the feedback shows (the ablation switches of the searchers issue).
+
+    Attributes:
+        trajectories: Show the values at evenly spaced points of training.
+        statistics: Show max, mean and min.
+        tips: Append the analysis tips.
+    """
+
+    trajectories: bool = True
+    statistics: bool = True
+    tips: bool = True
+
+
+def sample_points(values: list[float], n: int = POINTS) -> list[float]:
+    """``n`` values taken at evenly spaced indices (all of them when there are fewer)."""
+    if len(values) <= n:
+        return list(values)
+    idx = np.linspace(0, len(values) - 1, n).round().astype(int)
+    return [values[i] for i in idx]
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.3g}" if abs(x) < 1e4 else f"{x:.3e}"
+
+
+def _line(label: str, values: list[float], opts: FeedbackOptions) -> str:
+    parts = [f"{label}:"]
+    if opts.trajectories:
+        parts.append("[" + ", ".join(_fmt(v) for v in sample_points(values)) + "]")
+    if opts.statistics:
+        parts.append(f"Max: {_fmt(max(values))}, Mean: {_fmt(float(np.mean(values)))}, "
+                     f"Min: {_fmt(min(values))}")
+    return " ".join(parts)
+
+
+def _is_flat(values: list[float]) -> bool:
+    lo, hi = min(values), max(values)
+    scale = max(abs(lo), abs(hi), 1e-8)
+    return (hi - lo) / scale < FLAT_RELATIVE_RANGE
+
+
+def component_tips(components: dict[str, list[float]]) -> list[str]:
+    """Tips on components that barely move or that dominate the others."""
+    tips = []
+    means = {k: abs(float(np.mean(v))) for k, v in components.items() if v}
+    total = sum(means.values()) or 1.0
+    for name, values in components.items():
+        if not values:
+            continue
+        if _is_flat(values):
+            tips.append(f"Component '{name}' barely changes during training: rescale it, "
+                        "change its temperature, or drop it.")
+        if len(means) > 1 and means[name] / total > DOMINANT_SHARE:
+            tips.append(f"Component '{name}' is {means[name] / total:.0%} of the total reward "
+                        "magnitude and dominates the others: scale it down.")
+    return tips
+
+
+def build_feedback(result, options: FeedbackOptions | None = None) -> str:
+    """Feedback text for a :class:`~rf_gym.training.TrainingResult`."""
+    opts = options or FeedbackOptions()
+    if not result.ok:
+        return f"The reward function failed, so no policy was trained.\nError: {result.error}"
+    curves = result.curves
+    lines = [f"We trained a PPO policy for {result.frames} frames with this reward. "
+             f"Values at {POINTS} evenly spaced points of training:"]
+    components = {k.split("/", 1)[1]: [v for _, v in c] for k, c in curves.items()
+                  if k.startswith("component/")}
+    for name, values in components.items():
+        lines.append(_line(f"{name} (mean per step)", values, opts))
+    if "reward" in curves:
+        lines.append(_line("total reward (mean per step)", [v for _, v in curves["reward"]], opts))
+    for key, label in (("score", f"task score ({result.score_name})"),
+                       ("episode_length", "episode length")):
+        if key in curves:
+            lines.append(_line(label, [v for _, v in curves[key]], opts))
+    lines.append(f"Final task score (deterministic evaluation, {len(result.eval_scores)} "
+                 f"episodes): {_fmt(result.score)} (scaled to [0, 1]: "
+                 f"{result.scaled_score:.3f})")
+    if opts.tips:
+        lines += _tips(result, components)
+    return "\n".join(lines)
+
+
+def _tips(result, components: dict[str, list[float]]) -> list[str]:
+    tips = ["", "Analysis tips:"]
+    if result.scaled_score < NEAR_ZERO_SCORE:
+        tips.append("The task score is near zero: the policy did not learn the task. "
+                    "Rethink the whole reward function rather than tuning it.")
+    tips += component_tips(components)
+    if len(tips) == 2:
+        tips.append("No component is flat or dominant; refine the terms that relate most "
+                    "directly to the task score.")
+    return tips

@@ -1,0 +1,177 @@
+"""PPO from TorchRL's parts: ``Collector``, ``GAE`` and ``ClipPPOLoss``.
+
+The loss is built with the options that cost time per minibatch switched off when unused
+(sampled entropy at zero coefficient, explained-variance logging, functional parameter
+copies), and the optimizer is fused Adam. See ``benchmarks/inner_loop.py`` for the measured
+effect.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Iterator
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import AddStateIndependentNormalScale, TensorDictModule
+from torch import nn
+from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.envs import EnvBase
+from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+
+ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
+
+
+@dataclasses.dataclass
+class PPOConfig:
+    """PPO hyperparameters. Defaults favour wall-clock speed on a small CPU machine."""
+
+    num_envs: int = 16
+    """Task copies stepped together in one TorchRL env (the batch size B)."""
+    frames_per_batch: int = 4096
+    """Frames collected between two updates (across all copies)."""
+    epochs: int = 5
+    """Passes over each batch."""
+    minibatch_size: int = 512
+    """Frames per gradient step."""
+    lr: float = 3e-4
+    """Adam learning rate."""
+    gamma: float = 0.99
+    """Discount factor."""
+    gae_lambda: float = 0.95
+    """GAE lambda."""
+    clip_epsilon: float = 0.2
+    """PPO ratio clipping."""
+    entropy_coeff: float = 0.0
+    """Entropy bonus weight (0 disables the entropy term entirely)."""
+    critic_coeff: float = 0.5
+    """Value loss weight."""
+    max_grad_norm: float = 0.5
+    """Gradient clipping norm."""
+    hidden_sizes: tuple[int, ...] = (64, 64)
+    """Hidden layer widths of the actor and the critic MLPs."""
+    activation: str = "tanh"
+    """Hidden activation: tanh, relu or elu."""
+    init_log_std: float = 0.0
+    """Initial log standard deviation of the Gaussian policy."""
+    collector_workers: int = 1
+    """Collector processes; a second one only pays with large batches."""
+    eval_episodes: int = 8
+    """Deterministic evaluation episodes for the final score."""
+
+    def __post_init__(self) -> None:
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, "
+                             f"got {self.activation!r}")
+        for name in ("num_envs", "frames_per_batch", "epochs", "minibatch_size",
+                     "collector_workers", "eval_episodes"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"PPOConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.frames_per_batch % self.num_envs:
+            raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a multiple "
+                             f"of num_envs ({self.num_envs})")
+
+
+def _mlp(n_in: int, n_out: int, cfg: PPOConfig, out_gain: float) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for width in cfg.hidden_sizes:
+        layers += [nn.Linear(n_in, width), ACTIVATIONS[cfg.activation]()]
+        n_in = width
+    layers.append(nn.Linear(n_in, n_out))
+    for layer in layers:
+        if isinstance(layer, nn.Linear):
+            nn.init.orthogonal_(layer.weight, gain=2**0.5)
+            nn.init.zeros_(layer.bias)
+    nn.init.orthogonal_(layers[-1].weight, gain=out_gain)
+    return nn.Sequential(*layers)
+
+
+def make_actor_critic(env: EnvBase, cfg: PPOConfig, device: torch.device):
+    """Gaussian actor with a state-independent scale and a value critic."""
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    act_dim = env.action_spec.shape[-1]
+    body = nn.Sequential(
+        _mlp(obs_dim, act_dim, cfg, out_gain=0.01),
+        AddStateIndependentNormalScale(act_dim, init_value=cfg.init_log_std, scale_mapping="exp"),
+    ).to(device)
+    actor = ProbabilisticActor(
+        TensorDictModule(body, in_keys=["observation"], out_keys=["loc", "scale"]),
+        in_keys=["loc", "scale"],
+        spec=env.action_spec,
+        distribution_class=IndependentNormal,
+        return_log_prob=True,
+    )
+    critic = ValueOperator(_mlp(obs_dim, 1, cfg, out_gain=1.0).to(device), in_keys=["observation"])
+    return actor, critic
+
+
+def make_loss(actor, critic, cfg: PPOConfig) -> ClipPPOLoss:
+    """ClipPPOLoss with per-minibatch extras off, and a GAE value estimator."""
+    loss = ClipPPOLoss(
+        actor,
+        critic,
+        clip_epsilon=cfg.clip_epsilon,
+        entropy_bonus=cfg.entropy_coeff > 0,
+        entropy_coeff=cfg.entropy_coeff if cfg.entropy_coeff > 0 else None,
+        critic_coeff=cfg.critic_coeff,
+        normalize_advantage=True,
+        log_explained_variance=False,
+        functional=False,
+    )
+    loss.set_keys(sample_log_prob="action_log_prob")
+    loss.make_value_estimator(gamma=cfg.gamma, lmbda=cfg.gae_lambda)
+    return loss
+
+
+def make_collector(env_fn: Callable[[], EnvBase], actor, cfg: PPOConfig, total_frames: int,
+                   device: torch.device):
+    """One in-process collector, or a synchronous multi-process one."""
+    kwargs = dict(frames_per_batch=cfg.frames_per_batch, total_frames=total_frames,
+                  policy_device=device, storing_device=device, env_device="cpu")
+    if cfg.collector_workers == 1:
+        return Collector(env_fn(), actor, **kwargs)
+    return MultiSyncCollector([env_fn] * cfg.collector_workers, actor, **kwargs)
+
+
+def _minibatches(data: TensorDictBase, cfg: PPOConfig, gen: torch.Generator
+                 ) -> Iterator[TensorDictBase]:
+    flat = data.reshape(-1)
+    n = flat.shape[0]
+    for _ in range(cfg.epochs):
+        perm = torch.randperm(n, generator=gen, device=flat.device)
+        for start in range(0, n - cfg.minibatch_size + 1, cfg.minibatch_size):
+            yield flat[perm[start:start + cfg.minibatch_size]]
+
+
+class PPOUpdater:
+    """Owns the loss, the optimizer and one update step over a collected batch."""
+
+    def __init__(self, actor, critic, cfg: PPOConfig, seed: int) -> None:
+        self.cfg = cfg
+        self.loss = make_loss(actor, critic, cfg)
+        params = list(self.loss.parameters())
+        self.optim = torch.optim.Adam(params, lr=cfg.lr, fused=True)
+        self.params = params
+        self.gen = torch.Generator().manual_seed(seed)
+        self._terms = ["loss_objective", "loss_critic"] + (
+            ["loss_entropy"] if cfg.entropy_coeff > 0 else [])
+
+    def update(self, data: TensorDictBase) -> dict[str, float]:
+        """GAE over the batch, then ``epochs`` passes of clipped-PPO minibatch steps."""
+        with torch.no_grad():
+            self.loss.value_estimator(data)
+        totals = {k: torch.zeros(()) for k in self._terms}
+        steps = 0
+        for batch in _minibatches(data, self.cfg, self.gen):
+            out = self.loss(batch)
+            loss = sum(out[k] for k in self._terms)
+            self.optim.zero_grad(set_to_none=True)
+            loss.backward()
+            nn.utils.clip_grad_norm_(self.params, self.cfg.max_grad_norm)
+            self.optim.step()
+            for k in self._terms:
+                totals[k] += out[k].detach()
+            steps += 1
+        return {k: float(v) / max(steps, 1) for k, v in totals.items()}

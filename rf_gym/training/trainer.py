@@ -1,0 +1,191 @@
+"""``train``: one inner PPO training with a candidate reward, scored by the task's fitness."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+import traceback
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from envs import TaskSpec, make_task
+from rf_gym.training.batched_env import BatchedTaskEnv
+from rf_gym.training.feedback import build_feedback
+from rf_gym.training.ppo import PPOConfig, PPOUpdater, make_actor_critic, make_collector
+
+Curve = list[tuple[int, float]]
+
+
+@dataclasses.dataclass
+class TrainingResult:
+    """What one inner training produced.
+
+    Attributes:
+        task: Task name.
+        reward: ``"native"``, ``"sparse"`` or ``"program"``.
+        ok: False when the training failed; ``error`` then says why.
+        score: Mean task score of the deterministic evaluation episodes (NaN when failed).
+        scaled_score: ``score`` mapped to ``[0, 1]`` by the task's declared range (0 when failed).
+        eval_scores: Score of each evaluation episode.
+        curves: ``name -> [(frames, value), ...]``: ``score`` and ``episode_length`` of finished
+            training episodes, ``reward`` and ``component/<name>`` as mean per step per batch.
+        frames: Environment frames used for training.
+        wall_time: Seconds, training and evaluation.
+        seed: The training seed.
+        error: The failure, as text, or None.
+    """
+
+    task: str
+    reward: str
+    ok: bool
+    score: float
+    scaled_score: float
+    eval_scores: list[float]
+    curves: dict[str, Curve]
+    frames: int
+    wall_time: float
+    seed: int
+    error: str | None = None
+    score_name: str = "episode return"
+
+    @property
+    def feedback(self) -> str:
+        """The training feedback text a designer reads (DESIGN §6)."""
+        return build_feedback(self)
+
+    def to_dict(self) -> dict:
+        """A JSON-ready dict."""
+        return dataclasses.asdict(self)
+
+
+def train(
+    task: str | TaskSpec,
+    reward="native",
+    *,
+    frames: int | None = None,
+    seed: int = 0,
+    config: PPOConfig | None = None,
+    device: str | torch.device = "cpu",
+    num_threads: int | None = 1,
+) -> TrainingResult:
+    """Trains a PPO policy on ``task`` with ``reward`` and measures the task's own score.
+
+    Args:
+        task: A task name or spec.
+        reward: ``"native"``, ``"sparse"`` or a :class:`~rf_gym.reward.RewardProgram`.
+        frames: Training frames (default: the task's ``default_frames``).
+        seed: Seeds the networks, the minibatch order and every simulator copy.
+        config: PPO hyperparameters.
+        device: Where the networks live; physics always runs on the CPU.
+        num_threads: torch intra-op threads (1 keeps runs reproducible and leaves the other
+            cores to parallel candidates); None leaves torch's setting alone.
+
+    Returns:
+        A :class:`TrainingResult`. A crash inside training (for example the reward code
+        raising on a state the smoke test never saw) gives ``ok=False`` with the error.
+    """
+    spec = make_task(task)
+    cfg = config or PPOConfig()
+    _check_reward(reward, spec)
+    frames = int(frames if frames is not None else spec.default_frames)
+    if frames < 1:
+        raise ValueError(f"frames must be >= 1, got {frames}")
+    if num_threads is not None:
+        torch.set_num_threads(num_threads)
+    start = time.perf_counter()
+    source = reward if isinstance(reward, str) else "program"
+    try:
+        curves, used, scores = _run(spec, reward, frames, seed, cfg, torch.device(device))
+    except Exception as exc:  # noqa: BLE001 - a failed candidate is a result, not a crash
+        return TrainingResult(spec.name, source, False, math.nan, 0.0, [], {}, 0,
+                              time.perf_counter() - start, seed, _describe(exc), spec.score_name)
+    score = float(np.mean(scores))
+    return TrainingResult(spec.name, source, True, score, spec.scale_score(score), scores,
+                          curves, used, time.perf_counter() - start, seed, None, spec.score_name)
+
+
+def _check_reward(reward, spec: TaskSpec) -> None:
+    if isinstance(reward, str):
+        if reward not in ("native", "sparse"):
+            raise ValueError(f"reward must be 'native', 'sparse' or a RewardProgram, got {reward!r}")
+        if reward == "native" and not spec.has_native_reward:
+            raise ValueError(f"task {spec.name!r} has no native reward (it is a novel task); "
+                             "use 'sparse' or a reward program")
+    elif not callable(reward):
+        raise TypeError(f"reward must be 'native', 'sparse' or a RewardProgram, "
+                        f"got {type(reward).__name__}")
+
+
+def _describe(exc: Exception) -> str:
+    summary = getattr(exc, "args", [""])[0] if type(exc).__name__ == "RewardCodeError" else None
+    if summary:
+        return f"reward code failed during training: {summary}"
+    tail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
+    return f"training crashed: {tail}"
+
+
+def _components(reward) -> tuple[str, ...]:
+    return tuple(getattr(reward, "component_names", ()) or ())
+
+
+def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device: torch.device):
+    torch.manual_seed(seed)
+    names = _components(reward)
+
+    def env_fn(worker: int = 0) -> BatchedTaskEnv:
+        return BatchedTaskEnv(spec, cfg.num_envs, reward, names, seed=seed * 7919 + worker)
+
+    probe = env_fn()
+    actor, critic = make_actor_critic(probe, cfg, device)
+    updater = PPOUpdater(actor, critic, cfg, seed)
+    total = math.ceil(frames / cfg.frames_per_batch) * cfg.frames_per_batch
+    fns = [lambda w=w: env_fn(w) for w in range(cfg.collector_workers)]
+    collector = make_collector(fns[0] if cfg.collector_workers == 1 else fns, actor, cfg,
+                               total, device)
+    curves: dict[str, Curve] = {}
+    used = 0
+    try:
+        for data in collector:
+            used += data.numel()
+            _record(curves, data, used, probe.episode_stat_names, names)
+            updater.update(data)
+            collector.update_policy_weights_()
+    finally:
+        collector.shutdown()
+    scores = evaluate(spec, actor, reward, names, cfg.eval_episodes, seed + 1_000_003)
+    probe.close()
+    return curves, used, scores
+
+
+def _record(curves: dict[str, Curve], data: TensorDictBase, frames: int,
+            stat_names: tuple[str, ...], components: tuple[str, ...]) -> None:
+    nxt = data["next"]
+    curves.setdefault("reward", []).append((frames, float(nxt["reward"].mean())))
+    comps = nxt["components"]
+    for i, name in enumerate(components):
+        curves.setdefault(f"component/{name}", []).append((frames, float(comps[..., i].mean())))
+    done = nxt["done"].squeeze(-1)
+    if done.any():
+        stats = nxt["episode_stats"][done]
+        curves.setdefault("score", []).append((frames, float(stats[:, 0].mean())))
+        curves.setdefault("episode_length", []).append((frames, float(stats[:, 1].mean())))
+
+
+def evaluate(spec: TaskSpec, actor, reward, names: tuple[str, ...], episodes: int,
+             seed: int) -> list[float]:
+    """Task score of ``episodes`` deterministic episodes, run as one batch of copies."""
+    env = BatchedTaskEnv(spec, episodes, reward, names, seed=seed)
+    try:
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = env.rollout(spec.episode_length, actor, break_when_any_done=False,
+                             auto_cast_to_device=True)
+    finally:
+        env.close()
+    done = td["next", "done"].squeeze(-1)  # [episodes, T]
+    first = done.float().argmax(dim=-1)
+    stats = td["next", "episode_stats"]
+    return [float(stats[i, first[i], 0]) for i in range(episodes)]
