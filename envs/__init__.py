@@ -5,10 +5,9 @@
 
 from __future__ import annotations
 
+from envs import builtin as _builtin  # noqa: E402,F401  (registers the built-in tasks)
 from envs.registry import list_tasks, make_task, register_task
 from envs.spec import StateVariable, StepResult, TaskInstance, TaskSpec
-
-from envs import builtin as _builtin  # noqa: E402,F401  (registers the built-in tasks)
 
 __all__ = [
     "StateVariable",

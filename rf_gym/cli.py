@@ -9,6 +9,7 @@ from pathlib import Path
 import tyro
 
 import envs
+from rf_gym.experiment import RunConfig, load_config, run_search
 
 
 @dataclasses.dataclass
@@ -32,6 +33,32 @@ class TrainArgs:
 @dataclasses.dataclass
 class TasksArgs:
     """List the registered tasks, one line each."""
+
+
+@dataclasses.dataclass
+class AgentsArgs:
+    """List the registered agents (searchers), one line each."""
+
+
+@dataclasses.dataclass
+class RunArgs(RunConfig):
+    """Run a reward-design search: an agent, a task, a budget of trained candidates."""
+
+    resume: Path | None = None
+    """Continue the run in this folder (its stored settings are used; finished candidates
+    are not redone)."""
+    no_progress: bool = False
+    """Hide the progress bar."""
+
+
+@dataclasses.dataclass
+class ShowArgs:
+    """Show a run folder: its settings, its tree and its best candidate."""
+
+    run: Path
+    """The run folder."""
+    code: bool = True
+    """Print the best candidate's code."""
 
 
 def _load_reward(spec: str, task: envs.TaskSpec):
@@ -78,6 +105,57 @@ def cmd_tasks(_: TasksArgs) -> int:
     return 0
 
 
+def cmd_agents(_: AgentsArgs) -> int:
+    import agents
+
+    for name in agents.list_agents():
+        print(f"{name:<14} {agents.describe(name)}")
+    return 0
+
+
+def cmd_run(args: RunArgs) -> int:
+    import agents
+
+    resume = args.resume is not None
+    cfg = load_config(args.resume) if resume else RunConfig(
+        **{f.name: getattr(args, f.name) for f in dataclasses.fields(RunConfig)})
+    _task_or_exit(cfg.task)
+    try:
+        agent = agents.make(cfg.agent, seed=cfg.seed)
+    except KeyError as exc:
+        raise SystemExit(f"error: {exc.args[0]}") from None
+    summary = run_search(cfg, agent, resume=resume, progress=not args.no_progress)
+    best = summary["best"]
+    print(f"run folder: {cfg.run_dir()}")
+    print(f"candidates: {summary['candidates']} ({summary['failed']} failed)")
+    if best is None:
+        print("no candidate trained successfully")
+        return 1
+    print(f"best: node {best['id']} ({best['operator']}), score {best['score']:.2f}, "
+          f"scaled {best['scaled_score']:.3f}")
+    print(f"thought: {best['thought']}")
+    return 0
+
+
+def cmd_show(args: ShowArgs) -> int:
+    from rf_gym.tree import SearchTree
+
+    try:
+        tree = SearchTree.load(args.run)
+    except FileNotFoundError as exc:
+        raise SystemExit(f"error: {exc}") from None
+    print(f"task: {tree.task}  nodes: {len(tree) - 1}/{tree.capacity - 1}  meta: {tree.meta}")
+    for node in tree.candidates:
+        print("  " * (node.depth - 1) + node.summary())
+    best = tree.best()
+    if best is not None:
+        print(f"\nbest: node {best.id}, score {best.score:.2f} "
+              f"(scaled {best.scaled_score:.3f})\nthought: {best.thought}")
+        if args.code:
+            print(best.code)
+    return 0
+
+
 def _task_or_exit(name: str) -> envs.TaskSpec:
     try:
         return envs.make_task(name)
@@ -88,6 +166,9 @@ def _task_or_exit(name: str) -> envs.TaskSpec:
 COMMANDS = {
     "train": (TrainArgs, cmd_train),
     "tasks": (TasksArgs, cmd_tasks),
+    "agents": (AgentsArgs, cmd_agents),
+    "run": (RunArgs, cmd_run),
+    "show": (ShowArgs, cmd_show),
 }
 
 

@@ -1,0 +1,27 @@
+"""Outer searchers as interchangeable agents on the reward-design environment."""
+
+from __future__ import annotations
+
+from agents.base import Action, Agent, make_action
+from agents.evolutionary import EvolutionaryAgent
+from agents.greedy import GreedyAgent
+from agents.mcts import MCTSAgent
+from agents.random_agent import RandomAgent
+from agents.registry import describe, list_agents, make, register
+
+for _cls in (MCTSAgent, GreedyAgent, EvolutionaryAgent, RandomAgent):
+    register(_cls.name, _cls)
+
+__all__ = [
+    "Action",
+    "Agent",
+    "EvolutionaryAgent",
+    "GreedyAgent",
+    "MCTSAgent",
+    "RandomAgent",
+    "describe",
+    "list_agents",
+    "make",
+    "make_action",
+    "register",
+]

@@ -1,0 +1,43 @@
+"""The agent registry: ``agents.make``, ``agents.list_agents``, ``agents.register``."""
+
+from __future__ import annotations
+
+import difflib
+from typing import Any
+
+from agents.base import Agent
+
+_REGISTRY: dict[str, type[Agent]] = {}
+
+
+def register(name: str, cls: type[Agent], *, overwrite: bool = False) -> type[Agent]:
+    """Registers an :class:`Agent` subclass under ``name``."""
+    if not (isinstance(cls, type) and issubclass(cls, Agent)):
+        raise TypeError(f"register takes an Agent subclass, got {cls!r}")
+    if name in _REGISTRY and not overwrite:
+        raise ValueError(f"agent {name!r} is already registered (pass overwrite=True)")
+    _REGISTRY[name] = cls
+    return cls
+
+
+def make(name: str, **kwargs: Any) -> Agent:
+    """Builds the agent registered as ``name``; the message lists the choices if unknown."""
+    try:
+        cls = _REGISTRY[name]
+    except KeyError:
+        close = difflib.get_close_matches(str(name), _REGISTRY, n=2)
+        hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
+        raise KeyError(f"unknown agent {name!r}.{hint} Registered agents: "
+                       f"{', '.join(list_agents())}") from None
+    return cls(**kwargs)
+
+
+def list_agents() -> list[str]:
+    """Registered agent names, sorted."""
+    return sorted(_REGISTRY)
+
+
+def describe(name: str) -> str:
+    """The first line of the agent's docstring."""
+    doc = (_REGISTRY[name].__doc__ or "").strip()
+    return doc.splitlines()[0] if doc else ""

@@ -1,0 +1,45 @@
+"""Designers: who writes each candidate's design thought and reward code.
+
+``ProgrammaticDesigner`` (offline, the default) and ``LLMDesigner`` (any OpenAI-compatible
+endpoint) implement one :class:`Designer` interface. Importing this package does not import
+the ``openai`` SDK; building an ``OpenAIBackend`` does.
+"""
+
+from __future__ import annotations
+
+from rf_gym.designers.backends import (
+    DEFAULT_PRICES,
+    ChatBackend,
+    ChatReply,
+    LLMError,
+    OpenAIBackend,
+    ResponseCache,
+)
+from rf_gym.designers.base import (
+    MUTATION_VARIANTS,
+    OPERATORS,
+    Designer,
+    DesignRequest,
+    Proposal,
+    Usage,
+)
+from rf_gym.designers.llm import LLMDesigner
+
+# ProgrammaticDesigner: the lead adds its import here
+# (from rf_gym.designers.programmatic import ProgrammaticDesigner) and to __all__.
+
+__all__ = [
+    "DEFAULT_PRICES",
+    "MUTATION_VARIANTS",
+    "OPERATORS",
+    "ChatBackend",
+    "ChatReply",
+    "DesignRequest",
+    "Designer",
+    "LLMDesigner",
+    "LLMError",
+    "OpenAIBackend",
+    "Proposal",
+    "ResponseCache",
+    "Usage",
+]

@@ -1,0 +1,106 @@
+"""The designer interface: who writes a candidate's design thought and reward code."""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from envs import TaskSpec
+    from rf_gym.tree import Node, SearchTree
+
+OPERATORS = ("init", "mutation", "crossover", "path_reasoning", "different_thought")
+"""Operator names, in the order of the action space's ``operator`` index."""
+
+MUTATION_VARIANTS = ("mechanism", "parameters")
+"""The two kinds of mutation: change how a term works, or tune its numbers."""
+
+
+@dataclasses.dataclass
+class Usage:
+    """LLM usage of one or more calls (all zero for offline designers)."""
+
+    prompt_tokens: int = 0
+    completion_tokens: int = 0
+    cost: float = 0.0
+    calls: int = 0
+    cached_calls: int = 0
+
+    def __add__(self, other: Usage) -> Usage:
+        return Usage(*(a + b for a, b in zip(dataclasses.astuple(self),
+                                             dataclasses.astuple(other), strict=True)))
+
+    @property
+    def total_tokens(self) -> int:
+        return self.prompt_tokens + self.completion_tokens
+
+
+@dataclasses.dataclass
+class Proposal:
+    """A designer's answer: a design thought and the reward code that implements it.
+
+    Attributes:
+        thought: The design idea in prose.
+        code: Python source defining ``compute_reward(state, action)``.
+        usage: Tokens and cost spent producing it.
+        meta: Designer-specific data stored with the node (JSON-serializable), e.g. the
+            programmatic designer's term list, so later operators can work on it.
+        error: Set when the designer gave up (no usable code after its retries); the node
+            then fails with this as its feedback.
+    """
+
+    thought: str
+    code: str
+    usage: Usage = dataclasses.field(default_factory=Usage)
+    meta: dict[str, Any] = dataclasses.field(default_factory=dict)
+    error: str | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignRequest:
+    """What a designer is asked to do for one new node.
+
+    Attributes:
+        operator: One of :data:`OPERATORS`.
+        parents: The nodes the operator acts on, the acted-on node first: ``[root]`` for init,
+            ``[node]`` for mutation, ``[node, *partners]`` for crossover and different-thought,
+            ``[node, parent, grandparent, ...]`` (up to 4, nearest first) for path reasoning.
+        task: The inner task.
+        seed: Seed for this proposal, derived from the run seed and the new node's id.
+        variant: For mutation, one of :data:`MUTATION_VARIANTS`.
+        node_id: Id the new node will get.
+    """
+
+    operator: str
+    parents: Sequence[Node]
+    task: TaskSpec
+    seed: int
+    variant: str | None = None
+    node_id: int = -1
+
+
+class Designer(abc.ABC):
+    """Writes reward candidates. Subclasses implement :meth:`propose`.
+
+    A designer may read the whole tree (``tree``) for context but must not modify it.
+    """
+
+    name: str = "designer"
+
+    @abc.abstractmethod
+    def propose(self, request: DesignRequest, tree: SearchTree) -> Proposal:
+        """Returns a new design thought and reward code for ``request``."""
+
+    def verify(self, proposal: Proposal, request: DesignRequest,
+               tree: SearchTree) -> tuple[float, Usage]:
+        """Self-verify: rates the candidate in ``[-1, 1]`` before training (0 by default)."""
+        return 0.0, Usage()
+
+    def align(self, node: Node, task: TaskSpec, tree: SearchTree) -> tuple[str, Usage]:
+        """Thought-align: rewrites the node's thought to match its code (unchanged by default)."""
+        return node.thought, Usage()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"

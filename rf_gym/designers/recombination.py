@@ -1,0 +1,238 @@
+"""Operators that read several nodes: crossover, path reasoning and different thought.
+
+Like :mod:`rf_gym.designers.operators`, each returns new terms and notes for the design
+thought, or ``None`` for the terms when the nodes give it nothing to work with (the designer
+then falls back and says so).
+"""
+
+from __future__ import annotations
+
+import copy
+from collections import Counter
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from rf_gym.designers import heuristics as hz
+from rf_gym.designers.grammar import (
+    LOCATION_PARAMS,
+    POSITIVE_PARAMS,
+    Term,
+    component_name,
+    pair,
+    params,
+    round_sig,
+    structure,
+)
+from rf_gym.designers.operators import Notes, node_terms
+
+TREND_EPS = 1e-3
+"""Smallest scaled-score change along a path that counts as a trend."""
+
+
+def _with_terms(nodes: Sequence[Any], task: Any) -> list[tuple[Any, list[Term]]]:
+    out = []
+    for node in nodes:
+        terms = node_terms(node, task)
+        if terms:
+            out.append((node, terms))
+    return out
+
+
+# ------------------------------------------------------------------------- crossover
+def _blend(a: Term, b: Term) -> Term:
+    """``a`` with each number averaged with ``b``'s (same structure), else ``b``."""
+    if structure(a) != structure(b):
+        return copy.deepcopy(b)
+    out = copy.deepcopy(a)
+    for key in params(a):
+        out[key] = round_sig((a[key] + b[key]) / 2)
+    return out
+
+
+def _trim(result: list[tuple[Term, int]], max_terms: int) -> None:
+    """Drops the lowest-weight terms past ``max_terms``, keeping every parent represented."""
+    while len(result) > max_terms:
+        count = Counter(origin for _, origin in result)
+        removable = [i for i in range(1, len(result)) if count[result[i][1]] > 1] or \
+            list(range(1, len(result)))
+        del result[min(removable, key=lambda i: (result[i][0]["weight"], i))]
+
+
+def crossover(parents: Sequence[Any], task: Any, rng: np.random.Generator,
+              max_terms: int) -> tuple[list[Term] | None, Notes]:
+    """Keeps the main parent's terms and brings in 1-2 terms from each partner.
+
+    A partner's term on a (variable, kind) pair the main parent already has is blended with
+    it (numbers averaged); a better-scoring partner contributes two terms, others one.
+    """
+    pool = _with_terms(parents, task)
+    if not pool:
+        return None, []
+    notes = []
+    main, main_terms = pool[0]
+    if main is not parents[0]:
+        notes.append(f"node {parents[0].id} has no terms to combine, so node {main.id} "
+                      "served as the main parent")
+    result = [(t, main.id) for t in main_terms]
+    blended: set[int] = set()
+    for partner, terms in pool[1:]:
+        _take_from(partner, terms, main, result, blended, rng)
+    _trim(result, max_terms)
+    for node, _ in pool:
+        names = [component_name(t) + (" (blended with the main parent's)"
+                                      if id(t) in blended else "")
+                 for t, origin in result if origin == node.id]
+        if names:
+            verb = "kept" if node is main else "took"
+            notes.append(f"{verb} {', '.join(names)} from node {node.id}")
+    return [t for t, _ in result], notes
+
+
+def _take_from(partner: Any, terms: list[Term], main: Any, result: list[tuple[Term, int]],
+               blended: set[int], rng: np.random.Generator) -> None:
+    have = [pair(t) for t, _ in result]
+    fresh = [t for t in terms if pair(t) not in have] or terms
+    k = min(len(fresh), 2 if partner.scaled_score > main.scaled_score else 1)
+    for i in sorted(rng.choice(len(fresh), size=k, replace=False)):
+        term = fresh[int(i)]
+        if pair(term) in have:
+            j = have.index(pair(term))
+            result[j] = (_blend(result[j][0], term), partner.id)
+            blended.add(id(result[j][0]))
+        else:
+            result.append((copy.deepcopy(term), partner.id))
+
+
+# -------------------------------------------------------------------- path reasoning
+def _find(terms: list[Term], like: Term) -> int | None:
+    key = structure(like)
+    return next((i for i, t in enumerate(terms) if structure(t) == key), None)
+
+
+def _changed_params(older: list[Term], newer: list[Term]) -> list[tuple[Term, str, float, float]]:
+    out = []
+    for term in newer:
+        j = _find(older, term)
+        if j is None:
+            continue
+        for key in params(term):
+            if key in older[j] and older[j][key] != term[key]:
+                out.append((term, key, float(older[j][key]), float(term[key])))
+    return out
+
+
+def _continue(value: float, key: str, old: float, new: float) -> float:
+    if key in POSITIVE_PARAMS and old > 0 and new > 0:
+        return round_sig(value * float(np.clip(new / old, 0.5, 2.0)))
+    return round_sig(value + (new - old))
+
+
+def _fix_band(term: Term) -> None:
+    for t in (term, term.get("gate")):
+        if t and t["kind"] == "band" and t.get("lo") is not None and t.get("hi") is not None \
+                and t["lo"] >= t["hi"]:
+            t["lo"], t["hi"] = t["hi"], t["lo"] + 0.05 * max(abs(t["lo"]), 1.0)
+
+
+class _PathEdit:
+    """Applies the lessons of one path step (``older`` -> ``newer``) to ``current``."""
+
+    def __init__(self, current: list[Term], max_terms: int) -> None:
+        self.current = current
+        self.max_terms = max_terms
+        self.done: set[tuple] = set()
+        self.notes: Notes = []
+
+    def params(self, older: list[Term], newer: list[Term], improved: bool, nid: int) -> None:
+        for term, key, old, new in _changed_params(older, newer):
+            i = _find(self.current, term)
+            tag = (structure(term), key)
+            if i is None or tag in self.done or key not in LOCATION_PARAMS + POSITIVE_PARAMS:
+                continue
+            self.done.add(tag)
+            cur = self.current[i]
+            cur[key] = _continue(cur[key], key, old, new) if improved else old
+            _fix_band(cur)
+            verb = "pushed further" if improved else "reverted"
+            why = "raised" if improved else "lowered"
+            self.notes.append(f"{verb} the {key} of {component_name(cur)} ({old:g} -> "
+                              f"{new:g} at node {nid} {why} the score; now {cur[key]:g})")
+
+    def structure(self, older: list[Term], newer: list[Term], improved: bool,
+                  nid: int) -> None:
+        added = [t for t in newer if _find(older, t) is None]
+        removed = [t for t in older if _find(newer, t) is None]
+        if improved:
+            return
+        for term in added:
+            i = _find(self.current, term)
+            if i is not None and len(self.current) > 1 and (structure(term), "add") \
+                    not in self.done:
+                self.done.add((structure(term), "add"))
+                del self.current[i]
+                self.notes.append(f"removed {component_name(term)}: adding it at node {nid} "
+                                  "lowered the score")
+        for term in removed:
+            if _find(self.current, term) is None and len(self.current) < self.max_terms:
+                self.current.append(copy.deepcopy(term))
+                self.notes.append(f"restored {component_name(term)}: removing it at node "
+                                  f"{nid} lowered the score")
+
+
+def _trend(path: list[tuple[Any, list[Term]]]) -> str:
+    steps = " -> ".join(f"#{n.id} {n.scaled_score:.3f}" for n, _ in reversed(path))
+    return f"the scaled score along the path went {steps}"
+
+
+def path_reasoning(parents: Sequence[Any], task: Any, rng: np.random.Generator,
+                   max_terms: int) -> tuple[list[Term] | None, Notes]:
+    """Continues the changes that raised the score along the path and reverts those that hurt.
+
+    ``parents`` is the node and its ancestors, nearest first. Steps are read nearest first,
+    so where two steps touched the same number the most recent lesson wins.
+    """
+    path = [(n, t) for n, t in _with_terms(parents, task) if n.ok]
+    if len(path) < 2 or path[0][0] is not parents[0]:
+        return None, []
+    edit = _PathEdit(copy.deepcopy(path[0][1]), max_terms)
+    for (newer, new_terms), (older, old_terms) in zip(path, path[1:], strict=False):
+        delta = newer.scaled_score - older.scaled_score
+        if abs(delta) < TREND_EPS:
+            continue
+        edit.params(old_terms, new_terms, delta > 0, newer.id)
+        edit.structure(old_terms, new_terms, delta > 0, newer.id)
+    if not edit.notes:
+        return None, [_trend(path) + ", with no change to continue or revert"]
+    return edit.current, [_trend(path)] + edit.notes
+
+
+# ----------------------------------------------------------------- different thought
+def different_thought(parents: Sequence[Any], task: Any, rng: np.random.Generator,
+                      max_terms: int, tree: Any = None) -> tuple[list[Term], Notes]:
+    """A fresh candidate built away from the given nodes' (variable, kind) pairs.
+
+    Pairs the nodes use are avoided where the task leaves any other choice; variables used
+    in their subtrees are drawn less often, the more they are used.
+    """
+    pool = _with_terms(parents, task)
+    avoid = sorted({pair(t) for _, terms in pool for t in terms}, key=str)
+    usage: Counter = Counter()
+    for node in parents:
+        for other in _subtree(tree, node):
+            usage.update(t.get("var") or hz.ACTION for t in node_terms(other, task) or [])
+    downweight = {var: 1.0 / (1.0 + n) for var, n in usage.items()}
+    terms = hz.fresh_terms(task, rng, max_terms, min_terms=2, avoid=avoid,
+                           downweight=downweight)
+    ids = ", ".join(str(n.id) for n in parents)
+    used = ", ".join(f"{k} of {v or 'the action'}" for v, k in avoid[:6])
+    notes = [f"moved away from what nodes {ids} tried ({used})" if used else
+             f"nodes {ids} have no terms to move away from, so this is a fresh design"]
+    return terms, notes
+
+
+def _subtree(tree: Any, node: Any) -> list[Any]:
+    if tree is None or not 0 <= node.id < len(getattr(tree, "nodes", [])):
+        return [node]
+    return tree.subtree(node.id)

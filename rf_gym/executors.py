@@ -1,0 +1,272 @@
+"""Executors run candidate trainings: in-process, or in isolated worker processes.
+
+An executor takes a batch of :class:`TrainJob` and returns one
+:class:`~rf_gym.training.TrainingResult` per job, in job order. A job that crashes, hangs
+past its time limit or exhausts its memory limit gives a failed result saying why; the other
+jobs go on. The meta-environment only calls :meth:`Executor.run`, so a cluster executor
+(e.g. one built on Ray) plugs in by implementing that one method.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+import math
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Callable, Sequence
+from multiprocessing.connection import wait
+
+from rf_gym.training import PPOConfig, TrainingResult
+
+DEFAULT_TIME_LIMIT_S = 1800.0
+DEFAULT_MEMORY_MB = 8192
+STARTUP_LIMIT_S = 300.0
+READY = "ready"
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainJob:
+    """One candidate training.
+
+    Attributes:
+        task: Task name.
+        code: Reward code; None trains on ``reward_source`` instead.
+        frames: Training frames.
+        seed: Training seed (derived from the run seed and the node id).
+        reward_source: ``"program"`` when ``code`` is given, else ``"native"`` or ``"sparse"``.
+        config: PPO hyperparameters (None: defaults).
+        device: Device for the networks.
+        job_id: Caller's id (the node id), echoed in error messages.
+    """
+
+    task: str
+    code: str | None
+    frames: int
+    seed: int
+    reward_source: str = "program"
+    config: PPOConfig | None = None
+    device: str = "cpu"
+    job_id: int = -1
+
+
+TrainFn = Callable[[TrainJob], TrainingResult]
+
+
+def run_job(job: TrainJob) -> TrainingResult:
+    """Compiles the job's reward (no smoke test: the caller did it) and trains."""
+    import envs
+    from rf_gym.reward import RewardCodeError, compile_reward
+    from rf_gym.training import train
+
+    task = envs.make_task(job.task)
+    reward = job.reward_source
+    if job.code is not None:
+        try:
+            reward = compile_reward(job.code, task, smoke_test=False)
+        except RewardCodeError as exc:
+            return failed_result(job, f"reward code rejected: {exc}")
+    return train(task, reward, frames=job.frames, seed=job.seed, config=job.config,
+                 device=job.device)
+
+
+def failed_result(job: TrainJob, error: str, wall_time: float = 0.0) -> TrainingResult:
+    """A failed :class:`TrainingResult` for ``job``."""
+    return TrainingResult(job.task, job.reward_source, False, math.nan, 0.0, [], {}, 0,
+                          wall_time, job.seed, error)
+
+
+class Executor(abc.ABC):
+    """Runs batches of trainings. Use as a context manager, or call :meth:`close`."""
+
+    workers: int = 1
+
+    @abc.abstractmethod
+    def run(self, jobs: Sequence[TrainJob]) -> list[TrainingResult]:
+        """Runs ``jobs`` (concurrently where the executor can) and returns results in order."""
+
+    def close(self) -> None:
+        """Releases workers (no-op by default)."""
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(workers={self.workers})"
+
+
+class InlineExecutor(Executor):
+    """Runs jobs one after another in this process: no isolation, for tests and debugging.
+
+    Args:
+        train_fn: What runs a job (default :func:`run_job`).
+    """
+
+    def __init__(self, train_fn: TrainFn = run_job) -> None:
+        self.train_fn = train_fn
+
+    def run(self, jobs: Sequence[TrainJob]) -> list[TrainingResult]:
+        results = []
+        for job in jobs:
+            start = time.perf_counter()
+            try:
+                results.append(self.train_fn(job))
+            except Exception as exc:  # noqa: BLE001 - a failed candidate is a result
+                results.append(failed_result(job, f"training crashed: {exc!r}",
+                                             time.perf_counter() - start))
+        return results
+
+
+def _worker_main(conn, memory_mb: int | None, train_fn: TrainFn) -> None:
+    """Worker loop: receive a job, run it, send the result; exits when the pipe closes."""
+    if memory_mb:
+        import resource
+
+        limit = memory_mb * 1024 * 1024
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    os.environ.setdefault("MUJOCO_GL", "disable")
+    import torch
+
+    import rf_gym.training  # noqa: F401  (pay the imports before the first job's clock starts)
+
+    torch.set_num_threads(1)
+    conn.send(READY)
+    while True:
+        try:
+            job = conn.recv()
+        except (EOFError, OSError):
+            return
+        start = time.perf_counter()
+        try:
+            result = train_fn(job)
+        except MemoryError:
+            result = failed_result(job, f"out of memory (worker limit {memory_mb} MB)",
+                                   time.perf_counter() - start)
+        except Exception as exc:  # noqa: BLE001 - reported to the parent as a failed result
+            result = failed_result(job, f"training crashed: {exc!r}", time.perf_counter() - start)
+        conn.send(result)
+
+
+@dataclasses.dataclass
+class _Worker:
+    proc: mp.Process
+    conn: object
+    index: int = -1
+    started: float = dataclasses.field(default_factory=time.perf_counter)
+    ready: bool = False
+
+    @property
+    def busy(self) -> bool:
+        return self.index >= 0
+
+
+class ProcessExecutor(Executor):
+    """Trainings in persistent worker processes, each with a wall-time and a memory limit.
+
+    Args:
+        workers: Concurrent trainings (default: the number of cores). Each training runs
+            one collector in its worker with one torch thread, so ``workers`` is also the
+            number of busy processes.
+        time_limit_s: Wall-clock limit per training; a job past it is killed and fails.
+        memory_mb: Address-space limit of each worker process (``RLIMIT_AS``); None: none.
+        train_fn: What runs a job; must be picklable (a module-level function).
+    """
+
+    def __init__(self, workers: int | None = None, time_limit_s: float = DEFAULT_TIME_LIMIT_S,
+                 memory_mb: int | None = DEFAULT_MEMORY_MB, train_fn: TrainFn = run_job) -> None:
+        self.workers = workers or os.cpu_count() or 1
+        if self.workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        if time_limit_s <= 0:
+            raise ValueError(f"time_limit_s must be > 0, got {time_limit_s}")
+        self.time_limit_s = time_limit_s
+        self.memory_mb = memory_mb
+        self.train_fn = train_fn
+        self._ctx = mp.get_context("spawn")
+        self._pool: list[_Worker] = []
+
+    def _spawn(self) -> _Worker:
+        parent, child = self._ctx.Pipe()
+        proc = self._ctx.Process(target=_worker_main, daemon=True,
+                                 args=(child, self.memory_mb, self.train_fn))
+        proc.start()
+        child.close()
+        return _Worker(proc, parent)
+
+    def run(self, jobs: Sequence[TrainJob]) -> list[TrainingResult]:
+        results: list[TrainingResult | None] = [None] * len(jobs)
+        pending = list(range(len(jobs)))[::-1]
+        while len(self._pool) < min(self.workers, len(jobs)):
+            self._pool.append(self._spawn())
+        while pending or any(w.busy for w in self._pool):
+            for worker in self._pool:
+                if worker.ready and not worker.busy and pending:
+                    worker.index, worker.started = pending.pop(), time.perf_counter()
+                    worker.conn.send(jobs[worker.index])
+            self._collect(jobs, results)
+        return results  # type: ignore[return-value]
+
+    def _collect(self, jobs: Sequence[TrainJob], results: list) -> None:
+        live = [w for w in self._pool if w.busy or not w.ready]
+        ready = wait([w.conn for w in live], timeout=0.5)
+        for worker in live:
+            if not worker.ready:
+                self._starting(worker, worker.conn in ready)
+                continue
+            job = jobs[worker.index]
+            elapsed = time.perf_counter() - worker.started
+            if worker.conn in ready:
+                try:
+                    results[worker.index] = worker.conn.recv()
+                except (EOFError, OSError):
+                    results[worker.index] = failed_result(job, self._death(worker), elapsed)
+                    self._replace(worker)
+                    continue
+                worker.index = -1
+            elif elapsed > self.time_limit_s:
+                results[worker.index] = failed_result(
+                    job, f"timed out after {self.time_limit_s:g} s (killed)", elapsed)
+                self._replace(worker)
+
+    def _starting(self, worker: _Worker, readable: bool) -> None:
+        if readable:
+            try:
+                worker.ready = worker.conn.recv() == READY
+            except (EOFError, OSError):
+                raise RuntimeError(f"a training worker failed to start: {self._death(worker)}"
+                                   ) from None
+        elif time.perf_counter() - worker.started > STARTUP_LIMIT_S:
+            raise RuntimeError(f"a training worker did not start within {STARTUP_LIMIT_S:g} s")
+
+    def _death(self, worker: _Worker) -> str:
+        worker.proc.join(timeout=5)
+        code = worker.proc.exitcode
+        if code is not None and code < 0:
+            return f"worker process was killed by signal {-code}"
+        return f"worker process died (exit code {code})"
+
+    def _replace(self, worker: _Worker) -> None:
+        if worker.proc.is_alive():
+            worker.proc.kill()
+        worker.proc.join(timeout=5)
+        worker.conn.close()
+        self._pool[self._pool.index(worker)] = self._spawn()
+
+    def close(self) -> None:
+        for worker in self._pool:
+            worker.conn.close()
+            worker.proc.join(timeout=5)
+            if worker.proc.is_alive():
+                worker.proc.kill()
+                worker.proc.join(timeout=5)
+        self._pool = []
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001, S110 - best effort at interpreter exit
+            pass

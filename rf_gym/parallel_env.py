@@ -1,0 +1,153 @@
+"""``parallel_env``: the meta-environment as a PettingZoo ``ParallelEnv`` of expansion slots.
+
+All slots act at once; their trainings run concurrently through the executor (RF-Agent's
+parallel expansion). The Gymnasium env is the one-slot case over the same
+:class:`~rf_gym.core.SearchCore`.
+"""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pettingzoo import ParallelEnv
+
+import envs
+from rf_gym.core import Expansion, IllegalActionError, SearchCore, node_record
+from rf_gym.designers.base import Designer
+from rf_gym.executors import Executor
+from rf_gym.meta_env import (
+    DEFAULT_STEPS_PER_CANDIDATE,
+    action_space,
+    make_designer,
+    make_executor,
+    observation_space,
+)
+from rf_gym.training import FeedbackOptions, PPOConfig
+
+
+class RewardDesignParallelEnv(ParallelEnv):
+    """Reward design with ``slots`` concurrent expansions per step.
+
+    Agents are ``slot_0 … slot_{k-1}``; each acts with the Gymnasium env's action space and
+    sees the same tree observation. Legal actions are designed in slot order (so the tree is
+    the same whatever the number of workers) and trained together. A slot's reward is the
+    improvement of the best scaled score its node brings, counted in slot order, so the
+    rewards of a step add up to the step's improvement. Legal actions beyond the budget left
+    are illegal for this step. All slots terminate when the budget is spent and truncate
+    after ``max_steps`` steps.
+
+    Args: as :class:`~rf_gym.meta_env.RewardDesignEnv`, plus ``slots``; ``workers`` defaults
+    to ``slots`` capped at the number of cores.
+    """
+
+    metadata = {"name": "rf_gym_reward_design_v0", "render_modes": ["ansi"]}
+
+    def __init__(self, task: str | envs.TaskSpec = "cartpole-swingup",
+                 designer: str | Designer = "programmatic", slots: int = 8, budget: int = 16,
+                 frames_per_candidate: int | None = None, run_dir: str | Path | None = None,
+                 max_steps: int | None = None, strict: bool = False,
+                 executor: str | Executor | None = None, workers: int | None = None,
+                 ppo_config: PPOConfig | None = None, self_verify: bool = True,
+                 thought_align: bool = True, feedback: FeedbackOptions | None = None,
+                 resume: bool = False, render_mode: str | None = None,
+                 designer_kwargs: dict[str, Any] | None = None) -> None:
+        if slots < 1:
+            raise ValueError(f"slots must be >= 1, got {slots}")
+        import os
+
+        workers = workers or max(1, min(slots, os.cpu_count() or 1))
+        self.core = SearchCore(task, make_designer(designer, **(designer_kwargs or {})),
+                               make_executor(executor, workers), budget=budget,
+                               frames_per_candidate=frames_per_candidate, run_dir=run_dir,
+                               ppo_config=ppo_config, self_verify=self_verify,
+                               thought_align=thought_align, feedback=feedback)
+        self.possible_agents = [f"slot_{i}" for i in range(slots)]
+        self.agents: list[str] = []
+        self.max_steps = max_steps or DEFAULT_STEPS_PER_CANDIDATE * budget
+        self.strict = strict
+        self.resume = resume
+        self.render_mode = render_mode
+        self._steps = 0
+
+    @property
+    def tree(self):
+        return self.core.tree
+
+    @functools.lru_cache(maxsize=None)  # noqa: B019 - PettingZoo's documented pattern
+    def observation_space(self, agent: str):
+        return observation_space(self.core.capacity, self.core.budget)
+
+    @functools.lru_cache(maxsize=None)  # noqa: B019
+    def action_space(self, agent: str):
+        return action_space(self.core.capacity)
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        run_seed = int(np.random.default_rng(seed).integers(2**31)) if seed is None else seed
+        self.core.reset(int(run_seed), resume=self.resume or bool((options or {}).get("resume")))
+        self.agents = list(self.possible_agents)
+        self._steps = 0
+        obs = self.core.observation()
+        return ({a: obs for a in self.agents},
+                {a: self._info() for a in self.agents})
+
+    def step(self, actions: dict[str, Any]):
+        self._steps += 1
+        mask = self.core.action_mask()
+        accepted, infos = self._check_all(actions, mask)
+        before = self.core.tree.best_scaled_score()
+        nodes = self.core.expand([exp for _, exp in accepted])
+        rewards = {a: 0.0 for a in self.agents}
+        best = before
+        for (agent, _), node in zip(accepted, nodes, strict=True):
+            if node.ok and node.scaled_score > best:
+                rewards[agent], best = node.scaled_score - best, node.scaled_score
+            infos[agent]["node"] = node_record(node)
+        terminated = self.core.budget_left <= 0
+        truncated = not terminated and self._steps >= self.max_steps
+        obs = self.core.observation()
+        agents = list(self.agents)
+        if terminated or truncated:
+            self.agents = []
+        return ({a: obs for a in agents}, rewards, {a: terminated for a in agents},
+                {a: truncated for a in agents}, infos)
+
+    def _check_all(self, actions: dict[str, Any], mask: np.ndarray):
+        accepted: list[tuple[str, Expansion]] = []
+        infos = {a: self._info() for a in self.agents}
+        room = self.core.budget_left
+        for agent in self.agents:
+            if agent not in actions:
+                continue
+            try:
+                exp = self.core.check(actions[agent], mask)
+                if len(accepted) >= room:
+                    raise IllegalActionError(f"the budget left ({room}) is used by earlier "
+                                             "slots this step")
+            except IllegalActionError as exc:
+                if self.strict:
+                    raise ValueError(f"{agent}: {exc}") from None
+                infos[agent]["illegal_action"] = str(exc)
+                continue
+            accepted.append((agent, exp))
+        return accepted, infos
+
+    def _info(self) -> dict[str, Any]:
+        return {"tree": self.core.tree, "budget_left": self.core.budget_left,
+                "best_scaled_score": self.core.tree.best_scaled_score(), "steps": self._steps}
+
+    def render(self) -> str | None:
+        if self.render_mode != "ansi":
+            return None
+        return "\n".join(node.summary() for node in self.core.tree.candidates)
+
+    def close(self) -> None:
+        self.core.tree.close()
+        self.core.executor.close()
+
+
+def parallel_env(**kwargs: Any) -> RewardDesignParallelEnv:
+    """The PettingZoo front end: ``rf_gym.parallel_env(task=..., slots=8, budget=...)``."""
+    return RewardDesignParallelEnv(**kwargs)

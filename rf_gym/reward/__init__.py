@@ -1,0 +1,25 @@
+"""The reward sandbox: compile, check and run LLM-written reward code.
+
+Candidate code defines ``compute_reward(state, action) -> (reward [B], {name: [B]})`` in
+torch. :func:`compile_reward` refuses anything outside a whitelisted torch/math namespace,
+smoke-tests it in a time- and memory-limited child process and returns a picklable
+:class:`RewardProgram`; every failure is a :class:`RewardCodeError` with a ``kind``.
+"""
+
+from __future__ import annotations
+
+from rf_gym.reward.errors import KINDS, RewardCodeError
+from rf_gym.reward.guards import LOOP_BUDGET
+from rf_gym.reward.safe_torch import MAX_ELEMENTS
+from rf_gym.reward.sandbox import RewardProgram, compile_reward
+from rf_gym.reward.smoke import sample_inputs
+
+__all__ = [
+    "KINDS",
+    "LOOP_BUDGET",
+    "MAX_ELEMENTS",
+    "RewardCodeError",
+    "RewardProgram",
+    "compile_reward",
+    "sample_inputs",
+]

@@ -1,0 +1,220 @@
+"""From candidate source to a restricted code object, refusing what the sandbox forbids.
+
+Three passes over the syntax tree, all before anything runs:
+
+1. :class:`_Prepare` strips type hints (they are never needed to run, and evaluating them
+   would need ``typing`` internals), drops ``from __future__`` imports and refuses classes.
+2. :class:`_StaticCheck` refuses imports other than torch/math/typing, attribute names that no
+   whitelist allows (``x.numpy``, ``torch.load``, ``'{}'.format``), attribute assignment and
+   unsafe builtins (``open``, ``globals``, ...), each with the line where it appears, even in
+   a branch the smoke test never reaches.
+3. RestrictedPython's transformer (subclassed by :class:`_Policy` to count ``while`` passes)
+   rewrites attribute, item and iteration access into calls of the guards in ``guards.py``.
+"""
+
+from __future__ import annotations
+
+import ast
+import difflib
+import re
+import types
+
+from RestrictedPython import RestrictingNodeTransformer, compile_restricted_exec
+
+from rf_gym.reward.errors import FILENAME, RewardCodeError, line_text
+from rf_gym.reward.guards import (
+    ALLOWED_ATTRIBUTE_NAMES,
+    FORBIDDEN_BUILTINS,
+    forbidden_builtin_message,
+    import_refusal,
+)
+from rf_gym.reward.safe_torch import MODULES, SafeModule
+
+MAX_CODE_CHARS = 100_000
+
+
+def compile_candidate(code: str) -> types.CodeType:
+    """Checks and compiles candidate source.
+
+    Args:
+        code: The full candidate program (imports, helpers, ``compute_reward``).
+
+    Returns:
+        The restricted module code object, compiled under the filename ``<reward>``.
+
+    Raises:
+        RewardCodeError: kind ``syntax`` if it does not parse, ``forbidden`` if it uses
+            anything outside the sandbox.
+    """
+    lines = code.splitlines()
+    tree = _parse(code, lines)
+    tree = ast.fix_missing_locations(_Prepare(lines).visit(tree))
+    _StaticCheck(lines).run(tree)
+    result = compile_restricted_exec(tree, FILENAME, policy=_Policy)
+    if result.errors:
+        raise _restriction_error(result.errors[0], lines)
+    return result.code
+
+
+def _parse(code: str, lines: list[str]) -> ast.Module:
+    if len(code) > MAX_CODE_CHARS:
+        raise RewardCodeError("syntax", f"the code is longer than {MAX_CODE_CHARS:,} characters")
+    try:
+        return ast.parse(code, FILENAME)
+    except SyntaxError as exc:
+        text = line_text(lines, exc.lineno) or (exc.text or "").strip() or None
+        raise RewardCodeError(
+            "syntax", f"{type(exc).__name__}: {exc.msg}", exc.lineno, text
+        ) from None
+    except (ValueError, RecursionError, MemoryError) as exc:
+        raise RewardCodeError("syntax", f"cannot parse the code ({exc})") from None
+
+
+def _restriction_error(message: str, lines: list[str]) -> RewardCodeError:
+    match = re.match(r"Line (\d+): (.*)", message, re.S)
+    if not match:
+        return RewardCodeError("forbidden", message)
+    lineno = int(match.group(1))
+    return RewardCodeError("forbidden", match.group(2), lineno, line_text(lines, lineno))
+
+
+def _refuse(node: ast.AST, detail: str, lines: list[str]) -> RewardCodeError:
+    lineno = getattr(node, "lineno", None)
+    return RewardCodeError("forbidden", detail, lineno, line_text(lines, lineno))
+
+
+class _Prepare(ast.NodeTransformer):
+    """Strips hints and ``__future__`` imports; refuses class definitions."""
+
+    def __init__(self, lines: list[str]) -> None:
+        self.lines = lines
+
+    def visit_FunctionDef(self, node: ast.FunctionDef) -> ast.AST:
+        args = node.args
+        for arg in [*args.posonlyargs, *args.args, *args.kwonlyargs, args.vararg, args.kwarg]:
+            if arg is not None:
+                arg.annotation = None
+        node.returns = None
+        return self.generic_visit(node)
+
+    def visit_AnnAssign(self, node: ast.AnnAssign) -> ast.AST:
+        if node.value is None:
+            return ast.copy_location(ast.Pass(), node)
+        assign = ast.Assign(targets=[node.target], value=node.value)
+        return self.generic_visit(ast.copy_location(assign, node))
+
+    def visit_ImportFrom(self, node: ast.ImportFrom) -> ast.AST:
+        if node.module == "__future__":
+            return ast.copy_location(ast.Pass(), node)
+        return node
+
+    def visit_ClassDef(self, node: ast.ClassDef) -> ast.AST:
+        raise _refuse(node, "class definitions are not allowed in reward code", self.lines)
+
+
+class _StaticCheck(ast.NodeVisitor):
+    """Refuses imports, attributes and builtins outside the sandbox, with their lines."""
+
+    def __init__(self, lines: list[str]) -> None:
+        self.lines = lines
+        self.aliases: dict[str, SafeModule] = {}
+        self.bound: set[str] = set()
+
+    def run(self, tree: ast.Module) -> None:
+        """Checks the whole tree; raises the first problem found."""
+        self.bound = _bound_names(tree)
+        self.visit(tree)
+
+    def visit_Import(self, node: ast.Import) -> None:
+        for alias in node.names:
+            if alias.name not in MODULES:
+                raise _refuse(node, import_refusal(alias.name), self.lines)
+            top = alias.name.partition(".")[0]
+            name = alias.asname or top
+            self.aliases[name] = MODULES[alias.name if alias.asname else top]
+
+    def visit_ImportFrom(self, node: ast.ImportFrom) -> None:
+        module = MODULES.get(node.module or "")
+        if node.level or module is None:
+            raise _refuse(node, import_refusal("." * node.level + (node.module or "")), self.lines)
+        for alias in node.names:
+            if alias.name not in module.members:
+                raise _refuse(node, module.missing_message(alias.name), self.lines)
+            member = module.members[alias.name]
+            if isinstance(member, SafeModule):
+                self.aliases[alias.asname or alias.name] = member
+
+    def visit_Attribute(self, node: ast.Attribute) -> None:
+        self.generic_visit(node)  # inner attributes first: `x.numpy().ctypes` names numpy
+        if not isinstance(node.ctx, ast.Load):
+            raise _refuse(node, f"assigning to attribute '{node.attr}' is not allowed", self.lines)
+        if node.attr.startswith("_"):
+            detail = f"attribute '{node.attr}' is not allowed (no names starting with '_')"
+            raise _refuse(node, detail, self.lines)
+        owner = self._module_of(node.value)
+        if owner is not None and node.attr not in owner.members:
+            raise _refuse(node, owner.missing_message(node.attr), self.lines)
+        if node.attr not in ALLOWED_ATTRIBUTE_NAMES:
+            raise _refuse(node, _attribute_refusal(node.attr), self.lines)
+
+    def visit_Name(self, node: ast.Name) -> None:
+        if node.id in FORBIDDEN_BUILTINS and node.id not in self.bound:
+            raise _refuse(node, forbidden_builtin_message(node.id), self.lines)
+
+    def _module_of(self, node: ast.AST) -> SafeModule | None:
+        """The sandboxed module an expression like ``torch.nn`` denotes, if any."""
+        if isinstance(node, ast.Name) and node.id not in self.bound:
+            return self.aliases.get(node.id)
+        if isinstance(node, ast.Attribute):
+            owner = self._module_of(node.value)
+            member = owner.members.get(node.attr) if owner is not None else None
+            return member if isinstance(member, SafeModule) else None
+        return None
+
+
+def _attribute_refusal(attr: str) -> str:
+    near = difflib.get_close_matches(attr, ALLOWED_ATTRIBUTE_NAMES, n=3)
+    hint = f"; did you mean {', '.join(near)}?" if near else ""
+    return (
+        f"attribute '{attr}' is not allowed in reward code (tensors allow math, reductions, "
+        f"shape ops, .item(), .tolist() and .to(); no .numpy(), storage, hooks, file or "
+        f"interpreter access){hint}"
+    )
+
+
+def _bound_names(tree: ast.Module) -> set[str]:
+    """Names the candidate assigns, defines or takes as arguments (imports excluded)."""
+    bound: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Name) and not isinstance(node.ctx, ast.Load):
+            bound.add(node.id)
+        elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            bound.add(node.name)
+        elif isinstance(node, ast.arg):
+            bound.add(node.arg)
+    return bound
+
+
+# Private names like `_helper` are allowed; dunders and names ending in `_` (the guards) are not.
+_PRIVATE_NAME = re.compile(r"_[A-Za-z0-9](\w*[A-Za-z0-9])?")
+
+
+class _Policy(RestrictingNodeTransformer):
+    """RestrictedPython's policy, plus a ``_tick_()`` call at the top of each ``while`` body.
+
+    It also allows variable and function names with one leading underscore (``_helper``),
+    which LLM replies use often; the guard names all end in ``_`` and stay refused.
+    """
+
+    def check_name(
+        self, node: ast.AST, name: str | None, allow_magic_methods: bool = False
+    ) -> None:
+        if name is not None and name != "_print" and _PRIVATE_NAME.fullmatch(name):
+            return
+        super().check_name(node, name, allow_magic_methods)
+
+    def visit_While(self, node: ast.While) -> ast.AST:
+        node = super().visit_While(node)
+        tick = ast.Expr(ast.Call(ast.Name("_tick_", ast.Load()), [], []))
+        node.body.insert(0, ast.fix_missing_locations(ast.copy_location(tick, node)))
+        return node

@@ -1,0 +1,194 @@
+"""Compiling candidate reward code into a callable, picklable :class:`RewardProgram`.
+
+``compile_reward`` checks the code (``policy.py``), smoke-tests it in a forked, time- and
+memory-limited process (``smoke.py``) and returns a :class:`RewardProgram`. Calling a program
+runs the candidate on copies of the caller's tensors, under the guards of ``guards.py``, and
+checks what it returns (``outputs.py``); any problem is a :class:`RewardCodeError`.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import types
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import torch
+
+from rf_gym.reward.errors import FILENAME, RewardCodeError, from_exception
+from rf_gym.reward.guards import LoopBudget, LoopBudgetExceeded, StateView, make_globals
+from rf_gym.reward.outputs import coerce_outputs
+from rf_gym.reward.policy import compile_candidate
+from rf_gym.reward.smoke import run_smoke_test
+
+ENTRY_POINT = "compute_reward"
+
+# Compiling is pure, so workers that rebuild the same program share one code object.
+_compile_cached = functools.lru_cache(maxsize=256)(compile_candidate)
+
+
+class RewardProgram:
+    """A compiled candidate reward function: ``reward, components = program(state, action)``.
+
+    Calling it never changes the caller's tensors (the candidate gets detached copies) and
+    always returns float32 tensors: ``reward`` of shape ``[B]`` and ``components``, a dict of
+    ``[B]`` tensors (a ``[B, 1]`` output is squeezed; a component given as a Python number or a
+    0-d tensor is broadcast to ``[B]``). Any failure, including a loop that runs more than
+    :data:`~rf_gym.reward.guards.LOOP_BUDGET` iterations or an output with NaN or inf, raises
+    :class:`RewardCodeError`. Pickling keeps only the code; unpickling recompiles it (without
+    a smoke test).
+
+    Attributes:
+        code: The candidate source.
+        task_name: Name of the task it was compiled for.
+        variable_names: The task's state-variable names.
+        action_dim: The task's action size.
+        component_names: Component names seen in the smoke test (empty if none was run).
+        source_lines: ``code`` split into lines (for error messages).
+    """
+
+    def __init__(
+        self,
+        code: str,
+        task_name: str,
+        variable_names: tuple[str, ...],
+        action_dim: int,
+        component_names: tuple[str, ...] = (),
+    ) -> None:
+        self.code = code
+        self.task_name = task_name
+        self.variable_names = tuple(variable_names)
+        self.action_dim = action_dim
+        self.component_names = tuple(component_names)
+        self.source_lines = code.splitlines()
+        self._budget = LoopBudget()
+        self._fn = self._instantiate()
+
+    def _instantiate(self) -> Callable[..., Any]:
+        namespace = make_globals(self._budget)
+        code_object = _compile_cached(self.code)
+        self._budget.reset()
+        try:
+            exec(code_object, namespace)
+        except (Exception, LoopBudgetExceeded) as exc:
+            raise self._translate(exc) from None
+        return check_signature(namespace.get(ENTRY_POINT), self.source_lines)
+
+    def __call__(
+        self, state: Mapping[str, torch.Tensor], action: torch.Tensor
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """Runs the candidate on a batch.
+
+        Args:
+            state: Each of the task's state variables, ``[B, *shape]``.
+            action: ``[B, action_dim]``.
+
+        Returns:
+            ``(reward, components)``: float32 ``[B]`` and a dict of float32 ``[B]``.
+
+        Raises:
+            RewardCodeError: Whatever went wrong, with the candidate's line where known.
+        """
+        view = StateView({name: value.detach().clone() for name, value in state.items()})
+        self._budget.reset()
+        try:
+            out = self._fn(view, action.detach().clone())
+            return coerce_outputs(out, action.shape[0])
+        except (Exception, LoopBudgetExceeded) as exc:
+            raise self._translate(exc) from None
+
+    def _translate(self, exc: BaseException) -> RewardCodeError:
+        if isinstance(exc, LoopBudgetExceeded):
+            error = self._budget.error()
+            error.__traceback__ = exc.__traceback__
+            exc = error
+        return from_exception(exc, self.source_lines)
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        return (
+            RewardProgram,
+            (self.code, self.task_name, self.variable_names, self.action_dim, self.component_names),
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"RewardProgram(task={self.task_name!r}, lines={len(self.source_lines)}, "
+            f"components={list(self.component_names)})"
+        )
+
+
+def check_signature(fn: Any, source_lines: list[str]) -> types.FunctionType:
+    """Checks that ``fn`` is a function callable as ``fn(state, action)``.
+
+    Extra parameters are allowed only with defaults.
+
+    Raises:
+        RewardCodeError: kind ``missing`` if ``fn`` is None, ``signature`` otherwise.
+    """
+    if fn is None:
+        raise RewardCodeError("missing", f"the code defines no function named {ENTRY_POINT}")
+    if not isinstance(fn, types.FunctionType):
+        raise RewardCodeError(
+            "signature", f"{ENTRY_POINT} must be a function, got a {type(fn).__name__}"
+        )
+    params = list(inspect.signature(fn).parameters.values())
+    positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    required = [p for p in positional if p.default is p.empty]
+    takes_varargs = any(p.kind is p.VAR_POSITIONAL for p in params)
+    keyword_required = [p for p in params if p.kind is p.KEYWORD_ONLY and p.default is p.empty]
+    if len(required) > 2 or (len(positional) < 2 and not takes_varargs) or keyword_required:
+        names = ", ".join(p.name for p in params)
+        raise RewardCodeError(
+            "signature",
+            f"{ENTRY_POINT}({names}) must take exactly two positional arguments (state, action)",
+        ).at_line(_def_line(fn), source_lines)
+    return fn
+
+
+def _def_line(fn: types.FunctionType) -> int | None:
+    code = inspect.unwrap(fn).__code__
+    return code.co_firstlineno if code.co_filename == FILENAME else None
+
+
+def compile_reward(
+    code: str,
+    task: Any,
+    *,
+    smoke_test: bool = True,
+    batch: int = 8,
+    timeout_s: float = 5.0,
+    memory_mb: int = 1024,
+) -> RewardProgram:
+    """Compiles candidate reward code for a task, smoke-testing it first.
+
+    Args:
+        code: Python source defining ``compute_reward(state, action)``; it may import torch
+            (also ``torch.nn.functional``), math and typing, and nothing else.
+        task: The :class:`~envs.spec.TaskSpec` it is written for.
+        smoke_test: Run it once on ``task.sample_state(batch)`` in a limited child process.
+        batch: Batch size of the smoke test.
+        timeout_s: Wall-clock limit of the smoke test, seconds.
+        memory_mb: Memory the smoke test may allocate, MiB.
+
+    Returns:
+        The compiled program; ``component_names`` is filled in by the smoke test.
+
+    Raises:
+        RewardCodeError: If the code does not parse, uses anything the sandbox forbids, has no
+            proper ``compute_reward``, or fails the smoke test.
+    """
+    lines = code.splitlines()
+    _compile_cached(code)  # compile errors need no child process
+
+    def build(components: tuple[str, ...] = ()) -> RewardProgram:
+        return RewardProgram(
+            code, task.name, tuple(task.state_variables), task.action_dim, components
+        )
+
+    components: tuple[str, ...] = ()
+    if smoke_test:
+        components = run_smoke_test(
+            build, lines, task, batch=batch, timeout_s=timeout_s, memory_mb=memory_mb
+        )
+    return build(components)

@@ -1,0 +1,25 @@
+"""Shared test settings: headless MuJoCo, one torch thread, the training test double."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "disable")
+sys.path.insert(0, str(Path(__file__).parent))
+
+import pytest  # noqa: E402
+import torch  # noqa: E402
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture
+def fake_executor():
+    """An in-process executor whose 'training' is the deterministic test double."""
+    from doubles import fake_train
+
+    from rf_gym import InlineExecutor
+
+    return InlineExecutor(train_fn=fake_train)

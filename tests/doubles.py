@@ -1,0 +1,76 @@
+"""Test doubles. Never used for any reported number.
+
+``fake_train`` stands in for a PPO training in search-logic tests: it returns a score that is
+a deterministic function of the reward code (so the same code always scores the same, and
+different codes score differently), with curves of the shape the real trainer produces.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+
+import envs
+from rf_gym import TrainJob
+from rf_gym.training import TrainingResult
+
+FAKE_FRAMES = 1000
+
+
+def code_score(code: str) -> float:
+    """A scaled score in [0, 1) from the code's hash."""
+    digest = hashlib.sha256(code.encode()).digest()
+    return int.from_bytes(digest[:4], "little") / 2**32
+
+
+def fake_train(job: TrainJob) -> TrainingResult:
+    task = envs.make_task(job.task)
+    if job.code is not None and "FAIL_TRAINING" in job.code:
+        return TrainingResult(task.name, "program", False, math.nan, 0.0, [], {}, 0, 0.0,
+                              job.seed, "training crashed: injected failure")
+    scaled = code_score(job.code or job.reward_source)
+    low, high = task.score_range
+    score = low + scaled * (high - low)
+    curves = {"score": [(FAKE_FRAMES // 2, score / 2), (FAKE_FRAMES, score)],
+              "reward": [(FAKE_FRAMES // 2, 0.1), (FAKE_FRAMES, 0.2)],
+              "episode_length": [(FAKE_FRAMES, float(task.episode_length))]}
+    return TrainingResult(task.name, "program", True, score, scaled, [score], curves,
+                          FAKE_FRAMES, 0.0, job.seed, None, task.score_name)
+
+
+def sleepy_train(job: TrainJob) -> TrainingResult:
+    """Hangs (for executor time-limit tests)."""
+    import time
+
+    time.sleep(600)
+    return fake_train(job)
+
+
+def crashing_train(job: TrainJob) -> TrainingResult:
+    """Kills its own process (for executor crash tests)."""
+    import os
+    import signal
+
+    os.kill(os.getpid(), signal.SIGKILL)
+    return fake_train(job)
+
+
+def hungry_train(job: TrainJob) -> TrainingResult:
+    """Allocates past any sane memory limit."""
+    blocks = []
+    while True:
+        blocks.append(bytearray(256 * 1024 * 1024))
+
+
+def scripted_train(job: TrainJob) -> TrainingResult:
+    """Misbehaves as the code asks: ``HANG``, ``CRASH``, ``EAT_MEMORY``, ``RAISE``; else fakes."""
+    code = job.code or ""
+    if "HANG" in code:
+        return sleepy_train(job)
+    if "CRASH" in code:
+        return crashing_train(job)
+    if "EAT_MEMORY" in code:
+        return hungry_train(job)
+    if "RAISE" in code:
+        raise RuntimeError("injected error")
+    return fake_train(job)

@@ -1,0 +1,110 @@
+"""Search tree: records, derived statistics, observation arrays, SQLite persistence."""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import os
+import signal
+
+import numpy as np
+import pytest
+
+from rf_gym import NO_PARENT, ROOT, Node, SearchTree
+from rf_gym.tree import STATUS_FAILED, STATUS_OK
+
+
+def build(path=None, capacity=8) -> SearchTree:
+    tree = SearchTree("cartpole-swingup", capacity, path, meta={"seed": 3})
+    tree.add(Node(1, ROOT, "init", code="a", scaled_score=0.2, score=200.0))
+    tree.add(Node(2, ROOT, "init", code="b", scaled_score=0.5, score=500.0))
+    tree.add(Node(3, 1, "mutation", code="c", scaled_score=0.7, score=700.0, self_verify=0.4))
+    tree.add(Node(4, 3, "crossover", partners=(2,), status="failed", error="boom"))
+    return tree
+
+
+def test_structure_and_queries():
+    tree = build()
+    assert [n.id for n in tree.nodes] == [0, 1, 2, 3, 4]
+    assert tree[ROOT].parent == NO_PARENT
+    assert [n.depth for n in tree.nodes] == [0, 1, 1, 2, 3]
+    assert [n.id for n in tree.ancestors(4)] == [3, 1, 0]
+    assert sorted(n.id for n in tree.subtree(1)) == [1, 3, 4]
+    assert tree.visits(ROOT) == 5 and tree.visits(1) == 3 and tree.visits(2) == 1
+    assert tree.best().id == 3
+    assert [n.id for n in tree.elites(2)] == [3, 2]
+    assert all(n.ok for n in tree.elites())
+
+
+def test_add_rejects_bad_nodes():
+    tree = build()
+    with pytest.raises(ValueError, match="not the next id 5"):
+        tree.add(Node(7, ROOT, "init"))
+    with pytest.raises(ValueError, match="parent 9 is not in the tree"):
+        tree.add(Node(5, 9, "mutation"))
+    tree = SearchTree("t", 2)
+    tree.add(Node(1, ROOT, "init"))
+    with pytest.raises(ValueError, match="full"):
+        tree.add(Node(2, ROOT, "init"))
+
+
+def test_arrays_are_fixed_size_and_match_nodes():
+    arrays = build(capacity=8).arrays()
+    assert all(a.shape == (8,) for a in arrays.values())
+    np.testing.assert_array_equal(arrays["parent"][:5], [-1, 0, 0, 1, 3])
+    np.testing.assert_array_equal(arrays["parent"][5:], [-1, -1, -1])
+    np.testing.assert_array_equal(arrays["status"][:6], [1, 1, 1, 1, STATUS_FAILED, 0])
+    np.testing.assert_array_equal(arrays["visits"][:5], [5, 3, 1, 2, 1])
+    np.testing.assert_array_equal(arrays["operator"][:5], [-1, 0, 0, 1, 2])
+    assert arrays["score"][3] == pytest.approx(0.7)
+    assert arrays["self_verify"][3] == pytest.approx(0.4)
+    assert arrays["status"][1] == STATUS_OK
+
+
+def test_sqlite_round_trip(tmp_path):
+    tree = build(tmp_path / "tree.sqlite")
+    tree.close()
+    loaded = SearchTree.load(tmp_path)
+    assert len(loaded) == 5 and loaded.meta == {"seed": 3}
+    for a, b in zip(build().nodes, loaded.nodes, strict=True):
+        assert (a.id, a.parent, a.code, a.status, a.partners) == (
+            b.id, b.parent, b.code, b.status, b.partners)
+        assert (math.isnan(a.score) and math.isnan(b.score)) or a.score == b.score
+    loaded.add(Node(5, 2, "mutation", code="e"))
+    loaded.close()
+    assert SearchTree.load(tmp_path)[5].code == "e"
+
+
+def test_load_missing_file_names_the_path(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no search tree at"):
+        SearchTree.load(tmp_path / "nowhere")
+
+
+def _writer(path, ready):
+    tree = SearchTree("t", 100, path)
+    for i in range(1, 60):
+        tree.add(Node(i, ROOT, "init", code=f"code {i}"))
+        if i == 40:
+            ready.set()
+    ready.wait()
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def test_killed_writer_keeps_every_committed_node(tmp_path):
+    path = tmp_path / "tree.sqlite"
+    ctx = mp.get_context("fork")
+    ready = ctx.Event()
+    proc = ctx.Process(target=_writer, args=(path, ready))
+    proc.start()
+    proc.join(30)
+    assert proc.exitcode == -signal.SIGKILL
+    loaded = SearchTree.load(path)
+    assert len(loaded) >= 41
+    assert [n.code for n in loaded.candidates[:40]] == [f"code {i}" for i in range(1, 41)]
+
+
+def test_prefix_view_hides_newer_nodes():
+    tree = build()
+    view = tree.prefix(3)
+    assert len(view) == 3 and [c.id for c in view.children(1)] == []
+    assert view.best().id == 2
