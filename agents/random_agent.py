@@ -24,6 +24,6 @@ class RandomAgent(Agent):
         if len(legal) == 0:
             raise ValueError("no legal action: the budget is spent")
         rng = self.rng(info["tree"])
-        picks = rng.integers(len(legal), size=slots)
+        picks = rng.integers(len(legal), size=max(1, min(slots, int(obs["budget_left"][0]))))
         capacity = mask.shape[1]
         return [make_action(int(legal[i][0]), int(legal[i][1]), capacity) for i in picks]

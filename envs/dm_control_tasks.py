@@ -150,7 +150,7 @@ SPECS: tuple[TaskSpec, ...] = (
         "steadily and with little force, for as much of the episode as possible.",
         (1, 5),
         CARTPOLE_VARIABLES,
-        200_000,
+        100_000,
         ("classic",),
     ),
     _suite_spec(

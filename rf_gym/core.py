@@ -312,9 +312,10 @@ class SearchCore:
 
 
 def node_record(node: Node) -> dict[str, Any]:
-    """The ``info`` record of a new node."""
+    """The ``info`` record of a new node (its wall time stays on the node: info is
+    deterministic for a seed)."""
     return {"id": node.id, "operator": node.operator, "parent": node.parent,
             "partners": list(node.partners), "thought": node.thought, "code": node.code,
             "score": node.score, "scaled_score": node.scaled_score, "status": node.status,
             "feedback": node.feedback, "error": node.error, "tokens": node.tokens,
-            "cost": node.cost, "wall_time": node.wall_time, "frames": node.frames}
+            "cost": node.cost, "frames": node.frames}

@@ -69,7 +69,7 @@ class Node:
     prompt_tokens: int = 0
     completion_tokens: int = 0
     cost: float = 0.0
-    wall_time: float = 0.0
+    wall_time: float = dataclasses.field(default=0.0, compare=False)
     frames: int = 0
     seed: int = 0
     meta: dict[str, Any] = dataclasses.field(default_factory=dict)
@@ -273,6 +273,13 @@ class SearchTree:
         for node in reversed(self.nodes[1:]):
             sizes[node.parent] += sizes[node.id]
         return sizes
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, SearchTree):
+            return NotImplemented
+        return (self.task, self.capacity, self.nodes) == (other.task, other.capacity, other.nodes)
+
+    __hash__ = None  # mutable
 
     def __repr__(self) -> str:
         return f"SearchTree(task={self.task!r}, nodes={len(self.nodes)}/{self.capacity})"

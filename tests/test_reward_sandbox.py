@@ -10,6 +10,7 @@ import time
 
 import pytest
 import torch
+from reward_corpus import CORPUS
 
 from envs.spec import StateVariable, TaskSpec
 from rf_gym.reward import RewardCodeError, RewardProgram, compile_reward, policy, sandbox
@@ -21,7 +22,6 @@ from rf_gym.reward.guards import (
     guarded_write,
 )
 from rf_gym.reward.safe_torch import MISSING_NAMES, MODULES, TENSOR_ATTRIBUTES
-from tests.reward_corpus import CORPUS
 
 TIMEOUT_S = 1.0
 MEMORY_MB = 64  # touching pages is slow on shared machines; a small cap fails fast

@@ -25,8 +25,7 @@ from rf_gym.designers.base import (
 )
 from rf_gym.designers.llm import LLMDesigner
 
-# ProgrammaticDesigner: the lead adds its import here
-# (from rf_gym.designers.programmatic import ProgrammaticDesigner) and to __all__.
+from rf_gym.designers.programmatic import ProgrammaticDesigner
 
 __all__ = [
     "DEFAULT_PRICES",
@@ -39,6 +38,7 @@ __all__ = [
     "LLMDesigner",
     "LLMError",
     "OpenAIBackend",
+    "ProgrammaticDesigner",
     "Proposal",
     "ResponseCache",
     "Usage",

@@ -20,7 +20,8 @@ import numpy as np
 from rf_gym.designers.grammar import Term, round_sig
 
 _NUM = r"(-?\d+(?:\.\d+)?)"
-_BETWEEN = re.compile(rf"between {_NUM} and {_NUM}|(?:outside|within|inside|in) \[{_NUM}, ?{_NUM}\]")
+_BETWEEN = re.compile(rf"between {_NUM} and {_NUM}|"
+                      rf"(?:outside|within|inside|in) \[{_NUM}, ?{_NUM}\]")
 _NEEDS = r"(?:needs?|wants?|requires?|must be)\s*"
 _LOWER = re.compile(rf"(?:>=|≥|at least|{_NEEDS}>)\s*{_NUM}|{_NUM}\s*\S*\s*or "
                     r"(?:more|faster|higher|above)")
@@ -32,9 +33,9 @@ _SUCCESS_AT = re.compile(rf"success at {_NUM}")
 _MOVING = re.compile(r"\b(?:forward|run|running|walk|walking|fast|speed|move|moving|hop|"
                      r"hopping|locomotion)\b")
 _INVERTED = re.compile(r"belly up|upside down|inverted|on its back")
+_LOW = re.compile(r"\b(?:lie|lying|crouch|crawl)\b")
 _CENTRE = re.compile(r"cent(?:re|er)|middle")
-_NOT_INVERTED = re.compile(r"belly up|upside down|inverted|on its back")
-_CENTRE = re.compile(r"not (?:at|in|near) the (?:cent(?:re|er)|middle)")
+_NOT_CENTRE = re.compile(r"not (?:at|in|near) the (?:cent(?:re|er)|middle)")
 _GENERIC_TOKENS = frozenset({"velocity", "velocities", "angular", "position", "positions",
                              "joint", "joints", "angle", "height", "value", "with"})
 _WEIGHTS = {"goal": (0.5, 2.0), "shaping": (0.1, 0.6), "penalty": (0.005, 0.1)}
@@ -87,71 +88,147 @@ def _first(match: re.Match | None) -> float | None:
     return next((float(g) for g in match.groups() if g is not None), None)
 
 
-def _rule(name: str, desc: str, task_desc: str) -> dict[str, Any]:
-    """Role, kinds, reductions and hints for one variable (first matching rule wins)."""
-    toks = set(name.lower().split("_"))
-    lo, hi, about = _bounds(desc)
-    moving = bool(_MOVING.search(task_desc))
-    if toks & {"size", "radius", "mass"}:
-        return {"role": "skip"}
-    if lo is not None or hi is not None:
-        sign = -1 if hi is not None and lo is None else 1
-        kinds = {"band": 3.0, "near": 2.0} if lo is not None and hi is not None else \
-            {"band": 3.0, "maximize": 2.0, "near": 1.0}
-        return {"role": "goal", "priority": 3.0, "kinds": kinds, "lo": lo, "hi": hi,
-                "sign": sign, "target": about}
-    if "negative direction" in desc:
-        return {"role": "goal", "priority": 2.5, "kinds": {"maximize": 3.0}, "sign": -1}
-    if toks & {"upright", "cos", "uprightness"}:
-        kinds = {"near": 3.0, "maximize": 2.0, "band": 1.5}
-        if _INVERTED.search(task_desc) and _INVERTED.search(desc):  # the task wants -1
-            return {"role": "goal", "priority": 3.0, "target": -1.0, "hi": -0.9, "sign": -1,
-                    "kinds": kinds}
-        return {"role": "goal", "priority": 3.0, "target": 1.0, "lo": 0.9, "kinds": kinds}
-    feet = bool(toks & {"foot", "feet", "toe", "heel"})
-    if "unit vector" in desc or toks & {"direction", "heading"}:
-        return {"role": "shaping", "priority": 0.4, "kinds": {"maximize": 1.0, "near": 1.0},
-                "reduces": ("index",), "target": 1.0}
-    if toks & {"height"} and not feet:
-        return {"role": "goal", "priority": 2.0, "target": about or 1.0,
-                "kinds": {"maximize": 2.0, "near": 2.0, "band": 1.0}}
-    velocity = bool(toks & {"velocity", "speed", "vel"})
-    if velocity and toks & {"forward", "speed", "linear"} and not toks & {"angular"}:
-        if moving:
-            speed = _SPEED.search(task_desc)
-            return {"role": "goal", "priority": 3.0, "lo": float(speed[1]) if speed else 1.0,
-                    "kinds": {"maximize": 3.0, "band": 1.5}}
+@dataclasses.dataclass(frozen=True)
+class _Words:
+    """What the rules read about one variable (all text lower-cased)."""
+
+    toks: frozenset[str]
+    desc: str
+    task: str
+    lo: float | None
+    hi: float | None
+    about: float | None
+
+    def has(self, *words: str) -> bool:
+        return bool(self.toks & set(words))
+
+    @property
+    def feet(self) -> bool:
+        return self.has("foot", "feet", "toe", "heel")
+
+    @property
+    def velocity(self) -> bool:
+        return self.has("velocity", "speed", "vel")
+
+
+Rule = dict[str, Any]
+
+
+def _skip(w: _Words) -> Rule | None:
+    return {"role": "skip"} if w.has("size", "radius", "mass") else None
+
+
+def _bounded(w: _Words) -> Rule | None:
+    """The description states a bound: ``between a and b``, ``>= a``, ``<= b``."""
+    if w.lo is None and w.hi is None:
+        return None
+    two = w.lo is not None and w.hi is not None
+    kinds = {"band": 3.0, "near": 2.0} if two else {"band": 3.0, "maximize": 2.0, "near": 1.0}
+    return {"role": "goal", "priority": 3.0, "kinds": kinds, "lo": w.lo, "hi": w.hi,
+            "sign": -1 if w.lo is None else 1, "target": w.about}
+
+
+def _negative(w: _Words) -> Rule | None:
+    if "negative direction" not in w.desc:
+        return None
+    return {"role": "goal", "priority": 2.5, "kinds": {"maximize": 3.0}, "sign": -1}
+
+
+def _upright(w: _Words) -> Rule | None:
+    if not w.has("upright", "cos", "uprightness"):
+        return None
+    kinds = {"near": 3.0, "maximize": 2.0, "band": 1.5}
+    if _INVERTED.search(w.task) and _INVERTED.search(w.desc):  # the task wants it at -1
+        return {"role": "goal", "priority": 3.0, "target": -1.0, "hi": -0.9, "sign": -1,
+                "kinds": kinds}
+    return {"role": "goal", "priority": 3.0, "target": 1.0, "lo": 0.9, "kinds": kinds}
+
+
+def _direction(w: _Words) -> Rule | None:
+    if "unit vector" not in w.desc and not w.has("direction", "heading"):
+        return None
+    return {"role": "shaping", "priority": 0.4, "kinds": {"maximize": 1.0, "near": 1.0},
+            "reduces": ("index",), "target": 1.0}
+
+
+def _height(w: _Words) -> Rule | None:
+    if not w.has("height") or w.feet:
+        return None
+    if _LOW.search(w.task):  # the task wants the body low: keep it near its resting height
+        return {"role": "shaping", "priority": 1.0, "target": w.about or 0.0,
+                "kinds": {"near": 2.0, "minimize": 1.0}}
+    return {"role": "goal", "priority": 2.0, "target": w.about or 1.0,
+            "kinds": {"maximize": 2.0, "near": 2.0, "band": 1.0}}
+
+
+def _forward(w: _Words) -> Rule | None:
+    if not (w.velocity and w.has("forward", "speed", "linear")) or w.has("angular"):
+        return None
+    if not _MOVING.search(w.task):  # a task that does not move: keep still
         return {"role": "penalty", "priority": 1.0, "kinds": {"minimize": 1.0}}
-    if toks & {"distance", "dist", "error", "to", "offset", "displacement"}:
-        return {"role": "goal", "priority": 2.5, "target": 0.0, "reduces": ("norm",),
-                "kinds": {"minimize": 3.0, "near": 2.5}}
-    if velocity or toks & {"velocities", "rate", "omega"}:
-        return {"role": "penalty", "priority": 0.8, "kinds": {"minimize": 1.0},
-                "reduces": ("norm",)}
-    if m := _SUCCESS_AT.search(desc):
-        return {"role": "shaping", "priority": 1.5, "kinds": {"maximize": 2.0},
-                "lo": None, "scale": float(m[1]), "reduces": ("mean",)}
-    if toks & {"position", "pos"} and _CENTRE.search(desc) and _CENTRE.search(task_desc) \
-            and not _NOT_CENTRE.search(task_desc):
-        return {"role": "shaping", "priority": 1.5, "target": 0.0,
-                "kinds": {"minimize": 2.0, "near": 1.5}}
-    if toks & {"sin"}:
+    speed = _SPEED.search(w.task)
+    return {"role": "goal", "priority": 3.0, "lo": float(speed[1]) if speed else 1.0,
+            "kinds": {"maximize": 3.0, "band": 1.5}}
+
+
+def _distance(w: _Words) -> Rule | None:
+    if not w.has("distance", "dist", "error", "to", "offset", "displacement"):
+        return None
+    return {"role": "goal", "priority": 2.5, "target": 0.0, "reduces": ("norm",),
+            "kinds": {"minimize": 3.0, "near": 2.5}}
+
+
+def _speeds(w: _Words) -> Rule | None:
+    if not (w.velocity or w.has("velocities", "rate", "omega")):
+        return None
+    return {"role": "penalty", "priority": 0.8, "kinds": {"minimize": 1.0},
+            "reduces": ("norm",)}
+
+
+def _counter(w: _Words) -> Rule | None:
+    """A progress counter ("success at 20"): more is better, saturating at that count."""
+    if not (m := _SUCCESS_AT.search(w.desc)):
+        return None
+    return {"role": "shaping", "priority": 1.5, "kinds": {"maximize": 2.0},
+            "scale": float(m[1]), "reduces": ("mean",)}
+
+
+def _centred(w: _Words) -> Rule | None:
+    if not (w.has("position", "pos") and _CENTRE.search(w.desc) and _CENTRE.search(w.task)) \
+            or _NOT_CENTRE.search(w.task):
+        return None
+    return {"role": "shaping", "priority": 1.5, "target": 0.0,
+            "kinds": {"minimize": 2.0, "near": 1.5}}
+
+
+def _by_name(w: _Words) -> Rule | None:
+    """Simple name-only rules: sines, contacts, feet, tilts, joint positions."""
+    if w.has("sin"):
         return {"role": "shaping", "priority": 0.6, "kinds": {"minimize": 1.0}, "target": 0.0}
-    if toks & {"touch", "contact", "force"}:
-        return {"role": "shaping", "priority": 0.8, "kinds": {"maximize": 1.5},
-                "reduces": ("mean", "index")}
-    if feet:
-        return {"role": "shaping", "priority": 0.5, "kinds": {"maximize": 1.0},
-                "reduces": ("mean", "index")}
-    if toks & {"pitch", "tilt", "roll", "yaw"}:
+    if w.has("touch", "contact", "force") or w.feet:
+        return {"role": "shaping", "priority": 0.8 if not w.feet else 0.5,
+                "kinds": {"maximize": 1.5}, "reduces": ("mean", "index")}
+    if w.has("pitch", "tilt", "roll", "yaw"):
         return {"role": "shaping", "priority": 1.0, "target": 0.0,
                 "kinds": {"minimize": 1.5, "near": 1.0}}
-    if toks & {"positions", "angles", "joint", "joints"}:
+    if w.has("positions", "angles", "joint", "joints"):
         return {"role": "penalty", "priority": 0.4, "kinds": {"minimize": 1.0},
                 "reduces": ("norm",)}
-    return {"role": "shaping", "priority": 0.5, "target": 0.0,
-            "kinds": {"maximize": 1.0, "minimize": 1.0, "near": 1.0},
-            "reduces": ("norm", "mean", "index")}
+    return None
+
+
+_FALLBACK: Rule = {"role": "shaping", "priority": 0.5, "target": 0.0,
+                   "kinds": {"maximize": 1.0, "minimize": 1.0, "near": 1.0},
+                   "reduces": ("norm", "mean", "index")}
+_RULES = (_skip, _bounded, _negative, _upright, _direction, _height, _forward, _distance,
+          _speeds, _counter, _centred, _by_name)
+"""Tried in order; the first that matches decides."""
+
+
+def _rule(name: str, desc: str, task_desc: str) -> Rule:
+    """Role, kinds, reductions and hints for one variable (first matching rule wins)."""
+    words = _Words(frozenset(name.lower().split("_")), desc, task_desc, *_bounds(desc))
+    return next((r for rule in _RULES if (r := rule(words)) is not None), _FALLBACK)
 
 
 def profile_variable(var: Any, task_description: str) -> VarProfile:

@@ -208,6 +208,8 @@ class _Ctx:
     task: Any
     rng: np.random.Generator
     max_terms: int
+    banned: frozenset[str] = frozenset()
+    """Variables feedback just dropped: not to be brought back in the same mutation."""
 
     def var_terms(self) -> list[int]:
         return [i for i, t in enumerate(self.terms) if t["kind"] != "action"]
@@ -231,7 +233,7 @@ def _swap_kind(c: _Ctx) -> str | None:
 
 
 def _add_term(c: _Ctx) -> str | None:
-    used = {t.get("var") or hz.ACTION for t in c.terms}
+    used = {t.get("var") or hz.ACTION for t in c.terms} | c.banned
     pool = [o for o in hz.options(c.profiles) if o[0] not in used]
     if len(c.terms) >= c.max_terms or not pool:
         return None
@@ -253,7 +255,7 @@ def _remove_term(c: _Ctx) -> str | None:
 
 def _change_variable(c: _Ctx) -> str | None:
     slots = c.var_terms()
-    used = {t.get("var") for t in c.terms}
+    used = {t.get("var") for t in c.terms} | c.banned
     others = [p for p in c.profiles.values() if p.name not in used]
     if not slots or not others:
         return None
@@ -337,7 +339,9 @@ def mutate_mechanism(terms: list[Term], parent: Any, task: Any, rng: np.random.G
     """
     signals = read_feedback(parent, terms) if use_feedback else {}
     out, notes, _ = apply_feedback(terms, signals, rng, allow_drop=True)
-    c = _Ctx(out, hz.profile_task(task), task, rng, max_terms)
+    dropped = {t.get("var") or hz.ACTION for t in terms} - \
+        {t.get("var") or hz.ACTION for t in out}
+    c = _Ctx(out, hz.profile_task(task), task, rng, max_terms, frozenset(dropped))
     if near_zero_score(parent) and (note := _change_variable(c) or _swap_kind(c)):
         notes.append(f"the score was near zero, so I rethought the main idea: {note}")
     note = _one_mechanism(c)
@@ -355,7 +359,8 @@ def _replace_term(c: _Ctx) -> str | None:
     i = int(c.rng.integers(len(c.terms)))
     old = c.terms[i]
     pool = [o for o in hz.options(c.profiles, avoid=[pair(t) for t in c.terms])
-            if (None if o[0] == hz.ACTION else o[0], o[1]) != pair(old)]
+            if (None if o[0] == hz.ACTION else o[0], o[1]) != pair(old)
+            and o[0] not in c.banned]
     if not pool:
         return None
     var, kind = hz.pick(pool, c.rng)

@@ -225,10 +225,10 @@ def different_thought(parents: Sequence[Any], task: Any, rng: np.random.Generato
     downweight = {var: 1.0 / (1.0 + n) for var, n in usage.items()}
     terms = hz.fresh_terms(task, rng, max_terms, min_terms=2, avoid=avoid,
                            downweight=downweight)
-    ids = ", ".join(str(n.id) for n in parents)
+    ids = ", ".join(str(n.id) for n in parents) or "none"
     used = ", ".join(f"{k} of {v or 'the action'}" for v, k in avoid[:6])
-    notes = [f"moved away from what nodes {ids} tried ({used})" if used else
-             f"nodes {ids} have no terms to move away from, so this is a fresh design"]
+    notes = [f"moved away from what node(s) {ids} tried ({used})" if used else
+             f"node(s) {ids} have no terms to move away from, so this is a fresh design"]
     return terms, notes
 
 

@@ -31,7 +31,8 @@ _compile_cached = functools.lru_cache(maxsize=256)(compile_candidate)
 class RewardProgram:
     """A compiled candidate reward function: ``reward, components = program(state, action)``.
 
-    Calling it never changes the caller's tensors (the candidate gets detached copies) and
+    Calling it never changes the caller's tensors: the candidate gets detached copies, so its
+    in-place ops and ``state[name] = ...`` assignments change only that call's copies. It
     always returns float32 tensors: ``reward`` of shape ``[B]`` and ``components``, a dict of
     ``[B]`` tensors (a ``[B, 1]`` output is squeezed; a component given as a Python number or a
     0-d tensor is broadcast to ``[B]``). Any failure, including a loop that runs more than

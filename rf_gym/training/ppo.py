@@ -32,9 +32,9 @@ class PPOConfig:
     """Task copies stepped together in one TorchRL env (the batch size B)."""
     frames_per_batch: int = 4096
     """Frames collected between two updates (across all copies)."""
-    epochs: int = 5
+    epochs: int = 10
     """Passes over each batch."""
-    minibatch_size: int = 512
+    minibatch_size: int = 256
     """Frames per gradient step."""
     lr: float = 3e-4
     """Adam learning rate."""

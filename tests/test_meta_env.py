@@ -1,0 +1,169 @@
+"""The meta-environment: Gymnasium and PettingZoo conformance, masks, illegal actions, seeds."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from doubles import code_score
+
+import envs
+import rf_gym
+from rf_gym import SearchTree
+from rf_gym.designers import ProgrammaticDesigner
+
+
+def act(op, node, n, partners=()):
+    mask = np.zeros(n, np.int8)
+    mask[list(partners)] = 1
+    return {"operator": op, "node": node, "partners": mask}
+
+
+def make(fake_executor, budget=4, **kw):
+    return gym.make(rf_gym.ENV_ID, task=kw.pop("task", "cartpole-swingup"),
+                    designer="programmatic", budget=budget, executor=fake_executor, **kw)
+
+
+@pytest.mark.parametrize("task", envs.list_tasks())
+def test_check_env_on_every_task(task, fake_executor):
+    from gymnasium.utils.env_checker import check_env
+
+    env = make(fake_executor, budget=3, task=task)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("task", envs.list_tasks())
+def test_parallel_api_on_every_task(task, fake_executor):
+    from pettingzoo.test import parallel_api_test
+
+    env = rf_gym.parallel_env(task=task, slots=3, budget=3, executor=fake_executor)
+    parallel_api_test(env, num_cycles=30)
+    env.close()
+
+
+def test_episode_rewards_sum_to_best_score(fake_executor):
+    env = make(fake_executor, budget=4)
+    obs, info = env.reset(seed=0)
+    assert obs["action_mask"][0, 0] == 1 and obs["action_mask"].sum() == 1
+    total, n = 0.0, env.unwrapped.core.capacity
+    for action in [act(0, 0, n), act(0, 0, n), act(1, 1, n), act(2, 1, n)]:
+        obs, reward, terminated, truncated, info = env.step(action)
+        assert "illegal_action" not in info, info.get("illegal_action")
+        total += reward
+    assert terminated and not truncated
+    tree = env.unwrapped.tree
+    assert total == pytest.approx(tree.best().scaled_score)
+    assert [n.operator for n in tree.nodes] == ["root", "init", "init", "mutation", "crossover"]
+    assert tree[4].partners == (2,)  # the env picked the only other elite
+    assert tree[3].meta["variant"] == "mechanism"
+    assert obs["budget_left"][0] == 0 and obs["action_mask"].sum() == 0
+    assert info["node"]["scaled_score"] == pytest.approx(code_score(tree[4].code))
+
+
+@pytest.mark.parametrize(("action", "message"), [
+    ({"operator": 1, "node": 0}, "mutation on node 0 is illegal: mutation needs a candidate"),
+    ({"operator": 0, "node": 3}, "init on node 3 is illegal: node 3 does not exist"),
+    ({"operator": 7, "node": 0}, "operator 7 is out of range"),
+    ({"operator": 0, "node": 99}, "node 99 is out of range"),
+    ({"node": 0}, "action must be a dict"),
+])
+def test_illegal_actions_train_nothing_and_say_why(action, message, fake_executor):
+    env = make(fake_executor)
+    env.reset(seed=0)
+    obs, reward, terminated, truncated, info = env.step(action)
+    assert reward == 0.0 and not terminated
+    assert message in info["illegal_action"]
+    assert len(env.unwrapped.tree) == 1
+    strict = make(fake_executor, strict=True)
+    strict.reset(seed=0)
+    with pytest.raises(ValueError, match=message.split(":")[0]):
+        strict.step(action)
+
+
+def test_bad_partners_are_illegal(fake_executor):
+    env = make(fake_executor, budget=5)
+    env.reset(seed=0)
+    n = env.unwrapped.core.capacity
+    env.step(act(0, 0, n))
+    env.step(act(0, 0, n))
+    _, _, _, _, info = env.step(act(2, 1, n, partners=(1,)))
+    assert "partner 1 must be a finished, ok candidate other than node 1" in info["illegal_action"]
+    _, _, _, _, info = env.step(act(2, 1, n, partners=(4,)))
+    assert "partner 4" in info["illegal_action"]
+
+
+def test_illegal_actions_truncate_after_max_steps(fake_executor):
+    env = make(fake_executor, budget=2, max_steps=3)
+    env.reset(seed=0)
+    for _ in range(2):
+        *_, truncated, info = env.step({"operator": 1, "node": 0})
+        assert not truncated
+    *_, truncated, info = env.step({"operator": 1, "node": 0})
+    assert truncated
+
+
+def run_random(env, seed):
+    obs, info = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    done = False
+    while not done:
+        legal = np.argwhere(obs["action_mask"])
+        op, node = legal[rng.integers(len(legal))]
+        obs, _, term, trunc, info = env.step(act(op, node, obs["action_mask"].shape[1]))
+        done = term or trunc
+    return [(n.operator, n.parent, n.partners, n.code, n.score) for n in env.unwrapped.tree]
+
+
+def test_same_seed_same_tree(fake_executor):
+    a = run_random(make(fake_executor, budget=6), seed=5)
+    b = run_random(make(fake_executor, budget=6), seed=5)
+    c = run_random(make(fake_executor, budget=6), seed=6)
+    assert a == b
+    assert [x[3] for x in a] != [x[3] for x in c]
+
+
+def test_run_dir_persists_every_node(tmp_path, fake_executor):
+    env = make(fake_executor, budget=3, run_dir=tmp_path)
+    run_random(env, seed=1)
+    live = env.unwrapped.tree
+    loaded = SearchTree.load(tmp_path)
+    assert [(n.code, n.score) for n in loaded.candidates] == [
+        (n.code, n.score) for n in live.candidates]
+    assert loaded.meta["seed"] == 1
+
+
+def test_failed_code_becomes_a_failed_node(fake_executor):
+    class Broken(ProgrammaticDesigner):
+        def propose(self, request, tree):
+            proposal = super().propose(request, tree)
+            proposal.code = "def compute_reward(state, action):\n    return 1 / 0, {}\n"
+            return proposal
+
+    env = gym.make(rf_gym.ENV_ID, task="cartpole-swingup", designer=Broken(), budget=2,
+                   executor=fake_executor)
+    obs, _ = env.reset(seed=0)
+    obs, reward, *_, info = env.step(act(0, 0, 3))
+    assert info["node"]["status"] == "failed" and reward == 0.0
+    assert "ZeroDivisionError" in info["node"]["error"] and "line 2" in info["node"]["error"]
+    assert obs["status"][1] == 2
+    assert obs["action_mask"][1:, 1].sum() == 0  # a failed node cannot be expanded
+
+
+def test_parallel_slots_share_one_step(fake_executor):
+    env = rf_gym.parallel_env(task="cartpole-swingup", slots=3, budget=4, executor=fake_executor)
+    obs, infos = env.reset(seed=0)
+    n = env.core.capacity
+    actions = {a: act(0, 0, n) for a in env.agents}
+    obs, rewards, terms, truncs, infos = env.step(actions)
+    tree = env.tree
+    assert len(tree) == 4
+    assert sum(rewards.values()) == pytest.approx(tree.best().scaled_score)
+    actions = {a: act(1, 1, n) for a in env.agents}
+    obs, rewards, terms, truncs, infos = env.step(actions)
+    assert sum("illegal_action" in i for i in infos.values()) == 2  # only 1 candidate left
+    assert all(terms.values()) and env.agents == []
