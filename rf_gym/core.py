@@ -267,7 +267,7 @@ class SearchCore:
                                 self.task, derive_seed(self.seed, node_id, 0),
                                 self._variant(exp, pending), node_id)
         proposal = self.designer.propose(request, context)
-        error = proposal.error or self._compile_error(proposal)
+        components, error = self._compile(proposal)
         verify = 0.0
         if error is None and self.use_self_verify:
             verify, usage = self.designer.verify(proposal, request, context)
@@ -279,16 +279,20 @@ class SearchCore:
         if exp.operator == MUTATION:
             node.meta["variant"] = request.variant
         job = None if error else TrainJob(self.task.name, proposal.code, self.frames, node.seed,
-                                          config=self.ppo_config, job_id=node_id)
+                                          config=self.ppo_config, job_id=node_id,
+                                          components=components)
         return {"node": node, "proposal": proposal, "error": error, "job": job,
                 "start": start, "context": context}
 
-    def _compile_error(self, proposal: Proposal) -> str | None:
+    def _compile(self, proposal: Proposal) -> tuple[tuple[str, ...], str | None]:
+        """Smoke-tests the code here, so invalid code never reaches a worker."""
+        if proposal.error:
+            return (), proposal.error
         try:
-            compile_reward(proposal.code, self.task)
+            program = compile_reward(proposal.code, self.task)
         except RewardCodeError as exc:
-            return f"reward code rejected: {exc}"
-        return None
+            return (), f"reward code rejected: {exc}"
+        return program.component_names, None
 
     def _finish(self, draft: dict[str, Any], result: TrainingResult | None) -> Node:
         node, usage = draft["node"], draft["proposal"].usage

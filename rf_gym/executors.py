@@ -39,6 +39,8 @@ class TrainJob:
         config: PPO hyperparameters (None: defaults).
         device: Device for the networks.
         job_id: Caller's id (the node id), echoed in error messages.
+        components: Reward component names found by the caller's smoke test (logged as
+            curves); empty: found by a smoke test in the worker.
     """
 
     task: str
@@ -49,6 +51,7 @@ class TrainJob:
     config: PPOConfig | None = None
     device: str = "cpu"
     job_id: int = -1
+    components: tuple[str, ...] = ()
 
 
 TrainFn = Callable[[TrainJob], TrainingResult]
@@ -64,9 +67,11 @@ def run_job(job: TrainJob) -> TrainingResult:
     reward = job.reward_source
     if job.code is not None:
         try:
-            reward = compile_reward(job.code, task, smoke_test=False)
+            reward = compile_reward(job.code, task, smoke_test=not job.components)
         except RewardCodeError as exc:
             return failed_result(job, f"reward code rejected: {exc}")
+        if job.components:
+            reward.component_names = tuple(job.components)
     return train(task, reward, frames=job.frames, seed=job.seed, config=job.config,
                  device=job.device)
 
@@ -173,11 +178,16 @@ class ProcessExecutor(Executor):
             number of busy processes.
         time_limit_s: Wall-clock limit per training; a job past it is killed and fails.
         memory_mb: Address-space limit of each worker process (``RLIMIT_AS``); None: none.
-        train_fn: What runs a job; must be picklable (a module-level function).
+        train_fn: What runs a job (with ``"spawn"``, a picklable module-level function).
+        start_method: ``"fork"`` (default: instant start, and scripts need no
+            ``if __name__ == "__main__"`` guard) or ``"spawn"`` (a fresh interpreter).
+
+    Workers start when the executor is built, before any progress bar or other thread.
     """
 
     def __init__(self, workers: int | None = None, time_limit_s: float = DEFAULT_TIME_LIMIT_S,
-                 memory_mb: int | None = DEFAULT_MEMORY_MB, train_fn: TrainFn = run_job) -> None:
+                 memory_mb: int | None = DEFAULT_MEMORY_MB, train_fn: TrainFn = run_job,
+                 start_method: str = "fork") -> None:
         self.workers = workers or os.cpu_count() or 1
         if self.workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
@@ -186,8 +196,11 @@ class ProcessExecutor(Executor):
         self.time_limit_s = time_limit_s
         self.memory_mb = memory_mb
         self.train_fn = train_fn
-        self._ctx = mp.get_context("spawn")
-        self._pool: list[_Worker] = []
+        if start_method not in ("fork", "spawn", "forkserver"):
+            raise ValueError(f"start_method must be 'fork', 'spawn' or 'forkserver', "
+                             f"got {start_method!r}")
+        self._ctx = mp.get_context(start_method)
+        self._pool: list[_Worker] = [self._spawn() for _ in range(self.workers)]
 
     def _spawn(self) -> _Worker:
         parent, child = self._ctx.Pipe()
@@ -200,7 +213,7 @@ class ProcessExecutor(Executor):
     def run(self, jobs: Sequence[TrainJob]) -> list[TrainingResult]:
         results: list[TrainingResult | None] = [None] * len(jobs)
         pending = list(range(len(jobs)))[::-1]
-        while len(self._pool) < min(self.workers, len(jobs)):
+        while len(self._pool) < self.workers:
             self._pool.append(self._spawn())
         while pending or any(w.busy for w in self._pool):
             for worker in self._pool:

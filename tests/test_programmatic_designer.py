@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import json
 import math
 
 import numpy as np
@@ -100,6 +101,7 @@ def test_every_operator_compiles_and_runs(task_name: str) -> None:
         request = _request(op, _parents(op, tree), task, seed=7, variant=variant)
         proposal = designer.propose(request, tree)
         assert proposal.error is None and proposal.meta["terms"], (op, variant)
+        assert json.loads(json.dumps(proposal.meta)) == proposal.meta
         assert proposal.thought and proposal.thought[0].isupper()
         _run(_compile(proposal.code, task), task)
 

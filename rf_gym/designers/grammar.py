@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import json
+import keyword
 import math
 import re
 import textwrap
@@ -145,7 +146,7 @@ def _identifier(text: str) -> str:
     ident = re.sub(r"\W", "_", text)
     if not ident or ident[0].isdigit():
         ident = f"v_{ident}"
-    return f"{ident}_value" if ident in _RESERVED else ident
+    return f"{ident}_value" if ident in _RESERVED or keyword.iskeyword(ident) else ident
 
 
 # ------------------------------------------------------------------------------ prose
@@ -191,7 +192,8 @@ def describe_term(term: Term) -> str:
     text = _shape_phrase(term)
     if term.get("gate"):
         gate = _shape_phrase(term["gate"]).replace("keeps ", "", 1)
-        text += f", counted only while {gate}"
+        q = _quantity(term["gate"])
+        text += f", counted only while {q} is{gate[len(q):]}"
     if "weight" in term:
         text += f" [weight {_fmt(term['weight'])}]"
     return text
@@ -247,6 +249,15 @@ class _Emitter:
         for line in textwrap.wrap(text, _WIDTH - 6):
             self.emit(f"# {line}")
 
+    def assign(self, name: str, expr: str) -> None:
+        """Emits ``name = expr``, wrapped in parentheses when the line would be too long."""
+        if len(name) + len(expr) + 7 <= _WIDTH:
+            self.emit(f"{name} = {expr}")
+        else:
+            self.emit(f"{name} = (")
+            self.emit(f"    {expr}")
+            self.emit(")")
+
     def constant(self, base: str, value: float) -> str:
         name = self.local(base)
         self.emit(f"{name} = {float(value)!r}")
@@ -267,7 +278,7 @@ class _Emitter:
         expr = {"norm": f"torch.norm({src}, dim=-1)", "mean": f"{src}.mean(dim=-1)",
                 "index": f"{src}[:, {term.get('index')}]"}[reduce]
         name = self.local(var_label(term))
-        self.emit(f"{name} = {expr}")
+        self.assign(name, expr)
         self.reduced[key] = name
         return name
 
@@ -294,7 +305,7 @@ def _emit_value(em: _Emitter, term: Term) -> tuple[str, str]:
         target = em.constant(f"{stem}_target", term["target"])
         temperature = em.constant(f"{stem}_temperature", term["temperature"])
         error = em.local(f"{stem}_error")
-        em.emit(f"{error} = torch.abs({x} - {target})")
+        em.assign(error, f"torch.abs({x} - {target})")
         return "", f"torch.exp(-{error} / {temperature})"
     return "", _emit_band(em, term, x, stem)
 
@@ -327,13 +338,10 @@ def _emit_term(em: _Emitter, term: Term, name: str) -> str:
     if term.get("gate"):
         gate_sign, gate_expr = _emit_value(em, term["gate"])
         gate = em.local(f"{term['gate']['var']}_gate")
-        em.emit(f"{gate} = {gate_sign}{gate_expr}")
+        em.assign(gate, f"{gate_sign}{gate_expr}")
         expr = f"{expr} * {gate}"
     local = em.local(name)
-    line = f"{local} = {sign}{float(term['weight'])!r} * {expr}"
-    if len(line) + 4 > _WIDTH:
-        line = f"{local} = {sign}{float(term['weight'])!r} * (\n        {expr}\n    )"
-    em.emit(line)
+    em.assign(local, f"{sign}{float(term['weight'])!r} * {expr}")
     return local
 
 
@@ -393,6 +401,7 @@ def check_terms(terms: Sequence[Term], task: Any) -> list[Term]:
 
 
 def _rounded(term: Term) -> Term:
+    term.setdefault("role", "penalty" if term["kind"] == "action" else "shaping")
     for t in (term, term.get("gate")):
         for key in params(t) if t else ():
             t[key] = round_sig(float(t[key]))
@@ -417,7 +426,7 @@ def _fits(term: Term, task: Any) -> bool:
         return False
     shape = tuple(variables[term["var"]].shape)
     reduce = term.get("reduce", "value")
-    if (reduce == "value") != (shape == ()):
+    if reduce not in REDUCTIONS or (reduce == "value") != (shape == ()):
         return False
     index = term.get("index")
     if reduce == "index" and not (isinstance(index, int) and 0 <= index < math.prod(shape)):

@@ -387,9 +387,9 @@ def fresh_terms(task: Any, rng: np.random.Generator, max_terms: int, min_terms: 
 
 
 def gate_candidates(term: Term, profiles: Mapping[str, VarProfile]) -> list[VarProfile]:
-    """Goal variables other than the term's own that can gate it (near/band kinds)."""
+    """Goal variables other than the term's own that suit a gate (strongly near/band)."""
     return [p for p in profiles.values() if p.role == "goal" and p.name != term.get("var")
-            and ("near" in p.kinds or "band" in p.kinds)]
+            and (p.kinds.get("near", 0.0) >= 2.0 or p.kinds.get("band", 0.0) >= 3.0)]
 
 
 def add_gate(terms: list[Term], profiles: Mapping[str, VarProfile],

@@ -173,8 +173,18 @@ def tune_parameters(terms: list[Term], rng: np.random.Generator,
         if out[i] == terms[i]:
             out[i]["weight"] = round_sig(out[i]["weight"] * 1.25)
     names = component_names(terms)
-    notes = [f"retuned {', '.join(names[i] for i in chosen)}"] if chosen else []
+    notes = [f"retuned {names[i]} ({_changes(terms[i], out[i])})" for i in chosen]
     return out, notes
+
+
+def _changes(old: Term, new: Term) -> str:
+    """``"weight 1 -> 1.2, temperature 0.3 -> 0.25"`` for the numbers that changed."""
+    parts = []
+    for label, a, b in (("", old, new), ("gate ", old.get("gate"), new.get("gate"))):
+        for key in params(a) if a and b else ():
+            if a[key] != b[key]:
+                parts.append(f"{label}{key} {a[key]:g} -> {b[key]:g}")
+    return ", ".join(parts)
 
 
 def mutate_parameters(terms: list[Term], parent: Any, rng: np.random.Generator,
@@ -210,6 +220,8 @@ class _Ctx:
     max_terms: int
     banned: frozenset[str] = frozenset()
     """Variables feedback just dropped: not to be brought back in the same mutation."""
+    added: list[Term] = dataclasses.field(default_factory=list)
+    """Terms this mutation added: not to be removed again by its second change."""
 
     def var_terms(self) -> list[int]:
         return [i for i, t in enumerate(self.terms) if t["kind"] != "action"]
@@ -222,9 +234,10 @@ def _swap_kind(c: _Ctx) -> str | None:
     i = int(c.rng.choice(slots))
     old = c.terms[i]
     p = _profile(c.profiles, c.task, old["var"])
-    kinds = [k for k in ("maximize", "minimize", "near", "band") if k != old["kind"]]
+    kinds = [k for k in ("maximize", "minimize", "near", "band") if k != old["kind"]
+             and not (k == "maximize" and old.get("role", "shaping") == "penalty")]
     kind = kinds[_weighted_index([p.kinds.get(k, 0.3) for k in kinds], c.rng)]
-    new = hz.make_term(p, kind, c.rng, role=old["role"], weight=old["weight"])
+    new = hz.make_term(p, kind, c.rng, role=old.get("role", "shaping"), weight=old["weight"])
     new.update({k: old[k] for k in ("reduce", "index") if k in old})
     if old.get("gate") and kind in ("maximize", "near", "band"):
         new["gate"] = old["gate"]
@@ -240,13 +253,14 @@ def _add_term(c: _Ctx) -> str | None:
     var, kind = hz.pick(pool, c.rng)
     term = hz.build(c.profiles, var, kind, c.rng)
     c.terms.append(term)
+    c.added.append(term)
     return f"added a term that {describe_term(term)}"
 
 
 def _remove_term(c: _Ctx) -> str | None:
-    if len(c.terms) < 2:
+    slots = [i for i in range(1, len(c.terms)) if all(c.terms[i] is not t for t in c.added)]
+    if not slots:
         return None
-    slots = list(range(1, len(c.terms)))
     i = slots[_weighted_index([1.0 / (1e-3 + c.terms[j]["weight"]) for j in slots], c.rng)]
     name = component_names(c.terms)[i]
     del c.terms[i]
@@ -261,11 +275,11 @@ def _change_variable(c: _Ctx) -> str | None:
         return None
     i = int(c.rng.choice(slots))
     old = c.terms[i]
-    same_role = [p for p in others if p.role == old["role"]] or others
+    same_role = [p for p in others if p.role == old.get("role", "shaping")] or others
     p = same_role[_weighted_index([q.priority for q in same_role], c.rng)]
     kinds = list(p.kinds)
     kind = kinds[_weighted_index([p.kinds[k] for k in kinds], c.rng)]
-    c.terms[i] = hz.make_term(p, kind, c.rng, role=old["role"], weight=old["weight"])
+    c.terms[i] = hz.make_term(p, kind, c.rng, role=old.get("role", "shaping"), weight=old["weight"])
     return f"replaced the {old['var']} term by one that {describe_term(c.terms[i])}"
 
 

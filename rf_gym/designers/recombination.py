@@ -152,13 +152,13 @@ class _PathEdit:
             if i is None or tag in self.done or key not in LOCATION_PARAMS + POSITIVE_PARAMS:
                 continue
             self.done.add(tag)
-            cur = self.current[i]
+            cur, name = self.current[i], component_name(self.current[i])
             cur[key] = _continue(cur[key], key, old, new) if improved else old
             _fix_band(cur)
             verb = "pushed further" if improved else "reverted"
             why = "raised" if improved else "lowered"
-            self.notes.append(f"{verb} the {key} of {component_name(cur)} ({old:g} -> "
-                              f"{new:g} at node {nid} {why} the score; now {cur[key]:g})")
+            self.notes.append(f"{verb} the {key} of {name} ({old:g} -> {new:g} at node "
+                              f"{nid} {why} the score; now {cur[key]:g})")
 
     def structure(self, older: list[Term], newer: list[Term], improved: bool,
                   nid: int) -> None:

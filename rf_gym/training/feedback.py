@@ -54,7 +54,12 @@ def _line(label: str, values: list[float], opts: FeedbackOptions) -> str:
     return " ".join(parts)
 
 
+MIN_POINTS_FOR_TREND = 3
+
+
 def _is_flat(values: list[float]) -> bool:
+    if len(values) < MIN_POINTS_FOR_TREND:
+        return False
     lo, hi = min(values), max(values)
     scale = max(abs(lo), abs(hi), 1e-8)
     return (hi - lo) / scale < FLAT_RELATIVE_RANGE

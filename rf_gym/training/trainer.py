@@ -89,11 +89,11 @@ def train(
         raising on a state the smoke test never saw) gives ``ok=False`` with the error.
     """
     spec = make_task(task)
-    cfg = config or PPOConfig()
-    _check_reward(reward, spec)
     frames = int(frames if frames is not None else spec.default_frames)
     if frames < 1:
         raise ValueError(f"frames must be >= 1, got {frames}")
+    cfg = fit_config(config or PPOConfig(), frames)
+    _check_reward(reward, spec)
     if num_threads is not None:
         torch.set_num_threads(num_threads)
     start = time.perf_counter()
@@ -106,6 +106,15 @@ def train(
     score = float(np.mean(scores))
     return TrainingResult(spec.name, source, True, score, spec.scale_score(score), scores,
                           curves, used, time.perf_counter() - start, seed, None, spec.score_name)
+
+
+def fit_config(cfg: PPOConfig, frames: int) -> PPOConfig:
+    """Shrinks the batch (and minibatch) for trainings shorter than one batch."""
+    if frames >= cfg.frames_per_batch:
+        return cfg
+    batch = max(cfg.num_envs, math.ceil(frames / cfg.num_envs) * cfg.num_envs)
+    return dataclasses.replace(cfg, frames_per_batch=batch,
+                               minibatch_size=min(cfg.minibatch_size, batch))
 
 
 def _check_reward(reward, spec: TaskSpec) -> None:
