@@ -5,6 +5,11 @@
 
 from __future__ import annotations
 
+import os as _os
+
+if "MUJOCO_GL" not in _os.environ and not _os.environ.get("DISPLAY"):
+    _os.environ["MUJOCO_GL"] = "disable"  # headless: no OpenGL context is ever needed
+
 from envs import builtin as _builtin  # noqa: E402,F401  (registers the built-in tasks)
 from envs.registry import list_tasks, make_task, register_task
 from envs.spec import StateVariable, StepResult, TaskInstance, TaskSpec

@@ -13,13 +13,20 @@ import torch
 import envs
 from envs import StateVariable, TaskSpec
 from rf_gym.designers.base import DesignRequest, Proposal
-from rf_gym.designers.grammar import component_names, generate_code, pair, structure
+from rf_gym.designers.codegen import generate_code
+from rf_gym.designers.grammar import component_names, pair, structure
 from rf_gym.designers.programmatic import ProgrammaticDesigner
 from rf_gym.tree import Node, SearchTree
 
 TASKS = envs.list_tasks()
-OPERATIONS = [("init", None), ("mutation", "mechanism"), ("mutation", "parameters"),
-              ("crossover", None), ("path_reasoning", None), ("different_thought", None)]
+OPERATIONS = [
+    ("init", None),
+    ("mutation", "mechanism"),
+    ("mutation", "parameters"),
+    ("crossover", None),
+    ("path_reasoning", None),
+    ("different_thought", None),
+]
 
 
 def _compile(code: str, task: TaskSpec, smoke_test: bool = True):
@@ -38,16 +45,31 @@ def _run(program, task: TaskSpec, seed: int = 0) -> torch.Tensor:
     return reward
 
 
-def _request(op: str, parents: list[Node], task: TaskSpec, seed: int,
-             variant: str | None = None) -> DesignRequest:
+def _request(
+    op: str, parents: list[Node], task: TaskSpec, seed: int, variant: str | None = None
+) -> DesignRequest:
     return DesignRequest(op, parents, task, seed=seed, variant=variant, node_id=seed)
 
 
-def _add(tree: SearchTree, proposal: Proposal, parent: int, op: str, score: float,
-         curves: dict | None = None) -> Node:
-    node = Node(len(tree), parent, op, thought=proposal.thought, code=proposal.code,
-                meta=copy.deepcopy(proposal.meta), score=score * 1000, scaled_score=score,
-                curves=curves or {})
+def _add(
+    tree: SearchTree,
+    proposal: Proposal,
+    parent: int,
+    op: str,
+    score: float,
+    curves: dict | None = None,
+) -> Node:
+    node = Node(
+        len(tree),
+        parent,
+        op,
+        thought=proposal.thought,
+        code=proposal.code,
+        meta=copy.deepcopy(proposal.meta),
+        score=score * 1000,
+        scaled_score=score,
+        curves=curves or {},
+    )
     return tree.add(node)
 
 
@@ -85,10 +107,17 @@ def _task(name: str = "toy") -> TaskSpec:
         "hand_to_goal": StateVariable("hand_to_goal", (2,), "Vector to the goal.", "m"),
         "grid": StateVariable("grid", (2, 2), "Some matrix.", ""),
     }
-    return TaskSpec(name=name, description="Move forward fast while staying upright.",
-                    action_dim=2, observation_dim=4, state_variables=variables,
-                    episode_length=10, score_reduction="sum", score_range=(0.0, 10.0),
-                    factory=lambda: None)
+    return TaskSpec(
+        name=name,
+        description="Move forward fast while staying upright.",
+        action_dim=2,
+        observation_dim=4,
+        state_variables=variables,
+        episode_length=10,
+        score_reduction="sum",
+        score_range=(0.0, 10.0),
+        factory=lambda: None,
+    )
 
 
 # ----------------------------------------------------------------- every task, every op
@@ -113,8 +142,7 @@ def test_always_compiles_over_many_seeds(task_name: str) -> None:
     tree = _tree(task, designer)
     for seed in range(50):
         for op, variant in OPERATIONS:
-            proposal = designer.propose(_request(op, _parents(op, tree), task, seed, variant),
-                                        tree)
+            proposal = designer.propose(_request(op, _parents(op, tree), task, seed, variant), tree)
             _run(_compile(proposal.code, task, smoke_test=False), task, seed)
 
 
@@ -124,25 +152,44 @@ def test_hand_built_task_with_matrix_variable() -> None:
     tree = _tree(task, designer)
     for seed in range(30):
         for op, variant in OPERATIONS:
-            proposal = designer.propose(_request(op, _parents(op, tree), task, seed, variant),
-                                        tree)
+            proposal = designer.propose(_request(op, _parents(op, tree), task, seed, variant), tree)
             _run(_compile(proposal.code, task, smoke_test=False), task, seed)
 
 
 def test_generated_code_is_readable() -> None:
     task = envs.make_task("walker-walk")
-    terms = [{"kind": "near", "var": "torso_upright", "role": "goal", "weight": 1.0,
-              "reduce": "value", "target": 1.0, "temperature": 0.3},
-             {"kind": "maximize", "var": "forward_velocity", "role": "goal", "weight": 0.5,
-              "reduce": "value", "sign": 1, "transform": "tanh", "scale": 2.0},
-             {"kind": "action", "role": "penalty", "weight": 0.01}]
+    terms = [
+        {
+            "kind": "near",
+            "var": "torso_upright",
+            "role": "goal",
+            "weight": 1.0,
+            "reduce": "value",
+            "target": 1.0,
+            "temperature": 0.3,
+        },
+        {
+            "kind": "maximize",
+            "var": "forward_velocity",
+            "role": "goal",
+            "weight": 0.5,
+            "reduce": "value",
+            "sign": 1,
+            "transform": "tanh",
+            "scale": 2.0,
+        },
+        {"kind": "action", "role": "penalty", "weight": 0.01},
+    ]
     code = generate_code(terms, task)
     assert code.startswith("import math\n\nimport torch\n")
     assert "def compute_reward(state, action):" in code
     assert "torso_upright_temperature = 0.3" in code
     assert "forward_velocity_scale = 2.0" in code
-    assert component_names(terms) == ["torso_upright_near_1", "forward_velocity_max",
-                                      "action_penalty"]
+    assert component_names(terms) == [
+        "torso_upright_near_1",
+        "forward_velocity_max",
+        "action_penalty",
+    ]
     program = _compile(code, task)
     assert set(program.component_names) == set(component_names(terms))
 
@@ -156,13 +203,16 @@ def test_same_seed_same_code_different_seeds_differ() -> None:
         a = ProgrammaticDesigner().propose(_request(op, parents, task, 11, variant), tree)
         b = ProgrammaticDesigner().propose(_request(op, parents, task, 11, variant), tree)
         assert (a.code, a.thought) == (b.code, b.thought)
-    codes = {ProgrammaticDesigner().propose(_request("init", [tree[0]], task, s), tree).code
-             for s in range(10)}
+    codes = {
+        ProgrammaticDesigner().propose(_request("init", [tree[0]], task, s), tree).code
+        for s in range(10)
+    }
     assert len(codes) > 5
-    offset = ProgrammaticDesigner(seed_offset=1).propose(
-        _request("init", [tree[0]], task, 3), tree)
-    assert offset.code == ProgrammaticDesigner().propose(
-        _request("init", [tree[0]], task, 4), tree).code
+    offset = ProgrammaticDesigner(seed_offset=1).propose(_request("init", [tree[0]], task, 3), tree)
+    assert (
+        offset.code
+        == ProgrammaticDesigner().propose(_request("init", [tree[0]], task, 4), tree).code
+    )
 
 
 def test_repr_and_name() -> None:
@@ -185,8 +235,7 @@ def test_parameter_mutation_keeps_structure_and_changes_numbers() -> None:
     leaf = tree.nodes[-1]
     for seed in range(20):
         p = designer.propose(_request("mutation", [leaf], task, seed, "parameters"), tree)
-        assert [structure(t) for t in p.meta["terms"]] == \
-            [structure(t) for t in leaf.meta["terms"]]
+        assert [structure(t) for t in p.meta["terms"]] == [structure(t) for t in leaf.meta["terms"]]
         assert p.meta["terms"] != leaf.meta["terms"]
         assert p.thought.startswith(f"Tuned the parameters of node {leaf.id}")
 
@@ -198,17 +247,32 @@ def test_mechanism_mutation_changes_structure() -> None:
     leaf = tree.nodes[-1]
     for seed in range(20):
         p = designer.propose(_request("mutation", [leaf], task, seed, "mechanism"), tree)
-        assert [structure(t) for t in p.meta["terms"]] != \
-            [structure(t) for t in leaf.meta["terms"]]
+        assert [structure(t) for t in p.meta["terms"]] != [structure(t) for t in leaf.meta["terms"]]
         assert p.thought.startswith(f"Mutated the mechanism of node {leaf.id}")
 
 
 def _feedback_parent(task: TaskSpec) -> tuple[SearchTree, Node]:
-    terms = [{"kind": "near", "var": "torso_upright", "role": "goal", "weight": 1.0,
-              "reduce": "value", "target": 1.0, "temperature": 0.3},
-             {"kind": "maximize", "var": "forward_velocity", "role": "goal", "weight": 1.0,
-              "reduce": "value", "sign": 1, "transform": "linear"},
-             {"kind": "action", "role": "penalty", "weight": 0.01}]
+    terms = [
+        {
+            "kind": "near",
+            "var": "torso_upright",
+            "role": "goal",
+            "weight": 1.0,
+            "reduce": "value",
+            "target": 1.0,
+            "temperature": 0.3,
+        },
+        {
+            "kind": "maximize",
+            "var": "forward_velocity",
+            "role": "goal",
+            "weight": 1.0,
+            "reduce": "value",
+            "sign": 1,
+            "transform": "linear",
+        },
+        {"kind": "action", "role": "penalty", "weight": 0.01},
+    ]
     frames = [1000 * i for i in range(10)]
     curves = {
         "component/torso_upright_near_1": [[f, 0.2] for f in frames],  # flat, rarely upright
@@ -223,14 +287,14 @@ def _feedback_parent(task: TaskSpec) -> tuple[SearchTree, Node]:
 def test_feedback_rescales_flat_and_dominant_components() -> None:
     task = envs.make_task("walker-walk")
     tree, parent = _feedback_parent(task)
-    p = ProgrammaticDesigner().propose(_request("mutation", [parent], task, 0, "parameters"),
-                                       tree)
+    p = ProgrammaticDesigner().propose(_request("mutation", [parent], task, 0, "parameters"), tree)
     upright, forward, action = p.meta["terms"]
     assert forward["weight"] == 0.5  # dominant: halved
     assert upright["temperature"] > 0.3 and upright["weight"] == 1.0  # flat and low: widened
     assert "dominated" in p.thought and "stayed flat" in p.thought
     off = ProgrammaticDesigner(use_feedback=False).propose(
-        _request("mutation", [parent], task, 0, "parameters"), tree)
+        _request("mutation", [parent], task, 0, "parameters"), tree
+    )
     assert "dominated" not in off.thought
 
 
@@ -240,7 +304,8 @@ def test_mechanism_mutation_drops_or_rescales_flat_component() -> None:
     dropped = 0
     for seed in range(12):
         p = ProgrammaticDesigner().propose(
-            _request("mutation", [parent], task, seed, "mechanism"), tree)
+            _request("mutation", [parent], task, seed, "mechanism"), tree
+        )
         assert "'forward_velocity_max' made up" in p.thought
         upright = [t for t in p.meta["terms"] if pair(t) == ("torso_upright", "near")]
         dropped += not upright
@@ -294,10 +359,27 @@ def test_different_thought_avoids_pairs_of_given_nodes() -> None:
 
 def test_path_reasoning_continues_gains_and_reverts_losses() -> None:
     task = envs.make_task("walker-walk")
-    base = [{"kind": "near", "var": "torso_upright", "role": "goal", "weight": 1.0,
-             "reduce": "value", "target": 1.0, "temperature": 0.3},
-            {"kind": "maximize", "var": "forward_velocity", "role": "goal", "weight": 1.0,
-             "reduce": "value", "sign": 1, "transform": "tanh", "scale": 2.0}]
+    base = [
+        {
+            "kind": "near",
+            "var": "torso_upright",
+            "role": "goal",
+            "weight": 1.0,
+            "reduce": "value",
+            "target": 1.0,
+            "temperature": 0.3,
+        },
+        {
+            "kind": "maximize",
+            "var": "forward_velocity",
+            "role": "goal",
+            "weight": 1.0,
+            "reduce": "value",
+            "sign": 1,
+            "transform": "tanh",
+            "scale": 2.0,
+        },
+    ]
     better = copy.deepcopy(base)
     better[0]["weight"] = 1.5
     worse = copy.deepcopy(better)
@@ -325,16 +407,48 @@ def test_verify_prefers_candidates_like_high_scoring_nodes() -> None:
     request = _request("init", [empty[0]], task, 1)
     assert designer.verify(proposal, request, empty)[0] == 0.0
     tree = SearchTree(task.name, 16)
-    good_terms = [{"kind": "near", "var": "torso_upright", "role": "goal", "weight": 1.0,
-                   "reduce": "value", "target": 1.0, "temperature": 0.3},
-                  {"kind": "maximize", "var": "forward_velocity", "role": "goal",
-                   "weight": 1.0, "reduce": "value", "sign": 1, "transform": "linear"}]
-    bad_terms = [{"kind": "minimize", "var": "joint_velocities", "role": "penalty",
-                  "weight": 0.1, "reduce": "norm", "transform": "linear"},
-                 {"kind": "maximize", "var": "feet_height", "role": "shaping", "weight": 0.3,
-                  "reduce": "mean", "sign": 1, "transform": "linear"}]
-    good, bad = (Proposal("", generate_code(t, task), meta={"terms": t})
-                 for t in (good_terms, bad_terms))
+    good_terms = [
+        {
+            "kind": "near",
+            "var": "torso_upright",
+            "role": "goal",
+            "weight": 1.0,
+            "reduce": "value",
+            "target": 1.0,
+            "temperature": 0.3,
+        },
+        {
+            "kind": "maximize",
+            "var": "forward_velocity",
+            "role": "goal",
+            "weight": 1.0,
+            "reduce": "value",
+            "sign": 1,
+            "transform": "linear",
+        },
+    ]
+    bad_terms = [
+        {
+            "kind": "minimize",
+            "var": "joint_velocities",
+            "role": "penalty",
+            "weight": 0.1,
+            "reduce": "norm",
+            "transform": "linear",
+        },
+        {
+            "kind": "maximize",
+            "var": "feet_height",
+            "role": "shaping",
+            "weight": 0.3,
+            "reduce": "mean",
+            "sign": 1,
+            "transform": "linear",
+        },
+    ]
+    good, bad = (
+        Proposal("", generate_code(t, task), meta={"terms": t}) for t in (good_terms, bad_terms)
+    )
     _add(tree, good, 0, "init", score=0.9)
     _add(tree, bad, 0, "init", score=0.1)
     high = designer.verify(Proposal("", "", meta=copy.deepcopy(good.meta)), request, tree)[0]
@@ -355,5 +469,16 @@ def test_align_rewrites_thought_from_terms() -> None:
         assert term.get("var", "action") in thought
     foreign = Node(99, 0, "init", thought="keep me", meta={})
     assert designer.align(foreign, task, tree)[0] == "keep me"
-    assert math.isfinite(designer.verify(Proposal("", ""), _request("init", [tree[0]], task, 0),
-                                         tree)[0])
+    assert math.isfinite(
+        designer.verify(Proposal("", ""), _request("init", [tree[0]], task, 0), tree)[0]
+    )
+
+
+def test_crossover_without_usable_partner_retunes_main_parent() -> None:
+    task = envs.make_task("walker-walk")
+    designer = ProgrammaticDesigner()
+    tree = _tree(task, designer)
+    failed = tree.add(Node(len(tree), 0, "init", status="failed", error="boom"))
+    p = designer.propose(_request("crossover", [tree[1], failed], task, 0), tree)
+    assert [structure(t) for t in p.meta["terms"]] == [structure(t) for t in tree[1].meta["terms"]]
+    assert "no partner has terms" in p.thought

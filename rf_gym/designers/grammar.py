@@ -1,4 +1,4 @@
-"""The programmatic designer's reward grammar: weighted terms and the Python code they become.
+"""The programmatic designer's reward grammar: weighted terms, their names and their prose.
 
 A candidate is a list of *terms*, each a JSON-serializable dict stored in a node's
 ``meta["terms"]`` so that later operators can work on it. Every term reads one state variable
@@ -16,17 +16,13 @@ A term may carry a ``gate``: a ``near`` or ``band`` factor (no weight) that mult
 ``forward_velocity`` can count only while ``torso_upright`` is near 1. Vectors are reduced by
 ``reduce``: ``"norm"``, ``"mean"`` or ``"index"`` (with ``index``); scalars use ``"value"``.
 Each term also records its ``role`` (``"goal"``, ``"shaping"`` or ``"penalty"``), which only
-the design thought reads.
+the design thought reads. :mod:`rf_gym.designers.codegen` turns terms into reward code.
 """
 
 from __future__ import annotations
 
 import copy
-import json
-import keyword
 import math
-import re
-import textwrap
 from collections.abc import Iterable, Sequence
 from typing import Any
 
@@ -41,9 +37,6 @@ POSITIVE_PARAMS = ("weight", "scale", "temperature", "margin")
 LOCATION_PARAMS = ("target", "lo", "hi")
 """Numbers that locate a target or a band; they are tuned additively."""
 NEGATIVE_KINDS = ("minimize", "action")
-_RESERVED = frozenset({"state", "action", "reward", "components", "torch", "math",
-                       "compute_reward"})
-_WIDTH = 96
 
 
 def round_sig(x: float, digits: int = 3) -> float:
@@ -68,8 +61,16 @@ def structure(term: Term) -> tuple:
     """What a term *is*, ignoring its numbers: kind, variable, reduction, transform, gate."""
     bounds = tuple(term.get(k) is None for k in ("lo", "hi")) if term["kind"] == "band" else ()
     gate = structure(term["gate"]) if term.get("gate") else None
-    return (term["kind"], term.get("var"), term.get("reduce"), term.get("index"),
-            term.get("transform"), term.get("sign"), bounds, gate)
+    return (
+        term["kind"],
+        term.get("var"),
+        term.get("reduce"),
+        term.get("index"),
+        term.get("transform"),
+        term.get("sign"),
+        bounds,
+        gate,
+    )
 
 
 def pair(term: Term) -> tuple[str | None, str]:
@@ -126,8 +127,9 @@ def component_name(term: Term) -> str:
     name = _base_name(term)
     gate = term.get("gate")
     if gate:
-        name += f"_if_{var_label(gate)}_" + \
-            ("in_band" if gate["kind"] == "band" else f"near_{_num_label(gate['target'])}")
+        name += f"_if_{var_label(gate)}_" + (
+            "in_band" if gate["kind"] == "band" else f"near_{_num_label(gate['target'])}"
+        )
     return name
 
 
@@ -140,13 +142,6 @@ def component_names(terms: Sequence[Term]) -> list[str]:
             name, k = f"{component_name(term)}_{k}", k + 1
         out.append(name)
     return out
-
-
-def _identifier(text: str) -> str:
-    ident = re.sub(r"\W", "_", text)
-    if not ident or ident[0].isdigit():
-        ident = f"v_{ident}"
-    return f"{ident}_value" if ident in _RESERVED or keyword.iskeyword(ident) else ident
 
 
 # ------------------------------------------------------------------------------ prose
@@ -179,11 +174,15 @@ def _shape_phrase(term: Term) -> str:
         tanh = term.get("transform") == "tanh"
         return f"{small} (saturating at {_fmt(term['scale'])})" if tanh else small
     if kind == "near":
-        return (f"keeps {q} near {_fmt(term['target'])} "
-                f"(temperature {_fmt(term['temperature'])})")
+        return f"keeps {q} near {_fmt(term['target'])} (temperature {_fmt(term['temperature'])})"
     lo, hi = term.get("lo"), term.get("hi")
-    where = (f"above {_fmt(lo)}" if hi is None else f"below {_fmt(hi)}" if lo is None
-             else f"between {_fmt(lo)} and {_fmt(hi)}")
+    where = (
+        f"above {_fmt(lo)}"
+        if hi is None
+        else f"below {_fmt(hi)}"
+        if lo is None
+        else f"between {_fmt(lo)} and {_fmt(hi)}"
+    )
     return f"keeps {q} {where} (margin {_fmt(term['margin'])})"
 
 
@@ -193,7 +192,7 @@ def describe_term(term: Term) -> str:
     if term.get("gate"):
         gate = _shape_phrase(term["gate"]).replace("keeps ", "", 1)
         q = _quantity(term["gate"])
-        text += f", counted only while {q} is{gate[len(q):]}"
+        text += f", counted only while {q} is{gate[len(q) :]}"
     if "weight" in term:
         text += f" [weight {_fmt(term['weight'])}]"
     return text
@@ -224,178 +223,16 @@ def describe_terms(terms: Sequence[Term]) -> str:
     return " ".join(parts)
 
 
-# ------------------------------------------------------------------------ code generation
-class _Emitter:
-    """Collects the body lines of ``compute_reward`` and hands out unique local names."""
-
-    def __init__(self, shapes: dict[str, tuple[int, ...]]) -> None:
-        self.shapes = shapes
-        self.lines: list[str] = []
-        self.used: set[str] = set(_RESERVED)
-        self.state_names: dict[str, str] = {}
-        self.reduced: dict[tuple, str] = {}
-
-    def local(self, base: str) -> str:
-        name, k = _identifier(base), 2
-        while name in self.used:
-            name, k = f"{_identifier(base)}_{k}", k + 1
-        self.used.add(name)
-        return name
-
-    def emit(self, line: str = "") -> None:
-        self.lines.append(f"    {line}" if line else "")
-
-    def comment(self, text: str) -> None:
-        for line in textwrap.wrap(text, _WIDTH - 6):
-            self.emit(f"# {line}")
-
-    def assign(self, name: str, expr: str) -> None:
-        """Emits ``name = expr``, wrapped in parentheses when the line would be too long."""
-        if len(name) + len(expr) + 7 <= _WIDTH:
-            self.emit(f"{name} = {expr}")
-        else:
-            self.emit(f"{name} = (")
-            self.emit(f"    {expr}")
-            self.emit(")")
-
-    def constant(self, base: str, value: float) -> str:
-        name = self.local(base)
-        self.emit(f"{name} = {float(value)!r}")
-        return name
-
-    def quantity(self, term: Term) -> str:
-        """The term's variable reduced to ``[B]``, emitted once per (variable, reduction)."""
-        var, reduce = term["var"], term.get("reduce", "value")
-        key = (var, reduce, term.get("index"))
-        if key in self.reduced:
-            return self.reduced[key]
-        src = self.state_names[var]
-        if len(self.shapes.get(var, ())) > 1:
-            src = f"{src}.flatten(1)"
-        if reduce == "value":
-            self.reduced[key] = src
-            return src
-        expr = {"norm": f"torch.norm({src}, dim=-1)", "mean": f"{src}.mean(dim=-1)",
-                "index": f"{src}[:, {term.get('index')}]"}[reduce]
-        name = self.local(var_label(term))
-        self.assign(name, expr)
-        self.reduced[key] = name
-        return name
-
-
-def _emit_value(em: _Emitter, term: Term) -> tuple[str, str]:
-    """Emits one term's helper lines; returns ``(sign, expression)`` of its unweighted value."""
-    kind = term["kind"]
-    if kind == "action":
-        return "-", "torch.sum(action ** 2, dim=-1)"
-    x, stem = em.quantity(term), term["var"]
-    if kind == "maximize":
-        sign = "" if term.get("sign", 1) > 0 else "-"
-        if term.get("transform") != "tanh":
-            return sign, x
-        scale = em.constant(f"{stem}_scale", term["scale"])
-        return sign, f"torch.tanh({x} / {scale})"
-    if kind == "minimize":
-        mag = x if term.get("reduce") == "norm" else f"torch.abs({x})"
-        if term.get("transform") != "tanh":
-            return "-", mag
-        scale = em.constant(f"{stem}_scale", term["scale"])
-        return "-", f"torch.tanh({mag} / {scale})"
-    if kind == "near":
-        target = em.constant(f"{stem}_target", term["target"])
-        temperature = em.constant(f"{stem}_temperature", term["temperature"])
-        error = em.local(f"{stem}_error")
-        em.assign(error, f"torch.abs({x} - {target})")
-        return "", f"torch.exp(-{error} / {temperature})"
-    return "", _emit_band(em, term, x, stem)
-
-
-def _emit_band(em: _Emitter, term: Term, x: str, stem: str) -> str:
-    parts = []
-    if term.get("lo") is not None:
-        lo = em.constant(f"{stem}_lower", term["lo"])
-        parts.append(f"torch.clamp({lo} - {x}, min=0.0)")
-    if term.get("hi") is not None:
-        hi = em.constant(f"{stem}_upper", term["hi"])
-        parts.append(f"torch.clamp({x} - {hi}, min=0.0)")
-    margin = em.constant(f"{stem}_margin", term["margin"])
-    outside = em.local(f"{stem}_outside")
-    line = f"{outside} = {' + '.join(parts)}"
-    if len(line) + 4 <= _WIDTH:
-        em.emit(line)
-    else:
-        em.emit(f"{outside} = (")
-        for i, part in enumerate(parts):
-            em.emit(f"    {'+ ' if i else ''}{part}")
-        em.emit(")")
-    return f"torch.exp(-(({outside} / {margin}) ** 2))"
-
-
-def _emit_term(em: _Emitter, term: Term, name: str) -> str:
-    em.emit()
-    em.comment(f"{name}: {describe_term(term)}.")
-    sign, expr = _emit_value(em, term)
-    if term.get("gate"):
-        gate_sign, gate_expr = _emit_value(em, term["gate"])
-        gate = em.local(f"{term['gate']['var']}_gate")
-        em.assign(gate, f"{gate_sign}{gate_expr}")
-        expr = f"{expr} * {gate}"
-    local = em.local(name)
-    em.assign(local, f"{sign}{float(term['weight'])!r} * {expr}")
-    return local
-
-
-def _emit_total(em: _Emitter, locals_: list[str], names: list[str]) -> None:
-    em.emit()
-    total = " + ".join(locals_)
-    if len(total) + 13 <= _WIDTH:
-        em.emit(f"reward = {total}")
-    else:
-        em.emit("reward = (")
-        for i, name in enumerate(locals_):
-            em.emit(f"    {'+ ' if i else ''}{name}")
-        em.emit(")")
-    em.emit("components = {")
-    for local, name in zip(locals_, names, strict=True):
-        em.emit(f"    {json.dumps(name)}: {local},")
-    em.emit("}")
-    em.emit("return reward, components")
-
-
-def generate_code(terms: Sequence[Term], task: Any) -> str:
-    """Python source of ``compute_reward(state, action)`` for ``terms`` on ``task``.
-
-    Args:
-        terms: The candidate's terms (at least one).
-        task: The :class:`~envs.TaskSpec` whose state variables the terms read.
-
-    Returns:
-        Readable, self-contained source: ``import math``/``import torch``, named
-        temperatures, scales, targets and bounds, one component per term, and
-        ``reward`` as the sum of the weighted components.
-    """
-    if not terms:
-        raise ValueError("a reward needs at least one term")
-    shapes = {name: tuple(v.shape) for name, v in task.state_variables.items()}
-    em = _Emitter(shapes)
-    for var in variables_of(terms):
-        em.state_names[var] = em.local(var)
-        em.emit(f"{em.state_names[var]} = state[{json.dumps(var)}]")
-    names = component_names(terms)
-    locals_ = [_emit_term(em, term, name) for term, name in zip(terms, names, strict=True)]
-    _emit_total(em, locals_, names)
-    count = f"{len(terms)} weighted term{'s' if len(terms) > 1 else ''}"
-    doc = f'    """Reward for {task.name}: {count}, one component each."""'
-    head = ["import math", "", "import torch", "", "", "def compute_reward(state, action):", doc]
-    return "\n".join(head + em.lines) + "\n"
-
-
 def check_terms(terms: Sequence[Term], task: Any) -> list[Term]:
     """Deep copies of the well-formed terms that fit ``task`` (others are dropped)."""
     out = []
     for term in terms:
-        if isinstance(term, dict) and "weight" in term and _fits(term, task) \
-                and _gate_fits(term, task):
+        if (
+            isinstance(term, dict)
+            and "weight" in term
+            and _fits(term, task)
+            and _gate_fits(term, task)
+        ):
             out.append(_rounded(copy.deepcopy(term)))
     return out
 
@@ -412,8 +249,7 @@ def _gate_fits(term: Term, task: Any) -> bool:
     gate = term.get("gate")
     if not gate:
         return True
-    return term["kind"] in GATEABLE_KINDS and gate.get("kind") in GATE_KINDS and \
-        _fits(gate, task)
+    return term["kind"] in GATEABLE_KINDS and gate.get("kind") in GATE_KINDS and _fits(gate, task)
 
 
 def _fits(term: Term, task: Any) -> bool:
@@ -431,8 +267,9 @@ def _fits(term: Term, task: Any) -> bool:
     index = term.get("index")
     if reduce == "index" and not (isinstance(index, int) and 0 <= index < math.prod(shape)):
         return False
-    if not all(isinstance(term.get(p), (int, float)) and math.isfinite(term[p])
-               for p in params(term)):
+    if not all(
+        isinstance(term.get(p), (int, float)) and math.isfinite(term[p]) for p in params(term)
+    ):
         return False
     if any(term.get(p, 1.0) <= 0 for p in POSITIVE_PARAMS if p in params(term)):
         return False

@@ -12,35 +12,49 @@ from __future__ import annotations
 
 import dataclasses
 import re
-from collections.abc import Collection, Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
-import numpy as np
-
-from rf_gym.designers.grammar import Term, round_sig
-
 _NUM = r"(-?\d+(?:\.\d+)?)"
-_BETWEEN = re.compile(rf"between {_NUM} and {_NUM}|"
-                      rf"(?:outside|within|inside|in) \[{_NUM}, ?{_NUM}\]")
+_BETWEEN = re.compile(
+    rf"between {_NUM} and {_NUM}|"
+    rf"(?:outside|within|inside|in) \[{_NUM}, ?{_NUM}\]"
+)
 _NEEDS = r"(?:needs?|wants?|requires?|must be)\s*"
-_LOWER = re.compile(rf"(?:>=|≥|at least|{_NEEDS}>)\s*{_NUM}|{_NUM}\s*\S*\s*or "
-                    r"(?:more|faster|higher|above)")
-_UPPER = re.compile(rf"(?:<=|≤|at most|{_NEEDS}<)\s*{_NUM}|{_NUM}\s*\S*\s*or "
-                    r"(?:below|less|lower|slower)")
+_LOWER = re.compile(
+    rf"(?:>=|≥|at least|{_NEEDS}>)\s*{_NUM}|{_NUM}\s*\S*\s*or "
+    r"(?:more|faster|higher|above)"
+)
+_UPPER = re.compile(
+    rf"(?:<=|≤|at most|{_NEEDS}<)\s*{_NUM}|{_NUM}\s*\S*\s*or "
+    r"(?:below|less|lower|slower)"
+)
 _ABOUT = re.compile(rf"(?:about|around|approximately)\s*{_NUM}")
 _SPEED = re.compile(rf"{_NUM}\s*m/s")
 _SUCCESS_AT = re.compile(rf"success at {_NUM}")
-_MOVING = re.compile(r"\b(?:forward|run|running|walk|walking|fast|speed|move|moving|hop|"
-                     r"hopping|locomotion)\b")
+_MOVING = re.compile(
+    r"\b(?:forward|run|running|walk|walking|fast|speed|move|moving|hop|"
+    r"hopping|locomotion)\b"
+)
 _INVERTED = re.compile(r"belly up|upside down|inverted|on its back")
 _LOW = re.compile(r"\b(?:lie|lying|crouch|crawl)\b")
 _CENTRE = re.compile(r"cent(?:re|er)|middle")
 _NOT_CENTRE = re.compile(r"not (?:at|in|near) the (?:cent(?:re|er)|middle)")
-_GENERIC_TOKENS = frozenset({"velocity", "velocities", "angular", "position", "positions",
-                             "joint", "joints", "angle", "height", "value", "with"})
-_WEIGHTS = {"goal": (0.5, 2.0), "shaping": (0.1, 0.6), "penalty": (0.005, 0.1)}
-ACTION = "action"
-"""Pseudo-variable name of the action penalty in option lists."""
+_GENERIC_TOKENS = frozenset(
+    {
+        "velocity",
+        "velocities",
+        "angular",
+        "position",
+        "positions",
+        "joint",
+        "joints",
+        "angle",
+        "height",
+        "value",
+        "with",
+    }
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,8 +138,15 @@ def _bounded(w: _Words) -> Rule | None:
         return None
     two = w.lo is not None and w.hi is not None
     kinds = {"band": 3.0, "near": 2.0} if two else {"band": 3.0, "maximize": 2.0, "near": 1.0}
-    return {"role": "goal", "priority": 3.0, "kinds": kinds, "lo": w.lo, "hi": w.hi,
-            "sign": -1 if w.lo is None else 1, "target": w.about}
+    return {
+        "role": "goal",
+        "priority": 3.0,
+        "kinds": kinds,
+        "lo": w.lo,
+        "hi": w.hi,
+        "sign": -1 if w.lo is None else 1,
+        "target": w.about,
+    }
 
 
 def _negative(w: _Words) -> Rule | None:
@@ -139,26 +160,45 @@ def _upright(w: _Words) -> Rule | None:
         return None
     kinds = {"near": 3.0, "maximize": 2.0, "band": 1.5}
     if _INVERTED.search(w.task) and _INVERTED.search(w.desc):  # the task wants it at -1
-        return {"role": "goal", "priority": 3.0, "target": -1.0, "hi": -0.9, "sign": -1,
-                "kinds": kinds}
+        return {
+            "role": "goal",
+            "priority": 3.0,
+            "target": -1.0,
+            "hi": -0.9,
+            "sign": -1,
+            "kinds": kinds,
+        }
     return {"role": "goal", "priority": 3.0, "target": 1.0, "lo": 0.9, "kinds": kinds}
 
 
 def _direction(w: _Words) -> Rule | None:
     if "unit vector" not in w.desc and not w.has("direction", "heading"):
         return None
-    return {"role": "shaping", "priority": 0.4, "kinds": {"maximize": 1.0, "near": 1.0},
-            "reduces": ("index",), "target": 1.0}
+    return {
+        "role": "shaping",
+        "priority": 0.4,
+        "kinds": {"maximize": 1.0, "near": 1.0},
+        "reduces": ("index",),
+        "target": 1.0,
+    }
 
 
 def _height(w: _Words) -> Rule | None:
     if not w.has("height") or w.feet:
         return None
     if _LOW.search(w.task):  # the task wants the body low: keep it near its resting height
-        return {"role": "shaping", "priority": 1.0, "target": w.about or 0.0,
-                "kinds": {"near": 2.0, "minimize": 1.0}}
-    return {"role": "goal", "priority": 2.0, "target": w.about or 1.0,
-            "kinds": {"maximize": 2.0, "near": 2.0, "band": 1.0}}
+        return {
+            "role": "shaping",
+            "priority": 1.0,
+            "target": w.about or 0.0,
+            "kinds": {"near": 2.0, "minimize": 1.0},
+        }
+    return {
+        "role": "goal",
+        "priority": 2.0,
+        "target": w.about or 1.0,
+        "kinds": {"maximize": 2.0, "near": 2.0, "band": 1.0},
+    }
 
 
 def _forward(w: _Words) -> Rule | None:
@@ -167,38 +207,56 @@ def _forward(w: _Words) -> Rule | None:
     if not _MOVING.search(w.task):  # a task that does not move: keep still
         return {"role": "penalty", "priority": 1.0, "kinds": {"minimize": 1.0}}
     speed = _SPEED.search(w.task)
-    return {"role": "goal", "priority": 3.0, "lo": float(speed[1]) if speed else 1.0,
-            "kinds": {"maximize": 3.0, "band": 1.5}}
+    return {
+        "role": "goal",
+        "priority": 3.0,
+        "lo": float(speed[1]) if speed else 1.0,
+        "kinds": {"maximize": 3.0, "band": 1.5},
+    }
 
 
 def _distance(w: _Words) -> Rule | None:
     if not w.has("distance", "dist", "error", "to", "offset", "displacement"):
         return None
-    return {"role": "goal", "priority": 2.5, "target": 0.0, "reduces": ("norm",),
-            "kinds": {"minimize": 3.0, "near": 2.5}}
+    return {
+        "role": "goal",
+        "priority": 2.5,
+        "target": 0.0,
+        "reduces": ("norm",),
+        "kinds": {"minimize": 3.0, "near": 2.5},
+    }
 
 
 def _speeds(w: _Words) -> Rule | None:
     if not (w.velocity or w.has("velocities", "rate", "omega")):
         return None
-    return {"role": "penalty", "priority": 0.8, "kinds": {"minimize": 1.0},
-            "reduces": ("norm",)}
+    return {"role": "penalty", "priority": 0.8, "kinds": {"minimize": 1.0}, "reduces": ("norm",)}
 
 
 def _counter(w: _Words) -> Rule | None:
     """A progress counter ("success at 20"): more is better, saturating at that count."""
     if not (m := _SUCCESS_AT.search(w.desc)):
         return None
-    return {"role": "shaping", "priority": 1.5, "kinds": {"maximize": 2.0},
-            "scale": float(m[1]), "reduces": ("mean",)}
+    return {
+        "role": "shaping",
+        "priority": 1.5,
+        "kinds": {"maximize": 2.0},
+        "scale": float(m[1]),
+        "reduces": ("mean",),
+    }
 
 
 def _centred(w: _Words) -> Rule | None:
-    if not (w.has("position", "pos") and _CENTRE.search(w.desc) and _CENTRE.search(w.task)) \
-            or _NOT_CENTRE.search(w.task):
+    if not (
+        w.has("position", "pos") and _CENTRE.search(w.desc) and _CENTRE.search(w.task)
+    ) or _NOT_CENTRE.search(w.task):
         return None
-    return {"role": "shaping", "priority": 1.5, "target": 0.0,
-            "kinds": {"minimize": 2.0, "near": 1.5}}
+    return {
+        "role": "shaping",
+        "priority": 1.5,
+        "target": 0.0,
+        "kinds": {"minimize": 2.0, "near": 1.5},
+    }
 
 
 def _by_name(w: _Words) -> Rule | None:
@@ -206,22 +264,50 @@ def _by_name(w: _Words) -> Rule | None:
     if w.has("sin"):
         return {"role": "shaping", "priority": 0.6, "kinds": {"minimize": 1.0}, "target": 0.0}
     if w.has("touch", "contact", "force") or w.feet:
-        return {"role": "shaping", "priority": 0.8 if not w.feet else 0.5,
-                "kinds": {"maximize": 1.5}, "reduces": ("mean", "index")}
+        return {
+            "role": "shaping",
+            "priority": 0.8 if not w.feet else 0.5,
+            "kinds": {"maximize": 1.5},
+            "reduces": ("mean", "index"),
+        }
     if w.has("pitch", "tilt", "roll", "yaw"):
-        return {"role": "shaping", "priority": 1.0, "target": 0.0,
-                "kinds": {"minimize": 1.5, "near": 1.0}}
+        return {
+            "role": "shaping",
+            "priority": 1.0,
+            "target": 0.0,
+            "kinds": {"minimize": 1.5, "near": 1.0},
+        }
     if w.has("positions", "angles", "joint", "joints"):
-        return {"role": "penalty", "priority": 0.4, "kinds": {"minimize": 1.0},
-                "reduces": ("norm",)}
+        return {
+            "role": "penalty",
+            "priority": 0.4,
+            "kinds": {"minimize": 1.0},
+            "reduces": ("norm",),
+        }
     return None
 
 
-_FALLBACK: Rule = {"role": "shaping", "priority": 0.5, "target": 0.0,
-                   "kinds": {"maximize": 1.0, "minimize": 1.0, "near": 1.0},
-                   "reduces": ("norm", "mean", "index")}
-_RULES = (_skip, _bounded, _negative, _upright, _direction, _height, _forward, _distance,
-          _speeds, _counter, _centred, _by_name)
+_FALLBACK: Rule = {
+    "role": "shaping",
+    "priority": 0.5,
+    "target": 0.0,
+    "kinds": {"maximize": 1.0, "minimize": 1.0, "near": 1.0},
+    "reduces": ("norm", "mean", "index"),
+}
+_RULES = (
+    _skip,
+    _bounded,
+    _negative,
+    _upright,
+    _direction,
+    _height,
+    _forward,
+    _distance,
+    _speeds,
+    _counter,
+    _centred,
+    _by_name,
+)
 """Tried in order; the first that matches decides."""
 
 
@@ -238,15 +324,25 @@ def profile_variable(var: Any, task_description: str) -> VarProfile:
     if rule["role"] == "skip":
         return VarProfile(var.name, tuple(var.shape), "skip", 0.0, {})
     words = {t for t in var.name.lower().split("_") if len(t) >= 4} - _GENERIC_TOKENS
-    priority = rule["priority"] * (1.5 if any(w in task_description.lower() for w in words)
-                                   else 1.0)
+    priority = rule["priority"] * (
+        1.5 if any(w in task_description.lower() for w in words) else 1.0
+    )
     shape = tuple(var.shape)
     reduces = rule.get("reduces", ("norm",)) if shape else ("value",)
-    hints = [abs(v) for v in (rule.get(k) for k in ("target", "lo", "hi", "scale"))
-             if v is not None]
+    hints = [
+        abs(v) for v in (rule.get(k) for k in ("target", "lo", "hi", "scale")) if v is not None
+    ]
     return VarProfile(
-        var.name, shape, rule["role"], priority, rule["kinds"], reduces,
-        rule.get("target"), rule.get("lo"), rule.get("hi"), rule.get("sign", 1),
+        var.name,
+        shape,
+        rule["role"],
+        priority,
+        rule["kinds"],
+        reduces,
+        rule.get("target"),
+        rule.get("lo"),
+        rule.get("hi"),
+        rule.get("sign", 1),
         max([1.0, *hints]),
     )
 
@@ -259,148 +355,3 @@ def profile_task(task: Any) -> dict[str, VarProfile]:
         if profile.role != "skip":
             out[var.name] = profile
     return out
-
-
-# ------------------------------------------------------------------------------ terms
-def _uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
-    return round_sig(float(rng.uniform(lo, hi)))
-
-
-def _reduction(profile: VarProfile, rng: np.random.Generator) -> dict[str, Any]:
-    reduce = str(rng.choice(profile.reduces))
-    if reduce != "index":
-        return {"reduce": reduce}
-    return {"reduce": "index", "index": int(rng.integers(int(np.prod(profile.shape))))}
-
-
-def _band_bounds(p: VarProfile, rng: np.random.Generator) -> tuple[float | None, float | None]:
-    if p.lo is not None or p.hi is not None:
-        return p.lo, p.hi
-    centre, half = p.target or 0.0, _uniform(rng, 0.05, 0.3) * p.scale
-    return round_sig(centre - half), round_sig(centre + half)
-
-
-def shape_params(kind: str, p: VarProfile, rng: np.random.Generator) -> dict[str, Any]:
-    """The kind-specific fields of a new term of ``kind`` over the profiled variable."""
-    s = p.scale
-    if kind == "maximize":
-        transform = str(rng.choice(["linear", "tanh"]))
-        out: dict[str, Any] = {"sign": p.sign, "transform": transform}
-        if transform == "tanh":
-            out["scale"] = _uniform(rng, 0.5, 1.5) * (p.lo if p.lo and p.lo > 0 else s)
-        return out
-    if kind == "minimize":
-        transform = str(rng.choice(["linear", "tanh"], p=[0.6, 0.4]))
-        return {"transform": transform, "scale": _uniform(rng, 0.5, 2.0) * s} \
-            if transform == "tanh" else {"transform": transform}
-    if kind == "near":
-        target = p.target if p.target is not None else (p.lo if p.lo is not None else p.hi)
-        return {"target": float(target or 0.0), "temperature": round_sig(
-            _uniform(rng, 0.1, 0.5) * s)}
-    lo, hi = _band_bounds(p, rng)
-    return {"lo": lo, "hi": hi, "margin": round_sig(_uniform(rng, 0.2, 1.0) * s)}
-
-
-def make_term(p: VarProfile, kind: str, rng: np.random.Generator,
-              role: str | None = None, weight: float | None = None) -> Term:
-    """A new term of ``kind`` over the profiled variable, with seeded parameters."""
-    role = role or p.role
-    if weight is None:
-        weight = _uniform(rng, *_WEIGHTS[role])
-    term: Term = {"kind": kind, "var": p.name, "role": role, "weight": weight}
-    term.update(_reduction(p, rng))
-    term.update(shape_params(kind, p, rng))
-    return term
-
-
-def make_gate(p: VarProfile, rng: np.random.Generator) -> Term:
-    """A ``near`` or ``band`` factor (no weight) over the profiled variable."""
-    kind = "band" if p.kinds.get("band") and rng.random() < 0.5 else "near"
-    gate: Term = {"kind": kind, "var": p.name}
-    gate.update(_reduction(p, rng))
-    gate.update(shape_params(kind, p, rng))
-    return gate
-
-
-def action_term(rng: np.random.Generator, weight: float | None = None) -> Term:
-    """The action penalty ``-weight * (action ** 2).sum(-1)``."""
-    return {"kind": "action", "role": "penalty",
-            "weight": weight if weight is not None else _uniform(rng, 0.001, 0.05)}
-
-
-def options(profiles: Mapping[str, VarProfile],
-            avoid: Collection[tuple[str | None, str]] = ()) -> list[tuple[str, str, float]]:
-    """``(variable, kind, weight)`` choices for new terms, the action penalty included.
-
-    Pairs in ``avoid`` are left out (all are kept if that would leave none).
-    """
-    out = [(name, kind, p.priority * w) for name, p in profiles.items()
-           for kind, w in p.kinds.items()]
-    out.append((ACTION, "action", 0.8))
-    kept = [o for o in out if (None if o[0] == ACTION else o[0], o[1]) not in avoid]
-    return kept or out
-
-
-def pick(choices: Sequence[tuple[str, str, float]], rng: np.random.Generator
-         ) -> tuple[str, str]:
-    """One ``(variable, kind)`` drawn from ``choices`` with probability ∝ weight."""
-    weights = np.array([c[2] for c in choices], dtype=float)
-    i = int(rng.choice(len(choices), p=weights / weights.sum()))
-    return choices[i][0], choices[i][1]
-
-
-def build(profiles: Mapping[str, VarProfile], var: str, kind: str,
-          rng: np.random.Generator) -> Term:
-    """A new term for the chosen ``(variable, kind)`` option."""
-    return action_term(rng) if var == ACTION else make_term(profiles[var], kind, rng)
-
-
-def fresh_terms(task: Any, rng: np.random.Generator, max_terms: int, min_terms: int = 1,
-                avoid: Collection[tuple[str | None, str]] = (),
-                downweight: Mapping[str, float] | None = None) -> list[Term]:
-    """A new candidate: one goal term, then other variables, sometimes a gate.
-
-    Args:
-        task: The task spec.
-        rng: Source of all randomness.
-        max_terms: Most terms to draw.
-        min_terms: Fewest terms to draw.
-        avoid: ``(variable, kind)`` pairs to stay away from where possible.
-        downweight: Variable -> factor multiplying its options' weights.
-    """
-    profiles = profile_task(task)
-    choices = [(v, k, w * (downweight or {}).get(v, 1.0)) for v, k, w in options(profiles, avoid)]
-    n = int(rng.choice([1, 2, 3, 4], p=[0.15, 0.35, 0.3, 0.2]))
-    n = max(min(n, max_terms), min(min_terms, max_terms))
-    goals = [c for c in choices if c[0] != ACTION and profiles[c[0]].role == "goal"]
-    terms, used = [], set()
-    for i in range(n):
-        pool = [c for c in (goals if i == 0 and goals else choices) if c[0] not in used]
-        if not pool:
-            break
-        var, kind = pick(pool, rng)
-        terms.append(build(profiles, var, kind, rng))
-        used.add(var)
-    if rng.random() < 0.3:
-        add_gate(terms, profiles, rng)
-    return terms
-
-
-def gate_candidates(term: Term, profiles: Mapping[str, VarProfile]) -> list[VarProfile]:
-    """Goal variables other than the term's own that suit a gate (strongly near/band)."""
-    return [p for p in profiles.values() if p.role == "goal" and p.name != term.get("var")
-            and (p.kinds.get("near", 0.0) >= 2.0 or p.kinds.get("band", 0.0) >= 3.0)]
-
-
-def add_gate(terms: list[Term], profiles: Mapping[str, VarProfile],
-             rng: np.random.Generator) -> str | None:
-    """Gates one ungated goal term by another goal variable; returns a note or None."""
-    slots = [i for i, t in enumerate(terms) if t["kind"] in ("maximize", "near", "band")
-             and not t.get("gate") and gate_candidates(t, profiles)]
-    if not slots:
-        return None
-    i = int(rng.choice(slots))
-    cands = gate_candidates(terms[i], profiles)
-    gate_profile = cands[int(rng.integers(len(cands)))]
-    terms[i]["gate"] = make_gate(gate_profile, rng)
-    return f"gated the {terms[i]['var']} term by {gate_profile.name}"

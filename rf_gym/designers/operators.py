@@ -1,4 +1,4 @@
-"""Mutation on the term representation, and reading a parent's training curves.
+"""Mutation on the term representation: parameter tuning and mechanism changes.
 
 Every function here is pure given its ``rng``: it takes terms (lists of dicts, see
 :mod:`rf_gym.designers.grammar`), returns new ones and a list of short notes saying what it
@@ -15,12 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from rf_gym.designers import heuristics as hz
+from rf_gym.designers import sampling as sp
 from rf_gym.designers.grammar import (
     LOCATION_PARAMS,
     POSITIVE_PARAMS,
     Term,
-    check_terms,
     component_names,
     describe_term,
     pair,
@@ -28,118 +27,12 @@ from rf_gym.designers.grammar import (
     round_sig,
     structure,
 )
+from rf_gym.designers.heuristics import VarProfile, profile_task
+from rf_gym.designers.reading import apply_feedback, near_zero_score, read_feedback
 
 Notes = list[str]
 PARAM_SIGMA = 0.3
 """Log-normal spread of a multiplicative tweak; location tweaks use a tenth of it."""
-DOMINANT_FACTOR = 0.5
-WIDEN, NARROW = 2.5, 0.4
-
-
-def node_terms(node: Any, task: Any) -> list[Term] | None:
-    """The node's terms (deep copies) if it has any that fit the task, else None."""
-    terms = (node.meta or {}).get("terms") if node is not None else None
-    if not isinstance(terms, list):
-        return None
-    return check_terms(terms, task) or None
-
-
-# ----------------------------------------------------------------------- feedback
-@dataclasses.dataclass(frozen=True)
-class Signal:
-    """What a term's training curve says.
-
-    Attributes:
-        name: The component's name.
-        flat: The component barely moved during training.
-        dominant: It made up most of the total reward magnitude.
-        share: Its share of the total reward magnitude.
-        level: Its mean per-step value divided by the term's weight.
-    """
-
-    name: str
-    flat: bool
-    dominant: bool
-    share: float
-    level: float
-
-
-def read_feedback(node: Any, terms: list[Term]) -> dict[int, Signal]:
-    """Per-term signals from ``node.curves`` (the curves of ``terms``' own training).
-
-    Uses the thresholds of :mod:`rf_gym.training.feedback`, so the designer reacts to exactly
-    the components the feedback text calls flat or dominant.
-    """
-    from rf_gym.training import feedback as fb
-
-    curves = getattr(node, "curves", None) or {}
-    values = {i: [float(v) for _, v in curves.get(f"component/{name}", [])]
-              for i, name in enumerate(component_names(terms))}
-    values = {i: v for i, v in values.items() if v and all(math.isfinite(x) for x in v)}
-    means = {i: abs(float(np.mean(v))) for i, v in values.items()}
-    total = sum(means.values()) or 1.0
-    names = component_names(terms)
-    return {
-        i: Signal(names[i], fb._is_flat(v),
-                  len(means) > 1 and means[i] / total > fb.DOMINANT_SHARE,
-                  means[i] / total, means[i] / max(abs(terms[i]["weight"]), 1e-8))
-        for i, v in values.items()
-    }
-
-
-def near_zero_score(node: Any) -> bool:
-    """True when ``node`` trained but its policy did not learn the task (feedback's rule)."""
-    from rf_gym.training.feedback import NEAR_ZERO_SCORE
-
-    return bool(node.ok and math.isfinite(node.score) and node.scaled_score < NEAR_ZERO_SCORE)
-
-
-def _rescale_flat(term: Term, level: float) -> str:
-    """Changes a flat term's temperature, margin or scale (or weight); returns what."""
-    kind = term["kind"]
-    if kind in ("near", "band"):
-        key = "temperature" if kind == "near" else "margin"
-        factor = WIDEN if level < 0.5 else NARROW
-    elif term.get("transform") == "tanh":
-        key, factor = "scale", WIDEN if level > 0.8 else NARROW
-    else:
-        key, factor = "weight", 2.0
-    term[key] = round_sig(term[key] * factor)
-    verb = "raised" if factor > 1 else "lowered"
-    return f"{verb} its {key} to {term[key]:g}"
-
-
-def apply_feedback(terms: list[Term], signals: Mapping[int, Signal], rng: np.random.Generator,
-                   allow_drop: bool) -> tuple[list[Term], Notes, set[int]]:
-    """Scales down dominant terms and drops (if allowed) or rescales flat ones.
-
-    Returns:
-        The new terms, notes, and the indices (into the new list) of terms it changed.
-    """
-    flat = [i for i in sorted(signals) if signals[i].flat]
-    drops = {i for i in flat if allow_drop and rng.random() < 0.5}
-    if len(drops) >= len(terms):
-        drops.discard(min(drops))
-    out, notes, touched = [], [], set()
-    for i, term in enumerate(terms):
-        sig = signals.get(i)
-        if sig is None or not (sig.flat or sig.dominant):
-            out.append(term)
-            continue
-        if i in drops:
-            notes.append(f"'{sig.name}' stayed flat during training, so it was dropped")
-            continue
-        term = copy.deepcopy(term)
-        if sig.dominant:
-            term["weight"] = round_sig(term["weight"] * DOMINANT_FACTOR)
-            notes.append(f"'{sig.name}' made up {sig.share:.0%} of the reward and dominated "
-                         f"it, so its weight was halved to {term['weight']:g}")
-        if sig.flat:
-            notes.append(f"'{sig.name}' stayed flat during training, so I "
-                         f"{_rescale_flat(term, sig.level)}")
-        touched.add(len(out))
-        out.append(term)
-    return out, notes, touched
 
 
 # ---------------------------------------------------------------------- parameters
@@ -155,19 +48,23 @@ def perturb_term(term: Term, rng: np.random.Generator, sigma: float = PARAM_SIGM
             elif key in LOCATION_PARAMS:
                 step = rng.normal(0.0, sigma / 3) * max(abs(t[key]), 0.5)
                 t[key] = round_sig(t[key] + step)
-        if t["kind"] == "band" and t.get("lo") is not None and t.get("hi") is not None \
-                and t["lo"] >= t["hi"]:
+        if (
+            t["kind"] == "band"
+            and t.get("lo") is not None
+            and t.get("hi") is not None
+            and t["lo"] >= t["hi"]
+        ):
             t["lo"], t["hi"] = min(t["lo"], t["hi"]), max(t["lo"], t["hi"]) + 0.1
             t["hi"] = round_sig(t["hi"])
     return term
 
 
-def tune_parameters(terms: list[Term], rng: np.random.Generator,
-                    skip: set[int] = frozenset()) -> tuple[list[Term], Notes]:
+def tune_parameters(
+    terms: list[Term], rng: np.random.Generator, skip: set[int] = frozenset()
+) -> tuple[list[Term], Notes]:
     """Tweaks the numbers of a random subset of terms (at least one) not in ``skip``."""
     free = [i for i in range(len(terms)) if i not in skip]
-    chosen = [i for i in free if rng.random() < 0.7] or \
-        ([int(rng.choice(free))] if free else [])
+    chosen = [i for i in free if rng.random() < 0.7] or ([int(rng.choice(free))] if free else [])
     out = [perturb_term(t, rng) if i in chosen else t for i, t in enumerate(terms)]
     for i in chosen:
         if out[i] == terms[i]:
@@ -187,8 +84,9 @@ def _changes(old: Term, new: Term) -> str:
     return ", ".join(parts)
 
 
-def mutate_parameters(terms: list[Term], parent: Any, rng: np.random.Generator,
-                      use_feedback: bool = True) -> tuple[list[Term], Notes]:
+def mutate_parameters(
+    terms: list[Term], parent: Any, rng: np.random.Generator, use_feedback: bool = True
+) -> tuple[list[Term], Notes]:
     """Parameter mutation: same kinds, variables and gates; new weights, temperatures,
     targets, bounds and scales (feedback-driven where the curves say so, random elsewhere)."""
     signals = read_feedback(parent, terms) if use_feedback else {}
@@ -198,12 +96,18 @@ def mutate_parameters(terms: list[Term], parent: Any, rng: np.random.Generator,
 
 
 # ----------------------------------------------------------------------- mechanism
-def _profile(profiles: Mapping[str, hz.VarProfile], task: Any, var: str) -> hz.VarProfile:
+def _profile(profiles: Mapping[str, VarProfile], task: Any, var: str) -> VarProfile:
     if var in profiles:
         return profiles[var]
     shape = tuple(task.state_variables[var].shape)
-    return hz.VarProfile(var, shape, "shaping", 0.5, {"maximize": 1.0, "minimize": 1.0},
-                         ("norm", "mean", "index") if shape else ("value",))
+    return VarProfile(
+        var,
+        shape,
+        "shaping",
+        0.5,
+        {"maximize": 1.0, "minimize": 1.0},
+        ("norm", "mean", "index") if shape else ("value",),
+    )
 
 
 def _weighted_index(weights: list[float], rng: np.random.Generator) -> int:
@@ -214,7 +118,7 @@ def _weighted_index(weights: list[float], rng: np.random.Generator) -> int:
 @dataclasses.dataclass
 class _Ctx:
     terms: list[Term]
-    profiles: Mapping[str, hz.VarProfile]
+    profiles: Mapping[str, VarProfile]
     task: Any
     rng: np.random.Generator
     max_terms: int
@@ -234,10 +138,13 @@ def _swap_kind(c: _Ctx) -> str | None:
     i = int(c.rng.choice(slots))
     old = c.terms[i]
     p = _profile(c.profiles, c.task, old["var"])
-    kinds = [k for k in ("maximize", "minimize", "near", "band") if k != old["kind"]
-             and not (k == "maximize" and old.get("role", "shaping") == "penalty")]
+    kinds = [
+        k
+        for k in ("maximize", "minimize", "near", "band")
+        if k != old["kind"] and not (k == "maximize" and old.get("role", "shaping") == "penalty")
+    ]
     kind = kinds[_weighted_index([p.kinds.get(k, 0.3) for k in kinds], c.rng)]
-    new = hz.make_term(p, kind, c.rng, role=old.get("role", "shaping"), weight=old["weight"])
+    new = sp.make_term(p, kind, c.rng, role=old.get("role", "shaping"), weight=old["weight"])
     new.update({k: old[k] for k in ("reduce", "index") if k in old})
     if old.get("gate") and kind in ("maximize", "near", "band"):
         new["gate"] = old["gate"]
@@ -246,12 +153,12 @@ def _swap_kind(c: _Ctx) -> str | None:
 
 
 def _add_term(c: _Ctx) -> str | None:
-    used = {t.get("var") or hz.ACTION for t in c.terms} | c.banned
-    pool = [o for o in hz.options(c.profiles) if o[0] not in used]
+    used = {t.get("var") or sp.ACTION for t in c.terms} | c.banned
+    pool = [o for o in sp.options(c.profiles) if o[0] not in used]
     if len(c.terms) >= c.max_terms or not pool:
         return None
-    var, kind = hz.pick(pool, c.rng)
-    term = hz.build(c.profiles, var, kind, c.rng)
+    var, kind = sp.pick(pool, c.rng)
+    term = sp.build(c.profiles, var, kind, c.rng)
     c.terms.append(term)
     c.added.append(term)
     return f"added a term that {describe_term(term)}"
@@ -279,12 +186,12 @@ def _change_variable(c: _Ctx) -> str | None:
     p = same_role[_weighted_index([q.priority for q in same_role], c.rng)]
     kinds = list(p.kinds)
     kind = kinds[_weighted_index([p.kinds[k] for k in kinds], c.rng)]
-    c.terms[i] = hz.make_term(p, kind, c.rng, role=old.get("role", "shaping"), weight=old["weight"])
+    c.terms[i] = sp.make_term(p, kind, c.rng, role=old.get("role", "shaping"), weight=old["weight"])
     return f"replaced the {old['var']} term by one that {describe_term(c.terms[i])}"
 
 
 def _add_gate(c: _Ctx) -> str | None:
-    return hz.add_gate(c.terms, c.profiles, c.rng)
+    return sp.add_gate(c.terms, c.profiles, c.rng)
 
 
 def _remove_gate(c: _Ctx) -> str | None:
@@ -306,8 +213,9 @@ def _toggle_transform(c: _Ctx) -> str | None:
         t.pop("scale", None)
         return f"made the {t['var']} term linear instead of saturating"
     t["transform"] = "tanh"
-    t["scale"] = round_sig(_profile(c.profiles, c.task, t["var"]).scale *
-                           float(c.rng.uniform(0.5, 1.5)))
+    t["scale"] = round_sig(
+        _profile(c.profiles, c.task, t["var"]).scale * float(c.rng.uniform(0.5, 1.5))
+    )
     return f"made the {t['var']} term saturate (tanh, scale {t['scale']:g})"
 
 
@@ -327,16 +235,23 @@ def _change_reduce(c: _Ctx) -> str | None:
 
 
 _MECHANISMS: tuple[tuple[Callable[[_Ctx], str | None], float], ...] = (
-    (_swap_kind, 3.0), (_add_term, 2.0), (_change_variable, 2.0), (_remove_term, 1.5),
-    (_add_gate, 1.0), (_toggle_transform, 1.0), (_remove_gate, 0.5), (_change_reduce, 0.5),
+    (_swap_kind, 3.0),
+    (_add_term, 2.0),
+    (_change_variable, 2.0),
+    (_remove_term, 1.5),
+    (_add_gate, 1.0),
+    (_toggle_transform, 1.0),
+    (_remove_gate, 0.5),
+    (_change_reduce, 0.5),
 )
 
 
 def _one_mechanism(c: _Ctx) -> str | None:
     """Applies one structural change, trying the operations in a seeded weighted order."""
     weights = np.array([w for _, w in _MECHANISMS])
-    order = c.rng.choice(len(_MECHANISMS), size=len(_MECHANISMS), replace=False,
-                         p=weights / weights.sum())
+    order = c.rng.choice(
+        len(_MECHANISMS), size=len(_MECHANISMS), replace=False, p=weights / weights.sum()
+    )
     for k in order:
         note = _MECHANISMS[int(k)][0](c)
         if note:
@@ -344,25 +259,31 @@ def _one_mechanism(c: _Ctx) -> str | None:
     return None
 
 
-def mutate_mechanism(terms: list[Term], parent: Any, task: Any, rng: np.random.Generator,
-                     max_terms: int, use_feedback: bool = True) -> tuple[list[Term], Notes]:
+def mutate_mechanism(
+    terms: list[Term],
+    parent: Any,
+    task: Any,
+    rng: np.random.Generator,
+    max_terms: int,
+    use_feedback: bool = True,
+) -> tuple[list[Term], Notes]:
     """Mechanism mutation: change how the reward works (kinds, variables, terms, gates).
 
     Flat components may be dropped and dominant ones are scaled down first; a parent whose
     score is near zero gets its main term rethought as well.
     """
+    before = [structure(t) for t in terms]
     signals = read_feedback(parent, terms) if use_feedback else {}
-    out, notes, _ = apply_feedback(terms, signals, rng, allow_drop=True)
-    dropped = {t.get("var") or hz.ACTION for t in terms} - \
-        {t.get("var") or hz.ACTION for t in out}
-    c = _Ctx(out, hz.profile_task(task), task, rng, max_terms, frozenset(dropped))
+    out, notes, _ = apply_feedback(copy.deepcopy(terms), signals, rng, allow_drop=True)
+    dropped = {t.get("var") or sp.ACTION for t in terms} - {t.get("var") or sp.ACTION for t in out}
+    c = _Ctx(out, profile_task(task), task, rng, max_terms, frozenset(dropped))
     if near_zero_score(parent) and (note := _change_variable(c) or _swap_kind(c)):
         notes.append(f"the score was near zero, so I rethought the main idea: {note}")
     note = _one_mechanism(c)
     notes += [note] if note else []
     if rng.random() < 0.3 and (note := _one_mechanism(c)):
         notes.append(note)
-    if [structure(t) for t in c.terms] == [structure(t) for t in terms]:
+    if [structure(t) for t in c.terms] == before:
         note = _add_term(c) or _swap_kind(c) or _replace_term(c)
         notes += [note] if note else []
     return c.terms, notes
@@ -372,11 +293,13 @@ def _replace_term(c: _Ctx) -> str | None:
     """Last resort: swaps one term for a new one on another (variable, kind) pair."""
     i = int(c.rng.integers(len(c.terms)))
     old = c.terms[i]
-    pool = [o for o in hz.options(c.profiles, avoid=[pair(t) for t in c.terms])
-            if (None if o[0] == hz.ACTION else o[0], o[1]) != pair(old)
-            and o[0] not in c.banned]
+    pool = [
+        o
+        for o in sp.options(c.profiles, avoid=[pair(t) for t in c.terms])
+        if (None if o[0] == sp.ACTION else o[0], o[1]) != pair(old) and o[0] not in c.banned
+    ]
     if not pool:
         return None
-    var, kind = hz.pick(pool, c.rng)
-    c.terms[i] = hz.build(c.profiles, var, kind, c.rng)
+    var, kind = sp.pick(pool, c.rng)
+    c.terms[i] = sp.build(c.profiles, var, kind, c.rng)
     return f"replaced '{component_names([old])[0]}' by a term that {describe_term(c.terms[i])}"

@@ -15,11 +15,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rf_gym.designers import heuristics as hz
 from rf_gym.designers import operators as ops
 from rf_gym.designers import recombination as rec
+from rf_gym.designers import sampling as sp
 from rf_gym.designers.base import MUTATION_VARIANTS, Designer, DesignRequest, Proposal, Usage
-from rf_gym.designers.grammar import Term, check_terms, describe_terms, generate_code
+from rf_gym.designers.codegen import generate_code
+from rf_gym.designers.grammar import Term, check_terms, describe_terms
+from rf_gym.designers.reading import node_terms
 from rf_gym.designers.surrogate import surrogate_score
 
 if TYPE_CHECKING:
@@ -47,8 +49,13 @@ class ProgrammaticDesigner(Designer):
 
     name = "programmatic"
 
-    def __init__(self, seed_offset: int = 0, max_terms: int = 5, min_init_terms: int = 1,
-                 use_feedback: bool = True) -> None:
+    def __init__(
+        self,
+        seed_offset: int = 0,
+        max_terms: int = 5,
+        min_init_terms: int = 1,
+        use_feedback: bool = True,
+    ) -> None:
         if max_terms < 1:
             raise ValueError(f"max_terms must be at least 1, got {max_terms}")
         if not 1 <= min_init_terms <= max_terms:
@@ -57,8 +64,9 @@ class ProgrammaticDesigner(Designer):
         self.max_terms = int(max_terms)
         self.min_init_terms = int(min_init_terms)
         self.use_feedback = bool(use_feedback)
-        self._handlers: dict[str, Callable[[DesignRequest, SearchTree, np.random.Generator],
-                                           Plan]] = {
+        self._handlers: dict[
+            str, Callable[[DesignRequest, SearchTree, np.random.Generator], Plan]
+        ] = {
             "init": self._init,
             "mutation": self._mutation,
             "crossover": self._crossover,
@@ -75,42 +83,49 @@ class ProgrammaticDesigner(Designer):
         """
         handler = self._handlers.get(request.operator)
         if handler is None:
-            raise ValueError(f"unknown operator {request.operator!r}; expected one of "
-                             f"{', '.join(self._handlers)}")
+            raise ValueError(
+                f"unknown operator {request.operator!r}; expected one of "
+                f"{', '.join(self._handlers)}"
+            )
         rng = np.random.default_rng((request.seed + self.seed_offset) % 2**63)
         terms, opening, notes = handler(request, tree, rng)
         terms = self._finish(terms, request.task, rng)
         meta = {"designer": self.name, "operator": request.operator, "terms": terms}
         if request.operator == "mutation":
             meta["variant"] = self._variant(request)
-        return Proposal(thought=_thought(opening, notes, terms),
-                        code=generate_code(terms, request.task), meta=meta)
+        return Proposal(
+            thought=_thought(opening, notes, terms),
+            code=generate_code(terms, request.task),
+            meta=meta,
+        )
 
-    def verify(self, proposal: Proposal, request: DesignRequest,
-               tree: SearchTree) -> tuple[float, Usage]:
+    def verify(
+        self, proposal: Proposal, request: DesignRequest, tree: SearchTree
+    ) -> tuple[float, Usage]:
         """Surrogate self-verify in ``[-1, 1]`` from the tree's trained nodes (0 with none)."""
         terms = check_terms(proposal.meta.get("terms") or [], request.task)
         return surrogate_score(terms, tree, request.task), Usage()
 
     def align(self, node: Node, task: TaskSpec, tree: SearchTree) -> tuple[str, Usage]:
         """Rewrites the thought from the node's terms, so it says what the code does."""
-        terms = ops.node_terms(node, task)
+        terms = node_terms(node, task)
         return (describe_terms(terms) if terms else node.thought), Usage()
 
     def __repr__(self) -> str:
-        return (f"ProgrammaticDesigner(seed_offset={self.seed_offset}, "
-                f"max_terms={self.max_terms}, min_init_terms={self.min_init_terms}, "
-                f"use_feedback={self.use_feedback})")
+        return (
+            f"ProgrammaticDesigner(seed_offset={self.seed_offset}, "
+            f"max_terms={self.max_terms}, min_init_terms={self.min_init_terms}, "
+            f"use_feedback={self.use_feedback})"
+        )
 
     # ------------------------------------------------------------------- handlers
     def _fresh(self, task: TaskSpec, rng: np.random.Generator) -> list[Term]:
-        return hz.fresh_terms(task, rng, min(INIT_TERMS, self.max_terms), self.min_init_terms)
+        return sp.fresh_terms(task, rng, min(INIT_TERMS, self.max_terms), self.min_init_terms)
 
     def _fallback(self, request: DesignRequest, rng: np.random.Generator, why: str) -> Plan:
         return self._fresh(request.task, rng), f"{why}, so this is a fresh design instead", []
 
-    def _init(self, request: DesignRequest, tree: SearchTree,
-              rng: np.random.Generator) -> Plan:
+    def _init(self, request: DesignRequest, tree: SearchTree, rng: np.random.Generator) -> Plan:
         return self._fresh(request.task, rng), "A fresh design from the task's variables", []
 
     def _variant(self, request: DesignRequest) -> str:
@@ -118,56 +133,61 @@ class ProgrammaticDesigner(Designer):
         if request.variant is None:
             return MUTATION_VARIANTS[0]
         if request.variant not in MUTATION_VARIANTS:
-            raise ValueError(f"unknown mutation variant {request.variant!r}; expected one of "
-                             f"{', '.join(MUTATION_VARIANTS)}")
+            raise ValueError(
+                f"unknown mutation variant {request.variant!r}; expected one of "
+                f"{', '.join(MUTATION_VARIANTS)}"
+            )
         return request.variant
 
-    def _mutation(self, request: DesignRequest, tree: SearchTree,
-                  rng: np.random.Generator) -> Plan:
+    def _mutation(self, request: DesignRequest, tree: SearchTree, rng: np.random.Generator) -> Plan:
         variant = self._variant(request)
         parent = request.parents[0]
-        terms = ops.node_terms(parent, request.task)
+        terms = node_terms(parent, request.task)
         if terms is None:
             return self._fallback(request, rng, _no_terms(parent))
         if variant == "parameters":
             new, notes = ops.mutate_parameters(terms, parent, rng, self.use_feedback)
             return new, f"Tuned the parameters of node {parent.id}", notes
-        new, notes = ops.mutate_mechanism(terms, parent, request.task, rng, self.max_terms,
-                                          self.use_feedback)
+        new, notes = ops.mutate_mechanism(
+            terms, parent, request.task, rng, self.max_terms, self.use_feedback
+        )
         return new, f"Mutated the mechanism of node {parent.id}", notes
 
-    def _crossover(self, request: DesignRequest, tree: SearchTree,
-                   rng: np.random.Generator) -> Plan:
+    def _crossover(
+        self, request: DesignRequest, tree: SearchTree, rng: np.random.Generator
+    ) -> Plan:
         terms, notes = rec.crossover(request.parents, request.task, rng, self.max_terms)
         if terms is None:
             return self._fallback(request, rng, "None of the parents has terms to combine")
         ids = ", ".join(str(n.id) for n in request.parents[1:]) or "no partner"
         return terms, f"Combined node {request.parents[0].id} with node(s) {ids}", notes
 
-    def _path_reasoning(self, request: DesignRequest, tree: SearchTree,
-                        rng: np.random.Generator) -> Plan:
+    def _path_reasoning(
+        self, request: DesignRequest, tree: SearchTree, rng: np.random.Generator
+    ) -> Plan:
         node = request.parents[0]
         ids = " <- ".join(str(n.id) for n in request.parents)
         terms, notes = rec.path_reasoning(request.parents, request.task, rng, self.max_terms)
         if terms is not None:
             return terms, f"Reasoned along the path {ids}", notes
-        base = ops.node_terms(node, request.task)
+        base = node_terms(node, request.task)
         if base is None:
             return self._fallback(request, rng, _no_terms(node))
         new, tuned = ops.mutate_parameters(base, node, rng, self.use_feedback)
         opening = f"Reasoned along the path {ids}, found no clear trend, so tuned node {node.id}"
         return new, opening, notes + tuned
 
-    def _different_thought(self, request: DesignRequest, tree: SearchTree,
-                           rng: np.random.Generator) -> Plan:
-        terms, notes = rec.different_thought(request.parents, request.task, rng,
-                                             self.max_terms, tree)
+    def _different_thought(
+        self, request: DesignRequest, tree: SearchTree, rng: np.random.Generator
+    ) -> Plan:
+        terms, notes = rec.different_thought(
+            request.parents, request.task, rng, self.max_terms, tree
+        )
         ids = ", ".join(str(n.id) for n in request.parents)
         return terms, f"Took a different direction from node(s) {ids}", notes
 
     # --------------------------------------------------------------------- helpers
-    def _finish(self, terms: list[Term], task: TaskSpec, rng: np.random.Generator
-                ) -> list[Term]:
+    def _finish(self, terms: list[Term], task: TaskSpec, rng: np.random.Generator) -> list[Term]:
         """Drops ill-formed terms, caps the count at ``max_terms``, never returns none."""
         terms = check_terms(terms, task) or self._fresh(task, rng)
         while len(terms) > self.max_terms:

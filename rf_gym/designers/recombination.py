@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from rf_gym.designers import heuristics as hz
+from rf_gym.designers import sampling as sp
 from rf_gym.designers.grammar import (
     LOCATION_PARAMS,
     POSITIVE_PARAMS,
@@ -25,7 +25,8 @@ from rf_gym.designers.grammar import (
     round_sig,
     structure,
 )
-from rf_gym.designers.operators import Notes, node_terms
+from rf_gym.designers.operators import tune_parameters
+from rf_gym.designers.reading import Notes, node_terms
 
 TREND_EPS = 1e-3
 """Smallest scaled-score change along a path that counts as a trend."""
@@ -55,13 +56,15 @@ def _trim(result: list[tuple[Term, int]], max_terms: int) -> None:
     """Drops the lowest-weight terms past ``max_terms``, keeping every parent represented."""
     while len(result) > max_terms:
         count = Counter(origin for _, origin in result)
-        removable = [i for i in range(1, len(result)) if count[result[i][1]] > 1] or \
-            list(range(1, len(result)))
+        removable = [i for i in range(1, len(result)) if count[result[i][1]] > 1] or list(
+            range(1, len(result))
+        )
         del result[min(removable, key=lambda i: (result[i][0]["weight"], i))]
 
 
-def crossover(parents: Sequence[Any], task: Any, rng: np.random.Generator,
-              max_terms: int) -> tuple[list[Term] | None, Notes]:
+def crossover(
+    parents: Sequence[Any], task: Any, rng: np.random.Generator, max_terms: int
+) -> tuple[list[Term] | None, Notes]:
     """Keeps the main parent's terms and brings in 1-2 terms from each partner.
 
     A partner's term on a (variable, kind) pair the main parent already has is blended with
@@ -73,25 +76,39 @@ def crossover(parents: Sequence[Any], task: Any, rng: np.random.Generator,
     notes = []
     main, main_terms = pool[0]
     if main is not parents[0]:
-        notes.append(f"node {parents[0].id} has no terms to combine, so node {main.id} "
-                      "served as the main parent")
+        notes.append(
+            f"node {parents[0].id} has no terms to combine, so node {main.id} "
+            "served as the main parent"
+        )
+    if len(pool) == 1:
+        terms, tuned = tune_parameters(main_terms, rng)
+        notes += [f"no partner has terms to take, so I {note}" for note in tuned]
+        return terms, notes
     result = [(t, main.id) for t in main_terms]
     blended: set[int] = set()
     for partner, terms in pool[1:]:
         _take_from(partner, terms, main, result, blended, rng)
     _trim(result, max_terms)
     for node, _ in pool:
-        names = [component_name(t) + (" (blended with the main parent's)"
-                                      if id(t) in blended else "")
-                 for t, origin in result if origin == node.id]
+        names = [
+            component_name(t) + (" (blended with the main parent's)" if id(t) in blended else "")
+            for t, origin in result
+            if origin == node.id
+        ]
         if names:
             verb = "kept" if node is main else "took"
             notes.append(f"{verb} {', '.join(names)} from node {node.id}")
     return [t for t, _ in result], notes
 
 
-def _take_from(partner: Any, terms: list[Term], main: Any, result: list[tuple[Term, int]],
-               blended: set[int], rng: np.random.Generator) -> None:
+def _take_from(
+    partner: Any,
+    terms: list[Term],
+    main: Any,
+    result: list[tuple[Term, int]],
+    blended: set[int],
+    rng: np.random.Generator,
+) -> None:
     have = [pair(t) for t, _ in result]
     fresh = [t for t in terms if pair(t) not in have] or terms
     k = min(len(fresh), 2 if partner.scaled_score > main.scaled_score else 1)
@@ -131,8 +148,13 @@ def _continue(value: float, key: str, old: float, new: float) -> float:
 
 def _fix_band(term: Term) -> None:
     for t in (term, term.get("gate")):
-        if t and t["kind"] == "band" and t.get("lo") is not None and t.get("hi") is not None \
-                and t["lo"] >= t["hi"]:
+        if (
+            t
+            and t["kind"] == "band"
+            and t.get("lo") is not None
+            and t.get("hi") is not None
+            and t["lo"] >= t["hi"]
+        ):
             t["lo"], t["hi"] = t["hi"], t["lo"] + 0.05 * max(abs(t["lo"]), 1.0)
 
 
@@ -157,28 +179,34 @@ class _PathEdit:
             _fix_band(cur)
             verb = "pushed further" if improved else "reverted"
             why = "raised" if improved else "lowered"
-            self.notes.append(f"{verb} the {key} of {name} ({old:g} -> {new:g} at node "
-                              f"{nid} {why} the score; now {cur[key]:g})")
+            self.notes.append(
+                f"{verb} the {key} of {name} ({old:g} -> {new:g} at node "
+                f"{nid} {why} the score; now {cur[key]:g})"
+            )
 
-    def structure(self, older: list[Term], newer: list[Term], improved: bool,
-                  nid: int) -> None:
+    def structure(self, older: list[Term], newer: list[Term], improved: bool, nid: int) -> None:
         added = [t for t in newer if _find(older, t) is None]
         removed = [t for t in older if _find(newer, t) is None]
         if improved:
             return
         for term in added:
             i = _find(self.current, term)
-            if i is not None and len(self.current) > 1 and (structure(term), "add") \
-                    not in self.done:
+            if (
+                i is not None
+                and len(self.current) > 1
+                and (structure(term), "add") not in self.done
+            ):
                 self.done.add((structure(term), "add"))
                 del self.current[i]
-                self.notes.append(f"removed {component_name(term)}: adding it at node {nid} "
-                                  "lowered the score")
+                self.notes.append(
+                    f"removed {component_name(term)}: adding it at node {nid} lowered the score"
+                )
         for term in removed:
             if _find(self.current, term) is None and len(self.current) < self.max_terms:
                 self.current.append(copy.deepcopy(term))
-                self.notes.append(f"restored {component_name(term)}: removing it at node "
-                                  f"{nid} lowered the score")
+                self.notes.append(
+                    f"restored {component_name(term)}: removing it at node {nid} lowered the score"
+                )
 
 
 def _trend(path: list[tuple[Any, list[Term]]]) -> str:
@@ -186,8 +214,9 @@ def _trend(path: list[tuple[Any, list[Term]]]) -> str:
     return f"the scaled score along the path went {steps}"
 
 
-def path_reasoning(parents: Sequence[Any], task: Any, rng: np.random.Generator,
-                   max_terms: int) -> tuple[list[Term] | None, Notes]:
+def path_reasoning(
+    parents: Sequence[Any], task: Any, rng: np.random.Generator, max_terms: int
+) -> tuple[list[Term] | None, Notes]:
     """Continues the changes that raised the score along the path and reverts those that hurt.
 
     ``parents`` is the node and its ancestors, nearest first. Steps are read nearest first,
@@ -209,8 +238,9 @@ def path_reasoning(parents: Sequence[Any], task: Any, rng: np.random.Generator,
 
 
 # ----------------------------------------------------------------- different thought
-def different_thought(parents: Sequence[Any], task: Any, rng: np.random.Generator,
-                      max_terms: int, tree: Any = None) -> tuple[list[Term], Notes]:
+def different_thought(
+    parents: Sequence[Any], task: Any, rng: np.random.Generator, max_terms: int, tree: Any = None
+) -> tuple[list[Term], Notes]:
     """A fresh candidate built away from the given nodes' (variable, kind) pairs.
 
     Pairs the nodes use are avoided where the task leaves any other choice; variables used
@@ -221,14 +251,16 @@ def different_thought(parents: Sequence[Any], task: Any, rng: np.random.Generato
     usage: Counter = Counter()
     for node in parents:
         for other in _subtree(tree, node):
-            usage.update(t.get("var") or hz.ACTION for t in node_terms(other, task) or [])
+            usage.update(t.get("var") or sp.ACTION for t in node_terms(other, task) or [])
     downweight = {var: 1.0 / (1.0 + n) for var, n in usage.items()}
-    terms = hz.fresh_terms(task, rng, max_terms, min_terms=2, avoid=avoid,
-                           downweight=downweight)
+    terms = sp.fresh_terms(task, rng, max_terms, min_terms=2, avoid=avoid, downweight=downweight)
     ids = ", ".join(str(n.id) for n in parents) or "none"
     used = ", ".join(f"{k} of {v or 'the action'}" for v, k in avoid[:6])
-    notes = [f"moved away from what node(s) {ids} tried ({used})" if used else
-             f"node(s) {ids} have no terms to move away from, so this is a fresh design"]
+    notes = [
+        f"moved away from what node(s) {ids} tried ({used})"
+        if used
+        else f"node(s) {ids} have no terms to move away from, so this is a fresh design"
+    ]
     return terms, notes
 
 

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from rf_gym.designers.grammar import Term, pair, structure
-from rf_gym.designers.operators import node_terms
+from rf_gym.designers.reading import node_terms
 
 SAME_PAIR = 0.7
 """Match credit for the same (variable, kind); the same full structure adds the rest to 1."""

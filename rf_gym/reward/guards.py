@@ -352,6 +352,8 @@ def make_globals(budget: LoopBudget) -> dict[str, Any]:
     return {
         "__builtins__": SAFE_BUILTINS,
         "__name__": "reward_candidate",
+        "torch": MODULES["torch"],  # DESIGN §5: torch and math are in scope without imports
+        "math": MODULES["math"],
         "_getattr_": guarded_getattr,
         "_getitem_": operator.getitem,
         "_getiter_": budget.iterate,

@@ -22,6 +22,9 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
+LOSS_KEYS = ("observation", "action", "action_log_prob", "advantage", "value_target")
+"""What ClipPPOLoss reads once GAE has run; minibatches carry nothing else (indexing the
+whole collected TensorDict costs ~35x more per minibatch)."""
 
 
 @dataclasses.dataclass
@@ -48,6 +51,8 @@ class PPOConfig:
     """Entropy bonus weight (0 disables the entropy term entirely)."""
     critic_coeff: float = 0.5
     """Value loss weight."""
+    critic_loss: str = "smooth_l1"
+    """Value loss: smooth_l1 (robust to the reward scales candidates produce) or l2."""
     max_grad_norm: float = 0.5
     """Gradient clipping norm."""
     hidden_sizes: tuple[int, ...] = (64, 64)
@@ -60,6 +65,9 @@ class PPOConfig:
     """Collector processes; a second one only pays with large batches."""
     eval_episodes: int = 8
     """Deterministic evaluation episodes for the final score."""
+    compile: bool = False
+    """torch.compile the minibatch step (about 1.7x faster updates after a ~20 s compile per
+    training; pays off only for long trainings)."""
 
     def __post_init__(self) -> None:
         if self.activation not in ACTIVATIONS:
@@ -116,6 +124,7 @@ def make_loss(actor, critic, cfg: PPOConfig) -> ClipPPOLoss:
         entropy_bonus=cfg.entropy_coeff > 0,
         entropy_coeff=cfg.entropy_coeff if cfg.entropy_coeff > 0 else None,
         critic_coeff=cfg.critic_coeff,
+        loss_critic_type=cfg.critic_loss,
         normalize_advantage=True,
         log_explained_variance=False,
         functional=False,
@@ -125,19 +134,20 @@ def make_loss(actor, critic, cfg: PPOConfig) -> ClipPPOLoss:
     return loss
 
 
-def make_collector(env_fn: Callable[[], EnvBase], actor, cfg: PPOConfig, total_frames: int,
-                   device: torch.device):
-    """One in-process collector, or a synchronous multi-process one."""
+def make_collector(env: EnvBase | list[Callable[[], EnvBase]], actor, cfg: PPOConfig,
+                   total_frames: int, device: torch.device):
+    """An in-process collector over ``env``, or a synchronous multi-process one over the
+    env factories."""
     kwargs = dict(frames_per_batch=cfg.frames_per_batch, total_frames=total_frames,
                   policy_device=device, storing_device=device, env_device="cpu")
-    if cfg.collector_workers == 1:
-        return Collector(env_fn(), actor, **kwargs)
-    return MultiSyncCollector([env_fn] * cfg.collector_workers, actor, **kwargs)
+    if isinstance(env, EnvBase):
+        return Collector(env, actor, **kwargs)
+    return MultiSyncCollector(list(env), actor, **kwargs)
 
 
 def _minibatches(data: TensorDictBase, cfg: PPOConfig, gen: torch.Generator
                  ) -> Iterator[TensorDictBase]:
-    flat = data.reshape(-1)
+    flat = data.reshape(-1).select(*LOSS_KEYS)
     n = flat.shape[0]
     for _ in range(cfg.epochs):
         perm = torch.randperm(n, generator=gen, device=flat.device)
@@ -157,21 +167,25 @@ class PPOUpdater:
         self.gen = torch.Generator().manual_seed(seed)
         self._terms = ["loss_objective", "loss_critic"] + (
             ["loss_entropy"] if cfg.entropy_coeff > 0 else [])
+        self._step = torch.compile(self._minibatch_step) if cfg.compile else \
+            self._minibatch_step
+
+    def _minibatch_step(self, batch: TensorDictBase) -> torch.Tensor:
+        out = self.loss(batch)
+        losses = torch.stack([out[k] for k in self._terms])
+        losses.sum().backward()
+        nn.utils.clip_grad_norm_(self.params, self.cfg.max_grad_norm)
+        self.optim.step()
+        self.optim.zero_grad(set_to_none=True)
+        return losses.detach()
 
     def update(self, data: TensorDictBase) -> dict[str, float]:
         """GAE over the batch, then ``epochs`` passes of clipped-PPO minibatch steps."""
         with torch.no_grad():
             self.loss.value_estimator(data)
-        totals = {k: torch.zeros(()) for k in self._terms}
+        totals = torch.zeros(len(self._terms))
         steps = 0
         for batch in _minibatches(data, self.cfg, self.gen):
-            out = self.loss(batch)
-            loss = sum(out[k] for k in self._terms)
-            self.optim.zero_grad(set_to_none=True)
-            loss.backward()
-            nn.utils.clip_grad_norm_(self.params, self.cfg.max_grad_norm)
-            self.optim.step()
-            for k in self._terms:
-                totals[k] += out[k].detach()
+            totals += self._step(batch)
             steps += 1
-        return {k: float(v) / max(steps, 1) for k, v in totals.items()}
+        return {k: float(v) / max(steps, 1) for k, v in zip(self._terms, totals, strict=True)}

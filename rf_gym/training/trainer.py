@@ -37,6 +37,10 @@ class TrainingResult:
         wall_time: Seconds, training and evaluation.
         seed: The training seed.
         error: The failure, as text, or None.
+        score_name: What the score is.
+        train_time: Seconds spent collecting and updating (no evaluation).
+        checkpoints: ``(frames, train_time, score)`` of the evaluations run during training
+            (``eval_every``), for time-to-score measurements.
     """
 
     task: str
@@ -51,6 +55,8 @@ class TrainingResult:
     seed: int
     error: str | None = None
     score_name: str = "episode return"
+    train_time: float = 0.0
+    checkpoints: list[tuple[int, float, float]] = dataclasses.field(default_factory=list)
 
     @property
     def feedback(self) -> str:
@@ -71,6 +77,7 @@ def train(
     config: PPOConfig | None = None,
     device: str | torch.device = "cpu",
     num_threads: int | None = 1,
+    eval_every: int | None = None,
 ) -> TrainingResult:
     """Trains a PPO policy on ``task`` with ``reward`` and measures the task's own score.
 
@@ -83,6 +90,8 @@ def train(
         device: Where the networks live; physics always runs on the CPU.
         num_threads: torch intra-op threads (1 keeps runs reproducible and leaves the other
             cores to parallel candidates); None leaves torch's setting alone.
+        eval_every: Also evaluate every this many frames (``checkpoints``); None: only at
+            the end.
 
     Returns:
         A :class:`TrainingResult`. A crash inside training (for example the reward code
@@ -99,13 +108,14 @@ def train(
     start = time.perf_counter()
     source = reward if isinstance(reward, str) else "program"
     try:
-        curves, used, scores = _run(spec, reward, frames, seed, cfg, torch.device(device))
+        run = _run(spec, reward, frames, seed, cfg, torch.device(device), eval_every)
     except Exception as exc:  # noqa: BLE001 - a failed candidate is a result, not a crash
         return TrainingResult(spec.name, source, False, math.nan, 0.0, [], {}, 0,
                               time.perf_counter() - start, seed, _describe(exc), spec.score_name)
-    score = float(np.mean(scores))
-    return TrainingResult(spec.name, source, True, score, spec.scale_score(score), scores,
-                          curves, used, time.perf_counter() - start, seed, None, spec.score_name)
+    score = float(np.mean(run.scores))
+    return TrainingResult(spec.name, source, True, score, spec.scale_score(score), run.scores,
+                          run.curves, run.frames, time.perf_counter() - start, seed, None,
+                          spec.score_name, run.train_time, run.checkpoints)
 
 
 def fit_config(cfg: PPOConfig, frames: int) -> PPOConfig:
@@ -141,7 +151,17 @@ def _components(reward) -> tuple[str, ...]:
     return tuple(getattr(reward, "component_names", ()) or ())
 
 
-def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device: torch.device):
+@dataclasses.dataclass
+class _Run:
+    curves: dict[str, Curve] = dataclasses.field(default_factory=dict)
+    frames: int = 0
+    train_time: float = 0.0
+    scores: list[float] = dataclasses.field(default_factory=list)
+    checkpoints: list[tuple[int, float, float]] = dataclasses.field(default_factory=list)
+
+
+def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device: torch.device,
+         eval_every: int | None) -> _Run:
     torch.manual_seed(seed)
     names = _components(reward)
 
@@ -153,25 +173,31 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
     updater = PPOUpdater(actor, critic, cfg, seed)
     total = math.ceil(frames / cfg.frames_per_batch) * cfg.frames_per_batch
     fns = [lambda w=w: env_fn(w) for w in range(cfg.collector_workers)]
-    collector = make_collector(fns[0] if cfg.collector_workers == 1 else fns, actor, cfg,
+    collector = make_collector(probe if cfg.collector_workers == 1 else fns, actor, cfg,
                                total, device)
-    curves: dict[str, Curve] = {}
-    used = 0
+    run, next_eval = _Run(), eval_every or math.inf
+    eval_seed = seed + 1_000_003
     try:
+        tick = time.perf_counter()
         for data in collector:
-            used += data.numel()
-            _record(curves, data, used, probe.episode_stat_names, names)
+            run.frames += data.numel()
+            _record(run.curves, data, run.frames, names)
             updater.update(data)
             collector.update_policy_weights_()
+            run.train_time += time.perf_counter() - tick
+            if run.frames >= next_eval:
+                scores = evaluate(spec, actor, reward, names, cfg.eval_episodes, eval_seed)
+                run.checkpoints.append((run.frames, run.train_time, float(np.mean(scores))))
+                next_eval += eval_every
+            tick = time.perf_counter()
     finally:
         collector.shutdown()
-    scores = evaluate(spec, actor, reward, names, cfg.eval_episodes, seed + 1_000_003)
-    probe.close()
-    return curves, used, scores
+    run.scores = evaluate(spec, actor, reward, names, cfg.eval_episodes, eval_seed)
+    return run
 
 
 def _record(curves: dict[str, Curve], data: TensorDictBase, frames: int,
-            stat_names: tuple[str, ...], components: tuple[str, ...]) -> None:
+            components: tuple[str, ...]) -> None:
     nxt = data["next"]
     curves.setdefault("reward", []).append((frames, float(nxt["reward"].mean())))
     comps = nxt["components"]

@@ -1,0 +1,43 @@
+"""A third-party searcher in a few lines, using only the public API.
+
+"Hill climber": start from two random inits, then always mutate the best node so far, and
+cross it with the runner-up every third step. Run: python examples/custom_agent.py
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+import agents
+import rf_gym  # noqa: F401  (registers the env)
+
+
+class HillClimber(agents.Agent):
+    """Mutates the best candidate; every third step crosses it with the runner-up."""
+
+    name = "hill-climber"
+
+    def act(self, obs, info):
+        tree = info["tree"]
+        elites = tree.elites(2)
+        if len(tree) <= 2 or not elites:
+            return agents.make_action("init", rf_gym.ROOT, tree.capacity)
+        if len(elites) == 2 and len(tree) % 3 == 0:
+            return agents.make_action("crossover", elites[0].id, tree.capacity,
+                                      partners=(elites[1].id,))
+        return agents.make_action("mutation", elites[0].id, tree.capacity)
+
+
+agents.register("hill-climber", HillClimber, overwrite=True)
+
+if __name__ == "__main__":
+    env = gym.make("rf_gym/RewardDesign-v0", task="pendulum-swingup", budget=5,
+                   frames_per_candidate=4096)
+    agent = agents.make("hill-climber", seed=0)
+    obs, info = env.reset(seed=0)
+    done = False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(agent.act(obs, info))
+        print(info["node"]["id"], info["node"]["operator"], f"{info['node']['scaled_score']:.3f}")
+        done = terminated or truncated
+    print(env.unwrapped.render() if env.unwrapped.render_mode else env.unwrapped.tree.best())
