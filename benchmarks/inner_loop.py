@@ -149,7 +149,7 @@ def sb3_train(task: str, frames: int, seed: int, n_envs: int, eval_every: int | 
 
 def rf_time_to_target(task: str, frames: int, seed: int, target: float, every: int):
     result = train(task, "native", frames=frames, seed=seed, eval_every=every)
-    for f, t, score in result.checkpoints:
+    for _frames, t, score in result.checkpoints:
         if score >= target:
             return t
     return None

@@ -6,10 +6,12 @@ import dataclasses
 import json
 import sys
 from pathlib import Path
+
 import tyro
 
 import envs
 from rf_gym.experiment import RunConfig, load_config, run_search
+from rf_gym.report.compare import CompareConfig, compare
 
 
 @dataclasses.dataclass
@@ -49,6 +51,14 @@ class RunArgs(RunConfig):
     are not redone)."""
     no_progress: bool = False
     """Hide the progress bar."""
+
+
+@dataclasses.dataclass
+class CompareArgs(CompareConfig):
+    """Compare searchers on one task: equal budget, designer and seeds; table and plot."""
+
+    no_progress: bool = False
+    """Hide the progress bars."""
 
 
 @dataclasses.dataclass
@@ -137,6 +147,23 @@ def cmd_run(args: RunArgs) -> int:
     return 0
 
 
+def cmd_compare(args: CompareArgs) -> int:
+    import agents
+    from rf_gym.report.compare import format_table, plot_curves
+
+    _task_or_exit(args.task)
+    unknown = [a for a in args.agents if a not in agents.list_agents()]
+    if unknown:
+        raise SystemExit(f"error: unknown agents {unknown}; registered: {agents.list_agents()}")
+    cfg = CompareConfig(**{f.name: getattr(args, f.name)
+                           for f in dataclasses.fields(CompareConfig)})
+    result = compare(cfg, lambda name, seed: agents.make(name, seed=seed),
+                     progress=not args.no_progress)
+    print(format_table(result["table"]))
+    print(f"plot: {plot_curves([result], cfg.out / f'{cfg.task}-curves.png')}")
+    return 0
+
+
 def cmd_show(args: ShowArgs) -> int:
     from rf_gym.tree import SearchTree
 
@@ -168,6 +195,7 @@ COMMANDS = {
     "tasks": (TasksArgs, cmd_tasks),
     "agents": (AgentsArgs, cmd_agents),
     "run": (RunArgs, cmd_run),
+    "compare": (CompareArgs, cmd_compare),
     "show": (ShowArgs, cmd_show),
 }
 

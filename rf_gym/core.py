@@ -114,8 +114,10 @@ class SearchCore:
         mask[PATH_REASONING, ok] = 1
         if len(ok) >= 2:
             mask[CROSSOVER, ok] = 1
+        top = self.tree.top_ancestors()
+        subtrees_with_ok = {top[i] for i in ok}
         for nid in ok:
-            mask[DIFFERENT_THOUGHT, nid] = bool(self._other_subtrees(nid))
+            mask[DIFFERENT_THOUGHT, nid] = bool(subtrees_with_ok - {top[nid]})
         return mask
 
     def observation(self, mask: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -177,15 +179,10 @@ class SearchCore:
         return chosen
 
     # ------------------------------------------------------------- partners
-    @staticmethod
-    def _top_ancestor(tree: SearchTree, node_id: int) -> int:
-        path = [tree[node_id], *tree.ancestors(node_id)]
-        return path[-2].id if len(path) >= 2 else node_id
-
     def _other_subtrees(self, node_id: int, tree: SearchTree | None = None) -> list[int]:
         """Best ok node of each root subtree other than the node's own."""
         tree = self.tree if tree is None else tree
-        mine = self._top_ancestor(tree, node_id)
+        mine = tree.top_ancestors()[node_id]
         out = []
         for child in tree.children(ROOT):
             if child.id == mine:

@@ -76,11 +76,11 @@ class RewardDesignParallelEnv(ParallelEnv):
     def tree(self):
         return self.core.tree
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019 - PettingZoo's documented pattern
+    @functools.cache  # noqa: B019 - PettingZoo's documented pattern
     def observation_space(self, agent: str):
         return observation_space(self.core.capacity, self.core.budget)
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019
+    @functools.cache  # noqa: B019
     def action_space(self, agent: str):
         return action_space(self.core.capacity)
 

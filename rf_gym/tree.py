@@ -220,6 +220,13 @@ class SearchTree:
             stack.extend(self._children[nid])
         return out
 
+    def top_ancestors(self) -> list[int]:
+        """For every node, the root child whose subtree holds it (the root maps to itself)."""
+        top = [ROOT] * len(self.nodes)
+        for node in self.nodes[1:]:
+            top[node.id] = node.id if node.parent == ROOT else top[node.parent]
+        return top
+
     def visits(self, node_id: int) -> int:
         """Simulations through a node: the size of its subtree (each expansion is one)."""
         return len(self.subtree(node_id))

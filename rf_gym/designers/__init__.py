@@ -24,7 +24,6 @@ from rf_gym.designers.base import (
     Usage,
 )
 from rf_gym.designers.llm import LLMDesigner
-
 from rf_gym.designers.programmatic import ProgrammaticDesigner
 
 __all__ = [

@@ -71,7 +71,7 @@ def read_feedback(node: Any, terms: list[Term]) -> dict[int, Signal]:
     return {
         i: Signal(
             names[i],
-            fb._is_flat(v),
+            fb.is_flat(v),
             len(means) > 1 and means[i] / total > fb.DOMINANT_SHARE,
             means[i] / total,
             means[i] / max(abs(terms[i]["weight"]), 1e-8),

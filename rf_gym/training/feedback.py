@@ -57,7 +57,7 @@ def _line(label: str, values: list[float], opts: FeedbackOptions) -> str:
 MIN_POINTS_FOR_TREND = 3
 
 
-def _is_flat(values: list[float]) -> bool:
+def is_flat(values: list[float]) -> bool:
     if len(values) < MIN_POINTS_FOR_TREND:
         return False
     lo, hi = min(values), max(values)
@@ -73,7 +73,7 @@ def component_tips(components: dict[str, list[float]]) -> list[str]:
     for name, values in components.items():
         if not values:
             continue
-        if _is_flat(values):
+        if is_flat(values):
             tips.append(f"Component '{name}' barely changes during training: rescale it, "
                         "change its temperature, or drop it.")
         if len(means) > 1 and means[name] / total > DOMINANT_SHARE:
@@ -101,8 +101,7 @@ def build_feedback(result, options: FeedbackOptions | None = None) -> str:
         if key in curves:
             lines.append(_line(label, [v for _, v in curves[key]], opts))
     lines.append(f"Final task score (deterministic evaluation, {len(result.eval_scores)} "
-                 f"episodes): {_fmt(result.score)} (scaled to [0, 1]: "
-                 f"{result.scaled_score:.3f})")
+                 f"episodes): {_fmt(result.score)} (scaled: {result.scaled_score:.3f})")
     if opts.tips:
         lines += _tips(result, components)
     return "\n".join(lines)

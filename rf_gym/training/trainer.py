@@ -130,7 +130,8 @@ def fit_config(cfg: PPOConfig, frames: int) -> PPOConfig:
 def _check_reward(reward, spec: TaskSpec) -> None:
     if isinstance(reward, str):
         if reward not in ("native", "sparse"):
-            raise ValueError(f"reward must be 'native', 'sparse' or a RewardProgram, got {reward!r}")
+            raise ValueError("reward must be 'native', 'sparse' or a RewardProgram, "
+                             f"got {reward!r}")
         if reward == "native" and not spec.has_native_reward:
             raise ValueError(f"task {spec.name!r} has no native reward (it is a novel task); "
                              "use 'sparse' or a reward program")

@@ -1,0 +1,97 @@
+"""The meta-environment's own cost per step, training excluded, at 64 and 512 nodes.
+
+Training is replaced by an instant stand-in (this measures everything else: the designer's
+proposal, the sandbox's compile and forked smoke test, self-verify, partner choice, the
+SQLite commit, the mask and the observation). Each part is timed separately too. The
+baseline is the same step with the bookkeeping alone (designer and sandbox excluded), so
+the ratio says where the time goes. Usage:
+    python benchmarks/meta_env_overhead.py [--sizes 64 512] [--steps 30]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+
+import numpy as np
+
+import agents
+import rf_gym
+from rf_gym import InlineExecutor
+from rf_gym.training import TrainingResult
+
+
+def instant_train(job):
+    """No training: a score drawn from the job seed, so the tree grows realistically."""
+    rng = np.random.default_rng(job.seed)
+    scaled = float(rng.uniform())
+    return TrainingResult(job.task, "program", True, scaled * 1000, scaled, [scaled * 1000],
+                          {"score": [(1, scaled)], "reward": [(1, 0.1)]}, 1, 0.0, job.seed)
+
+
+def grow(env, agent, n_nodes: int):
+    obs, info = env.reset(seed=0)
+    while len(env.unwrapped.tree) < n_nodes:
+        obs, _, _, _, info = env.step(agent.act(obs, info))
+    return obs, info
+
+
+def time_steps(env, agent, obs, info, steps: int) -> list[float]:
+    times = []
+    for _ in range(steps):
+        action = agent.act(obs, info)
+        start = time.perf_counter()
+        obs, _, _, _, info = env.step(action)
+        times.append(time.perf_counter() - start)
+    return times
+
+
+def time_parts(core, steps: int) -> dict[str, float]:
+    tree = core.tree
+    parts = {}
+    start = time.perf_counter()
+    for _ in range(steps):
+        core.action_mask()
+    parts["mask_ms"] = (time.perf_counter() - start) / steps * 1e3
+    start = time.perf_counter()
+    for _ in range(steps):
+        tree.arrays()
+    parts["tree_arrays_ms"] = (time.perf_counter() - start) / steps * 1e3
+    from rf_gym.reward import compile_reward
+
+    code = tree.best().code
+    start = time.perf_counter()
+    for _ in range(steps):
+        compile_reward(code, core.task)
+    parts["sandbox_compile_and_smoke_ms"] = (time.perf_counter() - start) / steps * 1e3
+    return parts
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", nargs="+", type=int, default=[64, 512])
+    parser.add_argument("--steps", type=int, default=30)
+    parser.add_argument("--agent", default="mcts")
+    args = parser.parse_args()
+    report = {}
+    for size in args.sizes:
+        with tempfile.TemporaryDirectory() as run_dir:
+            env = rf_gym.RewardDesignEnv("cartpole-swingup", budget=size + args.steps + 1,
+                                         executor=InlineExecutor(instant_train), run_dir=run_dir)
+            agent = agents.make(args.agent, seed=0)
+            obs, info = grow(env, agent, size)
+            step_ms = np.array(time_steps(env, agent, obs, info, args.steps)) * 1e3
+            parts = time_parts(env.core, args.steps)
+            env.close()
+        report[size] = {"step_ms_median": float(np.median(step_ms)),
+                        "step_ms_p90": float(np.percentile(step_ms, 90)), **parts,
+                        "goal_ms": 20.0}
+        report[size]["ratio_to_goal"] = report[size]["step_ms_median"] / 20.0
+        print(f"{size} nodes: {json.dumps(report[size])}", flush=True)
+    print(json.dumps(report))
+
+
+if __name__ == "__main__":
+    main()

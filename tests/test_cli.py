@@ -1,0 +1,92 @@
+"""CLI smoke tests at a tiny budget, with real training (few frames)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+import agents
+import envs
+from rf_gym.cli import main
+from rf_gym.tree import SearchTree
+
+REWARD_FILE = '''
+import torch
+
+def compute_reward(state, action):
+    upright = (state["pole_angle_cos"] + 1.0) / 2.0
+    return upright, {"upright": upright}
+'''
+
+
+def test_tasks_and_agents_list_everything(capsys):
+    assert main(["tasks"]) == 0
+    out = capsys.readouterr().out
+    assert all(name in out for name in envs.list_tasks())
+    assert main(["agents"]) == 0
+    out = capsys.readouterr().out
+    assert all(name in out for name in agents.list_agents())
+
+
+def test_train_a_reward_file(tmp_path, capsys):
+    path = tmp_path / "reward.py"
+    path.write_text(REWARD_FILE)
+    out_json = tmp_path / "result.json"
+    code = main(["train", "--task", "cartpole-swingup", "--reward", str(path), "--frames",
+                 "2048", "--json-out", str(out_json)])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "score (episode return):" in out and "upright (mean per step)" in out
+    assert json.loads(out_json.read_text())["ok"] is True
+
+
+def test_train_rejects_bad_code_before_training(tmp_path, capsys):
+    path = tmp_path / "bad.py"
+    path.write_text("import os\ndef compute_reward(state, action):\n    return 0, {}\n")
+    assert main(["train", "--reward", str(path), "--frames", "2048"]) == 2
+    err = capsys.readouterr().err
+    assert "rejected; no training was started" in err and "line 1" in err
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["train", "--task", "cartpol"], "unknown task 'cartpol'"),
+    (["train", "--reward", "nowhere.py"], "neither 'native', 'sparse' nor a file"),
+    (["train", "--task", "ant-lie-down", "--reward", "native"], "has no native reward"),
+    (["run", "--agent", "mtcs", "--budget", "1"], "unknown agent 'mtcs'"),
+    (["show", "--run", "/nonexistent"], "no search tree at"),
+])
+def test_bad_input_gets_a_clear_error(argv, message, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit, match=message):
+        main(argv)
+
+
+def test_run_resume_and_show(tmp_path, capsys):
+    out = tmp_path / "demo"
+    argv = ["run", "--task", "cartpole-swingup", "--agent", "mcts", "--budget", "3",
+            "--seed", "0", "--frames", "1024", "--workers", "2", "--out", str(out),
+            "--no-progress"]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "best: node" in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["candidates"] == 3 and len(summary["best_scaled_score_curve"]) == 3
+    for node_dir in sorted((out / "candidates").iterdir()):
+        assert "compute_reward" in (node_dir / "reward.py").read_text()
+        assert (node_dir / "feedback.txt").read_text()
+    before = [n.code for n in SearchTree.load(out).nodes]
+    assert main(["run", "--resume", str(out), "--no-progress"]) == 0
+    assert [n.code for n in SearchTree.load(out).nodes] == before  # nothing redone
+    assert main(["show", "--run", str(out)]) == 0
+    assert "best: node" in capsys.readouterr().out
+
+
+def test_console_script_help():
+    result = subprocess.run([sys.executable, "-m", "rf_gym.cli", "--help"],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0
+    for sub in ("train", "run", "compare", "show", "tasks", "agents"):
+        assert sub in result.stdout

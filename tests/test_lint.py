@@ -1,0 +1,24 @@
+"""The code style gate: ruff, and the small-files rule (no module over ~400 lines)."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+MAX_LINES = 420
+
+
+@pytest.mark.skipif(shutil.which("ruff") is None, reason="ruff is in the dev extra")
+def test_ruff_is_clean():
+    result = subprocess.run(["ruff", "check", str(ROOT)], capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout
+
+
+def test_no_module_is_too_long():
+    long = {str(p.relative_to(ROOT)): n for p in ROOT.glob("[!.]*/**/*.py")
+            if ".venv" not in p.parts and (n := len(p.read_text().splitlines())) > MAX_LINES}
+    assert not long, f"split these modules: {long}"

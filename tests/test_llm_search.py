@@ -1,0 +1,62 @@
+"""A whole search with the LLM designer against a real loopback chat-completions server."""
+
+from __future__ import annotations
+
+import fake_llm_server as fake
+import gymnasium as gym
+import pytest
+
+import agents
+import rf_gym
+from rf_gym.designers import LLMDesigner
+
+PRICES = {"fake-model": (2.0, 8.0)}
+
+
+def search(server, cache_dir, executor, budget=4):
+    designer = LLMDesigner(base_url=server.base_url, model="fake-model", prices=PRICES,
+                           cache_dir=cache_dir, backoff_base=0.001, request_timeout=5.0)
+    env = gym.make(rf_gym.ENV_ID, task="cartpole-swingup", designer=designer, budget=budget,
+                   executor=executor)
+    agent = agents.make("greedy", samples_per_iteration=2)
+    obs, info = env.reset(seed=0)
+    done = False
+    while not done:
+        obs, _, term, trunc, info = env.step(agent.act(obs, info))
+        done = term or trunc
+    return env.unwrapped.tree
+
+
+def test_llm_search_records_usage_and_replays_from_cache(tmp_path, fake_executor, monkeypatch):
+    monkeypatch.delenv("OPENAI_API_KEY", raising=False)
+    with fake.FakeLLMServer() as server:
+        first = search(server, tmp_path / "cache", fake_executor)
+        calls = server.request_count
+        # propose + self-verify + thought-align per candidate
+        assert calls == 3 * 4
+        for node in first.candidates:
+            assert node.ok and "compute_reward" in node.code
+            assert node.prompt_tokens > 0 and node.completion_tokens > 0
+            expected = (node.prompt_tokens * 2.0 + node.completion_tokens * 8.0) / 1e6
+            assert node.cost == pytest.approx(expected)
+            assert node.thought.startswith("Aligned thought")
+            assert node.self_verify == pytest.approx(0.5)
+        second = search(server, tmp_path / "cache", fake_executor)
+        assert server.request_count == calls  # served entirely from the cache
+    assert [n.code for n in second.nodes] == [n.code for n in first.nodes]
+    assert all(n.cost == 0.0 for n in second.candidates)
+    assert [n.prompt_tokens for n in second.nodes] == [n.prompt_tokens for n in first.nodes]
+
+
+def test_llm_without_usable_code_becomes_a_failed_node(tmp_path, fake_executor, monkeypatch):
+    monkeypatch.delenv("OPENAI_API_KEY", raising=False)
+    with fake.FakeLLMServer() as server:
+        server.push(*[fake.Reply(fake.NO_CODE_REPLY)] * 4)
+        designer = LLMDesigner(base_url=server.base_url, model="fake-model", max_retries=3,
+                               backoff_base=0.001, request_timeout=5.0)
+        env = gym.make(rf_gym.ENV_ID, task="cartpole-swingup", designer=designer, budget=2,
+                       executor=fake_executor)
+        obs, info = env.reset(seed=0)
+        obs, reward, *_, info = env.step(agents.make("random").act(obs, info))
+    assert info["node"]["status"] == "failed" and reward == 0.0
+    assert "no usable reward code after 4 replies" in info["node"]["error"]

@@ -1,0 +1,127 @@
+"""The inner trainer: batched env specs, PPO runs, determinism, failures, feedback."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+import envs
+from rf_gym.reward import compile_reward
+from rf_gym.training import BatchedTaskEnv, FeedbackOptions, PPOConfig, build_feedback, train
+
+UPRIGHT = '''
+def compute_reward(state, action):
+    upright_temperature = 0.5
+    upright = torch.exp((state["pole_angle_cos"] - 1.0) / upright_temperature)
+    effort = -0.01 * (action ** 2).sum(dim=-1)
+    return upright + effort, {"upright": upright, "effort": effort}
+'''
+
+FAILS_AT_TRAINING_BATCH = '''
+def compute_reward(state, action):
+    r = state["pole_angle_cos"]
+    batch = r.shape[0]
+    scale = 1 // (batch - 16)
+    return r * scale, {"r": r}
+'''
+
+SMALL = PPOConfig(num_envs=8, frames_per_batch=1024, minibatch_size=256, epochs=2,
+                  eval_episodes=2)
+
+
+@pytest.mark.parametrize("task", envs.list_tasks())
+def test_batched_env_specs_hold_on_every_task(task):
+    spec = envs.make_task(task)
+    env = BatchedTaskEnv(spec, 3, "sparse")
+    check_env_specs(env, seed=0)
+    td = env.rollout(5)
+    assert td["next", "observation"].shape == (3, 5, spec.observation_dim)
+    assert torch.isfinite(td["next", "reward"]).all()
+    env.close()
+
+
+def test_program_reward_trains_and_logs_components():
+    task = envs.make_task("cartpole-swingup")
+    program = compile_reward(UPRIGHT, task)
+    result = train(task, program, frames=2048, seed=0, config=SMALL)
+    assert result.ok and result.frames == 2048 and result.reward == "program"
+    assert set(result.curves) >= {"reward", "component/upright", "component/effort"}
+    assert all(0.0 < v <= 1.0 for _, v in result.curves["component/upright"])
+    assert len(result.eval_scores) == 2 and 0 <= result.scaled_score <= 1
+    assert "upright (mean per step)" in result.feedback
+    assert result.score == pytest.approx(np.mean(result.eval_scores))
+
+
+def test_same_seed_same_result_and_seeds_differ():
+    a = train("pendulum-swingup", "native", frames=2048, seed=3, config=SMALL)
+    b = train("pendulum-swingup", "native", frames=2048, seed=3, config=SMALL)
+    c = train("pendulum-swingup", "native", frames=2048, seed=4, config=SMALL)
+    assert a.score == b.score and a.curves == b.curves
+    assert a.curves != c.curves
+
+
+def test_crash_inside_training_is_a_failed_result():
+    task = envs.make_task("cartpole-swingup")
+    program = compile_reward(FAILS_AT_TRAINING_BATCH, task)  # the smoke test uses B=8
+    result = train(task, program, frames=2048, seed=0, config=PPOConfig(eval_episodes=2))
+    assert not result.ok and math.isnan(result.score) and result.scaled_score == 0.0
+    assert "reward code failed during training" in result.error and "line 5" in result.error
+    assert "Error:" in result.feedback
+
+
+@pytest.mark.parametrize(("reward", "task", "message"), [
+    ("shaped", "cartpole-swingup", "reward must be 'native', 'sparse' or a RewardProgram"),
+    ("native", "ant-lie-down", "has no native reward"),
+    (42, "cartpole-swingup", "got int"),
+])
+def test_bad_reward_arguments_are_refused(reward, task, message):
+    with pytest.raises((ValueError, TypeError), match=message):
+        train(task, reward, frames=1024)
+
+
+def test_bad_config_is_refused():
+    with pytest.raises(ValueError, match="multiple of num_envs"):
+        PPOConfig(num_envs=16, frames_per_batch=1000)
+    with pytest.raises(ValueError, match="activation must be one of"):
+        PPOConfig(activation="gelu")
+
+
+def test_feedback_tips_and_switches():
+    task = envs.make_task("cartpole-swingup")
+    result = train(task, compile_reward(UPRIGHT, task), frames=2048, seed=0, config=SMALL)
+    result.curves["component/effort"] = [(i, 0.001) for i in range(12)]
+    result.curves["component/upright"] = [(i, float(i)) for i in range(12)]
+    text = build_feedback(result)
+    assert "Component 'effort' barely changes" in text
+    assert "Component 'upright'" in text and "dominates" in text
+    assert text.count("[") >= 3  # trajectories shown
+    bare = build_feedback(result, FeedbackOptions(trajectories=False, statistics=False,
+                                                  tips=False))
+    assert "[" not in bare and "Max:" not in bare and "Analysis tips" not in bare
+
+
+def random_policy_score(task_name: str, episodes: int = 8) -> float:
+    spec = envs.make_task(task_name)
+    rng = np.random.default_rng(0)
+    scores = []
+    for ep in range(episodes):
+        inst = spec.make()
+        inst.reset(seed=ep)
+        total, done = 0.0, False
+        while not done:
+            r = inst.step(rng.uniform(-1, 1, spec.action_dim))
+            total, done = total + r.fitness, r.terminated or r.truncated
+        scores.append(total)
+    return float(np.mean(scores))
+
+
+@pytest.mark.slow
+def test_native_cartpole_swingup_beats_a_random_policy():
+    """The issue's bar: default frames on native reward end clearly above random."""
+    trained = train("cartpole-swingup", "native", seed=0)
+    random_score = random_policy_score("cartpole-swingup")
+    assert trained.score > 3 * random_score, (trained.score, random_score)
