@@ -131,8 +131,8 @@ def cmd_run(args: RunArgs) -> int:
         **{f.name: getattr(args, f.name) for f in dataclasses.fields(RunConfig)})
     _task_or_exit(cfg.task)
     try:
-        agent = agents.make(cfg.agent, seed=cfg.seed)
-    except KeyError as exc:
+        agent = agents.make(cfg.agent, seed=cfg.seed, **cfg.agent_kwargs())
+    except (KeyError, TypeError, ValueError) as exc:
         raise SystemExit(f"error: {exc.args[0]}") from None
     summary = run_search(cfg, agent, resume=resume, progress=not args.no_progress)
     best = summary["best"]

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from rf_gym.parallel_env import RewardDesignParallelEnv
+from rf_gym.training import FeedbackOptions
 from rf_gym.tree import Node, SearchTree
 
 CONFIG_NAME = "config.json"
@@ -46,9 +47,29 @@ class RunConfig:
     """Model name for `--designer llm` (or RF_GYM_LLM_MODEL)."""
     out: Path | None = None
     """Run folder (default: runs/<task>-<agent>-s<seed>)."""
+    self_verify: bool = True
+    """Ask the designer to rate each candidate before training (ablation: --no-self-verify)."""
+    thought_align: bool = True
+    """Ask the designer to realign thoughts after training (ablation: --no-thought-align)."""
+    feedback_trajectories: bool = True
+    """Feedback shows values at evenly spaced points of training."""
+    feedback_statistics: bool = True
+    """Feedback shows max, mean and min."""
+    feedback_tips: bool = True
+    """Feedback ends with the analysis tips."""
+    operators: tuple[str, ...] = ()
+    """MCTS ablation: the operators its expansion may use (default: all)."""
 
     def run_dir(self) -> Path:
         return self.out or Path("runs") / f"{self.task}-{self.agent}-s{self.seed}"
+
+    def agent_kwargs(self) -> dict[str, Any]:
+        """Agent arguments this config sets (the MCTS operator subset)."""
+        return {"operators": tuple(self.operators)} if self.operators else {}
+
+    def feedback(self) -> FeedbackOptions:
+        return FeedbackOptions(self.feedback_trajectories, self.feedback_statistics,
+                               self.feedback_tips)
 
     def designer_kwargs(self) -> dict[str, Any]:
         if self.designer != "llm":
@@ -72,6 +93,7 @@ def load_config(run_dir: str | Path) -> RunConfig:
         raise FileNotFoundError(f"{run_dir} is not an rf_gym run folder (no {CONFIG_NAME})")
     record = json.loads(path.read_text())
     record["out"] = Path(record["out"]) if record.get("out") else Path(run_dir)
+    record["operators"] = tuple(record.get("operators", ()))
     return RunConfig(**record)
 
 
@@ -80,7 +102,8 @@ def make_env(cfg: RunConfig, resume: bool = False, **kwargs: Any) -> RewardDesig
     return RewardDesignParallelEnv(
         task=cfg.task, designer=cfg.designer, slots=cfg.slots, budget=cfg.budget,
         frames_per_candidate=cfg.frames, run_dir=cfg.run_dir(), workers=cfg.workers,
-        resume=resume, designer_kwargs=cfg.designer_kwargs(), **kwargs)
+        resume=resume, designer_kwargs=cfg.designer_kwargs(), self_verify=cfg.self_verify,
+        thought_align=cfg.thought_align, feedback=cfg.feedback(), **kwargs)
 
 
 def run_search(cfg: RunConfig, agent, *, resume: bool = False, progress: bool = True,

@@ -91,3 +91,15 @@ def test_human_normalized_score():
     assert human_normalized(60.0, {"human": 110.0, "sparse": 10.0}) == pytest.approx(0.5)
     assert human_normalized(0.7, {"human": None, "sparse": 0.2}) == pytest.approx(0.5)
     assert math.isnan(human_normalized(1.0, {"human": 5.0, "sparse": 5.0}))
+
+
+def test_ablation_switches_reach_the_env_and_agent(tmp_path, fake_executor):
+    cfg = RunConfig(agent="mcts", budget=8, self_verify=False, thought_align=False,
+                    feedback_tips=False, operators=("init", "mutation"), out=tmp_path / "a")
+    agent = agents.make("mcts", **cfg.agent_kwargs())
+    run_search(cfg, agent, progress=False, env_kwargs={"executor": fake_executor})
+    tree = SearchTree.load(cfg.run_dir())
+    assert {n.operator for n in tree.candidates} == {"init", "mutation"}
+    assert all(n.self_verify == 0.0 for n in tree.candidates)
+    assert all("Analysis tips" not in n.feedback for n in tree.candidates)
+    assert load_config(cfg.run_dir()) == cfg

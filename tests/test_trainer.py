@@ -125,3 +125,11 @@ def test_native_cartpole_swingup_beats_a_random_policy():
     trained = train("cartpole-swingup", "native", seed=0)
     random_score = random_policy_score("cartpole-swingup")
     assert trained.score > 3 * random_score, (trained.score, random_score)
+
+
+def test_two_collector_workers_train():
+    cfg = PPOConfig(num_envs=8, frames_per_batch=1024, minibatch_size=256, epochs=1,
+                    eval_episodes=2, collector_workers=2)
+    result = train("pendulum-swingup", "native", frames=2048, seed=0, config=cfg)
+    assert result.ok, result.error
+    assert result.frames == 2048

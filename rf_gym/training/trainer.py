@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 import traceback
@@ -166,14 +167,16 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
     torch.manual_seed(seed)
     names = _components(reward)
 
-    def env_fn(worker: int = 0) -> BatchedTaskEnv:
-        return BatchedTaskEnv(spec, cfg.num_envs, reward, names, seed=seed * 7919 + worker)
+    def env_fn(worker: int = 0):
+        # a partial, not a closure: collector worker processes may need to pickle it
+        return functools.partial(BatchedTaskEnv, spec, cfg.num_envs, reward, names,
+                                 seed=seed * 7919 + worker)
 
-    probe = env_fn()
+    probe = env_fn()()
     actor, critic = make_actor_critic(probe, cfg, device)
     updater = PPOUpdater(actor, critic, cfg, seed)
     total = math.ceil(frames / cfg.frames_per_batch) * cfg.frames_per_batch
-    fns = [lambda w=w: env_fn(w) for w in range(cfg.collector_workers)]
+    fns = [env_fn(w) for w in range(cfg.collector_workers)]
     collector = make_collector(probe if cfg.collector_workers == 1 else fns, actor, cfg,
                                total, device)
     run, next_eval = _Run(), eval_every or math.inf
