@@ -172,8 +172,7 @@ def cmd_show(args: ShowArgs) -> int:
     except FileNotFoundError as exc:
         raise SystemExit(f"error: {exc}") from None
     print(f"task: {tree.task}  nodes: {len(tree) - 1}/{tree.capacity - 1}  meta: {tree.meta}")
-    for node in tree.candidates:
-        print("  " * (node.depth - 1) + node.summary())
+    print(tree.render())
     best = tree.best()
     if best is not None:
         print(f"\nbest: node {best.id}, score {best.score:.2f} "

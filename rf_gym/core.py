@@ -99,6 +99,18 @@ class SearchCore:
                 raise ValueError(f"cannot resume {self.run_dir}: it was run with {key}="
                                  f"{stored.get(key)!r}, this run asks for {key}={mine!r}")
 
+    def info(self, steps: int) -> dict[str, Any]:
+        """The ``info`` entries both front ends share."""
+        return {"tree": self.tree, "budget_left": self.budget_left,
+                "best_scaled_score": self.tree.best_scaled_score(), "steps": steps}
+
+    def render(self) -> str:
+        return self.tree.render()
+
+    def close(self) -> None:
+        self.tree.close()
+        self.executor.close()
+
     @property
     def budget_left(self) -> int:
         return self.capacity - len(self.tree)

@@ -204,17 +204,11 @@ class RewardDesignEnv(gym.Env):
         return self.core.observation(mask), 0.0, False, truncated, info
 
     def _info(self, **extra: Any) -> dict[str, Any]:
-        best = self.core.tree.best()
-        return {"tree": self.core.tree, "budget_left": self.core.budget_left,
-                "best_scaled_score": 0.0 if best is None else best.scaled_score,
-                "steps": self._steps, **extra}
+        return {**self.core.info(self._steps), **extra}
 
     def render(self) -> str | None:
-        if self.render_mode != "ansi":
-            return None
-        return "\n".join(node.summary() for node in self.core.tree.candidates)
+        return self.core.render() if self.render_mode == "ansi" else None
 
     def close(self) -> None:
-        self.core.tree.close()
-        self.core.executor.close()
+        self.core.close()
         super().close()

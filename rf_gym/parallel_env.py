@@ -135,17 +135,13 @@ class RewardDesignParallelEnv(ParallelEnv):
         return accepted, infos
 
     def _info(self) -> dict[str, Any]:
-        return {"tree": self.core.tree, "budget_left": self.core.budget_left,
-                "best_scaled_score": self.core.tree.best_scaled_score(), "steps": self._steps}
+        return self.core.info(self._steps)
 
     def render(self) -> str | None:
-        if self.render_mode != "ansi":
-            return None
-        return "\n".join(node.summary() for node in self.core.tree.candidates)
+        return self.core.render() if self.render_mode == "ansi" else None
 
     def close(self) -> None:
-        self.core.tree.close()
-        self.core.executor.close()
+        self.core.close()
 
 
 def parallel_env(**kwargs: Any) -> RewardDesignParallelEnv:

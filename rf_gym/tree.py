@@ -281,6 +281,10 @@ class SearchTree:
             sizes[node.parent] += sizes[node.id]
         return sizes
 
+    def render(self) -> str:
+        """One line per candidate, indented by depth."""
+        return "\n".join("  " * (n.depth - 1) + n.summary() for n in self.candidates)
+
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, SearchTree):
             return NotImplemented
