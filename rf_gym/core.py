@@ -260,11 +260,26 @@ class SearchCore:
             if draft["job"] is not None:
                 jobs.append(draft["job"])
             next_id += 1
-        results = iter(self.executor.run(jobs))
-        nodes = []
-        for draft in drafts:
-            result = next(results) if draft["job"] is not None else None
-            nodes.append(self.tree.add(self._finish(draft, result)))
+        return self._add_in_order(drafts, jobs)
+
+    def _add_in_order(self, drafts: list[dict[str, Any]], jobs: list[TrainJob]) -> list[Node]:
+        """Adds (and commits) each node as soon as it and every earlier one are finished."""
+        job_of = {id(d["job"]): i for i, d in enumerate(drafts) if d["job"] is not None}
+        results: dict[int, TrainingResult] = {}
+        nodes: list[Node] = []
+
+        def flush() -> None:
+            while len(nodes) < len(drafts):
+                draft = drafts[len(nodes)]
+                if draft["job"] is not None and len(nodes) not in results:
+                    return
+                nodes.append(self.tree.add(self._finish(draft, results.get(len(nodes)))))
+
+        flush()
+        for index, result in self.executor.run_iter(jobs):
+            results[job_of[id(jobs[index])]] = result
+            flush()
+        flush()
         return nodes
 
     def _design(self, exp: Expansion, node_id: int, pending: list[dict[str, Any]]

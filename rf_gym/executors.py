@@ -15,7 +15,7 @@ import math
 import multiprocessing as mp
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from multiprocessing.connection import wait
 
 from rf_gym.training import PPOConfig, TrainingResult
@@ -88,8 +88,16 @@ class Executor(abc.ABC):
     workers: int = 1
 
     @abc.abstractmethod
+    def run_iter(self, jobs: Sequence[TrainJob]) -> Iterator[tuple[int, TrainingResult]]:
+        """Runs ``jobs`` (concurrently where it can), yielding ``(index, result)`` as each
+        finishes, so a caller can keep finished work before the batch is done."""
+
     def run(self, jobs: Sequence[TrainJob]) -> list[TrainingResult]:
-        """Runs ``jobs`` (concurrently where the executor can) and returns results in order."""
+        """Runs ``jobs`` and returns their results in job order."""
+        results: list[TrainingResult | None] = [None] * len(jobs)
+        for index, result in self.run_iter(jobs):
+            results[index] = result
+        return results  # type: ignore[return-value]
 
     def close(self) -> None:
         """Releases workers (no-op by default)."""
@@ -114,16 +122,14 @@ class InlineExecutor(Executor):
     def __init__(self, train_fn: TrainFn = run_job) -> None:
         self.train_fn = train_fn
 
-    def run(self, jobs: Sequence[TrainJob]) -> list[TrainingResult]:
-        results = []
-        for job in jobs:
+    def run_iter(self, jobs: Sequence[TrainJob]) -> Iterator[tuple[int, TrainingResult]]:
+        for index, job in enumerate(jobs):
             start = time.perf_counter()
             try:
-                results.append(self.train_fn(job))
+                yield index, self.train_fn(job)
             except Exception as exc:  # noqa: BLE001 - a failed candidate is a result
-                results.append(failed_result(job, f"training crashed: {exc!r}",
-                                             time.perf_counter() - start))
-        return results
+                yield index, failed_result(job, f"training crashed: {exc!r}",
+                                           time.perf_counter() - start)
 
 
 def _worker_main(conn, memory_mb: int | None, train_fn: TrainFn) -> None:
@@ -210,8 +216,7 @@ class ProcessExecutor(Executor):
         child.close()
         return _Worker(proc, parent)
 
-    def run(self, jobs: Sequence[TrainJob]) -> list[TrainingResult]:
-        results: list[TrainingResult | None] = [None] * len(jobs)
+    def run_iter(self, jobs: Sequence[TrainJob]) -> Iterator[tuple[int, TrainingResult]]:
         pending = list(range(len(jobs)))[::-1]
         while len(self._pool) < self.workers:
             self._pool.append(self._spawn())
@@ -220,10 +225,11 @@ class ProcessExecutor(Executor):
                 if worker.ready and not worker.busy and pending:
                     worker.index, worker.started = pending.pop(), time.perf_counter()
                     worker.conn.send(jobs[worker.index])
-            self._collect(jobs, results)
-        return results  # type: ignore[return-value]
+            done: dict[int, TrainingResult] = {}
+            self._collect(jobs, done)
+            yield from sorted(done.items())
 
-    def _collect(self, jobs: Sequence[TrainJob], results: list) -> None:
+    def _collect(self, jobs: Sequence[TrainJob], results: dict[int, TrainingResult]) -> None:
         live = [w for w in self._pool if w.busy or not w.ready]
         ready = wait([w.conn for w in live], timeout=0.5)
         for worker in live:

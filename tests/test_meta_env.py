@@ -167,3 +167,23 @@ def test_parallel_slots_share_one_step(fake_executor):
     obs, rewards, terms, truncs, infos = env.step(actions)
     assert sum("illegal_action" in i for i in infos.values()) == 2  # only 1 candidate left
     assert all(terms.values()) and env.agents == []
+
+
+def test_finished_nodes_of_a_batch_are_committed_before_the_batch_ends(tmp_path):
+    from doubles import fake_train
+
+    from rf_gym import Executor
+
+    class DiesMidBatch(Executor):
+        def run_iter(self, jobs):
+            for index, job in enumerate(jobs):
+                if index == 2:
+                    raise KeyboardInterrupt  # the process is killed mid-batch
+                yield index, fake_train(job)
+
+    env = rf_gym.parallel_env(task="cartpole-swingup", slots=4, budget=4,
+                              executor=DiesMidBatch(), run_dir=tmp_path)
+    env.reset(seed=0)
+    with pytest.raises(KeyboardInterrupt):
+        env.step({a: act(0, 0, 5) for a in env.agents})
+    assert len(SearchTree.load(tmp_path)) == 3  # root + the two finished candidates
