@@ -47,6 +47,18 @@ class Expansion:
     partners: tuple[int, ...] = ()
 
 
+@dataclasses.dataclass
+class _Draft:
+    """A designed node waiting for its training (``job`` is None when it already failed)."""
+
+    node: Node
+    proposal: Proposal
+    error: str | None
+    job: TrainJob | None
+    context: SearchTree
+    start: float
+
+
 def derive_seed(run_seed: int, node_id: int, stream: int) -> int:
     """A 32-bit seed for one node and one purpose, independent of evaluation order."""
     return int(np.random.SeedSequence([run_seed, node_id, stream]).generate_state(1)[0])
@@ -245,45 +257,38 @@ class SearchCore:
         """Mutations of one node alternate: mechanism, parameters, mechanism, ..."""
         if exp.operator != MUTATION:
             return None
-        siblings = [*self.tree.children(exp.node), *(d["node"] for d in pending)]
+        siblings = [*self.tree.children(exp.node), *(d.node for d in pending)]
         done = sum(1 for c in siblings if c.parent == exp.node and c.operator == "mutation")
         return MUTATION_VARIANTS[done % len(MUTATION_VARIANTS)]
 
     # ------------------------------------------------------------ expansion
     def expand(self, expansions: list[Expansion]) -> list[Node]:
         """Designs, trains (concurrently) and adds one node per expansion, in order."""
-        drafts, jobs = [], []
-        next_id = len(self.tree)
+        drafts: list[_Draft] = []
         for exp in expansions:
-            draft = self._design(exp, next_id, drafts)
-            drafts.append(draft)
-            if draft["job"] is not None:
-                jobs.append(draft["job"])
-            next_id += 1
-        return self._add_in_order(drafts, jobs)
+            drafts.append(self._design(exp, len(self.tree) + len(drafts), drafts))
+        return self._add_in_order(drafts)
 
-    def _add_in_order(self, drafts: list[dict[str, Any]], jobs: list[TrainJob]) -> list[Node]:
+    def _add_in_order(self, drafts: list[_Draft]) -> list[Node]:
         """Adds (and commits) each node as soon as it and every earlier one are finished."""
-        job_of = {id(d["job"]): i for i, d in enumerate(drafts) if d["job"] is not None}
+        trained = [i for i, d in enumerate(drafts) if d.job is not None]
         results: dict[int, TrainingResult] = {}
         nodes: list[Node] = []
 
         def flush() -> None:
             while len(nodes) < len(drafts):
-                draft = drafts[len(nodes)]
-                if draft["job"] is not None and len(nodes) not in results:
+                i = len(nodes)
+                if drafts[i].job is not None and i not in results:
                     return
-                nodes.append(self.tree.add(self._finish(draft, results.get(len(nodes)))))
+                nodes.append(self.tree.add(self._finish(drafts[i], results.get(i))))
 
         flush()
-        for index, result in self.executor.run_iter(jobs):
-            results[job_of[id(jobs[index])]] = result
+        for index, result in self.executor.run_iter([drafts[i].job for i in trained]):
+            results[trained[index]] = result
             flush()
-        flush()
         return nodes
 
-    def _design(self, exp: Expansion, node_id: int, pending: list[dict[str, Any]]
-                ) -> dict[str, Any]:
+    def _design(self, exp: Expansion, node_id: int, pending: list[_Draft]) -> _Draft:
         start = time.perf_counter()
         context = self.tree.prefix(self.context_start(exp.node))
         partners = self.choose_partners(exp, node_id, context)
@@ -305,8 +310,7 @@ class SearchCore:
         job = None if error else TrainJob(self.task.name, proposal.code, self.frames, node.seed,
                                           config=self.ppo_config, job_id=node_id,
                                           components=components)
-        return {"node": node, "proposal": proposal, "error": error, "job": job,
-                "start": start, "context": context}
+        return _Draft(node, proposal, error, job, context, start)
 
     def _compile(self, proposal: Proposal) -> tuple[tuple[str, ...], str | None]:
         """Smoke-tests the code here, so invalid code never reaches a worker."""
@@ -318,11 +322,11 @@ class SearchCore:
             return (), f"reward code rejected: {exc}"
         return program.component_names, None
 
-    def _finish(self, draft: dict[str, Any], result: TrainingResult | None) -> Node:
-        node, usage = draft["node"], draft["proposal"].usage
+    def _finish(self, draft: _Draft, result: TrainingResult | None) -> Node:
+        node, usage = draft.node, draft.proposal.usage
         if result is None or not result.ok:
             node.status = "failed"
-            node.error = draft["error"] or (result.error if result else "no result")
+            node.error = draft.error or (result.error if result else "no result")
             node.feedback = f"The reward function failed, so no policy was scored.\n" \
                             f"Error: {node.error}"
         else:
@@ -331,11 +335,11 @@ class SearchCore:
             node.curves = {k: [list(p) for p in v] for k, v in result.curves.items()}
             node.feedback = build_feedback(result, self.feedback_options)
             if self.use_thought_align:
-                node.thought, extra = self.designer.align(node, self.task, draft["context"])
+                node.thought, extra = self.designer.align(node, self.task, draft.context)
                 usage = usage + extra
         node.prompt_tokens, node.completion_tokens = usage.prompt_tokens, usage.completion_tokens
         node.cost = usage.cost
-        node.wall_time = time.perf_counter() - draft["start"]
+        node.wall_time = time.perf_counter() - draft.start
         return node
 
 

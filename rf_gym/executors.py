@@ -3,8 +3,8 @@
 An executor takes a batch of :class:`TrainJob` and returns one
 :class:`~rf_gym.training.TrainingResult` per job, in job order. A job that crashes, hangs
 past its time limit or exhausts its memory limit gives a failed result saying why; the other
-jobs go on. The meta-environment only calls :meth:`Executor.run`, so a cluster executor
-(e.g. one built on Ray) plugs in by implementing that one method.
+jobs go on. The meta-environment only calls :meth:`Executor.run_iter`, so a cluster
+executor (e.g. one built on Ray) plugs in by implementing that one method.
 """
 
 from __future__ import annotations
