@@ -148,7 +148,8 @@ def sb3_train(task: str, frames: int, seed: int, n_envs: int, eval_every: int | 
 
 
 def rf_time_to_target(task: str, frames: int, seed: int, target: float, every: int):
-    result = train(task, "native", frames=frames, seed=seed, eval_every=every)
+    result = train(task, "native", frames=frames, seed=seed, eval_every=every,
+                   stop_score=target)
     for _frames, t, score in result.checkpoints:
         if score >= target:
             return t

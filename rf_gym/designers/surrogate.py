@@ -25,21 +25,51 @@ MIN_SPREAD = 0.05
 GAIN = 2.0
 
 
-def _match(a: Term, b: Term) -> float:
-    if pair(a) == pair(b):
-        return 1.0 if structure(a) == structure(b) else SAME_PAIR
-    if a.get("var") is not None and a.get("var") == b.get("var"):
+Signature = tuple[Any, Any, Any]
+"""A term's (pair, structure, variable): all that matching compares."""
+
+
+def signature(terms: Sequence[Term]) -> list[Signature]:
+    return [(pair(t), structure(t), t.get("var")) for t in terms]
+
+
+def _match(a: Signature, b: Signature) -> float:
+    if a[0] == b[0]:
+        return 1.0 if a[1] == b[1] else SAME_PAIR
+    if a[2] is not None and a[2] == b[2]:
         return SAME_VARIABLE
     return 0.0
 
 
-def similarity(a: Sequence[Term], b: Sequence[Term]) -> float:
-    """Symmetric similarity in ``[0, 1]`` of two term lists (1 for the same structure)."""
+def _similarity(a: list[Signature], b: list[Signature]) -> float:
     if not a or not b:
         return 0.0
     ab = sum(max(_match(x, y) for y in b) for x in a) / len(a)
     ba = sum(max(_match(y, x) for x in a) for y in b) / len(b)
     return (ab + ba) / 2
+
+
+def similarity(a: Sequence[Term], b: Sequence[Term]) -> float:
+    """Symmetric similarity in ``[0, 1]`` of two term lists (1 for the same structure)."""
+    return _similarity(signature(a), signature(b))
+
+
+_CHECKED: dict[int, tuple[Any, Any]] = {}
+_CHECKED_MAX = 65_536
+
+
+def _evidence(node: Any, task: Any) -> list[Signature] | None:
+    """The signature of ``node_terms``, memoized per node object (a trained node's terms never
+    change), so rating a candidate against a large tree does not re-read every node."""
+    hit = _CHECKED.get(id(node))
+    if hit is not None and hit[0] is node:
+        return hit[1]
+    if len(_CHECKED) >= _CHECKED_MAX:
+        _CHECKED.clear()
+    terms = node_terms(node, task)
+    sig = signature(terms) if terms else None
+    _CHECKED[id(node)] = (node, sig)
+    return sig
 
 
 def surrogate_score(terms: Sequence[Term], tree: Any, task: Any) -> float:
@@ -52,10 +82,11 @@ def surrogate_score(terms: Sequence[Term], tree: Any, task: Any) -> float:
     """
     ok = [n for n in getattr(tree, "nodes", [])[1:] if n.ok and math.isfinite(n.scaled_score)]
     evidence = []
+    mine = signature(terms)
     for node in ok:
-        other = node_terms(node, task)
+        other = _evidence(node, task)
         if other:
-            evidence.append((similarity(terms, other) ** 2, node.scaled_score))
+            evidence.append((_similarity(mine, other) ** 2, node.scaled_score))
     weight = sum(w for w, _ in evidence)
     if not terms or weight <= 0:
         return 0.0

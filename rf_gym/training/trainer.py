@@ -79,6 +79,7 @@ def train(
     device: str | torch.device = "cpu",
     num_threads: int | None = 1,
     eval_every: int | None = None,
+    stop_score: float | None = None,
 ) -> TrainingResult:
     """Trains a PPO policy on ``task`` with ``reward`` and measures the task's own score.
 
@@ -93,6 +94,7 @@ def train(
             cores to parallel candidates); None leaves torch's setting alone.
         eval_every: Also evaluate every this many frames (``checkpoints``); None: only at
             the end.
+        stop_score: With ``eval_every``, stop once a checkpoint's score reaches this.
 
     Returns:
         A :class:`TrainingResult`. A crash inside training (for example the reward code
@@ -109,7 +111,8 @@ def train(
     start = time.perf_counter()
     source = reward if isinstance(reward, str) else "program"
     try:
-        run = _run(spec, reward, frames, seed, cfg, torch.device(device), eval_every)
+        run = _run(spec, reward, frames, seed, cfg, torch.device(device), eval_every,
+                   stop_score)
     except Exception as exc:  # noqa: BLE001 - a failed candidate is a result, not a crash
         return TrainingResult(spec.name, source, False, math.nan, 0.0, [], {}, 0,
                               time.perf_counter() - start, seed, _describe(exc), spec.score_name)
@@ -163,7 +166,7 @@ class _Run:
 
 
 def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device: torch.device,
-         eval_every: int | None) -> _Run:
+         eval_every: int | None, stop_score: float | None) -> _Run:
     torch.manual_seed(seed)
     names = _components(reward)
 
@@ -193,6 +196,8 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
                 scores = evaluate(spec, actor, reward, names, cfg.eval_episodes, eval_seed)
                 run.checkpoints.append((run.frames, run.train_time, float(np.mean(scores))))
                 next_eval += eval_every
+                if stop_score is not None and run.checkpoints[-1][2] >= stop_score:
+                    break
             tick = time.perf_counter()
     finally:
         collector.shutdown()
