@@ -138,7 +138,8 @@ def make_collector(env: EnvBase | list[Callable[[], EnvBase]], actor, cfg: PPOCo
     """An in-process collector over ``env``, or a synchronous multi-process one over the
     env factories."""
     kwargs = dict(frames_per_batch=cfg.frames_per_batch, total_frames=total_frames,
-                  policy_device=device, storing_device=device, env_device="cpu")
+                  policy_device=device, storing_device=device, env_device="cpu",
+                  auto_register_policy_transforms=False)
     if isinstance(env, EnvBase):
         return Collector(env, actor, **kwargs)
     return MultiSyncCollector(list(env), actor, **kwargs)
