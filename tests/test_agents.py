@@ -184,3 +184,27 @@ def test_greedy_iterations_follow_the_best(fake_executor):
     assert {n.parent for n in tree.candidates[3:6]} == {best_first.id}
     best_two = max((n for n in tree.candidates[:6]), key=lambda n: n.scaled_score)
     assert {n.parent for n in tree.candidates[6:9]} == {best_two.id}
+
+
+@pytest.mark.parametrize("name", AGENTS)
+def test_every_agent_searches_with_real_training(name, tmp_path):
+    """No test double: real PPO trainings (tiny), isolated worker processes, a run folder."""
+    from rf_gym.training import PPOConfig
+
+    cfg = PPOConfig(num_envs=8, frames_per_batch=512, minibatch_size=256, epochs=1,
+                    eval_episodes=2)
+    env = rf_gym.parallel_env(task="pendulum-swingup", slots=2, budget=3,
+                              frames_per_candidate=512, ppo_config=cfg, run_dir=tmp_path)
+    obs, infos = env.reset(seed=0)
+    agent = agents.make(name, seed=0)
+    while env.agents:
+        first = env.agents[0]
+        plan = agent.plan(obs[first], infos[first], len(env.agents))
+        obs, _, _, _, infos = env.step(dict(zip(env.agents, plan, strict=False)))
+    env.close()
+    tree = SearchTree.load(tmp_path)
+    assert len(tree) == 4
+    for node in tree.candidates:
+        assert node.ok, node.error
+        assert node.frames == 512 and node.curves["reward"]
+        assert 0.0 <= node.scaled_score <= 1.0 and not math.isnan(node.score)

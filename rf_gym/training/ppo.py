@@ -150,7 +150,7 @@ def _minibatches(data: TensorDictBase, cfg: PPOConfig, gen: torch.Generator
     flat = data.reshape(-1).select(*LOSS_KEYS)
     n = flat.shape[0]
     for _ in range(cfg.epochs):
-        perm = torch.randperm(n, generator=gen, device=flat.device)
+        perm = torch.randperm(n, generator=gen).to(flat.device)  # CPU generator, any device
         for start in range(0, n - cfg.minibatch_size + 1, cfg.minibatch_size):
             yield flat[perm[start:start + cfg.minibatch_size]]
 
@@ -162,7 +162,7 @@ class PPOUpdater:
         self.cfg = cfg
         self.loss = make_loss(actor, critic, cfg)
         params = list(self.loss.parameters())
-        self.optim = torch.optim.Adam(params, lr=cfg.lr, fused=True)
+        self.optim = torch.optim.Adam(params, lr=cfg.lr, fused=True)  # CPU and CUDA
         self.params = params
         self.gen = torch.Generator().manual_seed(seed)
         self._terms = ["loss_objective", "loss_critic"] + (
@@ -183,7 +183,7 @@ class PPOUpdater:
         """GAE over the batch, then ``epochs`` passes of clipped-PPO minibatch steps."""
         with torch.no_grad():
             self.loss.value_estimator(data)
-        totals = torch.zeros(len(self._terms))
+        totals = torch.zeros(len(self._terms), device=data.device)
         steps = 0
         for batch in _minibatches(data, self.cfg, self.gen):
             totals += self._step(batch)
