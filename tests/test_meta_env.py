@@ -187,3 +187,23 @@ def test_finished_nodes_of_a_batch_are_committed_before_the_batch_ends(tmp_path)
     with pytest.raises(KeyboardInterrupt):
         env.step({a: act(0, 0, 5) for a in env.agents})
     assert len(SearchTree.load(tmp_path)) == 3  # root + the two finished candidates
+
+
+def test_same_seed_same_tree_whatever_the_number_of_workers(tmp_path):
+    """Real trainings: each candidate's seed comes from the run seed and its node id."""
+    from rf_gym import ProcessExecutor
+    from rf_gym.training import PPOConfig
+
+    cfg = PPOConfig(num_envs=8, frames_per_batch=512, minibatch_size=256, epochs=1,
+                    eval_episodes=2)
+    trees = []
+    for workers in (1, 2):
+        env = rf_gym.parallel_env(task="pendulum-swingup", slots=3, budget=3,
+                                  frames_per_candidate=512, ppo_config=cfg,
+                                  executor=ProcessExecutor(workers=workers))
+        env.reset(seed=11)
+        env.step({a: act(0, 0, 4) for a in env.agents})
+        trees.append([(n.code, n.score, n.curves) for n in env.tree.nodes])
+        env.close()
+    assert trees[0] == trees[1]
+    assert len({code for code, _, _ in trees[0]}) == 4  # root + three different candidates
