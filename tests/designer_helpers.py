@@ -115,3 +115,15 @@ def _task(name: str = "toy") -> TaskSpec:
     )
 
 
+
+
+def upright_term(**overrides) -> dict:
+    """A walker goal term: keep torso_upright near 1 (temperature 0.3)."""
+    return {"kind": "near", "var": "torso_upright", "role": "goal", "weight": 1.0,
+            "reduce": "value", "target": 1.0, "temperature": 0.3, **overrides}
+
+
+def speed_term(**overrides) -> dict:
+    """A walker goal term: maximize forward_velocity linearly."""
+    return {"kind": "maximize", "var": "forward_velocity", "role": "goal", "weight": 1.0,
+            "reduce": "value", "sign": 1, "transform": "linear", **overrides}

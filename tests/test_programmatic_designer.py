@@ -15,6 +15,8 @@ from designer_helpers import (
     _run,
     _task,
     _tree,
+    speed_term,
+    upright_term,
 )
 
 import envs
@@ -65,15 +67,7 @@ def test_hand_built_task_with_matrix_variable() -> None:
 def test_generated_code_is_readable() -> None:
     task = envs.make_task("walker-walk")
     terms = [
-        {
-            "kind": "near",
-            "var": "torso_upright",
-            "role": "goal",
-            "weight": 1.0,
-            "reduce": "value",
-            "target": 1.0,
-            "temperature": 0.3,
-        },
+        upright_term(),
         {
             "kind": "maximize",
             "var": "forward_velocity",
@@ -159,24 +153,8 @@ def test_mechanism_mutation_changes_structure() -> None:
 
 def _feedback_parent(task: TaskSpec) -> tuple[SearchTree, Node]:
     terms = [
-        {
-            "kind": "near",
-            "var": "torso_upright",
-            "role": "goal",
-            "weight": 1.0,
-            "reduce": "value",
-            "target": 1.0,
-            "temperature": 0.3,
-        },
-        {
-            "kind": "maximize",
-            "var": "forward_velocity",
-            "role": "goal",
-            "weight": 1.0,
-            "reduce": "value",
-            "sign": 1,
-            "transform": "linear",
-        },
+        upright_term(),
+        speed_term(),
         {"kind": "action", "role": "penalty", "weight": 0.01},
     ]
     frames = [1000 * i for i in range(10)]

@@ -9,6 +9,8 @@ from designer_helpers import (
     _add,
     _request,
     _tree,
+    speed_term,
+    upright_term,
 )
 
 import envs
@@ -50,15 +52,7 @@ def test_different_thought_avoids_pairs_of_given_nodes() -> None:
 def test_path_reasoning_continues_gains_and_reverts_losses() -> None:
     task = envs.make_task("walker-walk")
     base = [
-        {
-            "kind": "near",
-            "var": "torso_upright",
-            "role": "goal",
-            "weight": 1.0,
-            "reduce": "value",
-            "target": 1.0,
-            "temperature": 0.3,
-        },
+        upright_term(),
         {
             "kind": "maximize",
             "var": "forward_velocity",
@@ -98,24 +92,8 @@ def test_verify_prefers_candidates_like_high_scoring_nodes() -> None:
     assert designer.verify(proposal, request, empty)[0] == 0.0
     tree = SearchTree(task.name, 16)
     good_terms = [
-        {
-            "kind": "near",
-            "var": "torso_upright",
-            "role": "goal",
-            "weight": 1.0,
-            "reduce": "value",
-            "target": 1.0,
-            "temperature": 0.3,
-        },
-        {
-            "kind": "maximize",
-            "var": "forward_velocity",
-            "role": "goal",
-            "weight": 1.0,
-            "reduce": "value",
-            "sign": 1,
-            "transform": "linear",
-        },
+        upright_term(),
+        speed_term(),
     ]
     bad_terms = [
         {
