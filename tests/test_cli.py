@@ -90,3 +90,21 @@ def test_console_script_help():
     assert result.returncode == 0
     for sub in ("train", "run", "compare", "show", "tasks", "agents"):
         assert sub in result.stdout
+
+
+def test_run_with_the_llm_designer_against_a_loopback_server(tmp_path, monkeypatch, capsys):
+    import fake_llm_server as fake
+
+    monkeypatch.delenv("OPENAI_API_KEY", raising=False)
+    out = tmp_path / "llm"
+    with fake.FakeLLMServer() as server:
+        argv = ["run", "--task", "cartpole-swingup", "--agent", "greedy", "--budget", "2",
+                "--frames", "1024", "--workers", "1", "--designer", "llm", "--llm-base-url",
+                server.base_url, "--llm-model", "fake-model", "--out", str(out),
+                "--no-progress"]
+        assert main(argv) == 0
+        assert server.request_count == 3 * 2  # propose, self-verify, thought-align per node
+    tree = SearchTree.load(out)
+    assert all(n.ok and n.prompt_tokens > 0 for n in tree.candidates)
+    assert (out / "llm_cache" / "chat_cache.jsonl").is_file()
+    assert "best: node" in capsys.readouterr().out
