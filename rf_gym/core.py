@@ -80,6 +80,8 @@ class SearchCore:
         self.budget = budget
         self.capacity = budget + 1
         self.frames = int(frames_per_candidate or self.task.default_frames)
+        if frames_per_candidate is not None and frames_per_candidate < 1:
+            raise ValueError(f"frames_per_candidate must be >= 1, got {frames_per_candidate}")
         self.run_dir = None if run_dir is None else Path(run_dir)
         self.ppo_config = ppo_config
         self.use_self_verify = self_verify

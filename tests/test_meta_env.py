@@ -207,3 +207,15 @@ def test_same_seed_same_tree_whatever_the_number_of_workers(tmp_path):
         env.close()
     assert trees[0] == trees[1]
     assert len({code for code, _, _ in trees[0]}) == 4  # root + three different candidates
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"task": "cartpol"}, "unknown task 'cartpol'"),
+    ({"budget": 0}, "budget must be >= 1"),
+    ({"frames_per_candidate": -5}, "frames_per_candidate must be >= 1"),
+    ({"designer": "gpt"}, "unknown designer 'gpt'"),
+    ({"executor": "threads"}, "unknown executor 'threads'"),
+])
+def test_bad_construction_arguments_say_what_is_allowed(kwargs, message):
+    with pytest.raises((ValueError, KeyError), match=message):
+        gym.make(rf_gym.ENV_ID, **{"task": "cartpole-swingup", "executor": "inline", **kwargs})
