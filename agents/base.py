@@ -13,6 +13,13 @@ from rf_gym.designers import OPERATORS
 Action = dict[str, Any]
 
 
+def softmax(x, temperature: float = 1.0) -> np.ndarray:
+    """Numerically stable softmax of ``x / temperature``."""
+    z = np.asarray(x, float) / temperature
+    z = np.exp(z - z.max())
+    return z / z.sum()
+
+
 def make_action(operator: str | int, node: int, capacity: int,
                 partners: tuple[int, ...] = ()) -> Action:
     """An action dict for the env's action space."""

@@ -6,14 +6,8 @@ import dataclasses
 
 import numpy as np
 
-from agents.base import Action, Agent, make_action
+from agents.base import Action, Agent, make_action, softmax
 from rf_gym import ROOT, Node, SearchTree
-
-
-def softmax(x: np.ndarray, temperature: float) -> np.ndarray:
-    z = np.asarray(x, float) / temperature
-    z = np.exp(z - z.max())
-    return z / z.sum()
 
 
 @dataclasses.dataclass

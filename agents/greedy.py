@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from agents.base import Action, Agent, make_action
 from rf_gym import ROOT, SearchTree
+from rf_gym.tree import best_of
 
 PAPER_SAMPLES = 16
 PAPER_ITERATIONS = 5
@@ -53,10 +54,8 @@ class GreedyAgent(Agent):
     @staticmethod
     def iteration_parent(tree: SearchTree, before: int) -> int:
         """Best ok candidate among the first ``before`` candidates (root if none)."""
-        ok = [n for n in tree.candidates[:before] if n.ok]
-        if not ok:
-            return ROOT
-        return max(ok, key=lambda n: (n.scaled_score, -n.id)).id
+        best = best_of(tree.candidates[:before])
+        return ROOT if best is None else best.id
 
     def _params(self):
         return {"seed": self.seed, "samples_per_iteration": self.samples_per_iteration}

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from agents.base import Action, Agent, make_action
+from agents.base import Action, Agent, make_action, softmax
 from rf_gym import ROOT, SearchTree
 from rf_gym.designers import OPERATORS
 
@@ -52,9 +52,7 @@ def uct_scores(tree: SearchTree, parent: int, q: dict[int, float], c: float) -> 
         return {}
     q_min, q_max = min(q.values()), max(q.values())
     span = q_max - q_min
-    verify = np.array([k.self_verify for k in kids])
-    soft = np.exp(verify - verify.max())
-    soft /= soft.sum()
+    soft = softmax([k.self_verify for k in kids])
     n_parent = tree.visits(parent)
     out = {}
     for kid, prior in zip(kids, soft, strict=True):
@@ -151,12 +149,9 @@ class MCTSAgent(Agent):
         if parent == ROOT:
             return ["init"] * self.init_children
         prefix = tree.prefix(start)
-        ok = [n for n in prefix.candidates if n.ok]
-        others = [c for c in prefix.children(ROOT) if any(
-            n.ok for n in prefix.subtree(c.id)) and parent not in
-            {n.id for n in prefix.subtree(c.id)}]
-        legal = {"mutation": True, "path_reasoning": True, "crossover": len(ok) >= 2,
-                 "different_thought": bool(others)}
+        legal = {"mutation": True, "path_reasoning": True,
+                 "crossover": len(prefix.ok_candidates()) >= 2,
+                 "different_thought": parent in prefix.with_other_ok_subtree()}
         return [op if op in self.operators and legal[op] else "mutation" for op in EXPANSION]
 
     def _params(self):

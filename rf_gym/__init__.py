@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import gymnasium as _gym
 
-from rf_gym.core import IllegalActionError, derive_seed
+from rf_gym.core import IllegalActionError, derive_seed, make_designer, make_executor
 from rf_gym.executors import Executor, InlineExecutor, ProcessExecutor, TrainJob, run_job
-from rf_gym.meta_env import RewardDesignEnv, make_designer, make_executor
+from rf_gym.meta_env import RewardDesignEnv
 from rf_gym.parallel_env import RewardDesignParallelEnv, parallel_env
 from rf_gym.tree import NO_PARENT, ROOT, Node, SearchTree
 

@@ -127,8 +127,7 @@ def cmd_run(args: RunArgs) -> int:
     import agents
 
     resume = args.resume is not None
-    cfg = load_config(args.resume) if resume else RunConfig(
-        **{f.name: getattr(args, f.name) for f in dataclasses.fields(RunConfig)})
+    cfg = load_config(args.resume) if resume else _base_config(args, RunConfig)
     _task_or_exit(cfg.task)
     try:
         agent = agents.make(cfg.agent, seed=cfg.seed, **cfg.agent_kwargs())
@@ -155,8 +154,7 @@ def cmd_compare(args: CompareArgs) -> int:
     unknown = [a for a in args.agents if a not in agents.list_agents()]
     if unknown:
         raise SystemExit(f"error: unknown agents {unknown}; registered: {agents.list_agents()}")
-    cfg = CompareConfig(**{f.name: getattr(args, f.name)
-                           for f in dataclasses.fields(CompareConfig)})
+    cfg = _base_config(args, CompareConfig)
     result = compare(cfg, lambda name, seed: agents.make(name, seed=seed),
                      progress=not args.no_progress)
     print(format_table(result["table"]))
@@ -180,6 +178,11 @@ def cmd_show(args: ShowArgs) -> int:
         if args.code:
             print(best.code)
     return 0
+
+
+def _base_config(args, cls):
+    """The ``cls`` part of a subcommand's args (the subcommand adds CLI-only flags)."""
+    return cls(**{f.name: getattr(args, f.name) for f in dataclasses.fields(cls)})
 
 
 def _task_or_exit(name: str) -> envs.TaskSpec:

@@ -23,10 +23,10 @@ from rf_gym.designers.base import (
     DesignRequest,
     Proposal,
 )
-from rf_gym.executors import Executor, TrainJob
+from rf_gym.executors import Executor, InlineExecutor, ProcessExecutor, TrainJob
 from rf_gym.reward import RewardCodeError, compile_reward
 from rf_gym.training import FeedbackOptions, PPOConfig, TrainingResult, build_feedback
-from rf_gym.tree import DB_NAME, ROOT, Node, SearchTree
+from rf_gym.tree import DB_NAME, ROOT, Node, SearchTree, best_of
 
 INIT, MUTATION, CROSSOVER, PATH_REASONING, DIFFERENT_THOUGHT = range(len(OPERATORS))
 MAX_PARTNERS = 3
@@ -64,6 +64,31 @@ def derive_seed(run_seed: int, node_id: int, stream: int) -> int:
     return int(np.random.SeedSequence([run_seed, node_id, stream]).generate_state(1)[0])
 
 
+def make_designer(designer: str | Designer, **kwargs: Any) -> Designer:
+    """A designer from a name (``"programmatic"``, ``"llm"``) or an instance."""
+    if isinstance(designer, Designer):
+        return designer
+    from rf_gym import designers
+
+    factories = {"programmatic": designers.ProgrammaticDesigner, "llm": designers.LLMDesigner}
+    if designer not in factories:
+        raise ValueError(f"unknown designer {designer!r}; choose one of {sorted(factories)} "
+                         "or pass a Designer instance")
+    return factories[designer](**kwargs)
+
+
+def make_executor(executor: str | Executor | None, workers: int) -> Executor:
+    """An executor from ``"process"``, ``"inline"``, an instance, or None (process)."""
+    if isinstance(executor, Executor):
+        return executor
+    if executor in (None, "process"):
+        return ProcessExecutor(workers=workers)
+    if executor == "inline":
+        return InlineExecutor()
+    raise ValueError(f"unknown executor {executor!r}; choose 'process', 'inline' or pass an "
+                     "Executor instance")
+
+
 class SearchCore:
     """The meta-environment's state and transition, without any front-end API."""
 
@@ -89,6 +114,14 @@ class SearchCore:
         self.feedback_options = feedback or FeedbackOptions()
         self.seed = 0
         self.tree = SearchTree(self.task.name, self.capacity)
+
+    @classmethod
+    def build(cls, task: str | envs.TaskSpec, designer: str | Designer,
+              executor: str | Executor | None, workers: int,
+              designer_kwargs: dict[str, Any] | None = None, **kwargs: Any) -> SearchCore:
+        """A core from designer and executor names or instances (what the front ends take)."""
+        return cls(task, make_designer(designer, **(designer_kwargs or {})),
+                   make_executor(executor, workers), **kwargs)
 
     # ---------------------------------------------------------------- state
     def reset(self, seed: int, resume: bool = False) -> None:
@@ -140,10 +173,8 @@ class SearchCore:
         mask[PATH_REASONING, ok] = 1
         if len(ok) >= 2:
             mask[CROSSOVER, ok] = 1
-        top = self.tree.top_ancestors()
-        subtrees_with_ok = {top[i] for i in ok}
-        for nid in ok:
-            mask[DIFFERENT_THOUGHT, nid] = bool(subtrees_with_ok - {top[nid]})
+        elsewhere = self.tree.with_other_ok_subtree()
+        mask[DIFFERENT_THOUGHT, [i for i in ok if i in elsewhere]] = 1
         return mask
 
     def observation(self, mask: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -205,18 +236,12 @@ class SearchCore:
         return chosen
 
     # ------------------------------------------------------------- partners
-    def _other_subtrees(self, node_id: int, tree: SearchTree | None = None) -> list[int]:
+    @staticmethod
+    def _other_subtrees(node_id: int, tree: SearchTree) -> list[int]:
         """Best ok node of each root subtree other than the node's own."""
-        tree = self.tree if tree is None else tree
         mine = tree.top_ancestors()[node_id]
-        out = []
-        for child in tree.children(ROOT):
-            if child.id == mine:
-                continue
-            ok = [n for n in tree.subtree(child.id) if n.ok]
-            if ok:
-                out.append(max(ok, key=lambda n: (n.scaled_score, -n.id)).id)
-        return out
+        best = (best_of(tree.subtree(c.id)) for c in tree.children(ROOT) if c.id != mine)
+        return [b.id for b in best if b is not None]
 
     def choose_partners(self, exp: Expansion, new_id: int, context: SearchTree
                         ) -> tuple[int, ...]:

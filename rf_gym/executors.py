@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import abc
 import dataclasses
-import math
 import multiprocessing as mp
 import os
 import time
@@ -78,8 +77,7 @@ def run_job(job: TrainJob) -> TrainingResult:
 
 def failed_result(job: TrainJob, error: str, wall_time: float = 0.0) -> TrainingResult:
     """A failed :class:`TrainingResult` for ``job``."""
-    return TrainingResult(job.task, job.reward_source, False, math.nan, 0.0, [], {}, 0,
-                          wall_time, job.seed, error)
+    return TrainingResult.failed(job.task, job.reward_source, error, job.seed, wall_time)
 
 
 class Executor(abc.ABC):

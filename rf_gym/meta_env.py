@@ -12,35 +12,10 @@ from gymnasium import spaces
 import envs
 from rf_gym.core import Expansion, IllegalActionError, SearchCore, node_record
 from rf_gym.designers.base import OPERATORS, Designer
-from rf_gym.executors import Executor, InlineExecutor, ProcessExecutor
+from rf_gym.executors import Executor
 from rf_gym.training import FeedbackOptions, PPOConfig
 
 DEFAULT_STEPS_PER_CANDIDATE = 4
-
-
-def make_designer(designer: str | Designer, **kwargs: Any) -> Designer:
-    """A designer from a name (``"programmatic"``, ``"llm"``) or an instance."""
-    if isinstance(designer, Designer):
-        return designer
-    from rf_gym import designers
-
-    factories = {"programmatic": designers.ProgrammaticDesigner, "llm": designers.LLMDesigner}
-    if designer not in factories:
-        raise ValueError(f"unknown designer {designer!r}; choose one of {sorted(factories)} "
-                         "or pass a Designer instance")
-    return factories[designer](**kwargs)
-
-
-def make_executor(executor: str | Executor | None, workers: int) -> Executor:
-    """An executor from ``"process"``, ``"inline"``, an instance, or None (process)."""
-    if isinstance(executor, Executor):
-        return executor
-    if executor in (None, "process"):
-        return ProcessExecutor(workers=workers)
-    if executor == "inline":
-        return InlineExecutor()
-    raise ValueError(f"unknown executor {executor!r}; choose 'process', 'inline' or pass an "
-                     "Executor instance")
 
 
 def observation_space(capacity: int, budget: int) -> spaces.Dict:
@@ -153,11 +128,11 @@ class RewardDesignEnv(gym.Env):
                  thought_align: bool = True, feedback: FeedbackOptions | None = None,
                  resume: bool = False, render_mode: str | None = None,
                  designer_kwargs: dict[str, Any] | None = None) -> None:
-        self.core = SearchCore(task, make_designer(designer, **(designer_kwargs or {})),
-                               make_executor(executor, workers), budget=budget,
-                               frames_per_candidate=frames_per_candidate, run_dir=run_dir,
-                               ppo_config=ppo_config, self_verify=self_verify,
-                               thought_align=thought_align, feedback=feedback)
+        self.core = SearchCore.build(task, designer, executor, workers, designer_kwargs,
+                                     budget=budget, frames_per_candidate=frames_per_candidate,
+                                     run_dir=run_dir, ppo_config=ppo_config,
+                                     self_verify=self_verify, thought_align=thought_align,
+                                     feedback=feedback)
         self.max_steps = max_steps or DEFAULT_STEPS_PER_CANDIDATE * budget
         self.strict = strict
         self.resume = resume

@@ -8,6 +8,7 @@ parallel expansion). The Gymnasium env is the one-slot case over the same
 from __future__ import annotations
 
 import functools
+import os
 from pathlib import Path
 from typing import Any
 
@@ -18,13 +19,7 @@ import envs
 from rf_gym.core import Expansion, IllegalActionError, SearchCore, node_record
 from rf_gym.designers.base import Designer
 from rf_gym.executors import Executor
-from rf_gym.meta_env import (
-    DEFAULT_STEPS_PER_CANDIDATE,
-    action_space,
-    make_designer,
-    make_executor,
-    observation_space,
-)
+from rf_gym.meta_env import DEFAULT_STEPS_PER_CANDIDATE, action_space, observation_space
 from rf_gym.training import FeedbackOptions, PPOConfig
 
 
@@ -56,14 +51,12 @@ class RewardDesignParallelEnv(ParallelEnv):
                  designer_kwargs: dict[str, Any] | None = None) -> None:
         if slots < 1:
             raise ValueError(f"slots must be >= 1, got {slots}")
-        import os
-
         workers = workers or max(1, min(slots, os.cpu_count() or 1))
-        self.core = SearchCore(task, make_designer(designer, **(designer_kwargs or {})),
-                               make_executor(executor, workers), budget=budget,
-                               frames_per_candidate=frames_per_candidate, run_dir=run_dir,
-                               ppo_config=ppo_config, self_verify=self_verify,
-                               thought_align=thought_align, feedback=feedback)
+        self.core = SearchCore.build(task, designer, executor, workers, designer_kwargs,
+                                     budget=budget, frames_per_candidate=frames_per_candidate,
+                                     run_dir=run_dir, ppo_config=ppo_config,
+                                     self_verify=self_verify, thought_align=thought_align,
+                                     feedback=feedback)
         self.possible_agents = [f"slot_{i}" for i in range(slots)]
         self.agents: list[str] = []
         self.max_steps = max_steps or DEFAULT_STEPS_PER_CANDIDATE * budget

@@ -100,6 +100,12 @@ class Node:
         return f"#{self.id} {self.operator} (parent {self.parent}, depth {self.depth}): {score}"
 
 
+def best_of(nodes) -> Node | None:
+    """The ok node with the highest scaled score (lowest id on ties), or None."""
+    ok = [n for n in nodes if n.ok]
+    return max(ok, key=lambda n: (n.scaled_score, -n.id)) if ok else None
+
+
 class SearchTree:
     """Nodes in id order (root first), with derived statistics and optional SQLite storage.
 
@@ -227,6 +233,13 @@ class SearchTree:
             top[node.id] = node.id if node.parent == ROOT else top[node.parent]
         return top
 
+    def with_other_ok_subtree(self) -> set[int]:
+        """Ids of the candidates for which another root subtree holds an ok candidate (where
+        different-thought has something to move away from)."""
+        top = self.top_ancestors()
+        tops_with_ok = {top[n.id] for n in self.ok_candidates()}
+        return {n.id for n in self.candidates if tops_with_ok - {top[n.id]}}
+
     def visits(self, node_id: int) -> int:
         """Simulations through a node: the size of its subtree (each expansion is one)."""
         return len(self.subtree(node_id))
@@ -236,8 +249,7 @@ class SearchTree:
 
     def best(self) -> Node | None:
         """The ok candidate with the highest scaled score (lowest id on ties), or None."""
-        ok = self.ok_candidates()
-        return max(ok, key=lambda n: (n.scaled_score, -n.id)) if ok else None
+        return best_of(self.candidates)
 
     def best_scaled_score(self) -> float:
         best = self.best()

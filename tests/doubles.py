@@ -8,7 +8,6 @@ different codes score differently), with curves of the shape the real trainer pr
 from __future__ import annotations
 
 import hashlib
-import math
 
 import envs
 from rf_gym import TrainJob
@@ -26,8 +25,8 @@ def code_score(code: str) -> float:
 def fake_train(job: TrainJob) -> TrainingResult:
     task = envs.make_task(job.task)
     if job.code is not None and "FAIL_TRAINING" in job.code:
-        return TrainingResult(task.name, "program", False, math.nan, 0.0, [], {}, 0, 0.0,
-                              job.seed, "training crashed: injected failure")
+        return TrainingResult.failed(task.name, "program", "training crashed: injected failure",
+                                     job.seed)
     scaled = code_score(job.code or job.reward_source)
     low, high = task.score_range
     score = low + scaled * (high - low)

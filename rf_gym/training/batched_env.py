@@ -32,7 +32,10 @@ class BatchedTaskEnv(EnvBase):
         reward: ``"native"``, ``"sparse"`` or a callable ``(state, action) -> (reward,
             components)`` such as a :class:`~rf_gym.reward.RewardProgram`.
         component_names: Names of the reward components to log, in order.
-        seed: Seeds copy i with a stream derived from ``(seed, i)``.
+        seed: Starts the seed stream every reset of every copy draws from.
+
+    ``episode_stats`` columns: task score so far, episode length, designed return, then each
+    component's return, in ``component_names`` order.
     """
 
     def __init__(
@@ -54,6 +57,7 @@ class BatchedTaskEnv(EnvBase):
         self._var_names = tuple(task.state_variables)
         self._seed_sequence = np.random.SeedSequence(seed)
         self._episode = np.zeros((num_envs, 3 + len(self.component_names)), dtype=np.float64)
+        self._last_obs = np.zeros((num_envs, task.observation_dim), dtype=np.float32)
         self._make_specs()
 
     # ----------------------------------------------------------------- specs
@@ -77,11 +81,6 @@ class BatchedTaskEnv(EnvBase):
             shape=b,
         )
 
-    @property
-    def episode_stat_names(self) -> tuple[str, ...]:
-        """Column names of ``episode_stats``: score, length, designed return, components."""
-        return ("score", "length", "reward", *self.component_names)
-
     # --------------------------------------------------------------- helpers
     def _stack_state(self, states: list[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:
         return {
@@ -104,14 +103,11 @@ class BatchedTaskEnv(EnvBase):
     def _reset(self, tensordict: TensorDictBase | None) -> TensorDictBase:
         mask = None if tensordict is None else tensordict.get("_reset", None)
         rows = range(self.num_envs) if mask is None else mask.view(-1).nonzero().view(-1).tolist()
-        obs = getattr(self, "_last_obs", None)
-        if obs is None:
-            obs = np.zeros((self.num_envs, self.task.observation_dim), dtype=np.float32)
+        obs = self._last_obs
         for i in rows:
             seed = int(self._seed_sequence.spawn(1)[0].generate_state(1)[0])
             obs[i], _ = self._instances[i].reset(seed=seed)
             self._episode[i] = 0.0
-        self._last_obs = obs
         zeros = torch.zeros(*self.batch_size, 1)
         return TensorDict(
             {

@@ -14,6 +14,7 @@ from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from envs import TaskSpec, make_task
+from rf_gym.reward import RewardCodeError
 from rf_gym.training.batched_env import BatchedTaskEnv
 from rf_gym.training.feedback import build_feedback
 from rf_gym.training.ppo import PPOConfig, PPOUpdater, make_actor_critic, make_collector
@@ -58,6 +59,13 @@ class TrainingResult:
     score_name: str = "episode return"
     train_time: float = 0.0
     checkpoints: list[tuple[int, float, float]] = dataclasses.field(default_factory=list)
+
+    @classmethod
+    def failed(cls, task: str, reward: str, error: str, seed: int, wall_time: float = 0.0,
+               score_name: str = "episode return") -> TrainingResult:
+        """A failed result: no score, no curves, ``error`` says why."""
+        return cls(task, reward, False, math.nan, 0.0, [], {}, 0, wall_time, seed, error,
+                   score_name)
 
     @property
     def feedback(self) -> str:
@@ -114,8 +122,8 @@ def train(
         run = _run(spec, reward, frames, seed, cfg, torch.device(device), eval_every,
                    stop_score)
     except Exception as exc:  # noqa: BLE001 - a failed candidate is a result, not a crash
-        return TrainingResult(spec.name, source, False, math.nan, 0.0, [], {}, 0,
-                              time.perf_counter() - start, seed, _describe(exc), spec.score_name)
+        return TrainingResult.failed(spec.name, source, _describe(exc), seed,
+                                     time.perf_counter() - start, spec.score_name)
     score = float(np.mean(run.scores))
     return TrainingResult(spec.name, source, True, score, spec.scale_score(score), run.scores,
                           run.curves, run.frames, time.perf_counter() - start, seed, None,
@@ -145,9 +153,8 @@ def _check_reward(reward, spec: TaskSpec) -> None:
 
 
 def _describe(exc: Exception) -> str:
-    summary = getattr(exc, "args", [""])[0] if type(exc).__name__ == "RewardCodeError" else None
-    if summary:
-        return f"reward code failed during training: {summary}"
+    if isinstance(exc, RewardCodeError):
+        return f"reward code failed during training: {exc}"
     tail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
     return f"training crashed: {tail}"
 
