@@ -7,10 +7,10 @@ from typing import Any
 
 import numpy as np
 
-from rf_gym import SearchTree
-from rf_gym.designers import OPERATORS
+from rf_gym import SearchTree, operator
 
 Action = dict[str, Any]
+"""One action of the env's action space: ``{"operator", "node", "partners"}``."""
 
 
 def softmax(x, temperature: float = 1.0) -> np.ndarray:
@@ -20,23 +20,31 @@ def softmax(x, temperature: float = 1.0) -> np.ndarray:
     return z / z.sum()
 
 
-def make_action(operator: str | int, node: int, capacity: int,
+def make_action(op: str | int, node: int, capacity: int,
                 partners: tuple[int, ...] = ()) -> Action:
-    """An action dict for the env's action space."""
-    op = OPERATORS.index(operator) if isinstance(operator, str) else int(operator)
+    """An action dict for the env's action space (empty ``partners``: the env picks them)."""
     mask = np.zeros(capacity, np.int8)
     mask[list(partners)] = 1
-    return {"operator": op, "node": int(node), "partners": mask}
+    return {"operator": operator(op).index, "node": int(node), "partners": mask}
 
 
 class Agent(abc.ABC):
-    """An outer search strategy (Optuna's ``BaseSampler`` pattern).
+    """An outer search strategy (Optuna's ``BaseSampler`` pattern). Implement :meth:`plan`.
 
-    Subclasses implement :meth:`act`. An agent reads the search tree (``info["tree"]``) and
-    keeps no state that the tree cannot rebuild, so a resumed run takes the same decisions.
-    Agents that expand several nodes at once (MCTS's expansion, greedy's K samples)
-    override :meth:`plan`; the parallel front end sends those out together, the Gymnasium
-    one takes them one per step, and the decisions are the same either way.
+    The lifecycle of one search, as a runner (``rf-gym run``, or your loop) drives it:
+
+    1. ``agent.reset(seed)`` once, before the env's first observation;
+    2. each step, ``agent.plan(obs, info, slots)`` returns up to ``slots`` actions: the
+       PettingZoo front end (``rf_gym.parallel_env``) trains them together, one per slot;
+       the Gymnasium front end calls :meth:`act`, which is ``plan(obs, info, 1)[0]``;
+    3. after the step, ``agent.observe(obs, reward, terminated, truncated, info)`` for each
+       action taken (a no-op unless overridden);
+    4. this repeats until the budget of candidates is spent (``terminated``).
+
+    ``info["tree"]`` is the whole :class:`~rf_gym.tree.SearchTree`. An agent keeps no state
+    that the tree cannot rebuild, so a resumed run takes the same decisions, and a plan
+    should not depend on ``slots`` beyond its length: the decisions are then the same
+    whether actions are taken one per step or several at once.
 
     Args:
         seed: Seeds every random choice, together with the tree's size.
@@ -48,21 +56,22 @@ class Agent(abc.ABC):
         self.seed = 0 if seed is None else int(seed)
 
     @abc.abstractmethod
-    def act(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> Action:
-        """The next action, from the observation and ``info["tree"]``."""
-
     def plan(self, obs: dict[str, np.ndarray], info: dict[str, Any], slots: int
              ) -> list[Action]:
-        """Up to ``slots`` actions to take at once (default: one, from :meth:`act`)."""
-        return [self.act(obs, info)]
+        """Up to ``slots`` (at least one) actions to take now, from ``obs`` and
+        ``info["tree"]``."""
+
+    def act(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> Action:
+        """The next single action (derived: the first action of a one-slot plan)."""
+        return self.plan(obs, info, 1)[0]
 
     def reset(self, seed: int | None = None) -> None:
-        """Called at the start of an episode (no-op by default)."""
+        """Called at the start of an episode; sets the seed if given."""
         if seed is not None:
             self.seed = int(seed)
 
     def observe(self, obs, reward, terminated, truncated, info) -> None:
-        """Called after every step (no-op by default)."""
+        """Called after every action taken (no-op by default)."""
 
     def rng(self, tree: SearchTree, stream: int = 0) -> np.random.Generator:
         """A generator determined by the seed, the tree's size and ``stream``."""

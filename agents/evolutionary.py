@@ -98,8 +98,6 @@ class EvolutionaryAgent(Agent):
             isl.members[i].sort(key=lambda j: (-tree[j].scaled_score, j))
 
     # -------------------------------------------------------------- decisions
-    def act(self, obs, info) -> Action:
-        return self.plan(obs, info, 1)[0]
 
     def plan(self, obs, info, slots: int) -> list[Action]:
         tree: SearchTree = info["tree"]

@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 from agents.base import Action, Agent, make_action
-from rf_gym import ROOT, SearchTree
-from rf_gym.tree import best_of
+from rf_gym import ROOT, SearchTree, best_of
 
 PAPER_SAMPLES = 16
 PAPER_ITERATIONS = 5
@@ -38,8 +37,6 @@ class GreedyAgent(Agent):
             return self.samples_per_iteration
         return max(1, min(PAPER_SAMPLES, (tree.capacity - 1) // PAPER_ITERATIONS))
 
-    def act(self, obs, info) -> Action:
-        return self.plan(obs, info, 1)[0]
 
     def plan(self, obs, info, slots: int) -> list[Action]:
         tree: SearchTree = info["tree"]

@@ -7,12 +7,12 @@ import math
 import numpy as np
 
 from agents.base import Action, Agent, make_action, softmax
-from rf_gym import ROOT, SearchTree
-from rf_gym.designers import OPERATORS
+from rf_gym import OPERATOR_NAMES, ROOT, SearchTree, operator
 
 INIT_CHILDREN = 6
-EXPANSION = ("mutation", "mutation", "crossover", "crossover", "path_reasoning",
-             "different_thought", "mutation", "mutation")
+EXPANSION_OPERATORS = ("mutation", "mutation", "crossover", "crossover", "path_reasoning",
+                       "different_thought", "mutation", "mutation")
+"""The operators of one expansion (the children MCTS adds to a selected leaf), in order."""
 MAX_DEPTH = 16
 C_START, C_END = 0.4, 0.1
 
@@ -113,19 +113,17 @@ class MCTSAgent(Agent):
 
     name = "mcts"
 
-    def __init__(self, seed: int | None = 0, operators: tuple[str, ...] = OPERATORS,
+    def __init__(self, seed: int | None = 0, operators: tuple[str, ...] = OPERATOR_NAMES,
                  init_children: int = INIT_CHILDREN, max_depth: int = MAX_DEPTH) -> None:
         super().__init__(seed)
-        unknown = set(operators) - set(OPERATORS)
+        unknown = set(operators) - set(OPERATOR_NAMES)
         if unknown or "mutation" not in operators:
-            raise ValueError(f"operators must be a subset of {OPERATORS} containing "
+            raise ValueError(f"operators must be a subset of {OPERATOR_NAMES} containing "
                              f"'mutation', got {operators}")
         self.operators = tuple(operators)
         self.init_children = init_children
         self.max_depth = max_depth
 
-    def act(self, obs, info) -> Action:
-        return self.plan(obs, info, 1)[0]
 
     def plan(self, obs, info, slots: int) -> list[Action]:
         tree: SearchTree = info["tree"]
@@ -142,17 +140,15 @@ class MCTSAgent(Agent):
         return [make_action(op, parent, tree.capacity) for op in ops[done:done + count]]
 
     def _width(self, parent: int) -> int:
-        return self.init_children if parent == ROOT else len(EXPANSION)
+        return self.init_children if parent == ROOT else len(EXPANSION_OPERATORS)
 
     def expansion_ops(self, tree: SearchTree, parent: int, start: int) -> list[str]:
         """The expansion's operators, judged on the tree as it was when it began."""
         if parent == ROOT:
             return ["init"] * self.init_children
         prefix = tree.prefix(start)
-        legal = {"mutation": True, "path_reasoning": True,
-                 "crossover": len(prefix.ok_candidates()) >= 2,
-                 "different_thought": parent in prefix.with_other_ok_subtree()}
-        return [op if op in self.operators and legal[op] else "mutation" for op in EXPANSION]
+        return [op if op in self.operators and operator(op).is_legal(prefix, parent)
+                else "mutation" for op in EXPANSION_OPERATORS]
 
     def _params(self):
         return {"seed": self.seed, "operators": self.operators,

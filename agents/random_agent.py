@@ -15,8 +15,6 @@ class RandomAgent(Agent):
 
     name = "random"
 
-    def act(self, obs, info) -> Action:
-        return self.plan(obs, info, 1)[0]
 
     def plan(self, obs, info, slots: int) -> list[Action]:
         mask = obs["action_mask"]

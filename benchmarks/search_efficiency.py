@@ -13,8 +13,9 @@ import json
 import time
 from pathlib import Path
 
-import agents
 from rf_gym.report.compare import CompareConfig, compare, format_table, plot_curves
+
+import agents
 
 TASKS = ("cartpole-swingup", "pendulum-swingup", "cartpole-balance")
 

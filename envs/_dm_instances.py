@@ -1,7 +1,7 @@
 """The dm-control :class:`TaskInstance` classes (private to ``envs``; specs: ``dm_control_tasks``).
 
 One instance wraps one ``dm_control.rl.control.Environment`` loaded without a time limit (the
-instance enforces ``episode_length`` itself, so dm-control never auto-resets). Subclasses cache
+framework enforces ``episode_length``, so dm-control never auto-resets). Subclasses cache
 raw indices into the MuJoCo arrays in :meth:`DmControlInstance._bind` and read them in
 :meth:`DmControlInstance._state`; named indexers are never used in the hot loop. The cached
 views stay valid for the instance's life: dm-control resets ``MjData`` in place
@@ -33,15 +33,14 @@ class DmControlInstance(TaskInstance):
     domain: ClassVar[str] = ""
     task_name: ClassVar[str] = ""
 
-    def __init__(self, episode_length: int = 1000) -> None:
+    def __init__(self) -> None:
         self._env = self._load()
         self._physics = self._env.physics
         model, data = self._physics.model.ptr, self._physics.data.ptr
         self._bind(model, data)
         spec = self._env.action_spec()
         self._scale = ActionScaler(spec.minimum, spec.maximum)
-        self._episode_length = episode_length
-        self._t = 0
+        self._action_dim = int(spec.shape[0])
         self._needs_reset = True
         self._flatten = None
 
@@ -49,6 +48,10 @@ class DmControlInstance(TaskInstance):
     def env(self) -> Any:
         """The wrapped ``dm_control`` environment (for tests and debugging)."""
         return self._env
+
+    @property
+    def action_dim(self) -> int:
+        return self._action_dim
 
     def _load(self) -> Any:
         """Builds the dm-control environment, with no time limit of its own."""
@@ -63,7 +66,6 @@ class DmControlInstance(TaskInstance):
         ts = self._env.reset()
         if self._flatten is None:
             self._flatten = make_flattener(ts.observation)
-        self._t = 0
         self._needs_reset = False
         self._on_reset()
         return self._flatten(ts.observation), self._state()
@@ -71,21 +73,14 @@ class DmControlInstance(TaskInstance):
     def step(self, action: np.ndarray) -> StepResult:
         """Advances one control step with ``action`` in ``[-1, 1]^action_dim``."""
         if self._needs_reset:
-            raise RuntimeError("call reset() before step() (the episode has not started or ended)")
+            raise RuntimeError("call reset() before step() (the episode has not started or "
+                               "has terminated)")
         ts = self._env.step(self._scale(action))
-        self._t += 1
         native, sparse, fitness = self._rewards(float(ts.reward))
         terminated = ts.discount == 0.0
-        truncated = self._t >= self._episode_length
-        self._needs_reset = terminated or truncated
+        self._needs_reset = terminated
         return StepResult(
-            self._flatten(ts.observation),
-            self._state(),
-            native,
-            sparse,
-            fitness,
-            terminated,
-            truncated,
+            self._flatten(ts.observation), self._state(), native, sparse, fitness, terminated
         )
 
     def close(self) -> None:

@@ -6,14 +6,7 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from envs.spec import StateVariable
-
 Flattener = Callable[[Mapping[str, np.ndarray]], np.ndarray]
-
-
-def variables(*items: tuple[str, tuple[int, ...], str, str]) -> dict[str, StateVariable]:
-    """Builds a state-variable table from ``(name, shape, description, units)`` tuples."""
-    return {name: StateVariable(name, shape, desc, units) for name, shape, desc, units in items}
 
 
 def scalar(value: float) -> np.ndarray:

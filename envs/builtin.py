@@ -17,4 +17,5 @@ BUILTIN_SPECS: tuple[TaskSpec, ...] = (
 )
 
 for _spec in BUILTIN_SPECS:
-    register_task(_spec)
+    register_task(_spec, check=False)  # checked task by task in the tests (building every
+    # simulator at import would cost ~1 s); a user's register_task checks by default

@@ -13,7 +13,7 @@ steps. Sparse rewards (1 when the task's main tolerance is fully met, else 0):
   within about 25° of vertical (upright ≥ 0.9); walker-walk adds speed ≥ 1 m/s.
 - hopper-stand: the standing tolerance with margin 0 (torso 0.6-2 m above the foot).
 
-``default_frames`` is roughly the budget where PPO starts to show progress on each task.
+``frames_per_candidate`` is roughly the budget where PPO starts to show progress on each task.
 """
 
 from __future__ import annotations
@@ -30,8 +30,7 @@ from envs._dm_instances import (
     WalkerStand,
     WalkerWalk,
 )
-from envs._util import variables
-from envs.spec import StateVariable, TaskSpec
+from envs.spec import StateVariable, TaskSpec, state_variables
 
 
 def _suite_spec(
@@ -40,7 +39,7 @@ def _suite_spec(
     description: str,
     dims: tuple[int, int],
     state_variables: dict[str, StateVariable],
-    default_frames: int,
+    frames_per_candidate: int,
     tags: tuple[str, ...],
 ) -> TaskSpec:
     """A dm-control suite task: native reward as fitness, return over 1000 steps as score."""
@@ -54,13 +53,13 @@ def _suite_spec(
         score_reduction="sum",
         score_range=(0.0, 1000.0),
         factory=factory,
-        default_frames=default_frames,
+        frames_per_candidate=frames_per_candidate,
         source="dm_control",
         tags=tags,
     )
 
 
-CARTPOLE_VARIABLES = variables(
+CARTPOLE_VARIABLES = state_variables(
     (
         "cart_position",
         (),
@@ -91,7 +90,7 @@ CARTPOLE_VARIABLES = variables(
     ),
 )
 
-_WALKER_VARIABLES = variables(
+_WALKER_VARIABLES = state_variables(
     (
         "torso_height",
         (),
@@ -161,7 +160,7 @@ SPECS: tuple[TaskSpec, ...] = (
         "from a random angle, bring the pendulum to point straight up (within 8 degrees of "
         "vertical) and hold it there for as much of the episode as possible.",
         (1, 3),
-        variables(
+        state_variables(
             (
                 "pole_angle_cos",
                 (),
@@ -194,7 +193,7 @@ SPECS: tuple[TaskSpec, ...] = (
         "joints. Run forward (+x) as fast as possible; the task counts full marks at a "
         "forward speed of 10 m/s or more and nothing when standing still.",
         (6, 17),
-        variables(
+        state_variables(
             (
                 "forward_velocity",
                 (),
@@ -259,7 +258,7 @@ SPECS: tuple[TaskSpec, ...] = (
         "Stand up and balance with the torso held high above the foot (between 0.6 and 2 m "
         "above it), using small torques, for as much of the episode as possible.",
         (4, 15),
-        variables(
+        state_variables(
             ("torso_height", (), "Height of the torso above the ground.", "m"),
             (
                 "torso_height_above_foot",
@@ -302,7 +301,7 @@ SPECS: tuple[TaskSpec, ...] = (
         "reach each episode. Move the fingertip onto the target and keep it there for as "
         "much of the episode as possible.",
         (2, 6),
-        variables(
+        state_variables(
             (
                 "finger_to_target",
                 (2,),
@@ -338,7 +337,7 @@ SPECS: tuple[TaskSpec, ...] = (
         "(spinner angular velocity of -15 rad/s or below) by flicking or rubbing it, and "
         "keep it spinning for as much of the episode as possible.",
         (2, 9),
-        variables(
+        state_variables(
             (
                 "spinner_angular_velocity",
                 (),

@@ -1,7 +1,7 @@
 """Gymnasium MuJoCo tasks: ant-run (Ant-v5) and humanoid-run (Humanoid-v5).
 
 Each instance builds the unwrapped Gymnasium env class directly (no ``TimeLimit``,
-``OrderEnforcing`` or checker wrappers) and enforces ``episode_length`` itself. The native
+``OrderEnforcing`` or checker wrappers); the framework enforces ``episode_length``. The native
 reward is the v5 env's own reward; the per-step fitness is the forward (+x) displacement in
 that step, so the score is the distance run over the episode:
 
@@ -22,24 +22,23 @@ from typing import Any
 
 import numpy as np
 
-from envs._util import ActionScaler, quat_up_axis, scalar, variables
-from envs.spec import StateVariable, StepResult, TaskInstance, TaskSpec
+from envs._util import ActionScaler, quat_up_axis, scalar
+from envs.spec import StateVariable, StepResult, TaskInstance, TaskSpec, state_variables
 
 
 class GymMujocoInstance(TaskInstance):
-    """One copy of a Gymnasium MuJoCo env, unwrapped, with our own time limit.
+    """One copy of a Gymnasium MuJoCo env, unwrapped (the framework counts the time limit).
 
     Subclasses implement :meth:`_make_env`, :meth:`_state` and :meth:`_rewards`.
     """
 
-    def __init__(self, episode_length: int = 1000, **env_kwargs: Any) -> None:
+    def __init__(self, **env_kwargs: Any) -> None:
         self._env = self._make_env(**env_kwargs)
         self._model, self._data = self._env.model, self._env.data
         self._dt = float(self._env.dt)
         space = self._env.action_space
         self._scale = ActionScaler(space.low, space.high)
-        self._episode_length = episode_length
-        self._t = 0
+        self._action_dim = int(space.shape[0])
         self._needs_reset = True
 
     @property
@@ -47,10 +46,13 @@ class GymMujocoInstance(TaskInstance):
         """The wrapped, unwrapped Gymnasium env (for tests and debugging)."""
         return self._env
 
+    @property
+    def action_dim(self) -> int:
+        return self._action_dim
+
     def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Starts an episode; ``seed`` re-seeds the env's generator (None continues it)."""
         obs, _ = self._env.reset(seed=seed)
-        self._t = 0
         self._needs_reset = False
         self._on_reset()
         return self._observe(obs), self._state()
@@ -58,16 +60,13 @@ class GymMujocoInstance(TaskInstance):
     def step(self, action: np.ndarray) -> StepResult:
         """Advances one control step with ``action`` in ``[-1, 1]^action_dim``."""
         if self._needs_reset:
-            raise RuntimeError("call reset() before step() (the episode has not started or ended)")
+            raise RuntimeError("call reset() before step() (the episode has not started or "
+                               "has terminated)")
         obs, reward, terminated, _, info = self._env.step(self._scale(action))
-        self._t += 1
         native, sparse, fitness = self._rewards(float(reward), info)
-        truncated = self._t >= self._episode_length
         terminated = bool(terminated)
-        self._needs_reset = terminated or truncated
-        return StepResult(
-            self._observe(obs), self._state(), native, sparse, fitness, terminated, truncated
-        )
+        self._needs_reset = terminated
+        return StepResult(self._observe(obs), self._state(), native, sparse, fitness, terminated)
 
     def close(self) -> None:
         """Releases the env."""
@@ -116,7 +115,7 @@ class AntInstance(GymMujocoInstance):
 def ant_variables(terminates: bool) -> dict[str, StateVariable]:
     """The state variables shared by the ant tasks (``terminates``: ends when unhealthy)."""
     limit = "the episode ends outside [0.2, 1.0]" if terminates else "no height ends the episode"
-    return variables(
+    return state_variables(
         (
             "torso_height",
             (),
@@ -225,7 +224,7 @@ SPECS: tuple[TaskSpec, ...] = (
         score_range=(0.0, 50.0),
         factory=AntRun,
         score_name="distance run (m)",
-        default_frames=500_000,
+        frames_per_candidate=500_000,
         source="gymnasium",
         tags=("locomotion",),
     ),
@@ -240,7 +239,7 @@ SPECS: tuple[TaskSpec, ...] = (
         ),
         action_dim=17,
         observation_dim=348,
-        state_variables=variables(
+        state_variables=state_variables(
             (
                 "torso_height",
                 (),
@@ -288,7 +287,7 @@ SPECS: tuple[TaskSpec, ...] = (
         score_range=(0.0, 20.0),
         factory=HumanoidRun,
         score_name="distance run (m)",
-        default_frames=1_000_000,
+        frames_per_candidate=1_000_000,
         source="gymnasium",
         tags=("locomotion",),
     ),

@@ -19,10 +19,10 @@ from typing import Any
 import numpy as np
 
 from envs._dm_instances import CartpoleInstance
-from envs._util import HoldCounter, quat_forward_axis, quat_up_axis, scalar, variables
+from envs._util import HoldCounter, quat_forward_axis, quat_up_axis, scalar
 from envs.dm_control_tasks import CARTPOLE_VARIABLES
 from envs.gym_mujoco_tasks import AntInstance, ant_variables
-from envs.spec import TaskSpec
+from envs.spec import TaskSpec, state_variables
 
 LIE_DOWN_THRESHOLD = 0.9
 LIE_DOWN_HOLD = 20
@@ -37,8 +37,8 @@ PARK_HOLD = 100
 class AntLieDown(AntInstance):
     """ant-lie-down: Ant-v5 that never terminates; success is lying belly-up for 20 steps."""
 
-    def __init__(self, episode_length: int = 500) -> None:
-        super().__init__(episode_length, terminate_when_unhealthy=False)
+    def __init__(self) -> None:
+        super().__init__(terminate_when_unhealthy=False)
         self._hold = HoldCounter(LIE_DOWN_HOLD)
         self._up_axis = (0.0, 0.0, 1.0)
 
@@ -66,8 +66,8 @@ class AntPatrolReturn(AntInstance):
     and the world-frame vector [dx, dy] from the torso to the current goal: 110 values.
     """
 
-    def __init__(self, episode_length: int = 1000) -> None:
-        super().__init__(episode_length, exclude_current_positions_from_observation=False)
+    def __init__(self) -> None:
+        super().__init__(exclude_current_positions_from_observation=False)
         self._phase = 0
         self._succeeded = False
         self._to_checkpoint = (0.0, 0.0)
@@ -117,8 +117,8 @@ class AntPatrolReturn(AntInstance):
 class CartpolePark(CartpoleInstance):
     """cartpole-park: swing up, then balance with the cart parked at x = +1 m."""
 
-    def __init__(self, episode_length: int = 1000) -> None:
-        super().__init__(episode_length)
+    def __init__(self) -> None:
+        super().__init__()
         self._hold = HoldCounter(PARK_HOLD)
 
     def _load(self) -> Any:
@@ -164,7 +164,7 @@ def _success_spec(name: str, description: str, **kwargs: Any) -> TaskSpec:
 
 _LIE_DOWN_VARIABLES = {
     **ant_variables(terminates=False),
-    **variables(
+    **state_variables(
         (
             "torso_z_axis",
             (3,),
@@ -190,7 +190,7 @@ _LIE_DOWN_VARIABLES = {
 
 _PATROL_VARIABLES = {
     **ant_variables(terminates=True),
-    **variables(
+    **state_variables(
         (
             "phase",
             (),
@@ -236,7 +236,7 @@ SPECS: tuple[TaskSpec, ...] = (
         state_variables=_LIE_DOWN_VARIABLES,
         episode_length=500,
         factory=AntLieDown,
-        default_frames=500_000,
+        frames_per_candidate=500_000,
         source="gymnasium",
         tags=("novel", "locomotion"),
     ),
@@ -253,7 +253,7 @@ SPECS: tuple[TaskSpec, ...] = (
         state_variables=_PATROL_VARIABLES,
         episode_length=1000,
         factory=AntPatrolReturn,
-        default_frames=1_000_000,
+        frames_per_candidate=1_000_000,
         source="gymnasium",
         tags=("novel", "locomotion", "navigation"),
     ),
@@ -268,7 +268,7 @@ SPECS: tuple[TaskSpec, ...] = (
         observation_dim=5,
         state_variables={
             **CARTPOLE_VARIABLES,
-            **variables(
+            **state_variables(
                 (
                     "cart_to_target",
                     (),
@@ -287,7 +287,7 @@ SPECS: tuple[TaskSpec, ...] = (
         },
         episode_length=1000,
         factory=CartpolePark,
-        default_frames=300_000,
+        frames_per_candidate=300_000,
         source="dm_control",
         tags=("novel", "classic"),
     ),

@@ -35,6 +35,16 @@ class StateVariable:
     units: str = ""
 
 
+def state_variables(*rows: tuple[str, tuple[int, ...], str, str]) -> dict[str, StateVariable]:
+    """A state-variable table from ``(name, shape, description, units)`` rows.
+
+    >>> table = state_variables(("cart_position", (), "Cart position on the rail.", "m"))
+    >>> table["cart_position"].units
+    'm'
+    """
+    return {name: StateVariable(name, shape, desc, units) for name, shape, desc, units in rows}
+
+
 @dataclasses.dataclass
 class StepResult:
     """What one simulator copy reports after one control step.
@@ -46,7 +56,9 @@ class StepResult:
         sparse_reward: The task's sparse reward (1 or 0 in most tasks).
         fitness: Per-step contribution to the task score (reduced by ``score_reduction``).
         terminated: The episode ended in a terminal state (no bootstrapping).
-        truncated: The episode hit its time limit.
+        truncated: The simulator cut the episode short for a reason of its own. The time
+            limit (``TaskSpec.episode_length``) is the framework's job: an instance never
+            needs to count its steps.
     """
 
     observation: np.ndarray
@@ -55,11 +67,16 @@ class StepResult:
     sparse_reward: float
     fitness: float
     terminated: bool
-    truncated: bool
+    truncated: bool = False
 
 
 class TaskInstance(abc.ABC):
-    """One copy of a task's simulator. Physics always runs on the CPU, in numpy."""
+    """One copy of a task's simulator, for any Python simulator (the per-copy contract).
+
+    The framework resets it, steps it until the episode terminates or reaches the task's
+    ``episode_length`` (counted by the framework), and resets it again; many copies are run
+    behind one :class:`~envs.simulator.BatchedSimulator`.
+    """
 
     @abc.abstractmethod
     def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -68,6 +85,11 @@ class TaskInstance(abc.ABC):
     @abc.abstractmethod
     def step(self, action: np.ndarray) -> StepResult:
         """Applies one action in ``[-1, 1]^action_dim`` and advances one control step."""
+
+    @property
+    def action_dim(self) -> int | None:
+        """Size of the action vector, if the instance knows it (checked against the spec)."""
+        return None
 
     def close(self) -> None:
         """Releases simulator resources (no-op by default)."""
@@ -80,33 +102,36 @@ class TaskSpec:
     Attributes:
         name: Registry key, e.g. ``"cartpole-swingup"``.
         description: One paragraph for the designer: the goal, not the reward.
-        action_dim: Size of the action vector; actions live in ``[-1, 1]``.
-        observation_dim: Size of the policy's observation vector.
         state_variables: Named quantities the reward code may read.
         episode_length: Control steps before truncation.
         score_reduction: How per-step fitness becomes the episode score: ``"sum"`` (a return,
             as dm-control scores are) or ``"max"`` (success tasks: 1 once the goal is reached).
         score_range: ``(low, high)`` of the episode score, used to scale it to ``[0, 1]``.
         score_name: What the score is, for reports (``"episode return"``, ``"success rate"``).
+        factory: Builds one :class:`TaskInstance` (a class or a module-level function, so
+            that the spec can be sent to worker processes).
+        action_dim: Size of the action vector; actions live in ``[-1, 1]``. None: read from
+            an instance at registration.
+        observation_dim: Size of the policy's observation vector. None: read from an
+            instance at registration.
         has_native_reward: False for novel tasks, which have no human-designed reward.
-        default_frames: Environment frames one candidate trains for by default.
-        factory: Builds one :class:`TaskInstance`.
+        frames_per_candidate: Training frames of one candidate, by default.
         source: Where the simulator comes from (``"dm_control"``, ``"gymnasium"``).
         tags: Free-form labels (``"novel"``, ``"locomotion"``, ...).
     """
 
     name: str
     description: str
-    action_dim: int
-    observation_dim: int
     state_variables: Mapping[str, StateVariable]
     episode_length: int
     score_reduction: ScoreReduction
     score_range: tuple[float, float]
     factory: Callable[[], TaskInstance]
+    action_dim: int | None = None
+    observation_dim: int | None = None
     score_name: str = "episode return"
     has_native_reward: bool = True
-    default_frames: int = 100_000
+    frames_per_candidate: int = 100_000
     source: str = "dm_control"
     tags: tuple[str, ...] = ()
 
@@ -122,6 +147,11 @@ class TaskSpec:
         for key, var in self.state_variables.items():
             if key != var.name:
                 raise ValueError(f"task {self.name!r}: state variable key {key!r} != {var.name!r}")
+        for field in ("action_dim", "observation_dim", "episode_length", "frames_per_candidate"):
+            value = getattr(self, field)
+            if value is not None and (not isinstance(value, int) or value < 1):
+                raise ValueError(f"task {self.name!r}: {field} must be an integer >= 1, "
+                                 f"got {value!r}")
 
     def make(self) -> TaskInstance:
         """Builds one simulator copy."""

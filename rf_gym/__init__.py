@@ -1,20 +1,31 @@
 """rf_gym: reward-function design as a Gymnasium environment.
 
 ``import rf_gym`` registers ``"rf_gym/RewardDesign-v0"``. Import what you need from here,
-from ``envs`` and from ``agents``, never from private modules.
+from ``envs`` and from ``agents``, never from private modules. The lab (command line, runs,
+comparisons, reports) lives in :mod:`rf_gym.lab`, above ``agents``; importing ``rf_gym``
+does not load it.
 """
 
 from __future__ import annotations
 
 import gymnasium as _gym
 
-from rf_gym.core import IllegalActionError, derive_seed, make_designer, make_executor
+from rf_gym.config import ConfigError, LLMOptions, SearchConfig
+from rf_gym.core import CheckedAction, IllegalActionError, SearchCore, derive_seed
 from rf_gym.executors import Executor, InlineExecutor, ProcessExecutor, TrainJob, run_job
 from rf_gym.meta_env import RewardDesignEnv
+from rf_gym.operators import (
+    MUTATION_VARIANTS,
+    OPERATOR_NAMES,
+    OPERATORS,
+    Operator,
+    operator,
+)
 from rf_gym.parallel_env import RewardDesignParallelEnv, parallel_env
-from rf_gym.tree import NO_PARENT, ROOT, Node, SearchTree
+from rf_gym.parts import make_designer, make_executor
+from rf_gym.tree import NO_PARENT, ROOT, Node, SearchTree, best_of
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 ENV_ID = "rf_gym/RewardDesign-v0"
 
 if ENV_ID not in _gym.registry:
@@ -22,20 +33,31 @@ if ENV_ID not in _gym.registry:
 
 __all__ = [
     "ENV_ID",
+    "MUTATION_VARIANTS",
     "NO_PARENT",
+    "OPERATORS",
+    "OPERATOR_NAMES",
     "ROOT",
+    "CheckedAction",
+    "ConfigError",
     "Executor",
     "IllegalActionError",
     "InlineExecutor",
+    "LLMOptions",
     "Node",
+    "Operator",
     "ProcessExecutor",
     "RewardDesignEnv",
     "RewardDesignParallelEnv",
+    "SearchConfig",
+    "SearchCore",
     "SearchTree",
     "TrainJob",
+    "best_of",
     "derive_seed",
     "make_designer",
     "make_executor",
+    "operator",
     "parallel_env",
     "run_job",
 ]

@@ -3,35 +3,27 @@
 It owns the tree, the designer and the executor; checks actions against the mask; resolves
 partners the way RF-Agent does when an agent leaves them empty; asks the designer for
 proposals one by one (deterministic order), sends the trainings to the executor together, and
-adds the finished nodes in order.
+adds the finished nodes in order, each as soon as it and every earlier one are done.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import pickle
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import envs
-from rf_gym.designers.base import (
-    MUTATION_VARIANTS,
-    OPERATORS,
-    Designer,
-    DesignRequest,
-    Proposal,
-)
-from rf_gym.executors import Executor, InlineExecutor, ProcessExecutor, TrainJob
+from rf_gym import operators as ops
+from rf_gym.config import ConfigError, SearchConfig
+from rf_gym.designers import Designer, DesignRequest, Proposal
+from rf_gym.executors import Executor, TrainJob
+from rf_gym.parts import make_designer, make_executor, make_task, name_of
 from rf_gym.reward import RewardCodeError, compile_reward
-from rf_gym.training import FeedbackOptions, PPOConfig, TrainingResult, build_feedback
-from rf_gym.tree import DB_NAME, ROOT, Node, SearchTree, best_of
-
-INIT, MUTATION, CROSSOVER, PATH_REASONING, DIFFERENT_THOUGHT = range(len(OPERATORS))
-MAX_PARTNERS = 3
-PATH_LENGTH = 4
-ELITE_RANK_OFFSET = 2
+from rf_gym.training import TrainingResult, build_feedback, failure_feedback
+from rf_gym.tree import DB_NAME, ROOT, Node, SearchTree
 
 
 class IllegalActionError(ValueError):
@@ -39,10 +31,11 @@ class IllegalActionError(ValueError):
 
 
 @dataclasses.dataclass(frozen=True)
-class Expansion:
-    """A checked action: operator index, node id and the partner ids (possibly empty)."""
+class CheckedAction:
+    """An action that passed :meth:`SearchCore.check`: operator, node and partners (possibly
+    empty: the env then picks them)."""
 
-    operator: int
+    operator: ops.Operator
     node: int
     partners: tuple[int, ...] = ()
 
@@ -54,6 +47,7 @@ class _Draft:
     node: Node
     proposal: Proposal
     error: str | None
+    failure: str | None
     job: TrainJob | None
     context: SearchTree
     start: float
@@ -64,64 +58,59 @@ def derive_seed(run_seed: int, node_id: int, stream: int) -> int:
     return int(np.random.SeedSequence([run_seed, node_id, stream]).generate_state(1)[0])
 
 
-def make_designer(designer: str | Designer, **kwargs: Any) -> Designer:
-    """A designer from a name (``"programmatic"``, ``"llm"``) or an instance."""
-    if isinstance(designer, Designer):
-        return designer
-    from rf_gym import designers
-
-    factories = {"programmatic": designers.ProgrammaticDesigner, "llm": designers.LLMDesigner}
-    if designer not in factories:
-        raise ValueError(f"unknown designer {designer!r}; choose one of {sorted(factories)} "
-                         "or pass a Designer instance")
-    return factories[designer](**kwargs)
-
-
-def make_executor(executor: str | Executor | None, workers: int) -> Executor:
-    """An executor from ``"process"``, ``"inline"``, an instance, or None (process)."""
-    if isinstance(executor, Executor):
-        return executor
-    if executor in (None, "process"):
-        return ProcessExecutor(workers=workers)
-    if executor == "inline":
-        return InlineExecutor()
-    raise ValueError(f"unknown executor {executor!r}; choose 'process', 'inline' or pass an "
-                     "Executor instance")
+OBJECT_OPTIONS: dict[str, type] = {"task": envs.TaskSpec, "designer": Designer,
+                                   "executor": Executor}
+"""Options a front end also takes as objects: a task spec, a designer, an executor."""
 
 
 class SearchCore:
-    """The meta-environment's state and transition, without any front-end API."""
+    """The meta-environment's state and transition, without any front-end API.
 
-    def __init__(self, task: str | envs.TaskSpec, designer: Designer, executor: Executor, *,
-                 budget: int, frames_per_candidate: int | None = None,
-                 run_dir: str | Path | None = None, ppo_config: PPOConfig | None = None,
-                 self_verify: bool = True, thought_align: bool = True,
-                 feedback: FeedbackOptions | None = None) -> None:
-        if budget < 1:
-            raise ValueError(f"budget must be >= 1, got {budget}")
-        self.task = envs.make_task(task)
+    Build it with :meth:`build`, from a :class:`~rf_gym.config.SearchConfig` and/or its
+    fields as keyword arguments.
+    """
+
+    def __init__(self, config: SearchConfig, task: envs.TaskSpec, designer: Designer,
+                 executor: Executor) -> None:
+        self.config = config
+        self.task = task
         self.designer = designer
         self.executor = executor
-        self.budget = budget
-        self.capacity = budget + 1
-        self.frames = int(frames_per_candidate or self.task.default_frames)
-        if frames_per_candidate is not None and frames_per_candidate < 1:
-            raise ValueError(f"frames_per_candidate must be >= 1, got {frames_per_candidate}")
-        self.run_dir = None if run_dir is None else Path(run_dir)
-        self.ppo_config = ppo_config
-        self.use_self_verify = self_verify
-        self.use_thought_align = thought_align
-        self.feedback_options = feedback or FeedbackOptions()
+        self.budget = config.budget
+        self.capacity = config.budget + 1
+        self.frames = int(config.frames_per_candidate or task.frames_per_candidate)
+        self.run_dir = config.run_dir
         self.seed = 0
-        self.tree = SearchTree(self.task.name, self.capacity)
+        self.tree = SearchTree(task.name, self.capacity)
+        if executor.needs_pickling:
+            _check_picklable(task)
 
     @classmethod
-    def build(cls, task: str | envs.TaskSpec, designer: str | Designer,
-              executor: str | Executor | None, workers: int,
-              designer_kwargs: dict[str, Any] | None = None, **kwargs: Any) -> SearchCore:
-        """A core from designer and executor names or instances (what the front ends take)."""
-        return cls(task, make_designer(designer, **(designer_kwargs or {})),
-                   make_executor(executor, workers), **kwargs)
+    def build(cls, config: SearchConfig | None = None, *, default_workers: int = 1,
+              **options: Any) -> SearchCore:
+        """A core from a config and/or options; ``task``, ``designer`` and ``executor`` may
+        be names or objects (a :class:`~envs.TaskSpec`, a Designer, an Executor).
+
+        Raises:
+            ConfigError: an unknown option, or a value that is not allowed.
+        """
+        objects = {}
+        for key, kind in OBJECT_OPTIONS.items():
+            value = options.get(key)
+            if value is None or isinstance(value, str):
+                continue
+            if not isinstance(value, kind):
+                raise ConfigError(f"invalid option {key}={value!r}: must be a name or a "
+                                  f"{kind.__name__}")
+            objects[key] = value
+            options[key] = name_of(value)
+        config = config or SearchConfig()
+        if options:
+            config = config.replace(**options)
+        task = objects.get("task") or make_task(config.task)
+        designer = objects.get("designer") or make_designer(config)
+        executor = objects.get("executor") or make_executor(config, default_workers)
+        return cls(config, task, designer, executor)
 
     # ---------------------------------------------------------------- state
     def reset(self, seed: int, resume: bool = False) -> None:
@@ -135,12 +124,12 @@ class SearchCore:
             return
         if path is not None and path.exists():
             path.unlink()
-        meta = {"seed": seed, "budget": self.budget, "frames": self.frames,
-                "designer": repr(self.designer)}
-        self.tree = SearchTree(self.task.name, self.capacity, path, meta)
+        settings = {"seed": seed, "budget": self.budget, "frames": self.frames,
+                    "designer": repr(self.designer)}
+        self.tree = SearchTree(self.task.name, self.capacity, path, settings)
 
     def _check_resume(self) -> None:
-        stored = self.tree.meta
+        stored = self.tree.settings
         for key, mine in (("seed", self.seed), ("budget", self.budget), ("frames", self.frames)):
             if stored.get(key) != mine:
                 raise ValueError(f"cannot resume {self.run_dir}: it was run with {key}="
@@ -164,70 +153,54 @@ class SearchCore:
 
     def action_mask(self) -> np.ndarray:
         """``int8 [5, N]``: which (operator, node) pairs are legal now."""
-        mask = np.zeros((len(OPERATORS), self.capacity), np.int8)
+        mask = np.zeros((len(ops.OPERATORS), self.capacity), np.int8)
         if self.budget_left <= 0:
             return mask
-        mask[INIT, ROOT] = 1
-        ok = [n.id for n in self.tree.ok_candidates()]
-        mask[MUTATION, ok] = 1
-        mask[PATH_REASONING, ok] = 1
-        if len(ok) >= 2:
-            mask[CROSSOVER, ok] = 1
-        elsewhere = self.tree.with_other_ok_subtree()
-        mask[DIFFERENT_THOUGHT, [i for i in ok if i in elsewhere]] = 1
+        for op in ops.OPERATORS:
+            mask[op.index, op.legal_nodes(self.tree)] = 1
         return mask
 
     def observation(self, mask: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        obs = self.tree.arrays()
+        obs = self.tree.arrays(ops.OPERATOR_INDEX)
         obs["budget_left"] = np.array([self.budget_left], np.int64)
         obs["action_mask"] = self.action_mask() if mask is None else mask
         return obs
 
     # --------------------------------------------------------------- checks
-    def check(self, action: Any, mask: np.ndarray | None = None) -> Expansion:
+    def check(self, action: Any, mask: np.ndarray | None = None) -> CheckedAction:
         """Validates an action dict; raises :class:`IllegalActionError` naming the problem."""
         mask = self.action_mask() if mask is None else mask
         try:
-            op, node = int(np.asarray(action["operator"])), int(np.asarray(action["node"]))
+            index, node = int(np.asarray(action["operator"])), int(np.asarray(action["node"]))
             partners = np.asarray(action.get("partners", np.zeros(self.capacity)), dtype=int)
         except (KeyError, TypeError, ValueError) as exc:
             raise IllegalActionError(
                 f"action must be a dict with 'operator', 'node' and 'partners', got {action!r}"
             ) from exc
-        if not 0 <= op < len(OPERATORS):
-            raise IllegalActionError(f"operator {op} is out of range 0..{len(OPERATORS) - 1} "
-                                     f"({', '.join(OPERATORS)})")
-        name = OPERATORS[op]
+        if not 0 <= index < len(ops.OPERATORS):
+            names = ", ".join(ops.OPERATOR_NAMES)
+            raise IllegalActionError(f"operator {index} is out of range "
+                                     f"0..{len(ops.OPERATORS) - 1} ({names})")
+        op = ops.OPERATORS[index]
         if self.budget_left <= 0:
             raise IllegalActionError("the budget is spent; no operator is legal")
         if not 0 <= node < self.capacity:
             raise IllegalActionError(f"node {node} is out of range 0..{self.capacity - 1}")
-        if not mask[op, node]:
-            raise IllegalActionError(f"{name} on node {node} is illegal: {self._why(op, node)}")
-        return Expansion(op, node, self._check_partners(op, node, partners))
+        if not mask[index, node]:
+            raise IllegalActionError(f"{op.name} on node {node} is illegal: "
+                                     f"{op.why_illegal(self.tree, node)}")
+        return CheckedAction(op, node, self._check_partners(op, node, partners))
 
-    def _why(self, op: int, node: int) -> str:
-        if node >= len(self.tree):
-            return f"node {node} does not exist yet (the tree has {len(self.tree)} nodes)"
-        if op == INIT:
-            return "init acts on the root (node 0) only"
-        if node == ROOT:
-            return f"{OPERATORS[op]} needs a candidate node, not the root"
-        if not self.tree[node].ok:
-            return f"node {node} failed ({self.tree[node].error}); only ok nodes can be used"
-        if op == CROSSOVER:
-            return "crossover needs at least two ok candidates"
-        return "different_thought needs an ok candidate in another subtree of the root"
-
-    def _check_partners(self, op: int, node: int, partners: np.ndarray) -> tuple[int, ...]:
-        if op not in (CROSSOVER, DIFFERENT_THOUGHT):
+    def _check_partners(self, op: ops.Operator, node: int, partners: np.ndarray
+                        ) -> tuple[int, ...]:
+        if not op.takes_partners:
             return ()
         if partners.shape != (self.capacity,):
             raise IllegalActionError(f"partners must have shape ({self.capacity},), "
                                      f"got {partners.shape}")
         chosen = tuple(int(i) for i in np.flatnonzero(partners))
-        if len(chosen) > MAX_PARTNERS:
-            raise IllegalActionError(f"{OPERATORS[op]} takes at most {MAX_PARTNERS} partners, "
+        if len(chosen) > op.max_partners:
+            raise IllegalActionError(f"{op.name} takes at most {op.max_partners} partners, "
                                      f"got {len(chosen)}")
         for pid in chosen:
             if pid == node or pid >= len(self.tree) or pid == ROOT or not self.tree[pid].ok:
@@ -236,30 +209,13 @@ class SearchCore:
         return chosen
 
     # ------------------------------------------------------------- partners
-    @staticmethod
-    def _other_subtrees(node_id: int, tree: SearchTree) -> list[int]:
-        """Best ok node of each root subtree other than the node's own."""
-        mine = tree.top_ancestors()[node_id]
-        best = (best_of(tree.subtree(c.id)) for c in tree.children(ROOT) if c.id != mine)
-        return [b.id for b in best if b is not None]
-
-    def choose_partners(self, exp: Expansion, new_id: int, context: SearchTree
+    def choose_partners(self, action: CheckedAction, new_id: int, context: SearchTree
                         ) -> tuple[int, ...]:
         """RF-Agent's partner choice for an empty ``partners``, seeded by the new node id."""
-        if exp.partners or exp.operator not in (CROSSOVER, DIFFERENT_THOUGHT):
-            return exp.partners
+        if action.partners or not action.operator.takes_partners:
+            return action.partners
         rng = np.random.default_rng(derive_seed(self.seed, new_id, 1))
-        if exp.operator == CROSSOVER:
-            pool = [n.id for n in context.elites() if n.id != exp.node]
-            weights = 1.0 / (np.arange(len(pool)) + ELITE_RANK_OFFSET)
-        else:
-            pool = self._other_subtrees(exp.node, context)
-            weights = np.ones(len(pool))
-        if not pool:
-            return ()
-        k = int(rng.integers(1, min(MAX_PARTNERS, len(pool)) + 1))
-        picked = rng.choice(len(pool), size=k, replace=False, p=weights / weights.sum())
-        return tuple(pool[i] for i in sorted(picked))
+        return action.operator.choose_partners(context, action.node, rng)
 
     def context_start(self, parent: int) -> int:
         """Nodes a new child of ``parent`` is designed against.
@@ -273,27 +229,12 @@ class SearchCore:
             start -= 1
         return start
 
-    def parents_for(self, exp: Expansion, partners: tuple[int, ...]) -> list[Node]:
-        node = self.tree[exp.node]
-        if exp.operator == PATH_REASONING:
-            path = [node, *self.tree.ancestors(exp.node)]
-            return [n for n in path if n.id != ROOT][:PATH_LENGTH]
-        return [node, *(self.tree[p] for p in partners)]
-
-    def _variant(self, exp: Expansion, pending: list[dict[str, Any]]) -> str | None:
-        """Mutations of one node alternate: mechanism, parameters, mechanism, ..."""
-        if exp.operator != MUTATION:
-            return None
-        siblings = [*self.tree.children(exp.node), *(d.node for d in pending)]
-        done = sum(1 for c in siblings if c.parent == exp.node and c.operator == "mutation")
-        return MUTATION_VARIANTS[done % len(MUTATION_VARIANTS)]
-
-    # ------------------------------------------------------------ expansion
-    def expand(self, expansions: list[Expansion]) -> list[Node]:
-        """Designs, trains (concurrently) and adds one node per expansion, in order."""
+    # ---------------------------------------------------------- transition
+    def apply(self, actions: list[CheckedAction]) -> list[Node]:
+        """Designs, trains (concurrently) and adds one node per action, in order."""
         drafts: list[_Draft] = []
-        for exp in expansions:
-            drafts.append(self._design(exp, len(self.tree) + len(drafts), drafts))
+        for action in actions:
+            drafts.append(self._design(action, len(self.tree) + len(drafts), drafts))
         return self._add_in_order(drafts)
 
     def _add_in_order(self, drafts: list[_Draft]) -> list[Node]:
@@ -315,53 +256,57 @@ class SearchCore:
             flush()
         return nodes
 
-    def _design(self, exp: Expansion, node_id: int, pending: list[_Draft]) -> _Draft:
+    def _design(self, action: CheckedAction, node_id: int, pending: list[_Draft]) -> _Draft:
         start = time.perf_counter()
-        context = self.tree.prefix(self.context_start(exp.node))
-        partners = self.choose_partners(exp, node_id, context)
-        request = DesignRequest(OPERATORS[exp.operator], self.parents_for(exp, partners),
-                                self.task, derive_seed(self.seed, node_id, 0),
-                                self._variant(exp, pending), node_id)
+        op = action.operator
+        context = self.tree.prefix(self.context_start(action.node))
+        partners = self.choose_partners(action, node_id, context)
+        variant = None
+        if op is ops.MUTATION:
+            variant = ops.next_mutation_variant(self.tree, action.node, [d.node for d in pending])
+        parents = op.design_parents(self.tree, action.node, partners)
+        request = DesignRequest(op.name, parents, self.task, derive_seed(self.seed, node_id, 0),
+                                variant, node_id)
         proposal = self.designer.propose(request, context)
-        components, error = self._compile(proposal)
+        components, error, failure = self._compile(proposal)
         verify = 0.0
-        if error is None and self.use_self_verify:
+        if error is None and self.config.self_verify:
             verify, usage = self.designer.verify(proposal, request, context)
             proposal.usage = proposal.usage + usage
-        node = Node(node_id, exp.node if exp.operator != INIT else ROOT, request.operator,
-                    partners, thought=proposal.thought, code=proposal.code,
-                    self_verify=float(np.clip(verify, -1, 1)), meta=dict(proposal.meta),
+        parent = action.node if op is not ops.INIT else ROOT
+        node = Node(node_id, parent, op.name, partners, thought=proposal.thought,
+                    code=proposal.code, self_verify=float(np.clip(verify, -1, 1)),
+                    variant=variant, designer_data=dict(proposal.designer_data),
                     seed=derive_seed(self.seed, node_id, 2))
-        if exp.operator == MUTATION:
-            node.meta["variant"] = request.variant
-        job = None if error else TrainJob(self.task.name, proposal.code, self.frames, node.seed,
-                                          config=self.ppo_config, job_id=node_id,
+        job = None if error else TrainJob(self.task, proposal.code, self.frames, node.seed,
+                                          config=self.config.ppo, job_id=node_id,
                                           components=components)
-        return _Draft(node, proposal, error, job, context, start)
+        return _Draft(node, proposal, error, failure, job, context, start)
 
-    def _compile(self, proposal: Proposal) -> tuple[tuple[str, ...], str | None]:
-        """Smoke-tests the code here, so invalid code never reaches a worker."""
+    def _compile(self, proposal: Proposal) -> tuple[tuple[str, ...], str | None, str | None]:
+        """Smoke-tests the code here, so invalid code never reaches a worker; returns the
+        component names, or the error and what failed."""
         if proposal.error:
-            return (), proposal.error
+            return (), proposal.error, "designer"
         try:
             program = compile_reward(proposal.code, self.task)
         except RewardCodeError as exc:
-            return (), f"reward code rejected: {exc}"
-        return program.component_names, None
+            return (), f"reward code rejected: {exc}", "reward_code"
+        return program.component_names, None, None
 
     def _finish(self, draft: _Draft, result: TrainingResult | None) -> Node:
         node, usage = draft.node, draft.proposal.usage
         if result is None or not result.ok:
             node.status = "failed"
             node.error = draft.error or (result.error if result else "no result")
-            node.feedback = f"The reward function failed, so no policy was scored.\n" \
-                            f"Error: {node.error}"
+            node.failure = draft.failure or (result.failure if result else "training")
+            node.feedback = failure_feedback(node.failure, node.error)
         else:
             node.score, node.scaled_score = result.score, result.scaled_score
             node.frames = result.frames
             node.curves = {k: [list(p) for p in v] for k, v in result.curves.items()}
-            node.feedback = build_feedback(result, self.feedback_options)
-            if self.use_thought_align:
+            node.feedback = build_feedback(result, self.config.feedback)
+            if self.config.thought_align:
                 node.thought, extra = self.designer.align(node, self.task, draft.context)
                 usage = usage + extra
         node.prompt_tokens, node.completion_tokens = usage.prompt_tokens, usage.completion_tokens
@@ -370,11 +315,24 @@ class SearchCore:
         return node
 
 
+def _check_picklable(task: envs.TaskSpec) -> None:
+    """Refuses, up front, a task spec that cannot reach worker processes."""
+    try:
+        pickle.dumps(task)
+    except Exception as exc:  # noqa: BLE001 - any pickling failure means the same
+        raise ConfigError(
+            f"invalid option task={task.name!r}: the TaskSpec cannot be sent to training "
+            f"worker processes ({type(exc).__name__}: {exc}). Give it a module-level factory "
+            "(a class or a def, not a lambda or a local function), or use executor='inline'"
+        ) from None
+
+
 def node_record(node: Node) -> dict[str, Any]:
     """The ``info`` record of a new node (its wall time stays on the node: info is
     deterministic for a seed)."""
     return {"id": node.id, "operator": node.operator, "parent": node.parent,
             "partners": list(node.partners), "thought": node.thought, "code": node.code,
             "score": node.score, "scaled_score": node.scaled_score, "status": node.status,
-            "feedback": node.feedback, "error": node.error, "tokens": node.tokens,
-            "cost": node.cost, "frames": node.frames}
+            "feedback": node.feedback, "error": node.error, "failure": node.failure,
+            "tokens": node.tokens, "cost": node.cost, "frames": node.frames}
+

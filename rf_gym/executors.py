@@ -16,8 +16,12 @@ import os
 import time
 from collections.abc import Callable, Iterator, Sequence
 from multiprocessing.connection import wait
+from typing import TYPE_CHECKING
 
 from rf_gym.training import PPOConfig, TrainingResult
+
+if TYPE_CHECKING:
+    from envs import TaskSpec
 
 DEFAULT_TIME_LIMIT_S = 1800.0
 DEFAULT_MEMORY_MB = 8192
@@ -30,7 +34,8 @@ class TrainJob:
     """One candidate training.
 
     Attributes:
-        task: Task name.
+        task: The task, or a registered task's name. A spec travels to the worker with the
+            job, so a task need not be registered to be trained (it must pickle).
         code: Reward code; None trains on ``reward_source`` instead.
         frames: Training frames.
         seed: Training seed (derived from the run seed and the node id).
@@ -42,7 +47,7 @@ class TrainJob:
             curves); empty: found by a smoke test in the worker.
     """
 
-    task: str
+    task: str | TaskSpec
     code: str | None
     frames: int
     seed: int
@@ -51,6 +56,10 @@ class TrainJob:
     device: str = "cpu"
     job_id: int = -1
     components: tuple[str, ...] = ()
+
+    @property
+    def task_name(self) -> str:
+        return self.task if isinstance(self.task, str) else self.task.name
 
 
 TrainFn = Callable[[TrainJob], TrainingResult]
@@ -68,22 +77,27 @@ def run_job(job: TrainJob) -> TrainingResult:
         try:
             reward = compile_reward(job.code, task, smoke_test=not job.components)
         except RewardCodeError as exc:
-            return failed_result(job, f"reward code rejected: {exc}")
+            return failed_result(job, f"reward code rejected: {exc}", failure="reward_code")
         if job.components:
             reward.component_names = tuple(job.components)
     return train(task, reward, frames=job.frames, seed=job.seed, config=job.config,
                  device=job.device)
 
 
-def failed_result(job: TrainJob, error: str, wall_time: float = 0.0) -> TrainingResult:
-    """A failed :class:`TrainingResult` for ``job``."""
-    return TrainingResult.failed(job.task, job.reward_source, error, job.seed, wall_time)
+def failed_result(job: TrainJob, error: str, wall_time: float = 0.0,
+                  failure: str = "training") -> TrainingResult:
+    """A failed :class:`TrainingResult` for ``job`` (``failure``: what failed)."""
+    return TrainingResult.failed(job.task_name, job.reward_source, error, job.seed, wall_time,
+                                 failure=failure)
 
 
 class Executor(abc.ABC):
     """Runs batches of trainings. Use as a context manager, or call :meth:`close`."""
 
     workers: int = 1
+    name: str = "executor"
+    needs_pickling: bool = True
+    """Whether jobs cross a process boundary (then a job's task spec must pickle)."""
 
     @abc.abstractmethod
     def run_iter(self, jobs: Sequence[TrainJob]) -> Iterator[tuple[int, TrainingResult]]:
@@ -116,6 +130,9 @@ class InlineExecutor(Executor):
     Args:
         train_fn: What runs a job (default :func:`run_job`).
     """
+
+    name = "inline"
+    needs_pickling = False
 
     def __init__(self, train_fn: TrainFn = run_job) -> None:
         self.train_fn = train_fn
@@ -154,7 +171,7 @@ def _worker_main(conn, memory_mb: int | None, train_fn: TrainFn) -> None:
             result = train_fn(job)
         except MemoryError:
             result = failed_result(job, f"out of memory (worker limit {memory_mb} MB)",
-                                   time.perf_counter() - start)
+                                   time.perf_counter() - start, failure="memory")
         except Exception as exc:  # noqa: BLE001 - reported to the parent as a failed result
             result = failed_result(job, f"training crashed: {exc!r}", time.perf_counter() - start)
         conn.send(result)
@@ -188,6 +205,8 @@ class ProcessExecutor(Executor):
 
     Workers start when the executor is built, before any progress bar or other thread.
     """
+
+    name = "process"
 
     def __init__(self, workers: int | None = None, time_limit_s: float = DEFAULT_TIME_LIMIT_S,
                  memory_mb: int | None = DEFAULT_MEMORY_MB, train_fn: TrainFn = run_job,
@@ -240,13 +259,15 @@ class ProcessExecutor(Executor):
                 try:
                     results[worker.index] = worker.conn.recv()
                 except (EOFError, OSError):
-                    results[worker.index] = failed_result(job, self._death(worker), elapsed)
+                    results[worker.index] = failed_result(job, self._death(worker), elapsed,
+                                                          failure="worker")
                     self._replace(worker)
                     continue
                 worker.index = -1
             elif elapsed > self.time_limit_s:
                 results[worker.index] = failed_result(
-                    job, f"timed out after {self.time_limit_s:g} s (killed)", elapsed)
+                    job, f"timed out after {self.time_limit_s:g} s (killed)", elapsed,
+                    failure="timeout")
                 self._replace(worker)
 
     def _starting(self, worker: _Worker, readable: bool) -> None:

@@ -2,68 +2,15 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
-import envs
-from rf_gym.core import Expansion, IllegalActionError, SearchCore, node_record
-from rf_gym.designers.base import OPERATORS, Designer
-from rf_gym.executors import Executor
-from rf_gym.training import FeedbackOptions, PPOConfig
-
-DEFAULT_STEPS_PER_CANDIDATE = 4
-
-
-def observation_space(capacity: int, budget: int) -> spaces.Dict:
-    """The observation space over ``capacity`` node slots (DESIGN §3)."""
-    n, ops = capacity, len(OPERATORS)
-    return spaces.Dict({
-        "score": spaces.Box(0.0, 1.0, (n,), np.float32),
-        "parent": spaces.Box(-1, n - 1, (n,), np.int64),
-        "depth": spaces.Box(0, n, (n,), np.int64),
-        "visits": spaces.Box(0, n, (n,), np.int64),
-        "operator": spaces.Box(-1, ops - 1, (n,), np.int64),
-        "status": spaces.Box(0, 2, (n,), np.int8),
-        "self_verify": spaces.Box(-1.0, 1.0, (n,), np.float32),
-        "budget_left": spaces.Box(0, budget, (1,), np.int64),
-        "action_mask": spaces.Box(0, 1, (ops, n), np.int8),
-    })
-
-
-class MaskedActionSpace(spaces.Dict):
-    """The action ``Dict`` whose ``sample`` also takes the observation's joint mask.
-
-    ``space.sample(mask=obs["action_mask"])`` (an int8 ``[5, N]`` array, the form
-    PettingZoo's ``parallel_api_test`` passes) draws a legal (operator, node) pair uniformly,
-    with empty partners so the env picks them; a dict of per-key masks works as in Gymnasium.
-    """
-
-    def sample(self, mask: Any = None, probability: Any = None) -> dict[str, Any]:
-        if not isinstance(mask, np.ndarray):
-            return super().sample(mask=mask, probability=probability)
-        n_ops, n = self["operator"].n, self["node"].n
-        if mask.shape != (n_ops, n):
-            raise ValueError(f"action mask must have shape ({n_ops}, {n}), got {mask.shape}")
-        legal = np.argwhere(mask > 0)
-        if len(legal) == 0:
-            op, node = 0, 0
-        else:
-            op, node = legal[int(self.np_random.integers(len(legal)))]
-        return {"operator": np.int64(op), "node": np.int64(node),
-                "partners": np.zeros(n, np.int8)}
-
-
-def action_space(capacity: int) -> MaskedActionSpace:
-    """``Dict(operator=Discrete(5), node=Discrete(N), partners=MultiBinary(N))``."""
-    return MaskedActionSpace({
-        "operator": spaces.Discrete(len(OPERATORS)),
-        "node": spaces.Discrete(capacity),
-        "partners": spaces.MultiBinary(capacity),
-    })
+from rf_gym.config import SearchConfig
+from rf_gym.core import CheckedAction, IllegalActionError, SearchCore, node_record
+from rf_gym.spaces import action_space, observation_space
+from rf_gym.tree import SearchTree
 
 
 class RewardDesignEnv(gym.Env):
@@ -100,56 +47,38 @@ class RewardDesignEnv(gym.Env):
     * v0: Initial version.
 
     Args:
-        task: Inner task name or spec.
-        designer: ``"programmatic"`` (offline default), ``"llm"`` or a Designer instance.
-        budget: Candidates to train (tree nodes besides the root).
-        frames_per_candidate: Training frames per candidate (default: the task's).
-        run_dir: Folder for the SQLite tree; None keeps it in memory.
-        max_steps: Truncation step count (default ``4 * budget``).
-        strict: Raise on illegal actions instead of reporting them.
-        executor: ``"process"`` (isolated workers, default), ``"inline"`` or an Executor.
-        workers: Worker processes for the process executor.
-        ppo_config: Inner PPO hyperparameters.
-        self_verify: Ask the designer to rate candidates before training.
-        thought_align: Ask the designer to realign thoughts after training.
-        feedback: What the feedback text shows.
-        resume: On reset, continue the tree stored in ``run_dir`` instead of starting anew.
-        designer_kwargs: Passed to the designer when ``designer`` is a name.
+        config: The search's :class:`~rf_gym.config.SearchConfig` (default: its defaults).
+        render_mode: ``"ansi"`` or None.
+        **options: Any :class:`~rf_gym.config.SearchConfig` field, overriding ``config``
+            (``task``, ``designer`` and ``executor`` may also be a TaskSpec, a Designer and
+            an Executor). An unknown option raises :class:`~rf_gym.config.ConfigError`.
+
+    Example:
+        >>> env = gym.make("rf_gym/RewardDesign-v0", task="cartpole-swingup", budget=16)
     """
 
     metadata = {"render_modes": ["ansi"]}
 
-    def __init__(self, task: str | envs.TaskSpec = "cartpole-swingup",
-                 designer: str | Designer = "programmatic", budget: int = 16,
-                 frames_per_candidate: int | None = None, run_dir: str | Path | None = None,
-                 max_steps: int | None = None, strict: bool = False,
-                 executor: str | Executor | None = None, workers: int = 1,
-                 ppo_config: PPOConfig | None = None, self_verify: bool = True,
-                 thought_align: bool = True, feedback: FeedbackOptions | None = None,
-                 resume: bool = False, render_mode: str | None = None,
-                 designer_kwargs: dict[str, Any] | None = None) -> None:
-        self.core = SearchCore.build(task, designer, executor, workers, designer_kwargs,
-                                     budget=budget, frames_per_candidate=frames_per_candidate,
-                                     run_dir=run_dir, ppo_config=ppo_config,
-                                     self_verify=self_verify, thought_align=thought_align,
-                                     feedback=feedback)
-        self.max_steps = max_steps or DEFAULT_STEPS_PER_CANDIDATE * budget
-        self.strict = strict
-        self.resume = resume
+    def __init__(self, config: SearchConfig | None = None, *, render_mode: str | None = None,
+                 **options: Any) -> None:
+        self.core = SearchCore.build(config, **options)
+        self.max_steps = self.core.config.steps_limit
+        self.strict = self.core.config.strict
         self.render_mode = render_mode
-        self.observation_space = observation_space(self.core.capacity, budget)
+        self.observation_space = observation_space(self.core.capacity, self.core.budget)
         self.action_space = action_space(self.core.capacity)
         self._steps = 0
 
     @property
-    def tree(self):
+    def tree(self) -> SearchTree:
         """The :class:`~rf_gym.tree.SearchTree` of this episode."""
         return self.core.tree
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         run_seed = int(self.np_random.integers(2**31)) if seed is None else int(seed)
-        self.core.reset(run_seed, resume=self.resume or bool((options or {}).get("resume")))
+        resume = self.core.config.resume or bool((options or {}).get("resume"))
+        self.core.reset(run_seed, resume=resume)
         self._steps = 0
         return self.core.observation(), self._info()
 
@@ -157,16 +86,16 @@ class RewardDesignEnv(gym.Env):
         mask = self.core.action_mask()
         self._steps += 1
         try:
-            expansion = self.core.check(action, mask)
+            checked = self.core.check(action, mask)
         except IllegalActionError as exc:
             if self.strict:
                 raise ValueError(str(exc)) from None
             return self._illegal(str(exc), mask)
-        return self._expand(expansion)
+        return self._apply(checked)
 
-    def _expand(self, expansion: Expansion):
+    def _apply(self, action: CheckedAction):
         before = self.core.tree.best_scaled_score()
-        (node,) = self.core.expand([expansion])
+        (node,) = self.core.apply([action])
         reward = self.core.tree.best_scaled_score() - before
         terminated = self.core.budget_left <= 0
         truncated = not terminated and self._steps >= self.max_steps

@@ -8,19 +8,16 @@ parallel expansion). The Gymnasium env is the one-slot case over the same
 from __future__ import annotations
 
 import functools
-import os
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from pettingzoo import ParallelEnv
 
-import envs
-from rf_gym.core import Expansion, IllegalActionError, SearchCore, node_record
-from rf_gym.designers.base import Designer
-from rf_gym.executors import Executor
-from rf_gym.meta_env import DEFAULT_STEPS_PER_CANDIDATE, action_space, observation_space
-from rf_gym.training import FeedbackOptions, PPOConfig
+from rf_gym.config import ConfigError, SearchConfig
+from rf_gym.core import CheckedAction, IllegalActionError, SearchCore, node_record
+from rf_gym.parts import default_workers
+from rf_gym.spaces import action_space, observation_space
+from rf_gym.tree import SearchTree
 
 
 class RewardDesignParallelEnv(ParallelEnv):
@@ -34,39 +31,35 @@ class RewardDesignParallelEnv(ParallelEnv):
     are illegal for this step. All slots terminate when the budget is spent and truncate
     after ``max_steps`` steps.
 
-    Args: as :class:`~rf_gym.meta_env.RewardDesignEnv`, plus ``slots``; ``workers`` defaults
-    to ``slots`` capped at the number of cores.
+    Args:
+        config: The search's :class:`~rf_gym.config.SearchConfig` (default: its defaults).
+        slots: Expansion slots acting at once; ``workers`` defaults to ``slots`` capped at
+            the number of cores.
+        render_mode: ``"ansi"`` or None.
+        **options: Any :class:`~rf_gym.config.SearchConfig` field, as for
+            :class:`~rf_gym.meta_env.RewardDesignEnv`.
+
+    Example:
+        >>> env = rf_gym.parallel_env(task="cartpole-swingup", slots=8, budget=16)
     """
 
     metadata = {"name": "rf_gym_reward_design_v0", "render_modes": ["ansi"]}
 
-    def __init__(self, task: str | envs.TaskSpec = "cartpole-swingup",
-                 designer: str | Designer = "programmatic", slots: int = 8, budget: int = 16,
-                 frames_per_candidate: int | None = None, run_dir: str | Path | None = None,
-                 max_steps: int | None = None, strict: bool = False,
-                 executor: str | Executor | None = None, workers: int | None = None,
-                 ppo_config: PPOConfig | None = None, self_verify: bool = True,
-                 thought_align: bool = True, feedback: FeedbackOptions | None = None,
-                 resume: bool = False, render_mode: str | None = None,
-                 designer_kwargs: dict[str, Any] | None = None) -> None:
-        if slots < 1:
-            raise ValueError(f"slots must be >= 1, got {slots}")
-        workers = workers or max(1, min(slots, os.cpu_count() or 1))
-        self.core = SearchCore.build(task, designer, executor, workers, designer_kwargs,
-                                     budget=budget, frames_per_candidate=frames_per_candidate,
-                                     run_dir=run_dir, ppo_config=ppo_config,
-                                     self_verify=self_verify, thought_align=thought_align,
-                                     feedback=feedback)
+    def __init__(self, config: SearchConfig | None = None, *, slots: int = 8,
+                 render_mode: str | None = None, **options: Any) -> None:
+        if not isinstance(slots, int) or slots < 1:
+            raise ConfigError(f"invalid option slots={slots!r}: must be an integer >= 1")
+        self.core = SearchCore.build(config, default_workers=default_workers(slots), **options)
         self.possible_agents = [f"slot_{i}" for i in range(slots)]
         self.agents: list[str] = []
-        self.max_steps = max_steps or DEFAULT_STEPS_PER_CANDIDATE * budget
-        self.strict = strict
-        self.resume = resume
+        self.max_steps = self.core.config.steps_limit
+        self.strict = self.core.config.strict
         self.render_mode = render_mode
         self._steps = 0
 
     @property
-    def tree(self):
+    def tree(self) -> SearchTree:
+        """The :class:`~rf_gym.tree.SearchTree` of this episode."""
         return self.core.tree
 
     @functools.cache  # noqa: B019 - PettingZoo's documented pattern
@@ -79,7 +72,8 @@ class RewardDesignParallelEnv(ParallelEnv):
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
         run_seed = int(np.random.default_rng(seed).integers(2**31)) if seed is None else seed
-        self.core.reset(int(run_seed), resume=self.resume or bool((options or {}).get("resume")))
+        resume = self.core.config.resume or bool((options or {}).get("resume"))
+        self.core.reset(int(run_seed), resume=resume)
         self.agents = list(self.possible_agents)
         self._steps = 0
         obs = self.core.observation()
@@ -91,7 +85,7 @@ class RewardDesignParallelEnv(ParallelEnv):
         mask = self.core.action_mask()
         accepted, infos = self._check_all(actions, mask)
         before = self.core.tree.best_scaled_score()
-        nodes = self.core.expand([exp for _, exp in accepted])
+        nodes = self.core.apply([checked for _, checked in accepted])
         rewards = {a: 0.0 for a in self.agents}
         best = before
         for (agent, _), node in zip(accepted, nodes, strict=True):
@@ -108,14 +102,14 @@ class RewardDesignParallelEnv(ParallelEnv):
                 {a: truncated for a in agents}, infos)
 
     def _check_all(self, actions: dict[str, Any], mask: np.ndarray):
-        accepted: list[tuple[str, Expansion]] = []
+        accepted: list[tuple[str, CheckedAction]] = []
         infos = {a: self._info() for a in self.agents}
         room = self.core.budget_left
         for agent in self.agents:
             if agent not in actions:
                 continue
             try:
-                exp = self.core.check(actions[agent], mask)
+                checked = self.core.check(actions[agent], mask)
                 if len(accepted) >= room:
                     raise IllegalActionError(f"the budget left ({room}) is used by earlier "
                                              "slots this step")
@@ -124,7 +118,7 @@ class RewardDesignParallelEnv(ParallelEnv):
                     raise ValueError(f"{agent}: {exc}") from None
                 infos[agent]["illegal_action"] = str(exc)
                 continue
-            accepted.append((agent, exp))
+            accepted.append((agent, checked))
         return accepted, infos
 
     def _info(self) -> dict[str, Any]:
@@ -137,6 +131,6 @@ class RewardDesignParallelEnv(ParallelEnv):
         self.core.close()
 
 
-def parallel_env(**kwargs: Any) -> RewardDesignParallelEnv:
+def parallel_env(config: SearchConfig | None = None, **options: Any) -> RewardDesignParallelEnv:
     """The PettingZoo front end: ``rf_gym.parallel_env(task=..., slots=8, budget=...)``."""
-    return RewardDesignParallelEnv(**kwargs)
+    return RewardDesignParallelEnv(config, **options)

@@ -12,7 +12,7 @@ import dataclasses
 import json
 import math
 import sqlite3
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -43,13 +43,17 @@ class Node:
         scaled_score: ``score`` scaled to ``[0, 1]`` by the task's range (0 if failed).
         status: ``"ok"`` or ``"failed"`` (the root is ``"ok"``).
         error: Why it failed, or None.
+        failure: What failed, for a failed node (a key of
+            :data:`rf_gym.training.FAILURE_KINDS`), else None.
+        variant: For a mutation, its kind (``"mechanism"`` or ``"parameters"``), else None.
         feedback: The training feedback text (or the error) a designer reads.
         self_verify: The designer's rating in ``[-1, 1]`` before training.
         prompt_tokens, completion_tokens, cost: LLM usage spent on this node.
         wall_time: Seconds spent on design and training.
         frames: Training frames.
         seed: Training seed.
-        meta: Designer data (e.g. the programmatic designer's terms), JSON-serializable.
+        designer_data: What the designer stored with the node (e.g. the programmatic
+            designer's terms), JSON-serializable.
         curves: Training curves, ``name -> [[frames, value], ...]``.
     """
 
@@ -64,6 +68,8 @@ class Node:
     scaled_score: float = 0.0
     status: str = "ok"
     error: str | None = None
+    failure: str | None = None
+    variant: str | None = None
     feedback: str = ""
     self_verify: float = 0.0
     prompt_tokens: int = 0
@@ -72,7 +78,7 @@ class Node:
     wall_time: float = dataclasses.field(default=0.0, compare=False)
     frames: int = 0
     seed: int = 0
-    meta: dict[str, Any] = dataclasses.field(default_factory=dict)
+    designer_data: dict[str, Any] = dataclasses.field(default_factory=dict)
     curves: dict[str, list] = dataclasses.field(default_factory=dict)
 
     @property
@@ -93,6 +99,9 @@ class Node:
         record = json.loads(text)
         record["score"] = math.nan if record["score"] is None else record["score"]
         record["partners"] = tuple(record["partners"])
+        if "meta" in record:  # written before designer_data had its own name
+            record["designer_data"] = record.pop("meta")
+            record["variant"] = record["designer_data"].pop("variant", None)
         return cls(**record)
 
     def summary(self) -> str:
@@ -100,7 +109,7 @@ class Node:
         return f"#{self.id} {self.operator} (parent {self.parent}, depth {self.depth}): {score}"
 
 
-def best_of(nodes) -> Node | None:
+def best_of(nodes: Iterable[Node]) -> Node | None:
     """The ok node with the highest scaled score (lowest id on ties), or None."""
     ok = [n for n in nodes if n.ok]
     return max(ok, key=lambda n: (n.scaled_score, -n.id)) if ok else None
@@ -113,19 +122,19 @@ class SearchTree:
         task: Task name, stored with the tree.
         capacity: Node slots of the observation arrays (``budget + 1``).
         path: SQLite file to persist to, or None to keep the tree in memory.
-        meta: Run settings stored with the tree (seed, designer, budget, ...).
+        settings: Run settings stored with the tree (seed, designer, budget, ...).
     """
 
     def __init__(self, task: str, capacity: int, path: str | Path | None = None,
-                 meta: dict[str, Any] | None = None) -> None:
+                 settings: dict[str, Any] | None = None) -> None:
         self.task = task
         self.capacity = capacity
-        self.meta = dict(meta or {})
+        self.settings = dict(settings or {})
         self.nodes: list[Node] = []
         self._children: list[list[int]] = []
         self._db = None if path is None else _open_db(Path(path))
         if self._db is not None:
-            self._write_meta()
+            self._write_settings()
         self._append(Node(ROOT, NO_PARENT, "root"))
 
     # ------------------------------------------------------------ building
@@ -151,11 +160,11 @@ class SearchTree:
                 self._db.execute("INSERT OR REPLACE INTO nodes VALUES (?, ?)",
                                  (node.id, node.to_json()))
 
-    def _write_meta(self) -> None:
+    def _write_settings(self) -> None:
         with self._db:
             rows = [("task", json.dumps(self.task)), ("capacity", json.dumps(self.capacity))]
-            rows += [(k, json.dumps(v)) for k, v in self.meta.items()]
-            self._db.executemany("INSERT OR REPLACE INTO meta VALUES (?, ?)", rows)
+            rows += [(k, json.dumps(v)) for k, v in self.settings.items()]
+            self._db.executemany("INSERT OR REPLACE INTO settings VALUES (?, ?)", rows)
 
     @classmethod
     def load(cls, path: str | Path) -> SearchTree:
@@ -166,12 +175,13 @@ class SearchTree:
         if not path.is_file():
             raise FileNotFoundError(f"no search tree at {path}")
         db = sqlite3.connect(path)
-        meta = {k: json.loads(v) for k, v in db.execute("SELECT key, value FROM meta")}
+        table = "settings" if _has_table(db, "settings") else "meta"  # "meta": older runs
+        settings = {k: json.loads(v) for k, v in db.execute(f"SELECT key, value FROM {table}")}
         rows = db.execute("SELECT json FROM nodes ORDER BY id").fetchall()
         db.close()
         tree = cls.__new__(cls)
-        tree.task, tree.capacity = meta.pop("task"), meta.pop("capacity")
-        tree.meta, tree.nodes, tree._children, tree._db = meta, [], [], None
+        tree.task, tree.capacity = settings.pop("task"), settings.pop("capacity")
+        tree.settings, tree.nodes, tree._children, tree._db = settings, [], [], None
         for (text,) in rows:
             tree._append(Node.from_json(text))
         tree._db = _open_db(path)
@@ -180,7 +190,8 @@ class SearchTree:
     def prefix(self, n: int) -> SearchTree:
         """A read-only in-memory view of the first ``n`` nodes (sharing the node objects)."""
         view = SearchTree.__new__(SearchTree)
-        view.task, view.capacity, view.meta, view._db = self.task, self.capacity, self.meta, None
+        view.task, view.capacity, view.settings = self.task, self.capacity, self.settings
+        view._db = None
         view.nodes = self.nodes[:max(1, n)]
         keep = len(view.nodes)
         view._children = [[c for c in kids if c < keep] for kids in self._children[:keep]]
@@ -260,10 +271,13 @@ class SearchTree:
         ok = sorted(self.ok_candidates(), key=lambda n: (-n.scaled_score, n.id))
         return ok[:k]
 
-    def arrays(self) -> dict[str, np.ndarray]:
-        """Fixed-size arrays over the ``capacity`` node slots (the observation's tree part)."""
-        from rf_gym.designers.base import OPERATORS
+    def arrays(self, operator_index: Mapping[str, int]) -> dict[str, np.ndarray]:
+        """Fixed-size arrays over the ``capacity`` node slots (the observation's tree part).
 
+        Args:
+            operator_index: Operator name -> its action index (unknown names, such as the
+                root's, get -1).
+        """
         cap = self.capacity
         out = {
             "score": np.zeros(cap, np.float32),
@@ -281,8 +295,7 @@ class SearchTree:
             out["parent"][i] = node.parent
             out["depth"][i] = node.depth
             out["visits"][i] = sizes[i]
-            out["operator"][i] = OPERATORS.index(node.operator) if node.operator in OPERATORS \
-                else -1
+            out["operator"][i] = operator_index.get(node.operator, -1)
             out["status"][i] = STATUS_CODES[node.status]
             out["self_verify"][i] = node.self_verify
         return out
@@ -314,5 +327,11 @@ def _open_db(path: Path) -> sqlite3.Connection:
     db.execute("PRAGMA journal_mode=WAL")
     db.execute("PRAGMA synchronous=NORMAL")
     db.execute("CREATE TABLE IF NOT EXISTS nodes (id INTEGER PRIMARY KEY, json TEXT NOT NULL)")
-    db.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+    db.execute("CREATE TABLE IF NOT EXISTS settings "
+               "(key TEXT PRIMARY KEY, value TEXT NOT NULL)")
     return db
+
+
+def _has_table(db: sqlite3.Connection, name: str) -> bool:
+    query = "SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = ?"
+    return db.execute(query, (name,)).fetchone() is not None

@@ -12,7 +12,7 @@ import agents
 import rf_gym
 from agents.evolutionary import EvolutionaryAgent, Islands
 from agents.mcts import (
-    EXPANSION,
+    EXPANSION_OPERATORS,
     backup_values,
     exploration_constant,
     select_leaf,
@@ -75,7 +75,7 @@ def test_mcts_same_decisions_one_at_a_time_or_together(fake_executor):
     assert signature(one) == signature(together)
     ops = [n.operator for n in one.candidates]
     assert ops[:6] == ["init"] * 6
-    assert ops[6:14] == list(EXPANSION)
+    assert ops[6:14] == list(EXPANSION_OPERATORS)
     assert len({n.parent for n in one.candidates[6:14]}) == 1
 
 
@@ -194,7 +194,7 @@ def test_every_agent_searches_with_real_training(name, tmp_path):
     cfg = PPOConfig(num_envs=8, frames_per_batch=512, minibatch_size=256, epochs=1,
                     eval_episodes=2)
     env = rf_gym.parallel_env(task="pendulum-swingup", slots=2, budget=3,
-                              frames_per_candidate=512, ppo_config=cfg, run_dir=tmp_path)
+                              frames_per_candidate=512, ppo=cfg, run_dir=tmp_path)
     obs, infos = env.reset(seed=0)
     agent = agents.make(name, seed=0)
     while env.agents:

@@ -10,7 +10,7 @@ import pytest
 
 import agents
 import envs
-from rf_gym.cli import main
+from rf_gym.lab.cli import main
 from rf_gym.tree import SearchTree
 
 REWARD_FILE = '''
@@ -67,8 +67,8 @@ def test_bad_input_gets_a_clear_error(argv, message, tmp_path, monkeypatch):
 def test_run_resume_and_show(tmp_path, capsys):
     out = tmp_path / "demo"
     argv = ["run", "--task", "cartpole-swingup", "--agent", "mcts", "--budget", "3",
-            "--seed", "0", "--frames", "1024", "--workers", "2", "--out", str(out),
-            "--no-progress"]
+            "--seed", "0", "--frames-per-candidate", "1024", "--workers", "2", "--run-dir",
+            str(out), "--no-progress"]
     assert main(argv) == 0
     text = capsys.readouterr().out
     assert "best: node" in text
@@ -78,17 +78,17 @@ def test_run_resume_and_show(tmp_path, capsys):
         assert "compute_reward" in (node_dir / "reward.py").read_text()
         assert (node_dir / "feedback.txt").read_text()
     before = [n.code for n in SearchTree.load(out).nodes]
-    assert main(["run", "--resume", str(out), "--no-progress"]) == 0
+    assert main(["resume", "--run", str(out), "--no-progress"]) == 0
     assert [n.code for n in SearchTree.load(out).nodes] == before  # nothing redone
     assert main(["show", "--run", str(out)]) == 0
     assert "best: node" in capsys.readouterr().out
 
 
 def test_console_script_help():
-    result = subprocess.run([sys.executable, "-m", "rf_gym.cli", "--help"],
+    result = subprocess.run([sys.executable, "-m", "rf_gym.lab.cli", "--help"],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0
-    for sub in ("train", "run", "compare", "show", "tasks", "agents"):
+    for sub in ("train", "run", "resume", "compare", "show", "tasks", "agents"):
         assert sub in result.stdout
 
 
@@ -99,9 +99,9 @@ def test_run_with_the_llm_designer_against_a_loopback_server(tmp_path, monkeypat
     out = tmp_path / "llm"
     with fake.FakeLLMServer() as server:
         argv = ["run", "--task", "cartpole-swingup", "--agent", "greedy", "--budget", "2",
-                "--frames", "1024", "--workers", "1", "--designer", "llm", "--llm-base-url",
-                server.base_url, "--llm-model", "fake-model", "--out", str(out),
-                "--no-progress"]
+                "--frames-per-candidate", "1024", "--workers", "1", "--designer", "llm",
+                "--llm.base-url", server.base_url, "--llm.model", "fake-model", "--run-dir",
+                str(out), "--no-progress"]
         assert main(argv) == 0
         assert server.request_count == 3 * 2  # propose, self-verify, thought-align per node
     tree = SearchTree.load(out)

@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 
 from envs.spec import StateVariable, TaskSpec
+from rf_gym import OPERATOR_NAMES
 from rf_gym.designers import (
     MUTATION_VARIANTS,
-    OPERATORS,
     ChatBackend,
     ChatReply,
     DesignRequest,
@@ -205,7 +205,7 @@ def test_cache_skips_a_torn_line(server, tree, tmp_path):
     assert server.request_count == 1
 
 
-@pytest.mark.parametrize("operator", OPERATORS[1:])
+@pytest.mark.parametrize("operator", OPERATOR_NAMES[1:])
 def test_every_operator_proposes(server, tree, operator):
     variant = MUTATION_VARIANTS[0] if operator == "mutation" else None
     proposal = make_designer(server).propose(request(tree, operator, variant), tree)
@@ -330,7 +330,7 @@ def test_thought_section_and_plain_prose():
 def rendered_prompts(tree: SearchTree) -> dict[str, str]:
     out = {"system": llm.fill("system"), "code_error": llm.fill("code_error", error="line 3: "
                                                                 "x = (  -> SyntaxError")}
-    for op in OPERATORS:
+    for op in OPERATOR_NAMES:
         variant = "mechanism" if op == "mutation" else None
         out[op] = llm.render_prompt(request(tree, op, variant), tree)
     out["mutation_parameters"] = llm.render_prompt(request(tree, "mutation", "parameters"), tree)

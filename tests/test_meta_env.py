@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import warnings
 
 import gymnasium as gym
@@ -60,7 +61,7 @@ def test_episode_rewards_sum_to_best_score(fake_executor):
     assert total == pytest.approx(tree.best().scaled_score)
     assert [n.operator for n in tree.nodes] == ["root", "init", "init", "mutation", "crossover"]
     assert tree[4].partners == (2,)  # the env picked the only other elite
-    assert tree[3].meta["variant"] == "mechanism"
+    assert tree[3].variant == "mechanism"
     assert obs["budget_left"][0] == 0 and obs["action_mask"].sum() == 0
     assert info["node"]["scaled_score"] == pytest.approx(code_score(tree[4].code))
 
@@ -134,7 +135,7 @@ def test_run_dir_persists_every_node(tmp_path, fake_executor):
     loaded = SearchTree.load(tmp_path)
     assert [(n.code, n.score) for n in loaded.candidates] == [
         (n.code, n.score) for n in live.candidates]
-    assert loaded.meta["seed"] == 1
+    assert loaded.settings["seed"] == 1
 
 
 def test_failed_code_becomes_a_failed_node(fake_executor):
@@ -199,7 +200,7 @@ def test_same_seed_same_tree_whatever_the_number_of_workers(tmp_path):
     trees = []
     for workers in (1, 2):
         env = rf_gym.parallel_env(task="pendulum-swingup", slots=3, budget=3,
-                                  frames_per_candidate=512, ppo_config=cfg,
+                                  frames_per_candidate=512, ppo=cfg,
                                   executor=ProcessExecutor(workers=workers))
         env.reset(seed=11)
         env.step({a: act(0, 0, 4) for a in env.agents})
@@ -210,12 +211,18 @@ def test_same_seed_same_tree_whatever_the_number_of_workers(tmp_path):
 
 
 @pytest.mark.parametrize(("kwargs", "message"), [
-    ({"task": "cartpol"}, "unknown task 'cartpol'"),
-    ({"budget": 0}, "budget must be >= 1"),
-    ({"frames_per_candidate": -5}, "frames_per_candidate must be >= 1"),
-    ({"designer": "gpt"}, "unknown designer 'gpt'"),
-    ({"executor": "threads"}, "unknown executor 'threads'"),
+    ({"task": "cartpol"}, "invalid option task='cartpol': unknown task 'cartpol'"),
+    ({"budget": 0}, "invalid option budget=0: must be an integer >= 1"),
+    ({"budget": "16"}, "invalid option budget='16': must be an integer >= 1"),
+    ({"frames_per_candidate": -5}, "invalid option frames_per_candidate=-5: must be an int"),
+    ({"designer": "gpt"}, "invalid option designer='gpt': must be one of programmatic, llm"),
+    ({"executor": "threads"}, "invalid option executor='threads': must be one of process"),
+    ({"budjet": 3}, "unknown option 'budjet'. Did you mean budget?"),
+    ({"ppo": {"num_env": 3}}, "unknown option 'ppo.num_env'. Did you mean ppo.num_envs?"),
+    ({"ppo": {"num_envs": 0}}, "invalid option ppo: PPOConfig.num_envs must be >= 1"),
+    ({"feedback": "none"}, "invalid option feedback='none': must be a FeedbackOptions"),
+    ({"designer": 3}, "invalid option designer=3: must be a name or a Designer"),
 ])
 def test_bad_construction_arguments_say_what_is_allowed(kwargs, message):
-    with pytest.raises((ValueError, KeyError), match=message):
+    with pytest.raises(rf_gym.ConfigError, match=re.escape(message)):
         gym.make(rf_gym.ENV_ID, **{"task": "cartpole-swingup", "executor": "inline", **kwargs})

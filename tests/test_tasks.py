@@ -44,7 +44,7 @@ def test_spec_is_well_formed(name: str) -> None:
     for var in spec.state_variables.values():
         assert var.description
     assert spec.source in ("dm_control", "gymnasium")
-    assert spec.default_frames > 0
+    assert spec.frames_per_candidate > 0
     if "novel" in spec.tags:
         assert not spec.has_native_reward
         assert spec.score_reduction == "max" and spec.score_range == (0.0, 1.0)

@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 
 from rf_gym import NO_PARENT, ROOT, Node, SearchTree
+from rf_gym.operators import OPERATOR_INDEX
 from rf_gym.tree import STATUS_FAILED, STATUS_OK
 
 
 def build(path=None, capacity=8) -> SearchTree:
-    tree = SearchTree("cartpole-swingup", capacity, path, meta={"seed": 3})
+    tree = SearchTree("cartpole-swingup", capacity, path, settings={"seed": 3})
     tree.add(Node(1, ROOT, "init", code="a", scaled_score=0.2, score=200.0))
     tree.add(Node(2, ROOT, "init", code="b", scaled_score=0.5, score=500.0))
     tree.add(Node(3, 1, "mutation", code="c", scaled_score=0.7, score=700.0, self_verify=0.4))
@@ -49,7 +50,7 @@ def test_add_rejects_bad_nodes():
 
 
 def test_arrays_are_fixed_size_and_match_nodes():
-    arrays = build(capacity=8).arrays()
+    arrays = build(capacity=8).arrays(OPERATOR_INDEX)
     assert all(a.shape == (8,) for a in arrays.values())
     np.testing.assert_array_equal(arrays["parent"][:5], [-1, 0, 0, 1, 3])
     np.testing.assert_array_equal(arrays["parent"][5:], [-1, -1, -1])
@@ -65,7 +66,7 @@ def test_sqlite_round_trip(tmp_path):
     tree = build(tmp_path / "tree.sqlite")
     tree.close()
     loaded = SearchTree.load(tmp_path)
-    assert len(loaded) == 5 and loaded.meta == {"seed": 3}
+    assert len(loaded) == 5 and loaded.settings == {"seed": 3}
     for a, b in zip(build().nodes, loaded.nodes, strict=True):
         assert (a.id, a.parent, a.code, a.status, a.partners) == (
             b.id, b.parent, b.code, b.status, b.partners)

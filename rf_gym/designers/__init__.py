@@ -16,8 +16,6 @@ from rf_gym.designers.backends import (
     ResponseCache,
 )
 from rf_gym.designers.base import (
-    MUTATION_VARIANTS,
-    OPERATORS,
     Designer,
     DesignRequest,
     Proposal,
@@ -28,8 +26,6 @@ from rf_gym.designers.programmatic import ProgrammaticDesigner
 
 __all__ = [
     "DEFAULT_PRICES",
-    "MUTATION_VARIANTS",
-    "OPERATORS",
     "ChatBackend",
     "ChatReply",
     "DesignRequest",

@@ -7,15 +7,14 @@ import dataclasses
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
+from rf_gym.operators import MUTATION_VARIANTS, OPERATOR_NAMES
+
 if TYPE_CHECKING:
     from envs import TaskSpec
     from rf_gym.tree import Node, SearchTree
 
-OPERATORS = ("init", "mutation", "crossover", "path_reasoning", "different_thought")
-"""Operator names, in the order of the action space's ``operator`` index."""
-
-MUTATION_VARIANTS = ("mechanism", "parameters")
-"""The two kinds of mutation: change how a term works, or tune its numbers."""
+__all__ = ["MUTATION_VARIANTS", "OPERATOR_NAMES", "DesignRequest", "Designer", "Proposal",
+           "Usage"]
 
 
 @dataclasses.dataclass
@@ -45,8 +44,8 @@ class Proposal:
         thought: The design idea in prose.
         code: Python source defining ``compute_reward(state, action)``.
         usage: Tokens and cost spent producing it.
-        meta: Designer-specific data stored with the node (JSON-serializable), e.g. the
-            programmatic designer's term list, so later operators can work on it.
+        designer_data: Designer-specific data stored with the node (JSON-serializable), e.g.
+            the programmatic designer's term list, so later operators can work on it.
         error: Set when the designer gave up (no usable code after its retries); the node
             then fails with this as its feedback.
     """
@@ -54,7 +53,7 @@ class Proposal:
     thought: str
     code: str
     usage: Usage = dataclasses.field(default_factory=Usage)
-    meta: dict[str, Any] = dataclasses.field(default_factory=dict)
+    designer_data: dict[str, Any] = dataclasses.field(default_factory=dict)
     error: str | None = None
 
 
@@ -63,7 +62,7 @@ class DesignRequest:
     """What a designer is asked to do for one new node.
 
     Attributes:
-        operator: One of :data:`OPERATORS`.
+        operator: One of :data:`~rf_gym.operators.OPERATOR_NAMES`.
         parents: The nodes the operator acts on, the acted-on node first: ``[root]`` for init,
             ``[node]`` for mutation, ``[node, *partners]`` for crossover and different-thought,
             ``[node, parent, grandparent, ...]`` (up to 4, nearest first) for path reasoning.

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from rf_gym.designers.backends import ChatBackend, ChatReply, LLMError, OpenAIBackend
-from rf_gym.designers.base import OPERATORS, Designer, DesignRequest, Proposal, Usage
+from rf_gym.designers.base import OPERATOR_NAMES, Designer, DesignRequest, Proposal, Usage
 
 if TYPE_CHECKING:
     from envs import TaskSpec
@@ -105,8 +105,8 @@ def render_prompt(request: DesignRequest, tree: SearchTree | None = None, *,
                   max_feedback_chars: int = 4000) -> str:
     """The user prompt for ``request.operator`` (the tree is context and may be None)."""
     op, task = request.operator, request.task
-    if op not in OPERATORS:
-        raise ValueError(f"unknown operator {op!r}; expected one of {OPERATORS}")
+    if op not in OPERATOR_NAMES:
+        raise ValueError(f"unknown operator {op!r}; expected one of {OPERATOR_NAMES}")
     fields: dict[str, Any] = {"task": render_task(task)}
     if op == "init":
         return fill("init", **fields)
@@ -317,7 +317,7 @@ class LLMDesigner(Designer):
             usage = usage + reply.usage
             thought, code, error = self._read(reply.text, request.task)
             if error is None:
-                return Proposal(thought, code, usage, meta=self._meta(attempt))
+                return Proposal(thought, code, usage, designer_data=self._meta(attempt))
             messages += [_msg("assistant", reply.text), _msg("user", fill("code_error",
                                                                           error=error))]
         return self._failed(thought, code, usage, self.max_retries + 1,
@@ -373,7 +373,7 @@ class LLMDesigner(Designer):
 
     def _failed(self, thought: str, code: str, usage: Usage, replies: int,
                 error: str) -> Proposal:
-        return Proposal(thought, code, usage, meta=self._meta(replies), error=error)
+        return Proposal(thought, code, usage, designer_data=self._meta(replies), error=error)
 
     def __repr__(self) -> str:
         return f"LLMDesigner(model={self.model!r}, backend={self.backend!r})"

@@ -2,7 +2,7 @@
 
 It is deterministic for a seed (every choice comes from ``numpy.random.default_rng`` seeded by
 the request), works on any task from its state-variable table alone, implements every
-operator on its term representation (stored in ``Proposal.meta["terms"]``), reads the
+operator on its term representation (stored in ``Proposal.designer_data["terms"]``), reads the
 training curves of the nodes it builds on, and rates candidates before training with a
 surrogate built from the already-trained nodes. It is the default designer in tests and
 teaching, and a search baseline.
@@ -96,14 +96,14 @@ class ProgrammaticDesigner(Designer):
         return Proposal(
             thought=_thought(opening, notes, terms),
             code=generate_code(terms, request.task),
-            meta=meta,
+            designer_data=meta,
         )
 
     def verify(
         self, proposal: Proposal, request: DesignRequest, tree: SearchTree
     ) -> tuple[float, Usage]:
         """Surrogate self-verify in ``[-1, 1]`` from the tree's trained nodes (0 with none)."""
-        terms = check_terms(proposal.meta.get("terms") or [], request.task)
+        terms = check_terms(proposal.designer_data.get("terms") or [], request.task)
         return surrogate_score(terms, tree, request.task), Usage()
 
     def align(self, node: Node, task: TaskSpec, tree: SearchTree) -> tuple[str, Usage]:

@@ -26,7 +26,7 @@ WIDEN, NARROW = 2.5, 0.4
 
 def node_terms(node: Any, task: Any) -> list[Term] | None:
     """The node's terms (deep copies) if it has any that fit the task, else None."""
-    terms = (node.meta or {}).get("terms") if node is not None else None
+    terms = (node.designer_data or {}).get("terms") if node is not None else None
     if not isinstance(terms, list):
         return None
     return check_terms(terms, task) or None

@@ -6,16 +6,23 @@ All TorchRL imports of rf_gym live in this package.
 from __future__ import annotations
 
 from rf_gym.training.batched_env import BatchedTaskEnv
-from rf_gym.training.feedback import FeedbackOptions, build_feedback
+from rf_gym.training.feedback import (
+    FAILURE_KINDS,
+    FeedbackOptions,
+    build_feedback,
+    failure_feedback,
+)
 from rf_gym.training.ppo import PPOConfig
 from rf_gym.training.trainer import TrainingResult, evaluate, train
 
 __all__ = [
+    "FAILURE_KINDS",
     "BatchedTaskEnv",
     "FeedbackOptions",
     "PPOConfig",
     "TrainingResult",
     "build_feedback",
+    "failure_feedback",
     "evaluate",
     "train",
 ]

@@ -1,10 +1,11 @@
-"""A TorchRL environment that steps B copies of one task in a single process.
+"""A TorchRL environment over a :class:`~envs.simulator.BatchedSimulator` of B task copies.
 
 Stepping B simulator copies inside one :class:`~torchrl.envs.EnvBase` spreads TorchRL's
-per-step overhead (spec checks, TensorDict construction) over B frames. The env computes the
-task's named state variables, calls the candidate reward program on the whole batch in torch,
-and keeps the native reward and the task's fitness alongside, plus running per-episode sums so
-a collected batch carries finished episodes' statistics in its ``done`` rows.
+per-step overhead (spec checks, TensorDict construction) over B frames. The env reads the
+task's named state variables from the simulator, calls the candidate reward program on the
+whole batch in torch, and keeps the native reward and the task's fitness alongside, plus
+running per-episode sums so a collected batch carries finished episodes' statistics in its
+``done`` rows.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from envs import TaskSpec
+from envs import TaskSpec, make_simulator
 
 RewardFn = Callable[[dict[str, torch.Tensor], torch.Tensor], tuple[torch.Tensor, dict]]
 REWARD_SOURCES = ("native", "sparse")
@@ -53,8 +54,7 @@ class BatchedTaskEnv(EnvBase):
         self.num_envs = num_envs
         self.reward_source = reward
         self.component_names = tuple(component_names)
-        self._instances = [task.make() for _ in range(num_envs)]
-        self._var_names = tuple(task.state_variables)
+        self.simulator = make_simulator(task, num_envs)
         self._seed_sequence = np.random.SeedSequence(seed)
         self._episode = np.zeros((num_envs, 3 + len(self.component_names)), dtype=np.float64)
         self._last_obs = np.zeros((num_envs, task.observation_dim), dtype=np.float32)
@@ -82,12 +82,6 @@ class BatchedTaskEnv(EnvBase):
         )
 
     # --------------------------------------------------------------- helpers
-    def _stack_state(self, states: list[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:
-        return {
-            name: torch.from_numpy(np.stack([s[name] for s in states]).astype(np.float32))
-            for name in self._var_names
-        }
-
     def _designed_reward(self, state, action, native, sparse):
         if self.reward_source == "native":
             return native, torch.zeros(self.num_envs, 0)
@@ -102,12 +96,13 @@ class BatchedTaskEnv(EnvBase):
     # ----------------------------------------------------------- TorchRL API
     def _reset(self, tensordict: TensorDictBase | None) -> TensorDictBase:
         mask = None if tensordict is None else tensordict.get("_reset", None)
-        rows = range(self.num_envs) if mask is None else mask.view(-1).nonzero().view(-1).tolist()
+        rows = list(range(self.num_envs)) if mask is None else \
+            mask.view(-1).nonzero().view(-1).tolist()
+        seeds = [int(self._seed_sequence.spawn(1)[0].generate_state(1)[0]) for _ in rows]
         obs = self._last_obs
-        for i in rows:
-            seed = int(self._seed_sequence.spawn(1)[0].generate_state(1)[0])
-            obs[i], _ = self._instances[i].reset(seed=seed)
-            self._episode[i] = 0.0
+        if rows:
+            obs[rows] = self.simulator.reset(rows, seeds)
+        self._episode[rows] = 0.0
         zeros = torch.zeros(*self.batch_size, 1)
         return TensorDict(
             {
@@ -125,25 +120,23 @@ class BatchedTaskEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get("action").clamp(-1.0, 1.0)
-        action_np = action.numpy()
-        results = [inst.step(a) for inst, a in zip(self._instances, action_np, strict=True)]
-        obs = np.stack([r.observation for r in results]).astype(np.float32)
+        out = self.simulator.step(action.numpy())
+        obs = out.observation.astype(np.float32)
         self._last_obs = obs
-        flags = np.array([[r.native_reward, r.sparse_reward, r.fitness, r.terminated, r.truncated]
-                          for r in results], dtype=np.float64)
-        state = self._stack_state([r.state for r in results])
-        native = torch.from_numpy(flags[:, 0].astype(np.float32))
-        sparse = torch.from_numpy(flags[:, 1].astype(np.float32))
+        state = {name: torch.from_numpy(value.astype(np.float32))
+                 for name, value in out.state.items()}
+        native = torch.from_numpy(out.native_reward.astype(np.float32))
+        sparse = torch.from_numpy(out.sparse_reward.astype(np.float32))
         reward, comps = self._designed_reward(state, action, native, sparse)
-        self._accumulate(flags[:, 2], reward, comps)
-        terminated = torch.from_numpy(flags[:, 3:4] > 0.5)
-        truncated = torch.from_numpy(flags[:, 4:5] > 0.5)
+        self._accumulate(out.fitness, reward, comps)
+        terminated = torch.from_numpy(out.terminated.reshape(-1, 1))
+        truncated = torch.from_numpy(out.truncated.reshape(-1, 1))
         return TensorDict(
             {
                 "observation": torch.from_numpy(obs),
                 "reward": reward.reshape(-1, 1).to(torch.float32),
                 "native_reward": native.unsqueeze(-1),
-                "fitness": torch.from_numpy(flags[:, 2:3].astype(np.float32)),
+                "fitness": torch.from_numpy(out.fitness.astype(np.float32).reshape(-1, 1)),
                 "components": comps.to(torch.float32),
                 "episode_stats": torch.from_numpy(self._episode.astype(np.float32)),
                 "done": terminated | truncated,
@@ -168,6 +161,6 @@ class BatchedTaskEnv(EnvBase):
         self._seed_sequence = np.random.SeedSequence(seed)
 
     def close(self, *, raise_if_closed: bool = True) -> None:
-        for inst in getattr(self, "_instances", []):
-            inst.close()
+        if hasattr(self, "simulator"):
+            self.simulator.close()
         super().close(raise_if_closed=raise_if_closed)

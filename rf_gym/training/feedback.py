@@ -11,6 +11,18 @@ import dataclasses
 
 import numpy as np
 
+FAILURE_KINDS: dict[str, str] = {
+    "designer": "The designer gave no usable reward code, so nothing was trained.",
+    "reward_code": "The reward code was rejected before training, so no policy was trained.",
+    "reward_runtime": "The reward function failed during training, so no policy was scored.",
+    "training": "The training failed for a reason outside the reward code, so no policy was "
+                "scored.",
+    "timeout": "The training ran past its time limit and was stopped, so no policy was scored.",
+    "memory": "The training ran out of memory and was stopped, so no policy was scored.",
+    "worker": "The worker process running the training died, so no policy was scored.",
+}
+"""What can fail about a candidate, and the headline its feedback opens with."""
+
 POINTS = 10
 FLAT_RELATIVE_RANGE = 0.05
 DOMINANT_SHARE = 0.8
@@ -86,7 +98,7 @@ def build_feedback(result, options: FeedbackOptions | None = None) -> str:
     """Feedback text for a :class:`~rf_gym.training.TrainingResult`."""
     opts = options or FeedbackOptions()
     if not result.ok:
-        return f"The reward function failed, so no policy was trained.\nError: {result.error}"
+        return failure_feedback(result.failure or "training", result.error or "unknown error")
     curves = result.curves
     lines = [f"We trained a PPO policy for {result.frames} frames with this reward. "
              f"Values at {POINTS} evenly spaced points of training:"]
@@ -105,6 +117,12 @@ def build_feedback(result, options: FeedbackOptions | None = None) -> str:
     if opts.tips:
         lines += _tips(result, components)
     return "\n".join(lines)
+
+
+def failure_feedback(kind: str, error: str) -> str:
+    """The feedback of a failed candidate: what failed (a :data:`FAILURE_KINDS` key), then
+    the error."""
+    return f"{FAILURE_KINDS[kind]}\nError: {error}"
 
 
 def _tips(result, components: dict[str, list[float]]) -> list[str]:

@@ -16,7 +16,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from envs import TaskSpec, make_task
 from rf_gym.reward import RewardCodeError
 from rf_gym.training.batched_env import BatchedTaskEnv
-from rf_gym.training.feedback import build_feedback
+from rf_gym.training.feedback import FAILURE_KINDS, build_feedback
 from rf_gym.training.ppo import PPOConfig, PPOUpdater, make_actor_critic, make_collector
 
 Curve = list[tuple[int, float]]
@@ -43,6 +43,8 @@ class TrainingResult:
         train_time: Seconds spent collecting and updating (no evaluation).
         checkpoints: ``(frames, train_time, score)`` of the evaluations run during training
             (``eval_every``), for time-to-score measurements.
+        failure: What failed (a key of :data:`~rf_gym.training.feedback.FAILURE_KINDS`),
+            or None.
     """
 
     task: str
@@ -59,13 +61,18 @@ class TrainingResult:
     score_name: str = "episode return"
     train_time: float = 0.0
     checkpoints: list[tuple[int, float, float]] = dataclasses.field(default_factory=list)
+    failure: str | None = None
 
     @classmethod
     def failed(cls, task: str, reward: str, error: str, seed: int, wall_time: float = 0.0,
-               score_name: str = "episode return") -> TrainingResult:
-        """A failed result: no score, no curves, ``error`` says why."""
+               score_name: str = "episode return", failure: str = "training"
+               ) -> TrainingResult:
+        """A failed result: no score, no curves; ``failure`` says what failed and ``error``
+        how."""
+        if failure not in FAILURE_KINDS:
+            raise ValueError(f"failure must be one of {sorted(FAILURE_KINDS)}, got {failure!r}")
         return cls(task, reward, False, math.nan, 0.0, [], {}, 0, wall_time, seed, error,
-                   score_name)
+                   score_name, failure=failure)
 
     @property
     def feedback(self) -> str:
@@ -94,7 +101,7 @@ def train(
     Args:
         task: A task name or spec.
         reward: ``"native"``, ``"sparse"`` or a :class:`~rf_gym.reward.RewardProgram`.
-        frames: Training frames (default: the task's ``default_frames``).
+        frames: Training frames (default: the task's ``frames_per_candidate``).
         seed: Seeds the networks, the minibatch order and every simulator copy.
         config: PPO hyperparameters.
         device: Where the networks live; physics always runs on the CPU.
@@ -109,7 +116,7 @@ def train(
         raising on a state the smoke test never saw) gives ``ok=False`` with the error.
     """
     spec = make_task(task)
-    frames = int(frames if frames is not None else spec.default_frames)
+    frames = int(frames if frames is not None else spec.frames_per_candidate)
     if frames < 1:
         raise ValueError(f"frames must be >= 1, got {frames}")
     cfg = fit_config(config or PPOConfig(), frames)
@@ -122,8 +129,9 @@ def train(
         run = _run(spec, reward, frames, seed, cfg, torch.device(device), eval_every,
                    stop_score)
     except Exception as exc:  # noqa: BLE001 - a failed candidate is a result, not a crash
-        return TrainingResult.failed(spec.name, source, _describe(exc), seed,
-                                     time.perf_counter() - start, spec.score_name)
+        kind, text = _describe(exc)
+        return TrainingResult.failed(spec.name, source, text, seed,
+                                     time.perf_counter() - start, spec.score_name, kind)
     score = float(np.mean(run.scores))
     return TrainingResult(spec.name, source, True, score, spec.scale_score(score), run.scores,
                           run.curves, run.frames, time.perf_counter() - start, seed, None,
@@ -152,11 +160,14 @@ def _check_reward(reward, spec: TaskSpec) -> None:
                         f"got {type(reward).__name__}")
 
 
-def _describe(exc: Exception) -> str:
+def _describe(exc: Exception) -> tuple[str, str]:
+    """``(failure kind, message)`` of an exception raised inside a training."""
     if isinstance(exc, RewardCodeError):
-        return f"reward code failed during training: {exc}"
+        return "reward_runtime", f"reward code failed during training: {exc}"
+    if isinstance(exc, MemoryError):
+        return "memory", "out of memory during training"
     tail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
-    return f"training crashed: {tail}"
+    return "training", f"training crashed: {tail}"
 
 
 def _components(reward) -> tuple[str, ...]:

@@ -11,63 +11,63 @@ from typing import Any
 
 import numpy as np
 
+import envs
 from rf_gym.executors import ProcessExecutor
-from rf_gym.experiment import RunConfig, run_search
-from rf_gym.report.normalize import human_normalized, reference_scores
+from rf_gym.lab.normalize import human_normalized, reference_scores
+from rf_gym.lab.runs import LabConfig, RunConfig, run_search
+
+DEFAULT_FOLDER = Path("runs/compare")
 
 
-@dataclasses.dataclass
-class CompareConfig:
-    """Run several searchers on one task with equal budgets and seeds."""
+@dataclasses.dataclass(frozen=True)
+class CompareConfig(LabConfig):
+    """Several searchers on one task, with equal budgets, designer and seeds; the search
+    options apply to every run, and ``run_dir`` is the comparison's folder."""
 
-    task: str = "cartpole-swingup"
-    """Inner task."""
     agents: tuple[str, ...] = ("mcts", "greedy", "evolutionary", "random")
     """Searchers to compare."""
-    budget: int = 16
-    """Candidates per run, the same for every searcher."""
     seeds: tuple[int, ...] = (0, 1, 2)
     """Run seeds, the same for every searcher."""
-    frames: int | None = None
-    """Training frames per candidate (default: the task's)."""
-    workers: int | None = None
-    """Parallel trainings (default: the number of cores)."""
-    designer: str = "programmatic"
-    """Designer, the same for every searcher."""
     normalize: bool = True
     """Also train the native- and sparse-reward references for human-normalized scores."""
-    out: Path = Path("runs/compare")
-    """Folder for the runs, results.json and the plot."""
+
+    def folder(self) -> Path:
+        """The comparison folder: ``run_dir``, or ``runs/compare``."""
+        return self.run_dir or DEFAULT_FOLDER
+
+    def run_config(self, agent: str, seed: int) -> RunConfig:
+        """The config of one of the comparison's runs."""
+        fields = {f.name for f in dataclasses.fields(LabConfig)}
+        shared = {k: v for k, v in self._shallow().items() if k in fields}
+        shared["run_dir"] = self.folder() / self.task / f"{agent}-s{seed}"
+        return RunConfig(**shared, agent=agent, seed=seed)
 
 
-def compare(cfg: CompareConfig, make_agent: Callable[[str, int], Any],
-            progress: bool = True) -> dict[str, Any]:
+def compare(cfg: CompareConfig, make_agent: Callable[[str, int], Any] | None = None,
+            progress: bool = True, **parts: Any) -> dict[str, Any]:
     """Runs every (agent, seed); returns and writes the per-run best-so-far curves."""
     runs: dict[str, list[dict[str, Any]]] = {}
     for agent_name in cfg.agents:
         for seed in cfg.seeds:
-            run_cfg = RunConfig(task=cfg.task, agent=agent_name, budget=cfg.budget, seed=seed,
-                                frames=cfg.frames, workers=cfg.workers, designer=cfg.designer,
-                                out=cfg.out / cfg.task / f"{agent_name}-s{seed}")
-            summary = run_search(run_cfg, make_agent(agent_name, seed), progress=progress)
+            run_cfg = cfg.run_config(agent_name, seed)
+            agent = make_agent(agent_name, seed) if make_agent else run_cfg.make_agent()
+            summary = run_search(run_cfg, agent, progress=progress, **parts)
             runs.setdefault(agent_name, []).append(summary)
-    result = {"config": {k: str(v) if isinstance(v, Path) else v
-                         for k, v in dataclasses.asdict(cfg).items()}, "runs": runs}
+    result = {"config": cfg.to_dict(), "runs": runs}
     if cfg.normalize:
         result["reference"] = _reference(cfg)
     result["table"] = summarize(result)
-    cfg.out.mkdir(parents=True, exist_ok=True)
-    (cfg.out / f"{cfg.task}-results.json").write_text(json.dumps(result, indent=2, default=str))
+    out = cfg.folder()
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{cfg.task}-results.json").write_text(json.dumps(result, indent=2, default=str))
     return result
 
 
 def _reference(cfg: CompareConfig) -> dict[str, float | None]:
-    import envs
-
-    frames = cfg.frames or envs.make_task(cfg.task).default_frames
+    frames = cfg.frames_per_candidate or envs.make_task(cfg.task).frames_per_candidate
     with ProcessExecutor(workers=cfg.workers) as executor:
         return reference_scores(cfg.task, frames, list(cfg.seeds), executor,
-                                cache=cfg.out / "reference_scores.json")
+                                cache=cfg.folder() / "reference_scores.json")
 
 
 def summarize(result: dict[str, Any]) -> list[dict[str, Any]]:

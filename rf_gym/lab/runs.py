@@ -13,104 +13,88 @@ import time
 from pathlib import Path
 from typing import Any
 
+import agents
+from rf_gym.config import ConfigError, SearchConfig
 from rf_gym.parallel_env import RewardDesignParallelEnv
-from rf_gym.training import FeedbackOptions
 from rf_gym.tree import Node, SearchTree
 
 CONFIG_NAME = "config.json"
 SUMMARY_NAME = "summary.json"
 
 
-@dataclasses.dataclass
-class RunConfig:
-    """One search run."""
+@dataclasses.dataclass(frozen=True)
+class LabConfig(SearchConfig):
+    """A search run by the lab: the search options, plus how many expansions act at once."""
 
-    task: str = "cartpole-swingup"
-    """Inner task."""
-    agent: str = "mcts"
-    """Searcher name (see `rf-gym agents`)."""
-    budget: int = 16
-    """Candidates to train."""
-    seed: int = 0
-    """Run seed: the tree, every candidate's training seed and the agent's choices follow."""
-    frames: int | None = None
-    """Training frames per candidate (default: the task's)."""
-    workers: int | None = None
-    """Parallel trainings (default: the number of cores)."""
     slots: int = 8
     """Expansion slots acting at once (MCTS sends its 8-child expansion together)."""
-    designer: str = "programmatic"
-    """`programmatic` (offline) or `llm`."""
-    llm_base_url: str | None = None
-    """OpenAI-compatible endpoint for `--designer llm` (or OPENAI_BASE_URL)."""
-    llm_model: str | None = None
-    """Model name for `--designer llm` (or RF_GYM_LLM_MODEL)."""
-    out: Path | None = None
-    """Run folder (default: runs/<task>-<agent>-s<seed>)."""
-    self_verify: bool = True
-    """Ask the designer to rate each candidate before training (ablation: --no-self-verify)."""
-    thought_align: bool = True
-    """Ask the designer to realign thoughts after training (ablation: --no-thought-align)."""
-    feedback_trajectories: bool = True
-    """Feedback shows values at evenly spaced points of training."""
-    feedback_statistics: bool = True
-    """Feedback shows max, mean and min."""
-    feedback_tips: bool = True
-    """Feedback ends with the analysis tips."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not isinstance(self.slots, int) or self.slots < 1:
+            raise ConfigError(f"invalid option slots={self.slots!r}: must be an integer >= 1")
+
+    def search_config(self) -> SearchConfig:
+        """The :class:`SearchConfig` part (what the meta-environment takes)."""
+        fields = {f.name for f in dataclasses.fields(SearchConfig)}
+        return SearchConfig(**{k: v for k, v in self._shallow().items() if k in fields})
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig(LabConfig):
+    """One search run: an agent, a seed and a run folder, on top of the search options."""
+
+    agent: str = "mcts"
+    """Searcher name (see `rf-gym agents`)."""
+    seed: int = 0
+    """Run seed: the tree, every candidate's training seed and the agent's choices follow."""
     operators: tuple[str, ...] = ()
     """MCTS ablation: the operators its expansion may use (default: all)."""
 
-    def run_dir(self) -> Path:
-        return self.out or Path("runs") / f"{self.task}-{self.agent}-s{self.seed}"
+    def folder(self) -> Path:
+        """The run folder: ``run_dir``, or ``runs/<task>-<agent>-s<seed>``."""
+        return self.run_dir or Path("runs") / f"{self.task}-{self.agent}-s{self.seed}"
 
     def agent_kwargs(self) -> dict[str, Any]:
         """Agent arguments this config sets (the MCTS operator subset)."""
         return {"operators": tuple(self.operators)} if self.operators else {}
 
-    def feedback(self) -> FeedbackOptions:
-        return FeedbackOptions(self.feedback_trajectories, self.feedback_statistics,
-                               self.feedback_tips)
-
-    def designer_kwargs(self) -> dict[str, Any]:
-        if self.designer != "llm":
-            return {}
-        return {"base_url": self.llm_base_url, "model": self.llm_model,
-                "cache_dir": str(self.run_dir() / "llm_cache")}
+    def make_agent(self) -> agents.Agent:
+        """The configured agent, seeded with the run seed."""
+        return agents.make(self.agent, seed=self.seed, **self.agent_kwargs())
 
 
 def save_config(cfg: RunConfig) -> None:
-    path = cfg.run_dir()
+    path = cfg.folder()
     path.mkdir(parents=True, exist_ok=True)
-    record = {k: (str(v) if isinstance(v, Path) else v) for k, v in
-              dataclasses.asdict(cfg).items()}
-    (path / CONFIG_NAME).write_text(json.dumps(record, indent=2))
+    (path / CONFIG_NAME).write_text(json.dumps(cfg.to_dict(), indent=2))
 
 
 def load_config(run_dir: str | Path) -> RunConfig:
-    """The config a run folder was started with."""
+    """The config a run folder was started with (its ``run_dir`` is that folder)."""
     path = Path(run_dir) / CONFIG_NAME
     if not path.is_file():
         raise FileNotFoundError(f"{run_dir} is not an rf_gym run folder (no {CONFIG_NAME})")
     record = json.loads(path.read_text())
-    record["out"] = Path(record["out"]) if record.get("out") else Path(run_dir)
+    record["run_dir"] = str(run_dir)
     record["operators"] = tuple(record.get("operators", ()))
-    return RunConfig(**record)
+    return RunConfig.from_dict(record)
 
 
-def make_env(cfg: RunConfig, resume: bool = False, **kwargs: Any) -> RewardDesignParallelEnv:
-    """The parallel front end for ``cfg`` (one slot is the Gymnasium case)."""
-    return RewardDesignParallelEnv(
-        task=cfg.task, designer=cfg.designer, slots=cfg.slots, budget=cfg.budget,
-        frames_per_candidate=cfg.frames, run_dir=cfg.run_dir(), workers=cfg.workers,
-        resume=resume, designer_kwargs=cfg.designer_kwargs(), self_verify=cfg.self_verify,
-        thought_align=cfg.thought_align, feedback=cfg.feedback(), **kwargs)
+def make_env(cfg: RunConfig, **parts: Any) -> RewardDesignParallelEnv:
+    """The parallel front end for ``cfg`` (one slot is the Gymnasium case); ``parts`` may
+    give a designer or executor object instead of the configured one."""
+    search = cfg.search_config().replace(run_dir=cfg.folder())
+    return RewardDesignParallelEnv(search, slots=cfg.slots, **parts)
 
 
-def run_search(cfg: RunConfig, agent, *, resume: bool = False, progress: bool = True,
-               env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Runs ``agent`` until the budget is spent; writes the run folder; returns the summary."""
+def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: bool = True,
+               **parts: Any) -> dict[str, Any]:
+    """Runs ``agent`` (default: the configured one) until the budget is spent; writes the
+    run folder; returns the summary. ``cfg.resume`` continues the folder's tree."""
+    agent = agent or cfg.make_agent()
     save_config(cfg)
-    env = make_env(cfg, resume=resume, **(env_kwargs or {}))
+    env = make_env(cfg, **parts)
     start = time.perf_counter()
     try:
         obs, infos = env.reset(seed=cfg.seed)
@@ -133,7 +117,7 @@ def run_search(cfg: RunConfig, agent, *, resume: bool = False, progress: bool = 
 
 def write_outputs(cfg: RunConfig, tree: SearchTree, wall_time: float) -> dict[str, Any]:
     """Per-candidate files and ``summary.json``."""
-    root = cfg.run_dir()
+    root = cfg.folder()
     for node in tree.candidates:
         _write_candidate(root / "candidates" / f"{node.id:04d}", node)
     best = tree.best()

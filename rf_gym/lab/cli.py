@@ -1,4 +1,9 @@
-"""The ``rf-gym`` command line: one typed config dataclass per subcommand (tyro)."""
+"""The ``rf-gym`` command line: one typed config dataclass per subcommand (tyro).
+
+``run`` and ``compare`` take every :class:`~rf_gym.config.SearchConfig` option as a flag
+(nested ones as ``--ppo.num-envs``, ``--feedback.no-tips``, ``--llm.model``), so the command
+line, the Python API and a run folder's ``config.json`` share one definition of each option.
+"""
 
 from __future__ import annotations
 
@@ -10,8 +15,9 @@ from pathlib import Path
 import tyro
 
 import envs
-from rf_gym.experiment import RunConfig, load_config, run_search
-from rf_gym.report.compare import CompareConfig, compare
+from rf_gym.config import ConfigError
+from rf_gym.lab.compare import CompareConfig, compare
+from rf_gym.lab.runs import RunConfig, load_config, run_search
 
 
 @dataclasses.dataclass
@@ -23,7 +29,7 @@ class TrainArgs:
     reward: str = "native"
     """`native`, `sparse`, or the path of a Python file defining compute_reward(state, action)."""
     frames: int | None = None
-    """Training frames (default: the task's own default)."""
+    """Training frames (default: the task's frames per candidate)."""
     seed: int = 0
     """Training seed."""
     device: str = "cpu"
@@ -42,23 +48,31 @@ class AgentsArgs:
     """List the registered agents (searchers), one line each."""
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True)
 class RunArgs(RunConfig):
     """Run a reward-design search: an agent, a task, a budget of trained candidates."""
 
-    resume: Path | None = None
-    """Continue the run in this folder (its stored settings are used; finished candidates
-    are not redone)."""
-    no_progress: bool = False
-    """Hide the progress bar."""
+    progress: bool = True
+    """Show the progress bar."""
 
 
 @dataclasses.dataclass
+class ResumeArgs:
+    """Continue a killed run from its folder: its stored settings are used, and finished
+    candidates are not redone."""
+
+    run: Path
+    """The run folder."""
+    progress: bool = True
+    """Show the progress bar."""
+
+
+@dataclasses.dataclass(frozen=True)
 class CompareArgs(CompareConfig):
     """Compare searchers on one task: equal budget, designer and seeds; table and plot."""
 
-    no_progress: bool = False
-    """Hide the progress bars."""
+    progress: bool = True
+    """Show the progress bars."""
 
 
 @dataclasses.dataclass
@@ -124,18 +138,26 @@ def cmd_agents(_: AgentsArgs) -> int:
 
 
 def cmd_run(args: RunArgs) -> int:
-    import agents
+    return _run(_base_config(args, RunConfig), args.progress)
 
-    resume = args.resume is not None
-    cfg = load_config(args.resume) if resume else _base_config(args, RunConfig)
+
+def cmd_resume(args: ResumeArgs) -> int:
+    try:
+        cfg = load_config(args.run)
+    except (FileNotFoundError, ConfigError) as exc:
+        raise SystemExit(f"error: {exc}") from None
+    return _run(dataclasses.replace(cfg, resume=True), args.progress)
+
+
+def _run(cfg: RunConfig, progress: bool) -> int:
     _task_or_exit(cfg.task)
     try:
-        agent = agents.make(cfg.agent, seed=cfg.seed, **cfg.agent_kwargs())
+        agent = cfg.make_agent()
+        summary = run_search(cfg, agent, progress=progress)
     except (KeyError, TypeError, ValueError) as exc:
         raise SystemExit(f"error: {exc.args[0]}") from None
-    summary = run_search(cfg, agent, resume=resume, progress=not args.no_progress)
     best = summary["best"]
-    print(f"run folder: {cfg.run_dir()}")
+    print(f"run folder: {cfg.folder()}")
     print(f"candidates: {summary['candidates']} ({summary['failed']} failed)")
     if best is None:
         print("no candidate trained successfully")
@@ -148,17 +170,16 @@ def cmd_run(args: RunArgs) -> int:
 
 def cmd_compare(args: CompareArgs) -> int:
     import agents
-    from rf_gym.report.compare import format_table, plot_curves
+    from rf_gym.lab.compare import format_table, plot_curves
 
     _task_or_exit(args.task)
     unknown = [a for a in args.agents if a not in agents.list_agents()]
     if unknown:
         raise SystemExit(f"error: unknown agents {unknown}; registered: {agents.list_agents()}")
     cfg = _base_config(args, CompareConfig)
-    result = compare(cfg, lambda name, seed: agents.make(name, seed=seed),
-                     progress=not args.no_progress)
+    result = compare(cfg, progress=args.progress)
     print(format_table(result["table"]))
-    print(f"plot: {plot_curves([result], cfg.out / f'{cfg.task}-curves.png')}")
+    print(f"plot: {plot_curves([result], cfg.folder() / f'{cfg.task}-curves.png')}")
     return 0
 
 
@@ -169,7 +190,8 @@ def cmd_show(args: ShowArgs) -> int:
         tree = SearchTree.load(args.run)
     except FileNotFoundError as exc:
         raise SystemExit(f"error: {exc}") from None
-    print(f"task: {tree.task}  nodes: {len(tree) - 1}/{tree.capacity - 1}  meta: {tree.meta}")
+    print(f"task: {tree.task}  nodes: {len(tree) - 1}/{tree.capacity - 1}  "
+          f"settings: {tree.settings}")
     print(tree.render())
     best = tree.best()
     if best is not None:
@@ -197,6 +219,7 @@ COMMANDS = {
     "tasks": (TasksArgs, cmd_tasks),
     "agents": (AgentsArgs, cmd_agents),
     "run": (RunArgs, cmd_run),
+    "resume": (ResumeArgs, cmd_resume),
     "compare": (CompareArgs, cmd_compare),
     "show": (ShowArgs, cmd_show),
 }
@@ -204,8 +227,11 @@ COMMANDS = {
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``rf-gym`` console script."""
-    args = tyro.extras.subcommand_cli_from_dict(
-        {name: cls for name, (cls, _) in COMMANDS.items()}, args=argv, prog="rf-gym")
+    try:
+        args = tyro.extras.subcommand_cli_from_dict(
+            {name: cls for name, (cls, _) in COMMANDS.items()}, args=argv, prog="rf-gym")
+    except ConfigError as exc:
+        raise SystemExit(f"error: {exc}") from None
     handler = next(fn for cls, fn in COMMANDS.values() if isinstance(args, cls))
     return handler(args)
 

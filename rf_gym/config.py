@@ -1,0 +1,178 @@
+"""``SearchConfig``: every option of a reward-design search, its default and its meaning.
+
+This dataclass is the one place where a search option lives. The Gymnasium and PettingZoo
+front ends take it (or its fields as keyword arguments), the ``rf-gym`` command line is
+generated from it by tyro (a field's docstring is its ``--help``), and a run folder's
+``config.json`` is its :meth:`SearchConfig.to_dict`. A bad or unknown value raises one
+:class:`ConfigError` naming the option and what is allowed.
+
+>>> cfg = SearchConfig(task="cartpole-swingup", budget=8)
+>>> cfg.replace(budget=16).budget
+16
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from rf_gym.training import FeedbackOptions, PPOConfig
+
+DESIGNERS = ("programmatic", "llm")
+"""Designer names a config may give (a :class:`~rf_gym.designers.Designer` instance may be
+passed to a front end instead)."""
+EXECUTORS = ("process", "inline")
+"""Executor names a config may give (or pass an :class:`~rf_gym.executors.Executor`)."""
+
+
+class ConfigError(ValueError):
+    """A search option with a bad value, or an option that does not exist."""
+
+
+@dataclasses.dataclass(frozen=True)
+class LLMOptions:
+    """How the LLM designer reaches its model (the key comes from ``OPENAI_API_KEY``)."""
+
+    base_url: str | None = None
+    """OpenAI-compatible endpoint (default: OPENAI_BASE_URL, else OpenAI)."""
+    model: str | None = None
+    """Model name (default: RF_GYM_LLM_MODEL)."""
+    temperature: float = 1.0
+    """Sampling temperature of design calls."""
+    max_retries: int = 3
+    """Extra replies asked for when a reply has no usable code."""
+    request_timeout: float = 120.0
+    """Seconds per HTTP request."""
+    max_tokens: int | None = None
+    """Completion token limit per call (default: the server's)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchConfig:
+    """One reward-design search: the task, the designer, the budget and how candidates train."""
+
+    task: str = "cartpole-swingup"
+    """Inner task (see `rf-gym tasks`)."""
+    designer: str = "programmatic"
+    """Who writes reward code: `programmatic` (offline, no key) or `llm`."""
+    budget: int = 16
+    """Candidates to train (tree nodes besides the root)."""
+    frames_per_candidate: int | None = None
+    """Training frames of each candidate (default: the task's own)."""
+    executor: str = "process"
+    """Where trainings run: `process` (isolated, time- and memory-limited workers) or
+    `inline` (this process, for debugging)."""
+    workers: int | None = None
+    """Parallel trainings (default: one per core, at most one per expansion slot)."""
+    run_dir: Path | None = None
+    """Folder for the SQLite tree (and the LLM response cache); none keeps it in memory."""
+    resume: bool = False
+    """On reset, continue the tree stored in run_dir instead of starting anew."""
+    max_steps: int | None = None
+    """Steps after which an episode is truncated (default: 4 x budget)."""
+    strict: bool = False
+    """Raise on an illegal action instead of reporting it in info."""
+    self_verify: bool = True
+    """Ask the designer to rate each candidate before training (ablation: off)."""
+    thought_align: bool = True
+    """Ask the designer to realign each thought with its code after training (ablation: off)."""
+    feedback: FeedbackOptions = dataclasses.field(default_factory=FeedbackOptions)
+    """What the training feedback shows the designer."""
+    ppo: PPOConfig = dataclasses.field(default_factory=PPOConfig)
+    """Inner PPO hyperparameters."""
+    llm: LLMOptions = dataclasses.field(default_factory=LLMOptions)
+    """The LLM designer's endpoint and sampling."""
+
+    def __post_init__(self) -> None:
+        for key, kind in _NESTED.items():
+            value = getattr(self, key)
+            if isinstance(value, Mapping):
+                object.__setattr__(self, key, _nested(kind, key, value))
+            elif not isinstance(value, kind):
+                raise ConfigError(f"invalid option {key}={value!r}: must be a "
+                                  f"{kind.__name__} or a dict of its fields")
+        for name, check, allowed in _CHECKS:
+            value = getattr(self, name)
+            if not check(value):
+                raise ConfigError(f"invalid option {name}={value!r}: must be {allowed}")
+        if self.run_dir is not None and not isinstance(self.run_dir, Path):
+            object.__setattr__(self, "run_dir", Path(self.run_dir))
+
+    @property
+    def steps_limit(self) -> int:
+        """``max_steps``, or its default of 4 steps per candidate."""
+        return self.max_steps or DEFAULT_STEPS_PER_CANDIDATE * self.budget
+
+    # ---------------------------------------------------------------- building
+    def replace(self, **options: Any) -> SearchConfig:
+        """A copy with ``options`` changed (checked like :meth:`from_dict`)."""
+        return type(self).from_dict({**self._shallow(), **options})
+
+    @classmethod
+    def from_dict(cls, record: Mapping[str, Any]) -> SearchConfig:
+        """A config from plain values (``config.json``, keyword arguments); nested options
+        may be dicts. Unknown keys raise :class:`ConfigError` with the close matches."""
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = [k for k in record if k not in names]
+        if unknown:
+            raise ConfigError(_unknown_message(unknown[0], names))
+        return cls(**record)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready values (paths as strings), the inverse of :meth:`from_dict`."""
+        return {k: str(v) if isinstance(v, Path) else v
+                for k, v in dataclasses.asdict(self).items()}
+
+    def _shallow(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
+DEFAULT_STEPS_PER_CANDIDATE = 4
+
+_NESTED: dict[str, type] = {"feedback": FeedbackOptions, "ppo": PPOConfig, "llm": LLMOptions}
+
+
+def _nested(kind: type, key: str, record: Mapping[str, Any]) -> Any:
+    names = [f.name for f in dataclasses.fields(kind)]
+    unknown = [k for k in record if k not in names]
+    if unknown:
+        raise ConfigError(_unknown_message(unknown[0], names, prefix=f"{key}."))
+    values = {k: tuple(v) if isinstance(v, list) else v for k, v in record.items()}
+    try:
+        return kind(**values)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"invalid option {key}: {exc}") from None
+
+
+def _unknown_message(key: str, names: list[str], prefix: str = "") -> str:
+    close = difflib.get_close_matches(key, names, n=2)
+    hint = f" Did you mean {', '.join(prefix + c for c in close)}?" if close else ""
+    return (f"unknown option {prefix + key!r}.{hint} The options are: "
+            f"{', '.join(prefix + n for n in names)}")
+
+
+def _positive_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 1
+
+
+def _optional_positive_int(value: Any) -> bool:
+    return value is None or _positive_int(value)
+
+
+_CHECKS = (
+    ("task", lambda v: isinstance(v, str) and bool(v), "a task name (see `rf-gym tasks`)"),
+    ("designer", lambda v: isinstance(v, str) and bool(v), f"one of {', '.join(DESIGNERS)}"),
+    ("budget", _positive_int, "an integer >= 1"),
+    ("frames_per_candidate", _optional_positive_int, "an integer >= 1, or None for the "
+     "task's default"),
+    ("executor", lambda v: isinstance(v, str) and bool(v), f"one of {', '.join(EXECUTORS)}"),
+    ("workers", _optional_positive_int, "an integer >= 1, or None for one per core"),
+    ("max_steps", _optional_positive_int, "an integer >= 1, or None for 4 x budget"),
+    ("run_dir", lambda v: v is None or isinstance(v, (str, Path)), "a folder path or None"),
+    *((flag, lambda v: isinstance(v, bool), "True or False")
+      for flag in ("resume", "strict", "self_verify", "thought_align")),
+)
+

@@ -1,0 +1,60 @@
+"""The parts of a search named by a config: its task spec, its designer, its executor.
+
+Each ``make_*`` turns a :class:`~rf_gym.config.SearchConfig` name into the object, or raises a
+:class:`~rf_gym.config.ConfigError` naming the option and what is allowed.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import envs
+from rf_gym.config import DESIGNERS, EXECUTORS, ConfigError, SearchConfig
+from rf_gym.designers import Designer, LLMDesigner, ProgrammaticDesigner
+from rf_gym.executors import Executor, InlineExecutor, ProcessExecutor
+
+LLM_CACHE_DIR = "llm_cache"
+"""Run-folder subfolder of the LLM response cache."""
+
+
+def make_task(name: str) -> envs.TaskSpec:
+    """The registered task ``name``."""
+    try:
+        return envs.make_task(name)
+    except KeyError as exc:
+        raise ConfigError(f"invalid option task={name!r}: {exc.args[0]}") from None
+
+
+def make_designer(config: SearchConfig) -> Designer:
+    """The designer ``config.designer`` names, built from the config's designer options."""
+    if config.designer == "programmatic":
+        return ProgrammaticDesigner()
+    if config.designer == "llm":
+        llm = config.llm
+        cache = None if config.run_dir is None else config.run_dir / LLM_CACHE_DIR
+        return LLMDesigner(base_url=llm.base_url, model=llm.model, temperature=llm.temperature,
+                           max_retries=llm.max_retries, request_timeout=llm.request_timeout,
+                           max_tokens=llm.max_tokens, cache_dir=cache)
+    raise ConfigError(f"invalid option designer={config.designer!r}: must be one of "
+                      f"{', '.join(DESIGNERS)}, or a Designer instance")
+
+
+def make_executor(config: SearchConfig, default_workers: int = 1) -> Executor:
+    """The executor ``config.executor`` names; ``workers`` defaults to ``default_workers``."""
+    if config.executor == "process":
+        return ProcessExecutor(workers=config.workers or default_workers)
+    if config.executor == "inline":
+        return InlineExecutor()
+    raise ConfigError(f"invalid option executor={config.executor!r}: must be one of "
+                      f"{', '.join(EXECUTORS)}, or an Executor instance")
+
+
+def default_workers(slots: int) -> int:
+    """One worker per expansion slot, at most one per core."""
+    return max(1, min(slots, os.cpu_count() or 1))
+
+
+def name_of(part: Any) -> str:
+    """The name a config records for a task spec, designer or executor object."""
+    return str(getattr(part, "name", type(part).__name__))

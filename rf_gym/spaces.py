@@ -1,0 +1,58 @@
+"""The meta-environment's observation and action spaces (DESIGN §3), shared by both front ends."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from rf_gym.operators import OPERATORS
+
+
+def observation_space(capacity: int, budget: int) -> spaces.Dict:
+    """The observation space over ``capacity`` node slots."""
+    n, n_ops = capacity, len(OPERATORS)
+    return spaces.Dict({
+        "score": spaces.Box(0.0, 1.0, (n,), np.float32),
+        "parent": spaces.Box(-1, n - 1, (n,), np.int64),
+        "depth": spaces.Box(0, n, (n,), np.int64),
+        "visits": spaces.Box(0, n, (n,), np.int64),
+        "operator": spaces.Box(-1, n_ops - 1, (n,), np.int64),
+        "status": spaces.Box(0, 2, (n,), np.int8),
+        "self_verify": spaces.Box(-1.0, 1.0, (n,), np.float32),
+        "budget_left": spaces.Box(0, budget, (1,), np.int64),
+        "action_mask": spaces.Box(0, 1, (n_ops, n), np.int8),
+    })
+
+
+class MaskedActionSpace(spaces.Dict):
+    """The action ``Dict`` whose ``sample`` also takes the observation's joint mask.
+
+    ``space.sample(mask=obs["action_mask"])`` (an int8 ``[5, N]`` array, the form
+    PettingZoo's ``parallel_api_test`` passes) draws a legal (operator, node) pair uniformly,
+    with empty partners so the env picks them; a dict of per-key masks works as in Gymnasium.
+    """
+
+    def sample(self, mask: Any = None, probability: Any = None) -> dict[str, Any]:
+        if not isinstance(mask, np.ndarray):
+            return super().sample(mask=mask, probability=probability)
+        n_ops, n = self["operator"].n, self["node"].n
+        if mask.shape != (n_ops, n):
+            raise ValueError(f"action mask must have shape ({n_ops}, {n}), got {mask.shape}")
+        legal = np.argwhere(mask > 0)
+        if len(legal) == 0:
+            op, node = 0, 0
+        else:
+            op, node = legal[int(self.np_random.integers(len(legal)))]
+        return {"operator": np.int64(op), "node": np.int64(node),
+                "partners": np.zeros(n, np.int8)}
+
+
+def action_space(capacity: int) -> MaskedActionSpace:
+    """``Dict(operator=Discrete(5), node=Discrete(N), partners=MultiBinary(N))``."""
+    return MaskedActionSpace({
+        "operator": spaces.Discrete(len(OPERATORS)),
+        "node": spaces.Discrete(capacity),
+        "partners": spaces.MultiBinary(capacity),
+    })
