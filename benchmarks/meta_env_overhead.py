@@ -57,7 +57,7 @@ def time_parts(core, steps: int) -> dict[str, float]:
     parts["mask_ms"] = (time.perf_counter() - start) / steps * 1e3
     start = time.perf_counter()
     for _ in range(steps):
-        tree.arrays()
+        tree.arrays(rf_gym.OPERATOR_INDEX)
     parts["tree_arrays_ms"] = (time.perf_counter() - start) / steps * 1e3
     from rf_gym.reward import compile_reward
 
@@ -78,7 +78,7 @@ def main() -> None:
     report = {}
     for size in args.sizes:
         with tempfile.TemporaryDirectory() as run_dir:
-            env = rf_gym.RewardDesignEnv("cartpole-swingup", budget=size + args.steps + 1,
+            env = rf_gym.RewardDesignEnv(task="cartpole-swingup", budget=size + args.steps + 1,
                                          executor=InlineExecutor(instant_train), run_dir=run_dir)
             agent = agents.make(args.agent, seed=0)
             obs, info = grow(env, agent, size)

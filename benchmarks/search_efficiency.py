@@ -13,9 +13,8 @@ import json
 import time
 from pathlib import Path
 
-from rf_gym.report.compare import CompareConfig, compare, format_table, plot_curves
-
 import agents
+from rf_gym.lab.compare import CompareConfig, compare, format_table, plot_curves
 
 TASKS = ("cartpole-swingup", "pendulum-swingup", "cartpole-balance")
 
@@ -32,8 +31,9 @@ def main() -> None:
     results, start = [], time.perf_counter()
     for task in args.tasks:
         cfg = CompareConfig(task=task, agents=tuple(args.agents), budget=args.budget,
-                            seeds=tuple(args.seeds), frames=args.frames, out=args.out)
-        result = compare(cfg, lambda name, seed: agents.make(name, seed=seed), progress=False)
+                            seeds=tuple(args.seeds), frames_per_candidate=args.frames,
+                            run_dir=args.out)
+        result = compare(cfg, progress=False)
         results.append(result)
         print(f"\n== {task} (budget {args.budget}, frames {args.frames}, seeds {args.seeds}; "
               f"reference {result.get('reference')})")

@@ -12,7 +12,13 @@ if "MUJOCO_GL" not in _os.environ and not _os.environ.get("DISPLAY"):
 
 from envs import builtin as _builtin  # noqa: E402,F401  (registers the built-in tasks)
 from envs.registry import TaskContractError, check_task, list_tasks, make_task, register_task
-from envs.simulator import BatchedSimulator, InstanceSimulator, SimStep, make_simulator
+from envs.simulator import (
+    BatchedSimulator,
+    InstanceSimulator,
+    SimStep,
+    backend_name,
+    make_simulator,
+)
 from envs.spec import StateVariable, StepResult, TaskInstance, TaskSpec, state_variables
 
 __all__ = [
@@ -24,6 +30,7 @@ __all__ = [
     "TaskContractError",
     "TaskInstance",
     "TaskSpec",
+    "backend_name",
     "check_task",
     "list_tasks",
     "make_simulator",

@@ -34,6 +34,9 @@ class DmControlInstance(TaskInstance):
     task_name: ClassVar[str] = ""
 
     def __init__(self) -> None:
+        from dm_control.rl.control import PhysicsError
+
+        self._physics_error = PhysicsError
         self._env = self._load()
         self._physics = self._env.physics
         model, data = self._physics.model.ptr, self._physics.data.ptr
@@ -68,20 +71,24 @@ class DmControlInstance(TaskInstance):
             self._flatten = make_flattener(ts.observation)
         self._needs_reset = False
         self._on_reset()
-        return self._flatten(ts.observation), self._state()
+        self._obs = self._flatten(ts.observation)
+        return self._obs, self._state()
 
     def step(self, action: np.ndarray) -> StepResult:
         """Advances one control step with ``action`` in ``[-1, 1]^action_dim``."""
         if self._needs_reset:
             raise RuntimeError("call reset() before step() (the episode has not started or "
                                "has terminated)")
-        ts = self._env.step(self._scale(action))
+        try:
+            ts = self._env.step(self._scale(action))
+        except self._physics_error:  # an unstable simulation: the framework ends the episode
+            self._needs_reset = True
+            return StepResult(self._obs, self._state(), 0.0, 0.0, 0.0, False, diverged=True)
         native, sparse, fitness = self._rewards(float(ts.reward))
         terminated = ts.discount == 0.0
         self._needs_reset = terminated
-        return StepResult(
-            self._flatten(ts.observation), self._state(), native, sparse, fitness, terminated
-        )
+        self._obs = self._flatten(ts.observation)
+        return StepResult(self._obs, self._state(), native, sparse, fitness, terminated)
 
     def close(self) -> None:
         """Releases the environment."""

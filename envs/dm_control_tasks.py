@@ -32,6 +32,20 @@ from envs._dm_instances import (
 )
 from envs.spec import StateVariable, TaskSpec, state_variables
 
+_BATCHED = "envs.mujoco_batch.dm_tasks:"
+BATCHED: dict[type[DmControlInstance], str] = {
+    CartpoleBalance: _BATCHED + "CartpoleSimulator",
+    CartpoleSwingup: _BATCHED + "CartpoleSimulator",
+    PendulumSwingup: _BATCHED + "PendulumSimulator",
+    CheetahRun: _BATCHED + "CheetahSimulator",
+    WalkerStand: _BATCHED + "WalkerSimulator",
+    WalkerWalk: _BATCHED + "WalkerSimulator",
+    HopperStand: _BATCHED + "HopperSimulator",
+    ReacherEasy: _BATCHED + "ReacherSimulator",
+    FingerSpin: _BATCHED + "FingerSimulator",
+}
+"""The MuJoCo-backend class of each task (``envs.mujoco_batch``)."""
+
 
 def _suite_spec(
     name: str,
@@ -54,6 +68,7 @@ def _suite_spec(
         score_range=(0.0, 1000.0),
         factory=factory,
         frames_per_candidate=frames_per_candidate,
+        batched=BATCHED[factory],
         source="dm_control",
         tags=tags,
     )

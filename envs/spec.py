@@ -59,6 +59,9 @@ class StepResult:
         truncated: The simulator cut the episode short for a reason of its own. The time
             limit (``TaskSpec.episode_length``) is the framework's job: an instance never
             needs to count its steps.
+        diverged: The physics became invalid (an unstable simulation): the framework ends
+            the episode and does not use this step's values. A non-finite observation or
+            state counts as diverged too.
     """
 
     observation: np.ndarray
@@ -68,6 +71,7 @@ class StepResult:
     fitness: float
     terminated: bool
     truncated: bool = False
+    diverged: bool = False
 
 
 class TaskInstance(abc.ABC):
@@ -116,6 +120,9 @@ class TaskSpec:
             instance at registration.
         has_native_reward: False for novel tasks, which have no human-designed reward.
         frames_per_candidate: Training frames of one candidate, by default.
+        batched: A batched backend for all copies at once, as ``"module:Class"`` (a
+            :class:`~envs.simulator.BatchedSimulator` taking ``(spec, num_envs, threads)``),
+            or None: the copies are per-copy instances behind an adapter.
         source: Where the simulator comes from (``"dm_control"``, ``"gymnasium"``).
         tags: Free-form labels (``"novel"``, ``"locomotion"``, ...).
     """
@@ -132,6 +139,7 @@ class TaskSpec:
     score_name: str = "episode return"
     has_native_reward: bool = True
     frames_per_candidate: int = 100_000
+    batched: str | None = None
     source: str = "dm_control"
     tags: tuple[str, ...] = ()
 

@@ -17,15 +17,15 @@ class HillClimber(agents.Agent):
 
     name = "hill-climber"
 
-    def act(self, obs, info):
+    def plan(self, obs, info, slots):  # one action a step; agent.act(obs, info) is derived
         tree = info["tree"]
         elites = tree.elites(2)
         if len(tree) <= 2 or not elites:
-            return agents.make_action("init", rf_gym.ROOT, tree.capacity)
+            return [agents.make_action("init", rf_gym.ROOT, tree.capacity)]
         if len(elites) == 2 and len(tree) % 3 == 0:
-            return agents.make_action("crossover", elites[0].id, tree.capacity,
-                                      partners=(elites[1].id,))
-        return agents.make_action("mutation", elites[0].id, tree.capacity)
+            return [agents.make_action("crossover", elites[0].id, tree.capacity,
+                                       partners=(elites[1].id,))]
+        return [agents.make_action("mutation", elites[0].id, tree.capacity)]
 
 
 agents.register("hill-climber", HillClimber, overwrite=True)

@@ -16,6 +16,7 @@ from rf_gym.executors import Executor, InlineExecutor, ProcessExecutor, TrainJob
 from rf_gym.meta_env import RewardDesignEnv
 from rf_gym.operators import (
     MUTATION_VARIANTS,
+    OPERATOR_INDEX,
     OPERATOR_NAMES,
     OPERATORS,
     Operator,
@@ -36,6 +37,7 @@ __all__ = [
     "MUTATION_VARIANTS",
     "NO_PARENT",
     "OPERATORS",
+    "OPERATOR_INDEX",
     "OPERATOR_NAMES",
     "ROOT",
     "CheckedAction",

@@ -78,7 +78,7 @@ class SearchCore:
         self.executor = executor
         self.budget = config.budget
         self.capacity = config.budget + 1
-        self.frames = int(config.frames_per_candidate or task.frames_per_candidate)
+        self.frames_per_candidate = int(config.frames_per_candidate or task.frames_per_candidate)
         self.run_dir = config.run_dir
         self.seed = 0
         self.tree = SearchTree(task.name, self.capacity)
@@ -124,13 +124,17 @@ class SearchCore:
             return
         if path is not None and path.exists():
             path.unlink()
-        settings = {"seed": seed, "budget": self.budget, "frames": self.frames,
+        settings = {"seed": seed, "budget": self.budget,
+                    "frames_per_candidate": self.frames_per_candidate,
                     "designer": repr(self.designer)}
         self.tree = SearchTree(self.task.name, self.capacity, path, settings)
 
     def _check_resume(self) -> None:
         stored = self.tree.settings
-        for key, mine in (("seed", self.seed), ("budget", self.budget), ("frames", self.frames)):
+        if "frames" in stored:  # the key's name before frames_per_candidate
+            stored.setdefault("frames_per_candidate", stored.pop("frames"))
+        for key, mine in (("seed", self.seed), ("budget", self.budget),
+                          ("frames_per_candidate", self.frames_per_candidate)):
             if stored.get(key) != mine:
                 raise ValueError(f"cannot resume {self.run_dir}: it was run with {key}="
                                  f"{stored.get(key)!r}, this run asks for {key}={mine!r}")
@@ -278,9 +282,9 @@ class SearchCore:
                     code=proposal.code, self_verify=float(np.clip(verify, -1, 1)),
                     variant=variant, designer_data=dict(proposal.designer_data),
                     seed=derive_seed(self.seed, node_id, 2))
-        job = None if error else TrainJob(self.task, proposal.code, self.frames, node.seed,
-                                          config=self.config.ppo, job_id=node_id,
-                                          components=components)
+        job = None if error else TrainJob(
+            self.task, proposal.code, self.frames_per_candidate, node.seed,
+            config=self.config.ppo, job_id=node_id, components=components)
         return _Draft(node, proposal, error, failure, job, context, start)
 
     def _compile(self, proposal: Proposal) -> tuple[tuple[str, ...], str | None, str | None]:

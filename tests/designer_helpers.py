@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 import torch
@@ -10,7 +11,7 @@ import torch
 import envs
 from envs import StateVariable, TaskSpec
 from rf_gym.designers.base import DesignRequest, Proposal
-from rf_gym.designers.programmatic import ProgrammaticDesigner
+from rf_gym.designers.programmatic import ProgrammaticDesigner, Term
 from rf_gym.tree import Node, SearchTree
 
 TASKS = envs.list_tasks()
@@ -60,7 +61,7 @@ def _add(
         op,
         thought=proposal.thought,
         code=proposal.code,
-        meta=copy.deepcopy(proposal.meta),
+        designer_data=copy.deepcopy(proposal.designer_data),
         score=score * 1000,
         scaled_score=score,
         curves=curves or {},
@@ -115,15 +116,23 @@ def _task(name: str = "toy") -> TaskSpec:
     )
 
 
+def terms_of(item: Node | Proposal) -> list[Term]:
+    """The terms a node or proposal stores in ``designer_data["terms"]``, as Term objects."""
+    return [Term.from_dict(t) for t in item.designer_data["terms"]]
 
 
-def upright_term(**overrides) -> dict:
+def stored(terms: list[Term]) -> dict:
+    """The ``designer_data`` that holds ``terms``, as the programmatic designer stores it."""
+    return {"terms": [t.to_dict() for t in terms]}
+
+
+def upright_term(**overrides) -> Term:
     """A walker goal term: keep torso_upright near 1 (temperature 0.3)."""
-    return {"kind": "near", "var": "torso_upright", "role": "goal", "weight": 1.0,
-            "reduce": "value", "target": 1.0, "temperature": 0.3, **overrides}
+    term = Term("near", "torso_upright", "goal", 1.0, "value", target=1.0, temperature=0.3)
+    return dataclasses.replace(term, **overrides)
 
 
-def speed_term(**overrides) -> dict:
+def speed_term(**overrides) -> Term:
     """A walker goal term: maximize forward_velocity linearly."""
-    return {"kind": "maximize", "var": "forward_velocity", "role": "goal", "weight": 1.0,
-            "reduce": "value", "sign": 1, "transform": "linear", **overrides}
+    term = Term("maximize", "forward_velocity", "goal", 1.0, "value", sign=1, transform="linear")
+    return dataclasses.replace(term, **overrides)

@@ -29,3 +29,10 @@ def test_custom_agent_is_short_and_runs(lines):
     assert len((EXAMPLES / "custom_agent.py").read_text().splitlines()) < lines
     out = run("custom_agent.py")
     assert "crossover" in out and "mutation" in out
+
+
+def test_custom_task_is_short_and_searched_end_to_end():
+    assert len((EXAMPLES / "custom_task.py").read_text().splitlines()) < 40
+    out = run("custom_task.py")
+    assert "point-mass-easy (observation_dim 4)" in out
+    assert out.count("#") == 3 and "init" in out and "failed" not in out  # all trained

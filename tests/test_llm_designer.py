@@ -9,9 +9,8 @@ from pathlib import Path
 import pytest
 
 from envs.spec import StateVariable, TaskSpec
-from rf_gym import OPERATOR_NAMES
+from rf_gym import MUTATION_VARIANTS, OPERATOR_NAMES
 from rf_gym.designers import (
-    MUTATION_VARIANTS,
     ChatBackend,
     ChatReply,
     DesignRequest,

@@ -16,15 +16,18 @@ from designer_helpers import (
     _task,
     _tree,
     speed_term,
+    stored,
+    terms_of,
     upright_term,
 )
 
 import envs
 from envs import TaskSpec
 from rf_gym.designers.base import Proposal
-from rf_gym.designers.codegen import generate_code
-from rf_gym.designers.grammar import component_names, pair, structure
-from rf_gym.designers.programmatic import ProgrammaticDesigner
+from rf_gym.designers.programmatic import ProgrammaticDesigner, Term
+from rf_gym.designers.programmatic.codegen import generate_code
+from rf_gym.designers.programmatic.prose import component_names
+from rf_gym.designers.programmatic.terms import load_terms, pair, structure
 from rf_gym.tree import Node, SearchTree
 
 
@@ -37,8 +40,8 @@ def test_every_operator_compiles_and_runs(task_name: str) -> None:
     for op, variant in OPERATIONS:
         request = _request(op, _parents(op, tree), task, seed=7, variant=variant)
         proposal = designer.propose(request, tree)
-        assert proposal.error is None and proposal.meta["terms"], (op, variant)
-        assert json.loads(json.dumps(proposal.meta)) == proposal.meta
+        assert proposal.error is None and proposal.designer_data["terms"], (op, variant)
+        assert json.loads(json.dumps(proposal.designer_data)) == proposal.designer_data
         assert proposal.thought and proposal.thought[0].isupper()
         _run(_compile(proposal.code, task), task)
 
@@ -68,17 +71,8 @@ def test_generated_code_is_readable() -> None:
     task = envs.make_task("walker-walk")
     terms = [
         upright_term(),
-        {
-            "kind": "maximize",
-            "var": "forward_velocity",
-            "role": "goal",
-            "weight": 0.5,
-            "reduce": "value",
-            "sign": 1,
-            "transform": "tanh",
-            "scale": 2.0,
-        },
-        {"kind": "action", "role": "penalty", "weight": 0.01},
+        speed_term(weight=0.5, transform="tanh", scale=2.0),
+        Term("action", role="penalty", weight=0.01),
     ]
     code = generate_code(terms, task)
     assert code.startswith("import math\n\nimport torch\n")
@@ -135,8 +129,8 @@ def test_parameter_mutation_keeps_structure_and_changes_numbers() -> None:
     leaf = tree.nodes[-1]
     for seed in range(20):
         p = designer.propose(_request("mutation", [leaf], task, seed, "parameters"), tree)
-        assert [structure(t) for t in p.meta["terms"]] == [structure(t) for t in leaf.meta["terms"]]
-        assert p.meta["terms"] != leaf.meta["terms"]
+        assert [structure(t) for t in terms_of(p)] == [structure(t) for t in terms_of(leaf)]
+        assert p.designer_data["terms"] != leaf.designer_data["terms"]
         assert p.thought.startswith(f"Tuned the parameters of node {leaf.id}")
 
 
@@ -147,7 +141,7 @@ def test_mechanism_mutation_changes_structure() -> None:
     leaf = tree.nodes[-1]
     for seed in range(20):
         p = designer.propose(_request("mutation", [leaf], task, seed, "mechanism"), tree)
-        assert [structure(t) for t in p.meta["terms"]] != [structure(t) for t in leaf.meta["terms"]]
+        assert [structure(t) for t in terms_of(p)] != [structure(t) for t in terms_of(leaf)]
         assert p.thought.startswith(f"Mutated the mechanism of node {leaf.id}")
 
 
@@ -155,7 +149,7 @@ def _feedback_parent(task: TaskSpec) -> tuple[SearchTree, Node]:
     terms = [
         upright_term(),
         speed_term(),
-        {"kind": "action", "role": "penalty", "weight": 0.01},
+        Term("action", role="penalty", weight=0.01),
     ]
     frames = [1000 * i for i in range(10)]
     curves = {
@@ -164,7 +158,7 @@ def _feedback_parent(task: TaskSpec) -> tuple[SearchTree, Node]:
         "component/action_penalty": [[f, -0.01 - 0.01 * i] for i, f in enumerate(frames)],
     }
     tree = SearchTree(task.name, 8)
-    proposal = Proposal("hand-made", generate_code(terms, task), meta={"terms": terms})
+    proposal = Proposal("hand-made", generate_code(terms, task), designer_data=stored(terms))
     return tree, _add(tree, proposal, 0, "init", score=0.3, curves=curves)
 
 
@@ -172,9 +166,9 @@ def test_feedback_rescales_flat_and_dominant_components() -> None:
     task = envs.make_task("walker-walk")
     tree, parent = _feedback_parent(task)
     p = ProgrammaticDesigner().propose(_request("mutation", [parent], task, 0, "parameters"), tree)
-    upright, forward, action = p.meta["terms"]
-    assert forward["weight"] == 0.5  # dominant: halved
-    assert upright["temperature"] > 0.3 and upright["weight"] == 1.0  # flat and low: widened
+    upright, forward, action = terms_of(p)
+    assert forward.weight == 0.5  # dominant: halved
+    assert upright.temperature > 0.3 and upright.weight == 1.0  # flat and low: widened
     assert "dominated" in p.thought and "stayed flat" in p.thought
     off = ProgrammaticDesigner(use_feedback=False).propose(
         _request("mutation", [parent], task, 0, "parameters"), tree
@@ -191,7 +185,7 @@ def test_mechanism_mutation_drops_or_rescales_flat_component() -> None:
             _request("mutation", [parent], task, seed, "mechanism"), tree
         )
         assert "'forward_velocity_max' made up" in p.thought
-        upright = [t for t in p.meta["terms"] if pair(t) == ("torso_upright", "near")]
+        upright = [t for t in terms_of(p) if pair(t) == ("torso_upright", "near")]
         dropped += not upright
         if "'torso_upright_near_1' stayed flat during training, so it was dropped" in p.thought:
             assert not upright
@@ -207,9 +201,42 @@ def test_failed_parent_falls_back_to_fresh_design() -> None:
     for op, variant in OPERATIONS[1:]:
         parents = [failed, tree[0]] if op == "path_reasoning" else [failed]
         p = ProgrammaticDesigner().propose(_request(op, parents, task, 5, variant), tree)
-        assert p.meta["terms"]
+        assert p.designer_data["terms"]
         _run(_compile(p.code, task), task)
         if op != "different_thought":
             assert "fresh design" in p.thought
 
 
+# ----------------------------------------------------------------------- stored terms
+def test_terms_round_trip_through_their_stored_form() -> None:
+    task = envs.make_task("walker-walk")
+    band = Term(
+        "band",
+        "torso_height",
+        "goal",
+        1.0,
+        "value",
+        lo=1.2,
+        margin=0.3,
+        gate=Term("near", "torso_upright", reduce="value", target=1.0, temperature=0.3),
+    )
+    for term in (upright_term(), speed_term(), band, Term("action", role="penalty", weight=0.01)):
+        data = term.to_dict()
+        assert json.loads(json.dumps(data)) == data and None not in data.values()
+        assert Term.from_dict(data) == term
+    assert "weight" not in band.to_dict()["gate"]
+    # an old stored band with an explicit open bound reads as the same term
+    assert Term.from_dict({**band.to_dict(), "hi": None}) == band
+    for bad in (
+        "near",
+        {"var": "torso_upright"},
+        {**band.to_dict(), "weight": None},
+        {**band.to_dict(), "gate": "torso_upright"},
+    ):
+        assert Term.from_dict(bad) is None
+    nonsense = [
+        {"kind": "near", "var": "no_such_variable", "weight": 1.0},
+        {**speed_term().to_dict(), "weight": -1},
+    ]
+    assert load_terms([band.to_dict(), *nonsense], task) == [band]
+    assert load_terms("terms", task) == []

@@ -10,14 +10,16 @@ from designer_helpers import (
     _request,
     _tree,
     speed_term,
+    stored,
+    terms_of,
     upright_term,
 )
 
 import envs
 from rf_gym.designers.base import Proposal
-from rf_gym.designers.codegen import generate_code
-from rf_gym.designers.grammar import pair, structure
-from rf_gym.designers.programmatic import ProgrammaticDesigner
+from rf_gym.designers.programmatic import ProgrammaticDesigner, Term
+from rf_gym.designers.programmatic.codegen import generate_code
+from rf_gym.designers.programmatic.terms import pair, structure
 from rf_gym.tree import Node, SearchTree
 
 
@@ -29,11 +31,11 @@ def test_crossover_takes_terms_from_both_parents() -> None:
     for seed in range(10):
         main, partner = tree[1], tree[4]
         p = designer.propose(_request("crossover", [main, partner], task, seed), tree)
-        got = {structure(t) for t in p.meta["terms"]}
+        got = {structure(t) for t in terms_of(p)}
         for parent in (main, partner):
-            mine = {structure(t) for t in parent.meta["terms"]}
-            pairs = {pair(t) for t in parent.meta["terms"]}
-            assert got & mine or {pair(t) for t in p.meta["terms"]} & pairs
+            mine = {structure(t) for t in terms_of(parent)}
+            pairs = {pair(t) for t in terms_of(parent)}
+            assert got & mine or {pair(t) for t in terms_of(p)} & pairs
         assert f"from node {partner.id}" in p.thought
 
 
@@ -43,42 +45,30 @@ def test_different_thought_avoids_pairs_of_given_nodes() -> None:
     tree = _tree(task, designer)
     for seed in range(10):
         parents = [tree[1], tree[2], tree[3]]
-        avoid = {pair(t) for n in parents for t in n.meta["terms"]}
+        avoid = {pair(t) for n in parents for t in terms_of(n)}
         p = designer.propose(_request("different_thought", parents, task, seed), tree)
-        assert not {pair(t) for t in p.meta["terms"]} & avoid
+        assert not {pair(t) for t in terms_of(p)} & avoid
         assert p.thought.startswith("Took a different direction")
 
 
 def test_path_reasoning_continues_gains_and_reverts_losses() -> None:
     task = envs.make_task("walker-walk")
-    base = [
-        upright_term(),
-        {
-            "kind": "maximize",
-            "var": "forward_velocity",
-            "role": "goal",
-            "weight": 1.0,
-            "reduce": "value",
-            "sign": 1,
-            "transform": "tanh",
-            "scale": 2.0,
-        },
-    ]
+    base = [upright_term(), speed_term(transform="tanh", scale=2.0)]
     better = copy.deepcopy(base)
-    better[0]["weight"] = 1.5
+    better[0].weight = 1.5
     worse = copy.deepcopy(better)
-    worse[1]["scale"] = 3.0
+    worse[1].scale = 3.0
     tree = SearchTree(task.name, 8)
     nodes = []
     for terms, score in ((base, 0.2), (better, 0.5), (worse, 0.3)):
-        proposal = Proposal("x", generate_code(terms, task), meta={"terms": terms})
+        proposal = Proposal("x", generate_code(terms, task), designer_data=stored(terms))
         parent = nodes[-1].id if nodes else 0
         nodes.append(_add(tree, proposal, parent, "mutation", score))
     path = [nodes[2], nodes[1], nodes[0], tree[0]]
     p = ProgrammaticDesigner().propose(_request("path_reasoning", path, task, 0), tree)
-    upright, forward = p.meta["terms"]
-    assert upright["weight"] == 2.25  # 1.0 -> 1.5 helped: pushed on by the same ratio
-    assert forward["scale"] == 2.0  # 2 -> 3 hurt: reverted
+    upright, forward = terms_of(p)
+    assert upright.weight == 2.25  # 1.0 -> 1.5 helped: pushed on by the same ratio
+    assert forward.scale == 2.0  # 2 -> 3 hurt: reverted
     assert "#1 0.200 -> #2 0.500 -> #3 0.300" in p.thought
 
 
@@ -96,31 +86,21 @@ def test_verify_prefers_candidates_like_high_scoring_nodes() -> None:
         speed_term(),
     ]
     bad_terms = [
-        {
-            "kind": "minimize",
-            "var": "joint_velocities",
-            "role": "penalty",
-            "weight": 0.1,
-            "reduce": "norm",
-            "transform": "linear",
-        },
-        {
-            "kind": "maximize",
-            "var": "feet_height",
-            "role": "shaping",
-            "weight": 0.3,
-            "reduce": "mean",
-            "sign": 1,
-            "transform": "linear",
-        },
+        Term("minimize", "joint_velocities", "penalty", 0.1, "norm", transform="linear"),
+        Term("maximize", "feet_height", "shaping", 0.3, "mean", sign=1, transform="linear"),
     ]
     good, bad = (
-        Proposal("", generate_code(t, task), meta={"terms": t}) for t in (good_terms, bad_terms)
+        Proposal("", generate_code(t, task), designer_data=stored(t))
+        for t in (good_terms, bad_terms)
     )
     _add(tree, good, 0, "init", score=0.9)
     _add(tree, bad, 0, "init", score=0.1)
-    high = designer.verify(Proposal("", "", meta=copy.deepcopy(good.meta)), request, tree)[0]
-    low = designer.verify(Proposal("", "", meta=copy.deepcopy(bad.meta)), request, tree)[0]
+    high = designer.verify(
+        Proposal("", "", designer_data=copy.deepcopy(good.designer_data)), request, tree
+    )[0]
+    low = designer.verify(
+        Proposal("", "", designer_data=copy.deepcopy(bad.designer_data)), request, tree
+    )[0]
     assert -1.0 <= low < high <= 1.0
     assert high > 0 > low
 
@@ -133,9 +113,9 @@ def test_align_rewrites_thought_from_terms() -> None:
     node.thought = "stale"
     thought, usage = designer.align(node, task, tree)
     assert thought != "stale" and usage.total_tokens == 0
-    for term in node.meta["terms"]:
+    for term in node.designer_data["terms"]:
         assert term.get("var", "action") in thought
-    foreign = Node(99, 0, "init", thought="keep me", meta={})
+    foreign = Node(99, 0, "init", thought="keep me", designer_data={})
     assert designer.align(foreign, task, tree)[0] == "keep me"
     assert math.isfinite(
         designer.verify(Proposal("", ""), _request("init", [tree[0]], task, 0), tree)[0]
@@ -148,5 +128,5 @@ def test_crossover_without_usable_partner_retunes_main_parent() -> None:
     tree = _tree(task, designer)
     failed = tree.add(Node(len(tree), 0, "init", status="failed", error="boom"))
     p = designer.propose(_request("crossover", [tree[1], failed], task, 0), tree)
-    assert [structure(t) for t in p.meta["terms"]] == [structure(t) for t in tree[1].meta["terms"]]
+    assert [structure(t) for t in terms_of(p)] == [structure(t) for t in terms_of(tree[1])]
     assert "no partner has terms" in p.thought

@@ -13,7 +13,7 @@ import torch
 from reward_corpus import CORPUS
 
 from envs.spec import StateVariable, TaskSpec
-from rf_gym.reward import RewardCodeError, RewardProgram, compile_reward, policy, sandbox
+from rf_gym.reward import RewardCodeError, RewardProgram, compile_reward, compiler, sandbox
 from rf_gym.reward.guards import (
     TYPE_ATTRIBUTES,
     StateView,
@@ -136,8 +136,8 @@ FORBIDDEN = [c for c in CORPUS if c[2] == "forbidden"]
 )
 def test_runtime_guards_refuse_without_static_check(monkeypatch, code, lineno):
     """Defense in depth: RestrictedPython and the runtime guards alone refuse each one."""
-    monkeypatch.setattr(policy._StaticCheck, "run", lambda self, tree: None)
-    monkeypatch.setattr(sandbox, "_compile_cached", policy.compile_candidate)
+    monkeypatch.setattr(compiler._StaticCheck, "run", lambda self, tree: None)
+    monkeypatch.setattr(sandbox, "_compile_cached", compiler.compile_candidate)
     with pytest.raises(RewardCodeError) as info:
         _compile(code)
     assert info.value.kind == "forbidden", str(info.value)

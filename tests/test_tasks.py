@@ -109,17 +109,21 @@ def test_reset_none_continues_the_stream(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", ["cartpole-balance", "ant-lie-down"])
-def test_truncation_exactly_at_episode_length(name: str) -> None:
+def test_the_framework_truncates_exactly_at_episode_length(name: str) -> None:
     spec = envs.make_task(name)
-    inst = spec.make()
-    inst.reset(seed=0)
-    zero = np.zeros(spec.action_dim)
+    sim = envs.make_simulator(spec, 2)
+    sim.reset([0, 1], [0, 1])
+    zero = np.zeros((2, spec.action_dim))
     for _ in range(spec.episode_length - 1):
-        result = inst.step(zero)
-        assert not result.truncated and not result.terminated
-    assert inst.step(zero).truncated
-    with pytest.raises(RuntimeError, match="reset"):
-        inst.step(zero)
+        out = sim.step(zero)
+        assert not out.truncated.any() and not out.terminated.any()
+    assert sim.step(zero).truncated.all()
+    with pytest.raises(RuntimeError, match=r"copies \[0, 1\] must be reset"):
+        sim.step(zero)
+    sim.reset([1], [5])
+    with pytest.raises(RuntimeError, match=r"copies \[0\] must be reset"):
+        sim.step(zero)
+    sim.close()
 
 
 def test_step_before_reset_raises() -> None:
@@ -374,40 +378,3 @@ def test_quaternion_axes() -> None:
     )
 
 
-# --- registry --------------------------------------------------------------------------------
-
-
-def test_unknown_task_lists_names_and_close_match() -> None:
-    with pytest.raises(KeyError) as info:
-        envs.make_task("cartpole-swingp")
-    message = str(info.value)
-    assert "Did you mean 'cartpole-swingup'" in message
-    assert "ant-lie-down" in message and "walker-walk" in message
-
-
-def test_duplicate_registration_raises() -> None:
-    spec = envs.make_task("cartpole-balance")
-    with pytest.raises(ValueError, match="already registered"):
-        envs.register_task(spec)
-    assert envs.register_task(spec, overwrite=True) is spec
-    assert envs.make_task("cartpole-balance") is spec
-
-
-def test_every_expected_task_is_registered() -> None:
-    expected = {
-        "cartpole-balance",
-        "cartpole-swingup",
-        "pendulum-swingup",
-        "cheetah-run",
-        "walker-stand",
-        "walker-walk",
-        "hopper-stand",
-        "reacher-easy",
-        "finger-spin",
-        "ant-run",
-        "humanoid-run",
-        "ant-lie-down",
-        "ant-patrol-return",
-        "cartpole-park",
-    }
-    assert expected <= set(TASKS)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -127,9 +128,13 @@ def test_native_cartpole_swingup_beats_a_random_policy():
     assert trained.score > 3 * random_score, (trained.score, random_score)
 
 
-def test_two_collector_workers_train():
-    cfg = PPOConfig(num_envs=8, frames_per_batch=1024, minibatch_size=256, epochs=1,
-                    eval_episodes=2, collector_workers=2)
-    result = train("pendulum-swingup", "native", frames=2048, seed=0, config=cfg)
-    assert result.ok, result.error
-    assert result.frames == 2048
+@pytest.mark.parametrize("task", ["cartpole-swingup", "hopper-stand", "ant-run"])
+def test_training_on_either_simulator_backend_is_the_same(task):
+    """The MuJoCo backend is exact, so a whole training (collection, updates, evaluation) on
+    it equals one on the per-copy reference implementation."""
+    runs = [train(task, "sparse" if task == "hopper-stand" else "native", frames=1024, seed=1,
+                  config=dataclasses.replace(SMALL, backend=backend))
+            for backend in ("instances", "batched")]
+    assert runs[0].ok and runs[1].ok, (runs[0].error, runs[1].error)
+    assert runs[0].eval_scores == runs[1].eval_scores
+    assert runs[0].curves == runs[1].curves

@@ -1,6 +1,6 @@
 """Compiling candidate reward code into a callable, picklable :class:`RewardProgram`.
 
-``compile_reward`` checks the code (``policy.py``), smoke-tests it in a forked, time- and
+``compile_reward`` checks the code (``compiler.py``), smoke-tests it in a forked, time- and
 memory-limited process (``smoke.py``) and returns a :class:`RewardProgram`. Calling a program
 runs the candidate on copies of the caller's tensors, under the guards of ``guards.py``, and
 checks what it returns (``outputs.py``); any problem is a :class:`RewardCodeError`.
@@ -16,10 +16,10 @@ from typing import Any
 
 import torch
 
+from rf_gym.reward.compiler import compile_candidate
 from rf_gym.reward.errors import FILENAME, RewardCodeError, from_exception
 from rf_gym.reward.guards import LoopBudget, LoopBudgetExceeded, StateView, make_globals
 from rf_gym.reward.outputs import coerce_outputs
-from rf_gym.reward.policy import compile_candidate
 from rf_gym.reward.smoke import run_smoke_test
 
 ENTRY_POINT = "compute_reward"

@@ -114,6 +114,10 @@ def build_feedback(result, options: FeedbackOptions | None = None) -> str:
             lines.append(_line(label, [v for _, v in curves[key]], opts))
     lines.append(f"Final task score (deterministic evaluation, {len(result.eval_scores)} "
                  f"episodes): {_fmt(result.score)} (scaled: {result.scaled_score:.3f})")
+    if getattr(result, "diverged_episodes", 0):
+        lines.append(f"The physics became unstable (NaN or diverging state) in "
+                     f"{result.diverged_episodes} training episodes; each was ended there. "
+                     "Extreme actions or forces may be what the reward encourages.")
     if opts.tips:
         lines += _tips(result, components)
     return "\n".join(lines)

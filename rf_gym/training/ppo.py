@@ -1,22 +1,22 @@
-"""PPO from TorchRL's parts: ``Collector``, ``GAE`` and ``ClipPPOLoss``.
+"""PPO from TorchRL's parts: its policy and value modules, ``GAE`` and ``ClipPPOLoss``.
 
-The loss is built with the options that cost time per minibatch switched off when unused
-(sampled entropy at zero coefficient, explained-variance logging, functional parameter
-copies), and the optimizer is fused Adam. See ``benchmarks/inner_loop.py`` for the measured
-effect.
+Experience comes from :class:`~rf_gym.training.rollout.Rollout` (a tight loop over the batched
+simulator, measured faster than TorchRL's ``Collector`` in ``benchmarks/inner_loop.py``). The
+loss is built with the options that cost time per minibatch switched off when unused (sampled
+entropy at zero coefficient, explained-variance logging, functional parameter copies), and
+the optimizer is fused Adam.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import AddStateIndependentNormalScale, TensorDictModule
 from torch import nn
-from torchrl.collectors import Collector, MultiSyncCollector
-from torchrl.envs import EnvBase
+from torchrl.data import Bounded
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 
@@ -60,8 +60,11 @@ class PPOConfig:
     """Hidden activation: tanh, relu or elu."""
     init_log_std: float = 0.0
     """Initial log standard deviation of the Gaussian policy."""
-    collector_workers: int = 1
-    """Collector processes; a second one only pays with large batches."""
+    backend: str = "auto"
+    """Simulator backend: `auto` (the task's batched MuJoCo backend if it has one), `batched`
+    or `instances` (per-copy reference implementations)."""
+    physics_threads: int = 1
+    """Threads of a batched simulator (a training worker owns one core)."""
     eval_episodes: int = 8
     """Deterministic evaluation episodes for the final score."""
     compile: bool = False
@@ -73,9 +76,12 @@ class PPOConfig:
             raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, "
                              f"got {self.activation!r}")
         for name in ("num_envs", "frames_per_batch", "epochs", "minibatch_size",
-                     "collector_workers", "eval_episodes"):
+                     "physics_threads", "eval_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"PPOConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.backend not in ("auto", "batched", "instances"):
+            raise ValueError(f"PPOConfig.backend must be auto, batched or instances, "
+                             f"got {self.backend!r}")
         if self.frames_per_batch % self.num_envs:
             raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a multiple "
                              f"of num_envs ({self.num_envs})")
@@ -95,10 +101,8 @@ def _mlp(n_in: int, n_out: int, cfg: PPOConfig, out_gain: float) -> nn.Sequentia
     return nn.Sequential(*layers)
 
 
-def make_actor_critic(env: EnvBase, cfg: PPOConfig, device: torch.device):
+def make_actor_critic(obs_dim: int, act_dim: int, cfg: PPOConfig, device: torch.device):
     """Gaussian actor with a state-independent scale and a value critic."""
-    obs_dim = env.observation_spec["observation"].shape[-1]
-    act_dim = env.action_spec.shape[-1]
     body = nn.Sequential(
         _mlp(obs_dim, act_dim, cfg, out_gain=0.01),
         AddStateIndependentNormalScale(act_dim, init_value=cfg.init_log_std, scale_mapping="exp"),
@@ -106,7 +110,7 @@ def make_actor_critic(env: EnvBase, cfg: PPOConfig, device: torch.device):
     actor = ProbabilisticActor(
         TensorDictModule(body, in_keys=["observation"], out_keys=["loc", "scale"]),
         in_keys=["loc", "scale"],
-        spec=env.action_spec,
+        spec=Bounded(-1.0, 1.0, (act_dim,), dtype=torch.float32, device=device),
         distribution_class=IndependentNormal,
         return_log_prob=True,
     )
@@ -131,18 +135,6 @@ def make_loss(actor, critic, cfg: PPOConfig) -> ClipPPOLoss:
     loss.set_keys(sample_log_prob="action_log_prob")
     loss.make_value_estimator(gamma=cfg.gamma, lmbda=cfg.gae_lambda)
     return loss
-
-
-def make_collector(env: EnvBase | list[Callable[[], EnvBase]], actor, cfg: PPOConfig,
-                   total_frames: int, device: torch.device):
-    """An in-process collector over ``env``, or a synchronous multi-process one over the
-    env factories."""
-    kwargs = dict(frames_per_batch=cfg.frames_per_batch, total_frames=total_frames,
-                  policy_device=device, storing_device=device, env_device="cpu",
-                  auto_register_policy_transforms=False)
-    if isinstance(env, EnvBase):
-        return Collector(env, actor, **kwargs)
-    return MultiSyncCollector(list(env), actor, **kwargs)
 
 
 def _minibatches(data: TensorDictBase, cfg: PPOConfig, gen: torch.Generator

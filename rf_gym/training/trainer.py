@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import time
 import traceback
@@ -11,13 +10,12 @@ import traceback
 import numpy as np
 import torch
 from tensordict import TensorDictBase
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from envs import TaskSpec, make_task
 from rf_gym.reward import RewardCodeError
-from rf_gym.training.batched_env import BatchedTaskEnv
 from rf_gym.training.feedback import FAILURE_KINDS, build_feedback
-from rf_gym.training.ppo import PPOConfig, PPOUpdater, make_actor_critic, make_collector
+from rf_gym.training.ppo import PPOConfig, PPOUpdater, make_actor_critic
+from rf_gym.training.rollout import Episodes, Rollout
 
 Curve = list[tuple[int, float]]
 
@@ -45,6 +43,7 @@ class TrainingResult:
             (``eval_every``), for time-to-score measurements.
         failure: What failed (a key of :data:`~rf_gym.training.feedback.FAILURE_KINDS`),
             or None.
+        diverged_episodes: Training episodes cut because the physics became invalid.
     """
 
     task: str
@@ -62,6 +61,7 @@ class TrainingResult:
     train_time: float = 0.0
     checkpoints: list[tuple[int, float, float]] = dataclasses.field(default_factory=list)
     failure: str | None = None
+    diverged_episodes: int = 0
 
     @classmethod
     def failed(cls, task: str, reward: str, error: str, seed: int, wall_time: float = 0.0,
@@ -135,7 +135,8 @@ def train(
     score = float(np.mean(run.scores))
     return TrainingResult(spec.name, source, True, score, spec.scale_score(score), run.scores,
                           run.curves, run.frames, time.perf_counter() - start, seed, None,
-                          spec.score_name, run.train_time, run.checkpoints)
+                          spec.score_name, run.train_time, run.checkpoints,
+                          diverged_episodes=run.diverged)
 
 
 def fit_config(cfg: PPOConfig, frames: int) -> PPOConfig:
@@ -181,73 +182,59 @@ class _Run:
     train_time: float = 0.0
     scores: list[float] = dataclasses.field(default_factory=list)
     checkpoints: list[tuple[int, float, float]] = dataclasses.field(default_factory=list)
+    diverged: int = 0
 
 
 def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device: torch.device,
          eval_every: int | None, stop_score: float | None) -> _Run:
     torch.manual_seed(seed)
     names = _components(reward)
-
-    def env_fn(worker: int = 0):
-        # a partial, not a closure: collector worker processes may need to pickle it
-        return functools.partial(BatchedTaskEnv, spec, cfg.num_envs, reward, names,
-                                 seed=seed * 7919 + worker)
-
-    probe = env_fn()()
-    actor, critic = make_actor_critic(probe, cfg, device)
+    rollout = Rollout(spec, cfg.num_envs, reward, names, seed=seed * 7919, device=device,
+                      backend=cfg.backend, threads=cfg.physics_threads)
+    actor, critic = make_actor_critic(spec.observation_dim, spec.action_dim, cfg, device)
     updater = PPOUpdater(actor, critic, cfg, seed)
-    total = math.ceil(frames / cfg.frames_per_batch) * cfg.frames_per_batch
-    fns = [env_fn(w) for w in range(cfg.collector_workers)]
-    collector = make_collector(probe if cfg.collector_workers == 1 else fns, actor, cfg,
-                               total, device)
+    steps = cfg.frames_per_batch // cfg.num_envs
     run, next_eval = _Run(), eval_every or math.inf
     eval_seed = seed + 1_000_003
     try:
-        tick = time.perf_counter()
-        for data in collector:
+        for _ in range(math.ceil(frames / cfg.frames_per_batch)):
+            tick = time.perf_counter()
+            data, episodes = rollout.collect(actor, steps)
             run.frames += data.numel()
-            _record(run.curves, data, run.frames, names)
+            run.diverged += episodes.diverged
+            _record(run.curves, data, episodes, run.frames, names)
             updater.update(data)
-            collector.update_policy_weights_()
             run.train_time += time.perf_counter() - tick
             if run.frames >= next_eval:
-                scores = evaluate(spec, actor, reward, names, cfg.eval_episodes, eval_seed)
+                scores = evaluate(spec, actor, cfg, eval_seed, device)
                 run.checkpoints.append((run.frames, run.train_time, float(np.mean(scores))))
                 next_eval += eval_every
                 if stop_score is not None and run.checkpoints[-1][2] >= stop_score:
                     break
-            tick = time.perf_counter()
     finally:
-        collector.shutdown()
-    run.scores = evaluate(spec, actor, reward, names, cfg.eval_episodes, eval_seed)
+        rollout.close()
+    run.scores = evaluate(spec, actor, cfg, eval_seed, device)
     return run
 
 
-def _record(curves: dict[str, Curve], data: TensorDictBase, frames: int,
+def _record(curves: dict[str, Curve], data: TensorDictBase, episodes: Episodes, frames: int,
             components: tuple[str, ...]) -> None:
     nxt = data["next"]
     curves.setdefault("reward", []).append((frames, float(nxt["reward"].mean())))
     comps = nxt["components"]
     for i, name in enumerate(components):
         curves.setdefault(f"component/{name}", []).append((frames, float(comps[..., i].mean())))
-    done = nxt["done"].squeeze(-1)
-    if done.any():
-        stats = nxt["episode_stats"][done]
-        curves.setdefault("score", []).append((frames, float(stats[:, 0].mean())))
-        curves.setdefault("episode_length", []).append((frames, float(stats[:, 1].mean())))
+    if episodes.score:
+        curves.setdefault("score", []).append((frames, float(np.mean(episodes.score))))
+        curves.setdefault("episode_length", []).append((frames, float(np.mean(episodes.length))))
 
 
-def evaluate(spec: TaskSpec, actor, reward, names: tuple[str, ...], episodes: int,
-             seed: int) -> list[float]:
-    """Task score of ``episodes`` deterministic episodes, run as one batch of copies."""
-    env = BatchedTaskEnv(spec, episodes, reward, names, seed=seed)
+def evaluate(spec: TaskSpec, actor, cfg: PPOConfig, seed: int,
+             device: torch.device | str = "cpu") -> list[float]:
+    """Task score of ``cfg.eval_episodes`` deterministic episodes, run as one batch."""
+    rollout = Rollout(spec, cfg.eval_episodes, None, seed=seed, device=device,
+                      backend=cfg.backend, threads=cfg.physics_threads)
     try:
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-            td = env.rollout(spec.episode_length, actor, break_when_any_done=False,
-                             auto_cast_to_device=True)
+        return rollout.first_episode_scores(actor)
     finally:
-        env.close()
-    done = td["next", "done"].squeeze(-1)  # [episodes, T]
-    first = done.float().argmax(dim=-1)
-    stats = td["next", "episode_stats"]
-    return [float(stats[i, first[i], 0]) for i in range(episodes)]
+        rollout.close()

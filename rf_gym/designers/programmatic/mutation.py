@@ -1,8 +1,9 @@
 """Mutation on the term representation: parameter tuning and mechanism changes.
 
-Every function here is pure given its ``rng``: it takes terms (lists of dicts, see
-:mod:`rf_gym.designers.grammar`), returns new ones and a list of short notes saying what it
-did, which the designer turns into the design thought.
+Every public function here is pure given its ``rng``: it takes terms (see
+:mod:`.terms`), returns new ones and a list of short notes saying what it did, which the
+designer turns into the design thought. The mechanism changes (``_swap_kind``,
+``_add_term``, ...) edit the working copy in a :class:`_Ctx` in place.
 """
 
 from __future__ import annotations
@@ -11,26 +12,33 @@ import copy
 import dataclasses
 import math
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rf_gym.designers import sampling as sp
-from rf_gym.designers.grammar import (
+from rf_gym.designers.programmatic import sampling as sp
+from rf_gym.designers.programmatic.feedback_reading import (
+    Notes,
+    apply_feedback,
+    near_zero_score,
+    read_feedback,
+)
+from rf_gym.designers.programmatic.profiles import VarProfile, profile_task
+from rf_gym.designers.programmatic.prose import component_names, describe_term
+from rf_gym.designers.programmatic.terms import (
     LOCATION_PARAMS,
     POSITIVE_PARAMS,
     Term,
-    component_names,
-    describe_term,
     pair,
     params,
     round_sig,
     structure,
 )
-from rf_gym.designers.heuristics import VarProfile, profile_task
-from rf_gym.designers.reading import apply_feedback, near_zero_score, read_feedback
 
-Notes = list[str]
+if TYPE_CHECKING:
+    from envs import TaskSpec
+    from rf_gym.tree import Node
+
 PARAM_SIGMA = 0.3
 """Log-normal spread of a multiplicative tweak; location tweaks use a tenth of it."""
 
@@ -39,23 +47,19 @@ PARAM_SIGMA = 0.3
 def perturb_term(term: Term, rng: np.random.Generator, sigma: float = PARAM_SIGMA) -> Term:
     """A copy of ``term`` (gate included) with every number tweaked, structure kept."""
     term = copy.deepcopy(term)
-    for t in (term, term.get("gate")):
+    for t in (term, term.gate):
         if not t:
             continue
         for key in params(t):
+            value = t.param(key)
             if key in POSITIVE_PARAMS:
-                t[key] = round_sig(t[key] * math.exp(rng.normal(0.0, sigma)))
+                t.set_param(key, round_sig(value * math.exp(rng.normal(0.0, sigma))))
             elif key in LOCATION_PARAMS:
-                step = rng.normal(0.0, sigma / 3) * max(abs(t[key]), 0.5)
-                t[key] = round_sig(t[key] + step)
-        if (
-            t["kind"] == "band"
-            and t.get("lo") is not None
-            and t.get("hi") is not None
-            and t["lo"] >= t["hi"]
-        ):
-            t["lo"], t["hi"] = min(t["lo"], t["hi"]), max(t["lo"], t["hi"]) + 0.1
-            t["hi"] = round_sig(t["hi"])
+                step = rng.normal(0.0, sigma / 3) * max(abs(value), 0.5)
+                t.set_param(key, round_sig(value + step))
+        if t.kind == "band" and t.lo is not None and t.hi is not None and t.lo >= t.hi:
+            t.lo, t.hi = min(t.lo, t.hi), max(t.lo, t.hi) + 0.1
+            t.hi = round_sig(t.hi)
     return term
 
 
@@ -68,7 +72,7 @@ def tune_parameters(
     out = [perturb_term(t, rng) if i in chosen else t for i, t in enumerate(terms)]
     for i in chosen:
         if out[i] == terms[i]:
-            out[i]["weight"] = round_sig(out[i]["weight"] * 1.25)
+            out[i].weight = round_sig(out[i].weight * 1.25)
     names = component_names(terms)
     notes = [f"retuned {names[i]} ({_changes(terms[i], out[i])})" for i in chosen]
     return out, notes
@@ -77,15 +81,15 @@ def tune_parameters(
 def _changes(old: Term, new: Term) -> str:
     """``"weight 1 -> 1.2, temperature 0.3 -> 0.25"`` for the numbers that changed."""
     parts = []
-    for label, a, b in (("", old, new), ("gate ", old.get("gate"), new.get("gate"))):
+    for label, a, b in (("", old, new), ("gate ", old.gate, new.gate)):
         for key in params(a) if a and b else ():
-            if a[key] != b[key]:
-                parts.append(f"{label}{key} {a[key]:g} -> {b[key]:g}")
+            if a.param(key) != b.param(key):
+                parts.append(f"{label}{key} {a.param(key):g} -> {b.param(key):g}")
     return ", ".join(parts)
 
 
 def mutate_parameters(
-    terms: list[Term], parent: Any, rng: np.random.Generator, use_feedback: bool = True
+    terms: list[Term], parent: Node, rng: np.random.Generator, use_feedback: bool = True
 ) -> tuple[list[Term], Notes]:
     """Parameter mutation: same kinds, variables and gates; new weights, temperatures,
     targets, bounds and scales (feedback-driven where the curves say so, random elsewhere)."""
@@ -96,7 +100,7 @@ def mutate_parameters(
 
 
 # ----------------------------------------------------------------------- mechanism
-def _profile(profiles: Mapping[str, VarProfile], task: Any, var: str) -> VarProfile:
+def _profile(profiles: Mapping[str, VarProfile], task: TaskSpec, var: str) -> VarProfile:
     if var in profiles:
         return profiles[var]
     shape = tuple(task.state_variables[var].shape)
@@ -119,7 +123,7 @@ def _weighted_index(weights: list[float], rng: np.random.Generator) -> int:
 class _Ctx:
     terms: list[Term]
     profiles: Mapping[str, VarProfile]
-    task: Any
+    task: TaskSpec
     rng: np.random.Generator
     max_terms: int
     banned: frozenset[str] = frozenset()
@@ -128,7 +132,7 @@ class _Ctx:
     """Terms this mutation added: not to be removed again by its second change."""
 
     def var_terms(self) -> list[int]:
-        return [i for i, t in enumerate(self.terms) if t["kind"] != "action"]
+        return [i for i, t in enumerate(self.terms) if t.kind != "action"]
 
 
 def _swap_kind(c: _Ctx) -> str | None:
@@ -137,23 +141,31 @@ def _swap_kind(c: _Ctx) -> str | None:
         return None
     i = int(c.rng.choice(slots))
     old = c.terms[i]
-    p = _profile(c.profiles, c.task, old["var"])
+    p = _profile(c.profiles, c.task, old.var)
     kinds = [
         k
         for k in ("maximize", "minimize", "near", "band")
-        if k != old["kind"] and not (k == "maximize" and old.get("role", "shaping") == "penalty")
+        if k != old.kind and not (k == "maximize" and _role(old) == "penalty")
     ]
     kind = kinds[_weighted_index([p.kinds.get(k, 0.3) for k in kinds], c.rng)]
-    new = sp.make_term(p, kind, c.rng, role=old.get("role", "shaping"), weight=old["weight"])
-    new.update({k: old[k] for k in ("reduce", "index") if k in old})
-    if old.get("gate") and kind in ("maximize", "near", "band"):
-        new["gate"] = old["gate"]
+    new = sp.make_term(p, kind, c.rng, role=_role(old), weight=old.weight)
+    # The old reduction wins; an index the new term drew survives a non-index reduction.
+    if old.reduce is not None:
+        new.reduce = old.reduce
+    if old.index is not None:
+        new.index = old.index
+    if old.gate and kind in ("maximize", "near", "band"):
+        new.gate = old.gate
     c.terms[i] = new
-    return f"turned the {old['var']} term from '{old['kind']}' into '{kind}' ({describe_term(new)})"
+    return f"turned the {old.var} term from '{old.kind}' into '{kind}' ({describe_term(new)})"
+
+
+def _role(term: Term) -> str:
+    return term.role if term.role is not None else "shaping"
 
 
 def _add_term(c: _Ctx) -> str | None:
-    used = {t.get("var") or sp.ACTION for t in c.terms} | c.banned
+    used = {t.var or sp.ACTION for t in c.terms} | c.banned
     pool = [o for o in sp.options(c.profiles) if o[0] not in used]
     if len(c.terms) >= c.max_terms or not pool:
         return None
@@ -168,7 +180,7 @@ def _remove_term(c: _Ctx) -> str | None:
     slots = [i for i in range(1, len(c.terms)) if all(c.terms[i] is not t for t in c.added)]
     if not slots:
         return None
-    i = slots[_weighted_index([1.0 / (1e-3 + c.terms[j]["weight"]) for j in slots], c.rng)]
+    i = slots[_weighted_index([1.0 / (1e-3 + c.terms[j].weight) for j in slots], c.rng)]
     name = component_names(c.terms)[i]
     del c.terms[i]
     return f"removed the '{name}' term"
@@ -176,18 +188,18 @@ def _remove_term(c: _Ctx) -> str | None:
 
 def _change_variable(c: _Ctx) -> str | None:
     slots = c.var_terms()
-    used = {t.get("var") for t in c.terms} | c.banned
+    used = {t.var for t in c.terms} | c.banned
     others = [p for p in c.profiles.values() if p.name not in used]
     if not slots or not others:
         return None
     i = int(c.rng.choice(slots))
     old = c.terms[i]
-    same_role = [p for p in others if p.role == old.get("role", "shaping")] or others
+    same_role = [p for p in others if p.role == _role(old)] or others
     p = same_role[_weighted_index([q.priority for q in same_role], c.rng)]
     kinds = list(p.kinds)
     kind = kinds[_weighted_index([p.kinds[k] for k in kinds], c.rng)]
-    c.terms[i] = sp.make_term(p, kind, c.rng, role=old.get("role", "shaping"), weight=old["weight"])
-    return f"replaced the {old['var']} term by one that {describe_term(c.terms[i])}"
+    c.terms[i] = sp.make_term(p, kind, c.rng, role=_role(old), weight=old.weight)
+    return f"replaced the {old.var} term by one that {describe_term(c.terms[i])}"
 
 
 def _add_gate(c: _Ctx) -> str | None:
@@ -195,43 +207,39 @@ def _add_gate(c: _Ctx) -> str | None:
 
 
 def _remove_gate(c: _Ctx) -> str | None:
-    slots = [i for i, t in enumerate(c.terms) if t.get("gate")]
+    slots = [i for i, t in enumerate(c.terms) if t.gate]
     if not slots:
         return None
     i = int(c.rng.choice(slots))
-    gate = c.terms[i].pop("gate")
-    return f"removed the {gate['var']} gate from the {c.terms[i]['var']} term"
+    gate, c.terms[i].gate = c.terms[i].gate, None
+    return f"removed the {gate.var} gate from the {c.terms[i].var} term"
 
 
 def _toggle_transform(c: _Ctx) -> str | None:
-    slots = [i for i, t in enumerate(c.terms) if t["kind"] in ("maximize", "minimize")]
+    slots = [i for i, t in enumerate(c.terms) if t.kind in ("maximize", "minimize")]
     if not slots:
         return None
     t = c.terms[int(c.rng.choice(slots))]
-    if t.get("transform") == "tanh":
-        t["transform"] = "linear"
-        t.pop("scale", None)
-        return f"made the {t['var']} term linear instead of saturating"
-    t["transform"] = "tanh"
-    t["scale"] = round_sig(
-        _profile(c.profiles, c.task, t["var"]).scale * float(c.rng.uniform(0.5, 1.5))
-    )
-    return f"made the {t['var']} term saturate (tanh, scale {t['scale']:g})"
+    if t.transform == "tanh":
+        t.transform, t.scale = "linear", None
+        return f"made the {t.var} term linear instead of saturating"
+    t.transform = "tanh"
+    t.scale = round_sig(_profile(c.profiles, c.task, t.var).scale * float(c.rng.uniform(0.5, 1.5)))
+    return f"made the {t.var} term saturate (tanh, scale {t.scale:g})"
 
 
 def _change_reduce(c: _Ctx) -> str | None:
-    slots = [i for i in c.var_terms() if c.terms[i].get("reduce", "value") != "value"]
+    slots = [i for i in c.var_terms() if c.terms[i].reduction != "value"]
     if not slots:
         return None
     t = c.terms[int(c.rng.choice(slots))]
-    n = math.prod(c.task.state_variables[t["var"]].shape)
-    reduces = [r for r in ("norm", "mean", "index") if r != t["reduce"]]
+    n = math.prod(c.task.state_variables[t.var].shape)
+    reduces = [r for r in ("norm", "mean", "index") if r != t.reduce]
     reduce = str(c.rng.choice(reduces))
-    t["reduce"] = reduce
-    t.pop("index", None)
+    t.reduce, t.index = reduce, None
     if reduce == "index":
-        t["index"] = int(c.rng.integers(n))
-    return f"now reduces {t['var']} by its {reduce if reduce != 'index' else 'element'}"
+        t.index = int(c.rng.integers(n))
+    return f"now reduces {t.var} by its {reduce if reduce != 'index' else 'element'}"
 
 
 _MECHANISMS: tuple[tuple[Callable[[_Ctx], str | None], float], ...] = (
@@ -261,8 +269,8 @@ def _one_mechanism(c: _Ctx) -> str | None:
 
 def mutate_mechanism(
     terms: list[Term],
-    parent: Any,
-    task: Any,
+    parent: Node,
+    task: TaskSpec,
     rng: np.random.Generator,
     max_terms: int,
     use_feedback: bool = True,
@@ -275,7 +283,7 @@ def mutate_mechanism(
     before = [structure(t) for t in terms]
     signals = read_feedback(parent, terms) if use_feedback else {}
     out, notes, _ = apply_feedback(copy.deepcopy(terms), signals, rng, allow_drop=True)
-    dropped = {t.get("var") or sp.ACTION for t in terms} - {t.get("var") or sp.ACTION for t in out}
+    dropped = {t.var or sp.ACTION for t in terms} - {t.var or sp.ACTION for t in out}
     c = _Ctx(out, profile_task(task), task, rng, max_terms, frozenset(dropped))
     if near_zero_score(parent) and (note := _change_variable(c) or _swap_kind(c)):
         notes.append(f"the score was near zero, so I rethought the main idea: {note}")

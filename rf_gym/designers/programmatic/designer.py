@@ -2,10 +2,18 @@
 
 It is deterministic for a seed (every choice comes from ``numpy.random.default_rng`` seeded by
 the request), works on any task from its state-variable table alone, implements every
-operator on its term representation (stored in ``Proposal.designer_data["terms"]``), reads the
-training curves of the nodes it builds on, and rates candidates before training with a
-surrogate built from the already-trained nodes. It is the default designer in tests and
-teaching, and a search baseline.
+operator on its :class:`~.terms.Term` representation (stored as plain JSON in
+``Proposal.designer_data["terms"]``), reads the training curves of the nodes it builds on,
+and rates candidates before training with a surrogate built from the already-trained nodes.
+It is the default designer in tests and teaching, and a search baseline.
+
+>>> import envs
+>>> from rf_gym.designers import DesignRequest, ProgrammaticDesigner
+>>> from rf_gym.tree import SearchTree
+>>> task, tree = envs.make_task("cartpole-swingup"), SearchTree("cartpole-swingup", 4)
+>>> proposal = ProgrammaticDesigner().propose(DesignRequest("init", [tree[0]], task, 0), tree)
+>>> proposal.code.startswith("import math")
+True
 """
 
 from __future__ import annotations
@@ -15,20 +23,22 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rf_gym.designers import operators as ops
-from rf_gym.designers import recombination as rec
-from rf_gym.designers import sampling as sp
-from rf_gym.designers.base import MUTATION_VARIANTS, Designer, DesignRequest, Proposal, Usage
-from rf_gym.designers.codegen import generate_code
-from rf_gym.designers.grammar import Term, check_terms, describe_terms
-from rf_gym.designers.reading import node_terms
-from rf_gym.designers.surrogate import surrogate_score
+from rf_gym.designers.base import Designer, DesignRequest, Proposal, Usage
+from rf_gym.designers.programmatic import mutation as mut
+from rf_gym.designers.programmatic import recombination as rec
+from rf_gym.designers.programmatic import sampling as sp
+from rf_gym.designers.programmatic.codegen import generate_code
+from rf_gym.designers.programmatic.feedback_reading import Notes, node_terms
+from rf_gym.designers.programmatic.prose import describe_terms
+from rf_gym.designers.programmatic.self_verify import surrogate_score
+from rf_gym.designers.programmatic.terms import Term, check_terms, load_terms
+from rf_gym.operators import MUTATION_VARIANTS
 
 if TYPE_CHECKING:
     from envs import TaskSpec
     from rf_gym.tree import Node, SearchTree
 
-Plan = tuple[list[Term], str, list[str]]
+Plan = tuple[list[Term], str, Notes]
 """What an operator handler returns: terms, the thought's opening, and notes."""
 INIT_TERMS = 4
 """Most terms of a fresh (init) candidate."""
@@ -90,20 +100,18 @@ class ProgrammaticDesigner(Designer):
         rng = np.random.default_rng((request.seed + self.seed_offset) % 2**63)
         terms, opening, notes = handler(request, tree, rng)
         terms = self._finish(terms, request.task, rng)
-        meta = {"designer": self.name, "operator": request.operator, "terms": terms}
-        if request.operator == "mutation":
-            meta["variant"] = self._variant(request)
+        stored = [term.to_dict() for term in terms]
         return Proposal(
             thought=_thought(opening, notes, terms),
             code=generate_code(terms, request.task),
-            designer_data=meta,
+            designer_data={"designer": self.name, "operator": request.operator, "terms": stored},
         )
 
     def verify(
         self, proposal: Proposal, request: DesignRequest, tree: SearchTree
     ) -> tuple[float, Usage]:
         """Surrogate self-verify in ``[-1, 1]`` from the tree's trained nodes (0 with none)."""
-        terms = check_terms(proposal.designer_data.get("terms") or [], request.task)
+        terms = load_terms(proposal.designer_data.get("terms"), request.task)
         return surrogate_score(terms, tree, request.task), Usage()
 
     def align(self, node: Node, task: TaskSpec, tree: SearchTree) -> tuple[str, Usage]:
@@ -146,9 +154,9 @@ class ProgrammaticDesigner(Designer):
         if terms is None:
             return self._fallback(request, rng, _no_terms(parent))
         if variant == "parameters":
-            new, notes = ops.mutate_parameters(terms, parent, rng, self.use_feedback)
+            new, notes = mut.mutate_parameters(terms, parent, rng, self.use_feedback)
             return new, f"Tuned the parameters of node {parent.id}", notes
-        new, notes = ops.mutate_mechanism(
+        new, notes = mut.mutate_mechanism(
             terms, parent, request.task, rng, self.max_terms, self.use_feedback
         )
         return new, f"Mutated the mechanism of node {parent.id}", notes
@@ -173,7 +181,7 @@ class ProgrammaticDesigner(Designer):
         base = node_terms(node, request.task)
         if base is None:
             return self._fallback(request, rng, _no_terms(node))
-        new, tuned = ops.mutate_parameters(base, node, rng, self.use_feedback)
+        new, tuned = mut.mutate_parameters(base, node, rng, self.use_feedback)
         opening = f"Reasoned along the path {ids}, found no clear trend, so tuned node {node.id}"
         return new, opening, notes + tuned
 
@@ -191,7 +199,7 @@ class ProgrammaticDesigner(Designer):
         """Drops ill-formed terms, caps the count at ``max_terms``, never returns none."""
         terms = check_terms(terms, task) or self._fresh(task, rng)
         while len(terms) > self.max_terms:
-            del terms[min(range(1, len(terms)), key=lambda i: (terms[i]["weight"], i))]
+            del terms[min(range(1, len(terms)), key=lambda i: (terms[i].weight, i))]
         return terms
 
 
@@ -201,7 +209,7 @@ def _no_terms(node: Node) -> str:
     return f"Node {node.id} has no term representation (another designer wrote it)"
 
 
-def _thought(opening: str, notes: list[str], terms: list[Term]) -> str:
+def _thought(opening: str, notes: Notes, terms: list[Term]) -> str:
     """The design thought: what the operator did, then what the reward encourages."""
     head = f"{opening}: {'; '.join(notes)}." if notes else f"{opening}."
     return f"{head} {describe_terms(terms)}"

@@ -13,15 +13,13 @@ import keyword
 import re
 import textwrap
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING
 
-from rf_gym.designers.grammar import (
-    Term,
-    component_names,
-    describe_term,
-    var_label,
-    variables_of,
-)
+from rf_gym.designers.programmatic.prose import component_names, describe_term, var_label
+from rf_gym.designers.programmatic.terms import Term, variables_of
+
+if TYPE_CHECKING:
+    from envs import TaskSpec
 
 _RESERVED = frozenset(
     {"state", "action", "reward", "components", "torch", "math", "compute_reward"}
@@ -44,7 +42,7 @@ class _Emitter:
         self.lines: list[str] = []
         self.used: set[str] = set(_RESERVED)
         self.state_names: dict[str, str] = {}
-        self.reduced: dict[tuple, str] = {}
+        self.reduced: dict[tuple[str, str, int | None], str] = {}
 
     def local(self, base: str) -> str:
         name, k = _identifier(base), 2
@@ -76,8 +74,8 @@ class _Emitter:
 
     def quantity(self, term: Term) -> str:
         """The term's variable reduced to ``[B]``, emitted once per (variable, reduction)."""
-        var, reduce = term["var"], term.get("reduce", "value")
-        key = (var, reduce, term.get("index"))
+        var, reduce = term.var, term.reduction
+        key = (var, reduce, term.index)
         if key in self.reduced:
             return self.reduced[key]
         src = self.state_names[var]
@@ -89,7 +87,7 @@ class _Emitter:
         expr = {
             "norm": f"torch.norm({src}, dim=-1)",
             "mean": f"{src}.mean(dim=-1)",
-            "index": f"{src}[:, {term.get('index')}]",
+            "index": f"{src}[:, {term.index}]",
         }[reduce]
         name = self.local(var_label(term))
         self.assign(name, expr)
@@ -99,25 +97,25 @@ class _Emitter:
 
 def _emit_value(em: _Emitter, term: Term) -> tuple[str, str]:
     """Emits one term's helper lines; returns ``(sign, expression)`` of its unweighted value."""
-    kind = term["kind"]
+    kind = term.kind
     if kind == "action":
         return "-", "torch.sum(action ** 2, dim=-1)"
-    x, stem = em.quantity(term), term["var"]
+    x, stem = em.quantity(term), term.var
     if kind == "maximize":
-        sign = "" if term.get("sign", 1) > 0 else "-"
-        if term.get("transform") != "tanh":
+        sign = "" if term.increasing else "-"
+        if term.transform != "tanh":
             return sign, x
-        scale = em.constant(f"{stem}_scale", term["scale"])
+        scale = em.constant(f"{stem}_scale", term.scale)
         return sign, f"torch.tanh({x} / {scale})"
     if kind == "minimize":
-        mag = x if term.get("reduce") == "norm" else f"torch.abs({x})"
-        if term.get("transform") != "tanh":
+        mag = x if term.reduce == "norm" else f"torch.abs({x})"
+        if term.transform != "tanh":
             return "-", mag
-        scale = em.constant(f"{stem}_scale", term["scale"])
+        scale = em.constant(f"{stem}_scale", term.scale)
         return "-", f"torch.tanh({mag} / {scale})"
     if kind == "near":
-        target = em.constant(f"{stem}_target", term["target"])
-        temperature = em.constant(f"{stem}_temperature", term["temperature"])
+        target = em.constant(f"{stem}_target", term.target)
+        temperature = em.constant(f"{stem}_temperature", term.temperature)
         error = em.local(f"{stem}_error")
         em.assign(error, f"torch.abs({x} - {target})")
         return "", f"torch.exp(-{error} / {temperature})"
@@ -126,13 +124,13 @@ def _emit_value(em: _Emitter, term: Term) -> tuple[str, str]:
 
 def _emit_band(em: _Emitter, term: Term, x: str, stem: str) -> str:
     parts = []
-    if term.get("lo") is not None:
-        lo = em.constant(f"{stem}_lower", term["lo"])
+    if term.lo is not None:
+        lo = em.constant(f"{stem}_lower", term.lo)
         parts.append(f"torch.clamp({lo} - {x}, min=0.0)")
-    if term.get("hi") is not None:
-        hi = em.constant(f"{stem}_upper", term["hi"])
+    if term.hi is not None:
+        hi = em.constant(f"{stem}_upper", term.hi)
         parts.append(f"torch.clamp({x} - {hi}, min=0.0)")
-    margin = em.constant(f"{stem}_margin", term["margin"])
+    margin = em.constant(f"{stem}_margin", term.margin)
     outside = em.local(f"{stem}_outside")
     line = f"{outside} = {' + '.join(parts)}"
     if len(line) + 4 <= _WIDTH:
@@ -149,13 +147,13 @@ def _emit_term(em: _Emitter, term: Term, name: str) -> str:
     em.emit()
     em.comment(f"{name}: {describe_term(term)}.")
     sign, expr = _emit_value(em, term)
-    if term.get("gate"):
-        gate_sign, gate_expr = _emit_value(em, term["gate"])
-        gate = em.local(f"{term['gate']['var']}_gate")
+    if term.gate:
+        gate_sign, gate_expr = _emit_value(em, term.gate)
+        gate = em.local(f"{term.gate.var}_gate")
         em.assign(gate, f"{gate_sign}{gate_expr}")
         expr = f"{expr} * {gate}"
     local = em.local(name)
-    em.assign(local, f"{sign}{float(term['weight'])!r} * {expr}")
+    em.assign(local, f"{sign}{float(term.weight)!r} * {expr}")
     return local
 
 
@@ -176,7 +174,7 @@ def _emit_total(em: _Emitter, locals_: list[str], names: list[str]) -> None:
     em.emit("return reward, components")
 
 
-def generate_code(terms: Sequence[Term], task: Any) -> str:
+def generate_code(terms: Sequence[Term], task: TaskSpec) -> str:
     """Python source of ``compute_reward(state, action)`` for ``terms`` on ``task``.
 
     Args:

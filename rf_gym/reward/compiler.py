@@ -8,7 +8,7 @@ Three passes over the syntax tree, all before anything runs:
    whitelist allows (``x.numpy``, ``torch.load``, ``'{}'.format``), attribute assignment and
    unsafe builtins (``open``, ``globals``, ...), each with the line where it appears, even in
    a branch the smoke test never reaches.
-3. RestrictedPython's transformer (subclassed by :class:`_Policy` to count ``while`` passes)
+3. RestrictedPython's transformer (subclassed by :class:`_Transformer` to count ``while`` passes)
    rewrites attribute, item and iteration access into calls of the guards in ``guards.py``.
 """
 
@@ -50,7 +50,7 @@ def compile_candidate(code: str) -> types.CodeType:
     tree = _parse(code, lines)
     tree = ast.fix_missing_locations(_Prepare(lines).visit(tree))
     _StaticCheck(lines).run(tree)
-    result = compile_restricted_exec(tree, FILENAME, policy=_Policy)
+    result = compile_restricted_exec(tree, FILENAME, policy=_Transformer)
     if result.errors:
         raise _restriction_error(result.errors[0], lines)
     return result.code
@@ -199,7 +199,7 @@ def _bound_names(tree: ast.Module) -> set[str]:
 _PRIVATE_NAME = re.compile(r"_[A-Za-z0-9](\w*[A-Za-z0-9])?")
 
 
-class _Policy(RestrictingNodeTransformer):
+class _Transformer(RestrictingNodeTransformer):
     """RestrictedPython's policy, plus a ``_tick_()`` call at the top of each ``while`` body.
 
     It also allows variable and function names with one leading underscore (``_helper``),

@@ -9,12 +9,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rf_gym.designers.grammar import Term, pair, structure
-from rf_gym.designers.reading import node_terms
+from rf_gym.designers.programmatic.feedback_reading import node_terms
+from rf_gym.designers.programmatic.terms import Pair, Structure, Term, pair, structure
+
+if TYPE_CHECKING:
+    from envs import TaskSpec
+    from rf_gym.tree import Node, SearchTree
 
 SAME_PAIR = 0.7
 """Match credit for the same (variable, kind); the same full structure adds the rest to 1."""
@@ -25,12 +29,12 @@ MIN_SPREAD = 0.05
 GAIN = 2.0
 
 
-Signature = tuple[Any, Any, Any]
+Signature = tuple[Pair, Structure, str | None]
 """A term's (pair, structure, variable): all that matching compares."""
 
 
 def signature(terms: Sequence[Term]) -> list[Signature]:
-    return [(pair(t), structure(t), t.get("var")) for t in terms]
+    return [(pair(t), structure(t), t.var) for t in terms]
 
 
 def _match(a: Signature, b: Signature) -> float:
@@ -54,11 +58,11 @@ def similarity(a: Sequence[Term], b: Sequence[Term]) -> float:
     return _similarity(signature(a), signature(b))
 
 
-_CHECKED: dict[int, tuple[Any, Any]] = {}
+_CHECKED: dict[int, tuple[Node, list[Signature] | None]] = {}
 _CHECKED_MAX = 65_536
 
 
-def _evidence(node: Any, task: Any) -> list[Signature] | None:
+def _evidence(node: Node, task: TaskSpec) -> list[Signature] | None:
     """The signature of ``node_terms``, memoized per node object (a trained node's terms never
     change), so rating a candidate against a large tree does not re-read every node."""
     hit = _CHECKED.get(id(node))
@@ -72,7 +76,7 @@ def _evidence(node: Any, task: Any) -> list[Signature] | None:
     return sig
 
 
-def surrogate_score(terms: Sequence[Term], tree: Any, task: Any) -> float:
+def surrogate_score(terms: Sequence[Term], tree: SearchTree, task: TaskSpec) -> float:
     """Self-verify rating of ``terms`` in ``[-1, 1]`` (0 when the tree has nothing to say).
 
     Args:
@@ -80,7 +84,7 @@ def surrogate_score(terms: Sequence[Term], tree: Any, task: Any) -> float:
         tree: The search tree; its ok candidates with terms are the evidence.
         task: The task spec, to read the nodes' terms.
     """
-    ok = [n for n in getattr(tree, "nodes", [])[1:] if n.ok and math.isfinite(n.scaled_score)]
+    ok = [n for n in tree.nodes[1:] if n.ok and math.isfinite(n.scaled_score)]
     evidence = []
     mine = signature(terms)
     for node in ok:

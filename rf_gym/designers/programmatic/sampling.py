@@ -10,27 +10,32 @@ tenths).
 from __future__ import annotations
 
 from collections.abc import Collection, Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rf_gym.designers.grammar import Term, round_sig
-from rf_gym.designers.heuristics import VarProfile, profile_task
+from rf_gym.designers.programmatic.profiles import VarProfile, profile_task
+from rf_gym.designers.programmatic.terms import Pair, Term, round_sig
+
+if TYPE_CHECKING:
+    from envs import TaskSpec
 
 _WEIGHTS = {"goal": (0.5, 2.0), "shaping": (0.1, 0.6), "penalty": (0.005, 0.1)}
 ACTION = "action"
 """Pseudo-variable name of the action penalty in option lists."""
+Option = tuple[str, str, float]
+"""A choice for a new term: ``(variable or ACTION, kind, weight)``."""
 
 
 def _uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
     return round_sig(float(rng.uniform(lo, hi)))
 
 
-def _reduction(profile: VarProfile, rng: np.random.Generator) -> dict[str, Any]:
-    reduce = str(rng.choice(profile.reduces))
-    if reduce != "index":
-        return {"reduce": reduce}
-    return {"reduce": "index", "index": int(rng.integers(int(np.prod(profile.shape))))}
+def _reduce(term: Term, profile: VarProfile, rng: np.random.Generator) -> None:
+    """Sets how ``term`` reduces the profiled variable (an element drawn for ``index``)."""
+    term.reduce = str(rng.choice(profile.reduces))
+    if term.reduce == "index":
+        term.index = int(rng.integers(int(np.prod(profile.shape))))
 
 
 def _band_bounds(p: VarProfile, rng: np.random.Generator) -> tuple[float | None, float | None]:
@@ -49,26 +54,24 @@ def _near_target(p: VarProfile) -> float:
     return float(next((b for b in (p.lo, p.hi) if b is not None), 0.0))
 
 
-def shape_params(kind: str, p: VarProfile, rng: np.random.Generator) -> dict[str, Any]:
-    """The kind-specific fields of a new term of ``kind`` over the profiled variable."""
+def shape_term(term: Term, p: VarProfile, rng: np.random.Generator) -> None:
+    """Sets the fields of ``term``'s kind (transform, scale, target, temperature, bounds,
+    margin) for the profiled variable, seeded."""
     s = p.scale
-    if kind == "maximize":
-        transform = str(rng.choice(["linear", "tanh"]))
-        out: dict[str, Any] = {"sign": p.sign, "transform": transform}
-        if transform == "tanh":
-            out["scale"] = _uniform(rng, 0.5, 1.5) * (p.lo if p.lo and p.lo > 0 else s)
-        return out
-    if kind == "minimize":
-        transform = str(rng.choice(["linear", "tanh"], p=[0.6, 0.4]))
-        return (
-            {"transform": transform, "scale": _uniform(rng, 0.5, 2.0) * s}
-            if transform == "tanh"
-            else {"transform": transform}
-        )
-    if kind == "near":
-        return {"target": _near_target(p), "temperature": round_sig(_uniform(rng, 0.1, 0.5) * s)}
-    lo, hi = _band_bounds(p, rng)
-    return {"lo": lo, "hi": hi, "margin": round_sig(_uniform(rng, 0.2, 1.0) * s)}
+    if term.kind == "maximize":
+        term.sign, term.transform = p.sign, str(rng.choice(["linear", "tanh"]))
+        if term.transform == "tanh":
+            term.scale = _uniform(rng, 0.5, 1.5) * (p.lo if p.lo and p.lo > 0 else s)
+    elif term.kind == "minimize":
+        term.transform = str(rng.choice(["linear", "tanh"], p=[0.6, 0.4]))
+        if term.transform == "tanh":
+            term.scale = _uniform(rng, 0.5, 2.0) * s
+    elif term.kind == "near":
+        term.target = _near_target(p)
+        term.temperature = round_sig(_uniform(rng, 0.1, 0.5) * s)
+    else:
+        term.lo, term.hi = _band_bounds(p, rng)
+        term.margin = round_sig(_uniform(rng, 0.2, 1.0) * s)
 
 
 def make_term(
@@ -82,33 +85,31 @@ def make_term(
     role = role or p.role
     if weight is None:
         weight = _uniform(rng, *_WEIGHTS[role])
-    term: Term = {"kind": kind, "var": p.name, "role": role, "weight": weight}
-    term.update(_reduction(p, rng))
-    term.update(shape_params(kind, p, rng))
+    term = Term(kind, p.name, role, weight)
+    _reduce(term, p, rng)
+    shape_term(term, p, rng)
     return term
 
 
 def make_gate(p: VarProfile, rng: np.random.Generator) -> Term:
     """A ``near`` or ``band`` factor (no weight) over the profiled variable."""
     kind = "band" if p.kinds.get("band") and rng.random() < 0.5 else "near"
-    gate: Term = {"kind": kind, "var": p.name}
-    gate.update(_reduction(p, rng))
-    gate.update(shape_params(kind, p, rng))
+    gate = Term(kind, p.name)
+    _reduce(gate, p, rng)
+    shape_term(gate, p, rng)
     return gate
 
 
 def action_term(rng: np.random.Generator, weight: float | None = None) -> Term:
     """The action penalty ``-weight * (action ** 2).sum(-1)``."""
-    return {
-        "kind": "action",
-        "role": "penalty",
-        "weight": weight if weight is not None else _uniform(rng, 0.001, 0.05),
-    }
+    return Term(
+        "action",
+        role="penalty",
+        weight=weight if weight is not None else _uniform(rng, 0.001, 0.05),
+    )
 
 
-def options(
-    profiles: Mapping[str, VarProfile], avoid: Collection[tuple[str | None, str]] = ()
-) -> list[tuple[str, str, float]]:
+def options(profiles: Mapping[str, VarProfile], avoid: Collection[Pair] = ()) -> list[Option]:
     """``(variable, kind, weight)`` choices for new terms, the action penalty included.
 
     Pairs in ``avoid`` are left out (all are kept if that would leave none).
@@ -121,7 +122,7 @@ def options(
     return kept or out
 
 
-def pick(choices: Sequence[tuple[str, str, float]], rng: np.random.Generator) -> tuple[str, str]:
+def pick(choices: Sequence[Option], rng: np.random.Generator) -> tuple[str, str]:
     """One ``(variable, kind)`` drawn from ``choices`` with probability ∝ weight."""
     weights = np.array([c[2] for c in choices], dtype=float)
     i = int(rng.choice(len(choices), p=weights / weights.sum()))
@@ -136,11 +137,11 @@ def build(
 
 
 def fresh_terms(
-    task: Any,
+    task: TaskSpec,
     rng: np.random.Generator,
     max_terms: int,
     min_terms: int = 1,
-    avoid: Collection[tuple[str | None, str]] = (),
+    avoid: Collection[Pair] = (),
     downweight: Mapping[str, float] | None = None,
 ) -> list[Term]:
     """A new candidate: one goal term, then other variables, sometimes a gate.
@@ -177,7 +178,7 @@ def gate_candidates(term: Term, profiles: Mapping[str, VarProfile]) -> list[VarP
         p
         for p in profiles.values()
         if p.role == "goal"
-        and p.name != term.get("var")
+        and p.name != term.var
         and (p.kinds.get("near", 0.0) >= 2.0 or p.kinds.get("band", 0.0) >= 3.0)
     ]
 
@@ -189,14 +190,12 @@ def add_gate(
     slots = [
         i
         for i, t in enumerate(terms)
-        if t["kind"] in ("maximize", "near", "band")
-        and not t.get("gate")
-        and gate_candidates(t, profiles)
+        if t.kind in ("maximize", "near", "band") and not t.gate and gate_candidates(t, profiles)
     ]
     if not slots:
         return None
     i = int(rng.choice(slots))
     cands = gate_candidates(terms[i], profiles)
     gate_profile = cands[int(rng.integers(len(cands)))]
-    terms[i]["gate"] = make_gate(gate_profile, rng)
-    return f"gated the {terms[i]['var']} term by {gate_profile.name}"
+    terms[i].gate = make_gate(gate_profile, rng)
+    return f"gated the {terms[i].var} term by {gate_profile.name}"

@@ -11,11 +11,16 @@ import copy
 import dataclasses
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rf_gym.designers.grammar import Term, check_terms, component_names, round_sig
+from rf_gym.designers.programmatic.prose import component_names
+from rf_gym.designers.programmatic.terms import Term, load_terms, round_sig
+
+if TYPE_CHECKING:
+    from envs import TaskSpec
+    from rf_gym.tree import Node
 
 Notes = list[str]
 DOMINANT_FACTOR = 0.5
@@ -24,12 +29,10 @@ WIDEN, NARROW = 2.5, 0.4
 """Factors for a flat component's temperature, margin or scale."""
 
 
-def node_terms(node: Any, task: Any) -> list[Term] | None:
-    """The node's terms (deep copies) if it has any that fit the task, else None."""
-    terms = (node.designer_data or {}).get("terms") if node is not None else None
-    if not isinstance(terms, list):
-        return None
-    return check_terms(terms, task) or None
+def node_terms(node: Node | None, task: TaskSpec) -> list[Term] | None:
+    """The node's terms (new objects) if it has any that fit the task, else None."""
+    stored = (node.designer_data or {}).get("terms") if node is not None else None
+    return load_terms(stored, task) or None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,7 +54,7 @@ class Signal:
     level: float
 
 
-def read_feedback(node: Any, terms: list[Term]) -> dict[int, Signal]:
+def read_feedback(node: Node, terms: list[Term]) -> dict[int, Signal]:
     """Per-term signals from ``node.curves`` (the curves of ``terms``' own training).
 
     Uses the thresholds of :mod:`rf_gym.training.feedback`, so the designer reacts to exactly
@@ -59,7 +62,7 @@ def read_feedback(node: Any, terms: list[Term]) -> dict[int, Signal]:
     """
     from rf_gym.training import feedback as fb
 
-    curves = getattr(node, "curves", None) or {}
+    curves = node.curves or {}
     values = {
         i: [float(v) for _, v in curves.get(f"component/{name}", [])]
         for i, name in enumerate(component_names(terms))
@@ -74,13 +77,13 @@ def read_feedback(node: Any, terms: list[Term]) -> dict[int, Signal]:
             fb.is_flat(v),
             len(means) > 1 and means[i] / total > fb.DOMINANT_SHARE,
             means[i] / total,
-            means[i] / max(abs(terms[i]["weight"]), 1e-8),
+            means[i] / max(abs(terms[i].weight), 1e-8),
         )
         for i, v in values.items()
     }
 
 
-def near_zero_score(node: Any) -> bool:
+def near_zero_score(node: Node) -> bool:
     """True when ``node`` trained but its policy did not learn the task (feedback's rule)."""
     from rf_gym.training.feedback import NEAR_ZERO_SCORE
 
@@ -89,17 +92,17 @@ def near_zero_score(node: Any) -> bool:
 
 def _rescale_flat(term: Term, level: float) -> str:
     """Changes a flat term's temperature, margin or scale (or weight); returns what."""
-    kind = term["kind"]
+    kind = term.kind
     if kind in ("near", "band"):
         key = "temperature" if kind == "near" else "margin"
         factor = WIDEN if level < 0.5 else NARROW
-    elif term.get("transform") == "tanh":
+    elif term.transform == "tanh":
         key, factor = "scale", WIDEN if level > 0.8 else NARROW
     else:
         key, factor = "weight", 2.0
-    term[key] = round_sig(term[key] * factor)
+    term.set_param(key, round_sig(term.param(key) * factor))
     verb = "raised" if factor > 1 else "lowered"
-    return f"{verb} its {key} to {term[key]:g}"
+    return f"{verb} its {key} to {term.param(key):g}"
 
 
 def apply_feedback(
@@ -125,10 +128,10 @@ def apply_feedback(
             continue
         term = copy.deepcopy(term)
         if sig.dominant:
-            term["weight"] = round_sig(term["weight"] * DOMINANT_FACTOR)
+            term.weight = round_sig(term.weight * DOMINANT_FACTOR)
             notes.append(
                 f"'{sig.name}' made up {sig.share:.0%} of the reward and dominated "
-                f"it, so its weight was halved to {term['weight']:g}"
+                f"it, so its weight was halved to {term.weight:g}"
             )
         if sig.flat:
             notes.append(

@@ -1,6 +1,6 @@
 """Operators that read several nodes: crossover, path reasoning and different thought.
 
-Like :mod:`rf_gym.designers.operators`, each returns new terms and notes for the design
+Like :mod:`.mutation`, each returns new terms and notes for the design
 thought, or ``None`` for the terms when the nodes give it nothing to work with (the designer
 then falls back and says so).
 """
@@ -10,29 +10,35 @@ from __future__ import annotations
 import copy
 from collections import Counter
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rf_gym.designers import sampling as sp
-from rf_gym.designers.grammar import (
+from rf_gym.designers.programmatic import sampling as sp
+from rf_gym.designers.programmatic.feedback_reading import Notes, node_terms
+from rf_gym.designers.programmatic.mutation import tune_parameters
+from rf_gym.designers.programmatic.prose import component_name
+from rf_gym.designers.programmatic.terms import (
     LOCATION_PARAMS,
     POSITIVE_PARAMS,
+    Pair,
+    Structure,
     Term,
-    component_name,
     pair,
     params,
     round_sig,
     structure,
 )
-from rf_gym.designers.operators import tune_parameters
-from rf_gym.designers.reading import Notes, node_terms
+
+if TYPE_CHECKING:
+    from envs import TaskSpec
+    from rf_gym.tree import Node, SearchTree
 
 TREND_EPS = 1e-3
 """Smallest scaled-score change along a path that counts as a trend."""
 
 
-def _with_terms(nodes: Sequence[Any], task: Any) -> list[tuple[Any, list[Term]]]:
+def _with_terms(nodes: Sequence[Node], task: TaskSpec) -> list[tuple[Node, list[Term]]]:
     out = []
     for node in nodes:
         terms = node_terms(node, task)
@@ -48,7 +54,7 @@ def _blend(a: Term, b: Term) -> Term:
         return copy.deepcopy(b)
     out = copy.deepcopy(a)
     for key in params(a):
-        out[key] = round_sig((a[key] + b[key]) / 2)
+        out.set_param(key, round_sig((a.param(key) + b.param(key)) / 2))
     return out
 
 
@@ -59,11 +65,11 @@ def _trim(result: list[tuple[Term, int]], max_terms: int) -> None:
         removable = [i for i in range(1, len(result)) if count[result[i][1]] > 1] or list(
             range(1, len(result))
         )
-        del result[min(removable, key=lambda i: (result[i][0]["weight"], i))]
+        del result[min(removable, key=lambda i: (result[i][0].weight, i))]
 
 
 def crossover(
-    parents: Sequence[Any], task: Any, rng: np.random.Generator, max_terms: int
+    parents: Sequence[Node], task: TaskSpec, rng: np.random.Generator, max_terms: int
 ) -> tuple[list[Term] | None, Notes]:
     """Keeps the main parent's terms and brings in 1-2 terms from each partner.
 
@@ -85,13 +91,13 @@ def crossover(
         notes += [f"no partner has terms to take, so I {note}" for note in tuned]
         return terms, notes
     result = [(t, main.id) for t in main_terms]
-    blended: set[int] = set()
+    blended: list[Term] = []  # held, not their ids: a freed term's id can be reused
     for partner, terms in pool[1:]:
         _take_from(partner, terms, main, result, blended, rng)
     _trim(result, max_terms)
     for node, _ in pool:
         names = [
-            component_name(t) + (" (blended with the main parent's)" if id(t) in blended else "")
+            component_name(t) + (" (blended with the main parent's)" if _among(t, blended) else "")
             for t, origin in result
             if origin == node.id
         ]
@@ -102,11 +108,11 @@ def crossover(
 
 
 def _take_from(
-    partner: Any,
+    partner: Node,
     terms: list[Term],
-    main: Any,
+    main: Node,
     result: list[tuple[Term, int]],
-    blended: set[int],
+    blended: list[Term],
     rng: np.random.Generator,
 ) -> None:
     have = [pair(t) for t, _ in result]
@@ -117,9 +123,13 @@ def _take_from(
         if pair(term) in have:
             j = have.index(pair(term))
             result[j] = (_blend(result[j][0], term), partner.id)
-            blended.add(id(result[j][0]))
+            blended.append(result[j][0])
         else:
             result.append((copy.deepcopy(term), partner.id))
+
+
+def _among(term: Term, terms: list[Term]) -> bool:
+    return any(term is t for t in terms)
 
 
 # -------------------------------------------------------------------- path reasoning
@@ -135,8 +145,9 @@ def _changed_params(older: list[Term], newer: list[Term]) -> list[tuple[Term, st
         if j is None:
             continue
         for key in params(term):
-            if key in older[j] and older[j][key] != term[key]:
-                out.append((term, key, float(older[j][key]), float(term[key])))
+            before = older[j].param(key)  # None if the older term lacks it
+            if before is not None and before != term.param(key):
+                out.append((term, key, float(before), float(term.param(key))))
     return out
 
 
@@ -147,15 +158,9 @@ def _continue(value: float, key: str, old: float, new: float) -> float:
 
 
 def _fix_band(term: Term) -> None:
-    for t in (term, term.get("gate")):
-        if (
-            t
-            and t["kind"] == "band"
-            and t.get("lo") is not None
-            and t.get("hi") is not None
-            and t["lo"] >= t["hi"]
-        ):
-            t["lo"], t["hi"] = t["hi"], t["lo"] + 0.05 * max(abs(t["lo"]), 1.0)
+    for t in (term, term.gate):
+        if t and t.kind == "band" and t.lo is not None and t.hi is not None and t.lo >= t.hi:
+            t.lo, t.hi = t.hi, t.lo + 0.05 * max(abs(t.lo), 1.0)
 
 
 class _PathEdit:
@@ -164,7 +169,7 @@ class _PathEdit:
     def __init__(self, current: list[Term], max_terms: int) -> None:
         self.current = current
         self.max_terms = max_terms
-        self.done: set[tuple] = set()
+        self.done: set[tuple[Structure, str]] = set()
         self.notes: Notes = []
 
     def params(self, older: list[Term], newer: list[Term], improved: bool, nid: int) -> None:
@@ -175,13 +180,13 @@ class _PathEdit:
                 continue
             self.done.add(tag)
             cur, name = self.current[i], component_name(self.current[i])
-            cur[key] = _continue(cur[key], key, old, new) if improved else old
+            cur.set_param(key, _continue(cur.param(key), key, old, new) if improved else old)
             _fix_band(cur)
             verb = "pushed further" if improved else "reverted"
             why = "raised" if improved else "lowered"
             self.notes.append(
                 f"{verb} the {key} of {name} ({old:g} -> {new:g} at node "
-                f"{nid} {why} the score; now {cur[key]:g})"
+                f"{nid} {why} the score; now {cur.param(key):g})"
             )
 
     def structure(self, older: list[Term], newer: list[Term], improved: bool, nid: int) -> None:
@@ -209,13 +214,13 @@ class _PathEdit:
                 )
 
 
-def _trend(path: list[tuple[Any, list[Term]]]) -> str:
+def _trend(path: list[tuple[Node, list[Term]]]) -> str:
     steps = " -> ".join(f"#{n.id} {n.scaled_score:.3f}" for n, _ in reversed(path))
     return f"the scaled score along the path went {steps}"
 
 
 def path_reasoning(
-    parents: Sequence[Any], task: Any, rng: np.random.Generator, max_terms: int
+    parents: Sequence[Node], task: TaskSpec, rng: np.random.Generator, max_terms: int
 ) -> tuple[list[Term] | None, Notes]:
     """Continues the changes that raised the score along the path and reverts those that hurt.
 
@@ -239,7 +244,11 @@ def path_reasoning(
 
 # ----------------------------------------------------------------- different thought
 def different_thought(
-    parents: Sequence[Any], task: Any, rng: np.random.Generator, max_terms: int, tree: Any = None
+    parents: Sequence[Node],
+    task: TaskSpec,
+    rng: np.random.Generator,
+    max_terms: int,
+    tree: SearchTree | None = None,
 ) -> tuple[list[Term], Notes]:
     """A fresh candidate built away from the given nodes' (variable, kind) pairs.
 
@@ -247,11 +256,11 @@ def different_thought(
     in their subtrees are drawn less often, the more they are used.
     """
     pool = _with_terms(parents, task)
-    avoid = sorted({pair(t) for _, terms in pool for t in terms}, key=str)
-    usage: Counter = Counter()
+    avoid: list[Pair] = sorted({pair(t) for _, terms in pool for t in terms}, key=str)
+    usage: Counter[str] = Counter()
     for node in parents:
         for other in _subtree(tree, node):
-            usage.update(t.get("var") or sp.ACTION for t in node_terms(other, task) or [])
+            usage.update(t.var or sp.ACTION for t in node_terms(other, task) or [])
     downweight = {var: 1.0 / (1.0 + n) for var, n in usage.items()}
     terms = sp.fresh_terms(task, rng, max_terms, min_terms=2, avoid=avoid, downweight=downweight)
     ids = ", ".join(str(n.id) for n in parents) or "none"
@@ -264,7 +273,7 @@ def different_thought(
     return terms, notes
 
 
-def _subtree(tree: Any, node: Any) -> list[Any]:
-    if tree is None or not 0 <= node.id < len(getattr(tree, "nodes", [])):
+def _subtree(tree: SearchTree | None, node: Node) -> list[Node]:
+    if tree is None or not 0 <= node.id < len(tree.nodes):
         return [node]
     return tree.subtree(node.id)

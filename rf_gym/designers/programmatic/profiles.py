@@ -13,7 +13,10 @@ from __future__ import annotations
 import dataclasses
 import re
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from envs import StateVariable, TaskSpec
 
 _NUM = r"(-?\d+(?:\.\d+)?)"
 _BETWEEN = re.compile(
@@ -125,11 +128,35 @@ class _Words:
         return self.has("velocity", "speed", "vel")
 
 
-Rule = dict[str, Any]
+@dataclasses.dataclass(frozen=True)
+class Rule:
+    """What one rule concludes about a variable; :func:`profile_variable` makes it a profile.
+
+    Attributes:
+        role: ``"goal"``, ``"shaping"``, ``"penalty"`` or ``"skip"`` (leave it out).
+        priority: How likely it is picked, before the task-description bonus.
+        kinds: Preferred term kinds, kind -> weight.
+        reduces: Reductions if it is a vector.
+        target: Value to keep it near, if any.
+        lo: Lower bound of its desired band, if any.
+        hi: Upper bound of its desired band, if any.
+        sign: Direction to maximize in (+1 or -1).
+        scale: Its characteristic magnitude, if the rule knows it.
+    """
+
+    role: str
+    priority: float = 0.0
+    kinds: Mapping[str, float] = dataclasses.field(default_factory=dict)
+    reduces: tuple[str, ...] = ("norm",)
+    target: float | None = None
+    lo: float | None = None
+    hi: float | None = None
+    sign: int = 1
+    scale: float | None = None
 
 
 def _skip(w: _Words) -> Rule | None:
-    return {"role": "skip"} if w.has("size", "radius", "mass") else None
+    return Rule(role="skip") if w.has("size", "radius", "mass") else None
 
 
 def _bounded(w: _Words) -> Rule | None:
@@ -138,21 +165,21 @@ def _bounded(w: _Words) -> Rule | None:
         return None
     two = w.lo is not None and w.hi is not None
     kinds = {"band": 3.0, "near": 2.0} if two else {"band": 3.0, "maximize": 2.0, "near": 1.0}
-    return {
-        "role": "goal",
-        "priority": 3.0,
-        "kinds": kinds,
-        "lo": w.lo,
-        "hi": w.hi,
-        "sign": -1 if w.lo is None else 1,
-        "target": w.about,
-    }
+    return Rule(
+        role="goal",
+        priority=3.0,
+        kinds=kinds,
+        lo=w.lo,
+        hi=w.hi,
+        sign=-1 if w.lo is None else 1,
+        target=w.about,
+    )
 
 
 def _negative(w: _Words) -> Rule | None:
     if "negative direction" not in w.desc:
         return None
-    return {"role": "goal", "priority": 2.5, "kinds": {"maximize": 3.0}, "sign": -1}
+    return Rule(role="goal", priority=2.5, kinds={"maximize": 3.0}, sign=-1)
 
 
 def _upright(w: _Words) -> Rule | None:
@@ -160,90 +187,83 @@ def _upright(w: _Words) -> Rule | None:
         return None
     kinds = {"near": 3.0, "maximize": 2.0, "band": 1.5}
     if _INVERTED.search(w.task) and _INVERTED.search(w.desc):  # the task wants it at -1
-        return {
-            "role": "goal",
-            "priority": 3.0,
-            "target": -1.0,
-            "hi": -0.9,
-            "sign": -1,
-            "kinds": kinds,
-        }
-    return {"role": "goal", "priority": 3.0, "target": 1.0, "lo": 0.9, "kinds": kinds}
+        return Rule(role="goal", priority=3.0, target=-1.0, hi=-0.9, sign=-1, kinds=kinds)
+    return Rule(role="goal", priority=3.0, target=1.0, lo=0.9, kinds=kinds)
 
 
 def _direction(w: _Words) -> Rule | None:
     if "unit vector" not in w.desc and not w.has("direction", "heading"):
         return None
-    return {
-        "role": "shaping",
-        "priority": 0.4,
-        "kinds": {"maximize": 1.0, "near": 1.0},
-        "reduces": ("index",),
-        "target": 1.0,
-    }
+    return Rule(
+        role="shaping",
+        priority=0.4,
+        kinds={"maximize": 1.0, "near": 1.0},
+        reduces=("index",),
+        target=1.0,
+    )
 
 
 def _height(w: _Words) -> Rule | None:
     if not w.has("height") or w.feet:
         return None
     if _LOW.search(w.task):  # the task wants the body low: keep it near its resting height
-        return {
-            "role": "shaping",
-            "priority": 1.0,
-            "target": w.about or 0.0,
-            "kinds": {"near": 2.0, "minimize": 1.0},
-        }
-    return {
-        "role": "goal",
-        "priority": 2.0,
-        "target": w.about or 1.0,
-        "kinds": {"maximize": 2.0, "near": 2.0, "band": 1.0},
-    }
+        return Rule(
+            role="shaping",
+            priority=1.0,
+            target=w.about or 0.0,
+            kinds={"near": 2.0, "minimize": 1.0},
+        )
+    return Rule(
+        role="goal",
+        priority=2.0,
+        target=w.about or 1.0,
+        kinds={"maximize": 2.0, "near": 2.0, "band": 1.0},
+    )
 
 
 def _forward(w: _Words) -> Rule | None:
     if not (w.velocity and w.has("forward", "speed", "linear")) or w.has("angular"):
         return None
     if not _MOVING.search(w.task):  # a task that does not move: keep still
-        return {"role": "penalty", "priority": 1.0, "kinds": {"minimize": 1.0}}
+        return Rule(role="penalty", priority=1.0, kinds={"minimize": 1.0})
     speed = _SPEED.search(w.task)
-    return {
-        "role": "goal",
-        "priority": 3.0,
-        "lo": float(speed[1]) if speed else 1.0,
-        "kinds": {"maximize": 3.0, "band": 1.5},
-    }
+    return Rule(
+        role="goal",
+        priority=3.0,
+        lo=float(speed[1]) if speed else 1.0,
+        kinds={"maximize": 3.0, "band": 1.5},
+    )
 
 
 def _distance(w: _Words) -> Rule | None:
     if not w.has("distance", "dist", "error", "to", "offset", "displacement"):
         return None
-    return {
-        "role": "goal",
-        "priority": 2.5,
-        "target": 0.0,
-        "reduces": ("norm",),
-        "kinds": {"minimize": 3.0, "near": 2.5},
-    }
+    return Rule(
+        role="goal",
+        priority=2.5,
+        target=0.0,
+        reduces=("norm",),
+        kinds={"minimize": 3.0, "near": 2.5},
+    )
 
 
 def _speeds(w: _Words) -> Rule | None:
     if not (w.velocity or w.has("velocities", "rate", "omega")):
         return None
-    return {"role": "penalty", "priority": 0.8, "kinds": {"minimize": 1.0}, "reduces": ("norm",)}
+    return Rule(role="penalty", priority=0.8, kinds={"minimize": 1.0}, reduces=("norm",))
 
 
 def _counter(w: _Words) -> Rule | None:
     """A progress counter ("success at 20"): more is better, saturating at that count."""
     if not (m := _SUCCESS_AT.search(w.desc)):
         return None
-    return {
-        "role": "shaping",
-        "priority": 1.5,
-        "kinds": {"maximize": 2.0},
-        "scale": float(m[1]),
-        "reduces": ("mean",),
-    }
+    return Rule(
+        role="shaping",
+        priority=1.5,
+        kinds={"maximize": 2.0},
+        scale=float(m[1]),
+        reduces=("mean",),
+    )
 
 
 def _centred(w: _Words) -> Rule | None:
@@ -251,49 +271,34 @@ def _centred(w: _Words) -> Rule | None:
         w.has("position", "pos") and _CENTRE.search(w.desc) and _CENTRE.search(w.task)
     ) or _NOT_CENTRE.search(w.task):
         return None
-    return {
-        "role": "shaping",
-        "priority": 1.5,
-        "target": 0.0,
-        "kinds": {"minimize": 2.0, "near": 1.5},
-    }
+    return Rule(role="shaping", priority=1.5, target=0.0, kinds={"minimize": 2.0, "near": 1.5})
 
 
 def _by_name(w: _Words) -> Rule | None:
     """Simple name-only rules: sines, contacts, feet, tilts, joint positions."""
     if w.has("sin"):
-        return {"role": "shaping", "priority": 0.6, "kinds": {"minimize": 1.0}, "target": 0.0}
+        return Rule(role="shaping", priority=0.6, kinds={"minimize": 1.0}, target=0.0)
     if w.has("touch", "contact", "force") or w.feet:
-        return {
-            "role": "shaping",
-            "priority": 0.8 if not w.feet else 0.5,
-            "kinds": {"maximize": 1.5},
-            "reduces": ("mean", "index"),
-        }
+        return Rule(
+            role="shaping",
+            priority=0.8 if not w.feet else 0.5,
+            kinds={"maximize": 1.5},
+            reduces=("mean", "index"),
+        )
     if w.has("pitch", "tilt", "roll", "yaw"):
-        return {
-            "role": "shaping",
-            "priority": 1.0,
-            "target": 0.0,
-            "kinds": {"minimize": 1.5, "near": 1.0},
-        }
+        return Rule(role="shaping", priority=1.0, target=0.0, kinds={"minimize": 1.5, "near": 1.0})
     if w.has("positions", "angles", "joint", "joints"):
-        return {
-            "role": "penalty",
-            "priority": 0.4,
-            "kinds": {"minimize": 1.0},
-            "reduces": ("norm",),
-        }
+        return Rule(role="penalty", priority=0.4, kinds={"minimize": 1.0}, reduces=("norm",))
     return None
 
 
-_FALLBACK: Rule = {
-    "role": "shaping",
-    "priority": 0.5,
-    "target": 0.0,
-    "kinds": {"maximize": 1.0, "minimize": 1.0, "near": 1.0},
-    "reduces": ("norm", "mean", "index"),
-}
+_FALLBACK: Rule = Rule(
+    role="shaping",
+    priority=0.5,
+    target=0.0,
+    kinds={"maximize": 1.0, "minimize": 1.0, "near": 1.0},
+    reduces=("norm", "mean", "index"),
+)
 _RULES = (
     _skip,
     _bounded,
@@ -317,37 +322,33 @@ def _rule(name: str, desc: str, task_desc: str) -> Rule:
     return next((r for rule in _RULES if (r := rule(words)) is not None), _FALLBACK)
 
 
-def profile_variable(var: Any, task_description: str) -> VarProfile:
+def profile_variable(var: StateVariable, task_description: str) -> VarProfile:
     """Reads one :class:`~envs.StateVariable` into a :class:`VarProfile`."""
     desc = f"{var.description}".lower()
     rule = _rule(var.name, desc, task_description.lower())
-    if rule["role"] == "skip":
+    if rule.role == "skip":
         return VarProfile(var.name, tuple(var.shape), "skip", 0.0, {})
     words = {t for t in var.name.lower().split("_") if len(t) >= 4} - _GENERIC_TOKENS
-    priority = rule["priority"] * (
-        1.5 if any(w in task_description.lower() for w in words) else 1.0
-    )
+    priority = rule.priority * (1.5 if any(w in task_description.lower() for w in words) else 1.0)
     shape = tuple(var.shape)
-    reduces = rule.get("reduces", ("norm",)) if shape else ("value",)
-    hints = [
-        abs(v) for v in (rule.get(k) for k in ("target", "lo", "hi", "scale")) if v is not None
-    ]
+    reduces = rule.reduces if shape else ("value",)
+    hints = [abs(v) for v in (rule.target, rule.lo, rule.hi, rule.scale) if v is not None]
     return VarProfile(
         var.name,
         shape,
-        rule["role"],
+        rule.role,
         priority,
-        rule["kinds"],
+        rule.kinds,
         reduces,
-        rule.get("target"),
-        rule.get("lo"),
-        rule.get("hi"),
-        rule.get("sign", 1),
+        rule.target,
+        rule.lo,
+        rule.hi,
+        rule.sign,
         max([1.0, *hints]),
     )
 
 
-def profile_task(task: Any) -> dict[str, VarProfile]:
+def profile_task(task: TaskSpec) -> dict[str, VarProfile]:
     """Profiles of the task's usable state variables (``skip`` ones left out), in order."""
     out = {}
     for var in task.state_variables.values():

@@ -1,0 +1,192 @@
+"""Collecting experience: the policy, the batched simulator and the reward in one tight loop.
+
+:class:`Rollout` steps B copies of a task behind a :class:`~envs.simulator.BatchedSimulator`,
+runs TorchRL's policy module on the batched observation, computes the candidate reward on the
+batch in torch, and writes each step into tensors preallocated for the whole batch of
+experience; the result is the ``[B, T]`` TensorDict that TorchRL's GAE and ``ClipPPOLoss``
+read. Measured against TorchRL's ``Collector`` over the same simulator in
+``benchmarks/inner_loop.py`` (``collector_vs_loop``): the collector's per-step TensorDict
+machinery costs more than the physics of B copies.
+
+Episodes run on across batches; every finished episode's task score, length, designed return
+and component returns are logged.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from envs import TaskSpec, make_simulator
+
+RewardFn = Callable[[dict[str, torch.Tensor], torch.Tensor], tuple[torch.Tensor, dict]]
+REWARD_SOURCES = ("native", "sparse")
+
+
+@dataclasses.dataclass
+class Episodes:
+    """Episodes finished during one collection: one entry per episode, in finishing order."""
+
+    score: list[float] = dataclasses.field(default_factory=list)
+    length: list[float] = dataclasses.field(default_factory=list)
+    designed_return: list[float] = dataclasses.field(default_factory=list)
+    diverged: int = 0
+
+
+class Rollout:
+    """B copies of a task, a reward, and episode bookkeeping; :meth:`collect` fills a batch.
+
+    Args:
+        spec: The task.
+        num_envs: Copies B.
+        reward: ``"native"``, ``"sparse"`` or a callable ``(state, action) -> (reward,
+            components)`` such as a :class:`~rf_gym.reward.RewardProgram`; None: no reward
+            (evaluation).
+        component_names: The reward components to log, in order.
+        seed: Starts the stream every reset of every copy draws its seed from.
+        device: Where the policy lives (the simulator stays on the CPU).
+        backend: Simulator backend (see :func:`envs.make_simulator`).
+        threads: Threads of a batched simulator.
+    """
+
+    def __init__(self, spec: TaskSpec, num_envs: int, reward: str | RewardFn | None = "native",
+                 component_names: tuple[str, ...] = (), seed: int = 0,
+                 device: torch.device | str = "cpu", backend: str = "auto",
+                 threads: int = 1) -> None:
+        if isinstance(reward, str) and reward not in REWARD_SOURCES:
+            raise ValueError(f"reward must be one of {REWARD_SOURCES} or a program, "
+                             f"got {reward!r}")
+        self.spec, self.num_envs, self.reward = spec, num_envs, reward
+        self.component_names = tuple(component_names)
+        self.device = torch.device(device)
+        self.sim = make_simulator(spec, num_envs, backend=backend, threads=threads)
+        self._seeds = np.random.SeedSequence(seed)
+        self._sums = np.zeros((num_envs, 3 + len(self.component_names)))
+        self.obs = self.sim.reset(np.arange(num_envs), self._next_seeds(num_envs))
+
+    def _next_seeds(self, n: int) -> list[int]:
+        return [int(s.generate_state(1)[0]) for s in self._seeds.spawn(n)]
+
+    def close(self) -> None:
+        self.sim.close()
+
+    # -------------------------------------------------------------- collection
+    def collect(self, policy: Callable[[TensorDictBase], TensorDictBase], steps: int
+                ) -> tuple[TensorDict, Episodes]:
+        """``steps`` steps of every copy with ``policy`` (sampling): a ``[B, steps]`` batch
+        with the keys GAE and ``ClipPPOLoss`` read, and the episodes that finished."""
+        b, dev = self.num_envs, self.device
+        buf = _Buffer(b, steps, self.spec, len(self.component_names), dev)
+        episodes = Episodes()
+        diverged_before = self.sim.diverged_episodes
+        with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+            for t in range(steps):
+                obs = torch.as_tensor(self.obs, dtype=torch.float32).to(dev)
+                td = policy(TensorDict({"observation": obs}, batch_size=[b], device=dev))
+                action = td["action"]
+                clamped = action.clamp(-1.0, 1.0).cpu()
+                out = self.sim.step(clamped.numpy())
+                reward, comps = self._reward(out, clamped)
+                buf.write(t, obs, action, td["action_log_prob"], out, reward, comps)
+                self._log(out, reward, comps, episodes)
+        episodes.diverged = self.sim.diverged_episodes - diverged_before
+        return buf.tensordict(), episodes
+
+    def _reward(self, out, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.reward in (None, "native"):
+            return torch.from_numpy(out.native_reward.astype(np.float32)), _NONE
+        if self.reward == "sparse":
+            return torch.from_numpy(out.sparse_reward.astype(np.float32)), _NONE
+        state = {name: torch.from_numpy(value.astype(np.float32))
+                 for name, value in out.state.items()}
+        reward, comps = self.reward(state, action)
+        if not self.component_names:
+            return reward.reshape(-1).float(), _NONE
+        return reward.reshape(-1).float(), torch.stack(
+            [comps[name] for name in self.component_names], dim=-1).float()
+
+    def _log(self, out, reward: torch.Tensor, comps: torch.Tensor, episodes: Episodes) -> None:
+        sums = self._sums
+        if self.spec.score_reduction == "sum":
+            sums[:, 0] += out.fitness
+        else:
+            sums[:, 0] = np.maximum(sums[:, 0], out.fitness)
+        sums[:, 1] += 1.0
+        sums[:, 2] += reward.double().numpy()
+        if comps.shape[-1]:
+            sums[:, 3:] += comps.double().numpy()
+        done = np.flatnonzero(out.done)
+        self.obs = out.observation
+        if len(done):
+            episodes.score += sums[done, 0].tolist()
+            episodes.length += sums[done, 1].tolist()
+            episodes.designed_return += sums[done, 2].tolist()
+            sums[done] = 0.0
+            self.obs = out.observation.copy()
+            self.obs[done] = self.sim.reset(done, self._next_seeds(len(done)))
+
+    # -------------------------------------------------------------- evaluation
+    def first_episode_scores(self, policy: Callable[[TensorDictBase], TensorDictBase]
+                             ) -> list[float]:
+        """Each copy's score over its first episode from now, acting deterministically."""
+        b, dev = self.num_envs, self.device
+        score = np.zeros(b)
+        running = np.ones(b, bool)
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            for _ in range(self.spec.episode_length):
+                obs = torch.as_tensor(self.obs, dtype=torch.float32).to(dev)
+                td = policy(TensorDict({"observation": obs}, batch_size=[b], device=dev))
+                out = self.sim.step(td["action"].clamp(-1.0, 1.0).cpu().numpy())
+                fitness = np.where(running, out.fitness, 0.0)
+                score = score + fitness if self.spec.score_reduction == "sum" else \
+                    np.maximum(score, fitness)
+                running &= ~out.done
+                if not running.any():
+                    break
+                self._log(out, torch.zeros(b), _NONE, Episodes())
+        return score.tolist()
+
+
+_NONE = torch.zeros(0)
+
+
+class _Buffer:
+    """Preallocated tensors for a ``[B, T]`` batch of experience."""
+
+    def __init__(self, b: int, t: int, spec: TaskSpec, n_comps: int, dev: torch.device) -> None:
+        o, a = spec.observation_dim, spec.action_dim
+        self.obs = torch.empty(b, t, o, device=dev)
+        self.next_obs = torch.empty(b, t, o, device=dev)
+        self.action = torch.empty(b, t, a, device=dev)
+        self.log_prob = torch.empty(b, t, device=dev)
+        self.reward = torch.empty(b, t, 1)
+        self.terminated = torch.empty(b, t, 1, dtype=torch.bool)
+        self.truncated = torch.empty(b, t, 1, dtype=torch.bool)
+        self.comps = torch.empty(b, t, n_comps)
+        self.b, self.t, self.dev = b, t, dev
+
+    def write(self, t: int, obs, action, log_prob, out, reward, comps) -> None:
+        self.obs[:, t] = obs
+        self.action[:, t] = action
+        self.log_prob[:, t] = log_prob.reshape(-1)
+        self.next_obs[:, t] = torch.as_tensor(out.observation, dtype=torch.float32)
+        self.reward[:, t, 0] = reward
+        self.terminated[:, t, 0] = torch.from_numpy(out.terminated)
+        self.truncated[:, t, 0] = torch.from_numpy(out.truncated)
+        if comps.numel():
+            self.comps[:, t] = comps
+
+    def tensordict(self) -> TensorDict:
+        dev = self.dev
+        done = self.terminated | self.truncated
+        nxt = {"observation": self.next_obs, "reward": self.reward.to(dev),
+               "done": done.to(dev), "terminated": self.terminated.to(dev),
+               "truncated": self.truncated.to(dev), "components": self.comps.to(dev)}
+        return TensorDict({"observation": self.obs, "action": self.action,
+                           "action_log_prob": self.log_prob, "next": nxt},
+                          batch_size=[self.b, self.t], device=dev)
