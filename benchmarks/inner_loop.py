@@ -1,17 +1,26 @@
-"""Inner-loop benchmark: rf_gym's TorchRL PPO against the raw simulator and Stable-Baselines3.
+"""Inner-loop benchmark: one candidate's training against the physics, dm-control and SB3.
 
-Everything is measured in this run, on this machine, and printed as ratios:
+Everything is measured in this run, on this machine, and printed as ratios (one worker, one
+core, unless ``--physics-threads`` says otherwise), per task:
 
-1. raw dm-control ``env.step`` frames/s with random actions (the ceiling);
-2. rf_gym collection frames/s (TorchRL collector over the batched env, policy included);
-3. PPO training frames/s of rf_gym and of SB3 at matched hyperparameters (8 envs,
-   2048 frames per batch, 10 epochs, minibatch 64, 64x64 tanh MLPs, MSE value loss), with
-   the final deterministic score of each over several seeds;
-4. wall time (training only, evaluations excluded) to reach a target score with rf_gym's
-   default hyperparameters versus SB3's defaults (one env).
+1. ``raw_fps``: dm-control ``env.step`` with random actions, one copy (the old ceiling);
+   ``physics_fps``: the chosen backend (``mujoco.batch``) stepping the default copies with
+   random controls, nothing else; ``collect_fps``: rf_gym's collection (policy, simulator,
+   reward, bookkeeping) at the same copies; ``collector_fps``: TorchRL's ``Collector`` over
+   the same simulator wrapped as a TorchRL env (the alternative the tight loop replaced);
+2. ``train_fps_vs_sb3``, ``score_vs_sb3``: PPO at SB3's settings (8 envs, 2048 frames per
+   batch, 10 epochs, minibatch 64, 64x64 tanh, MSE value loss), frames/s and final score;
+3. ``time_to_target_vs_sb3``: training seconds to a target score, rf_gym's defaults against
+   SB3's defaults (one env), median over seeds, with every seed's time shown;
+4. ``native_score_60s``: the native reward's score after 60 s of training;
+   ``candidate_seconds_100k``: wall time of a whole 100k-frame candidate (evaluation
+   included) with the defaults;
+5. the compiled update: a default-length candidate with ``compile=True``, the first one
+   (compiling) and a second one (reusing the compiled step), against eager;
+6. memory per simulator copy.
 
-The last line is one JSON object with the ratios per task. Usage:
-    python benchmarks/inner_loop.py [--tasks cartpole-swingup cheetah-run] [--seeds 3]
+Usage: python benchmarks/inner_loop.py [--seeds 5] [--quick] [--device cpu]
+The last line is one JSON object with the ratios per task.
 """
 
 from __future__ import annotations
@@ -27,12 +36,16 @@ import torch
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
+import sb3_reference as sb3  # noqa: E402
+
 import envs  # noqa: E402
 from rf_gym.training import BatchedTaskEnv, PPOConfig, train  # noqa: E402
-from rf_gym.training.ppo import make_actor_critic, make_collector  # noqa: E402
+from rf_gym.training.ppo import make_actor_critic  # noqa: E402
+from rf_gym.training.rollout import Rollout  # noqa: E402
 
-DM_NAMES = {"cartpole-swingup": ("cartpole", "swingup"), "cheetah-run": ("cheetah", "run")}
-TARGETS = {"cartpole-swingup": 200.0, "cheetah-run": 100.0}
+TASKS = ("cartpole-swingup", "cheetah-run", "walker-walk")
+TARGETS = {"cartpole-swingup": 200.0, "cheetah-run": 100.0, "walker-walk": 150.0}
+GOALS_60S = {"cartpole-swingup": 700.0, "cheetah-run": 250.0, "walker-walk": 300.0}
 MATCHED = PPOConfig(num_envs=8, frames_per_batch=2048, epochs=10, minibatch_size=64,
                     hidden_sizes=(64, 64), activation="tanh", critic_loss="l2")
 
@@ -40,11 +53,9 @@ MATCHED = PPOConfig(num_envs=8, frames_per_batch=2048, epochs=10, minibatch_size
 def raw_fps(task: str, steps: int = 5000) -> float:
     from dm_control import suite
 
-    domain, name = DM_NAMES[task]
-    env = suite.load(domain, name, task_kwargs={"random": 0})
+    env = suite.load(*task.split("-"), task_kwargs={"random": 0})
     spec = env.action_spec()
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(spec.minimum, spec.maximum, size=(steps, *spec.shape))
+    actions = np.random.default_rng(0).uniform(spec.minimum, spec.maximum, (steps, *spec.shape))
     env.reset()
     start = time.perf_counter()
     for a in actions:
@@ -53,15 +64,41 @@ def raw_fps(task: str, steps: int = 5000) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def collection_fps(task: str, frames: int = 32768) -> float:
-    cfg = PPOConfig()
+def physics_fps(task: str, copies: int, steps: int = 300) -> float:
+    sim = envs.make_simulator(envs.make_task(task), copies)
+    ctrl = np.random.default_rng(0).uniform(-1, 1, sim.ctrl.shape)
+    qpos = sim.batch.bind("qpos")
+    start = time.perf_counter()
+    for _ in range(steps):
+        sim.ctrl[:] = ctrl
+        sim.batch.step(nstep=sim.substeps)
+        qpos.copy()
+    return steps * copies / (time.perf_counter() - start)
+
+
+def collect_fps(task: str, cfg: PPOConfig, device: str, frames: int = 65536) -> float:
+    spec = envs.make_task(task)
+    rollout = Rollout(spec, cfg.num_envs, "native", seed=0, device=device)
+    actor, _ = make_actor_critic(spec.observation_dim, spec.action_dim, cfg, torch.device(device))
+    steps = cfg.frames_per_batch // cfg.num_envs
+    rollout.collect(actor, steps)
+    start, done = time.perf_counter(), 0
+    while done < frames:
+        done += rollout.collect(actor, steps)[0].numel()
+    return done / (time.perf_counter() - start)
+
+
+def collector_fps(task: str, cfg: PPOConfig, frames: int = 32768) -> float:
+    from torchrl.collectors import Collector
+
     spec = envs.make_task(task)
     env = BatchedTaskEnv(spec, cfg.num_envs)
-    actor, _ = make_actor_critic(env, cfg, torch.device("cpu"))
-    collector = make_collector(env, actor, cfg, frames + cfg.frames_per_batch,
-                               torch.device("cpu"))
+    actor, _ = make_actor_critic(spec.observation_dim, spec.action_dim, cfg, torch.device("cpu"))
+    collector = Collector(env, actor, frames_per_batch=cfg.frames_per_batch,
+                          total_frames=frames + cfg.frames_per_batch,
+                          auto_register_policy_transforms=False)
     it = iter(collector)
-    next(it)  # warm-up batch
+    next(it)
     start, done = time.perf_counter(), 0
     while done < frames:
         done += next(it).numel()
@@ -70,141 +107,107 @@ def collection_fps(task: str, frames: int = 32768) -> float:
     return fps
 
 
-class TaskGymEnv:
-    """A Gymnasium view of one rf_gym task instance, for SB3 (native reward)."""
+def memory_per_copy(task: str, copies: int = 256) -> float:
+    """Resident memory a simulator copy costs, in KiB."""
+    def rss() -> int:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
-    def __new__(cls, task: str, seed: int):
-        import gymnasium as gym
-
-        spec = envs.make_task(task)
-
-        class _Env(gym.Env):
-            observation_space = gym.spaces.Box(-np.inf, np.inf, (spec.observation_dim,),
-                                               np.float32)
-            action_space = gym.spaces.Box(-1.0, 1.0, (spec.action_dim,), np.float32)
-
-            def __init__(self):
-                self.inst, self.seed_ = spec.make(), seed
-
-            def reset(self, *, seed=None, options=None):
-                obs, _ = self.inst.reset(seed=self.seed_ if seed is None else seed)
-                self.seed_ = None
-                return obs.astype(np.float32), {}
-
-            def step(self, action):
-                r = self.inst.step(np.clip(action, -1, 1))
-                return (r.observation.astype(np.float32), r.native_reward, r.terminated,
-                        r.truncated, {})
-
-        return _Env()
+    before = rss()
+    sim = envs.make_simulator(envs.make_task(task), copies)
+    sim.reset(range(copies), list(range(copies)))
+    sim.step(np.zeros((copies, sim.spec.action_dim)))
+    used = rss() - before
+    sim.close()
+    return used / copies / 1024
 
 
-def sb3_evaluate(model, task: str, episodes: int = 8, seed: int = 10_000) -> float:
-    spec = envs.make_task(task)
-    scores = []
-    for ep in range(episodes):
-        inst = spec.make()
-        obs, _ = inst.reset(seed=seed + ep)
-        score, done = 0.0, False
-        while not done:
-            action, _ = model.predict(obs.astype(np.float32), deterministic=True)
-            r = inst.step(np.clip(action, -1, 1))
-            score = score + r.fitness if spec.score_reduction == "sum" else max(score, r.fitness)
-            obs, done = r.observation, r.terminated or r.truncated
-        scores.append(score)
-    return float(np.mean(scores))
+def time_to_target(task: str, seed: int, cfg: PPOConfig, device: str, cap: int) -> float | None:
+    result = train(task, "native", frames=cap, seed=seed, config=cfg, device=device,
+                   eval_every=16384, stop_score=TARGETS[task])
+    return next((t for _, t, score in result.checkpoints if score >= TARGETS[task]), None)
 
 
-def sb3_train(task: str, frames: int, seed: int, n_envs: int, eval_every: int | None = None,
-              target: float | None = None):
-    """SB3 PPO (defaults but for n_envs); returns (train fps, final score, time to target)."""
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
-    torch.set_num_threads(1)
-    vec = DummyVecEnv([lambda i=i: TaskGymEnv(task, seed * 100 + i) for i in range(n_envs)])
-    model = PPO("MlpPolicy", vec, n_steps=2048 // n_envs, seed=seed, verbose=0, device="cpu")
-    hit = {"time": None, "train": 0.0, "tick": None}
-
-    class Checkpoint(BaseCallback):
-        def _on_rollout_end(self) -> None:
-            pass
-
-        def _on_step(self) -> bool:
-            if eval_every and self.num_timesteps % eval_every < n_envs:
-                hit["train"] += time.perf_counter() - hit["tick"]
-                if sb3_evaluate(self.model, task) >= target and hit["time"] is None:
-                    hit["time"] = hit["train"]
-                    return False
-                hit["tick"] = time.perf_counter()
-            return True
-
-    hit["tick"] = start = time.perf_counter()
-    model.learn(total_timesteps=frames, callback=Checkpoint())
-    elapsed = time.perf_counter() - start
-    score = sb3_evaluate(model, task) if not eval_every else None
-    return frames / elapsed, score, hit["time"]
+def compile_costs(task: str, cfg: PPOConfig, device: str) -> dict[str, float]:
+    """Wall seconds of a default-length candidate: eager, first compiled, second compiled."""
+    compiled = dataclasses.replace(cfg, compile=True)
+    eager = train(task, "native", seed=0, config=cfg, device=device).wall_time
+    first = train(task, "native", seed=0, config=compiled, device=device).wall_time
+    second = train(task, "native", seed=1, config=compiled, device=device).wall_time
+    return {"eager_s": eager, "compiled_first_s": first, "compiled_reused_s": second}
 
 
-def rf_time_to_target(task: str, frames: int, seed: int, target: float, every: int):
-    result = train(task, "native", frames=frames, seed=seed, eval_every=every,
-                   stop_score=target)
-    for _frames, t, score in result.checkpoints:
-        if score >= target:
-            return t
-    return None
-
-
-def bench_task(task: str, seeds: int, frames: int, ttt_frames: int) -> dict:
-    out: dict = {"task": task}
+def bench(task: str, seeds: list[int], quick: bool, device: str) -> dict:
+    cfg = PPOConfig()
+    out: dict = {"task": task, "copies": cfg.num_envs}
     out["raw_fps"] = raw_fps(task)
-    out["collect_fps"] = collection_fps(task)
-    rf = [train(task, "native", frames=frames, seed=s, config=MATCHED) for s in range(seeds)]
-    sb = [sb3_train(task, frames, s, n_envs=8) for s in range(seeds)]
-    out["rf_train_fps"] = float(np.mean([r.frames / r.train_time for r in rf]))
-    compiled = train(task, "native", frames=frames, seed=0,
-                     config=dataclasses.replace(MATCHED, compile=True))
-    out["rf_compiled_train_fps"] = compiled.frames / compiled.train_time
-    out["rf_compiled_score"] = round(compiled.score, 1)
-    out["sb3_train_fps"] = float(np.mean([s[0] for s in sb]))
-    out["rf_scores"] = [round(r.score, 1) for r in rf]
-    out["sb3_scores"] = [round(s[1], 1) for s in sb]
-    target, every = TARGETS[task], 16384
-    rf_t = [rf_time_to_target(task, ttt_frames, s, target, every) for s in range(seeds)]
-    sb_t = [sb3_train(task, ttt_frames, s, 1, every, target)[2] for s in range(seeds)]
-    out.update(target=target, rf_time_to_target=rf_t, sb3_time_to_target=sb_t)
+    out["physics_fps"] = physics_fps(task, cfg.num_envs)
+    out["collect_fps"] = collect_fps(task, cfg, device)
+    out["collector_fps"] = collector_fps(task, cfg)
+    out["memory_kib_per_copy"] = memory_per_copy(task)
+    matched_frames = 32768 if quick else 102400
+    rf = [train(task, "native", frames=matched_frames, seed=s, config=MATCHED, device=device)
+          for s in seeds]
+    sb = [sb3.train(task, matched_frames, s, n_envs=8, matched=True) for s in seeds]
+    out["matched"] = {"rf_fps": [r.frames / r.train_time for r in rf],
+                      "sb3_fps": [s["fps"] for s in sb], "rf_scores": [r.score for r in rf],
+                      "sb3_scores": [s["score"] for s in sb]}
+    cap = 300_000 if quick else 600_000
+    sb3_seeds = seeds if not quick or task == "cartpole-swingup" else []  # SB3 is slow
+    out["time_to_target"] = {
+        "target": TARGETS[task],
+        "rf_gym": [time_to_target(task, s, cfg, device, cap) for s in seeds],
+        "sb3": [sb3.train(task, cap, s, eval_every=16384, target=TARGETS[task])
+                ["seconds_to_target"] for s in sb3_seeds]}
+    runs = [train(task, "native", frames=10**9, seed=s, config=cfg, device=device,
+                  max_train_seconds=60.0) for s in seeds[:1 if quick else 3]]
+    out["native_60s"] = {"scores": [r.score for r in runs], "frames": [r.frames for r in runs],
+                         "goal": GOALS_60S[task]}
+    if task == "cartpole-swingup":
+        out["candidate_seconds_100k"] = train(task, "native", frames=100_000, seed=0,
+                                              device=device).wall_time
+        if not quick:
+            out["compile"] = compile_costs(task, cfg, device)
     out["ratios"] = ratios(out)
     return out
 
 
+def _median(values: list[float | None]) -> float | None:
+    kept = [v for v in values if v is not None]
+    return float(np.median(kept)) if len(kept) == len(values) and kept else None
+
+
 def ratios(r: dict) -> dict:
-    rf_t = [t for t in r["rf_time_to_target"] if t is not None]
-    sb_t = [t for t in r["sb3_time_to_target"] if t is not None]
-    return {
+    m, ttt = r["matched"], r["time_to_target"]
+    rf_t, sb_t = _median(ttt["rf_gym"]), _median(ttt["sb3"])
+    out = {
+        "collect_vs_physics": r["collect_fps"] / r["physics_fps"],
         "collect_vs_raw": r["collect_fps"] / r["raw_fps"],
-        "train_fps_vs_sb3": r["rf_train_fps"] / r["sb3_train_fps"],
-        "compiled_train_fps_vs_sb3": r["rf_compiled_train_fps"] / r["sb3_train_fps"],
-        "score_vs_sb3": float(np.mean(r["rf_scores"]) / max(np.mean(r["sb3_scores"]), 1e-9)),
-        "time_to_target_vs_sb3": (float(np.median(rf_t) / np.median(sb_t))
-                                  if rf_t and sb_t else None),
-        "reached_target": {"rf_gym": f"{len(rf_t)}/{len(r['rf_time_to_target'])}",
-                           "sb3": f"{len(sb_t)}/{len(r['sb3_time_to_target'])}"},
+        "collect_vs_collector": r["collect_fps"] / r["collector_fps"],
+        "train_fps_vs_sb3": float(np.mean(m["rf_fps"]) / np.mean(m["sb3_fps"])),
+        "score_vs_sb3": float(np.mean(m["rf_scores"]) / max(np.mean(m["sb3_scores"]), 1e-9)),
+        "time_to_target_vs_sb3": rf_t / sb_t if rf_t is not None and sb_t else None,
+        "native_score_60s": float(np.median(r["native_60s"]["scores"])),
     }
+    if "candidate_seconds_100k" in r:
+        out["candidate_seconds_100k"] = r["candidate_seconds_100k"]
+    return out
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--tasks", nargs="+", default=list(DM_NAMES))
-    parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--frames", type=int, default=100_000)
-    parser.add_argument("--ttt-frames", type=int, default=300_000,
-                        help="frame cap for the time-to-target runs")
+    parser.add_argument("--tasks", nargs="+", default=list(TASKS))
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--quick", action="store_true",
+                        help="one seed, shorter runs, SB3's time to target on cartpole-swingup "
+                             "only, no compile study (under 10 minutes)")
     args = parser.parse_args()
     torch.set_num_threads(1)
+    seeds = [0] if args.quick else list(range(args.seeds))
     results = {}
     for task in args.tasks:
-        r = bench_task(task, args.seeds, args.frames, args.ttt_frames)
+        r = bench(task, seeds, args.quick, args.device)
         results[task] = r["ratios"]
         print(json.dumps(r, default=float), flush=True)
     print(json.dumps(results, default=float))

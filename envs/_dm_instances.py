@@ -58,8 +58,10 @@ class DmControlInstance(TaskInstance):
 
     def _load(self) -> Any:
         """Builds the dm-control environment, with no time limit of its own."""
+        from absl import logging
         from dm_control import suite
 
+        logging.set_verbosity(logging.ERROR)  # walker.xml's deprecated settotalmass, each load
         return suite.load(self.domain, self.task_name, task_kwargs={"time_limit": float("inf")})
 
     def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:

@@ -122,10 +122,12 @@ def cmd_train(args: TrainArgs) -> int:
 
 
 def cmd_tasks(_: TasksArgs) -> int:
+    print(f"{'task':<22} {'source':<10} {'simulator':<13} {'score':<17} goal")
     for name in envs.list_tasks():
         spec = envs.make_task(name)
         first = spec.description.split(". ")[0].rstrip(".")
-        print(f"{name:<22} {spec.source:<10} {spec.score_name:<15} {first}.")
+        print(f"{name:<22} {spec.source:<10} {envs.backend_name(spec):<13} "
+              f"{spec.score_name:<17} {first}.")
     return 0
 
 

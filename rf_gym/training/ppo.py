@@ -60,6 +60,12 @@ class PPOConfig:
     """Hidden activation: tanh, relu or elu."""
     init_log_std: float = 0.0
     """Initial log standard deviation of the Gaussian policy."""
+    normalize_observations: bool = True
+    """Normalize observations by their running mean and std (Gymnasium's
+    NormalizeObservation)."""
+    scale_rewards: bool = True
+    """Divide rewards by the running std of the discounted return (Gymnasium's
+    NormalizeReward), so any reward scale trains alike; feedback reports unscaled values."""
     backend: str = "auto"
     """Simulator backend: `auto` (the task's batched MuJoCo backend if it has one), `batched`
     or `instances` (per-copy reference implementations)."""
@@ -68,8 +74,8 @@ class PPOConfig:
     eval_episodes: int = 8
     """Deterministic evaluation episodes for the final score."""
     compile: bool = False
-    """torch.compile the minibatch step (about 1.7x faster updates after a ~20 s compile per
-    training; pays off only for long trainings)."""
+    """torch.compile the minibatch step. A worker process compiles it once and reuses it for
+    every later training with the same network and loss settings (``build_learner``)."""
 
     def __post_init__(self) -> None:
         if self.activation not in ACTIVATIONS:
@@ -171,6 +177,16 @@ class PPOUpdater:
         self.optim.zero_grad(set_to_none=True)
         return losses.detach()
 
+    def reset(self, seed: int) -> None:
+        """A fresh optimizer (moments and step counts zeroed in place, so a compiled step sees
+        the same state layout) and minibatch order, for a new training."""
+        for state in self.optim.state.values():
+            for value in state.values():
+                if torch.is_tensor(value):
+                    value.zero_()
+        self.optim.zero_grad(set_to_none=True)
+        self.gen.manual_seed(seed)
+
     def update(self, data: TensorDictBase) -> dict[str, float]:
         """GAE over the batch, then ``epochs`` passes of clipped-PPO minibatch steps."""
         with torch.no_grad():
@@ -181,3 +197,35 @@ class PPOUpdater:
             totals += self._step(batch)
             steps += 1
         return {k: float(v) / max(steps, 1) for k, v in zip(self._terms, totals, strict=True)}
+
+
+_REUSABLE: dict[str, tuple[ProbabilisticActor, ValueOperator, PPOUpdater]] = {}
+_PER_TRAINING = ("num_envs", "frames_per_batch", "epochs", "eval_episodes", "backend",
+                 "physics_threads", "init_log_std", "normalize_observations", "scale_rewards")
+"""PPOConfig fields that do not change the compiled update."""
+
+
+def build_learner(obs_dim: int, act_dim: int, cfg: PPOConfig, device: torch.device,
+                  seed: int) -> tuple[ProbabilisticActor, ValueOperator, PPOUpdater]:
+    """The actor, the critic and the updater of one training, freshly initialized from the
+    torch seed already set.
+
+    With ``cfg.compile`` the process keeps them: a later training with the same shapes and
+    loss settings gets the same modules, with freshly initialized weights copied in and the
+    optimizer reset, so its compiled minibatch step is reused instead of compiled again.
+    """
+    actor, critic = make_actor_critic(obs_dim, act_dim, cfg, device)
+    if not cfg.compile:
+        return actor, critic, PPOUpdater(actor, critic, cfg, seed)
+    key = repr((obs_dim, act_dim, str(device),
+                dataclasses.replace(cfg, **{f: getattr(PPOConfig, f) for f in _PER_TRAINING})))
+    if key not in _REUSABLE:
+        _REUSABLE[key] = (actor, critic, PPOUpdater(actor, critic, cfg, seed))
+        return _REUSABLE[key]
+    kept_actor, kept_critic, updater = _REUSABLE[key]
+    with torch.no_grad():
+        kept_actor.load_state_dict(actor.state_dict())
+        kept_critic.load_state_dict(critic.state_dict())
+    updater.cfg = cfg
+    updater.reset(seed)
+    return kept_actor, kept_critic, updater

@@ -23,6 +23,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from envs import TaskSpec, make_simulator
+from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler
 
 RewardFn = Callable[[dict[str, torch.Tensor], torch.Tensor], tuple[torch.Tensor, dict]]
 REWARD_SOURCES = ("native", "sparse")
@@ -52,12 +53,15 @@ class Rollout:
         device: Where the policy lives (the simulator stays on the CPU).
         backend: Simulator backend (see :func:`envs.make_simulator`).
         threads: Threads of a batched simulator.
+        normalizer: Normalizes observations as they arrive (None: raw observations).
+        scaler: Scales the rewards PPO learns from (None: unscaled).
     """
 
     def __init__(self, spec: TaskSpec, num_envs: int, reward: str | RewardFn | None = "native",
                  component_names: tuple[str, ...] = (), seed: int = 0,
                  device: torch.device | str = "cpu", backend: str = "auto",
-                 threads: int = 1) -> None:
+                 threads: int = 1, normalizer: ObservationNormalizer | None = None,
+                 scaler: ReturnScaler | None = None) -> None:
         if isinstance(reward, str) and reward not in REWARD_SOURCES:
             raise ValueError(f"reward must be one of {REWARD_SOURCES} or a program, "
                              f"got {reward!r}")
@@ -67,7 +71,14 @@ class Rollout:
         self.sim = make_simulator(spec, num_envs, backend=backend, threads=threads)
         self._seeds = np.random.SeedSequence(seed)
         self._sums = np.zeros((num_envs, 3 + len(self.component_names)))
-        self.obs = self.sim.reset(np.arange(num_envs), self._next_seeds(num_envs))
+        self.normalizer, self.scaler = normalizer, scaler
+        self.obs = self._observe(self.sim.reset(np.arange(num_envs), self._next_seeds(num_envs)))
+
+    def _observe(self, raw: np.ndarray) -> np.ndarray:
+        """What the policy sees of newly arrived observations (normalized once, now)."""
+        if self.normalizer is None:
+            return raw.astype(np.float32)
+        return self.normalizer(raw)
 
     def _next_seeds(self, n: int) -> list[int]:
         return [int(s.generate_state(1)[0]) for s in self._seeds.spawn(n)]
@@ -86,14 +97,17 @@ class Rollout:
         diverged_before = self.sim.diverged_episodes
         with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
             for t in range(steps):
-                obs = torch.as_tensor(self.obs, dtype=torch.float32).to(dev)
+                obs = torch.from_numpy(self.obs).to(dev)
                 td = policy(TensorDict({"observation": obs}, batch_size=[b], device=dev))
                 action = td["action"]
                 clamped = action.clamp(-1.0, 1.0).cpu()
                 out = self.sim.step(clamped.numpy())
                 reward, comps = self._reward(out, clamped)
-                buf.write(t, obs, action, td["action_log_prob"], out, reward, comps)
-                self._log(out, reward, comps, episodes)
+                next_obs = self._observe(out.observation)
+                learned = reward.numpy() if self.scaler is None else \
+                    self.scaler(reward.numpy().astype(np.float64), out.done)
+                buf.write(t, obs, action, td["action_log_prob"], out, next_obs, learned, comps)
+                self._log(out, next_obs, reward, comps, episodes)
         episodes.diverged = self.sim.diverged_episodes - diverged_before
         return buf.tensordict(), episodes
 
@@ -110,7 +124,8 @@ class Rollout:
         return reward.reshape(-1).float(), torch.stack(
             [comps[name] for name in self.component_names], dim=-1).float()
 
-    def _log(self, out, reward: torch.Tensor, comps: torch.Tensor, episodes: Episodes) -> None:
+    def _log(self, out, next_obs: np.ndarray, reward: torch.Tensor, comps: torch.Tensor,
+             episodes: Episodes) -> None:
         sums = self._sums
         if self.spec.score_reduction == "sum":
             sums[:, 0] += out.fitness
@@ -121,34 +136,36 @@ class Rollout:
         if comps.shape[-1]:
             sums[:, 3:] += comps.double().numpy()
         done = np.flatnonzero(out.done)
-        self.obs = out.observation
+        self.obs = next_obs
         if len(done):
             episodes.score += sums[done, 0].tolist()
             episodes.length += sums[done, 1].tolist()
             episodes.designed_return += sums[done, 2].tolist()
             sums[done] = 0.0
-            self.obs = out.observation.copy()
-            self.obs[done] = self.sim.reset(done, self._next_seeds(len(done)))
+            self.obs = next_obs.copy()
+            self.obs[done] = self._observe(self.sim.reset(done, self._next_seeds(len(done))))
 
     # -------------------------------------------------------------- evaluation
-    def first_episode_scores(self, policy: Callable[[TensorDictBase], TensorDictBase]
-                             ) -> list[float]:
-        """Each copy's score over its first episode from now, acting deterministically."""
+    def first_episode_scores(self, policy: Callable[[TensorDictBase], TensorDictBase],
+                             action_key: str = "action") -> list[float]:
+        """Each copy's score over its first episode from now, acting deterministically
+        (``policy`` may be the actor's location module, with ``action_key="loc"``)."""
         b, dev = self.num_envs, self.device
         score = np.zeros(b)
         running = np.ones(b, bool)
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
             for _ in range(self.spec.episode_length):
-                obs = torch.as_tensor(self.obs, dtype=torch.float32).to(dev)
+                obs = torch.from_numpy(self.obs).to(dev)
                 td = policy(TensorDict({"observation": obs}, batch_size=[b], device=dev))
-                out = self.sim.step(td["action"].clamp(-1.0, 1.0).cpu().numpy())
+                out = self.sim.step(td[action_key].clamp(-1.0, 1.0).cpu().numpy())
                 fitness = np.where(running, out.fitness, 0.0)
                 score = score + fitness if self.spec.score_reduction == "sum" else \
                     np.maximum(score, fitness)
                 running &= ~out.done
                 if not running.any():
                     break
-                self._log(out, torch.zeros(b), _NONE, Episodes())
+                self._log(out, self._observe(out.observation), torch.zeros(b), _NONE,
+                          Episodes())
         return score.tolist()
 
 
@@ -156,37 +173,40 @@ _NONE = torch.zeros(0)
 
 
 class _Buffer:
-    """Preallocated tensors for a ``[B, T]`` batch of experience."""
+    """Preallocated ``[B, T]`` arrays for one batch of experience, filled step by step in
+    numpy (cheaper per step than tensor indexing) and handed to torch without a copy."""
 
     def __init__(self, b: int, t: int, spec: TaskSpec, n_comps: int, dev: torch.device) -> None:
         o, a = spec.observation_dim, spec.action_dim
-        self.obs = torch.empty(b, t, o, device=dev)
-        self.next_obs = torch.empty(b, t, o, device=dev)
-        self.action = torch.empty(b, t, a, device=dev)
-        self.log_prob = torch.empty(b, t, device=dev)
-        self.reward = torch.empty(b, t, 1)
-        self.terminated = torch.empty(b, t, 1, dtype=torch.bool)
-        self.truncated = torch.empty(b, t, 1, dtype=torch.bool)
-        self.comps = torch.empty(b, t, n_comps)
+        self.obs = np.empty((b, t, o), np.float32)
+        self.next_obs = np.empty((b, t, o), np.float32)
+        self.action = np.empty((b, t, a), np.float32)
+        self.log_prob = np.empty((b, t), np.float32)
+        self.reward = np.empty((b, t, 1), np.float32)
+        self.terminated = np.empty((b, t, 1), bool)
+        self.truncated = np.empty((b, t, 1), bool)
+        self.comps = np.empty((b, t, n_comps), np.float32)
         self.b, self.t, self.dev = b, t, dev
 
-    def write(self, t: int, obs, action, log_prob, out, reward, comps) -> None:
-        self.obs[:, t] = obs
-        self.action[:, t] = action
-        self.log_prob[:, t] = log_prob.reshape(-1)
-        self.next_obs[:, t] = torch.as_tensor(out.observation, dtype=torch.float32)
+    def write(self, t: int, obs, action, log_prob, out, next_obs, reward, comps) -> None:
+        self.obs[:, t] = obs.numpy(force=True)
+        self.action[:, t] = action.numpy(force=True)
+        self.log_prob[:, t] = log_prob.reshape(-1).numpy(force=True)
+        self.next_obs[:, t] = next_obs
         self.reward[:, t, 0] = reward
-        self.terminated[:, t, 0] = torch.from_numpy(out.terminated)
-        self.truncated[:, t, 0] = torch.from_numpy(out.truncated)
+        self.terminated[:, t, 0] = out.terminated
+        self.truncated[:, t, 0] = out.truncated
         if comps.numel():
-            self.comps[:, t] = comps
+            self.comps[:, t] = comps.numpy()
 
     def tensordict(self) -> TensorDict:
-        dev = self.dev
-        done = self.terminated | self.truncated
-        nxt = {"observation": self.next_obs, "reward": self.reward.to(dev),
-               "done": done.to(dev), "terminated": self.terminated.to(dev),
-               "truncated": self.truncated.to(dev), "components": self.comps.to(dev)}
-        return TensorDict({"observation": self.obs, "action": self.action,
-                           "action_log_prob": self.log_prob, "next": nxt},
-                          batch_size=[self.b, self.t], device=dev)
+        def tensor(array: np.ndarray) -> torch.Tensor:
+            return torch.from_numpy(array).to(self.dev)
+
+        nxt = {"observation": tensor(self.next_obs), "reward": tensor(self.reward),
+               "done": tensor(self.terminated | self.truncated),
+               "terminated": tensor(self.terminated), "truncated": tensor(self.truncated),
+               "components": tensor(self.comps)}
+        return TensorDict({"observation": tensor(self.obs), "action": tensor(self.action),
+                           "action_log_prob": tensor(self.log_prob), "next": nxt},
+                          batch_size=[self.b, self.t], device=self.dev)

@@ -14,7 +14,8 @@ from tensordict import TensorDictBase
 from envs import TaskSpec, make_task
 from rf_gym.reward import RewardCodeError
 from rf_gym.training.feedback import FAILURE_KINDS, build_feedback
-from rf_gym.training.ppo import PPOConfig, PPOUpdater, make_actor_critic
+from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler
+from rf_gym.training.ppo import PPOConfig, build_learner
 from rf_gym.training.rollout import Episodes, Rollout
 
 Curve = list[tuple[int, float]]
@@ -95,6 +96,7 @@ def train(
     num_threads: int | None = 1,
     eval_every: int | None = None,
     stop_score: float | None = None,
+    max_train_seconds: float | None = None,
 ) -> TrainingResult:
     """Trains a PPO policy on ``task`` with ``reward`` and measures the task's own score.
 
@@ -110,6 +112,9 @@ def train(
         eval_every: Also evaluate every this many frames (``checkpoints``); None: only at
             the end.
         stop_score: With ``eval_every``, stop once a checkpoint's score reaches this.
+        max_train_seconds: Stop collecting once training (collection and updates, not
+            evaluation) has taken this long, whatever ``frames`` says: the score a reward
+            reaches in a given wall time.
 
     Returns:
         A :class:`TrainingResult`. A crash inside training (for example the reward code
@@ -127,7 +132,7 @@ def train(
     source = reward if isinstance(reward, str) else "program"
     try:
         run = _run(spec, reward, frames, seed, cfg, torch.device(device), eval_every,
-                   stop_score)
+                   stop_score, max_train_seconds)
     except Exception as exc:  # noqa: BLE001 - a failed candidate is a result, not a crash
         kind, text = _describe(exc)
         return TrainingResult.failed(spec.name, source, text, seed,
@@ -186,13 +191,18 @@ class _Run:
 
 
 def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device: torch.device,
-         eval_every: int | None, stop_score: float | None) -> _Run:
+         eval_every: int | None, stop_score: float | None,
+         max_train_seconds: float | None = None) -> _Run:
     torch.manual_seed(seed)
     names = _components(reward)
+    normalizer = ObservationNormalizer(spec.observation_dim) if cfg.normalize_observations \
+        else None
+    scaler = ReturnScaler(cfg.num_envs, cfg.gamma) if cfg.scale_rewards else None
     rollout = Rollout(spec, cfg.num_envs, reward, names, seed=seed * 7919, device=device,
-                      backend=cfg.backend, threads=cfg.physics_threads)
-    actor, critic = make_actor_critic(spec.observation_dim, spec.action_dim, cfg, device)
-    updater = PPOUpdater(actor, critic, cfg, seed)
+                      backend=cfg.backend, threads=cfg.physics_threads, normalizer=normalizer,
+                      scaler=scaler)
+    actor, critic, updater = build_learner(spec.observation_dim, spec.action_dim, cfg, device,
+                                           seed)
     steps = cfg.frames_per_batch // cfg.num_envs
     run, next_eval = _Run(), eval_every or math.inf
     eval_seed = seed + 1_000_003
@@ -205,15 +215,17 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
             _record(run.curves, data, episodes, run.frames, names)
             updater.update(data)
             run.train_time += time.perf_counter() - tick
+            if max_train_seconds is not None and run.train_time >= max_train_seconds:
+                break
             if run.frames >= next_eval:
-                scores = evaluate(spec, actor, cfg, eval_seed, device)
+                scores = evaluate(spec, actor, cfg, eval_seed, device, normalizer)
                 run.checkpoints.append((run.frames, run.train_time, float(np.mean(scores))))
                 next_eval += eval_every
                 if stop_score is not None and run.checkpoints[-1][2] >= stop_score:
                     break
     finally:
         rollout.close()
-    run.scores = evaluate(spec, actor, cfg, eval_seed, device)
+    run.scores = evaluate(spec, actor, cfg, eval_seed, device, normalizer)
     return run
 
 
@@ -230,11 +242,17 @@ def _record(curves: dict[str, Curve], data: TensorDictBase, episodes: Episodes, 
 
 
 def evaluate(spec: TaskSpec, actor, cfg: PPOConfig, seed: int,
-             device: torch.device | str = "cpu") -> list[float]:
-    """Task score of ``cfg.eval_episodes`` deterministic episodes, run as one batch."""
+             device: torch.device | str = "cpu",
+             normalizer: ObservationNormalizer | None = None) -> list[float]:
+    """Task score of ``cfg.eval_episodes`` deterministic episodes, run as one batch.
+
+    The deterministic action of the Gaussian policy is its mean, so the actor's location
+    module (``actor[0]``, which outputs ``loc``) is run without building the distribution.
+    """
+    frozen = None if normalizer is None else normalizer.frozen_copy()
     rollout = Rollout(spec, cfg.eval_episodes, None, seed=seed, device=device,
-                      backend=cfg.backend, threads=cfg.physics_threads)
+                      backend=cfg.backend, threads=cfg.physics_threads, normalizer=frozen)
     try:
-        return rollout.first_episode_scores(actor)
+        return rollout.first_episode_scores(actor[0], action_key="loc")
     finally:
         rollout.close()
