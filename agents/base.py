@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from rf_gym import SearchTree, operator
+from rf_gym import MUTATION_VARIANTS, SearchTree, operator
 
 Action = dict[str, Any]
 """One action of the env's action space: ``{"operator", "node", "partners"}``."""
@@ -20,12 +20,23 @@ def softmax(x, temperature: float = 1.0) -> np.ndarray:
     return z / z.sum()
 
 
-def make_action(op: str | int, node: int, capacity: int,
-                partners: tuple[int, ...] = ()) -> Action:
-    """An action dict for the env's action space (empty ``partners``: the env picks them)."""
+def make_action(op: str | int, node: int, capacity: int, partners: tuple[int, ...] = (),
+                variant: str = "open", context: int = 0) -> Action:
+    """An action dict for the env's action space.
+
+    Args:
+        op: Operator name or index.
+        node: The node it acts on.
+        capacity: The tree's node slots (``tree.capacity``).
+        partners: Partner ids; empty lets the env pick them as RF-Agent does.
+        variant: For a mutation, one of :data:`~rf_gym.MUTATION_VARIANTS`.
+        context: Nodes of the tree the designer sees (0: all of it); the children of one
+            expansion or generation share the tree as it was when it began.
+    """
     mask = np.zeros(capacity, np.int8)
     mask[list(partners)] = 1
-    return {"operator": operator(op).index, "node": int(node), "partners": mask}
+    return {"operator": operator(op).index, "node": int(node), "partners": mask,
+            "variant": MUTATION_VARIANTS.index(variant), "context": int(context)}
 
 
 class Agent(abc.ABC):

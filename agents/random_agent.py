@@ -8,9 +8,14 @@ from agents.base import Action, Agent, make_action
 
 
 class RandomAgent(Agent):
-    """Picks a legal (operator, node) pair uniformly; the env chooses partners.
+    """Picks a legal (operator, node) pair uniformly; the env chooses partners, mutations
+    are open and the designer sees the whole tree.
 
-    The simplest baseline for comparisons: any searcher should beat it at equal budget.
+    The simplest baseline for comparisons: any searcher should beat it at equal budget. Its
+    draws are seeded by the tree's size, so through ``parallel_env`` (several actions drawn
+    from one tree) it takes other decisions than through the Gymnasium env (one action per
+    tree): the only built-in whose decisions depend on the front end, by design, since a
+    uniform draw has no notion of an expansion to share.
     """
 
     name = "random"

@@ -47,6 +47,14 @@ CONFIGS = {
                                    epochs=3),
     "B128-8k-mb2048-e5": PPOConfig(num_envs=128, frames_per_batch=8192, minibatch_size=2048,
                                    epochs=5),
+    "B32-4k-mb512-e5-lr1e-3": PPOConfig(num_envs=32, frames_per_batch=4096,
+                                        minibatch_size=512, epochs=5, lr=1e-3),
+    "B64-4k-mb1024-e5-lr2e-3": PPOConfig(num_envs=64, frames_per_batch=4096,
+                                         minibatch_size=1024, epochs=5, lr=2e-3),
+    "B128-4k-mb1024-e3-lr1e-3": PPOConfig(num_envs=128, frames_per_batch=4096,
+                                          minibatch_size=1024, epochs=3, lr=1e-3),
+    "B128-8k-mb2048-e5-lr1e-3": PPOConfig(num_envs=128, frames_per_batch=8192,
+                                          minibatch_size=2048, epochs=5, lr=1e-3),
 }
 """Copies-frames per batch-minibatch-epochs; observation normalization and reward scaling are
 on unless the name ends in -raw."""
@@ -105,6 +113,8 @@ def main() -> None:
         args.configs = ["B16-4k-mb256-e10-raw", "B64-4k-mb1024-e5"]
     jobs = [(c, t, s, args.seconds, args.eval_every)
             for c in args.configs for t in args.tasks for s in args.seeds]
+    import envs.mujoco_batch.dm_tasks  # noqa: F401  (imported before the workers fork)
+
     start = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         rows = list(pool.map(one, jobs))

@@ -73,7 +73,7 @@ class DmControlInstance(TaskInstance):
             self._flatten = make_flattener(ts.observation)
         self._needs_reset = False
         self._on_reset()
-        self._obs = self._flatten(ts.observation)
+        self._obs = self._observe(ts.observation)
         return self._obs, self._state()
 
     def step(self, action: np.ndarray) -> StepResult:
@@ -89,7 +89,7 @@ class DmControlInstance(TaskInstance):
         native, sparse, fitness = self._rewards(float(ts.reward))
         terminated = ts.discount == 0.0
         self._needs_reset = terminated
-        self._obs = self._flatten(ts.observation)
+        self._obs = self._observe(ts.observation)
         return StepResult(self._obs, self._state(), native, sparse, fitness, terminated)
 
     def close(self) -> None:
@@ -98,6 +98,10 @@ class DmControlInstance(TaskInstance):
 
     def _on_reset(self) -> None:
         """Hook: clears per-episode task counters (no-op by default)."""
+
+    def _observe(self, observation: Any) -> np.ndarray:
+        """The policy's observation: dm-control's, flattened (tasks may append to it)."""
+        return self._flatten(observation)
 
     def _rewards(self, native: float) -> tuple[float, float, float]:
         """Returns ``(native_reward, sparse_reward, fitness)``; fitness is the native reward."""

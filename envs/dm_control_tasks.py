@@ -13,7 +13,10 @@ steps. Sparse rewards (1 when the task's main tolerance is fully met, else 0):
   within about 25° of vertical (upright ≥ 0.9); walker-walk adds speed ≥ 1 m/s.
 - hopper-stand: the standing tolerance with margin 0 (torso 0.6-2 m above the foot).
 
-``frames_per_candidate`` is roughly the budget where PPO starts to show progress on each task.
+``frames_per_candidate``: cartpole-swingup, cheetah-run and walker-walk get about 20-30 s of
+one worker's training with the default PPO settings (300k, 300k and 200k frames), chosen from
+``benchmarks/tune_defaults.py`` (the README's table); the others keep the budget where PPO
+showed progress before the batched backend, not re-tuned.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from envs._dm_instances import (
     WalkerStand,
     WalkerWalk,
 )
+from envs.dm_control_variables import CARTPOLE_VARIABLES, WALKER_VARIABLES
 from envs.spec import StateVariable, TaskSpec, state_variables
 
 _BATCHED = "envs.mujoco_batch.dm_tasks:"
@@ -45,6 +49,10 @@ BATCHED: dict[type[DmControlInstance], str] = {
     FingerSpin: _BATCHED + "FingerSimulator",
 }
 """The MuJoCo-backend class of each task (``envs.mujoco_batch``)."""
+
+
+SPARSE_IS_NATIVE = (PendulumSwingup, ReacherEasy, FingerSpin)
+"""Tasks whose native reward is already sparse (see the module docstring)."""
 
 
 def _suite_spec(
@@ -69,77 +77,10 @@ def _suite_spec(
         factory=factory,
         frames_per_candidate=frames_per_candidate,
         batched=BATCHED[factory],
+        sparse_is_native=factory in SPARSE_IS_NATIVE,
         source="dm_control",
         tags=tags,
     )
-
-
-CARTPOLE_VARIABLES = state_variables(
-    (
-        "cart_position",
-        (),
-        "Cart position along the rail: 0 is the centre, + is to the right "
-        "(+x); the rail ends at ±1.8.",
-        "m",
-    ),
-    ("cart_velocity", (), "Cart velocity along the rail, + is to the right (+x).", "m/s"),
-    (
-        "pole_angle_cos",
-        (),
-        "Cosine of the pole's angle from upright: 1 pointing straight up, "
-        "0 horizontal, -1 hanging straight down.",
-        "",
-    ),
-    (
-        "pole_angle_sin",
-        (),
-        "Sine of the pole's angle from upright: > 0 when the pole leans "
-        "towards +x (right), < 0 towards -x.",
-        "",
-    ),
-    (
-        "pole_angular_velocity",
-        (),
-        "Angular velocity of the pole; + rotates its tip towards +x (right).",
-        "rad/s",
-    ),
-)
-
-_WALKER_VARIABLES = state_variables(
-    (
-        "torso_height",
-        (),
-        "Height of the torso above the ground (about 1.3 when standing "
-        "straight; the stand task wants >= 1.2).",
-        "m",
-    ),
-    (
-        "torso_upright",
-        (),
-        "Cosine of the torso's tilt from vertical: 1 upright, 0 lying horizontal, -1 upside down.",
-        "",
-    ),
-    (
-        "forward_velocity",
-        (),
-        "Horizontal velocity of the walker's centre of mass, + is forward (+x).",
-        "m/s",
-    ),
-    (
-        "torso_angular_velocity",
-        (),
-        "Pitch rate of the torso (rotation in the sagittal plane).",
-        "rad/s",
-    ),
-    ("feet_height", (2,), "Height above the ground of the [right, left] foot.", "m"),
-    (
-        "joint_positions",
-        (6,),
-        "Joint angles [right hip, right knee, right ankle, left hip, left knee, left ankle].",
-        "rad",
-    ),
-    ("joint_velocities", (6,), "Angular velocities of the same six joints.", "rad/s"),
-)
 
 
 SPECS: tuple[TaskSpec, ...] = (
@@ -164,7 +105,7 @@ SPECS: tuple[TaskSpec, ...] = (
         "steadily and with little force, for as much of the episode as possible.",
         (1, 5),
         CARTPOLE_VARIABLES,
-        100_000,
+        300_000,
         ("classic",),
     ),
     _suite_spec(
@@ -238,7 +179,7 @@ SPECS: tuple[TaskSpec, ...] = (
             ),
             ("joint_velocities", (6,), "Angular velocities of the same six joints.", "rad/s"),
         ),
-        200_000,
+        300_000,
         ("locomotion",),
     ),
     _suite_spec(
@@ -249,7 +190,7 @@ SPECS: tuple[TaskSpec, ...] = (
         "Get up and stand tall and upright, with the torso at least 1.2 m high, and stay "
         "standing still for the rest of the episode.",
         (6, 24),
-        _WALKER_VARIABLES,
+        WALKER_VARIABLES,
         200_000,
         ("locomotion",),
     ),
@@ -261,8 +202,8 @@ SPECS: tuple[TaskSpec, ...] = (
         "up and walk forward (+x) at 1 m/s or faster while keeping the torso upright and at "
         "least 1.2 m high, for as much of the episode as possible.",
         (6, 24),
-        _WALKER_VARIABLES,
-        300_000,
+        WALKER_VARIABLES,
+        200_000,
         ("locomotion",),
     ),
     _suite_spec(

@@ -20,7 +20,7 @@ import numpy as np
 
 from envs._dm_instances import CartpoleInstance
 from envs._util import HoldCounter, quat_forward_axis, quat_up_axis, scalar
-from envs.dm_control_tasks import CARTPOLE_VARIABLES
+from envs.dm_control_variables import CARTPOLE_VARIABLES
 from envs.gym_mujoco_tasks import AntInstance, ant_variables
 from envs.spec import TaskSpec, state_variables
 
@@ -35,7 +35,10 @@ PARK_HOLD = 100
 
 
 class AntLieDown(AntInstance):
-    """ant-lie-down: Ant-v5 that never terminates; success is lying belly-up for 20 steps."""
+    """ant-lie-down: Ant-v5 that never terminates; success is lying belly-up for 20 steps.
+
+    The observation is Ant-v5's (105 values) and the belly-up counter: 106 values.
+    """
 
     def __init__(self) -> None:
         super().__init__(terminate_when_unhealthy=False)
@@ -50,6 +53,10 @@ class AntLieDown(AntInstance):
         self._up_axis = quat_up_axis(self._data.qpos[3:7])
         holding = self._hold.update(-self._up_axis[2] > LIE_DOWN_THRESHOLD)
         return 0.0, float(holding), float(self._hold.succeeded)
+
+    def _observe(self, obs: np.ndarray) -> np.ndarray:
+        """Ant-v5's observation and the belly-up counter (the reward may read it)."""
+        return np.concatenate((obs, (self._hold.steps,)))
 
     def _state(self) -> dict[str, np.ndarray]:
         state = super()._state()
@@ -115,7 +122,10 @@ class AntPatrolReturn(AntInstance):
 
 
 class CartpolePark(CartpoleInstance):
-    """cartpole-park: swing up, then balance with the cart parked at x = +1 m."""
+    """cartpole-park: swing up, then balance with the cart parked at x = +1 m.
+
+    The observation is the cart-pole's (5 values) and the parked-steps counter: 6 values.
+    """
 
     def __init__(self) -> None:
         super().__init__()
@@ -136,6 +146,10 @@ class CartpolePark(CartpoleInstance):
 
     def _on_reset(self) -> None:
         self._hold.reset()
+
+    def _observe(self, observation: Any) -> np.ndarray:
+        """The cart-pole observation and the parked-steps counter (the reward may read it)."""
+        return np.concatenate((self._flatten(observation), (self._hold.steps,)))
 
     def _rewards(self, native: float) -> tuple[float, float, float]:
         parked = abs(self._qpos[0] - PARK_X) < PARK_TOLERANCE and self._pole[8] > PARK_COS
@@ -182,7 +196,8 @@ _LIE_DOWN_VARIABLES = {
         (
             "upside_down_steps",
             (),
-            "Consecutive steps so far with upside_down > 0.9 (success at 20).",
+            "Consecutive steps so far with upside_down > 0.9 (success at 20); the policy "
+            "observes it too.",
             "steps",
         ),
     ),
@@ -232,7 +247,7 @@ SPECS: tuple[TaskSpec, ...] = (
         "fully inverted), and stay like that for 20 consecutive steps (1 second). The "
         "episode does not end when the ant falls over.",
         action_dim=8,
-        observation_dim=105,
+        observation_dim=106,
         state_variables=_LIE_DOWN_VARIABLES,
         episode_length=500,
         factory=AntLieDown,
@@ -267,7 +282,7 @@ SPECS: tuple[TaskSpec, ...] = (
         "vertical) with the cart parked at x = +1.0 m (within 0.25 m of it), not at the "
         "centre, and hold that for 100 consecutive steps (1 second).",
         action_dim=1,
-        observation_dim=5,
+        observation_dim=6,
         state_variables={
             **CARTPOLE_VARIABLES,
             **state_variables(
@@ -282,7 +297,8 @@ SPECS: tuple[TaskSpec, ...] = (
                     "parked_steps",
                     (),
                     "Consecutive steps so far with the pole upright "
-                    "(pole_angle_cos > 0.95) and |cart_to_target| < 0.25 (success at 100).",
+                    "(pole_angle_cos > 0.95) and |cart_to_target| < 0.25 (success at 100); "
+                    "the policy observes it too.",
                     "steps",
                 ),
             ),

@@ -119,6 +119,8 @@ class TaskSpec:
         observation_dim: Size of the policy's observation vector. None: read from an
             instance at registration.
         has_native_reward: False for novel tasks, which have no human-designed reward.
+        sparse_is_native: The native reward is already sparse (the sparse reward equals it),
+            so a human-normalized score is 0/0 by construction.
         frames_per_candidate: Training frames of one candidate, by default.
         batched: A batched backend for all copies at once, as ``"module:Class"`` (a
             :class:`~envs.simulator.BatchedSimulator` taking ``(spec, num_envs, threads)``),
@@ -138,6 +140,7 @@ class TaskSpec:
     observation_dim: int | None = None
     score_name: str = "episode return"
     has_native_reward: bool = True
+    sparse_is_native: bool = False
     frames_per_candidate: int = 100_000
     batched: str | None = None
     source: str = "dm_control"

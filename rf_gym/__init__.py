@@ -25,8 +25,8 @@ from rf_gym.operators import (
 from rf_gym.parallel_env import RewardDesignParallelEnv, parallel_env
 from rf_gym.parts import make_designer, make_executor
 from rf_gym.tree import NO_PARENT, ROOT, Node, SearchTree, best_of
+from rf_gym.version import __version__
 
-__version__ = "0.2.0"
 ENV_ID = "rf_gym/RewardDesign-v0"
 
 if ENV_ID not in _gym.registry:
@@ -62,4 +62,5 @@ __all__ = [
     "operator",
     "parallel_env",
     "run_job",
+    "__version__",
 ]

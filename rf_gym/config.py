@@ -67,6 +67,11 @@ class SearchConfig:
     `inline` (this process, for debugging)."""
     workers: int | None = None
     """Parallel trainings (default: one per core, at most one per expansion slot)."""
+    cache: bool = True
+    """Answer trainings already done from the training cache (exact: same reward code,
+    task, frames, seed and PPO settings); off for timing studies."""
+    cache_dir: Path | None = None
+    """The training cache's folder (default: RF_GYM_CACHE_DIR, else ~/.cache/rf_gym)."""
     run_dir: Path | None = None
     """Folder for the SQLite tree (and the LLM response cache); none keeps it in memory."""
     resume: bool = False
@@ -98,8 +103,10 @@ class SearchConfig:
             value = getattr(self, name)
             if not check(value):
                 raise ConfigError(f"invalid option {name}={value!r}: must be {allowed}")
-        if self.run_dir is not None and not isinstance(self.run_dir, Path):
-            object.__setattr__(self, "run_dir", Path(self.run_dir))
+        for name in ("run_dir", "cache_dir"):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, Path):
+                object.__setattr__(self, name, Path(value))
 
     @property
     def steps_limit(self) -> int:
@@ -172,7 +179,8 @@ _CHECKS = (
     ("workers", _optional_positive_int, "an integer >= 1, or None for one per core"),
     ("max_steps", _optional_positive_int, "an integer >= 1, or None for 4 x budget"),
     ("run_dir", lambda v: v is None or isinstance(v, (str, Path)), "a folder path or None"),
+    ("cache_dir", lambda v: v is None or isinstance(v, (str, Path)), "a folder path or None"),
     *((flag, lambda v: isinstance(v, bool), "True or False")
-      for flag in ("resume", "strict", "self_verify", "thought_align")),
+      for flag in ("resume", "strict", "self_verify", "thought_align", "cache")),
 )
 

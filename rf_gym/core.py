@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import pickle
 import time
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -32,12 +33,15 @@ class IllegalActionError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class CheckedAction:
-    """An action that passed :meth:`SearchCore.check`: operator, node and partners (possibly
-    empty: the env then picks them)."""
+    """An action that passed :meth:`SearchCore.check`: operator, node, partners (possibly
+    empty: the env then picks them), the mutation variant (None for other operators) and the
+    number of tree nodes the designer sees (0: all)."""
 
     operator: ops.Operator
     node: int
     partners: tuple[int, ...] = ()
+    variant: str | None = None
+    context: int = 0
 
 
 @dataclasses.dataclass
@@ -174,13 +178,19 @@ class SearchCore:
     def check(self, action: Any, mask: np.ndarray | None = None) -> CheckedAction:
         """Validates an action dict; raises :class:`IllegalActionError` naming the problem."""
         mask = self.action_mask() if mask is None else mask
+        if not isinstance(action, Mapping):
+            raise IllegalActionError(
+                f"action must be a dict with 'operator' and 'node' (and optionally 'partners', "
+                f"'variant', 'context'), got a {type(action).__name__}: {action!r}")
         try:
             index, node = int(np.asarray(action["operator"])), int(np.asarray(action["node"]))
             partners = np.asarray(action.get("partners", np.zeros(self.capacity)), dtype=int)
+            variant = int(np.asarray(action.get("variant", 0)))
+            context = int(np.asarray(action.get("context", 0)))
         except (KeyError, TypeError, ValueError) as exc:
             raise IllegalActionError(
-                f"action must be a dict with 'operator', 'node' and 'partners', got {action!r}"
-            ) from exc
+                f"action must be a dict with 'operator' and 'node' (and optionally 'partners', "
+                f"'variant', 'context'), got {action!r}") from exc
         if not 0 <= index < len(ops.OPERATORS):
             names = ", ".join(ops.OPERATOR_NAMES)
             raise IllegalActionError(f"operator {index} is out of range "
@@ -193,7 +203,17 @@ class SearchCore:
         if not mask[index, node]:
             raise IllegalActionError(f"{op.name} on node {node} is illegal: "
                                      f"{op.why_illegal(self.tree, node)}")
-        return CheckedAction(op, node, self._check_partners(op, node, partners))
+        if not 0 <= variant < len(ops.MUTATION_VARIANTS):
+            raise IllegalActionError(f"variant {variant} is out of range "
+                                     f"0..{len(ops.MUTATION_VARIANTS) - 1} "
+                                     f"({', '.join(ops.MUTATION_VARIANTS)})")
+        if context and not node < context <= len(self.tree):
+            raise IllegalActionError(f"context {context} must be 0 (the whole tree) or a node "
+                                     f"count from {node + 1} (the acted-on node included) to "
+                                     f"{len(self.tree)} (the tree's size)")
+        return CheckedAction(op, node, self._check_partners(op, node, partners),
+                             ops.MUTATION_VARIANTS[variant] if op is ops.MUTATION else None,
+                             context)
 
     def _check_partners(self, op: ops.Operator, node: int, partners: np.ndarray
                         ) -> tuple[int, ...]:
@@ -207,9 +227,9 @@ class SearchCore:
             raise IllegalActionError(f"{op.name} takes at most {op.max_partners} partners, "
                                      f"got {len(chosen)}")
         for pid in chosen:
-            if pid == node or pid >= len(self.tree) or pid == ROOT or not self.tree[pid].ok:
-                raise IllegalActionError(f"partner {pid} must be a finished, ok candidate "
-                                         f"other than node {node}")
+            if pid == node or pid >= len(self.tree) or pid == ROOT:
+                raise IllegalActionError(f"partner {pid} must be a finished candidate other "
+                                         f"than node {node}")
         return chosen
 
     # ------------------------------------------------------------- partners
@@ -221,24 +241,12 @@ class SearchCore:
         rng = np.random.default_rng(derive_seed(self.seed, new_id, 1))
         return action.operator.choose_partners(context, action.node, rng)
 
-    def context_start(self, parent: int) -> int:
-        """Nodes a new child of ``parent`` is designed against.
-
-        The newest nodes that are already children of ``parent`` belong to the same open
-        expansion, so they are left out: the children of one expansion then see the same
-        tree whether they are made one per step or all at once.
-        """
-        start = len(self.tree)
-        while start > 1 and self.tree[start - 1].parent == parent:
-            start -= 1
-        return start
-
     # ---------------------------------------------------------- transition
     def apply(self, actions: list[CheckedAction]) -> list[Node]:
         """Designs, trains (concurrently) and adds one node per action, in order."""
         drafts: list[_Draft] = []
         for action in actions:
-            drafts.append(self._design(action, len(self.tree) + len(drafts), drafts))
+            drafts.append(self._design(action, len(self.tree) + len(drafts)))
         return self._add_in_order(drafts)
 
     def _add_in_order(self, drafts: list[_Draft]) -> list[Node]:
@@ -260,14 +268,11 @@ class SearchCore:
             flush()
         return nodes
 
-    def _design(self, action: CheckedAction, node_id: int, pending: list[_Draft]) -> _Draft:
+    def _design(self, action: CheckedAction, node_id: int) -> _Draft:
         start = time.perf_counter()
-        op = action.operator
-        context = self.tree.prefix(self.context_start(action.node))
+        op, variant = action.operator, action.variant
+        context = self.tree.prefix(action.context or len(self.tree))
         partners = self.choose_partners(action, node_id, context)
-        variant = None
-        if op is ops.MUTATION:
-            variant = ops.next_mutation_variant(self.tree, action.node, [d.node for d in pending])
         parents = op.design_parents(self.tree, action.node, partners)
         request = DesignRequest(op.name, parents, self.task, derive_seed(self.seed, node_id, 0),
                                 variant, node_id)

@@ -27,6 +27,7 @@ DEFAULT_TIME_LIMIT_S = 1800.0
 DEFAULT_MEMORY_MB = 8192
 STARTUP_LIMIT_S = 300.0
 READY = "ready"
+PROGRESS = "progress"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,6 +64,18 @@ class TrainJob:
 
 
 TrainFn = Callable[[TrainJob], TrainingResult]
+ProgressFn = Callable[[int, int, "float | None"], None]
+"""``progress(job_id, frames_done, score)``: a training's state after each batch (score: the
+mean task score of the episodes that batch finished, None if none did)."""
+
+_progress: ProgressFn | None = None
+
+
+def report_progress(job_id: int, frames: int, score: float | None) -> None:
+    """Called by a training after each batch; reaches the executor's ``progress`` callback
+    (in this process, or over the pipe from a worker process)."""
+    if _progress is not None:
+        _progress(job_id, frames, score)
 
 
 def run_job(job: TrainJob) -> TrainingResult:
@@ -81,7 +94,8 @@ def run_job(job: TrainJob) -> TrainingResult:
         if job.components:
             reward.component_names = tuple(job.components)
     return train(task, reward, frames=job.frames, seed=job.seed, config=job.config,
-                 device=job.device)
+                 device=job.device,
+                 progress=lambda frames, score: report_progress(job.job_id, frames, score))
 
 
 def failed_result(job: TrainJob, error: str, wall_time: float = 0.0,
@@ -98,6 +112,8 @@ class Executor(abc.ABC):
     name: str = "executor"
     needs_pickling: bool = True
     """Whether jobs cross a process boundary (then a job's task spec must pickle)."""
+    progress: ProgressFn | None = None
+    """Called with each running training's progress (set by a live view)."""
 
     @abc.abstractmethod
     def run_iter(self, jobs: Sequence[TrainJob]) -> Iterator[tuple[int, TrainingResult]]:
@@ -138,17 +154,25 @@ class InlineExecutor(Executor):
         self.train_fn = train_fn
 
     def run_iter(self, jobs: Sequence[TrainJob]) -> Iterator[tuple[int, TrainingResult]]:
+        global _progress
         for index, job in enumerate(jobs):
             start = time.perf_counter()
+            _progress = self.progress
             try:
-                yield index, self.train_fn(job)
+                result = self.train_fn(job)
             except Exception as exc:  # noqa: BLE001 - a failed candidate is a result
-                yield index, failed_result(job, f"training crashed: {exc!r}",
-                                           time.perf_counter() - start)
+                result = failed_result(job, f"training crashed: {exc!r}",
+                                       time.perf_counter() - start)
+            finally:
+                _progress = None
+            yield index, result
 
 
 def _worker_main(conn, memory_mb: int | None, train_fn: TrainFn) -> None:
-    """Worker loop: receive a job, run it, send the result; exits when the pipe closes."""
+    """Worker loop: receive a job, run it (sending progress messages), send the result;
+    exits when the pipe closes."""
+    global _progress
+    _progress = lambda job_id, frames, score: conn.send((PROGRESS, job_id, frames, score))  # noqa: E731
     if memory_mb:
         import resource
 
@@ -257,18 +281,32 @@ class ProcessExecutor(Executor):
             elapsed = time.perf_counter() - worker.started
             if worker.conn in ready:
                 try:
-                    results[worker.index] = worker.conn.recv()
+                    message = self._receive(worker)
                 except (EOFError, OSError):
                     results[worker.index] = failed_result(job, self._death(worker), elapsed,
                                                           failure="worker")
                     self._replace(worker)
                     continue
+                if message is None:
+                    continue
+                results[worker.index] = message
                 worker.index = -1
             elif elapsed > self.time_limit_s:
                 results[worker.index] = failed_result(
                     job, f"timed out after {self.time_limit_s:g} s (killed)", elapsed,
                     failure="timeout")
                 self._replace(worker)
+
+    def _receive(self, worker: _Worker) -> TrainingResult | None:
+        """The worker's result, after handing its progress messages to ``progress``; None
+        when only progress messages were waiting."""
+        while worker.conn.poll():
+            message = worker.conn.recv()
+            if not (isinstance(message, tuple) and message and message[0] == PROGRESS):
+                return message
+            if self.progress is not None:
+                self.progress(*message[1:])
+        return None
 
     def _starting(self, worker: _Worker, readable: bool) -> None:
         if readable:

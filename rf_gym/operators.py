@@ -8,8 +8,12 @@ operator (Optuna's crossover operators with their ``n_parents`` are the model):
 - how many partners it takes (``min_partners``/``max_partners``);
 - on which nodes it is legal on a given tree (the action mask, MCTS's legality check), and
   why it is not (the error an illegal action gets);
-- which partners the env picks when an agent leaves ``partners`` empty (RF-Agent's rules);
+- which partners the env picks when an agent leaves ``partners`` empty (RF-Agent's rules, as
+  its ``rfagent_algo.py`` implements them);
 - which nodes the designer is shown (``design_parents``).
+
+Any finished candidate can be acted on, a failed one included: its code and its error are
+what the designer then works from (RF-Agent expands failed nodes the same way).
 
 >>> from rf_gym.operators import operator
 >>> operator("crossover").max_partners, operator(2).name
@@ -23,7 +27,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from rf_gym.tree import ROOT, Node, SearchTree, best_of
+from rf_gym.tree import ROOT, Node, SearchTree
 
 MAX_PARTNERS = 3
 """Most partners an operator takes (RF-Agent draws 1-3)."""
@@ -31,8 +35,12 @@ PATH_LENGTH = 4
 """Nodes path reasoning reads: the node and its nearest ancestors, root excluded."""
 ELITE_RANK_OFFSET = 2
 """Crossover partners are drawn from the elites with weight ``1 / (rank + 2)``."""
-MUTATION_VARIANTS = ("mechanism", "parameters")
-"""The two kinds of mutation: change how a term works, or tune its numbers."""
+ELITE_SIZE = 10
+"""RF-Agent's elite set: the 10 best candidates by their own score, failed ones counting 0."""
+MUTATION_VARIANTS = ("open", "mechanism", "parameters")
+"""Kinds of mutation, by the action's ``variant`` index: ``open`` (one prompt, the designer
+decides what to change from the feedback, as Eureka's reflection), ``mechanism`` (change how
+the reward works) and ``parameters`` (keep its structure, tune its numbers), RF-Agent's two."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,8 +66,8 @@ class Operator:
         return self.max_partners > 0
 
     def legal_nodes(self, tree: SearchTree) -> list[int]:
-        """Ids of the nodes it may act on now (the ``action_mask`` row)."""
-        return [n.id for n in tree.ok_candidates()]
+        """Ids of the nodes it may act on now (the ``action_mask`` row): every candidate."""
+        return [n.id for n in tree.candidates]
 
     def is_legal(self, tree: SearchTree, node: int) -> bool:
         return node in self.legal_nodes(tree)
@@ -70,8 +78,6 @@ class Operator:
             return f"node {node} does not exist yet (the tree has {len(tree)} nodes)"
         if node == ROOT:
             return f"{self.name} needs a candidate node, not the root"
-        if not tree[node].ok:
-            return f"node {node} failed ({tree[node].error}); only ok nodes can be used"
         return self._why(tree, node)
 
     def _why(self, tree: SearchTree, node: int) -> str:
@@ -108,19 +114,26 @@ class Mutation(Operator):
 
 @dataclasses.dataclass(frozen=True)
 class Crossover(Operator):
-    """The node combined with 1-3 partners (by default elites drawn by rank weight)."""
+    """The node combined with 1-3 partners: by default, RF-Agent's draw from its elite set."""
 
     def legal_nodes(self, tree: SearchTree) -> list[int]:
-        ok = super().legal_nodes(tree)
-        return ok if len(ok) >= 2 else []
+        ids = super().legal_nodes(tree)
+        return ids if len(ids) >= 2 else []
 
     def _why(self, tree: SearchTree, node: int) -> str:
-        return "crossover needs at least two ok candidates"
+        return "crossover needs at least two candidates"
 
     def choose_partners(self, tree: SearchTree, node: int, rng: np.random.Generator
                         ) -> tuple[int, ...]:
-        pool = [n.id for n in tree.elites() if n.id != node]
-        return _draw(pool, 1.0 / (np.arange(len(pool)) + ELITE_RANK_OFFSET), rng)
+        """k uniform in {1, 2, 3}, drawn *with replacement* from the elite set (the node
+        itself included) with weights ``1 / (rank + 2)``, as RF-Agent does."""
+        pool = elite_set(tree)
+        if not pool:
+            return ()
+        weights = 1.0 / (np.arange(len(pool)) + ELITE_RANK_OFFSET)
+        k = int(rng.integers(1, MAX_PARTNERS + 1))
+        picked = rng.choice(len(pool), size=k, replace=True, p=weights / weights.sum())
+        return tuple(pool[i] for i in picked)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -135,35 +148,55 @@ class PathReasoning(Operator):
 
 @dataclasses.dataclass(frozen=True)
 class DifferentThought(Operator):
-    """A new direction, away from 1-3 other subtrees of the root (by default their best)."""
+    """A new direction, away from 1-3 other subtrees of the root: by default RF-Agent's pick
+    of a node at a random depth down each of them."""
 
     def legal_nodes(self, tree: SearchTree) -> list[int]:
-        elsewhere = tree.with_other_ok_subtree()
-        return [i for i in super().legal_nodes(tree) if i in elsewhere]
+        if len(tree.children(ROOT)) < 2:
+            return []
+        return super().legal_nodes(tree)
 
     def _why(self, tree: SearchTree, node: int) -> str:
-        return "different_thought needs an ok candidate in another subtree of the root"
+        return "different_thought needs another subtree of the root"
 
     def choose_partners(self, tree: SearchTree, node: int, rng: np.random.Generator
                         ) -> tuple[int, ...]:
-        pool = other_subtree_bests(tree, node)
-        return _draw(pool, np.ones(len(pool)), rng)
+        """min(k, others) other root subtrees, k uniform in {1, 2, 3}, chosen uniformly
+        without replacement; from each, the node at a uniformly random depth on the path that
+        descends to the child with the best own score (failed ones count 0)."""
+        mine = tree.top_ancestors()[node]
+        others = [c.id for c in tree.children(ROOT) if c.id != mine]
+        k = min(int(rng.integers(1, MAX_PARTNERS + 1)), len(others))
+        if not others:
+            return ()
+        picked = rng.choice(len(others), size=k, replace=False)
+        return tuple(_greedy_descent(tree, others[i], rng) for i in picked)
 
 
-def other_subtree_bests(tree: SearchTree, node: int) -> list[int]:
-    """Best ok node of each root subtree other than ``node``'s own."""
-    mine = tree.top_ancestors()[node]
-    best = (best_of(tree.subtree(c.id)) for c in tree.children(ROOT) if c.id != mine)
-    return [b.id for b in best if b is not None]
+def own_score(node: Node) -> float:
+    """A candidate's own score as RF-Agent counts it: its scaled score, 0 if it failed."""
+    return node.scaled_score if node.ok else 0.0
 
 
-def _draw(pool: list[int], weights: np.ndarray, rng: np.random.Generator) -> tuple[int, ...]:
-    """1 to ``MAX_PARTNERS`` distinct ids from ``pool`` with probability ∝ ``weights``."""
-    if not pool:
-        return ()
-    k = int(rng.integers(1, min(MAX_PARTNERS, len(pool)) + 1))
-    picked = rng.choice(len(pool), size=k, replace=False, p=weights / weights.sum())
-    return tuple(pool[i] for i in sorted(picked))
+def elite_set(tree: SearchTree, k: int = ELITE_SIZE) -> list[int]:
+    """RF-Agent's elite set: the ``k`` best candidates by own score, failed ones included
+    (at 0), the older first among ties."""
+    return [n.id for n in sorted(tree.candidates, key=lambda n: (-own_score(n), n.id))[:k]]
+
+
+def _height(tree: SearchTree, node: int) -> int:
+    kids = tree.children(node)
+    return 1 + max(_height(tree, c.id) for c in kids) if kids else 0
+
+
+def _greedy_descent(tree: SearchTree, top: int, rng: np.random.Generator) -> int:
+    node = top
+    for _ in range(int(rng.integers(0, _height(tree, top) + 1))):
+        kids = tree.children(node)
+        if not kids:
+            break
+        node = max(kids, key=lambda c: (own_score(c), -c.id)).id
+    return node
 
 
 OPERATORS: tuple[Operator, ...] = (
@@ -172,7 +205,7 @@ OPERATORS: tuple[Operator, ...] = (
     Crossover("crossover", 2, 1, MAX_PARTNERS, "combine a candidate with 1-3 partners"),
     PathReasoning("path_reasoning", 3, summary="continue the trend along a candidate's path"),
     DifferentThought("different_thought", 4, 1, MAX_PARTNERS,
-                     "move away from 1-3 other subtrees"),
+                     "move away from 1-3 other subtrees of the root"),
 )
 """Every operator, in the order of the action space's ``operator`` index."""
 OPERATOR_NAMES: tuple[str, ...] = tuple(op.name for op in OPERATORS)
@@ -195,13 +228,3 @@ def operator(key: str | int | Operator) -> Operator:
         return OPERATORS[int(key)]
     choices = ", ".join(f"{op.index} {op.name}" for op in OPERATORS)
     raise ValueError(f"unknown operator {key!r}; the operators are {choices}")
-
-
-def next_mutation_variant(tree: SearchTree, node: int, pending: Sequence[Node] = ()) -> str:
-    """Mutations of one node alternate: mechanism, parameters, mechanism, ...
-
-    ``pending`` are nodes designed in the same step but not yet in the tree.
-    """
-    siblings = [*tree.children(node), *pending]
-    done = sum(1 for c in siblings if c.parent == node and c.operator == MUTATION.name)
-    return MUTATION_VARIANTS[done % len(MUTATION_VARIANTS)]

@@ -10,6 +10,7 @@ import os
 from typing import Any
 
 import envs
+from rf_gym.cache import CachedExecutor, TrainingCache
 from rf_gym.config import DESIGNERS, EXECUTORS, ConfigError, SearchConfig
 from rf_gym.designers import Designer, LLMDesigner, ProgrammaticDesigner
 from rf_gym.executors import Executor, InlineExecutor, ProcessExecutor
@@ -41,13 +42,17 @@ def make_designer(config: SearchConfig) -> Designer:
 
 
 def make_executor(config: SearchConfig, default_workers: int = 1) -> Executor:
-    """The executor ``config.executor`` names; ``workers`` defaults to ``default_workers``."""
+    """The executor ``config.executor`` names (``workers`` defaults to
+    ``default_workers``), behind the training cache unless ``config.cache`` is off."""
     if config.executor == "process":
-        return ProcessExecutor(workers=config.workers or default_workers)
-    if config.executor == "inline":
-        return InlineExecutor()
-    raise ConfigError(f"invalid option executor={config.executor!r}: must be one of "
-                      f"{', '.join(EXECUTORS)}, or an Executor instance")
+        executor: Executor = ProcessExecutor(workers=config.workers or default_workers)
+    elif config.executor == "inline":
+        executor = InlineExecutor()
+    else:
+        raise ConfigError(f"invalid option executor={config.executor!r}: must be one of "
+                          f"{', '.join(EXECUTORS)}, or an Executor instance")
+    return CachedExecutor(executor, TrainingCache(config.cache_dir)) if config.cache \
+        else executor
 
 
 def default_workers(slots: int) -> int:

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from rf_gym.operators import OPERATORS
+from rf_gym.operators import MUTATION_VARIANTS, OPERATORS
 
 
 def observation_space(capacity: int, budget: int) -> spaces.Dict:
@@ -31,7 +31,8 @@ class MaskedActionSpace(spaces.Dict):
 
     ``space.sample(mask=obs["action_mask"])`` (an int8 ``[5, N]`` array, the form
     PettingZoo's ``parallel_api_test`` passes) draws a legal (operator, node) pair uniformly,
-    with empty partners so the env picks them; a dict of per-key masks works as in Gymnasium.
+    with empty partners so the env picks them, an open mutation and the whole tree as
+    context; a dict of per-key masks works as in Gymnasium.
     """
 
     def sample(self, mask: Any = None, probability: Any = None) -> dict[str, Any]:
@@ -46,13 +47,24 @@ class MaskedActionSpace(spaces.Dict):
         else:
             op, node = legal[int(self.np_random.integers(len(legal)))]
         return {"operator": np.int64(op), "node": np.int64(node),
-                "partners": np.zeros(n, np.int8)}
+                "partners": np.zeros(n, np.int8), "variant": np.int64(0),
+                "context": np.int64(0)}
 
 
 def action_space(capacity: int) -> MaskedActionSpace:
-    """``Dict(operator=Discrete(5), node=Discrete(N), partners=MultiBinary(N))``."""
+    """``Dict(operator=Discrete(5), node=Discrete(N), partners=MultiBinary(N),
+    variant=Discrete(3), context=Discrete(N + 1))``.
+
+    ``variant`` is the kind of a mutation (an index into
+    :data:`~rf_gym.operators.MUTATION_VARIANTS`; other operators ignore it); ``context`` is
+    how many nodes of the tree the designer sees (0: all of it), so the children of one
+    expansion, iteration or generation are designed against the same tree however many are
+    made per step. Both may be left out of an action (0: open mutation, whole tree).
+    """
     return MaskedActionSpace({
         "operator": spaces.Discrete(len(OPERATORS)),
         "node": spaces.Discrete(capacity),
         "partners": spaces.MultiBinary(capacity),
+        "variant": spaces.Discrete(len(MUTATION_VARIANTS)),
+        "context": spaces.Discrete(capacity + 1),
     })

@@ -244,13 +244,6 @@ class SearchTree:
             top[node.id] = node.id if node.parent == ROOT else top[node.parent]
         return top
 
-    def with_other_ok_subtree(self) -> set[int]:
-        """Ids of the candidates for which another root subtree holds an ok candidate (where
-        different-thought has something to move away from)."""
-        top = self.top_ancestors()
-        tops_with_ok = {top[n.id] for n in self.ok_candidates()}
-        return {n.id for n in self.candidates if tops_with_ok - {top[n.id]}}
-
     def visits(self, node_id: int) -> int:
         """Simulations through a node: the size of its subtree (each expansion is one)."""
         return len(self.subtree(node_id))

@@ -7,6 +7,10 @@ import sys
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "disable")
+if "RF_GYM_CACHE_DIR" not in os.environ:  # one fresh training cache per test session
+    import tempfile
+
+    os.environ["RF_GYM_CACHE_DIR"] = tempfile.mkdtemp(prefix="rf_gym_test_cache_")
 sys.path.insert(0, str(Path(__file__).parent))
 
 import pytest  # noqa: E402

@@ -12,6 +12,7 @@ import envs
 from envs import StateVariable, TaskSpec
 from rf_gym.designers.base import DesignRequest, Proposal
 from rf_gym.designers.programmatic import ProgrammaticDesigner, Term
+from rf_gym.training import FeedbackOptions, TrainingResult, build_feedback
 from rf_gym.tree import Node, SearchTree
 
 TASKS = envs.list_tasks()
@@ -54,7 +55,14 @@ def _add(
     op: str,
     score: float,
     curves: dict | None = None,
+    feedback: FeedbackOptions | None = None,
 ) -> Node:
+    """Adds a trained node; its feedback text is built from ``curves`` as the core builds it
+    (the programmatic designer reads the text, not the curves)."""
+    result = TrainingResult(task=tree.task, reward="program", ok=True, score=score * 1000,
+                            scaled_score=score, eval_scores=[score * 1000],
+                            curves={k: [tuple(p) for p in v] for k, v in (curves or {}).items()},
+                            frames=10_000, wall_time=0.0, seed=0)
     node = Node(
         len(tree),
         parent,
@@ -65,6 +73,7 @@ def _add(
         score=score * 1000,
         scaled_score=score,
         curves=curves or {},
+        feedback=build_feedback(result, feedback),
     )
     return tree.add(node)
 

@@ -37,6 +37,20 @@ def fake_train(job: TrainJob) -> TrainingResult:
                           FAKE_FRAMES, 0.0, job.seed, None, task.score_name)
 
 
+def noisy_train(job: TrainJob) -> TrainingResult:
+    """Like :func:`fake_train`, but the score also depends on the seed (as a real training's
+    does), for re-evaluation tests."""
+    result = fake_train(job)
+    if not result.ok:
+        return result
+    task = envs.make_task(job.task)
+    scaled = code_score(f"{job.code or job.reward_source}|{job.seed}")
+    low, high = task.score_range
+    result.score, result.scaled_score = low + scaled * (high - low), scaled
+    result.eval_scores = [result.score]
+    return result
+
+
 def sleepy_train(job: TrainJob) -> TrainingResult:
     """Hangs (for executor time-limit tests)."""
     import time

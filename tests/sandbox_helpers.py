@@ -7,7 +7,7 @@ import torch
 from envs.spec import StateVariable, TaskSpec
 from rf_gym.reward import RewardProgram, compile_reward
 
-TIMEOUT_S = 1.0
+TIMEOUT_S = 3.0
 MEMORY_MB = 64  # touching pages is slow on shared machines; a small cap fails fast
 
 

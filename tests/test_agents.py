@@ -1,24 +1,19 @@
-"""Searchers: every agent on both front ends, determinism, and the method details by hand."""
+"""Searchers: every agent on both front ends, determinism, and their behaviour in the env.
+
+The method details against the official implementations are in
+``test_searchers_faithful.py``."""
 
 from __future__ import annotations
 
 import math
 
 import gymnasium as gym
-import numpy as np
 import pytest
 
 import agents
 import rf_gym
 from agents.evolutionary import EvolutionaryAgent, Islands
-from agents.mcts import (
-    EXPANSION_OPERATORS,
-    backup_values,
-    exploration_constant,
-    select_leaf,
-    trailing_children,
-    uct_scores,
-)
+from agents.mcts import RF_AGENT_EXPANSION, trailing_children
 from rf_gym import ROOT, Node, SearchTree
 
 AGENTS = agents.list_agents()
@@ -69,121 +64,89 @@ def test_same_seed_same_tree(name, fake_executor):
     assert a == b
 
 
-def test_mcts_same_decisions_one_at_a_time_or_together(fake_executor):
-    one = gym_run(agents.make("mcts"), fake_executor, budget=22)
-    together = parallel_run(agents.make("mcts"), fake_executor, budget=22, slots=8)
+@pytest.mark.parametrize("name", [a for a in AGENTS if a != "random"])
+def test_same_decisions_one_at_a_time_or_together(name, fake_executor):
+    """Every built-in but ``random`` (whose docstring says why) takes the same decisions
+    through the Gymnasium env (one action a step) and ``parallel_env`` (many at once)."""
+    one = gym_run(agents.make(name), fake_executor, budget=34)
+    together = parallel_run(agents.make(name), fake_executor, budget=34, slots=8)
     assert signature(one) == signature(together)
-    ops = [n.operator for n in one.candidates]
-    assert ops[:6] == ["init"] * 6
-    assert ops[6:14] == list(EXPANSION_OPERATORS)
+
+
+def test_mcts_expands_in_rf_agents_order(fake_executor):
+    one = gym_run(agents.make("mcts"), fake_executor, budget=22)
+    ops = [(n.operator, n.variant or "open") for n in one.candidates]
+    assert ops[:6] == [("init", "open")] * 6
+    assert ops[6:14] == list(RF_AGENT_EXPANSION)
     assert len({n.parent for n in one.candidates[6:14]}) == 1
 
 
 def test_registry_and_repr():
     assert set(AGENTS) >= {"mcts", "greedy", "evolutionary", "random"}
-    assert repr(agents.make("greedy", seed=2)) == "GreedyAgent(seed=2, samples_per_iteration=None)"
+    assert repr(agents.make("greedy", seed=2)) == \
+        "GreedyAgent(seed=2, samples_per_iteration=None, reflect_on='iteration')"
     with pytest.raises(KeyError, match="unknown agent 'mcst'. Did you mean 'mcts'"):
         agents.make("mcst")
     with pytest.raises(TypeError):
         agents.register("x", object)
 
 
-# --------------------------------------------------------------- MCTS by hand
-def hand_tree(budget=10):
-    tree = SearchTree("cartpole-swingup", budget + 1)
-    for i, (parent, score, verify) in enumerate(
-            [(0, 0.2, 0.0), (0, 0.6, 0.5), (1, 0.4, 0.0), (2, 0.8, -0.5)], start=1):
-        tree.add(Node(i, parent, "init" if parent == 0 else "mutation",
-                      scaled_score=score, self_verify=verify))
-    return tree
-
-
-def test_mcts_backup_matches_hand_computation():
-    q = backup_values(hand_tree(), budget=10)
-    # node 3 (id 3, child of 1): d = 1 - 3/10 = 0.7
-    d3 = 0.7
-    q1 = (0.3 - 0.15 * d3) * 0.2 + 0.7 * 0.4 + 0.15 * d3 * 0.4
-    d4 = 0.6
-    q2 = (0.3 - 0.15 * d4) * 0.6 + 0.7 * 0.8 + 0.15 * d4 * 0.8
-    assert q[1] == pytest.approx(q1) and q[2] == pytest.approx(q2)
-    assert q[3] == 0.4 and q[4] == 0.8
-
-
-def test_mcts_uct_matches_hand_computation():
-    tree = hand_tree()
-    q = backup_values(tree, 10)
-    c = exploration_constant(4, 10)
-    assert c == pytest.approx(0.4 - 0.3 * 0.4)
-    scores = uct_scores(tree, ROOT, q, c)
-    q_min, q_max = min(q.values()), max(q.values())
-    soft = np.exp([0.0, 0.5]) / np.exp([0.0, 0.5]).sum()
-    for kid, prior in zip((1, 2), soft, strict=True):
-        explore = math.sqrt(2 * math.log(5 + 1) / 2)
-        expected = (q[kid] - q_min) / (q_max - q_min) + c * explore + c * prior
-        assert scores[kid] == pytest.approx(expected)
-    assert select_leaf(tree, 10) == 4
-
-
-def test_mcts_open_expansion_is_read_from_the_tree():
-    tree = hand_tree()
-    assert trailing_children(tree) == (2, 1)
+# ------------------------------------------------------------- agent behaviour
+def test_mcts_open_expansion_is_read_from_the_tree(fake_executor):
+    tree = gym_run(agents.make("mcts"), fake_executor, budget=9)
+    assert trailing_children(tree) == (tree[9].parent, 3)
     assert trailing_children(SearchTree("t", 3)) == (ROOT, 0)
 
 
+def test_mcts_children_of_one_expansion_share_its_context(fake_executor):
+    """rf_gym 0.1 merged two consecutive expansions of one parent into one context; the
+    action's context now says where each expansion began."""
+    env = rf_gym.parallel_env(task="cartpole-swingup", slots=8, budget=22,
+                              executor=fake_executor)
+    obs, infos = env.reset(seed=0)
+    agent = agents.make("mcts")
+    contexts = []
+    while env.agents:
+        plan = agent.plan(obs["slot_0"], infos["slot_0"], len(env.agents))
+        contexts.append({a["context"] for a in plan})
+        obs, _, _, _, infos = env.step(dict(zip(env.agents, plan, strict=False)))
+    assert contexts == [{1}, {7}, {15}]
+
+
 def test_mcts_ablation_subset_of_operators():
+    tree = SearchTree("cartpole-swingup", 20)
+    for i in range(1, 7):
+        tree.add(Node(i, ROOT, "init", scaled_score=0.1 * i))
     agent = agents.make("mcts", operators=("init", "mutation", "path_reasoning"))
-    ops = agent.expansion_ops(hand_tree(), 4, 5)
-    assert set(ops) == {"mutation", "path_reasoning"}
+    ops = {op for op, _ in agent.expansion_ops(tree, 4, 7)}
+    assert ops == {"mutation", "path_reasoning"}
     with pytest.raises(ValueError, match="must be a subset"):
         agents.make("mcts", operators=("crossover",))
-
-
-# ----------------------------------------------------------- REvolve by hand
-def evo_tree(scores):
-    tree = SearchTree("cartpole-swingup", 40)
-    for i, s in enumerate(scores, start=1):
-        tree.add(Node(i, ROOT, "init", scaled_score=s))
-    return tree
+    with pytest.raises(ValueError, match="rule must be one of rf-agent, rf-gym-0.1"):
+        agents.make("mcts", rule="uct")
 
 
 def test_evolutionary_acceptance_and_trim():
     agent = EvolutionaryAgent(islands=2, island_size=3)
-    tree = evo_tree([0.2, 0.5, 0.4, 0.1])
-    isl = agent.islands(tree)
-    assert isl.members == [[1, 3], [2, 4]]
-    weak = Node(5, 1, "mutation", scaled_score=0.25)
-    tree.add(weak)
-    assert not agent.accept(tree, isl, 0, weak)  # below island 0's mean 0.3
-    strong = Node(6, 1, "mutation", scaled_score=0.9)
-    tree.add(strong)
-    assert agent.accept(tree, isl, 0, strong)
-    assert isl.members[0] == [6, 3, 1]
-    best = Node(7, 1, "mutation", scaled_score=0.95)
-    tree.add(best)
-    agent.accept(tree, isl, 0, best)
-    assert isl.members[0] == [7, 6, 3]  # trimmed from the bottom
+    tree = SearchTree("cartpole-swingup", 40)
+    for i, s in enumerate([0.2, 0.5, 0.4, 0.1, 0.25, 0.9, 0.95], start=1):
+        tree.add(Node(i, ROOT, "init", scaled_score=s))
+    isl = Islands([[1, 3], [2, 4]], {})
+    assert not agent.accept(tree, isl, 0, 5)  # 0.25 is below island 0's mean 0.3
+    assert agent.accept(tree, isl, 0, 6) and isl.members[0] == [1, 3, 6]
+    assert agent.accept(tree, isl, 0, 7)
+    assert isl.members[0] == [3, 6, 7]  # trimmed: its lowest member (node 1) went
 
 
-def test_evolutionary_migration_resets_weaker_half():
-    agent = EvolutionaryAgent(islands=4)
-    tree = evo_tree([0.1, 0.2, 0.3, 0.4, 0.05, 0.6, 0.7, 0.8])
-    isl = Islands([[1, 5], [6, 2], [7, 3], [8, 4]], {})
-    agent.migrate(tree, isl, np.random.default_rng(0))
-    assert isl.members[2] == [7, 3] and isl.members[3] == [8, 4]
-    for weak, own_best in ((0, 1), (1, 6)):
-        assert isl.members[weak][0] in (own_best, 7, 8)
-        assert own_best in isl.members[weak] and len(isl.members[weak]) == 2
-        assert set(isl.members[weak]) - {own_best} <= {7, 8}
-
-
-def test_greedy_iterations_follow_the_best(fake_executor):
+def test_greedy_iterations_reflect_on_the_last_iteration(fake_executor):
     tree = gym_run(agents.make("greedy", samples_per_iteration=3), fake_executor, budget=9)
     ops = [n.operator for n in tree.candidates]
     assert ops == ["init"] * 3 + ["mutation"] * 6
     best_first = max(tree.candidates[:3], key=lambda n: n.scaled_score)
     assert {n.parent for n in tree.candidates[3:6]} == {best_first.id}
-    best_two = max((n for n in tree.candidates[:6]), key=lambda n: n.scaled_score)
-    assert {n.parent for n in tree.candidates[6:9]} == {best_two.id}
+    best_second = max(tree.candidates[3:6], key=lambda n: n.scaled_score)
+    assert {n.parent for n in tree.candidates[6:9]} == {best_second.id}
+    assert {n.variant for n in tree.candidates[3:]} == {"open"}
 
 
 @pytest.mark.parametrize("name", AGENTS)

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import json
-import math
 
 import pytest
+from doubles import noisy_train
 
 import agents
-from rf_gym.lab.compare import CompareConfig, compare, format_table, plot_curves
-from rf_gym.lab.normalize import human_normalized
-from rf_gym.lab.runs import RunConfig, load_config, run_search
+from rf_gym import InlineExecutor
+from rf_gym.lab.compare import CompareConfig, compare, run_score
+from rf_gym.lab.references import References, human_normalized, random_normalized
+from rf_gym.lab.runs import RunConfig, load_config, reevaluate_run, run_search
 from rf_gym.tree import SearchTree
 
 
@@ -63,26 +64,58 @@ def test_resume_refuses_other_settings(tmp_path, fake_executor):
                    executor=fake_executor)
 
 
-def test_compare_table_and_plot(tmp_path, fake_executor):
-    cfg = CompareConfig(agents=("mcts", "random"), budget=6, seeds=(0, 1), normalize=False,
-                        run_dir=tmp_path)
-    result = compare(cfg, progress=False, executor=fake_executor)
-    rows = {r["agent"]: r for r in result["table"]}
-    assert set(rows) == {"mcts", "random"} and rows["mcts"]["runs"] == 2
-    for name, summaries in result["runs"].items():
-        finals = [s["best_scaled_score_curve"][-1] for s in summaries]
-        assert rows[name]["best_scaled_mean"] == pytest.approx(sum(finals) / 2)
-    assert "mcts" in format_table(result["table"])
-    png = plot_curves([result], tmp_path / "curves.png")
-    assert png.stat().st_size > 1000
-    saved = json.loads((tmp_path / "cartpole-swingup-results.json").read_text())
-    assert saved["table"] == result["table"]
+def test_compare_writes_tables_statistics_and_plots(tmp_path):
+    """Two agents, two tasks, three seeds, every run's best re-evaluated on two seeds: with
+    a seed-dependent training double (search logic only) and real random-policy scores."""
+    executor = InlineExecutor(train_fn=noisy_train)
+    cfg = CompareConfig(tasks=("cartpole-swingup", "pendulum-swingup"), agents=("mcts", "random"),
+                        budget=6, seeds=(0, 1, 2), reeval_seeds=2, run_dir=tmp_path)
+    result = compare(cfg, progress=False, executor=executor)
+    assert len(result["runs"]) == 12
+    for run in result["runs"]:
+        assert run["reevaluation"]["seeds"] == [0, 1]
+        assert run_score(run) == pytest.approx(run["reevaluation"]["mean"])
+    rows = {(r["task"], r["arm"]): r for r in result["per_task"]}
+    assert rows[("pendulum-swingup", "mcts")]["human-normalized"] == "n/a (sparse = native)"
+    assert rows[("cartpole-swingup", "mcts")]["human-normalized"] != "n/a (sparse = native)"
+    assert set(result["aggregate"]) == {"mcts", "random"}
+    point, lo, hi = result["aggregate"]["mcts"]["IQM"]
+    assert lo <= point <= hi
+    assert set(result["improvement"]) == {"mcts > random", "random > mcts"}
+    assert result["normalized"]["mcts"] and len(result["normalized"]["mcts"]) == 3
+    for name in ("per_task.md", "per_task.csv", "aggregate.md", "improvement.csv",
+                 "curves.png", "intervals.png", "profiles.png", "results.json"):
+        assert (tmp_path / name).stat().st_size > 60, name
+    refs = result["references"]["cartpole-swingup"]
+    assert len(refs["random"]) == 2 and refs["native_mean"] is not None
 
 
-def test_human_normalized_score():
-    assert human_normalized(60.0, {"human": 110.0, "sparse": 10.0}) == pytest.approx(0.5)
-    assert human_normalized(0.7, {"human": None, "sparse": 0.2}) == pytest.approx(0.5)
-    assert math.isnan(human_normalized(1.0, {"human": 5.0, "sparse": 5.0}))
+def test_normalized_scores():
+    refs = References("t", 100, [0, 1], native=[110.0], sparse=[10.0], random=[0.0])
+    assert human_normalized(60.0, refs) == pytest.approx(0.5)
+    assert random_normalized(55.0, refs) == pytest.approx(0.5)
+    same = References("t", 100, [0], native=[5.0], sparse=[5.0], random=[1.0],
+                      sparse_is_native=True)
+    assert human_normalized(5.0, same) is None and random_normalized(3.0, same) == 0.5
+    novel = References("t", 100, [0], native=None, sparse=[0.4], random=[0.0])
+    assert human_normalized(0.3, novel) is None
+    assert random_normalized(0.2, novel) == pytest.approx(0.5)
+
+
+def test_reevaluation_corrects_the_search_s_luck(tmp_path):
+    cfg = RunConfig(task="cartpole-swingup", agent="random", budget=8, reeval_seeds=4,
+                    run_dir=tmp_path / "r")
+    summary = run_search(cfg, progress=False, executor=InlineExecutor(train_fn=noisy_train))
+    reeval = summary["reevaluation"]
+    assert reeval["node"] == summary["best"]["id"] and reeval["seeds"] == [0, 1, 2, 3]
+    assert reeval["mean"] != pytest.approx(summary["best"]["score"])  # a new draw per seed
+    stored = json.loads((tmp_path / "r" / "reeval.json").read_text())
+    assert stored[f"{reeval['node']}|4"]["best"] is True
+    again = reevaluate_run(tmp_path / "r", InlineExecutor(train_fn=noisy_train), node=1,
+                           seeds=2)
+    assert again.node == 1 and len(again.scores) == 2
+    with pytest.raises(ValueError, match="node 99 is not a candidate"):
+        reevaluate_run(tmp_path / "r", InlineExecutor(train_fn=noisy_train), node=99)
 
 
 def test_ablation_switches_reach_the_env_and_agent(tmp_path, fake_executor):

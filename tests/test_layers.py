@@ -13,7 +13,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("envs", "rf_gym", "agents")
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("tasks", ("envs",)),
-    ("evaluation", ("rf_gym.reward", "rf_gym.training", "rf_gym.executors")),
+    ("evaluation", ("rf_gym.version", "rf_gym.reward", "rf_gym.training", "rf_gym.executors",
+                    "rf_gym.cache")),
     ("search state", ("rf_gym.tree", "rf_gym.operators")),
     ("designers", ("rf_gym.designers",)),
     ("meta-env", ("rf_gym.config", "rf_gym.parts", "rf_gym.core", "rf_gym.spaces",

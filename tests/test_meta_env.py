@@ -60,8 +60,8 @@ def test_episode_rewards_sum_to_best_score(fake_executor):
     tree = env.unwrapped.tree
     assert total == pytest.approx(tree.best().scaled_score)
     assert [n.operator for n in tree.nodes] == ["root", "init", "init", "mutation", "crossover"]
-    assert tree[4].partners == (2,)  # the env picked the only other elite
-    assert tree[3].variant == "mechanism"
+    assert tree[4].partners and set(tree[4].partners) <= {1, 2, 3}  # drawn from the elites
+    assert tree[3].variant == "open"
     assert obs["budget_left"][0] == 0 and obs["action_mask"].sum() == 0
     assert info["node"]["scaled_score"] == pytest.approx(code_score(tree[4].code))
 
@@ -72,6 +72,13 @@ def test_episode_rewards_sum_to_best_score(fake_executor):
     ({"operator": 7, "node": 0}, "operator 7 is out of range"),
     ({"operator": 0, "node": 99}, "node 99 is out of range"),
     ({"node": 0}, "action must be a dict"),
+    (np.array([1, 0]), "action must be a dict with 'operator' and 'node'"),
+    ((1, 0), "got a tuple: (1, 0)"),
+    ([0, 0], "got a list"),
+    ({"operator": 0, "node": 0, "variant": 5}, "variant 5 is out of range 0..2 (open, "
+                                               "mechanism, parameters)"),
+    ({"operator": 0, "node": 0, "context": 7}, "context 7 must be 0 (the whole tree) or a "
+                                               "node count from 1"),
 ])
 def test_illegal_actions_train_nothing_and_say_why(action, message, fake_executor):
     env = make(fake_executor)
@@ -82,7 +89,7 @@ def test_illegal_actions_train_nothing_and_say_why(action, message, fake_executo
     assert len(env.unwrapped.tree) == 1
     strict = make(fake_executor, strict=True)
     strict.reset(seed=0)
-    with pytest.raises(ValueError, match=message.split(":")[0]):
+    with pytest.raises(ValueError, match=re.escape(message.split(":")[0])):
         strict.step(action)
 
 
@@ -93,7 +100,7 @@ def test_bad_partners_are_illegal(fake_executor):
     env.step(act(0, 0, n))
     env.step(act(0, 0, n))
     _, _, _, _, info = env.step(act(2, 1, n, partners=(1,)))
-    assert "partner 1 must be a finished, ok candidate other than node 1" in info["illegal_action"]
+    assert "partner 1 must be a finished candidate other than node 1" in info["illegal_action"]
     _, _, _, _, info = env.step(act(2, 1, n, partners=(4,)))
     assert "partner 4" in info["illegal_action"]
 
@@ -152,7 +159,10 @@ def test_failed_code_becomes_a_failed_node(fake_executor):
     assert info["node"]["status"] == "failed" and reward == 0.0
     assert "ZeroDivisionError" in info["node"]["error"] and "line 2" in info["node"]["error"]
     assert obs["status"][1] == 2
-    assert obs["action_mask"][1:, 1].sum() == 0  # a failed node cannot be expanded
+    # a failed node can be expanded (its code and error are what the designer fixes), by
+    # every operator that has what it needs: not crossover (one candidate) nor different
+    # thought (one root subtree)
+    assert obs["action_mask"][1:, 1].tolist() == [1, 0, 1, 0]
 
 
 def test_parallel_slots_share_one_step(fake_executor):

@@ -28,6 +28,7 @@ from rf_gym.designers.programmatic import ProgrammaticDesigner, Term
 from rf_gym.designers.programmatic.codegen import generate_code
 from rf_gym.designers.programmatic.prose import component_names
 from rf_gym.designers.programmatic.terms import load_terms, pair, structure
+from rf_gym.training import FeedbackOptions
 from rf_gym.tree import Node, SearchTree
 
 
@@ -145,7 +146,7 @@ def test_mechanism_mutation_changes_structure() -> None:
         assert p.thought.startswith(f"Mutated the mechanism of node {leaf.id}")
 
 
-def _feedback_parent(task: TaskSpec) -> tuple[SearchTree, Node]:
+def _feedback_parent(task: TaskSpec, feedback=None) -> tuple[SearchTree, Node]:
     terms = [
         upright_term(),
         speed_term(),
@@ -159,7 +160,7 @@ def _feedback_parent(task: TaskSpec) -> tuple[SearchTree, Node]:
     }
     tree = SearchTree(task.name, 8)
     proposal = Proposal("hand-made", generate_code(terms, task), designer_data=stored(terms))
-    return tree, _add(tree, proposal, 0, "init", score=0.3, curves=curves)
+    return tree, _add(tree, proposal, 0, "init", score=0.3, curves=curves, feedback=feedback)
 
 
 def test_feedback_rescales_flat_and_dominant_components() -> None:
@@ -174,6 +175,22 @@ def test_feedback_rescales_flat_and_dominant_components() -> None:
         _request("mutation", [parent], task, 0, "parameters"), tree
     )
     assert "dominated" not in off.thought
+
+
+@pytest.mark.parametrize(("shown", "signals"), [
+    ({}, True),
+    ({"trajectories": False}, True),
+    ({"statistics": False}, True),
+    ({"tips": False}, True),  # the designer applies the tips' rules to the numbers itself
+    ({"trajectories": False, "statistics": False}, True),  # the tips still name them
+    ({"trajectories": False, "statistics": False, "tips": False}, False),
+])
+def test_the_feedback_switches_change_what_the_designer_reads(shown, signals) -> None:
+    task = envs.make_task("walker-walk")
+    tree, parent = _feedback_parent(task, FeedbackOptions(**shown))
+    p = ProgrammaticDesigner().propose(_request("mutation", [parent], task, 0, "parameters"), tree)
+    assert ("dominated" in p.thought) is signals
+    assert ("stayed flat" in p.thought) is signals
 
 
 def test_mechanism_mutation_drops_or_rescales_flat_component() -> None:

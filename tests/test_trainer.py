@@ -26,7 +26,7 @@ FAILS_AT_TRAINING_BATCH = '''
 def compute_reward(state, action):
     r = state["pole_angle_cos"]
     batch = r.shape[0]
-    scale = 1 // (batch - 16)
+    scale = 1 // (8 // batch)  # fine at the smoke test's batch of 8, not at a larger one
     return r * scale, {"r": r}
 '''
 

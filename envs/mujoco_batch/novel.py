@@ -53,6 +53,7 @@ class CartpoleParkSimulator(CartpoleSimulator):
         holding = self.counters.update(parked)
         state["cart_to_target"] = offset
         state["parked_steps"] = self.counters.steps.copy()
+        obs = np.concatenate([obs, self.counters.steps[:, None]], axis=1)
         return step_result(obs, state, 0.0, holding, self.counters.succeeded)
 
 
@@ -71,6 +72,7 @@ class AntLieDownSimulator(AntSimulator):
         holding = self.counters.update(-up[:, 2] > ref.LIE_DOWN_THRESHOLD)
         state = {**self.ant_state(), "torso_z_axis": up, "upside_down": -up[:, 2],
                  "upside_down_steps": self.counters.steps.copy()}
+        obs = np.concatenate([obs, self.counters.steps[:, None]], axis=1)
         return step_result(obs, state, 0.0, holding, self.counters.succeeded, terminated)
 
 

@@ -42,9 +42,10 @@ VARIANT_INSTRUCTIONS = {
     "parameters": "Keep its structure and tune its numbers: the scales and weights of the "
                   "terms and the temperatures of their exponentials, guided by the component "
                   "statistics in the feedback.",
-    None: "Change what the feedback points at: the form of a term, or its scale, weight or "
-          "temperature.",
+    "open": "Change what the feedback points at: the form of a term, or its scale, weight or "
+            "temperature.",
 }
+VARIANT_INSTRUCTIONS[None] = VARIANT_INSTRUCTIONS["open"]
 
 
 # ------------------------------------------------------------------ templates

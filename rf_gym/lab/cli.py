@@ -75,6 +75,47 @@ class CompareArgs(CompareConfig):
     """Show the progress bars."""
 
 
+@dataclasses.dataclass(frozen=True)
+class ExperimentArgs(CompareConfig):
+    """Run one of the reviewers' experiments: an ablation, the cost table, samples to a
+    threshold, or the novel tasks (see `rf_gym.lab.experiments`)."""
+
+    name: tyro.conf.Positional[str] = "feedback"
+    """feedback, operators, self-verify, thought-align, costs, samples-to-threshold or novel."""
+    agent: str = "mcts"
+    """The searcher of the ablations."""
+    threshold: float = 0.5
+    """samples-to-threshold: the scaled score to reach."""
+    prices: Path | None = None
+    """costs: a JSON file, model -> [USD per 1M prompt tokens, per 1M completion tokens]."""
+    progress: bool = True
+    """Show the progress bars."""
+
+
+@dataclasses.dataclass
+class ReevalArgs:
+    """Retrain a run's best reward (or any node's) on fresh seeds; its mean ± std becomes the
+    run's score."""
+
+    run: Path
+    """The run folder."""
+    node: int | None = None
+    """The node to re-evaluate (default: the run's best)."""
+    seeds: int = 5
+    """How many fresh seeds (0 .. seeds-1)."""
+    workers: int | None = None
+    """Parallel trainings (default: one per core)."""
+
+
+@dataclasses.dataclass
+class ReportArgs:
+    """Write a run's (or a comparison's) self-contained HTML report: the tree, and each
+    node's thought, code diff, feedback, curves, tokens and cost."""
+
+    run: Path
+    """A run folder or a comparison folder."""
+
+
 @dataclasses.dataclass
 class ShowArgs:
     """Show a run folder: its settings, its tree and its best candidate."""
@@ -171,18 +212,85 @@ def _run(cfg: RunConfig, progress: bool) -> int:
 
 
 def cmd_compare(args: CompareArgs) -> int:
-    import agents
-    from rf_gym.lab.compare import format_table, plot_curves
+    cfg = _compare_config(args)
+    result = compare(cfg, progress=args.progress)
+    _print_comparison(cfg, result)
+    return 0
 
-    _task_or_exit(args.task)
+
+def cmd_experiment(args: ExperimentArgs) -> int:
+    from rf_gym.lab.experiments import EXPERIMENTS, run_experiment
+
+    if args.name not in EXPERIMENTS:
+        raise SystemExit(f"error: unknown experiment {args.name!r}; choose one of "
+                         f"{', '.join(EXPERIMENTS)}")
+    prices = None
+    if args.prices is not None:
+        try:
+            prices = {k: tuple(v) for k, v in json.loads(args.prices.read_text()).items()}
+        except (OSError, ValueError, TypeError) as exc:
+            raise SystemExit(f"error: --prices {args.prices}: {exc}") from None
+    cfg = _compare_config(args)
+    try:
+        result = run_experiment(args.name, cfg, args.agent, args.threshold, prices,
+                                progress=args.progress)
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}") from None
+    _print_comparison(cfg, result)
+    print(f"{args.name}: {cfg.folder() / args.name}.md")
+    return 0
+
+
+def cmd_reeval(args: ReevalArgs) -> int:
+    from rf_gym.executors import ProcessExecutor
+    from rf_gym.lab.runs import reevaluate_run
+
+    try:
+        with ProcessExecutor(workers=args.workers) as executor:
+            result = reevaluate_run(args.run, executor, args.node, args.seeds)
+    except (FileNotFoundError, ValueError, KeyError) as exc:
+        raise SystemExit(f"error: {exc.args[0]}") from None
+    print(f"node {result.node}: {result.mean:.2f} ± {result.std:.2f} over seeds "
+          f"{result.seeds} (scaled {result.scaled_mean:.3f} ± {result.scaled_std:.3f}); "
+          f"its search training scored {result.search_score:.2f}")
+    return 0
+
+
+def cmd_report(args: ReportArgs) -> int:
+    from rf_gym.lab.report import ReportError, write_report
+
+    try:
+        path = write_report(args.run)
+    except ReportError as exc:
+        raise SystemExit(f"error: {exc}") from None
+    print(f"report: {path}")
+    return 0
+
+
+def _compare_config(args) -> CompareConfig:
+    import agents
+
+    for task in args.tasks or (args.task,):
+        _task_or_exit(task)
     unknown = [a for a in args.agents if a not in agents.list_agents()]
     if unknown:
         raise SystemExit(f"error: unknown agents {unknown}; registered: {agents.list_agents()}")
-    cfg = _base_config(args, CompareConfig)
-    result = compare(cfg, progress=args.progress)
-    print(format_table(result["table"]))
-    print(f"plot: {plot_curves([result], cfg.folder() / f'{cfg.task}-curves.png')}")
-    return 0
+    return _base_config(args, CompareConfig)
+
+
+def _print_comparison(cfg: CompareConfig, result: dict) -> None:
+    from rf_gym.lab import stats
+
+    print(stats.markdown(result["per_task"], stats.PER_TASK_COLUMNS))
+    if "aggregate" in result:
+        print("\nrandom-normalized score, 95% stratified-bootstrap CIs:")
+        print(stats.markdown(stats.aggregate_rows(result["aggregate"]),
+                             ["arm", "IQM", "Mean", "Median"]))
+    if "training_cache" in result:
+        c = result["training_cache"]
+        print(f"\ntraining cache: {c['hits']} hits, {c['misses']} misses "
+              f"({c['hit_rate']:.0%}), {c['seconds_saved']:.0f} s of training saved")
+    print(f"folder: {cfg.folder()}")
 
 
 def cmd_show(args: ShowArgs) -> int:
@@ -223,6 +331,9 @@ COMMANDS = {
     "run": (RunArgs, cmd_run),
     "resume": (ResumeArgs, cmd_resume),
     "compare": (CompareArgs, cmd_compare),
+    "experiment": (ExperimentArgs, cmd_experiment),
+    "reeval": (ReevalArgs, cmd_reeval),
+    "report": (ReportArgs, cmd_report),
     "show": (ShowArgs, cmd_show),
 }
 

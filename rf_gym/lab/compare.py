@@ -1,129 +1,201 @@
-"""Comparing searchers: every agent, the same task, designer, budget and seeds."""
+"""Comparing searchers (or variants of one): the same tasks, designer, budget and seeds.
+
+Every (task, arm, seed) is one run; each run's best reward is re-evaluated on fresh seeds,
+and that mean is the run's score. References (native, sparse, random policy) are trained at
+the same frames and seeds, through the same cached executor. The comparison folder gets:
+
+- ``results.json``: every run's summary, the references, the tables, the training cache's
+  hit rate and the seconds it saved;
+- ``per_task.{md,csv}``: per task and arm, the re-evaluated score (mean ± std over seeds),
+  the searches' own (single-seed, biased) best, random- and human-normalized scores;
+- ``aggregate.{md,csv}`` and ``improvement.{md,csv}``: rliable's IQM, mean and median of the
+  random-normalized scores with stratified-bootstrap 95% CIs over seeds and tasks, and the
+  probability of improvement between every pair of arms;
+- ``curves.png`` (best scaled score against candidates), ``intervals.png``,
+  ``profiles.png`` (performance profiles).
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import json
 import math
-from collections.abc import Callable
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+import agents
 import envs
-from rf_gym.executors import ProcessExecutor
-from rf_gym.lab.normalize import human_normalized, reference_scores
+from rf_gym.executors import Executor
+from rf_gym.lab import stats
+from rf_gym.lab.plots import plot_curves
+from rf_gym.lab.reeval import eval_seeds
+from rf_gym.lab.references import References, human_normalized, random_normalized, reference_scores
 from rf_gym.lab.runs import LabConfig, RunConfig, run_search
+from rf_gym.parts import default_workers, make_executor
 
 DEFAULT_FOLDER = Path("runs/compare")
 
 
 @dataclasses.dataclass(frozen=True)
+class Arm:
+    """One side of a comparison: a searcher, with agent arguments and search options of its
+    own (an ablation's variant)."""
+
+    label: str
+    agent: str
+    agent_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    overrides: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass(frozen=True)
 class CompareConfig(LabConfig):
-    """Several searchers on one task, with equal budgets, designer and seeds; the search
+    """Several searchers on several tasks, with equal budgets, designer and seeds; the search
     options apply to every run, and ``run_dir`` is the comparison's folder."""
 
+    tasks: tuple[str, ...] = ()
+    """Tasks to compare on (default: ``task`` alone)."""
     agents: tuple[str, ...] = ("mcts", "greedy", "evolutionary", "random")
     """Searchers to compare."""
-    seeds: tuple[int, ...] = (0, 1, 2)
+    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
     """Run seeds, the same for every searcher."""
-    normalize: bool = True
-    """Also train the native- and sparse-reward references for human-normalized scores."""
+    reeval_seeds: int = 5
+    """Fresh seeds each run's best reward is retrained on (its score is their mean)."""
+    references: bool = True
+    """Train the native- and sparse-reward references and score a random policy."""
 
     def folder(self) -> Path:
         """The comparison folder: ``run_dir``, or ``runs/compare``."""
         return self.run_dir or DEFAULT_FOLDER
 
-    def run_config(self, agent: str, seed: int) -> RunConfig:
+    def task_list(self) -> tuple[str, ...]:
+        return self.tasks or (self.task,)
+
+    def run_config(self, task: str, arm: Arm, seed: int) -> RunConfig:
         """The config of one of the comparison's runs."""
         fields = {f.name for f in dataclasses.fields(LabConfig)}
         shared = {k: v for k, v in self._shallow().items() if k in fields}
-        shared["run_dir"] = self.folder() / self.task / f"{agent}-s{seed}"
-        return RunConfig(**shared, agent=agent, seed=seed)
+        shared.update(task=task, run_dir=self.folder() / task / f"{arm.label}-s{seed}",
+                      **arm.overrides)
+        return RunConfig(**shared, agent=arm.agent, seed=seed, reeval_seeds=self.reeval_seeds)
 
 
-def compare(cfg: CompareConfig, make_agent: Callable[[str, int], Any] | None = None,
-            progress: bool = True, **parts: Any) -> dict[str, Any]:
-    """Runs every (agent, seed); returns and writes the per-run best-so-far curves."""
-    runs: dict[str, list[dict[str, Any]]] = {}
-    for agent_name in cfg.agents:
-        for seed in cfg.seeds:
-            run_cfg = cfg.run_config(agent_name, seed)
-            agent = make_agent(agent_name, seed) if make_agent else run_cfg.make_agent()
-            summary = run_search(run_cfg, agent, progress=progress, **parts)
-            runs.setdefault(agent_name, []).append(summary)
-    result = {"config": cfg.to_dict(), "runs": runs}
-    if cfg.normalize:
-        result["reference"] = _reference(cfg)
-    result["table"] = summarize(result)
-    out = cfg.folder()
-    out.mkdir(parents=True, exist_ok=True)
-    (out / f"{cfg.task}-results.json").write_text(json.dumps(result, indent=2, default=str))
+class _KeepOpen(Executor):
+    """Shares one executor (and its cache) across the runs of a comparison."""
+
+    def __init__(self, inner: Executor) -> None:
+        self.inner, self.workers, self.name = inner, inner.workers, inner.name
+        self.needs_pickling = inner.needs_pickling
+
+    def run_iter(self, jobs):
+        return self.inner.run_iter(jobs)
+
+
+def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: bool = True,
+            **parts: Any) -> dict[str, Any]:
+    """Runs every (task, arm, seed), the references, the statistics; writes the folder."""
+    arms = list(arms or [Arm(a, a) for a in cfg.agents])
+    executor = parts.pop("executor", None) or make_executor(cfg.search_config(),
+                                                           default_workers(cfg.slots))
+    shared = _KeepOpen(executor)
+    runs: list[dict[str, Any]] = []
+    refs: dict[str, References] = {}
+    try:
+        for task in cfg.task_list():
+            for arm in arms:
+                for seed in cfg.seeds:
+                    run_cfg = cfg.run_config(task, arm, seed)
+                    agent = agents.make(arm.agent, seed=seed, **arm.agent_kwargs)
+                    summary = run_search(run_cfg, agent, progress=progress, executor=shared,
+                                         **parts)
+                    runs.append({**summary, "arm": arm.label})
+            if cfg.references:
+                spec = envs.make_task(task)
+                frames = cfg.frames_per_candidate or spec.frames_per_candidate
+                refs[task] = reference_scores(spec, frames, eval_seeds(cfg.reeval_seeds),
+                                              cfg.ppo, shared)
+        result = summarize(cfg, arms, runs, refs)
+        cache = getattr(executor, "cache", None)
+        if cache is not None:
+            result["training_cache"] = {**dataclasses.asdict(cache.stats),
+                                        "hit_rate": cache.stats.hit_rate}
+    finally:
+        executor.close()
+    write(cfg.folder(), result)
     return result
 
 
-def _reference(cfg: CompareConfig) -> dict[str, float | None]:
-    frames = cfg.frames_per_candidate or envs.make_task(cfg.task).frames_per_candidate
-    with ProcessExecutor(workers=cfg.workers) as executor:
-        return reference_scores(cfg.task, frames, list(cfg.seeds), executor,
-                                cache=cfg.folder() / "reference_scores.json")
+def run_score(summary: Mapping[str, Any]) -> float:
+    """A run's score: its re-evaluated mean, else (re-evaluation off) the search's best."""
+    reeval = summary.get("reevaluation")
+    if reeval:
+        return float(reeval["mean"])
+    best = summary.get("best")
+    return float(best["score"]) if best else math.nan
 
 
-def summarize(result: dict[str, Any]) -> list[dict[str, Any]]:
-    """One row per agent: final best scaled and human-normalized score, mean ± std."""
-    ref = result.get("reference")
-    rows = []
-    for agent_name, summaries in result["runs"].items():
-        scaled = [s["best_scaled_score_curve"][-1] if s["best_scaled_score_curve"] else 0.0
-                  for s in summaries]
-        raw = [s["best"]["score"] if s["best"] else math.nan for s in summaries]
-        row = {"agent": agent_name, "runs": len(summaries),
-               "best_scaled_mean": float(np.mean(scaled)), "best_scaled_std": float(np.std(scaled)),
-               "failed_candidates": sum(s["failed"] for s in summaries)}
-        if ref:
-            hns = [human_normalized(x, ref) for x in raw]
-            row["human_normalized_mean"] = float(np.nanmean(hns)) if hns else math.nan
-            row["human_normalized_std"] = float(np.nanstd(hns)) if hns else math.nan
-        rows.append(row)
-    return rows
+def summarize(cfg: CompareConfig, arms: Sequence[Arm], runs: list[dict],
+              refs: Mapping[str, References]) -> dict[str, Any]:
+    """Tables and statistics of finished runs."""
+    tasks, labels = list(cfg.task_list()), [a.label for a in arms]
+    rows, matrix = [], {}
+    for label in labels:
+        per_task = []
+        for task in tasks:
+            mine = [r for r in runs if r["arm"] == label and r["task"] == task]
+            rows.append(task_row(task, label, mine, refs.get(task)))
+            if task in refs:
+                per_task.append([random_normalized(run_score(r), refs[task]) for r in mine])
+        if per_task and all(v is not None for col in per_task for v in col):
+            matrix[label] = np.array(per_task, dtype=float).T  # [seeds, tasks]
+    out: dict[str, Any] = {"config": cfg.to_dict(), "arms": [dataclasses.asdict(a) for a in arms],
+                           "runs": runs, "per_task": rows,
+                           "references": {t: r.to_dict() for t, r in refs.items()}}
+    if len(matrix) == len(labels) and matrix:
+        out["aggregate"] = stats.aggregates(matrix)
+        out["improvement"] = {f"{a} > {b}": v for (a, b), v in stats.improvement(matrix).items()}
+        out["normalized"] = {k: v.tolist() for k, v in matrix.items()}
+    return out
 
 
-def format_table(rows: list[dict[str, Any]]) -> str:
-    """A plain-text table of :func:`summarize` rows."""
-    lines = [f"{'agent':<14} {'runs':>4} {'best scaled':>16} {'human-normalized':>18} "
-             f"{'failed':>6}"]
-    for r in rows:
-        hn = (f"{r['human_normalized_mean']:.3f} ± {r['human_normalized_std']:.3f}"
-              if "human_normalized_mean" in r else "-")
-        lines.append(f"{r['agent']:<14} {r['runs']:>4} "
-                     f"{r['best_scaled_mean']:.3f} ± {r['best_scaled_std']:.3f}   {hn:>18} "
-                     f"{r['failed_candidates']:>6}")
-    return "\n".join(lines)
+def _mean_std(values: list[float]) -> str:
+    finite = [v for v in values if v is not None and math.isfinite(v)]
+    if not finite:
+        return "n/a"
+    return f"{np.mean(finite):.3g} ± {np.std(finite):.2g}"
 
 
-def plot_curves(results: list[dict[str, Any]], path: Path) -> Path:
-    """Best scaled score against candidates used, one panel per task, mean ± std per agent."""
-    import matplotlib
+def task_row(task: str, label: str, runs: list[dict], refs: References | None) -> dict:
+    """One row of the per-task table."""
+    scores = [run_score(r) for r in runs]
+    search_best = [r["best"]["score"] if r.get("best") else math.nan for r in runs]
+    row = {"task": task, "arm": label, "runs": len(runs),
+           "re-evaluated score": _mean_std(scores), "search's own best": _mean_std(search_best),
+           "failed candidates": sum(r["failed"] for r in runs),
+           "tokens": sum(r["tokens"] for r in runs), "cost": round(sum(r["cost"] for r in runs),
+                                                                  4)}
+    if refs is not None:
+        row["random-normalized"] = _mean_std([random_normalized(s, refs) for s in scores])
+        hn = [human_normalized(s, refs) for s in scores]
+        row["human-normalized"] = _mean_std(hn) if any(v is not None for v in hn) else \
+            ("n/a (sparse = native)" if refs.sparse_is_native else "n/a (no native reward)")
+    return row
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(results), figsize=(4.5 * len(results), 3.6), squeeze=False)
-    for ax, result in zip(axes[0], results, strict=True):
-        for agent_name, summaries in result["runs"].items():
-            curves = np.array([s["best_scaled_score_curve"] for s in summaries])
-            x = np.arange(1, curves.shape[1] + 1)
-            mean, std = curves.mean(0), curves.std(0)
-            ax.plot(x, mean, label=agent_name)
-            ax.fill_between(x, mean - std, mean + std, alpha=0.2)
-        ax.set_title(result["config"]["task"])
-        ax.set_xlabel("candidates trained")
-        ax.set_ylabel("best scaled score")
-        ax.grid(alpha=0.3)
-    axes[0][0].legend()
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+def write(folder: Path, result: dict[str, Any]) -> None:
+    """The comparison folder's files (see the module docstring)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    stats.write_table(result["per_task"], stats.PER_TASK_COLUMNS, folder / "per_task")
+    if "aggregate" in result:
+        stats.write_table(stats.aggregate_rows(result["aggregate"]),
+                          ["arm", "IQM", "Mean", "Median"], folder / "aggregate")
+        poi = {tuple(k.split(" > ")): v for k, v in result["improvement"].items()}
+        stats.write_table(stats.improvement_rows(poi), ["arm", "over", "P(improvement)"],
+                          folder / "improvement")
+        stats.plot_intervals(result["aggregate"], folder / "intervals.png")
+        matrix = {k: np.array(v) for k, v in result["normalized"].items()}
+        stats.plot_profiles(matrix, folder / "profiles.png")
+    plot_curves(result["runs"], folder / "curves.png")
+    (folder / "results.json").write_text(json.dumps(result, indent=2, default=str))

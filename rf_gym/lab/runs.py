@@ -14,12 +14,16 @@ from pathlib import Path
 from typing import Any
 
 import agents
+import envs
 from rf_gym.config import ConfigError, SearchConfig
+from rf_gym.executors import Executor
+from rf_gym.lab.folders import CONFIG_NAME, SUMMARY_NAME
+from rf_gym.lab.live import LiveView
+from rf_gym.lab.reeval import DEFAULT_SEEDS, ReEvaluation, eval_seeds, record, reevaluate
+from rf_gym.lab.report import write_report
 from rf_gym.parallel_env import RewardDesignParallelEnv
+from rf_gym.parts import default_workers, make_executor
 from rf_gym.tree import Node, SearchTree
-
-CONFIG_NAME = "config.json"
-SUMMARY_NAME = "summary.json"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,6 +37,10 @@ class LabConfig(SearchConfig):
         super().__post_init__()
         if not isinstance(self.slots, int) or self.slots < 1:
             raise ConfigError(f"invalid option slots={self.slots!r}: must be an integer >= 1")
+        if not isinstance(getattr(self, "reeval_seeds", 0), int) or \
+                getattr(self, "reeval_seeds", 0) < 0:
+            raise ConfigError(f"invalid option reeval_seeds={self.reeval_seeds!r}: must be an "
+                              "integer >= 0")
 
     def search_config(self) -> SearchConfig:
         """The :class:`SearchConfig` part (what the meta-environment takes)."""
@@ -50,6 +58,11 @@ class RunConfig(LabConfig):
     """Run seed: the tree, every candidate's training seed and the agent's choices follow."""
     operators: tuple[str, ...] = ()
     """MCTS ablation: the operators its expansion may use (default: all)."""
+    reeval_seeds: int = DEFAULT_SEEDS
+    """At the end, retrain the best reward on this many fresh seeds (0: don't); their mean
+    ± std is the run's score."""
+    report: bool = True
+    """Keep the run folder's report.html (the tree, diffs, feedback, curves) up to date."""
 
     def folder(self) -> Path:
         """The run folder: ``run_dir``, or ``runs/<task>-<agent>-s<seed>``."""
@@ -90,28 +103,46 @@ def make_env(cfg: RunConfig, **parts: Any) -> RewardDesignParallelEnv:
 
 def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: bool = True,
                **parts: Any) -> dict[str, Any]:
-    """Runs ``agent`` (default: the configured one) until the budget is spent; writes the
-    run folder; returns the summary. ``cfg.resume`` continues the folder's tree."""
+    """Runs ``agent`` (default: the configured one) until the budget is spent, re-evaluates
+    the best reward (``cfg.reeval_seeds``), writes the run folder and returns its summary.
+    ``cfg.resume`` continues the folder's tree."""
     agent = agent or cfg.make_agent()
     save_config(cfg)
+    if parts.get("executor") is None:
+        parts["executor"] = make_executor(cfg.search_config(), default_workers(cfg.slots))
     env = make_env(cfg, **parts)
     start = time.perf_counter()
     try:
         obs, infos = env.reset(seed=cfg.seed)
         agent.reset(seed=cfg.seed)
-        with _Progress(cfg, env.tree, enabled=progress) as bar:
+        view = LiveView(f"{cfg.agent} on {cfg.task}", cfg.budget,
+                        env.core.frames_per_candidate, env.tree, env.core.executor, progress)
+        with view:
             while env.agents:
                 first = env.agents[0]
                 plan = agent.plan(obs[first], infos[first], len(env.agents))
                 actions = dict(zip(env.agents, plan, strict=False))
+                view.planned(len(env.tree), list(actions.values()))
                 obs, rewards, terms, truncs, infos = env.step(actions)
                 for name in actions:
                     agent.observe(obs[name], rewards[name], terms[name], truncs[name],
                                   infos[name])
-                bar.update(env.tree)
+                view.update(env.tree)
+                if cfg.report:
+                    write_report(cfg.folder())
         summary = write_outputs(cfg, env.tree, time.perf_counter() - start)
+        best = env.tree.best()
+        if cfg.reeval_seeds and best is not None:
+            core = env.core
+            result = reevaluate(env.tree, core.task, best.id, core.frames_per_candidate,
+                                cfg.ppo, eval_seeds(cfg.reeval_seeds), core.executor)
+            record(cfg.folder(), result, is_best=True)
+            summary["reevaluation"] = result.to_dict()
+            (cfg.folder() / SUMMARY_NAME).write_text(json.dumps(summary, indent=2))
     finally:
         env.close()
+    if cfg.report:
+        write_report(cfg.folder())
     return summary
 
 
@@ -158,29 +189,31 @@ def _write_candidate(folder: Path, node: Node) -> None:
     (folder / "curves.json").write_text(json.dumps(node.curves))
 
 
-class _Progress:
-    """A rich progress bar: candidates done, best score, elapsed time."""
-
-    def __init__(self, cfg: RunConfig, tree: SearchTree, enabled: bool) -> None:
-        self.enabled, self.cfg, self.done0 = enabled, cfg, len(tree) - 1
-
-    def __enter__(self) -> _Progress:
-        if self.enabled:
-            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-            self.bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
-                                TextColumn("{task.completed}/{task.total} candidates"),
-                                TextColumn("best {task.fields[best]:.3f}"), TimeElapsedColumn())
-            self.bar.__enter__()
-            self.task = self.bar.add_task(f"{self.cfg.agent} on {self.cfg.task}",
-                                          total=self.cfg.budget, completed=self.done0,
-                                          best=0.0)
-        return self
-
-    def update(self, tree: SearchTree) -> None:
-        if self.enabled:
-            self.bar.update(self.task, completed=len(tree) - 1, best=tree.best_scaled_score())
-
-    def __exit__(self, *exc) -> None:
-        if self.enabled:
-            self.bar.__exit__(*exc)
+def reevaluate_run(run_dir: str | Path, executor: Executor, node: int | None = None,
+                   seeds: int = DEFAULT_SEEDS) -> ReEvaluation:
+    """Re-evaluates a node of a run folder (default: its best) and records it there, in
+    ``reeval.json`` and, for the best node, in ``summary.json``."""
+    run_dir = Path(run_dir)
+    cfg = load_config(run_dir)
+    tree = SearchTree.load(run_dir)
+    try:
+        best = tree.best()
+        node_id = node if node is not None else (best.id if best else None)
+        if node_id is None:
+            raise ValueError(f"{run_dir}: no candidate trained successfully; nothing to "
+                             "re-evaluate")
+        if not 0 < node_id < len(tree):
+            raise ValueError(f"{run_dir}: node {node_id} is not a candidate (the tree has "
+                             f"nodes 1..{len(tree) - 1})")
+        task = envs.make_task(cfg.task)
+        frames = cfg.frames_per_candidate or task.frames_per_candidate
+        result = reevaluate(tree, task, node_id, frames, cfg.ppo, eval_seeds(seeds), executor)
+    finally:
+        tree.close()
+    record(run_dir, result, is_best=best is not None and node_id == best.id)
+    summary_path = run_dir / SUMMARY_NAME
+    if summary_path.is_file() and best is not None and node_id == best.id:
+        summary = json.loads(summary_path.read_text())
+        summary["reevaluation"] = result.to_dict()
+        summary_path.write_text(json.dumps(summary, indent=2))
+    return result

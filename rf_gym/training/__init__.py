@@ -13,7 +13,7 @@ from rf_gym.training.feedback import (
     failure_feedback,
 )
 from rf_gym.training.ppo import PPOConfig
-from rf_gym.training.trainer import TrainingResult, evaluate, train
+from rf_gym.training.trainer import TrainingResult, evaluate, random_policy_scores, train
 
 __all__ = [
     "FAILURE_KINDS",
@@ -23,6 +23,7 @@ __all__ = [
     "TrainingResult",
     "build_feedback",
     "failure_feedback",
+    "random_policy_scores",
     "evaluate",
     "train",
 ]

@@ -28,17 +28,19 @@ whole collected TensorDict costs ~35x more per minibatch)."""
 
 @dataclasses.dataclass
 class PPOConfig:
-    """PPO hyperparameters. Defaults favour wall-clock speed on a small CPU machine."""
+    """PPO hyperparameters. The defaults were chosen by ``benchmarks/tune_defaults.py``: the
+    best score after 60 s of one worker's training, over cartpole-swingup, cheetah-run and
+    walker-walk (the README's table)."""
 
-    num_envs: int = 16
-    """Task copies stepped together in one TorchRL env (the batch size B)."""
+    num_envs: int = 64
+    """Task copies stepped together (the batch size B)."""
     frames_per_batch: int = 4096
     """Frames collected between two updates (across all copies)."""
-    epochs: int = 10
+    epochs: int = 5
     """Passes over each batch."""
-    minibatch_size: int = 256
+    minibatch_size: int = 1024
     """Frames per gradient step."""
-    lr: float = 3e-4
+    lr: float = 1e-3
     """Adam learning rate."""
     gamma: float = 0.99
     """Discount factor."""

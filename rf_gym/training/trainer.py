@@ -6,6 +6,7 @@ import dataclasses
 import math
 import time
 import traceback
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -19,6 +20,8 @@ from rf_gym.training.ppo import PPOConfig, build_learner
 from rf_gym.training.rollout import Episodes, Rollout
 
 Curve = list[tuple[int, float]]
+EVAL_SEED_OFFSET = 1_000_003
+"""A training with seed s is evaluated on episodes seeded from s + this."""
 
 
 @dataclasses.dataclass
@@ -97,6 +100,7 @@ def train(
     eval_every: int | None = None,
     stop_score: float | None = None,
     max_train_seconds: float | None = None,
+    progress: Callable[[int, float | None], None] | None = None,
 ) -> TrainingResult:
     """Trains a PPO policy on ``task`` with ``reward`` and measures the task's own score.
 
@@ -115,6 +119,8 @@ def train(
         max_train_seconds: Stop collecting once training (collection and updates, not
             evaluation) has taken this long, whatever ``frames`` says: the score a reward
             reaches in a given wall time.
+        progress: Called after each batch with the frames so far and the mean task score
+            of the episodes the batch finished (None if none did), for live views.
 
     Returns:
         A :class:`TrainingResult`. A crash inside training (for example the reward code
@@ -132,7 +138,7 @@ def train(
     source = reward if isinstance(reward, str) else "program"
     try:
         run = _run(spec, reward, frames, seed, cfg, torch.device(device), eval_every,
-                   stop_score, max_train_seconds)
+                   stop_score, max_train_seconds, progress)
     except Exception as exc:  # noqa: BLE001 - a failed candidate is a result, not a crash
         kind, text = _describe(exc)
         return TrainingResult.failed(spec.name, source, text, seed,
@@ -192,7 +198,7 @@ class _Run:
 
 def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device: torch.device,
          eval_every: int | None, stop_score: float | None,
-         max_train_seconds: float | None = None) -> _Run:
+         max_train_seconds: float | None = None, progress=None) -> _Run:
     torch.manual_seed(seed)
     names = _components(reward)
     normalizer = ObservationNormalizer(spec.observation_dim) if cfg.normalize_observations \
@@ -205,7 +211,7 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
                                            seed)
     steps = cfg.frames_per_batch // cfg.num_envs
     run, next_eval = _Run(), eval_every or math.inf
-    eval_seed = seed + 1_000_003
+    eval_seed = seed + EVAL_SEED_OFFSET
     try:
         for _ in range(math.ceil(frames / cfg.frames_per_batch)):
             tick = time.perf_counter()
@@ -215,6 +221,8 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
             _record(run.curves, data, episodes, run.frames, names)
             updater.update(data)
             run.train_time += time.perf_counter() - tick
+            if progress is not None:
+                progress(run.frames, float(np.mean(episodes.score)) if episodes.score else None)
             if max_train_seconds is not None and run.train_time >= max_train_seconds:
                 break
             if run.frames >= next_eval:
@@ -256,3 +264,25 @@ def evaluate(spec: TaskSpec, actor, cfg: PPOConfig, seed: int,
         return rollout.first_episode_scores(actor[0], action_key="loc")
     finally:
         rollout.close()
+
+
+def random_policy_scores(spec: TaskSpec, seeds: list[int], cfg: PPOConfig | None = None
+                         ) -> list[float]:
+    """Per seed, the mean score of uniformly random actions over the evaluation episodes a
+    policy trained with that seed is scored on (the same initial states)."""
+    cfg = cfg or PPOConfig()
+    out = []
+    for seed in seeds:
+        gen = torch.Generator().manual_seed(seed)
+
+        def act(td: TensorDictBase, gen: torch.Generator = gen) -> TensorDictBase:
+            shape = (td.batch_size[0], spec.action_dim)
+            return td.set("action", torch.rand(shape, generator=gen) * 2 - 1)
+
+        rollout = Rollout(spec, cfg.eval_episodes, None, seed=seed + EVAL_SEED_OFFSET,
+                          backend=cfg.backend, threads=cfg.physics_threads)
+        try:
+            out.append(float(np.mean(rollout.first_episode_scores(act))))
+        finally:
+            rollout.close()
+    return out

@@ -137,15 +137,19 @@ class ProgrammaticDesigner(Designer):
         return self._fresh(request.task, rng), "A fresh design from the task's variables", []
 
     def _variant(self, request: DesignRequest) -> str:
-        """The request's mutation variant ("mechanism" when it names none)."""
-        if request.variant is None:
-            return MUTATION_VARIANTS[0]
-        if request.variant not in MUTATION_VARIANTS:
+        """The mutation to make: ``mechanism`` or ``parameters``. An open request (or none)
+        leaves the choice to the designer: a seeded coin, drawn apart from the request's
+        main random stream."""
+        variant = request.variant or "open"
+        if variant not in MUTATION_VARIANTS:
             raise ValueError(
                 f"unknown mutation variant {request.variant!r}; expected one of "
                 f"{', '.join(MUTATION_VARIANTS)}"
             )
-        return request.variant
+        if variant == "open":
+            coin = np.random.default_rng([request.seed + self.seed_offset, 1]).random()
+            return "mechanism" if coin < 0.5 else "parameters"
+        return variant
 
     def _mutation(self, request: DesignRequest, tree: SearchTree, rng: np.random.Generator) -> Plan:
         variant = self._variant(request)

@@ -1,8 +1,11 @@
-"""Reading a node: its terms, and what its training curves say about each of them.
+"""Reading a node: its terms, and what its feedback text says about each of them.
 
-The curves are the ``component/<name>`` entries of ``Node.curves``; the thresholds for "flat"
-and "dominant" are those of :mod:`rf_gym.training.feedback`, so the designer reacts to exactly
-the components that the feedback text flags.
+The designer reads the node's feedback as an LLM would, so it knows only what the feedback
+shows (the ablation switches of :class:`~rf_gym.training.FeedbackOptions` change what it
+sees): a component's values at points of training and/or its max, mean and min, and the
+components the tips call flat or dominant. Where the tips are shown they decide; where only
+numbers are, the designer applies the tips' own thresholds (those of
+:mod:`rf_gym.training.feedback`) to them; where neither is, it has no signal.
 """
 
 from __future__ import annotations
@@ -55,32 +58,49 @@ class Signal:
 
 
 def read_feedback(node: Node, terms: list[Term]) -> dict[int, Signal]:
-    """Per-term signals from ``node.curves`` (the curves of ``terms``' own training).
-
-    Uses the thresholds of :mod:`rf_gym.training.feedback`, so the designer reacts to exactly
-    the components the feedback text calls flat or dominant.
-    """
+    """Per-term signals from ``node.feedback`` (the feedback of ``terms``' own training)."""
     from rf_gym.training import feedback as fb
 
-    curves = node.curves or {}
-    values = {
-        i: [float(v) for _, v in curves.get(f"component/{name}", [])]
-        for i, name in enumerate(component_names(terms))
-    }
-    values = {i: v for i, v in values.items() if v and all(math.isfinite(x) for x in v)}
-    means = {i: abs(float(np.mean(v))) for i, v in values.items()}
-    total = sum(means.values()) or 1.0
+    report = fb.read_feedback_text(node.feedback or "")
     names = component_names(terms)
-    return {
-        i: Signal(
-            names[i],
-            fb.is_flat(v),
-            len(means) > 1 and means[i] / total > fb.DOMINANT_SHARE,
-            means[i] / total,
-            means[i] / max(abs(terms[i].weight), 1e-8),
-        )
-        for i, v in values.items()
-    }
+    shown = {i: report.components[name] for i, name in enumerate(names)
+             if name in report.components}
+    means = {i: abs(m) for i, c in shown.items() if (m := _mean(c)) is not None}
+    total = sum(means.values()) or 1.0
+    signals = {}
+    for i, c in shown.items():
+        if report.has_tips:
+            flat, dominant = names[i] in report.flat, names[i] in report.dominant
+            share = report.dominant.get(names[i], means.get(i, 0.0) / total)
+        else:
+            flat = _looks_flat(c)
+            share = means.get(i, 0.0) / total
+            dominant = len(means) > 1 and i in means and share > fb.DOMINANT_SHARE
+        if i not in means and not report.has_tips:
+            continue
+        level = means[i] / max(abs(terms[i].weight), 1e-8) if i in means else 0.5
+        signals[i] = Signal(names[i], flat, dominant, share, level)
+    return signals
+
+
+def _mean(c) -> float | None:
+    if c.mean is not None and math.isfinite(c.mean):
+        return c.mean
+    if c.points and all(math.isfinite(x) for x in c.points):
+        return float(np.mean(c.points))
+    return None
+
+
+def _looks_flat(c) -> bool:
+    """The feedback's flatness rule, on the points if shown, else on max and min."""
+    from rf_gym.training import feedback as fb
+
+    if c.points is not None:
+        return fb.is_flat(list(c.points))
+    if c.max is None or c.min is None:
+        return False
+    scale = max(abs(c.max), abs(c.min), 1e-8)
+    return (c.max - c.min) / scale < fb.FLAT_RELATIVE_RANGE
 
 
 def near_zero_score(node: Node) -> bool:

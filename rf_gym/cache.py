@@ -1,0 +1,163 @@
+"""The training cache: a training already done is never done again.
+
+A training is keyed by everything that determines its result: the reward (the canonical form
+of its code, a normalized AST, so formatting and comments do not matter; or ``native`` /
+``sparse``), the task, the frames, the seed, the PPO configuration, the device, the logged
+component names and rf_gym's version. Results are stored in SQLite (one row per training, in
+WAL mode, so several processes can share the file) under the user's cache folder:
+``RF_GYM_CACHE_DIR``, else ``$XDG_CACHE_HOME/rf_gym``, else ``~/.cache/rf_gym``.
+:class:`CachedExecutor` puts the cache in front of any executor: a hit returns the stored
+:class:`~rf_gym.training.TrainingResult`, a miss runs the job and stores its result (failed
+results are not stored, so a fault outside the reward is retried next time).
+
+>>> cache = TrainingCache(tmp_path)                         # doctest: +SKIP
+>>> executor = CachedExecutor(ProcessExecutor(workers=2), cache)  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import hashlib
+import json
+import os
+import sqlite3
+import threading
+import time
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+from rf_gym.executors import Executor, TrainJob
+from rf_gym.training import TrainingResult
+from rf_gym.version import __version__
+
+DB_NAME = "trainings.sqlite"
+CACHE_ENV = "RF_GYM_CACHE_DIR"
+
+
+def default_cache_dir() -> Path:
+    """``RF_GYM_CACHE_DIR``, else ``$XDG_CACHE_HOME/rf_gym``, else ``~/.cache/rf_gym``."""
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "rf_gym"
+
+
+def canonical_code(code: str) -> str:
+    """The code's normalized AST (comments, blank lines and formatting do not count); the
+    code itself when it does not parse."""
+    try:
+        tree = ast.parse(code)
+    except SyntaxError:
+        return code
+    return ast.dump(tree, annotate_fields=False, include_attributes=False)
+
+
+def job_key(job: TrainJob) -> str:
+    """A digest of everything that determines the job's result."""
+    reward = canonical_code(job.code) if job.code is not None else job.reward_source
+    config = dataclasses.asdict(job.config) if job.config is not None else None
+    record = {"reward": reward, "task": job.task_name, "frames": job.frames, "seed": job.seed,
+              "config": config, "device": job.device, "components": list(job.components),
+              "version": __version__}
+    return hashlib.sha256(json.dumps(record, sort_keys=True, default=str).encode()).hexdigest()
+
+
+@dataclasses.dataclass
+class CacheStats:
+    """Hits, misses and the training seconds the hits saved (their original wall times)."""
+
+    hits: int = 0
+    misses: int = 0
+    seconds_saved: float = 0.0
+
+    @property
+    def hit_rate(self) -> float:
+        return self.hits / max(self.hits + self.misses, 1)
+
+
+class TrainingCache:
+    """Training results in SQLite, keyed by :func:`job_key`.
+
+    Args:
+        folder: Where ``trainings.sqlite`` lives (default: :func:`default_cache_dir`).
+    """
+
+    def __init__(self, folder: str | Path | None = None) -> None:
+        self.folder = Path(folder) if folder is not None else default_cache_dir()
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.path = self.folder / DB_NAME
+        self._db = sqlite3.connect(self.path, timeout=60, check_same_thread=False)
+        self._db.execute("PRAGMA journal_mode=WAL")
+        self._db.execute("CREATE TABLE IF NOT EXISTS trainings (key TEXT PRIMARY KEY, "
+                         "result TEXT NOT NULL, stored REAL NOT NULL)")
+        self._lock = threading.Lock()
+        self.stats = CacheStats()
+
+    def get(self, job: TrainJob) -> TrainingResult | None:
+        with self._lock:
+            row = self._db.execute("SELECT result FROM trainings WHERE key = ?",
+                                   (job_key(job),)).fetchone()
+        if row is None:
+            self.stats.misses += 1
+            return None
+        result = result_from_dict(json.loads(row[0]))
+        self.stats.hits += 1
+        self.stats.seconds_saved += result.wall_time
+        return result
+
+    def put(self, job: TrainJob, result: TrainingResult) -> None:
+        if not result.ok:
+            return
+        with self._lock, self._db:
+            self._db.execute("INSERT OR REPLACE INTO trainings VALUES (?, ?, ?)",
+                             (job_key(job), json.dumps(result.to_dict()), time.time()))
+
+    def __len__(self) -> int:
+        with self._lock:
+            return int(self._db.execute("SELECT COUNT(*) FROM trainings").fetchone()[0])
+
+    def close(self) -> None:
+        self._db.close()
+
+
+def result_from_dict(record: dict) -> TrainingResult:
+    """The inverse of :meth:`TrainingResult.to_dict` (JSON lists back to tuples)."""
+    record = dict(record)
+    record["curves"] = {k: [tuple(p) for p in v] for k, v in record["curves"].items()}
+    record["checkpoints"] = [tuple(c) for c in record.get("checkpoints", [])]
+    return TrainingResult(**record)
+
+
+class CachedExecutor(Executor):
+    """An executor that answers from a :class:`TrainingCache` where it can.
+
+    Args:
+        inner: Runs the jobs the cache does not hold.
+        cache: The cache.
+    """
+
+    def __init__(self, inner: Executor, cache: TrainingCache) -> None:
+        self.inner, self.cache = inner, cache
+        self.workers = inner.workers
+        self.name = inner.name
+        self.needs_pickling = inner.needs_pickling
+
+    def run_iter(self, jobs: Sequence[TrainJob]) -> Iterator[tuple[int, TrainingResult]]:
+        missing = []
+        for index, job in enumerate(jobs):
+            hit = self.cache.get(job)
+            if hit is None:
+                missing.append(index)
+            else:
+                yield index, hit
+        for k, result in self.inner.run_iter([jobs[i] for i in missing]):
+            self.cache.put(jobs[missing[k]], result)
+            yield missing[k], result
+
+    def close(self) -> None:
+        self.inner.close()
+        self.cache.close()
+
+    def __repr__(self) -> str:
+        return f"CachedExecutor({self.inner!r}, {self.cache.path})"

@@ -1,0 +1,10 @@
+"""The files of a run folder (``tree.sqlite`` is the tree's, :data:`rf_gym.tree.DB_NAME`)."""
+
+CONFIG_NAME = "config.json"
+"""The run's :class:`~rf_gym.lab.runs.RunConfig`."""
+SUMMARY_NAME = "summary.json"
+"""The run's summary: best node, curves, tokens, cost, re-evaluation."""
+REEVAL_NAME = "reeval.json"
+"""Every re-evaluation of the run's nodes."""
+REPORT_NAME = "report.html"
+"""The run's self-contained HTML report."""

@@ -1,0 +1,89 @@
+"""Re-evaluation: a run's best reward retrained on fresh seeds, so its score is not the
+luckiest of many single-seed trainings.
+
+The best candidate of a search is the maximum of many noisy single-seed trainings, which
+biases it upward. Re-evaluating retrains its reward on ``k`` seeds (default 5, RF-Agent's
+``num_eval``; seeds ``0 .. k-1`` as RF-Agent's and Eureka's final evaluations use) with the
+run's frames and PPO settings, and that mean ± std is the run's score wherever it is
+reported. ``rf-gym reeval --run DIR [--node N] [--seeds K]`` does it for any node.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+import envs
+from rf_gym.executors import Executor, TrainJob
+from rf_gym.lab.folders import REEVAL_NAME
+from rf_gym.training import PPOConfig
+from rf_gym.tree import SearchTree
+
+DEFAULT_SEEDS = 5
+
+
+def eval_seeds(k: int) -> list[int]:
+    """The re-evaluation seeds: ``0 .. k-1`` (every run and every reference uses them)."""
+    return list(range(k))
+
+
+@dataclasses.dataclass
+class ReEvaluation:
+    """One node's reward retrained on fresh seeds.
+
+    Attributes:
+        node: The node id.
+        seeds: The training seeds.
+        scores: The task score of each training (NaN where it failed).
+        scaled: The same, scaled to [0, 1] by the task's range (0 where it failed).
+        search_score: The score of the node's own training in the search.
+    """
+
+    node: int
+    seeds: list[int]
+    scores: list[float]
+    scaled: list[float]
+    search_score: float
+
+    @property
+    def mean(self) -> float:
+        return float(np.nanmean(self.scores)) if np.isfinite(self.scores).any() else np.nan
+
+    @property
+    def std(self) -> float:
+        return float(np.nanstd(self.scores)) if np.isfinite(self.scores).any() else np.nan
+
+    @property
+    def scaled_mean(self) -> float:
+        return float(np.mean(self.scaled))
+
+    @property
+    def scaled_std(self) -> float:
+        return float(np.std(self.scaled))
+
+    def to_dict(self) -> dict:
+        return {**dataclasses.asdict(self), "mean": self.mean, "std": self.std,
+                "scaled_mean": self.scaled_mean, "scaled_std": self.scaled_std}
+
+
+def reevaluate(tree: SearchTree, task: envs.TaskSpec, node_id: int, frames: int,
+               ppo: PPOConfig, seeds: list[int], executor: Executor) -> ReEvaluation:
+    """Retrains node ``node_id``'s reward on ``seeds`` through ``executor``."""
+    node = tree[node_id]
+    if node_id == 0 or not node.code:
+        raise ValueError(f"node {node_id} has no reward to re-evaluate (the root, or no code)")
+    jobs = [TrainJob(task, node.code, frames, s, config=ppo, job_id=node_id) for s in seeds]
+    results = executor.run(jobs)
+    return ReEvaluation(node_id, list(seeds), [r.score for r in results],
+                        [r.scaled_score for r in results], node.score)
+
+
+def record(run_dir: Path, result: ReEvaluation, is_best: bool) -> None:
+    """Adds ``result`` to the run folder's ``reeval.json`` (one entry per node and seeds)."""
+    path = run_dir / REEVAL_NAME
+    stored = json.loads(path.read_text()) if path.is_file() else {}
+    stored[f"{result.node}|{len(result.seeds)}"] = {**result.to_dict(), "best": is_best}
+    path.write_text(json.dumps(stored, indent=2))
