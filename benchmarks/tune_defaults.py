@@ -55,9 +55,12 @@ CONFIGS = {
                                           minibatch_size=1024, epochs=3, lr=1e-3),
     "B128-8k-mb2048-e5-lr1e-3": PPOConfig(num_envs=128, frames_per_batch=8192,
                                           minibatch_size=2048, epochs=5, lr=1e-3),
+    "B64-4k-mb1024-e5-lr1e-3-anneal": PPOConfig(num_envs=64, frames_per_batch=4096,
+                                                minibatch_size=1024, epochs=5, lr=1e-3,
+                                                anneal_lr=True),
 }
 """Copies-frames per batch-minibatch-epochs; observation normalization and reward scaling are
-on unless the name ends in -raw."""
+on unless the name ends in -raw; -anneal decays the learning rate to 0."""
 
 
 def one(job: tuple[str, str, int, float, int]) -> dict:

@@ -42,6 +42,12 @@ class PPOConfig:
     """Frames per gradient step."""
     lr: float = 1e-3
     """Adam learning rate."""
+    anneal_lr: bool = False
+    """Decay the learning rate linearly to 0 over the training (its frames, or its time
+    budget when that binds first), as CleanRL's PPO does. Off by default: with 60-s
+    trainings it lowered the mean score on the three benchmark tasks (490 to 392 over two
+    seeds each; ``benchmarks/tune_defaults.py --configs
+    B64-4k-mb1024-e5-lr1e-3 B64-4k-mb1024-e5-lr1e-3-anneal``)."""
     gamma: float = 0.99
     """Discount factor."""
     gae_lambda: float = 0.95
@@ -167,27 +173,42 @@ class PPOUpdater:
         self.gen = torch.Generator().manual_seed(seed)
         self._terms = ["loss_objective", "loss_critic"] + (
             ["loss_entropy"] if cfg.entropy_coeff > 0 else [])
-        self._step = torch.compile(self._minibatch_step) if cfg.compile else \
-            self._minibatch_step
+        self._backward = torch.compile(self._loss_backward) if cfg.compile else \
+            self._loss_backward
 
-    def _minibatch_step(self, batch: TensorDictBase) -> torch.Tensor:
+    def _loss_backward(self, batch: TensorDictBase) -> torch.Tensor:
+        """The compiled part: the loss and its gradients (the optimizer step stays eager, so
+        an annealed learning rate never triggers a recompile)."""
         out = self.loss(batch)
         losses = torch.stack([out[k] for k in self._terms])
         losses.sum().backward()
+        return losses.detach()
+
+    def _step(self, batch: TensorDictBase) -> torch.Tensor:
+        losses = self._backward(batch)
         nn.utils.clip_grad_norm_(self.params, self.cfg.max_grad_norm)
         self.optim.step()
         self.optim.zero_grad(set_to_none=True)
-        return losses.detach()
+        return losses
 
     def reset(self, seed: int) -> None:
         """A fresh optimizer (moments and step counts zeroed in place, so a compiled step sees
-        the same state layout) and minibatch order, for a new training."""
+        the same state layout), learning rate and minibatch order, for a new training."""
+        for group in self.optim.param_groups:
+            group["lr"] = self.cfg.lr
         for state in self.optim.state.values():
             for value in state.values():
                 if torch.is_tensor(value):
                     value.zero_()
         self.optim.zero_grad(set_to_none=True)
         self.gen.manual_seed(seed)
+
+    def set_progress(self, fraction: float) -> None:
+        """With ``anneal_lr``, the learning rate for training ``fraction`` done."""
+        if self.cfg.anneal_lr:
+            lr = self.cfg.lr * max(1.0 - fraction, 0.0)
+            for group in self.optim.param_groups:
+                group["lr"] = lr
 
     def update(self, data: TensorDictBase) -> dict[str, float]:
         """GAE over the batch, then ``epochs`` passes of clipped-PPO minibatch steps."""
@@ -203,7 +224,8 @@ class PPOUpdater:
 
 _REUSABLE: dict[str, tuple[ProbabilisticActor, ValueOperator, PPOUpdater]] = {}
 _PER_TRAINING = ("num_envs", "frames_per_batch", "epochs", "eval_episodes", "backend",
-                 "physics_threads", "init_log_std", "normalize_observations", "scale_rewards")
+                 "physics_threads", "init_log_std", "normalize_observations", "scale_rewards",
+                 "lr", "anneal_lr", "max_grad_norm")
 """PPOConfig fields that do not change the compiled update."""
 
 

@@ -212,9 +212,13 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
     steps = cfg.frames_per_batch // cfg.num_envs
     run, next_eval = _Run(), eval_every or math.inf
     eval_seed = seed + EVAL_SEED_OFFSET
+    batches = math.ceil(frames / cfg.frames_per_batch)
     try:
-        for _ in range(math.ceil(frames / cfg.frames_per_batch)):
+        for k in range(batches):
             tick = time.perf_counter()
+            done = max(k / batches, run.train_time / max_train_seconds if max_train_seconds
+                       else 0.0)
+            updater.set_progress(done)
             data, episodes = rollout.collect(actor, steps)
             run.frames += data.numel()
             run.diverged += episodes.diverged
