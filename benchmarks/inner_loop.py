@@ -40,7 +40,7 @@ import sb3_reference as sb3  # noqa: E402
 
 import envs  # noqa: E402
 from rf_gym.training import BatchedTaskEnv, PPOConfig, train  # noqa: E402
-from rf_gym.training.ppo import make_actor_critic  # noqa: E402
+from rf_gym.training.ppo import GaussianSampler, make_actor_critic  # noqa: E402
 from rf_gym.training.rollout import Rollout  # noqa: E402
 
 TASKS = ("cartpole-swingup", "cheetah-run", "walker-walk")
@@ -66,27 +66,38 @@ def raw_fps(task: str, steps: int = 5000) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def physics_fps(task: str, copies: int, steps: int = 300) -> float:
+def physics_fps(task: str, copies: int, steps: int = 1000) -> float:
+    """``mujoco.batch`` alone: the copies reset to the task's initial states, then stepped
+    with fresh uniform random controls every control step, through the stage the task's
+    observations need (``mjSTAGE_VEL`` for dm-control's, as dm-control's own step computes),
+    and ``qpos`` read back."""
     sim = envs.make_simulator(envs.make_task(task), copies)
-    ctrl = np.random.default_rng(0).uniform(-1, 1, sim.ctrl.shape)
+    sim.reset(np.arange(copies), list(range(copies)))
+    controls = np.random.default_rng(0).uniform(-1, 1, (steps, *sim.ctrl.shape))
     qpos = sim.batch.bind("qpos")
     start = time.perf_counter()
-    for _ in range(steps):
+    for ctrl in controls:
         sim.ctrl[:] = ctrl
-        sim.batch.step(nstep=sim.substeps)
+        if sim.stage is None:
+            sim.batch.step(nstep=sim.substeps)
+        else:
+            sim.batch.step(nstep=sim.substeps, stage=sim.stage)
         qpos.copy()
-    return steps * copies / (time.perf_counter() - start)
+    fps = steps * copies / (time.perf_counter() - start)
+    sim.close()
+    return fps
 
 
 def collect_fps(task: str, cfg: PPOConfig, device: str, frames: int = 65536) -> float:
     spec = envs.make_task(task)
     rollout = Rollout(spec, cfg.num_envs, "native", seed=0, device=device)
     actor, _ = make_actor_critic(spec.observation_dim, spec.action_dim, cfg, torch.device(device))
+    sampler = GaussianSampler(actor)  # what the trainer collects with
     steps = cfg.frames_per_batch // cfg.num_envs
-    rollout.collect(actor, steps)
+    rollout.collect(sampler, steps)
     start, done = time.perf_counter(), 0
     while done < frames:
-        done += rollout.collect(actor, steps)[0].numel()
+        done += rollout.collect(sampler, steps)[0].numel()
     return done / (time.perf_counter() - start)
 
 
@@ -143,9 +154,11 @@ def bench(task: str, seeds: list[int], quick: bool, device: str) -> dict:
     cfg = PPOConfig()
     out: dict = {"task": task, "copies": cfg.num_envs}
     out["raw_fps"] = raw_fps(task)
-    out["physics_fps"] = physics_fps(task, cfg.num_envs)
-    out["collect_fps"] = collect_fps(task, cfg, device)
-    out["collector_fps"] = collector_fps(task, cfg)
+    trials = [(physics_fps(task, cfg.num_envs), collect_fps(task, cfg, device),
+               collector_fps(task, cfg)) for _ in range(1 if quick else 3)]
+    # interleaved, so that the machine's drift hits all three alike; medians
+    out["physics_fps"], out["collect_fps"], out["collector_fps"] = (
+        float(np.median(column)) for column in zip(*trials))
     out["memory_kib_per_copy"] = memory_per_copy(task)
     matched_frames = 32768 if quick else 102400
     rf = [train(task, "native", frames=matched_frames, seed=s, config=MATCHED, device=device)

@@ -138,3 +138,30 @@ def test_training_on_either_simulator_backend_is_the_same(task):
     assert runs[0].ok and runs[1].ok, (runs[0].error, runs[1].error)
     assert runs[0].eval_scores == runs[1].eval_scores
     assert runs[0].curves == runs[1].curves
+
+
+@pytest.mark.parametrize("activation", ["tanh", "relu", "elu"])
+def test_collection_sampler_draws_what_the_actor_draws(activation):
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from rf_gym.training.ppo import GaussianSampler, make_actor_critic
+
+    cfg = PPOConfig(activation=activation, hidden_sizes=(16, 8), init_log_std=-0.5)
+    actor, _ = make_actor_critic(5, 3, cfg, torch.device("cpu"))
+    sampler = GaussianSampler(actor)
+    assert sampler.layers is not None  # the fast path, not the module fallback
+    obs = torch.randn(32, 5)
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        torch.manual_seed(7)
+        td = actor(TensorDict({"observation": obs}, batch_size=[32]))
+        torch.manual_seed(7)
+        action, log_prob = sampler(obs)
+    assert torch.equal(action, td["action"])
+    torch.testing.assert_close(log_prob, td["action_log_prob"], rtol=0, atol=1e-6)
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        actor[0].module[0][0].weight.add_(1.0)  # it follows the actor's updated parameters
+        torch.manual_seed(7)
+        td = actor(TensorDict({"observation": obs}, batch_size=[32]))
+        torch.manual_seed(7)
+        assert torch.equal(sampler(obs)[0], td["action"])

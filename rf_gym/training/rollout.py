@@ -20,11 +20,13 @@ from collections.abc import Callable
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from envs import TaskSpec, make_simulator
 from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler
 
+Sampler = Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
 RewardFn = Callable[[dict[str, torch.Tensor], torch.Tensor], tuple[torch.Tensor, dict]]
 REWARD_SOURCES = ("native", "sparse")
 
@@ -87,10 +89,15 @@ class Rollout:
         self.sim.close()
 
     # -------------------------------------------------------------- collection
-    def collect(self, policy: Callable[[TensorDictBase], TensorDictBase], steps: int
+    def collect(self, policy: TensorDictModuleBase | Sampler, steps: int
                 ) -> tuple[TensorDict, Episodes]:
         """``steps`` steps of every copy with ``policy`` (sampling): a ``[B, steps]`` batch
-        with the keys GAE and ``ClipPPOLoss`` read, and the episodes that finished."""
+        with the keys GAE and ``ClipPPOLoss`` read, and the episodes that finished.
+
+        ``policy`` is a TorchRL policy module (writing ``action`` and ``action_log_prob``)
+        or a sampler ``obs -> (action, log_prob)`` such as
+        :class:`~rf_gym.training.ppo.GaussianSampler`."""
+        sample = _as_sampler(policy)
         b, dev = self.num_envs, self.device
         buf = _Buffer(b, steps, self.spec, len(self.component_names), dev)
         episodes = Episodes()
@@ -98,15 +105,14 @@ class Rollout:
         with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
             for t in range(steps):
                 obs = torch.from_numpy(self.obs).to(dev)
-                td = policy(TensorDict({"observation": obs}, batch_size=[b], device=dev))
-                action = td["action"]
+                action, log_prob = sample(obs)
                 clamped = action.clamp(-1.0, 1.0).cpu()
                 out = self.sim.step(clamped.numpy())
                 reward, comps = self._reward(out, clamped)
                 next_obs = self._observe(out.observation)
                 learned = reward.numpy() if self.scaler is None else \
                     self.scaler(reward.numpy().astype(np.float64), out.done)
-                buf.write(t, obs, action, td["action_log_prob"], out, next_obs, learned, comps)
+                buf.write(t, obs, action, log_prob, out, next_obs, learned, comps)
                 self._log(out, next_obs, reward, comps, episodes)
         episodes.diverged = self.sim.diverged_episodes - diverged_before
         return buf.tensordict(), episodes
@@ -170,6 +176,18 @@ class Rollout:
 
 
 _NONE = torch.zeros(0)
+
+
+def _as_sampler(policy: TensorDictModuleBase | Sampler) -> Sampler:
+    if not isinstance(policy, TensorDictModuleBase):
+        return policy
+
+    def sample(obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        td = policy(TensorDict({"observation": obs}, batch_size=obs.shape[:1],
+                               device=obs.device))
+        return td["action"], td["action_log_prob"]
+
+    return sample
 
 
 class _Buffer:

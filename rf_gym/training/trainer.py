@@ -16,7 +16,7 @@ from envs import TaskSpec, make_task
 from rf_gym.reward import RewardCodeError
 from rf_gym.training.feedback import FAILURE_KINDS, build_feedback
 from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler
-from rf_gym.training.ppo import PPOConfig, build_learner
+from rf_gym.training.ppo import GaussianSampler, PPOConfig, build_learner
 from rf_gym.training.rollout import Episodes, Rollout
 
 Curve = list[tuple[int, float]]
@@ -209,6 +209,7 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
                       scaler=scaler)
     actor, critic, updater = build_learner(spec.observation_dim, spec.action_dim, cfg, device,
                                            seed)
+    sampler = GaussianSampler(actor)
     steps = cfg.frames_per_batch // cfg.num_envs
     run, next_eval = _Run(), eval_every or math.inf
     eval_seed = seed + EVAL_SEED_OFFSET
@@ -219,7 +220,7 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
             done = max(k / batches, run.train_time / max_train_seconds if max_train_seconds
                        else 0.0)
             updater.set_progress(done)
-            data, episodes = rollout.collect(actor, steps)
+            data, episodes = rollout.collect(sampler, steps)
             run.frames += data.numel()
             run.diverged += episodes.diverged
             _record(run.curves, data, episodes, run.frames, names)
