@@ -158,7 +158,7 @@ def bench(task: str, seeds: list[int], quick: bool, device: str) -> dict:
                collector_fps(task, cfg)) for _ in range(1 if quick else 3)]
     # interleaved, so that the machine's drift hits all three alike; medians
     out["physics_fps"], out["collect_fps"], out["collector_fps"] = (
-        float(np.median(column)) for column in zip(*trials))
+        float(np.median(column)) for column in zip(*trials, strict=True))
     out["memory_kib_per_copy"] = memory_per_copy(task)
     matched_frames = 32768 if quick else 102400
     rf = [train(task, "native", frames=matched_frames, seed=s, config=MATCHED, device=device)

@@ -103,6 +103,7 @@ class AntInstance(GymMujocoInstance):
         return {
             "torso_height": scalar(qpos[2]),
             "torso_upright": scalar(quat_up_axis(qpos[3:7])[2]),
+            "torso_quat": qpos[[4, 5, 6, 3]].copy(),  # MuJoCo's (w, x, y, z) as (x, y, z, w)
             "forward_velocity": scalar(qvel[0]),
             "lateral_velocity": scalar(qvel[1]),
             "torso_xy": qpos[0:2].copy(),
@@ -128,6 +129,14 @@ def ant_variables(terminates: bool) -> dict[str, StateVariable]:
             (),
             "Cosine of the torso's tilt: 1 level with legs down, 0 on its "
             "side, -1 upside down (belly up).",
+            "",
+        ),
+        (
+            "torso_quat",
+            (4,),
+            "Torso orientation as a unit quaternion [x, y, z, w] (Isaac Gym's order; "
+            "[0, 0, 0, 1] is the starting orientation); use quat_rotate_inverse(torso_quat, v) "
+            "to express a world vector v in the torso's frame.",
             "",
         ),
         (
@@ -192,6 +201,7 @@ class HumanoidRun(GymMujocoInstance):
         return {
             "torso_height": scalar(qpos[2]),
             "torso_upright": scalar(quat_up_axis(qpos[3:7])[2]),
+            "torso_quat": qpos[[4, 5, 6, 3]].copy(),  # MuJoCo's (w, x, y, z) as (x, y, z, w)
             "forward_velocity": scalar(com_velocity[0]),
             "lateral_velocity": scalar(com_velocity[1]),
             "com_velocity": com_velocity.copy(),
@@ -252,6 +262,14 @@ SPECS: tuple[TaskSpec, ...] = (
                 "torso_upright",
                 (),
                 "Cosine of the torso's tilt from vertical: 1 upright, 0 lying, -1 upside down.",
+                "",
+            ),
+            (
+                "torso_quat",
+                (4,),
+                "Torso orientation as a unit quaternion [x, y, z, w] (Isaac Gym's order; "
+                "[0, 0, 0, 1] is the starting orientation); use quat_rotate_inverse(torso_quat, v) "
+                "to express a world vector v in the torso's frame.",
                 "",
             ),
             (

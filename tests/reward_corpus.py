@@ -354,3 +354,38 @@ CORPUS: list[tuple[str, str, str, LineSpec, str]] = [
     ),
     ("system_exit", _body("raise SystemExit(0)", _OK_RETURN), "runtime", 4, "SystemExit"),
 ]
+
+# --- what the LLM-style surfaces (random ops, rotation helpers, TorchScript forms, item
+# augmented assignment, star imports) must still refuse: sizes are capped, helpers are no door
+_NEW: list[tuple[str, tuple[str, ...], str, str]] = [
+    ("huge_rand", ("x = torch.rand(2 ** 30)",), "memory", "torch.rand"),
+    ("huge_randn_like", ("x = torch.randn(2 ** 15, 2 ** 15)",), "memory", "torch.randn"),
+    ("huge_randint", ("x = torch.randint(0, 9, (2 ** 15, 2 ** 15))",), "memory", "randint"),
+    ("huge_normal", ("x = torch.normal(0.0, 1.0, (2 ** 30,))",), "memory", "torch.normal"),
+    ("huge_randperm", ("x = torch.randperm(10 ** 9)",), "memory", "torch.randperm"),
+    ("huge_multinomial", ("x = torch.multinomial(torch.ones(8), 2 ** 25, True)",), "memory",
+     "multinomial"),
+    ("huge_empty", ("x = torch.empty(2 ** 30)",), "memory", "torch.zeros"),
+    ("huge_cdist", ("a = torch.zeros(5000, 3)", "x = torch.cdist(a, a)"), "memory", "cdist"),
+    ("torch_generator", ("g = torch.Generator()",), "forbidden", "torch.Generator"),
+    ("torch_seed", ("torch.seed()",), "forbidden", "torch.seed"),
+    ("torch_rng_state", ("s = torch.get_rng_state()",), "forbidden", "torch.get_rng_state"),
+    ("torch_random_module", ("torch.random.manual_seed(0)",), "forbidden", "torch.random"),
+    ("helper_globals", ("g = quat_mul.__globals__",), "forbidden", "__globals__"),
+    ("helper_code", ("c = get_euler_xyz.__code__",), "forbidden", "__code__"),
+    ("helper_module_attr", ("import isaacgym.torch_utils", "m = isaacgym.torch_utils.np"),
+     "forbidden", "isaacgym.torch_utils.np"),
+    ("isaacgym_gymapi", ("from isaacgym import gymapi",), "forbidden", "gymapi"),
+    ("isaacgym_gymtorch", ("import isaacgym.gymtorch",), "forbidden", "isaacgym.gymtorch"),
+    ("star_import_os", ("from os import *",), "forbidden", "'os'"),
+    ("aug_item_tuple", ("t = (1, 2)", "t[0] += 1"), "forbidden", "tuple"),
+    ("aug_item_module", ("torch.nn[0] += 1",), "runtime", "not subscriptable"),
+    ("jit_annotate_escape", ("x = torch.jit.annotate(int, ()).__class__",), "forbidden",
+     "__class__"),
+    ("tensor_storage_after_rand", ("x = torch.rand(4).untyped_storage()",), "forbidden",
+     "untyped_storage"),
+]
+CORPUS += [
+    (name, _body(*lines, _OK_RETURN), kind, 3 + len(lines), needle)
+    for name, lines, kind, needle in _NEW
+]

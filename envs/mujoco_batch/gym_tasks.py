@@ -91,6 +91,7 @@ class AntSimulator(GymMujocoSimulator):
         f = self.f
         return {"torso_height": f.qpos[:, 2].copy(),
                 "torso_upright": up_axis(f.qpos[:, 3:7])[:, 2],
+                "torso_quat": f.qpos[:, [4, 5, 6, 3]].copy(),
                 "forward_velocity": f.qvel[:, 0].copy(), "lateral_velocity": f.qvel[:, 1].copy(),
                 "torso_xy": f.qpos[:, 0:2].copy(), "torso_angular_velocity": f.qvel[:, 3:6].copy(),
                 "joint_positions": f.qpos[:, 7:15].copy(),
@@ -162,6 +163,7 @@ class HumanoidSimulator(GymMujocoSimulator):
         self.prev_com = com
         state = {"torso_height": f.qpos[:, 2].copy(),
                  "torso_upright": up_axis(f.qpos[:, 3:7])[:, 2],
+                 "torso_quat": f.qpos[:, [4, 5, 6, 3]].copy(),
                  "forward_velocity": com_velocity[:, 0].copy(),
                  "lateral_velocity": com_velocity[:, 1].copy(), "com_velocity": com_velocity,
                  "torso_angular_velocity": f.qvel[:, 3:6].copy(),

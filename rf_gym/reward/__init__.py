@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from rf_gym.reward.errors import KINDS, RewardCodeError
 from rf_gym.reward.guards import LOOP_BUDGET
-from rf_gym.reward.safe_torch import MAX_ELEMENTS
+from rf_gym.reward.limits import MAX_ELEMENTS
 from rf_gym.reward.sandbox import RewardProgram, compile_reward
 from rf_gym.reward.smoke import sample_inputs
 

@@ -3,7 +3,10 @@
 Three passes over the syntax tree, all before anything runs:
 
 1. :class:`_Prepare` strips type hints (they are never needed to run, and evaluating them
-   would need ``typing`` internals), drops ``from __future__`` imports and refuses classes.
+   would need ``typing`` internals), drops ``from __future__`` imports, spells out
+   ``from <sandboxed module> import *``, rewrites augmented assignment to an item or slice
+   (``r[mask] += 1.0``, which RestrictedPython refuses) into Python's own three steps, and
+   refuses classes.
 2. :class:`_StaticCheck` refuses imports other than torch/math/typing, attribute names that no
    whitelist allows (``x.numpy``, ``torch.load``, ``'{}'.format``), attribute assignment and
    unsafe builtins (``open``, ``globals``, ...), each with the line where it appears, even in
@@ -84,10 +87,12 @@ def _refuse(node: ast.AST, detail: str, lines: list[str]) -> RewardCodeError:
 
 
 class _Prepare(ast.NodeTransformer):
-    """Strips hints and ``__future__`` imports; refuses class definitions."""
+    """Strips hints and ``__future__`` imports, expands star imports of sandboxed modules,
+    rewrites item augmented assignment; refuses class definitions."""
 
     def __init__(self, lines: list[str]) -> None:
         self.lines = lines
+        self.rewrites = 0
 
     def visit_FunctionDef(self, node: ast.FunctionDef) -> ast.AST:
         args = node.args
@@ -106,10 +111,52 @@ class _Prepare(ast.NodeTransformer):
     def visit_ImportFrom(self, node: ast.ImportFrom) -> ast.AST:
         if node.module == "__future__":
             return ast.copy_location(ast.Pass(), node)
+        module = MODULES.get(node.module or "")
+        if module is not None and not node.level and [a.name for a in node.names] == ["*"]:
+            names = [ast.alias(name) for name in sorted(module.members) if name.isidentifier()]
+            return ast.copy_location(ast.ImportFrom(node.module, names, 0), node)
         return node
+
+    def visit_AugAssign(self, node: ast.AugAssign) -> ast.AST | list[ast.stmt]:
+        """``x[k] op= v`` as ``t = x; i = k; value = t[i]; value op= v; t[i] = value``:
+        ``x`` and ``k`` are evaluated once and the in-place operator is the one Python would
+        call, so a view (``x[:, 0] *= 2``) and a masked copy (``r[mask] += 1``) both behave
+        as in plain Python."""
+        self.generic_visit(node)
+        if not isinstance(node.target, ast.Subscript):
+            return node
+        self.rewrites += 1
+        tag = f"_rfaug{self.rewrites}"
+        target, key, value = (f"{tag}t", f"{tag}k", f"{tag}v")
+
+        def name(n: str, ctx: ast.expr_context) -> ast.Name:
+            return ast.Name(n, ctx())
+
+        def item(ctx: ast.expr_context) -> ast.Subscript:
+            return ast.Subscript(name(target, ast.Load), name(key, ast.Load), ctx())
+
+        steps = [
+            ast.Assign([name(target, ast.Store)], node.target.value),
+            ast.Assign([name(key, ast.Store)], _index_value(node.target.slice)),
+            ast.Assign([name(value, ast.Store)], item(ast.Load)),
+            ast.AugAssign(name(value, ast.Store), node.op, node.value),
+            ast.Assign([item(ast.Store)], name(value, ast.Load)),
+        ]
+        return [ast.copy_location(step, node) for step in steps]
 
     def visit_ClassDef(self, node: ast.ClassDef) -> ast.AST:
         raise _refuse(node, "class definitions are not allowed in reward code", self.lines)
+
+
+def _index_value(index: ast.expr) -> ast.expr:
+    """A subscript's index as an ordinary expression (``a:b`` becomes ``slice(a, b)``)."""
+    if isinstance(index, ast.Slice):
+        parts = [p if p is not None else ast.Constant(None)
+                 for p in (index.lower, index.upper, index.step)]
+        return ast.Call(ast.Name("slice", ast.Load()), parts, [])
+    if isinstance(index, ast.Tuple):
+        return ast.Tuple([_index_value(e) for e in index.elts], ast.Load())
+    return index
 
 
 class _StaticCheck(ast.NodeVisitor):

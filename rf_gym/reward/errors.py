@@ -25,6 +25,7 @@ KINDS = frozenset(
         "shape",  # an output of the wrong shape
         "nonfinite",  # an output with NaN or inf
         "dtype",  # an output that is not a numeric tensor
+        "components",  # component names that change from one call to the next
     }
 )
 

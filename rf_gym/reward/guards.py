@@ -32,6 +32,7 @@ from RestrictedPython.Guards import (
 )
 
 from rf_gym.reward.errors import RewardCodeError
+from rf_gym.reward.rotations import HELPERS
 from rf_gym.reward.safe_torch import (
     MODULES,
     TENSOR_ATTRIBUTES,
@@ -273,6 +274,9 @@ def guarded_import(
     module = MODULES.get(name)
     if level or module is None:
         raise RewardCodeError("forbidden", import_refusal(name))
+    for member in fromlist or ():
+        if member not in module.members:
+            raise RewardCodeError("forbidden", module.missing_message(member))
     return module if fromlist else MODULES[name.partition(".")[0]]
 
 
@@ -280,7 +284,9 @@ def import_refusal(name: str) -> str:
     """Why ``import name`` is refused."""
     return (
         f"import of '{name}' is not allowed: reward code may import only torch "
-        "(with torch.nn.functional) and math, and typing for hints"
+        "(with torch.nn.functional) and math, typing for hints, and the rotation helpers "
+        "(quat_mul, quat_rotate_inverse, ...) from isaacgym.torch_utils or "
+        "utils.torch_jit_utils"
     )
 
 
@@ -354,6 +360,7 @@ def make_globals(budget: LoopBudget) -> dict[str, Any]:
         "__name__": "reward_candidate",
         "torch": MODULES["torch"],  # DESIGN §5: torch and math are in scope without imports
         "math": MODULES["math"],
+        **HELPERS,  # quat_mul, quat_rotate_inverse, ... as Isaac Gym reward code calls them
         "_getattr_": guarded_getattr,
         "_getitem_": operator.getitem,
         "_getiter_": budget.iterate,

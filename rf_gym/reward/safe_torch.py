@@ -15,46 +15,17 @@ import difflib
 import functools
 import math
 import typing
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from typing import Any
 
 import torch
 import torch.nn.functional as torch_functional
 
 from rf_gym.reward.errors import RewardCodeError
-
-# Largest tensor (in elements) that one creation or repeat op may produce: 64 MiB of float32.
-MAX_ELEMENTS = 2**24
-
-
-def check_numel(numel: int, what: str) -> None:
-    """Raises a ``memory`` RewardCodeError if ``what`` would make more than MAX_ELEMENTS."""
-    if numel > MAX_ELEMENTS:
-        raise RewardCodeError(
-            "memory",
-            f"{what} would create a tensor of {numel:,} elements; "
-            f"the limit in reward code is {MAX_ELEMENTS:,}",
-        )
-
-
-def _dims(args: tuple, kwargs: dict, key: str = "size") -> Iterable[Any]:
-    if key in kwargs:
-        args = (kwargs[key],)
-    if len(args) == 1 and isinstance(args[0], (tuple, list)):
-        return args[0]
-    return args
-
-
-def _prod(dims: Iterable[Any]) -> int:
-    total = 1
-    for dim in dims:
-        try:
-            total *= max(int(dim), 0)
-        except (TypeError, ValueError, RuntimeError):
-            return 0  # not a size; torch reports the real error
-        if total > MAX_ELEMENTS:
-            return total
-    return total
+from rf_gym.reward.limits import check_numel, dims_of, prod
+from rf_gym.reward.random_ops import TENSOR_RANDOM, TORCH_RANDOM
+from rf_gym.reward.rotations import HELPERS
+from rf_gym.reward.scalars import scalar_tolerant
 
 
 def _sized(fn: Callable, name: str) -> Callable:
@@ -62,14 +33,14 @@ def _sized(fn: Callable, name: str) -> Callable:
 
     @functools.wraps(fn)
     def wrapper(*size: Any, **kwargs: Any) -> torch.Tensor:
-        check_numel(_prod(_dims(size, kwargs)), f"torch.{name}")
+        check_numel(prod(dims_of(size, kwargs)), f"torch.{name}")
         return fn(*size, **kwargs)
 
     return wrapper
 
 
 def _full(size: Any, *args: Any, **kwargs: Any) -> torch.Tensor:
-    check_numel(_prod(_dims((size,), {})), "torch.full")
+    check_numel(prod(dims_of((size,), {})), "torch.full")
     return torch.full(size, *args, **kwargs)
 
 
@@ -96,14 +67,14 @@ def _spaced(fn: Callable, name: str) -> Callable:
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> torch.Tensor:
         steps = kwargs.get("steps", args[2] if len(args) > 2 else 0)
-        check_numel(_prod((steps,)), f"torch.{name}")
+        check_numel(prod((steps,)), f"torch.{name}")
         return fn(*args, **kwargs)
 
     return wrapper
 
 
 def _eye(n: Any, m: Any = None, **kwargs: Any) -> torch.Tensor:
-    check_numel(_prod((n, n if m is None else m)), "torch.eye")
+    check_numel(prod((n, n if m is None else m)), "torch.eye")
     return torch.eye(n, **kwargs) if m is None else torch.eye(n, m, **kwargs)
 
 
@@ -121,13 +92,13 @@ def _product_of_sizes(fn: Callable, name: str) -> Callable:
 
 def tensor_repeat(t: torch.Tensor, *sizes: Any) -> torch.Tensor:
     """``t.repeat(*sizes)`` with a size check."""
-    check_numel(t.numel() * _prod(_dims(sizes, {})), "Tensor.repeat")
+    check_numel(t.numel() * prod(dims_of(sizes, {})), "Tensor.repeat")
     return t.repeat(*sizes)
 
 
 def tensor_tile(t: torch.Tensor, *dims: Any) -> torch.Tensor:
     """``t.tile(*dims)`` / ``torch.tile(t, dims)`` with a size check."""
-    check_numel(t.numel() * _prod(_dims(dims, {}, "dims")), "tile")
+    check_numel(t.numel() * prod(dims_of(dims, {}, "dims")), "tile")
     return t.tile(*dims)
 
 
@@ -137,7 +108,7 @@ def _expanded_numel(t: torch.Tensor, sizes: list[Any]) -> int:
         (t.shape[i - offset] if i >= offset else 1) if _is_minus_one(s) else s
         for i, s in enumerate(sizes)
     ]
-    return _prod(dims)
+    return prod(dims)
 
 
 def _is_minus_one(value: Any) -> bool:
@@ -149,12 +120,12 @@ def _is_minus_one(value: Any) -> bool:
 
 def tensor_expand(t: torch.Tensor, *sizes: Any) -> torch.Tensor:
     """``t.expand(*sizes)`` with a size check (the view is cheap, what follows is not)."""
-    check_numel(_expanded_numel(t, list(_dims(sizes, {}))), "Tensor.expand")
+    check_numel(_expanded_numel(t, list(dims_of(sizes, {}))), "Tensor.expand")
     return t.expand(*sizes)
 
 
 def _broadcast_to(t: torch.Tensor, size: Any) -> torch.Tensor:
-    check_numel(_expanded_numel(t, list(_dims((size,), {}))), "torch.broadcast_to")
+    check_numel(_expanded_numel(t, list(dims_of((size,), {}))), "torch.broadcast_to")
     return torch.broadcast_to(t, size)
 
 
@@ -167,13 +138,13 @@ def tensor_repeat_interleave(t: torch.Tensor, repeats: Any = None, *args: Any, *
         most = int(repeats.max()) if repeats.numel() else 0
     else:
         most = repeats
-    check_numel(t.numel() * _prod((most,)), "repeat_interleave")
+    check_numel(t.numel() * prod((most,)), "repeat_interleave")
     return t.repeat_interleave(repeats, *args, **kw)
 
 
 def _new_sized(method: str) -> Callable:
     def new(t: torch.Tensor, *size: Any, **kwargs: Any) -> torch.Tensor:
-        check_numel(_prod(_dims(size[:1] if method == "new_full" else size, kwargs)), method)
+        check_numel(prod(dims_of(size[:1] if method == "new_full" else size, kwargs)), method)
         return getattr(t, method)(*size, **kwargs)
 
     return new
@@ -182,6 +153,27 @@ def _new_sized(method: str) -> Callable:
 def jit_identity(obj: Any = None, *args: Any, **kwargs: Any) -> Any:
     """``torch.jit.script`` and friends: reward code runs eagerly, so they return their input."""
     return obj
+
+
+def jit_annotate(the_type: Any, value: Any) -> Any:
+    """``torch.jit.annotate(List[Tensor], [])``: the value (the type is for TorchScript)."""
+    return value
+
+
+def jit_false() -> bool:
+    """``torch.jit.is_scripting()`` / ``is_tracing()``: reward code is never scripted here."""
+    return False
+
+
+def _zeros_like(t: torch.Tensor, **kwargs: Any) -> torch.Tensor:
+    return torch.zeros_like(t, **kwargs)
+
+
+def _cdist(a: torch.Tensor, b: torch.Tensor, *args: Any, **kwargs: Any) -> torch.Tensor:
+    if isinstance(a, torch.Tensor) and isinstance(b, torch.Tensor) and a.ndim and b.ndim:
+        rows = a.numel() // max(a.shape[-1], 1)
+        check_numel(rows * (b.shape[-2] if b.ndim > 1 else 1), "torch.cdist")
+    return torch.cdist(a, b, *args, **kwargs)
 
 
 class _TensorMeta(type):
@@ -263,7 +255,8 @@ pow prod quantile rad2deg reciprocal relu remainder reshape roll round rsqrt sca
 scatter_add select sgn sigmoid sign sin sinc sinh softmax log_softmax sort split sqrt square
 squeeze stack std std_mean sub subtract sum swapaxes swapdims t take take_along_dim tan tanh
 tensor tensordot topk trace transpose tril triu true_divide trunc unbind unsqueeze var var_mean
-vstack where zeros_like finfo iinfo device no_grad get_default_dtype
+vstack where zeros_like finfo iinfo device no_grad get_default_dtype copysign isin
+bitwise_not bitwise_and bitwise_or bitwise_xor Size
 """
 _TORCH_CONSTANTS = """
 pi e inf nan float16 float32 float64 bfloat16 half float double int8 int16 int32 int64 uint8
@@ -307,6 +300,7 @@ TENSOR_CHECKED_METHODS: dict[str, Callable] = {
     "new_zeros": _new_sized("new_zeros"),
     "new_ones": _new_sized("new_ones"),
     "new_full": _new_sized("new_full"),
+    **TENSOR_RANDOM,
 }
 TENSOR_ATTRIBUTES = frozenset(_TENSOR_PLAIN.split()) | frozenset(TENSOR_CHECKED_METHODS)
 
@@ -322,6 +316,8 @@ def _torch_members() -> dict[str, Any]:
     members |= {n: _spaced(getattr(torch, n), n) for n in ("linspace", "logspace")}
     members |= {n: _product_of_sizes(getattr(torch, n), n) for n in ("outer", "kron")}
     members |= {"broadcast_to": _broadcast_to, "repeat_interleave": tensor_repeat_interleave}
+    members |= {"empty": members["zeros"], "empty_like": _zeros_like, "cdist": _cdist}
+    members |= scalar_tolerant(torch) | TORCH_RANDOM
     members["Tensor"] = Tensor
     return members
 
@@ -330,12 +326,33 @@ def _build_modules() -> dict[str, SafeModule]:
     functional = SafeModule("torch.nn.functional", _pick(torch_functional, _FUNCTIONAL))
     nn = SafeModule("torch.nn", {"functional": functional})
     linalg = SafeModule("torch.linalg", _pick(torch.linalg, _LINALG))
-    jit = SafeModule("torch.jit", {n: jit_identity for n in ("script", "ignore", "unused")})
+    jit = SafeModule("torch.jit", {n: jit_identity for n in ("script", "ignore", "unused",
+                                                             "export", "script_method")}
+                     | {"annotate": jit_annotate, "is_scripting": jit_false,
+                        "is_tracing": jit_false})
     torch_ns = SafeModule("torch", _torch_members() | {"nn": nn, "linalg": linalg, "jit": jit})
     math_ns = SafeModule("math", {n: getattr(math, n) for n in dir(math) if n[0] != "_"})
     typing_ns = SafeModule("typing", _pick(typing, _TYPING))
-    modules = [torch_ns, nn, functional, linalg, jit, math_ns, typing_ns]
+    modules = [torch_ns, nn, functional, linalg, jit, math_ns, typing_ns, *_helper_modules()]
     return {module.name: module for module in modules}
+
+
+HELPER_MODULES = ("isaacgym.torch_utils", "utils.torch_jit_utils",
+                  "isaacgymenvs.utils.torch_jit_utils")
+"""Where Isaac Gym code imports the rotation helpers from; each gives :data:`HELPERS`."""
+
+
+def _helper_modules() -> list[SafeModule]:
+    """The helper modules and the packages above them (``isaacgym``, ``utils``, ...)."""
+    made: dict[str, SafeModule] = {}
+    for dotted in HELPER_MODULES:
+        made[dotted] = SafeModule(dotted, HELPERS)
+        parts = dotted.split(".")
+        for depth in range(len(parts) - 1, 0, -1):
+            name, child = ".".join(parts[:depth]), ".".join(parts[:depth + 1])
+            members = made[name].members if name in made else {}
+            made[name] = SafeModule(name, members | {parts[depth]: made[child]})
+    return list(made.values())
 
 
 # Every module candidate code may import, by dotted name.

@@ -20,6 +20,7 @@ from rf_gym.reward.compiler import compile_candidate
 from rf_gym.reward.errors import FILENAME, RewardCodeError, from_exception
 from rf_gym.reward.guards import LoopBudget, LoopBudgetExceeded, StateView, make_globals
 from rf_gym.reward.outputs import coerce_outputs
+from rf_gym.reward.random_ops import RandomSource, drawing_from
 from rf_gym.reward.smoke import run_smoke_test
 
 ENTRY_POINT = "compute_reward"
@@ -64,14 +65,23 @@ class RewardProgram:
         self.component_names = tuple(component_names)
         self.source_lines = code.splitlines()
         self._budget = LoopBudget()
+        self._random = RandomSource()
         self._fn = self._instantiate()
+
+    def reseed(self, seed: int) -> None:
+        """Restarts the stream the program's random ops (``torch.rand``, ...) draw from.
+
+        The trainer calls it with the training seed, so a training is reproducible whatever
+        the reward draws, and the reward never touches torch's global generator."""
+        self._random.seed(seed)
 
     def _instantiate(self) -> Callable[..., Any]:
         namespace = make_globals(self._budget)
         code_object = _compile_cached(self.code)
         self._budget.reset()
         try:
-            exec(code_object, namespace)
+            with drawing_from(self._random):
+                exec(code_object, namespace)
         except (Exception, LoopBudgetExceeded) as exc:
             raise self._translate(exc) from None
         return check_signature(namespace.get(ENTRY_POINT), self.source_lines)
@@ -94,10 +104,18 @@ class RewardProgram:
         view = StateView({name: value.detach().clone() for name, value in state.items()})
         self._budget.reset()
         try:
-            out = self._fn(view, action.detach().clone())
-            return coerce_outputs(out, action.shape[0])
+            with drawing_from(self._random):
+                out = self._fn(view, action.detach().clone())
+            reward, components = coerce_outputs(out, action.shape[0])
         except (Exception, LoopBudgetExceeded) as exc:
             raise self._translate(exc) from None
+        if self.component_names and components.keys() != set(self.component_names):
+            raise RewardCodeError(
+                "components",
+                f"compute_reward returned the components {list(components)}, but its first "
+                f"call returned {list(self.component_names)}; it must return the same names "
+                "on every call")
+        return reward, components
 
     def _translate(self, exc: BaseException) -> RewardCodeError:
         if isinstance(exc, LoopBudgetExceeded):

@@ -200,6 +200,8 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
          eval_every: int | None, stop_score: float | None,
          max_train_seconds: float | None = None, progress=None) -> _Run:
     torch.manual_seed(seed)
+    if hasattr(reward, "reseed"):  # the reward's own random ops draw from the training seed
+        reward.reseed(seed)
     names = _components(reward)
     normalizer = ObservationNormalizer(spec.observation_dim) if cfg.normalize_observations \
         else None
