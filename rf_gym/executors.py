@@ -3,8 +3,10 @@
 An executor takes a batch of :class:`TrainJob` and returns one
 :class:`~rf_gym.training.TrainingResult` per job, in job order. A job that crashes, hangs
 past its time limit or exhausts its memory limit gives a failed result saying why; the other
-jobs go on. The meta-environment only calls :meth:`Executor.run_iter`, so a cluster
-executor (e.g. one built on Ray) plugs in by implementing that one method.
+jobs go on. The limits are the job's own (:class:`~rf_gym.training.TrainingLimits`): its
+wall time grows with its frames and its memory with its batch. The meta-environment only
+calls :meth:`Executor.run_iter`, so a cluster executor (e.g. one built on Ray) plugs in by
+implementing that one method.
 """
 
 from __future__ import annotations
@@ -18,13 +20,11 @@ from collections.abc import Callable, Iterator, Sequence
 from multiprocessing.connection import wait
 from typing import TYPE_CHECKING
 
-from rf_gym.training import PPOConfig, TrainingResult
+from rf_gym.training import DEFAULT_LIMITS, PPOConfig, TrainingLimits, TrainingResult
 
 if TYPE_CHECKING:
     from envs import TaskSpec
 
-DEFAULT_TIME_LIMIT_S = 1800.0
-DEFAULT_MEMORY_MB = 8192
 STARTUP_LIMIT_S = 300.0
 READY = "ready"
 PROGRESS = "progress"
@@ -46,6 +46,7 @@ class TrainJob:
         job_id: Caller's id (the node id), echoed in error messages.
         components: Reward component names found by the caller's smoke test (logged as
             curves); empty: found by a smoke test in the worker.
+        limits: How long and in how much memory the training may run.
     """
 
     task: str | TaskSpec
@@ -57,10 +58,21 @@ class TrainJob:
     device: str = "cpu"
     job_id: int = -1
     components: tuple[str, ...] = ()
+    limits: TrainingLimits = DEFAULT_LIMITS
 
     @property
     def task_name(self) -> str:
         return self.task if isinstance(self.task, str) else self.task.name
+
+    @property
+    def time_limit_s(self) -> float:
+        """Wall-time limit of this training."""
+        return self.limits.time_s(self.frames)
+
+    @property
+    def memory_limit_mb(self) -> int | None:
+        """Memory this training may allocate beyond its worker's size at the start (MiB)."""
+        return self.limits.memory_mb((self.config or PPOConfig()).frames_per_batch)
 
 
 TrainFn = Callable[[TrainJob], TrainingResult]
@@ -94,7 +106,7 @@ def run_job(job: TrainJob) -> TrainingResult:
         if job.components:
             reward.component_names = tuple(job.components)
     return train(task, reward, frames=job.frames, seed=job.seed, config=job.config,
-                 device=job.device,
+                 device=job.device, limits=job.limits,
                  progress=lambda frames, score: report_progress(job.job_id, frames, score))
 
 
@@ -168,16 +180,33 @@ class InlineExecutor(Executor):
             yield index, result
 
 
-def _worker_main(conn, memory_mb: int | None, train_fn: TrainFn) -> None:
-    """Worker loop: receive a job, run it (sending progress messages), send the result;
-    exits when the pipe closes."""
+def _address_space() -> int | None:
+    """This process's address-space size in bytes (None without ``/proc``)."""
+    try:
+        with open("/proc/self/statm") as statm:
+            return int(statm.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+    except OSError:
+        return None
+
+
+def _limit_memory(memory_mb: int | None) -> None:
+    """Caps the address space (soft ``RLIMIT_AS``) at its size now plus ``memory_mb``; None
+    lifts the cap. The hard limit is left alone, so the next job can raise it again."""
+    import resource
+
+    _, hard = resource.getrlimit(resource.RLIMIT_AS)
+    size = _address_space()
+    soft = hard if memory_mb is None or size is None else size + memory_mb * 2**20
+    if hard != resource.RLIM_INFINITY:
+        soft = min(soft, hard)
+    resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
+
+
+def _worker_main(conn, train_fn: TrainFn) -> None:
+    """Worker loop: receive a job, run it under its memory limit (sending progress
+    messages), send the result; exits when the pipe closes."""
     global _progress
     _progress = lambda job_id, frames, score: conn.send((PROGRESS, job_id, frames, score))  # noqa: E731
-    if memory_mb:
-        import resource
-
-        limit = memory_mb * 1024 * 1024
-        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
     os.environ.setdefault("MUJOCO_GL", "disable")
     import torch
 
@@ -192,12 +221,16 @@ def _worker_main(conn, memory_mb: int | None, train_fn: TrainFn) -> None:
             return
         start = time.perf_counter()
         try:
+            _limit_memory(job.memory_limit_mb)
             result = train_fn(job)
         except MemoryError:
-            result = failed_result(job, f"out of memory (worker limit {memory_mb} MB)",
-                                   time.perf_counter() - start, failure="memory")
+            result = failed_result(job, f"out of memory (limit {job.memory_limit_mb} MiB for "
+                                   f"a batch of {(job.config or PPOConfig()).frames_per_batch:,}"
+                                   " frames)", time.perf_counter() - start, failure="memory")
         except Exception as exc:  # noqa: BLE001 - reported to the parent as a failed result
             result = failed_result(job, f"training crashed: {exc!r}", time.perf_counter() - start)
+        finally:
+            _limit_memory(None)
         conn.send(result)
 
 
@@ -215,14 +248,15 @@ class _Worker:
 
 
 class ProcessExecutor(Executor):
-    """Trainings in persistent worker processes, each with a wall-time and a memory limit.
+    """Trainings in persistent worker processes, each under its job's time and memory limits.
 
     Args:
         workers: Concurrent trainings (default: the number of cores). Each training runs
             one collector in its worker with one torch thread, so ``workers`` is also the
             number of busy processes.
-        time_limit_s: Wall-clock limit per training; a job past it is killed and fails.
-        memory_mb: Address-space limit of each worker process (``RLIMIT_AS``); None: none.
+        limits: Replace every job's :class:`~rf_gym.training.TrainingLimits` (None: each
+            job's own). A job past its time limit is killed and fails; its memory limit caps
+            the worker's address space (``RLIMIT_AS``) while it runs.
         train_fn: What runs a job (with ``"spawn"``, a picklable module-level function).
         start_method: ``"fork"`` (default: instant start, and scripts need no
             ``if __name__ == "__main__"`` guard) or ``"spawn"`` (a fresh interpreter).
@@ -232,16 +266,14 @@ class ProcessExecutor(Executor):
 
     name = "process"
 
-    def __init__(self, workers: int | None = None, time_limit_s: float = DEFAULT_TIME_LIMIT_S,
-                 memory_mb: int | None = DEFAULT_MEMORY_MB, train_fn: TrainFn = run_job,
-                 start_method: str = "fork") -> None:
+    def __init__(self, workers: int | None = None, limits: TrainingLimits | None = None,
+                 train_fn: TrainFn = run_job, start_method: str = "fork") -> None:
         self.workers = workers or os.cpu_count() or 1
         if self.workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
-        if time_limit_s <= 0:
-            raise ValueError(f"time_limit_s must be > 0, got {time_limit_s}")
-        self.time_limit_s = time_limit_s
-        self.memory_mb = memory_mb
+        if limits is not None and not isinstance(limits, TrainingLimits):
+            raise TypeError(f"limits must be a TrainingLimits or None, got {limits!r}")
+        self.limits = limits
         self.train_fn = train_fn
         if start_method not in ("fork", "spawn", "forkserver"):
             raise ValueError(f"start_method must be 'fork', 'spawn' or 'forkserver', "
@@ -252,12 +284,14 @@ class ProcessExecutor(Executor):
     def _spawn(self) -> _Worker:
         parent, child = self._ctx.Pipe()
         proc = self._ctx.Process(target=_worker_main, daemon=True,
-                                 args=(child, self.memory_mb, self.train_fn))
+                                 args=(child, self.train_fn))
         proc.start()
         child.close()
         return _Worker(proc, parent)
 
     def run_iter(self, jobs: Sequence[TrainJob]) -> Iterator[tuple[int, TrainingResult]]:
+        if self.limits is not None:
+            jobs = [dataclasses.replace(job, limits=self.limits) for job in jobs]
         pending = list(range(len(jobs)))[::-1]
         while len(self._pool) < self.workers:
             self._pool.append(self._spawn())
@@ -291,10 +325,11 @@ class ProcessExecutor(Executor):
                     continue
                 results[worker.index] = message
                 worker.index = -1
-            elif elapsed > self.time_limit_s:
+            elif elapsed > job.time_limit_s + job.limits.grace_s:
                 results[worker.index] = failed_result(
-                    job, f"timed out after {self.time_limit_s:g} s (killed)", elapsed,
-                    failure="timeout")
+                    job, f"timed out: no result {elapsed:.0f} s after the start (the limit for "
+                    f"{job.frames:,} frames is {job.time_limit_s:g} s); the worker was killed",
+                    elapsed, failure="timeout")
                 self._replace(worker)
 
     def _receive(self, worker: _Worker) -> TrainingResult | None:

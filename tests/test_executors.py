@@ -6,6 +6,7 @@ import pytest
 from doubles import code_score, fake_train, scripted_train
 
 from rf_gym import InlineExecutor, ProcessExecutor, TrainJob
+from rf_gym.training import TrainingLimits
 
 
 def jobs(n):
@@ -28,12 +29,14 @@ def test_process_executor_parallel_results_in_job_order():
 def test_failures_become_failed_results_and_the_others_go_on():
     codes = ["good 0", "HANG", "good 1", "CRASH", "RAISE", "good 2"]
     batch = [TrainJob("cartpole-swingup", c, 100, seed=i, job_id=i) for i, c in enumerate(codes)]
-    with ProcessExecutor(workers=2, time_limit_s=4.0, memory_mb=None,
-                         train_fn=scripted_train) as ex:
+    limits = TrainingLimits(base_s=3.0, seconds_per_frame=0.01, grace_s=0.5,
+                            base_memory_mb=None)  # 100 frames: 4 s
+    with ProcessExecutor(workers=2, limits=limits, train_fn=scripted_train) as ex:
         results = ex.run(batch)
         after = ex.run(jobs(2))
     assert [r.ok for r in results] == [True, False, True, False, False, True]
-    assert "timed out after 4 s" in results[1].error
+    assert "the limit for 100 frames is 4 s" in results[1].error
+    assert 4.5 <= results[1].wall_time < 7.0
     assert "killed by signal 9" in results[3].error
     assert "injected error" in results[4].error
     assert results[5].scaled_score == code_score("good 2")
@@ -42,13 +45,19 @@ def test_failures_become_failed_results_and_the_others_go_on():
 
 def test_memory_limit_stops_a_hungry_training():
     job = TrainJob("cartpole-swingup", "EAT_MEMORY", 100, seed=0)
-    with ProcessExecutor(workers=1, memory_mb=3072, train_fn=scripted_train) as ex:
+    limits = TrainingLimits(base_memory_mb=1024, memory_kib_per_batch_frame=0)
+    with ProcessExecutor(workers=1, limits=limits, train_fn=scripted_train) as ex:
         (result,) = ex.run([job])
-    assert not result.ok and "out of memory" in result.error
+        (after,) = ex.run(jobs(1))  # the limit was the job's: the worker's next job runs
+    assert not result.ok and result.failure == "memory"
+    assert "out of memory (limit 1024 MiB" in result.error
+    assert after.ok
 
 
 def test_bad_arguments_are_refused():
     with pytest.raises(ValueError, match="workers must be >= 1"):
         ProcessExecutor(workers=-1)
-    with pytest.raises(ValueError, match="time_limit_s must be > 0"):
-        ProcessExecutor(time_limit_s=0)
+    with pytest.raises(ValueError, match="TrainingLimits.base_s must be > 0"):
+        TrainingLimits(base_s=0)
+    with pytest.raises(TypeError, match="limits must be a TrainingLimits"):
+        ProcessExecutor(limits=60)

@@ -12,14 +12,17 @@ from rf_gym.training.feedback import (
     build_feedback,
     failure_feedback,
 )
+from rf_gym.training.limits import DEFAULT_LIMITS, TrainingLimits
 from rf_gym.training.ppo import PPOConfig
 from rf_gym.training.trainer import TrainingResult, evaluate, random_policy_scores, train
 
 __all__ = [
     "FAILURE_KINDS",
     "BatchedTaskEnv",
+    "DEFAULT_LIMITS",
     "FeedbackOptions",
     "PPOConfig",
+    "TrainingLimits",
     "TrainingResult",
     "build_feedback",
     "failure_feedback",

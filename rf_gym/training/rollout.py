@@ -15,6 +15,7 @@ and component returns are logged.
 from __future__ import annotations
 
 import dataclasses
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -24,6 +25,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from envs import TaskSpec, make_simulator
+from rf_gym.training.limits import DEFAULT_LIMITS, TrainingLimits
 from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler
 
 Sampler = Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
@@ -57,13 +59,16 @@ class Rollout:
         threads: Threads of a batched simulator.
         normalizer: Normalizes observations as they arrive (None: raw observations).
         scaler: Scales the rewards PPO learns from (None: unscaled).
+        limits: Bounds one call of a reward program (``call_s``); the time all calls took
+            is kept in :attr:`reward_seconds` for the trainer's reward-time budget.
     """
 
     def __init__(self, spec: TaskSpec, num_envs: int, reward: str | RewardFn | None = "native",
                  component_names: tuple[str, ...] = (), seed: int = 0,
                  device: torch.device | str = "cpu", backend: str = "auto",
                  threads: int = 1, normalizer: ObservationNormalizer | None = None,
-                 scaler: ReturnScaler | None = None) -> None:
+                 scaler: ReturnScaler | None = None,
+                 limits: TrainingLimits = DEFAULT_LIMITS) -> None:
         if isinstance(reward, str) and reward not in REWARD_SOURCES:
             raise ValueError(f"reward must be one of {REWARD_SOURCES} or a program, "
                              f"got {reward!r}")
@@ -73,7 +78,8 @@ class Rollout:
         self.sim = make_simulator(spec, num_envs, backend=backend, threads=threads)
         self._seeds = np.random.SeedSequence(seed)
         self._sums = np.zeros((num_envs, 3 + len(self.component_names)))
-        self.normalizer, self.scaler = normalizer, scaler
+        self.normalizer, self.scaler, self.limits = normalizer, scaler, limits
+        self.reward_seconds, self.frames_done = 0.0, 0
         self.obs = self._observe(self.sim.reset(np.arange(num_envs), self._next_seeds(num_envs)))
 
     def _observe(self, raw: np.ndarray) -> np.ndarray:
@@ -108,6 +114,7 @@ class Rollout:
                 action, log_prob = sample(obs)
                 clamped = action.clamp(-1.0, 1.0).cpu()
                 out = self.sim.step(clamped.numpy())
+                self.frames_done += b
                 reward, comps = self._reward(out, clamped)
                 next_obs = self._observe(out.observation)
                 learned = reward.numpy() if self.scaler is None else \
@@ -124,7 +131,11 @@ class Rollout:
             return torch.from_numpy(out.sparse_reward.astype(np.float32)), _NONE
         state = {name: torch.from_numpy(value.astype(np.float32))
                  for name, value in out.state.items()}
+        tick = time.perf_counter()
         reward, comps = self.reward(state, action)
+        seconds = time.perf_counter() - tick
+        self.reward_seconds += seconds
+        self.limits.check_call_time(seconds, self.num_envs)
         if not self.component_names:
             return reward.reshape(-1).float(), _NONE
         return reward.reshape(-1).float(), torch.stack(

@@ -15,6 +15,7 @@ from tensordict import TensorDictBase
 from envs import TaskSpec, make_task
 from rf_gym.reward import RewardCodeError
 from rf_gym.training.feedback import FAILURE_KINDS, build_feedback
+from rf_gym.training.limits import DEFAULT_LIMITS, TrainingLimits, TrainingTimeLimit
 from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler
 from rf_gym.training.ppo import GaussianSampler, PPOConfig, build_learner
 from rf_gym.training.rollout import Episodes, Rollout
@@ -101,6 +102,7 @@ def train(
     stop_score: float | None = None,
     max_train_seconds: float | None = None,
     progress: Callable[[int, float | None], None] | None = None,
+    limits: TrainingLimits | None = None,
 ) -> TrainingResult:
     """Trains a PPO policy on ``task`` with ``reward`` and measures the task's own score.
 
@@ -121,6 +123,8 @@ def train(
             reaches in a given wall time.
         progress: Called after each batch with the frames so far and the mean task score
             of the episodes the batch finished (None if none did), for live views.
+        limits: Wall time of the whole training (checked after each batch), and the reward
+            code's share of it (see :class:`~rf_gym.training.limits.TrainingLimits`).
 
     Returns:
         A :class:`TrainingResult`. A crash inside training (for example the reward code
@@ -138,7 +142,7 @@ def train(
     source = reward if isinstance(reward, str) else "program"
     try:
         run = _run(spec, reward, frames, seed, cfg, torch.device(device), eval_every,
-                   stop_score, max_train_seconds, progress)
+                   stop_score, max_train_seconds, progress, limits or DEFAULT_LIMITS)
     except Exception as exc:  # noqa: BLE001 - a failed candidate is a result, not a crash
         kind, text = _describe(exc)
         return TrainingResult.failed(spec.name, source, text, seed,
@@ -175,7 +179,10 @@ def _check_reward(reward, spec: TaskSpec) -> None:
 def _describe(exc: Exception) -> tuple[str, str]:
     """``(failure kind, message)`` of an exception raised inside a training."""
     if isinstance(exc, RewardCodeError):
-        return "reward_runtime", f"reward code failed during training: {exc}"
+        kind = "memory" if exc.kind == "memory" else "reward_runtime"
+        return kind, f"reward code failed during training: {exc}"
+    if isinstance(exc, TrainingTimeLimit):
+        return "timeout", str(exc)
     if isinstance(exc, MemoryError):
         return "memory", "out of memory during training"
     tail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
@@ -198,7 +205,9 @@ class _Run:
 
 def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device: torch.device,
          eval_every: int | None, stop_score: float | None,
-         max_train_seconds: float | None = None, progress=None) -> _Run:
+         max_train_seconds: float | None = None, progress=None,
+         limits: TrainingLimits = DEFAULT_LIMITS) -> _Run:
+    start, time_limit = time.perf_counter(), limits.time_s(frames)
     torch.manual_seed(seed)
     if hasattr(reward, "reseed"):  # the reward's own random ops draw from the training seed
         reward.reseed(seed)
@@ -208,7 +217,7 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
     scaler = ReturnScaler(cfg.num_envs, cfg.gamma) if cfg.scale_rewards else None
     rollout = Rollout(spec, cfg.num_envs, reward, names, seed=seed * 7919, device=device,
                       backend=cfg.backend, threads=cfg.physics_threads, normalizer=normalizer,
-                      scaler=scaler)
+                      scaler=scaler, limits=limits)
     actor, critic, updater = build_learner(spec.observation_dim, spec.action_dim, cfg, device,
                                            seed)
     sampler = GaussianSampler(actor)
@@ -228,6 +237,12 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
             _record(run.curves, data, episodes, run.frames, names)
             updater.update(data)
             run.train_time += time.perf_counter() - tick
+            if not isinstance(reward, str):
+                limits.check_reward_time(rollout.reward_seconds, run.train_time, run.frames)
+            if time.perf_counter() - start > time_limit:
+                raise TrainingTimeLimit(f"timed out: {run.frames:,} of {frames:,} frames after "
+                                        f"{time.perf_counter() - start:.0f} s (the limit for "
+                                        f"{frames:,} frames is {time_limit:g} s)")
             if progress is not None:
                 progress(run.frames, float(np.mean(episodes.score)) if episodes.score else None)
             if max_train_seconds is not None and run.train_time >= max_train_seconds:
@@ -238,6 +253,11 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
                 next_eval += eval_every
                 if stop_score is not None and run.checkpoints[-1][2] >= stop_score:
                     break
+    except RewardCodeError as exc:
+        if exc.kind == "timeout":
+            raise
+        raise RewardCodeError(exc.kind, f"{exc.detail} (in training, after "
+                              f"{rollout.frames_done:,} frames)", exc.lineno, exc.line) from None
     finally:
         rollout.close()
     run.scores = evaluate(spec, actor, cfg, eval_seed, device, normalizer)
