@@ -77,7 +77,25 @@ class Slow:
     then: Reply = dataclasses.field(default_factory=lambda: Reply(GOOD_REPLY))
 
 
-Behaviour = Reply | Status | Slow
+@dataclasses.dataclass
+class Broken:
+    """A 200 response that is not a usable completion.
+
+    ``kind``: ``"truncated"`` (the JSON body cut in half), ``"empty_choices"`` (valid JSON,
+    ``choices: []``), ``"huge"`` (a reply of ``size`` characters with no code in it) or
+    ``"stall"`` (headers and half the body, then silence for ``seconds``).
+    """
+
+    kind: str
+    size: int = 1_000_000
+    seconds: float = 30.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("truncated", "empty_choices", "huge", "stall"):
+            raise ValueError(f"unknown Broken kind {self.kind!r}")
+
+
+Behaviour = Reply | Status | Slow | Broken
 Responder = Callable[[dict[str, Any]], Behaviour]
 
 
@@ -173,7 +191,32 @@ def _handler_for(server: FakeLLMServer) -> type[BaseHTTPRequestHandler]:
                 error = {"error": {"message": behaviour.message, "type": "scripted"}}
                 self._send(behaviour.status, error, behaviour.headers)
                 return
+            if isinstance(behaviour, Broken):
+                self._send_broken(body, behaviour)
+                return
             self._send(200, _completion(server, body, behaviour))
+
+        def _send_broken(self, body: dict[str, Any], broken: Broken) -> None:
+            if broken.kind == "huge":
+                self._send(200, _completion(server, body, Reply("x" * broken.size)))
+                return
+            payload = _completion(server, body, Reply(GOOD_REPLY))
+            if broken.kind == "empty_choices":
+                self._send(200, {**payload, "choices": []})
+                return
+            data = json.dumps(payload).encode()
+            try:
+                self.send_response(200)
+                self.send_header("Content-Type", "application/json")
+                self.send_header("Content-Length", str(len(data)))
+                self.end_headers()
+                self.wfile.write(data[: len(data) // 2])
+                self.wfile.flush()
+                if broken.kind == "stall":
+                    server._stop.wait(broken.seconds)
+                self.close_connection = True
+            except (BrokenPipeError, ConnectionResetError):
+                pass
 
         def _send(self, status: int, payload: dict[str, Any],
                   headers: dict[str, str] | None = None) -> None:

@@ -10,6 +10,7 @@ imported when a backend is built, not when this module is.
 from __future__ import annotations
 
 import abc
+import collections
 import dataclasses
 import email.utils
 import hashlib
@@ -221,6 +222,11 @@ class OpenAIBackend(ChatBackend):
         prices: Model → (USD per 1M prompt tokens, per 1M completion tokens); default
             :data:`DEFAULT_PRICES`.
 
+    Attributes:
+        ledger: Every failure seen, by kind: ``timeout``, ``connection`` (refused, reset, a
+            body cut short), ``http_<status>`` and ``empty_choices`` (a 200 without a
+            choice), retried or not.
+
     Raises:
         ValueError: If neither a key nor a base URL is given (see :func:`resolve_endpoint`).
     """
@@ -244,6 +250,7 @@ class OpenAIBackend(ChatBackend):
         self._client = openai.OpenAI(base_url=self.base_url, api_key=key, timeout=timeout,
                                      max_retries=0)
         self._rng = random.Random()
+        self.ledger: collections.Counter[str] = collections.Counter()
 
     def complete(self, messages: Sequence[Message], **params: Any) -> ChatReply:
         request = self._request(messages, params)
@@ -253,6 +260,8 @@ class OpenAIBackend(ChatBackend):
             return self._replay(record)
         response = self._send(request)
         choices = getattr(response, "choices", None) or []
+        if not choices:
+            self.ledger["empty_choices"] += 1
         texts = tuple((c.message.content or "") if c.message else "" for c in choices) or ("",)
         usage = self._usage(request["model"], response)
         if self.cache is not None:
@@ -287,6 +296,7 @@ class OpenAIBackend(ChatBackend):
                 return self._client.chat.completions.create(**request)
             except self._openai.OpenAIError as exc:
                 status, retry_after = _status(exc), _retry_after(exc)
+                self.ledger[_failure_kind(exc, status, self._openai)] += 1
                 retryable = _retryable(exc, status, self._openai)
                 if not retryable or attempt + 1 == self.max_attempts:
                     raise self._failure(exc, status, attempt + 1, retryable) from exc
@@ -313,6 +323,16 @@ class OpenAIBackend(ChatBackend):
 def _status(exc: Exception) -> int | None:
     status = getattr(exc, "status_code", None)
     return status if isinstance(status, int) else None
+
+
+def _failure_kind(exc: Exception, status: int | None, openai: Any) -> str:
+    if status is not None:
+        return f"http_{status}"
+    if isinstance(exc, openai.APITimeoutError):
+        return "timeout"
+    if isinstance(exc, openai.APIConnectionError):
+        return "connection"
+    return type(exc).__name__
 
 
 def _retryable(exc: Exception, status: int | None, openai: Any) -> bool:

@@ -7,6 +7,7 @@ sandbox; a reply without usable code is answered with the error and asked again.
 
 from __future__ import annotations
 
+import collections
 import functools
 import math
 import os
@@ -27,6 +28,8 @@ if TYPE_CHECKING:
 
 MODEL_ENV = "RF_GYM_LLM_MODEL"
 ROOT_ID = 0
+MAX_REPLY_CHARS = 100_000
+"""A reply longer than this is refused unread (reward code is a few thousand characters)."""
 PYTHON_TAGS = frozenset({"", "python", "py", "python3", "py3"})
 CODE_START = ("def ", "import ", "from ", "@")
 DEFINES_REWARD = re.compile(r"^\s*def\s+compute_reward\s*\(", re.M)
@@ -303,6 +306,7 @@ class LLMDesigner(Designer):
         self.send_seed, self.max_feedback_chars = send_seed, max_feedback_chars
         self.total_usage = Usage()
         self._lock = threading.Lock()
+        self._ledger: collections.Counter[str] = collections.Counter()
 
     # -------------------------------------------------------------- operators
     def propose(self, request: DesignRequest, tree: SearchTree) -> Proposal:
@@ -319,8 +323,10 @@ class LLMDesigner(Designer):
             thought, code, error = self._read(reply.text, request.task)
             if error is None:
                 return Proposal(thought, code, usage, designer_data=self._meta(attempt))
-            messages += [_msg("assistant", reply.text), _msg("user", fill("code_error",
-                                                                          error=error))]
+            if not self._oversized(reply.text):
+                self._ledger["empty_reply" if not reply.text.strip() else "unusable_reply"] += 1
+            messages += [_msg("assistant", _clip(reply.text)),
+                         _msg("user", fill("code_error", error=error))]
         return self._failed(thought, code, usage, self.max_retries + 1,
                             f"no usable reward code after {self.max_retries + 1} replies; "
                             f"last problem: {error}")
@@ -334,6 +340,8 @@ class LLMDesigner(Designer):
         except LLMError as exc:
             _reraise_fatal(exc)
             return 0.0, Usage()
+        if self._oversized(reply.text):
+            return 0.0, reply.usage
         return parse_rating(reply.text), reply.usage
 
     def align(self, node: Node, task: TaskSpec, tree: SearchTree) -> tuple[str, Usage]:
@@ -345,10 +353,31 @@ class LLMDesigner(Designer):
         except LLMError as exc:
             _reraise_fatal(exc)
             return node.thought, Usage()
+        if self._oversized(reply.text):
+            return node.thought, reply.usage
         return extract_thought(reply.text) or node.thought, reply.usage
 
+    def _oversized(self, text: str) -> bool:
+        """Counts and refuses a reply longer than :data:`MAX_REPLY_CHARS`."""
+        if len(text) <= MAX_REPLY_CHARS:
+            return False
+        self._ledger["oversized_reply"] += 1
+        return True
+
     # -------------------------------------------------------------- helpers
+    @property
+    def ledger(self) -> collections.Counter[str]:
+        """Every failure of this designer's calls, by kind: the backend's transport
+        failures (``timeout``, ``http_429``, ...) and replies without usable code
+        (``empty_reply``, ``oversized_reply``, ``unusable_reply``), and calls that failed
+        for good (``failed_call``)."""
+        return self._ledger + getattr(self.backend, "ledger", collections.Counter())
+
     def _read(self, text: str, task: TaskSpec) -> tuple[str, str, str | None]:
+        if len(text) > MAX_REPLY_CHARS:
+            return "", "", (f"the reply was {len(text):,} characters long (limit "
+                            f"{MAX_REPLY_CHARS:,}); answer with one short thought and one code "
+                            "block")
         code = extract_code(text)
         thought = extract_thought(text)
         if code is None:
@@ -362,9 +391,13 @@ class LLMDesigner(Designer):
 
     def _chat(self, messages: Sequence[dict[str, str]], seed: int,
               temperature: float | None) -> ChatReply:
-        reply = self.backend.complete(
-            messages, model=self.model, temperature=temperature,
-            max_tokens=self.max_tokens, seed=seed if self.send_seed else None)
+        try:
+            reply = self.backend.complete(
+                messages, model=self.model, temperature=temperature,
+                max_tokens=self.max_tokens, seed=seed if self.send_seed else None)
+        except LLMError:
+            self._ledger["failed_call"] += 1  # for good: the backend's retries ran out
+            raise
         with self._lock:
             self.total_usage = self.total_usage + reply.usage
         return reply
@@ -378,6 +411,13 @@ class LLMDesigner(Designer):
 
     def __repr__(self) -> str:
         return f"LLMDesigner(model={self.model!r}, backend={self.backend!r})"
+
+
+def _clip(text: str, keep: int = 2000) -> str:
+    """A reply as it is sent back with the error: an oversized one cut to its start."""
+    if len(text) <= MAX_REPLY_CHARS:
+        return text
+    return text[:keep] + f"\n[... {len(text) - keep:,} more characters cut]"
 
 
 def _msg(role: str, content: str) -> dict[str, str]:

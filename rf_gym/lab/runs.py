@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -130,7 +131,8 @@ def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: b
                 view.update(env.tree)
                 if cfg.report:
                     write_report(cfg.folder())
-        summary = write_outputs(cfg, env.tree, time.perf_counter() - start)
+        summary = write_outputs(cfg, env.tree, time.perf_counter() - start,
+                                getattr(env.core.designer, "ledger", None))
         best = env.tree.best()
         if cfg.reeval_seeds and best is not None:
             core = env.core
@@ -146,8 +148,10 @@ def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: b
     return summary
 
 
-def write_outputs(cfg: RunConfig, tree: SearchTree, wall_time: float) -> dict[str, Any]:
-    """Per-candidate files and ``summary.json``."""
+def write_outputs(cfg: RunConfig, tree: SearchTree, wall_time: float,
+                  llm_failures: Mapping[str, int] | None = None) -> dict[str, Any]:
+    """Per-candidate files and ``summary.json`` (with the designer's failure ledger, this
+    session's, when it keeps one)."""
     root = cfg.folder()
     for node in tree.candidates:
         _write_candidate(root / "candidates" / f"{node.id:04d}", node)
@@ -163,6 +167,7 @@ def write_outputs(cfg: RunConfig, tree: SearchTree, wall_time: float) -> dict[st
         "tokens": sum(n.tokens for n in tree.candidates),
         "cost": sum(n.cost for n in tree.candidates),
         "wall_time_this_session": wall_time,
+        "llm_failures_this_session": dict(llm_failures or {}),
         "nodes": [{"id": n.id, "parent": n.parent, "operator": n.operator,
                    "status": n.status, "score": None if not n.ok else n.score,
                    "scaled_score": n.scaled_score} for n in tree.candidates],
