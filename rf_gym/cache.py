@@ -59,6 +59,9 @@ def job_key(job: TrainJob) -> str:
     config = dataclasses.asdict(job.config) if job.config is not None else None
     record = {"reward": reward, "task": job.task_name, "frames": job.frames, "seed": job.seed,
               "config": config, "device": job.device, "components": list(job.components),
+              **({"checkpoints": list(job.checkpoint_frames),
+                  "prune_below": [list(p) for p in job.prune_below]}
+                 if job.checkpoint_frames or job.prune_below else {}),
               "version": __version__}
     return hashlib.sha256(json.dumps(record, sort_keys=True, default=str).encode()).hexdigest()
 

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from rf_gym.training import FeedbackOptions, PPOConfig
+from rf_gym.training.pruning import MedianPruner
 
 DESIGNERS = ("programmatic", "llm")
 """Designer names a config may give (a :class:`~rf_gym.designers.Designer` instance may be
@@ -72,6 +73,14 @@ class SearchConfig:
     task, frames, seed and PPO settings); off for timing studies."""
     cache_dir: Path | None = None
     """The training cache's folder (default: RF_GYM_CACHE_DIR, else ~/.cache/rf_gym)."""
+    pruner: str = "none"
+    """Early stopping of hopeless candidates: `none` (every candidate trains to the end, as
+    in the papers) or `median` (stop a training at a checkpoint where its score trails the
+    median of earlier candidates there)."""
+    pruner_startup: int = 5
+    """With `median`: candidates that must have reached a checkpoint before any is stopped."""
+    pruner_checkpoints: int = 3
+    """With `median`: checkpoints per training, evenly spaced over its frames."""
     run_dir: Path | None = None
     """Folder for the SQLite tree (and the LLM response cache); none keeps it in memory."""
     resume: bool = False
@@ -108,6 +117,12 @@ class SearchConfig:
             if value is not None and not isinstance(value, Path):
                 object.__setattr__(self, name, Path(value))
 
+    def make_pruner(self) -> MedianPruner | None:
+        """The configured pruner, or None."""
+        if self.pruner == "none":
+            return None
+        return MedianPruner(self.pruner_startup, self.pruner_checkpoints)
+
     @property
     def steps_limit(self) -> int:
         """``max_steps``, or its default of 4 steps per candidate."""
@@ -138,6 +153,7 @@ class SearchConfig:
 
 
 DEFAULT_STEPS_PER_CANDIDATE = 4
+PRUNERS = ("none", "median")
 
 _NESTED: dict[str, type] = {"feedback": FeedbackOptions, "ppo": PPOConfig, "llm": LLMOptions}
 
@@ -177,6 +193,9 @@ _CHECKS = (
      "task's default"),
     ("executor", lambda v: isinstance(v, str) and bool(v), f"one of {', '.join(EXECUTORS)}"),
     ("workers", _optional_positive_int, "an integer >= 1, or None for one per core"),
+    ("pruner", lambda v: v in PRUNERS, f"one of {', '.join(PRUNERS)}"),
+    ("pruner_startup", _positive_int, "an integer >= 1"),
+    ("pruner_checkpoints", _positive_int, "an integer >= 1"),
     ("max_steps", _optional_positive_int, "an integer >= 1, or None for 4 x budget"),
     ("run_dir", lambda v: v is None or isinstance(v, (str, Path)), "a folder path or None"),
     ("cache_dir", lambda v: v is None or isinstance(v, (str, Path)), "a folder path or None"),

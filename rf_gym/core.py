@@ -24,6 +24,8 @@ from rf_gym.executors import Executor, TrainJob
 from rf_gym.parts import make_designer, make_executor, make_task, name_of
 from rf_gym.reward import RewardCodeError, compile_reward
 from rf_gym.training import TrainingResult, build_feedback, failure_feedback
+from rf_gym.training.pruning import checkpoint_scores
+from rf_gym.training.trainer import fit_config
 from rf_gym.tree import DB_NAME, ROOT, Node, SearchTree
 
 
@@ -289,8 +291,20 @@ class SearchCore:
                     seed=derive_seed(self.seed, node_id, 2))
         job = None if error else TrainJob(
             self.task, proposal.code, self.frames_per_candidate, node.seed,
-            config=self.config.ppo, job_id=node_id, components=components)
+            config=self.config.ppo, job_id=node_id, components=components,
+            **self._pruning())
         return _Draft(node, proposal, error, failure, job, context, start)
+
+    def _pruning(self) -> dict[str, tuple]:
+        """The pruner's checkpoints, and the thresholds the committed candidates set."""
+        pruner = self.config.make_pruner()
+        if pruner is None:
+            return {}
+        batch = fit_config(self.config.ppo, self.frames_per_candidate).frames_per_batch
+        checkpoints = pruner.checkpoint_frames(self.frames_per_candidate, batch)
+        history = (checkpoint_scores(n.curves) for n in self.tree.candidates if n.ok)
+        return {"checkpoint_frames": checkpoints,
+                "prune_below": pruner.thresholds(checkpoints, history)}
 
     def _compile(self, proposal: Proposal) -> tuple[tuple[str, ...], str | None, str | None]:
         """Smoke-tests the code here, so invalid code never reaches a worker; returns the
@@ -311,6 +325,7 @@ class SearchCore:
             node.failure = draft.failure or (result.failure if result else "training")
             node.feedback = failure_feedback(node.failure, node.error)
         else:
+            node.status = "pruned" if result.pruned is not None else "ok"
             node.score, node.scaled_score = result.score, result.scaled_score
             node.frames = result.frames
             node.curves = {k: [list(p) for p in v] for k, v in result.curves.items()}

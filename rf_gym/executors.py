@@ -47,6 +47,9 @@ class TrainJob:
         components: Reward component names found by the caller's smoke test (logged as
             curves); empty: found by a smoke test in the worker.
         limits: How long and in how much memory the training may run.
+        checkpoint_frames: Extra evaluations, for a pruner (see
+            :mod:`rf_gym.training.pruning`).
+        prune_below: ``(frames, threshold)``: stop at that checkpoint below the threshold.
     """
 
     task: str | TaskSpec
@@ -59,6 +62,8 @@ class TrainJob:
     job_id: int = -1
     components: tuple[str, ...] = ()
     limits: TrainingLimits = DEFAULT_LIMITS
+    checkpoint_frames: tuple[int, ...] = ()
+    prune_below: tuple[tuple[int, float], ...] = ()
 
     @property
     def task_name(self) -> str:
@@ -107,6 +112,7 @@ def run_job(job: TrainJob) -> TrainingResult:
             reward.component_names = tuple(job.components)
     return train(task, reward, frames=job.frames, seed=job.seed, config=job.config,
                  device=job.device, limits=job.limits,
+                 checkpoint_frames=job.checkpoint_frames, prune_below=job.prune_below,
                  progress=lambda frames, score: report_progress(job.job_id, frames, score))
 
 

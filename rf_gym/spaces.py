@@ -19,7 +19,7 @@ def observation_space(capacity: int, budget: int) -> spaces.Dict:
         "depth": spaces.Box(0, n, (n,), np.int64),
         "visits": spaces.Box(0, n, (n,), np.int64),
         "operator": spaces.Box(-1, n_ops - 1, (n,), np.int64),
-        "status": spaces.Box(0, 2, (n,), np.int8),
+        "status": spaces.Box(0, 3, (n,), np.int8),
         "self_verify": spaces.Box(-1.0, 1.0, (n,), np.float32),
         "budget_left": spaces.Box(0, budget, (1,), np.int64),
         "action_mask": spaces.Box(0, 1, (n_ops, n), np.int8),

@@ -23,8 +23,8 @@ NO_PARENT = -1
 ELITE_SIZE = 10
 DB_NAME = "tree.sqlite"
 
-STATUS_EMPTY, STATUS_OK, STATUS_FAILED = 0, 1, 2
-STATUS_CODES = {"ok": STATUS_OK, "failed": STATUS_FAILED}
+STATUS_EMPTY, STATUS_OK, STATUS_FAILED, STATUS_PRUNED = 0, 1, 2, 3
+STATUS_CODES = {"ok": STATUS_OK, "failed": STATUS_FAILED, "pruned": STATUS_PRUNED}
 
 
 @dataclasses.dataclass
@@ -41,7 +41,8 @@ class Node:
         code: The reward code.
         score: Task score of the trained policy (NaN if failed or root).
         scaled_score: ``score`` scaled to ``[0, 1]`` by the task's range (0 if failed).
-        status: ``"ok"`` or ``"failed"`` (the root is ``"ok"``).
+        status: ``"ok"``, ``"failed"`` or ``"pruned"`` (stopped early by a pruner: it has the
+            score of the checkpoint where it stopped); the root is ``"ok"``.
         error: Why it failed, or None.
         failure: What failed, for a failed node (a key of
             :data:`rf_gym.training.FAILURE_KINDS`), else None.
@@ -83,7 +84,12 @@ class Node:
 
     @property
     def ok(self) -> bool:
-        return self.status == "ok"
+        """Trained and scored: ``"ok"``, or ``"pruned"`` with its partial score."""
+        return self.status in ("ok", "pruned")
+
+    @property
+    def pruned(self) -> bool:
+        return self.status == "pruned"
 
     @property
     def tokens(self) -> int:
@@ -110,8 +116,9 @@ class Node:
 
 
 def best_of(nodes: Iterable[Node]) -> Node | None:
-    """The ok node with the highest scaled score (lowest id on ties), or None."""
-    ok = [n for n in nodes if n.ok]
+    """The fully trained node with the highest scaled score (lowest id on ties), or None:
+    a pruned node's partial score is not compared with finished trainings."""
+    ok = [n for n in nodes if n.ok and not n.pruned]
     return max(ok, key=lambda n: (n.scaled_score, -n.id)) if ok else None
 
 
@@ -252,7 +259,7 @@ class SearchTree:
         return [n for n in self.candidates if n.ok]
 
     def best(self) -> Node | None:
-        """The ok candidate with the highest scaled score (lowest id on ties), or None."""
+        """The fully trained candidate with the highest scaled score (lowest id on ties)."""
         return best_of(self.candidates)
 
     def best_scaled_score(self) -> float:

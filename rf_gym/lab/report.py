@@ -1,12 +1,13 @@
 """``rf-gym report``: one self-contained HTML file for a run or a comparison.
 
 A run's report draws its tree (nodes coloured by scaled score, failed ones hollow and red,
-operator and visits shown) and, for the selected node (``report.html#node=N``), its design
-thought, a unified diff of its code against its parent's (and against each partner's for a
-crossover), its code, feedback, training curves, tokens and cost. A comparison's report shows
-its tables (with the CIs), its plots and a link to each run's report. The CSS, the script
-and the plots are inline, so the file opens offline. A run still going on (or killed) gets a
-report of what is there, and while it runs the page reloads itself.
+pruned ones dashed, operator and visits shown) and, for the selected node
+(``report.html#node=N``), its design thought, a unified diff of its code against its
+parent's (and against each partner's for a crossover), its code, feedback, training curves,
+tokens and cost. A comparison's report shows its tables (with the CIs), its plots and a link
+to each run's report. The CSS, the script and the plots are inline, so the file opens
+offline. A run still going on (or killed) gets a report of what is there, and while it runs
+the page reloads itself.
 """
 
 from __future__ import annotations
@@ -82,8 +83,9 @@ def _run_body(folder: Path, tree: SearchTree, config: dict | None,
         head += (f'<div class="banner">This run is incomplete: {done} of {budget} candidates '
                  f"finished and it has no summary yet; it looks {state}.</div>")
     legend = ('<div class="legend">Colour: scaled score (dark 0 → yellow 1); hollow red: '
-              "failed. Labels: id, operator (I init, M mutation, X crossover, P path "
-              "reasoning, D different thought), visits. Click a node.</div>")
+              "failed; dashed brown: pruned (stopped early). Labels: id, operator (I init, "
+              "M mutation, X crossover, P path reasoning, D different thought), visits. Click "
+              "a node.</div>")
     body = (head + f'<main><div id="tree">{legend}{tree_svg(tree)}</div>'
             '<div id="panel"><p class="muted">Select a node.</p></div></main>')
     data = {"nodes": [_node_record(tree, n.id) for n in tree.candidates],
@@ -118,7 +120,8 @@ def _node_record(tree: SearchTree, node_id: int) -> dict:
             "depth": n.depth, "visits": tree.visits(n.id), "thought": n.thought, "code": n.code,
             "diff": _diff(parent_code, n.code, f"node {n.parent}", f"node {n.id}")
             if parent_code else "", "partner_diffs": partner_diffs,
-            "feedback": n.feedback, "curves": n.curves, "tokens": n.tokens, "cost": n.cost}
+            "feedback": n.feedback, "curves": n.curves, "tokens": n.tokens, "cost": n.cost,
+            "frames": n.frames}
 
 
 def tree_svg(tree: SearchTree) -> str:
@@ -151,7 +154,7 @@ def tree_svg(tree: SearchTree) -> str:
             parts.append(f'<rect x="{cx - 8:.1f}" y="{cy - 8:.1f}" width="16" height="16" '
                          'fill="#23304a"/>')
             continue
-        cls = "node" if n.ok else "node failed"
+        cls = "node pruned" if n.pruned else "node" if n.ok else "node failed"
         label = f"{n.id}{ABBREVIATIONS.get(n.operator, '?')}·{tree.visits(n.id)}"
         op = OPERATOR_INDEX.get(n.operator, -1)
         parts.append(f'<circle class="{cls}" data-id="{n.id}" data-op="{op}" cx="{cx:.1f}" '

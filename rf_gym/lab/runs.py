@@ -160,6 +160,8 @@ def write_outputs(cfg: RunConfig, tree: SearchTree, wall_time: float,
         "task": cfg.task, "agent": cfg.agent, "seed": cfg.seed, "budget": cfg.budget,
         "designer": cfg.designer, "candidates": len(tree) - 1,
         "failed": sum(1 for n in tree.candidates if not n.ok),
+        "pruned": sum(1 for n in tree.candidates if n.pruned),
+        "frames": sum(n.frames for n in tree.candidates),
         "best": None if best is None else {
             "id": best.id, "score": best.score, "scaled_score": best.scaled_score,
             "operator": best.operator, "thought": best.thought},

@@ -113,8 +113,15 @@ def build_feedback(result, options: FeedbackOptions | None = None) -> str:
                        ("episode_length", "episode length")):
         if key in curves:
             lines.append(_line(label, [v for _, v in curves[key]], opts))
-    lines.append(f"Final task score (deterministic evaluation, {len(result.eval_scores)} "
-                 f"episodes): {_fmt(result.score)} (scaled: {result.scaled_score:.3f})")
+    pruned = getattr(result, "pruned", None)
+    if pruned is not None:
+        lines.append(f"Training was stopped early, after {pruned[0]} frames: its task score "
+                     f"there, {_fmt(result.score)} (scaled: {result.scaled_score:.3f}, "
+                     f"deterministic evaluation, {len(result.eval_scores)} episodes), trailed "
+                     f"the median of the earlier candidates at that point ({_fmt(pruned[1])}).")
+    else:
+        lines.append(f"Final task score (deterministic evaluation, {len(result.eval_scores)} "
+                     f"episodes): {_fmt(result.score)} (scaled: {result.scaled_score:.3f})")
     if getattr(result, "diverged_episodes", 0):
         lines.append(f"The physics became unstable (NaN or diverging state) in "
                      f"{result.diverged_episodes} training episodes; each was ended there. "

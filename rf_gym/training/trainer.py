@@ -6,7 +6,7 @@ import dataclasses
 import math
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import torch
@@ -18,6 +18,7 @@ from rf_gym.training.feedback import FAILURE_KINDS, build_feedback
 from rf_gym.training.limits import DEFAULT_LIMITS, TrainingLimits, TrainingTimeLimit
 from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler
 from rf_gym.training.ppo import GaussianSampler, PPOConfig, build_learner
+from rf_gym.training.pruning import CHECKPOINT_CURVE
 from rf_gym.training.rollout import Episodes, Rollout
 
 Curve = list[tuple[int, float]]
@@ -49,6 +50,9 @@ class TrainingResult:
         failure: What failed (a key of :data:`~rf_gym.training.feedback.FAILURE_KINDS`),
             or None.
         diverged_episodes: Training episodes cut because the physics became invalid.
+        pruned: ``(frames, median)`` when the training was stopped early at that checkpoint
+            because its score trailed the earlier candidates' median there (``score`` is
+            then that checkpoint's); None when it ran to the end.
     """
 
     task: str
@@ -67,6 +71,7 @@ class TrainingResult:
     checkpoints: list[tuple[int, float, float]] = dataclasses.field(default_factory=list)
     failure: str | None = None
     diverged_episodes: int = 0
+    pruned: tuple[int, float] | None = None
 
     @classmethod
     def failed(cls, task: str, reward: str, error: str, seed: int, wall_time: float = 0.0,
@@ -103,6 +108,8 @@ def train(
     max_train_seconds: float | None = None,
     progress: Callable[[int, float | None], None] | None = None,
     limits: TrainingLimits | None = None,
+    checkpoint_frames: Sequence[int] = (),
+    prune_below: Sequence[tuple[int, float]] = (),
 ) -> TrainingResult:
     """Trains a PPO policy on ``task`` with ``reward`` and measures the task's own score.
 
@@ -125,6 +132,11 @@ def train(
             of the episodes the batch finished (None if none did), for live views.
         limits: Wall time of the whole training (checked after each batch), and the reward
             code's share of it (see :class:`~rf_gym.training.limits.TrainingLimits`).
+        checkpoint_frames: Also evaluate when training reaches each of these frame counts
+            (kept in ``checkpoints`` and in the ``checkpoint_score`` curve), for a pruner.
+        prune_below: ``(frames, threshold)``: stop at that checkpoint if its score is below
+            the threshold (see :mod:`rf_gym.training.pruning`); the result is then
+            ``pruned``, with the checkpoint's score.
 
     Returns:
         A :class:`TrainingResult`. A crash inside training (for example the reward code
@@ -141,8 +153,10 @@ def train(
     start = time.perf_counter()
     source = reward if isinstance(reward, str) else "program"
     try:
-        run = _run(spec, reward, frames, seed, cfg, torch.device(device), eval_every,
-                   stop_score, max_train_seconds, progress, limits or DEFAULT_LIMITS)
+        plan = _Plan(eval_every, stop_score, max_train_seconds, limits or DEFAULT_LIMITS,
+                     tuple(sorted(set(checkpoint_frames) | {f for f, _ in prune_below})),
+                     dict(prune_below))
+        run = _run(spec, reward, frames, seed, cfg, torch.device(device), plan, progress)
     except Exception as exc:  # noqa: BLE001 - a failed candidate is a result, not a crash
         kind, text = _describe(exc)
         return TrainingResult.failed(spec.name, source, text, seed,
@@ -151,7 +165,7 @@ def train(
     return TrainingResult(spec.name, source, True, score, spec.scale_score(score), run.scores,
                           run.curves, run.frames, time.perf_counter() - start, seed, None,
                           spec.score_name, run.train_time, run.checkpoints,
-                          diverged_episodes=run.diverged)
+                          diverged_episodes=run.diverged, pruned=run.pruned)
 
 
 def fit_config(cfg: PPOConfig, frames: int) -> PPOConfig:
@@ -201,12 +215,24 @@ class _Run:
     scores: list[float] = dataclasses.field(default_factory=list)
     checkpoints: list[tuple[int, float, float]] = dataclasses.field(default_factory=list)
     diverged: int = 0
+    pruned: tuple[int, float] | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class _Plan:
+    """When a training evaluates, stops or gives up, besides its frames."""
+
+    eval_every: int | None
+    stop_score: float | None
+    max_train_seconds: float | None
+    limits: TrainingLimits
+    checkpoint_frames: tuple[int, ...] = ()
+    prune_below: dict[int, float] = dataclasses.field(default_factory=dict)
 
 
 def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device: torch.device,
-         eval_every: int | None, stop_score: float | None,
-         max_train_seconds: float | None = None, progress=None,
-         limits: TrainingLimits = DEFAULT_LIMITS) -> _Run:
+         plan: _Plan, progress=None) -> _Run:
+    limits, max_train_seconds = plan.limits, plan.max_train_seconds
     start, time_limit = time.perf_counter(), limits.time_s(frames)
     torch.manual_seed(seed)
     if hasattr(reward, "reseed"):  # the reward's own random ops draw from the training seed
@@ -222,7 +248,8 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
                                            seed)
     sampler = GaussianSampler(actor)
     steps = cfg.frames_per_batch // cfg.num_envs
-    run, next_eval = _Run(), eval_every or math.inf
+    run, next_eval = _Run(), plan.eval_every or math.inf
+    checkpoints = set(plan.checkpoint_frames)
     eval_seed = seed + EVAL_SEED_OFFSET
     batches = math.ceil(frames / cfg.frames_per_batch)
     try:
@@ -247,12 +274,20 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
                 progress(run.frames, float(np.mean(episodes.score)) if episodes.score else None)
             if max_train_seconds is not None and run.train_time >= max_train_seconds:
                 break
-            if run.frames >= next_eval:
+            if run.frames >= next_eval or run.frames in checkpoints:
                 scores = evaluate(spec, actor, cfg, eval_seed, device, normalizer)
-                run.checkpoints.append((run.frames, run.train_time, float(np.mean(scores))))
-                next_eval += eval_every
-                if stop_score is not None and run.checkpoints[-1][2] >= stop_score:
-                    break
+                score = float(np.mean(scores))
+                run.checkpoints.append((run.frames, run.train_time, score))
+                if run.frames in checkpoints:
+                    run.curves.setdefault(CHECKPOINT_CURVE, []).append((run.frames, score))
+                    threshold = plan.prune_below.get(run.frames)
+                    if threshold is not None and score < threshold:
+                        run.pruned, run.scores = (run.frames, threshold), scores
+                        break
+                if run.frames >= next_eval:
+                    next_eval += plan.eval_every
+                    if plan.stop_score is not None and score >= plan.stop_score:
+                        break
     except RewardCodeError as exc:
         if exc.kind == "timeout":
             raise
@@ -260,7 +295,8 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
                               f"{rollout.frames_done:,} frames)", exc.lineno, exc.line) from None
     finally:
         rollout.close()
-    run.scores = evaluate(spec, actor, cfg, eval_seed, device, normalizer)
+    if run.pruned is None:
+        run.scores = evaluate(spec, actor, cfg, eval_seed, device, normalizer)
     return run
 
 

@@ -23,7 +23,9 @@ function chart(name, points){
 function select(id){
   const n = byId[id]; if(!n) return;
   document.querySelectorAll('circle.node').forEach(c => c.classList.toggle('selected', +c.dataset.id === id));
-  const status = n.status === 'ok' ? `score ${n.score} (scaled ${n.scaled.toFixed(3)})` : `FAILED (${esc(n.failure)})`;
+  const status = n.status === 'ok' ? `score ${n.score} (scaled ${n.scaled.toFixed(3)})`
+    : n.status === 'pruned' ? `PRUNED after ${n.frames} frames, partial score ${n.score} (scaled ${n.scaled.toFixed(3)})`
+    : `FAILED (${esc(n.failure)})`;
   let html = `<h2 id="node-title">Node ${n.id}: ${esc(n.operator)}${n.variant ? ' (' + esc(n.variant) + ')' : ''}</h2>` +
     `<p>${status}; parent ${n.parent}${n.partners.length ? ', partners ' + n.partners.join(', ') : ''}; ` +
     `depth ${n.depth}, visits ${n.visits}; ${n.tokens} tokens, $${n.cost.toFixed(4)}</p>` +
