@@ -25,7 +25,7 @@ from rf_gym.training.pruning import MedianPruner
 DESIGNERS = ("programmatic", "llm")
 """Designer names a config may give (a :class:`~rf_gym.designers.Designer` instance may be
 passed to a front end instead)."""
-EXECUTORS = ("process", "inline")
+EXECUTORS = ("process", "inline", "ray")
 """Executor names a config may give (or pass an :class:`~rf_gym.executors.Executor`)."""
 
 
@@ -64,8 +64,12 @@ class SearchConfig:
     frames_per_candidate: int | None = None
     """Training frames of each candidate (default: the task's own)."""
     executor: str = "process"
-    """Where trainings run: `process` (isolated, time- and memory-limited workers) or
-    `inline` (this process, for debugging)."""
+    """Where trainings run: `process` (isolated, time- and memory-limited workers),
+    `inline` (this process, for debugging) or `ray` (Ray tasks, on a cluster at
+    ray_address or on this machine)."""
+    ray_address: str | None = None
+    """With the `ray` executor: the cluster's address (host:port, or auto); none starts Ray
+    on this machine."""
     workers: int | None = None
     """Parallel trainings (default: one per core, at most one per expansion slot)."""
     cache: bool = True
@@ -197,6 +201,8 @@ _CHECKS = (
     ("pruner_startup", _positive_int, "an integer >= 1"),
     ("pruner_checkpoints", _positive_int, "an integer >= 1"),
     ("max_steps", _optional_positive_int, "an integer >= 1, or None for 4 x budget"),
+    ("ray_address", lambda v: v is None or (isinstance(v, str) and bool(v)),
+     "a Ray address (host:port or auto) or None"),
     ("run_dir", lambda v: v is None or isinstance(v, (str, Path)), "a folder path or None"),
     ("cache_dir", lambda v: v is None or isinstance(v, (str, Path)), "a folder path or None"),
     *((flag, lambda v: isinstance(v, bool), "True or False")

@@ -48,6 +48,10 @@ def make_executor(config: SearchConfig, default_workers: int = 1) -> Executor:
         executor: Executor = ProcessExecutor(workers=config.workers or default_workers)
     elif config.executor == "inline":
         executor = InlineExecutor()
+    elif config.executor == "ray":
+        from rf_gym.ray_executor import RayExecutor
+
+        executor = RayExecutor(config.ray_address)
     else:
         raise ConfigError(f"invalid option executor={config.executor!r}: must be one of "
                           f"{', '.join(EXECUTORS)}, or an Executor instance")

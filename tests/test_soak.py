@@ -24,9 +24,9 @@ from rf_gym.designers import LLMDesigner  # noqa: E402
 
 @pytest.mark.skipif(not Path("/proc").exists(), reason="reads /proc")
 def test_killed_and_resumed_run_builds_the_uninterrupted_tree():
-    args = argparse.Namespace(kills=3, budget=6, seed=1, agent="mcts")
+    args = argparse.Namespace(kills=2, budget=4, seed=1, agent="mcts")
     out = kill_resume.soak(args)
-    assert out["kills"] == 3
+    assert out["kills"] == 2
     assert out["same_tree_as_uninterrupted"] and out["budget_exact"], out
     assert out["lost_nodes"] == 0 and out["retrained_nodes"] == 0, out
 

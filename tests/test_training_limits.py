@@ -175,19 +175,25 @@ def measuring_train(job: TrainJob):
 
 
 @pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="reads /proc")
-@pytest.mark.parametrize("task", envs.list_tasks())
-def test_default_limits_leave_wide_room_for_every_builtin_task(task):
-    """One default batch of each task's default training: the time its default frames would
-    take at that rate, and the memory it grew by, sit well inside the default limits."""
-    spec = envs.make_task(task)
+def test_default_limits_leave_wide_room_for_every_builtin_task():
+    """One default batch of each task's default training (two workers, as a search runs
+    them): the time its default frames would take at that rate, and the memory it grew by,
+    sit well inside the default limits."""
     cfg = PPOConfig(eval_episodes=2)
-    source = "native" if spec.has_native_reward else "sparse"
-    job = TrainJob(task, None, cfg.frames_per_batch, seed=0, reward_source=source, config=cfg)
-    with ProcessExecutor(workers=1, train_fn=measuring_train) as executor:
-        (result,) = executor.run([job])
-    assert result.ok, result.error
-    per_frame = result.wall_time / result.frames  # start and evaluation included: pessimistic
-    frames = spec.frames_per_candidate
-    assert per_frame * frames * 3 < DEFAULT_LIMITS.time_s(frames), (per_frame, frames)
-    growth = result.curves["measured/vm_growth_mib"][0][1]
-    assert growth * 1.5 < job.memory_limit_mb, (growth, job.memory_limit_mb)
+    specs = [envs.make_task(name) for name in envs.list_tasks()]
+    jobs = [TrainJob(spec.name, None, cfg.frames_per_batch, seed=0, config=cfg,
+                     reward_source="native" if spec.has_native_reward else "sparse")
+            for spec in specs]
+    with ProcessExecutor(workers=2, train_fn=measuring_train) as executor:
+        results = executor.run(jobs)
+    tight = []
+    for spec, job, result in zip(specs, jobs, results, strict=True):
+        assert result.ok, (spec.name, result.error)
+        per_frame = result.wall_time / result.frames  # start and evaluation included
+        frames = spec.frames_per_candidate
+        growth = result.curves["measured/vm_growth_mib"][0][1]
+        if not (per_frame * frames * 3 < DEFAULT_LIMITS.time_s(frames)
+                and growth * 1.5 < job.memory_limit_mb):
+            tight.append((spec.name, round(per_frame * frames), DEFAULT_LIMITS.time_s(frames),
+                          round(growth), job.memory_limit_mb))
+    assert not tight, tight

@@ -11,7 +11,6 @@ import collections
 import functools
 import math
 import os
-import re
 import string
 import threading
 from collections.abc import Sequence
@@ -21,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 from rf_gym.designers.backends import ChatBackend, ChatReply, LLMError, OpenAIBackend
 from rf_gym.designers.base import OPERATOR_NAMES, Designer, DesignRequest, Proposal, Usage
+from rf_gym.designers.replies import extract_code, extract_thought, parse_rating
 
 if TYPE_CHECKING:
     from envs import TaskSpec
@@ -30,15 +30,6 @@ MODEL_ENV = "RF_GYM_LLM_MODEL"
 ROOT_ID = 0
 MAX_REPLY_CHARS = 100_000
 """A reply longer than this is refused unread (reward code is a few thousand characters)."""
-PYTHON_TAGS = frozenset({"", "python", "py", "python3", "py3"})
-CODE_START = ("def ", "import ", "from ", "@")
-DEFINES_REWARD = re.compile(r"^\s*def\s+compute_reward\s*\(", re.M)
-THOUGHT_MARK = re.compile(r"^[\s#>*_]*thoughts?[\s*_]*:[\s*_]*", re.I | re.M)
-CODE_HEADER = re.compile(r"^[\s#*_]*(reward\s+)?(code|function|implementation)[\s*_]*:?[\s*_]*$",
-                         re.I | re.M)
-RATING = re.compile(r"rating[\s*_]*[:=]?[\s*_]*([-+]?(?:\d+(?:\.\d*)?|\.\d+))", re.I)
-NUMBER = re.compile(r"[-+]?(?:\d+(?:\.\d*)?|\.\d+)")
-
 VARIANT_INSTRUCTIONS = {
     "mechanism": "Change its mechanism: compute some terms in a different way, add a term the "
                  "task needs, or remove a term that does not help.",
@@ -157,85 +148,6 @@ def render_align(node: Node, task: TaskSpec, *, max_feedback_chars: int = 4000) 
     return fill("thought_align", task=render_task(task),
                 thought=node.thought.strip() or "(none given)", code=node.code.strip(),
                 result=result_text(node, task), feedback=feedback)
-
-
-# ------------------------------------------------------------------ reply parsing
-def _split_fences(text: str) -> tuple[list[tuple[str, str]], list[str]]:
-    """Fenced blocks as ``(tag, body)`` and the prose between them (an unclosed last fence
-    runs to the end, as in a reply cut off by the token limit)."""
-    blocks: list[tuple[str, str]] = []
-    prose: list[str] = []
-    current: list[str] = []
-    tag: str | None = None
-    for line in text.splitlines():
-        stripped = line.strip()
-        if tag is None and stripped.startswith("```"):
-            prose.append("\n".join(current))
-            tag, current = stripped[3:].strip().lower(), []
-        elif tag is not None and stripped.startswith("```") and not stripped[3:].strip():
-            blocks.append((tag, "\n".join(current)))
-            tag, current = None, []
-        else:
-            current.append(line)
-    if tag is None:
-        prose.append("\n".join(current))
-    else:
-        blocks.append((tag, "\n".join(current)))
-    return blocks, prose
-
-
-def _tidy(code: str) -> str:
-    return code.strip("\n") + "\n"
-
-
-def extract_code(text: str) -> str | None:
-    """The reward code in a reply, or None.
-
-    The last fenced block that defines ``compute_reward`` wins; failing that, the largest
-    Python block (the sandbox then says what is missing); failing that, a reply that is bare
-    code (starts with ``def``/``import``/``from``).
-    """
-    blocks, _ = _split_fences(text)
-    if blocks:
-        defining = [body for _, body in blocks if DEFINES_REWARD.search(body)]
-        if defining:
-            return _tidy(defining[-1])
-        python = [body for tag, body in blocks if tag in PYTHON_TAGS and body.strip()]
-        return _tidy(max(python, key=len)) if python else None
-    bare = text.strip()
-    return _tidy(bare) if bare.startswith(CODE_START) else None
-
-
-def extract_thought(text: str) -> str:
-    """The design thought in a reply: its "Thought:" section if it has one, else its prose
-    outside code blocks ("" for a bare-code reply)."""
-    blocks, prose = _split_fences(text)
-    if not blocks and text.strip().startswith(CODE_START):
-        return ""
-    for part in prose:
-        mark = THOUGHT_MARK.search(part)
-        if mark:
-            return _cut_code_header(part[mark.end():])
-    return "\n\n".join(p.strip() for p in prose if p.strip())
-
-
-def _cut_code_header(text: str) -> str:
-    header = CODE_HEADER.search(text)
-    return (text[:header.start()] if header else text).strip()
-
-
-def parse_rating(text: str) -> float:
-    """A self-verify rating in ``[-1, 1]``: the last "Rating: x", else the last number of the
-    last line; 0.0 if there is none."""
-    found = RATING.findall(text)
-    if not found:
-        lines = [ln for ln in text.strip().splitlines() if ln.strip()]
-        found = NUMBER.findall(lines[-1]) if lines else []
-    try:
-        value = float(found[-1]) if found else 0.0
-    except ValueError:
-        return 0.0
-    return 0.0 if math.isnan(value) else max(-1.0, min(1.0, value))
 
 
 # ------------------------------------------------------------------ sandbox
