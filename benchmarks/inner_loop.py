@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import multiprocessing as mp
 import os
 import time
 
@@ -120,18 +121,32 @@ def collector_fps(task: str, cfg: PPOConfig, frames: int = 32768) -> float:
     return fps
 
 
-def memory_per_copy(task: str, copies: int = 256) -> float:
-    """Resident memory a simulator copy costs, in KiB."""
+def _rss_growth(task: str, copies: int, queue) -> None:
     def rss() -> int:
         with open("/proc/self/statm") as f:
             return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
+    spec = envs.make_task(task)
+    warm = envs.make_simulator(spec, 1)  # pay the model's one-off allocations first
+    warm.reset([0], [0])
     before = rss()
-    sim = envs.make_simulator(envs.make_task(task), copies)
+    sim = envs.make_simulator(spec, copies)
     sim.reset(range(copies), list(range(copies)))
-    sim.step(np.zeros((copies, sim.spec.action_dim)))
-    used = rss() - before
+    sim.step(np.zeros((copies, spec.action_dim)))
+    queue.put(rss() - before)
     sim.close()
+    warm.close()
+
+
+def memory_per_copy(task: str, copies: int = 256) -> float:
+    """Resident memory a simulator copy costs, in KiB, measured in a fresh interpreter (in
+    this one, memory freed by earlier measurements would be reused and hide the cost)."""
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_rss_growth, args=(task, copies, queue))
+    proc.start()
+    used = queue.get(timeout=600)
+    proc.join()
     return used / copies / 1024
 
 
