@@ -49,9 +49,11 @@ def measure(model, nsub: int, copies: int, threads: int, steps: int) -> dict[str
     rng = np.random.default_rng(0)
     ctrl = rng.uniform(-1, 1, (copies, model.nu))
     out = {}
-    if hasattr(mujoco, "batch"):
-        from mujoco import batch as mjb
-
+    try:
+        from mujoco import batch as mjb  # a submodule: not an attribute until imported
+    except ImportError:
+        mjb = None
+    if mjb is not None:
         b = mjb.Batch(model, copies, nthread=threads)
         qpos, bctrl = b.bind("qpos"), b.bind("ctrl")
 
