@@ -1,0 +1,111 @@
+"""The meta-environment made ready for an RL learner: one flat, masked discrete action.
+
+:class:`FlatActions` wraps ``gym.make("rf_gym/RewardDesign-v0", ...)`` so that a learned
+searcher sees what off-the-shelf algorithms expect:
+
+- the action is ``Discrete(5 * N)``: ``a = operator * N + node`` (the env picks the
+  partners, as an agent that leaves them empty; a mutation is an open one);
+- ``action_masks()`` returns the legal actions as a flat boolean array, which is what
+  ``sb3_contrib.MaskablePPO`` reads, unchanged;
+- the observation adds per-node features an RL policy can use besides the tree's own
+  arrays: reward components, flat and dominant component flags (the feedback's tips),
+  failure kind, pruned flag and frames, and a few task features; all inside the
+  observation space (``check_env``-clean);
+- ``info`` keeps only plain values (no live tree, no SQLite handle), so
+  ``gymnasium.vector`` sync and subprocess vector envs work.
+
+    env = FlatActions(gym.make("rf_gym/RewardDesign-v0", task="cartpole-swingup", budget=16))
+    model = MaskablePPO("MultiInputPolicy", env)   # sb3_contrib
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from rf_gym.operators import OPERATORS
+from rf_gym.training import FAILURE_KINDS
+from rf_gym.training.feedback import DOMINANT_SHARE, is_flat
+
+FAILURES = ("none", *sorted(FAILURE_KINDS))
+"""Failure kinds in the ``failure`` feature's order (0: the node did not fail)."""
+MAX_COMPONENTS = 16
+
+
+class FlatActions(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """``Discrete(5 * N)`` actions with ``action_masks()``, extra node and task features, and
+    a picklable ``info``. See the module docstring."""
+
+    def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        super().__init__(env)
+        self.capacity = int(env.observation_space["score"].shape[0])
+        n = self.capacity
+        self.action_space = spaces.Discrete(len(OPERATORS) * n)
+        self.observation_space = spaces.Dict({
+            **env.observation_space.spaces,
+            "components": spaces.Box(0, MAX_COMPONENTS, (n,), np.int64),
+            "flat_component": spaces.Box(0, 1, (n,), np.int8),
+            "dominant_component": spaces.Box(0, 1, (n,), np.int8),
+            "failure": spaces.Box(0, len(FAILURES) - 1, (n,), np.int64),
+            "pruned": spaces.Box(0, 1, (n,), np.int8),
+            "frames": spaces.Box(0.0, 1.0, (n,), np.float32),
+            # observation size, action size, log10 of the frames per candidate
+            "task": spaces.Box(0.0, np.array([1e4, 1e3, 10.0], np.float32), (3,), np.float32),
+        })
+        self._mask = np.zeros(len(OPERATORS) * n, bool)
+
+    # ---------------------------------------------------------------- the API
+    def reset(self, **kwargs: Any):
+        obs, info = self.env.reset(**kwargs)
+        return self._observe(obs), plain(info)
+
+    def step(self, action: int):
+        obs, reward, terminated, truncated, info = self.env.step(self.unflatten(action))
+        return self._observe(obs), reward, terminated, truncated, plain(info)
+
+    def action_masks(self) -> np.ndarray:
+        """The legal flat actions of the last observation (``MaskablePPO`` reads this)."""
+        return self._mask.copy()
+
+    def unflatten(self, action: int) -> dict[str, Any]:
+        """The meta-env's action for flat action ``action``."""
+        action = int(action)
+        if not 0 <= action < self.action_space.n:
+            raise ValueError(f"action must be in [0, {self.action_space.n}), got {action}")
+        op, node = divmod(action, self.capacity)
+        return {"operator": op, "node": node, "partners": np.zeros(self.capacity, np.int8)}
+
+    # ---------------------------------------------------------------- features
+    def _observe(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        self._mask = obs["action_mask"].reshape(-1).astype(bool)
+        core = self.env.unwrapped.core
+        n, frames_cap = self.capacity, max(core.frames_per_candidate, 1)
+        out = {k: np.zeros(n, self.observation_space[k].dtype) for k in
+               ("components", "flat_component", "dominant_component", "failure", "pruned",
+                "frames")}
+        for node in core.tree.candidates:
+            comps = {k: [v for _, v in c] for k, c in node.curves.items()
+                     if k.startswith("component/")}
+            means = {k: abs(float(np.mean(v))) for k, v in comps.items() if v}
+            total = sum(means.values()) or 1.0
+            out["components"][node.id] = min(len(comps), MAX_COMPONENTS)
+            out["flat_component"][node.id] = any(is_flat(v) for v in comps.values())
+            out["dominant_component"][node.id] = len(means) > 1 and max(
+                means.values()) / total > DOMINANT_SHARE
+            out["failure"][node.id] = FAILURES.index(node.failure) if node.failure else 0
+            out["pruned"][node.id] = node.pruned
+            out["frames"][node.id] = min(node.frames / frames_cap, 1.0)
+        task = core.task
+        out["task"] = np.array([task.observation_dim, task.action_dim,
+                                math.log10(frames_cap)], np.float32)
+        return {**obs, **out}
+
+
+def plain(info: dict[str, Any]) -> dict[str, Any]:
+    """``info`` without what cannot be pickled or copied cheaply (the live tree)."""
+    return {k: v for k, v in info.items() if k != "tree"}
