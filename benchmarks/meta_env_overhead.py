@@ -6,6 +6,8 @@ SQLite commit, the mask and the observation). Each part is timed separately too.
 baseline is the same step with the bookkeeping alone (designer and sandbox excluded), so
 the ratio says where the time goes. Usage:
     python benchmarks/meta_env_overhead.py [--sizes 64 512] [--steps 30]
+    python benchmarks/meta_env_overhead.py --quick     # 64 nodes, 10 steps
+The last line is one JSON object.
 """
 
 from __future__ import annotations
@@ -74,7 +76,10 @@ def main() -> None:
     parser.add_argument("--sizes", nargs="+", type=int, default=[64, 512])
     parser.add_argument("--steps", type=int, default=30)
     parser.add_argument("--agent", default="mcts")
+    parser.add_argument("--quick", action="store_true", help="64 nodes, 10 steps")
     args = parser.parse_args()
+    if args.quick:
+        args.sizes, args.steps = [64], 10
     report = {}
     for size in args.sizes:
         with tempfile.TemporaryDirectory() as run_dir:
