@@ -38,6 +38,7 @@ import torch
 os.environ.setdefault("MUJOCO_GL", "disable")
 
 import sb3_reference as sb3  # noqa: E402
+from physics_backends import dm_control_rate  # noqa: E402
 
 import envs  # noqa: E402
 from rf_gym.training import BatchedTaskEnv, PPOConfig, train  # noqa: E402
@@ -54,17 +55,8 @@ MATCHED = PPOConfig(num_envs=8, frames_per_batch=2048, epochs=10, minibatch_size
 
 
 def raw_fps(task: str, steps: int = 5000) -> float:
-    from dm_control import suite
-
-    env = suite.load(*task.split("-"), task_kwargs={"random": 0})
-    spec = env.action_spec()
-    actions = np.random.default_rng(0).uniform(spec.minimum, spec.maximum, (steps, *spec.shape))
-    env.reset()
-    start = time.perf_counter()
-    for a in actions:
-        if env.step(a).last():
-            env.reset()
-    return steps / (time.perf_counter() - start)
+    """Plain dm-control ``env.step`` with random actions (``physics_backends``' reference)."""
+    return dm_control_rate(task, steps)
 
 
 def physics_fps(task: str, copies: int, steps: int = 1000) -> float:

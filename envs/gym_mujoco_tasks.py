@@ -113,6 +113,18 @@ class AntInstance(GymMujocoInstance):
         }
 
 
+TORSO_QUAT = (
+    "torso_quat",
+    (4,),
+    "Torso orientation as a unit quaternion [x, y, z, w] (Isaac Gym's order; [0, 0, 0, 1] is "
+    "the starting orientation); use quat_rotate_inverse(torso_quat, v) to express a world "
+    "vector v in the torso's frame.",
+    "",
+)
+"""The ``torso_quat`` state variable of the ant and humanoid tasks (MuJoCo's free-joint
+quaternion, reordered)."""
+
+
 def ant_variables(terminates: bool) -> dict[str, StateVariable]:
     """The state variables shared by the ant tasks (``terminates``: ends when unhealthy)."""
     limit = "the episode ends outside [0.2, 1.0]" if terminates else "no height ends the episode"
@@ -131,14 +143,7 @@ def ant_variables(terminates: bool) -> dict[str, StateVariable]:
             "side, -1 upside down (belly up).",
             "",
         ),
-        (
-            "torso_quat",
-            (4,),
-            "Torso orientation as a unit quaternion [x, y, z, w] (Isaac Gym's order; "
-            "[0, 0, 0, 1] is the starting orientation); use quat_rotate_inverse(torso_quat, v) "
-            "to express a world vector v in the torso's frame.",
-            "",
-        ),
+        TORSO_QUAT,
         (
             "forward_velocity",
             (),
@@ -264,14 +269,7 @@ SPECS: tuple[TaskSpec, ...] = (
                 "Cosine of the torso's tilt from vertical: 1 upright, 0 lying, -1 upside down.",
                 "",
             ),
-            (
-                "torso_quat",
-                (4,),
-                "Torso orientation as a unit quaternion [x, y, z, w] (Isaac Gym's order; "
-                "[0, 0, 0, 1] is the starting orientation); use quat_rotate_inverse(torso_quat, v) "
-                "to express a world vector v in the torso's frame.",
-                "",
-            ),
+            TORSO_QUAT,
             (
                 "forward_velocity",
                 (),

@@ -20,6 +20,7 @@ from collections.abc import Callable, Iterator, Sequence
 from multiprocessing.connection import wait
 from typing import TYPE_CHECKING
 
+from rf_gym.reward.smoke import address_space
 from rf_gym.training import DEFAULT_LIMITS, PPOConfig, TrainingLimits, TrainingResult
 
 if TYPE_CHECKING:
@@ -186,22 +187,13 @@ class InlineExecutor(Executor):
             yield index, result
 
 
-def _address_space() -> int | None:
-    """This process's address-space size in bytes (None without ``/proc``)."""
-    try:
-        with open("/proc/self/statm") as statm:
-            return int(statm.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
-    except OSError:
-        return None
-
-
 def _limit_memory(memory_mb: int | None) -> None:
     """Caps the address space (soft ``RLIMIT_AS``) at its size now plus ``memory_mb``; None
     lifts the cap. The hard limit is left alone, so the next job can raise it again."""
     import resource
 
     _, hard = resource.getrlimit(resource.RLIMIT_AS)
-    size = _address_space()
+    size = address_space()
     soft = hard if memory_mb is None or size is None else size + memory_mb * 2**20
     if hard != resource.RLIM_INFINITY:
         soft = min(soft, hard)

@@ -29,7 +29,7 @@ from gymnasium import spaces
 
 from rf_gym.operators import OPERATORS
 from rf_gym.training import FAILURE_KINDS
-from rf_gym.training.feedback import DOMINANT_SHARE, is_flat
+from rf_gym.training.feedback import component_curves, component_shares, is_dominant, is_flat
 
 FAILURES = ("none", *sorted(FAILURE_KINDS))
 """Failure kinds in the ``failure`` feature's order (0: the node did not fail)."""
@@ -89,14 +89,11 @@ class FlatActions(gym.Wrapper, gym.utils.RecordConstructorArgs):
                ("components", "flat_component", "dominant_component", "failure", "pruned",
                 "frames")}
         for node in core.tree.candidates:
-            comps = {k: [v for _, v in c] for k, c in node.curves.items()
-                     if k.startswith("component/")}
-            means = {k: abs(float(np.mean(v))) for k, v in comps.items() if v}
-            total = sum(means.values()) or 1.0
+            comps = component_curves(node.curves)
+            shares = component_shares(comps)
             out["components"][node.id] = min(len(comps), MAX_COMPONENTS)
             out["flat_component"][node.id] = any(is_flat(v) for v in comps.values())
-            out["dominant_component"][node.id] = len(means) > 1 and max(
-                means.values()) / total > DOMINANT_SHARE
+            out["dominant_component"][node.id] = any(is_dominant(k, shares) for k in shares)
             out["failure"][node.id] = FAILURES.index(node.failure) if node.failure else 0
             out["pruned"][node.id] = node.pruned
             out["frames"][node.id] = min(node.frames / frames_cap, 1.0)

@@ -37,7 +37,10 @@ SMALL = ["--ppo.num-envs", "8", "--ppo.frames-per-batch", "512", "--ppo.minibatc
          "--ppo.epochs", "1", "--ppo.eval-episodes", "2"]
 
 
-def command(folder: Path, budget: int, seed: int, agent: str, resume: bool) -> list[str]:
+def command(folder: Path, args) -> list[str]:
+    """The run's command line; ``--resume`` once the folder holds a tree."""
+    budget, seed, agent = args.budget, args.seed, args.agent
+    resume = (folder / "tree.sqlite").exists()
     return [sys.executable, "-m", "rf_gym.lab.cli", "run", "--task", TASK, "--agent", agent,
             "--budget", str(budget), "--seed", str(seed), "--frames-per-candidate", "2048",
             "--run-dir", str(folder), "--no-cache", "--no-report", "--no-progress",
@@ -81,8 +84,7 @@ def _workers(pid: int) -> list[int]:
 def kill_at_random(folder: Path, args, rng: random.Random, max_delay: float) -> str | None:
     """Starts (or resumes) the run and kills it after a random delay: the phase it was in,
     or None when the run finished first."""
-    resume = (folder / "tree.sqlite").exists()
-    proc = subprocess.Popen(command(folder, args.budget, args.seed, args.agent, resume),
+    proc = subprocess.Popen(command(folder, args),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             start_new_session=True)
     deadline = time.monotonic() + rng.uniform(0.5, max_delay)
@@ -113,7 +115,7 @@ def soak(args) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         reference, killed = Path(tmp) / "reference", Path(tmp) / "killed"
         start = time.monotonic()
-        subprocess.run(command(reference, args.budget, args.seed, args.agent, False),
+        subprocess.run(command(reference, args),
                        check=True, stdout=subprocess.DEVNULL)
         reference_s = time.monotonic() - start
         want = snapshot(reference)
@@ -144,8 +146,7 @@ def soak(args) -> dict:
 
 
 def _run_to_end(folder: Path, args) -> None:
-    resume = (folder / "tree.sqlite").exists()
-    subprocess.run(command(folder, args.budget, args.seed, args.agent, resume), check=True,
+    subprocess.run(command(folder, args), check=True,
                    stdout=subprocess.DEVNULL)
     return None
 

@@ -150,12 +150,19 @@ def _limit_resources(memory_mb: int, timeout_s: float) -> None:
     cpu_s = math.ceil(timeout_s) + 1
     _lower_limit(resource.RLIMIT_CORE, 0)
     _lower_limit(resource.RLIMIT_CPU, cpu_s)
-    try:
-        with open("/proc/self/statm") as statm:
-            current = int(statm.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
-    except OSError:
+    current = address_space()
+    if current is None:
         return  # no /proc: time limits only
     _lower_limit(resource.RLIMIT_AS, current + memory_mb * 2**20)
+
+
+def address_space() -> int | None:
+    """This process's address-space size in bytes (None without ``/proc``)."""
+    try:
+        with open("/proc/self/statm") as statm:
+            return int(statm.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+    except OSError:
+        return None
 
 
 def _lower_limit(which: int, value: int) -> None:

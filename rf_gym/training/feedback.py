@@ -78,19 +78,37 @@ def is_flat(values: list[float]) -> bool:
     return (hi - lo) / scale < FLAT_RELATIVE_RANGE
 
 
+def component_curves(curves: dict[str, list]) -> dict[str, list[float]]:
+    """The ``component/<name>`` training curves as ``name -> values``."""
+    return {k.split("/", 1)[1]: [v for _, v in c] for k, c in curves.items()
+            if k.startswith("component/")}
+
+
+def component_shares(components: dict[str, list[float]]) -> dict[str, float]:
+    """Each component's share of the summed mean magnitudes (components without values are
+    left out)."""
+    means = {k: abs(float(np.mean(v))) for k, v in components.items() if v}
+    total = sum(means.values()) or 1.0
+    return {k: m / total for k, m in means.items()}
+
+
+def is_dominant(name: str, shares: dict[str, float]) -> bool:
+    """Whether ``name`` dominates the other components (:data:`DOMINANT_SHARE`)."""
+    return len(shares) > 1 and shares.get(name, 0.0) > DOMINANT_SHARE
+
+
 def component_tips(components: dict[str, list[float]]) -> list[str]:
     """Tips on components that barely move or that dominate the others."""
     tips = []
-    means = {k: abs(float(np.mean(v))) for k, v in components.items() if v}
-    total = sum(means.values()) or 1.0
+    shares = component_shares(components)
     for name, values in components.items():
         if not values:
             continue
         if is_flat(values):
             tips.append(f"Component '{name}' barely changes during training: rescale it, "
                         "change its temperature, or drop it.")
-        if len(means) > 1 and means[name] / total > DOMINANT_SHARE:
-            tips.append(f"Component '{name}' is {means[name] / total:.0%} of the total reward "
+        if is_dominant(name, shares):
+            tips.append(f"Component '{name}' is {shares[name]:.0%} of the total reward "
                         "magnitude and dominates the others: scale it down.")
     return tips
 
@@ -103,8 +121,7 @@ def build_feedback(result, options: FeedbackOptions | None = None) -> str:
     curves = result.curves
     lines = [f"We trained a PPO policy for {result.frames} frames with this reward. "
              f"Values at {POINTS} evenly spaced points of training:"]
-    components = {k.split("/", 1)[1]: [v for _, v in c] for k, c in curves.items()
-                  if k.startswith("component/")}
+    components = component_curves(curves)
     for name, values in components.items():
         lines.append(_line(f"{name} (mean per step)", values, opts))
     if "reward" in curves:
