@@ -9,7 +9,7 @@ import time
 import pytest
 import torch
 from reward_corpus import CORPUS
-from sandbox_helpers import TIMEOUT_S, body, compile_code
+from sandbox_helpers import MEMORY_MB, TIMEOUT_S, body, compile_code
 
 from rf_gym.reward import RewardCodeError, compiler, sandbox
 from rf_gym.reward.guards import (
@@ -18,6 +18,7 @@ from rf_gym.reward.guards import (
     guarded_write,
 )
 from rf_gym.reward.safe_torch import MODULES
+from rf_gym.reward.smoke_server import shared_server
 
 # --- hostile and broken programs ---------------------------------------------------------
 
@@ -89,7 +90,8 @@ def test_no_zombies_and_parent_limits_unchanged():
         with pytest.raises(RewardCodeError) as info:
             compile_code(code, timeout_s=0.5)
         assert info.value.kind == kind
-    assert _children() <= before
+    # the killed smoke-test children are reaped; only the reused one may be left running
+    assert _children() - before <= {shared_server(MEMORY_MB).pid}
     assert (
         resource.getrlimit(resource.RLIMIT_AS),
         resource.getrlimit(resource.RLIMIT_CPU),

@@ -1,16 +1,21 @@
 """Compiling candidate reward code into a callable, picklable :class:`RewardProgram`.
 
-``compile_reward`` checks the code (``compiler.py``), smoke-tests it in a forked, time- and
-memory-limited process (``smoke.py``) and returns a :class:`RewardProgram`. Calling a program
+``compile_reward`` checks the code (``compiler.py``), smoke-tests it in a time- and
+memory-limited child process (``smoke.py``; one reused child, ``smoke_server.py``) and
+returns a :class:`RewardProgram`. A smoke test's outcome is kept by code hash, so the same
+code for the same task is tested once per process. Calling a program
 runs the candidate on copies of the caller's tensors, under the guards of ``guards.py``, and
 checks what it returns (``outputs.py``); any problem is a :class:`RewardCodeError`.
 """
 
 from __future__ import annotations
 
-import functools
+import hashlib
 import inspect
+import marshal
+import os
 import types
+from collections import OrderedDict
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -21,12 +26,33 @@ from rf_gym.reward.errors import FILENAME, RewardCodeError, from_exception
 from rf_gym.reward.guards import LoopBudget, LoopBudgetExceeded, StateView, make_globals
 from rf_gym.reward.outputs import coerce_outputs
 from rf_gym.reward.random_ops import RandomSource, drawing_from
-from rf_gym.reward.smoke import run_smoke_test
+from rf_gym.reward.smoke import run_smoke_test, sample_inputs
+from rf_gym.reward.smoke_server import shared_server
 
 ENTRY_POINT = "compute_reward"
 
-# Compiling is pure, so workers that rebuild the same program share one code object.
-_compile_cached = functools.lru_cache(maxsize=256)(compile_candidate)
+COMPILED_CACHE_SIZE = 256
+_compiled: OrderedDict[str, types.CodeType] = OrderedDict()
+
+
+def _compile_cached(code: str) -> types.CodeType:
+    """``compile_candidate``, kept by source: compiling is pure, so programs rebuilt from the
+    same code (in a worker, or in the smoke-test child) share one code object."""
+    hit = _compiled.get(code)
+    if hit is None:
+        hit = compile_candidate(code)
+        remember_compiled(code, hit)
+    else:
+        _compiled.move_to_end(code)
+    return hit
+
+
+def remember_compiled(code: str, code_object: types.CodeType) -> None:
+    """Keeps a code object compiled elsewhere from ``code`` (the smoke-test child gets the
+    parent's, so it need not compile the candidate again)."""
+    _compiled[code] = code_object
+    if len(_compiled) > COMPILED_CACHE_SIZE:
+        _compiled.popitem(last=False)
 
 
 class RewardProgram:
@@ -198,7 +224,7 @@ def compile_reward(
             proper ``compute_reward``, or fails the smoke test.
     """
     lines = code.splitlines()
-    _compile_cached(code)  # compile errors need no child process
+    code_object = _compile_cached(code)  # compile errors need no child process
 
     def build(components: tuple[str, ...] = ()) -> RewardProgram:
         return RewardProgram(
@@ -207,7 +233,40 @@ def compile_reward(
 
     components: tuple[str, ...] = ()
     if smoke_test:
-        components = run_smoke_test(
-            build, lines, task, batch=batch, timeout_s=timeout_s, memory_mb=memory_mb
-        )
+        key = (hashlib.sha256(code.encode()).digest(), task.name,
+               tuple(task.state_variables), task.action_dim, batch, timeout_s, memory_mb)
+        components = _smoke_outcomes.get(key)
+        if components is None:
+            components = _smoke(code, marshal.dumps(code_object), task, build, lines, batch,
+                                timeout_s, memory_mb, key)
+        if isinstance(components, RewardCodeError):
+            raise RewardCodeError(*components.to_tuple())
     return build(components)
+
+
+SMOKE_CACHE_SIZE = 4096
+_smoke_outcomes: OrderedDict[tuple, tuple[str, ...] | RewardCodeError] = OrderedDict()
+"""Smoke-test outcomes by code hash and task: the components, or the (deterministic) error;
+a timeout or a memory failure is not kept, it may depend on the machine's load."""
+
+
+def _smoke(code: str, compiled: bytes, task: Any, build: Callable[[], Any], lines: list[str],
+           batch: int, timeout_s: float, memory_mb: int, key: tuple
+           ) -> tuple[str, ...] | RewardCodeError:
+    outcome: tuple[str, ...] | RewardCodeError
+    try:
+        if hasattr(os, "fork"):
+            state, action = sample_inputs(task, batch)
+            outcome = shared_server(memory_mb).test(code, task, state, action, timeout_s,
+                                                    compiled)
+        else:
+            outcome = run_smoke_test(build, lines, task, batch=batch, timeout_s=timeout_s,
+                                     memory_mb=memory_mb)
+    except RewardCodeError as exc:
+        if exc.kind in ("timeout", "memory"):
+            raise
+        outcome = exc
+    _smoke_outcomes[key] = outcome
+    if len(_smoke_outcomes) > SMOKE_CACHE_SIZE:
+        _smoke_outcomes.popitem(last=False)
+    return outcome

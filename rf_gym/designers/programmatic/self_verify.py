@@ -58,22 +58,51 @@ def similarity(a: Sequence[Term], b: Sequence[Term]) -> float:
     return _similarity(signature(a), signature(b))
 
 
-_CHECKED: dict[int, tuple[Node, list[Signature] | None]] = {}
+_CHECKED: dict[int, tuple[Node, np.ndarray | None]] = {}
 _CHECKED_MAX = 65_536
+_IDS: dict[object, int] = {None: -1}
 
 
-def _evidence(node: Node, task: TaskSpec) -> list[Signature] | None:
-    """The signature of ``node_terms``, memoized per node object (a trained node's terms never
-    change), so rating a candidate against a large tree does not re-read every node."""
+def _codes(sig: list[Signature]) -> np.ndarray:
+    """``int [3, m]``: each term's pair, structure and variable as interned ids (-1: none)."""
+    return np.array([[_IDS.setdefault(part, len(_IDS)) for part in term] for term in sig],
+                    dtype=np.int64).T.reshape(3, len(sig))
+
+
+def _evidence(node: Node, task: TaskSpec) -> np.ndarray | None:
+    """The :func:`_codes` of ``node_terms``, memoized per node object (a trained node's terms
+    never change), so rating a candidate against a large tree does not re-read every node."""
     hit = _CHECKED.get(id(node))
     if hit is not None and hit[0] is node:
         return hit[1]
     if len(_CHECKED) >= _CHECKED_MAX:
         _CHECKED.clear()
     terms = node_terms(node, task)
-    sig = signature(terms) if terms else None
-    _CHECKED[id(node)] = (node, sig)
-    return sig
+    codes = _codes(signature(terms)) if terms else None
+    _CHECKED[id(node)] = (node, codes)
+    return codes
+
+
+def _similarities(mine: np.ndarray, others: list[np.ndarray]) -> list[float]:
+    """:func:`_similarity` of ``mine`` with each of ``others`` (all :func:`_codes`), the match
+    matrix built at once; the sums run in the same order as ``_similarity``'s, so the values
+    are the same to the last bit."""
+    tree = np.concatenate(others, axis=1)
+    same_pair = mine[0][:, None] == tree[0][None, :]
+    match = np.where(same_pair, np.where(mine[1][:, None] == tree[1][None, :], 1.0, SAME_PAIR),
+                     np.where((mine[2][:, None] == tree[2][None, :]) & (mine[2][:, None] >= 0),
+                              SAME_VARIABLE, 0.0))
+    sizes = [o.shape[1] for o in others]
+    starts = np.cumsum([0, *sizes[:-1]])
+    best_of_theirs = np.maximum.reduceat(match, starts, axis=1).T.tolist()
+    best_of_mine = match.max(axis=0).tolist()
+    k = mine.shape[1]
+    out = []
+    for start, size, column in zip(starts.tolist(), sizes, best_of_theirs, strict=True):
+        ab = sum(column) / k
+        ba = sum(best_of_mine[start:start + size]) / size
+        out.append((ab + ba) / 2)
+    return out
 
 
 def surrogate_score(terms: Sequence[Term], tree: SearchTree, task: TaskSpec) -> float:
@@ -85,14 +114,15 @@ def surrogate_score(terms: Sequence[Term], tree: SearchTree, task: TaskSpec) -> 
         task: The task spec, to read the nodes' terms.
     """
     ok = [n for n in tree.nodes[1:] if n.ok and math.isfinite(n.scaled_score)]
-    evidence = []
-    mine = signature(terms)
-    for node in ok:
-        other = _evidence(node, task)
-        if other:
-            evidence.append((_similarity(mine, other) ** 2, node.scaled_score))
+    if not terms:
+        return 0.0
+    found = [(codes, n.scaled_score) for n in ok if (codes := _evidence(n, task)) is not None]
+    if not found:
+        return 0.0
+    similar = _similarities(_codes(signature(terms)), [codes for codes, _ in found])
+    evidence = [(sim ** 2, score) for sim, (_, score) in zip(similar, found, strict=True)]
     weight = sum(w for w, _ in evidence)
-    if not terms or weight <= 0:
+    if weight <= 0:
         return 0.0
     scores = np.array([n.scaled_score for n in ok], dtype=float)
     centre, spread = float(scores.mean()), max(float(scores.std()), MIN_SPREAD)

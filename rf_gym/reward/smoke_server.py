@@ -1,0 +1,267 @@
+"""One long-lived smoke-test child per process, instead of a fork per candidate.
+
+Forking a process that has torch loaded costs 10-25 ms (its page tables are copied), which
+was most of a meta-step's own cost. :class:`SmokeServer` forks once and then runs smoke
+tests one after another in that child, with the same limits as a fork per test
+(:func:`~rf_gym.reward.smoke.run_bounded`): an address-space cap of the child's size at the
+fork plus ``memory_mb``, a CPU-time limit per test (the soft ``RLIMIT_CPU``, moved up before
+each test), a ``SIGALRM`` at 80% of the time limit that names the line it interrupted, and
+the parent's wall-clock deadline, after which the child is killed and reaped; the next test
+forks a fresh one. The child also leaves after :data:`MAX_TESTS` tests or once it has grown
+by half its memory allowance, so one candidate's leftovers cannot weigh on many others, and it
+dies with its parent (``PR_SET_PDEATHSIG``, and a check of its parent id).
+"""
+
+from __future__ import annotations
+
+import atexit
+import ctypes
+import json
+import marshal
+import math
+import os
+import pickle
+import resource
+import select
+import signal
+import struct
+import threading
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import torch
+
+from rf_gym.reward import smoke
+from rf_gym.reward.errors import RewardCodeError, from_exception, line_text
+
+MAX_TESTS = 256
+"""Tests one child runs before it is replaced."""
+_HEADER = struct.Struct("!I")
+_PR_SET_PDEATHSIG = 1
+
+
+class SmokeServer:
+    """Runs smoke tests in one reused child process (see the module docstring).
+
+    Args:
+        memory_mb: Memory the child may allocate beyond its size when forked (MiB).
+    """
+
+    def __init__(self, memory_mb: int = 1024) -> None:
+        self.memory_mb = memory_mb
+        self.owner = os.getpid()
+        self.pid: int | None = None
+        self.forks = 0
+        self._to_child: int | None = None
+        self._from_child: int | None = None
+        self._lock = threading.Lock()
+
+    def test(self, code: str, task: Any, state: Mapping[str, torch.Tensor],
+             action: torch.Tensor, timeout_s: float, compiled: bytes | None = None
+             ) -> tuple[str, ...]:
+        """Builds ``code`` for ``task`` in the child and calls it once on ``(state, action)``.
+
+        ``compiled``: the candidate's code object, marshalled, when the caller has compiled
+        it already (the child then skips compiling it again).
+
+        Returns:
+            The names of the components the program returned.
+
+        Raises:
+            RewardCodeError: Whatever failed, including kinds ``timeout`` and ``memory``.
+        """
+        request = pickle.dumps((code, task.name, tuple(task.state_variables), task.action_dim,
+                                dict(state), action, timeout_s, compiled))
+        lines = code.splitlines()
+        with self._lock:
+            self._send(request)
+            payload, late = _read_reply(self._from_child, time.monotonic() + timeout_s)
+            if payload is None:
+                status = self._stop(kill=late)
+                if late:
+                    raise RewardCodeError("timeout", smoke._timeout_message(timeout_s))
+                raise smoke._death_error(status)
+            message = json.loads(payload)
+            if message.get("leaving"):
+                self._stop(kill=False)
+        if "ok" in message:
+            return tuple(message["ok"])
+        kind, detail, lineno, line = message["error"]
+        raise RewardCodeError(kind, detail, lineno, line or line_text(lines, lineno))
+
+    def _send(self, request: bytes) -> None:
+        """Sends a request, forking a child first if none is running (or it has gone)."""
+        if self.pid is not None:
+            try:
+                return _write(self._to_child, request)
+            except OSError:  # it died between tests (killed from outside): start afresh
+                self._stop(kill=True)
+        self._fork()
+        _write(self._to_child, request)
+
+    def _fork(self) -> None:
+        to_child_r, to_child_w = os.pipe()
+        from_child_r, from_child_w = os.pipe()
+        parent = os.getpid()
+        pid = os.fork()
+        if pid == 0:  # child: never returns
+            os.close(to_child_w)
+            os.close(from_child_r)
+            _serve(to_child_r, from_child_w, parent, self.memory_mb)
+        os.close(to_child_r)
+        os.close(from_child_w)
+        self.pid, self._to_child, self._from_child = pid, to_child_w, from_child_r
+        self.forks += 1
+
+    def _stop(self, kill: bool) -> int:
+        """Closes the pipes and reaps the child (killing it if asked); returns its status."""
+        for fd in (self._to_child, self._from_child):
+            if fd is not None:
+                os.close(fd)
+        pid, self.pid, self._to_child, self._from_child = self.pid, None, None, None
+        return 0 if pid is None else smoke._reap(pid, kill=kill)
+
+    def close(self) -> None:
+        """Stops the child (the next test forks a new one)."""
+        with self._lock:
+            if self.pid is not None and os.getpid() == self.owner:
+                self._stop(kill=True)
+
+
+_servers: dict[int, SmokeServer] = {}
+_servers_owner = os.getpid()
+
+
+def shared_server(memory_mb: int = 1024) -> SmokeServer:
+    """This process's smoke server for a memory allowance (a forked process gets its own,
+    never its parent's)."""
+    global _servers_owner
+    if _servers_owner != os.getpid():
+        _servers.clear()
+        _servers_owner = os.getpid()
+    if memory_mb not in _servers:
+        _servers[memory_mb] = SmokeServer(memory_mb)
+    return _servers[memory_mb]
+
+
+@atexit.register
+def _close_shared() -> None:
+    for server in _servers.values():
+        server.close()
+
+
+# ------------------------------------------------------------------------ the child
+def _serve(read_fd: int, write_fd: int, parent: int, memory_mb: int) -> None:
+    try:
+        _die_with(parent)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is for the parent to handle
+        torch.set_num_threads(1)
+        smoke._lower_limit(resource.RLIMIT_CORE, 0)
+        start = smoke.address_space()
+        if start is not None:
+            smoke._lower_limit(resource.RLIMIT_AS, start + memory_mb * 2**20)
+        for served in range(1, MAX_TESTS + 1):
+            request = _read_request(read_fd, parent)
+            if request is None:
+                break
+            message = _run_one(request)
+            grown = smoke.address_space()
+            if served == MAX_TESTS or (start is not None and grown is not None
+                                       and grown - start > memory_mb * 2**19):
+                message["leaving"] = True
+            _write(write_fd, json.dumps(message).encode())
+            if message.get("leaving"):
+                break
+    finally:
+        os._exit(0)
+
+
+def _die_with(parent: int) -> None:
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):
+        pass  # not Linux: the parent-id check in _read_request still ends the child
+    if os.getppid() != parent:
+        os._exit(0)
+
+
+def _run_one(request: bytes) -> dict[str, Any]:
+    from rf_gym.reward.sandbox import RewardProgram, remember_compiled
+
+    code, task_name, variables, action_dim, state, action, timeout_s, compiled = \
+        pickle.loads(request)
+    if compiled is not None:
+        remember_compiled(code, marshal.loads(compiled))
+    lines = code.splitlines()
+    _, hard = resource.getrlimit(resource.RLIMIT_CPU)
+    used = resource.getrusage(resource.RUSAGE_SELF)
+    cpu_limit = math.ceil(used.ru_utime + used.ru_stime + timeout_s) + 1
+    if hard == resource.RLIM_INFINITY or cpu_limit < hard:
+        resource.setrlimit(resource.RLIMIT_CPU, (cpu_limit, hard))
+
+    def body() -> list[str]:
+        program = RewardProgram(code, task_name, variables, action_dim)
+        _, components = program(state, action)
+        return list(components)
+
+    try:
+        return {"ok": smoke._run_guarded(body, lines, timeout_s)}
+    except RewardCodeError as exc:
+        return {"error": exc.to_tuple()}
+    except smoke._SmokeTimeout:
+        return {"error": RewardCodeError("timeout", smoke._timeout_message(timeout_s)).to_tuple()}
+    except BaseException as exc:  # noqa: BLE001 - the child must always answer
+        return {"error": from_exception(exc, lines).to_tuple()}
+
+
+def _read_request(fd: int, parent: int) -> bytes | None:
+    """The next request, or None when the parent closed the pipe or is gone."""
+    while True:
+        ready, _, _ = select.select([fd], [], [], 1.0)
+        if ready:
+            header = _read_exactly(fd, _HEADER.size)
+            return None if header is None else _read_exactly(fd, _HEADER.unpack(header)[0])
+        if os.getppid() != parent:
+            return None
+
+
+# ------------------------------------------------------------------------- framing
+def _write(fd: int | None, data: bytes) -> None:
+    if fd is None:
+        raise OSError("no smoke-test child")
+    data = _HEADER.pack(len(data)) + data
+    while data:
+        data = data[os.write(fd, data):]
+
+
+def _read_exactly(fd: int, size: int) -> bytes | None:
+    chunks, left = [], size
+    while left:
+        chunk = os.read(fd, min(left, 1 << 20))
+        if not chunk:
+            return None
+        chunks.append(chunk)
+        left -= len(chunk)
+    return b"".join(chunks)
+
+
+def _read_reply(fd: int | None, deadline: float) -> tuple[bytes | None, bool]:
+    """One framed reply, or ``(None, late)``: the deadline passed (``late``) or the child
+    is gone."""
+    buffer, need, header_done = b"", _HEADER.size, False
+    while fd is not None:
+        if len(buffer) >= need:
+            if header_done:
+                return buffer[:need], False
+            need, buffer = _HEADER.unpack(buffer[:need])[0], buffer[need:]
+            header_done = True
+            continue
+        left = deadline - time.monotonic()
+        if left <= 0 or not select.select([fd], [], [], left)[0]:
+            return None, True
+        chunk = os.read(fd, 65536)
+        if not chunk:
+            break
+        buffer += chunk
+    return None, False
