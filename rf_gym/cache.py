@@ -141,6 +141,9 @@ class CachedExecutor(Executor):
     """
 
     def __init__(self, inner: Executor, cache: TrainingCache) -> None:
+        if inner.simulated:
+            raise ValueError(f"{inner!r} does not train (its results are predictions); they "
+                             "must not enter the training cache")
         self.inner, self.cache = inner, cache
         self.workers = inner.workers
         self.name = inner.name

@@ -25,7 +25,7 @@ from rf_gym.training.pruning import MedianPruner
 DESIGNERS = ("programmatic", "llm")
 """Designer names a config may give (a :class:`~rf_gym.designers.Designer` instance may be
 passed to a front end instead)."""
-EXECUTORS = ("process", "inline", "ray")
+EXECUTORS = ("process", "inline", "ray", "surrogate")
 """Executor names a config may give (or pass an :class:`~rf_gym.executors.Executor`)."""
 
 
@@ -65,8 +65,10 @@ class SearchConfig:
     """Training frames of each candidate (default: the task's own)."""
     executor: str = "process"
     """Where trainings run: `process` (isolated, time- and memory-limited workers),
-    `inline` (this process, for debugging) or `ray` (Ray tasks, on a cluster at
-    ray_address or on this machine)."""
+    `inline` (this process, for debugging), `ray` (Ray tasks, on a cluster at
+    ray_address or on this machine) or `surrogate` (no training: scores predicted from the
+    code by a model fitted on recorded trainings; for demos and teaching, and every output
+    says so)."""
     ray_address: str | None = None
     """With the `ray` executor: the cluster's address (host:port, or auto); none starts Ray
     on this machine."""

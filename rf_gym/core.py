@@ -133,6 +133,8 @@ class SearchCore:
         settings = {"seed": seed, "budget": self.budget,
                     "frames_per_candidate": self.frames_per_candidate,
                     "designer": repr(self.designer)}
+        if self.executor.simulated:
+            settings["simulated"] = self.executor.simulated
         self.tree = SearchTree(self.task.name, self.capacity, path, settings)
 
     def _check_resume(self) -> None:
@@ -330,6 +332,8 @@ class SearchCore:
             node.frames = result.frames
             node.curves = {k: [list(p) for p in v] for k, v in result.curves.items()}
             node.feedback = build_feedback(result, self.config.feedback)
+            if self.executor.simulated:
+                node.feedback = f"{self.executor.simulated}\n{node.feedback}"
             if self.config.thought_align:
                 node.thought, extra = self.designer.align(node, self.task, draft.context)
                 usage = usage + extra

@@ -133,6 +133,9 @@ class Executor(abc.ABC):
     """Whether jobs cross a process boundary (then a job's task spec must pickle)."""
     progress: ProgressFn | None = None
     """Called with each running training's progress (set by a live view)."""
+    simulated: str = ""
+    """Non-empty when results are not real trainings (a surrogate's predictions): then it
+    says so, and every node's feedback, the tree's settings and the run's outputs carry it."""
 
     @abc.abstractmethod
     def run_iter(self, jobs: Sequence[TrainJob]) -> Iterator[tuple[int, TrainingResult]]:

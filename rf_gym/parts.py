@@ -52,11 +52,27 @@ def make_executor(config: SearchConfig, default_workers: int = 1) -> Executor:
         from rf_gym.ray_executor import RayExecutor
 
         executor = RayExecutor(config.ray_address)
+    elif config.executor == "surrogate":
+        from rf_gym.surrogate import SurrogateExecutor
+
+        check_surrogate_tasks([config.task])
+        return SurrogateExecutor()  # never behind the training cache: it trains nothing
     else:
         raise ConfigError(f"invalid option executor={config.executor!r}: must be one of "
                           f"{', '.join(EXECUTORS)}, or an Executor instance")
     return CachedExecutor(executor, TrainingCache(config.cache_dir)) if config.cache \
         else executor
+
+
+def check_surrogate_tasks(tasks: list[str]) -> None:
+    """Refuses a task the surrogate has no recorded trainings of."""
+    from rf_gym.surrogate import surrogate_tasks
+
+    known = surrogate_tasks()
+    for task in tasks:
+        if task not in known:
+            raise ConfigError(f"invalid option executor='surrogate' with task={task!r}: the "
+                              f"surrogate has recorded trainings of {', '.join(known)} only")
 
 
 def default_workers(slots: int) -> int:

@@ -58,6 +58,7 @@ class FlatActions(gym.Wrapper, gym.utils.RecordConstructorArgs):
             "task": spaces.Box(0.0, np.array([1e4, 1e3, 10.0], np.float32), (3,), np.float32),
         })
         self._mask = np.zeros(len(OPERATORS) * n, bool)
+        self._features = NodeFeatures(n)
 
     # ---------------------------------------------------------------- the API
     def reset(self, **kwargs: Any):
@@ -84,11 +85,34 @@ class FlatActions(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def _observe(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         self._mask = obs["action_mask"].reshape(-1).astype(bool)
         core = self.env.unwrapped.core
-        n, frames_cap = self.capacity, max(core.frames_per_candidate, 1)
-        out = {k: np.zeros(n, self.observation_space[k].dtype) for k in
-               ("components", "flat_component", "dominant_component", "failure", "pruned",
-                "frames")}
-        for node in core.tree.candidates:
+        return {**obs, **self._features.of(core.tree, core.task, core.frames_per_candidate)}
+
+
+class NodeFeatures:
+    """The extra per-node and task features of :class:`FlatActions`' observation, for any
+    tree (an agent acting with a learned policy computes them from ``info["tree"]``).
+
+    A node's features are kept once computed (a committed node never changes), so a step
+    costs O(new nodes), not O(tree).
+    """
+
+    KEYS = ("components", "flat_component", "dominant_component", "failure", "pruned",
+            "frames")
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self._tree: object = None
+        self._arrays: dict[str, np.ndarray] = {}
+        self._done = 0
+
+    def of(self, tree: Any, task: Any, frames_per_candidate: int) -> dict[str, np.ndarray]:
+        """The feature arrays of ``tree`` (fresh copies)."""
+        frames_cap = max(int(frames_per_candidate), 1)
+        if tree is not self._tree or len(tree) < self._done:
+            self._tree, self._done = tree, 1
+            self._arrays = {k: np.zeros(self.capacity, FEATURE_DTYPES[k]) for k in self.KEYS}
+        out = self._arrays
+        for node in tree.nodes[self._done:]:
             comps = component_curves(node.curves)
             shares = component_shares(comps)
             out["components"][node.id] = min(len(comps), MAX_COMPONENTS)
@@ -97,10 +121,15 @@ class FlatActions(gym.Wrapper, gym.utils.RecordConstructorArgs):
             out["failure"][node.id] = FAILURES.index(node.failure) if node.failure else 0
             out["pruned"][node.id] = node.pruned
             out["frames"][node.id] = min(node.frames / frames_cap, 1.0)
-        task = core.task
-        out["task"] = np.array([task.observation_dim, task.action_dim,
-                                math.log10(frames_cap)], np.float32)
-        return {**obs, **out}
+        self._done = len(tree)
+        task_row = np.array([task.observation_dim, task.action_dim, math.log10(frames_cap)],
+                            np.float32)
+        return {**{k: v.copy() for k, v in out.items()}, "task": task_row}
+
+
+FEATURE_DTYPES = {"components": np.int64, "flat_component": np.int8,
+                  "dominant_component": np.int8, "failure": np.int64, "pruned": np.int8,
+                  "frames": np.float32}
 
 
 def plain(info: dict[str, Any]) -> dict[str, Any]:

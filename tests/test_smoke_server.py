@@ -24,8 +24,7 @@ HANG_IN_C = body("m = torch.ones(4000, 4000)", "x = m @ m", "return state['heigh
 
 
 def run(server: SmokeServer, code: str, timeout_s: float = 3.0) -> tuple[str, ...]:
-    state, action = sample_inputs(TASK, 8)
-    return server.test(code, TASK, state, action, timeout_s)
+    return server.test(code, TASK, lambda: sample_inputs(TASK, 8), timeout_s, key=8)
 
 
 def fork_per_test(code: str) -> tuple[str, ...]:

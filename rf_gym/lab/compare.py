@@ -28,13 +28,14 @@ import numpy as np
 
 import agents
 import envs
+from rf_gym.config import ConfigError
 from rf_gym.executors import Executor
 from rf_gym.lab import stats
 from rf_gym.lab.plots import plot_curves
 from rf_gym.lab.reeval import eval_seeds
 from rf_gym.lab.references import References, human_normalized, random_normalized, reference_scores
 from rf_gym.lab.runs import LabConfig, RunConfig, run_search
-from rf_gym.parts import default_workers, make_executor
+from rf_gym.parts import check_surrogate_tasks, default_workers, make_executor
 
 DEFAULT_FOLDER = Path("runs/compare")
 
@@ -87,7 +88,7 @@ class _KeepOpen(Executor):
 
     def __init__(self, inner: Executor) -> None:
         self.inner, self.workers, self.name = inner, inner.workers, inner.name
-        self.needs_pickling = inner.needs_pickling
+        self.needs_pickling, self.simulated = inner.needs_pickling, inner.simulated
 
     def run_iter(self, jobs):
         return self.inner.run_iter(jobs)
@@ -96,7 +97,13 @@ class _KeepOpen(Executor):
 def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: bool = True,
             **parts: Any) -> dict[str, Any]:
     """Runs every (task, arm, seed), the references, the statistics; writes the folder."""
-    arms = list(arms or [Arm(a, a) for a in cfg.agents])
+    arms = list(arms or [Arm(a, a, cfg.agent_kwargs(a)) for a in cfg.agents])
+    if cfg.executor == "surrogate":
+        check_surrogate_tasks(list(cfg.task_list()))
+        if cfg.references:
+            raise ConfigError("invalid option references=True with executor='surrogate': the "
+                              "references are real trainings of the native and sparse "
+                              "rewards; pass --no-references")
     executor = parts.pop("executor", None) or make_executor(cfg.search_config(),
                                                            default_workers(cfg.slots))
     shared = _KeepOpen(executor)
@@ -150,8 +157,9 @@ def summarize(cfg: CompareConfig, arms: Sequence[Arm], runs: list[dict],
                 per_task.append([random_normalized(run_score(r), refs[task]) for r in mine])
         if per_task and all(v is not None for col in per_task for v in col):
             matrix[label] = np.array(per_task, dtype=float).T  # [seeds, tasks]
+    simulated = next((r["simulated"] for r in runs if r.get("simulated")), "")
     out: dict[str, Any] = {"config": cfg.to_dict(), "arms": [dataclasses.asdict(a) for a in arms],
-                           "runs": runs, "per_task": rows,
+                           "simulated": simulated, "runs": runs, "per_task": rows,
                            "references": {t: r.to_dict() for t, r in refs.items()}}
     if len(matrix) == len(labels) and matrix:
         out["aggregate"] = stats.aggregates(matrix)
@@ -187,13 +195,14 @@ def task_row(task: str, label: str, runs: list[dict], refs: References | None) -
 def write(folder: Path, result: dict[str, Any]) -> None:
     """The comparison folder's files (see the module docstring)."""
     folder.mkdir(parents=True, exist_ok=True)
-    stats.write_table(result["per_task"], stats.PER_TASK_COLUMNS, folder / "per_task")
+    note = f"NOT TRAINED: {result['simulated']}" if result.get("simulated") else ""
+    stats.write_table(result["per_task"], stats.PER_TASK_COLUMNS, folder / "per_task", note)
     if "aggregate" in result:
         stats.write_table(stats.aggregate_rows(result["aggregate"]),
-                          ["arm", "IQM", "Mean", "Median"], folder / "aggregate")
+                          ["arm", "IQM", "Mean", "Median"], folder / "aggregate", note)
         poi = {tuple(k.split(" > ")): v for k, v in result["improvement"].items()}
         stats.write_table(stats.improvement_rows(poi), ["arm", "over", "P(improvement)"],
-                          folder / "improvement")
+                          folder / "improvement", note)
         stats.plot_intervals(result["aggregate"], folder / "intervals.png")
         matrix = {k: np.array(v) for k, v in result["normalized"].items()}
         stats.plot_profiles(matrix, folder / "profiles.png")

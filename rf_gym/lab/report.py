@@ -78,6 +78,9 @@ def _run_body(folder: Path, tree: SearchTree, config: dict | None,
     best = tree.best()
     head = (f"<header><h1>{html.escape(tree.task)} · {html.escape(str(agent))} · "
             f"{done}/{budget} candidates</h1><p>{_best_line(best, summary)}</p></header>")
+    if tree.settings.get("simulated"):
+        head += (f'<div class="banner">Not trained: {html.escape(tree.settings["simulated"])}'
+                 "</div>")
     if summary is None:
         state = "still going on (this page reloads)" if live else "stopped before it finished"
         head += (f'<div class="banner">This run is incomplete: {done} of {budget} candidates '

@@ -33,6 +33,8 @@ class LabConfig(SearchConfig):
 
     slots: int = 8
     """Expansion slots acting at once (MCTS sends its 8-child expansion together)."""
+    agent_file: Path | None = None
+    """The saved policy the `learned` agent acts with (see examples/train_searcher.py)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -42,6 +44,10 @@ class LabConfig(SearchConfig):
                 getattr(self, "reeval_seeds", 0) < 0:
             raise ConfigError(f"invalid option reeval_seeds={self.reeval_seeds!r}: must be an "
                               "integer >= 0")
+
+    def agent_kwargs(self, agent: str) -> dict[str, Any]:
+        """Arguments this config gives the agent ``agent`` (the learned agent's file)."""
+        return {"path": self.agent_file} if agent == "learned" and self.agent_file else {}
 
     def search_config(self) -> SearchConfig:
         """The :class:`SearchConfig` part (what the meta-environment takes)."""
@@ -69,9 +75,13 @@ class RunConfig(LabConfig):
         """The run folder: ``run_dir``, or ``runs/<task>-<agent>-s<seed>``."""
         return self.run_dir or Path("runs") / f"{self.task}-{self.agent}-s{self.seed}"
 
-    def agent_kwargs(self) -> dict[str, Any]:
-        """Agent arguments this config sets (the MCTS operator subset)."""
-        return {"operators": tuple(self.operators)} if self.operators else {}
+    def agent_kwargs(self, agent: str | None = None) -> dict[str, Any]:
+        """Agent arguments this config sets (the MCTS operator subset, the learned agent's
+        file)."""
+        kwargs = super().agent_kwargs(agent or self.agent)
+        if self.operators:
+            kwargs["operators"] = tuple(self.operators)
+        return kwargs
 
     def make_agent(self) -> agents.Agent:
         """The configured agent, seeded with the run seed."""
@@ -158,7 +168,8 @@ def write_outputs(cfg: RunConfig, tree: SearchTree, wall_time: float,
     best = tree.best()
     summary = {
         "task": cfg.task, "agent": cfg.agent, "seed": cfg.seed, "budget": cfg.budget,
-        "designer": cfg.designer, "candidates": len(tree) - 1,
+        "designer": cfg.designer, "executor": cfg.executor,
+        "simulated": tree.settings.get("simulated", ""), "candidates": len(tree) - 1,
         "failed": sum(1 for n in tree.candidates if not n.ok),
         "pruned": sum(1 for n in tree.candidates if n.pruned),
         "frames": sum(n.frames for n in tree.candidates),

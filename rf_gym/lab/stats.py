@@ -63,12 +63,17 @@ def markdown(rows: list[dict], columns: list[str]) -> str:
     return "\n".join(lines)
 
 
-def write_table(rows: list[dict], columns: list[str], path: Path) -> str:
-    """Writes ``path.md`` and ``path.csv``; returns the Markdown."""
+def write_table(rows: list[dict], columns: list[str], path: Path, note: str = "") -> str:
+    """Writes ``path.md`` and ``path.csv``; returns the Markdown. A ``note`` (e.g. that the
+    scores are a surrogate's) heads both files (in the CSV as a ``#`` comment line)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     text = markdown(rows, columns)
+    if note:
+        text = f"{note}\n\n{text}"
     path.with_suffix(".md").write_text(text + "\n")
     with path.with_suffix(".csv").open("w", newline="") as f:
+        if note:
+            f.write(f"# {note}\n")
         writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)

@@ -244,6 +244,12 @@ def compile_reward(
     return build(components)
 
 
+def _input_fingerprint(task: Any) -> tuple:
+    """What a task's sample inputs depend on, besides its name: the declared shapes."""
+    return tuple((name, tuple(getattr(var, "shape", ()) or ()))
+                 for name, var in task.state_variables.items())
+
+
 SMOKE_CACHE_SIZE = 4096
 _smoke_outcomes: OrderedDict[tuple, tuple[str, ...] | RewardCodeError] = OrderedDict()
 """Smoke-test outcomes by code hash and task: the components, or the (deterministic) error;
@@ -256,9 +262,9 @@ def _smoke(code: str, compiled: bytes, task: Any, build: Callable[[], Any], line
     outcome: tuple[str, ...] | RewardCodeError
     try:
         if hasattr(os, "fork"):
-            state, action = sample_inputs(task, batch)
-            outcome = shared_server(memory_mb).test(code, task, state, action, timeout_s,
-                                                    compiled)
+            outcome = shared_server(memory_mb).test(
+                code, task, lambda: sample_inputs(task, batch), timeout_s, compiled,
+                key=(batch, _input_fingerprint(task)))
         else:
             outcome = run_smoke_test(build, lines, task, batch=batch, timeout_s=timeout_s,
                                      memory_mb=memory_mb)

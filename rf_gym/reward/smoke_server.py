@@ -27,7 +27,7 @@ import signal
 import struct
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import torch
@@ -56,12 +56,16 @@ class SmokeServer:
         self._to_child: int | None = None
         self._from_child: int | None = None
         self._lock = threading.Lock()
+        self._sent: set = set()
 
-    def test(self, code: str, task: Any, state: Mapping[str, torch.Tensor],
-             action: torch.Tensor, timeout_s: float, compiled: bytes | None = None
+    def test(self, code: str, task: Any, inputs: Callable[[], tuple[Mapping, torch.Tensor]],
+             timeout_s: float, compiled: bytes | None = None, key: Any = None
              ) -> tuple[str, ...]:
-        """Builds ``code`` for ``task`` in the child and calls it once on ``(state, action)``.
+        """Builds ``code`` for ``task`` in the child and calls it once on ``inputs()``, a
+        ``(state, action)`` batch.
 
+        ``key`` names the inputs: the child keeps the inputs of each key it has been sent,
+        so they cross the pipe once per child, not once per test (tensors pickle slowly).
         ``compiled``: the candidate's code object, marshalled, when the caller has compiled
         it already (the child then skips compiling it again).
 
@@ -71,11 +75,21 @@ class SmokeServer:
         Raises:
             RewardCodeError: Whatever failed, including kinds ``timeout`` and ``memory``.
         """
-        request = pickle.dumps((code, task.name, tuple(task.state_variables), task.action_dim,
-                                dict(state), action, timeout_s, compiled))
         lines = code.splitlines()
+        key = (task.name, tuple(task.state_variables), task.action_dim, key)
         with self._lock:
-            self._send(request)
+            if self.pid is None:
+                self._fork()
+            batch = None
+            if key not in self._sent:
+                state, action = inputs()
+                batch = (dict(state), action)
+            request = pickle.dumps((code, task.name, key, batch, timeout_s, compiled))
+            if not self._send(request) and batch is None:  # a fresh child: send the inputs
+                state, action = inputs()
+                self._send(pickle.dumps((code, task.name, key, (dict(state), action),
+                                         timeout_s, compiled)))
+            self._sent.add(key)
             payload, late = _read_reply(self._from_child, time.monotonic() + timeout_s)
             if payload is None:
                 status = self._stop(kill=late)
@@ -90,15 +104,16 @@ class SmokeServer:
         kind, detail, lineno, line = message["error"]
         raise RewardCodeError(kind, detail, lineno, line or line_text(lines, lineno))
 
-    def _send(self, request: bytes) -> None:
-        """Sends a request, forking a child first if none is running (or it has gone)."""
-        if self.pid is not None:
-            try:
-                return _write(self._to_child, request)
-            except OSError:  # it died between tests (killed from outside): start afresh
-                self._stop(kill=True)
-        self._fork()
-        _write(self._to_child, request)
+    def _send(self, request: bytes) -> bool:
+        """Sends a request; False if the child had gone (killed from outside between tests)
+        and a fresh one was forked instead, which has not been sent the request."""
+        try:
+            _write(self._to_child, request)
+            return True
+        except OSError:
+            self._stop(kill=True)
+            self._fork()
+            return False
 
     def _fork(self) -> None:
         to_child_r, to_child_w = os.pipe()
@@ -112,6 +127,7 @@ class SmokeServer:
         os.close(to_child_r)
         os.close(from_child_w)
         self.pid, self._to_child, self._from_child = pid, to_child_w, from_child_r
+        self._sent: set = set()
         self.forks += 1
 
     def _stop(self, kill: bool) -> int:
@@ -186,11 +202,18 @@ def _die_with(parent: int) -> None:
         os._exit(0)
 
 
+_inputs: dict[Any, tuple[Mapping, torch.Tensor]] = {}
+"""The child's inputs, by key (see :meth:`SmokeServer.test`)."""
+
+
 def _run_one(request: bytes) -> dict[str, Any]:
     from rf_gym.reward.sandbox import RewardProgram, remember_compiled
 
-    code, task_name, variables, action_dim, state, action, timeout_s, compiled = \
-        pickle.loads(request)
+    code, task_name, key, batch, timeout_s, compiled = pickle.loads(request)
+    if batch is not None:
+        _inputs[key] = batch
+    state, action = _inputs[key]
+    _, variables, action_dim, _ = key
     if compiled is not None:
         remember_compiled(code, marshal.loads(compiled))
     lines = code.splitlines()

@@ -1,0 +1,152 @@
+"""The policy network of the ``learned`` searcher: one shared scorer for every tree node.
+
+A tree's nodes have no fixed meaning by position, so a policy that reads the observation as
+one flat vector must learn the same rule once per slot. Here each node slot is described by
+the same features (its score relative to the best and the mean, depth, visits, operator,
+status, self-verify, the feedback's flags, which operators are legal on it) and one small
+network, shared by all slots, scores the five operators on it; the flat action
+``operator * N + node`` takes the matching logit. The value head reads the same node
+features, pooled (mean and max), with the tree's global features. It plugs into
+``sb3_contrib.MaskablePPO`` as a policy class, so masking, PPO and saving are the library's.
+"""
+
+from __future__ import annotations
+
+import torch
+from gymnasium import spaces
+from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
+
+OPERATORS = 5
+OPERATOR_CODES = 6  # -1 (the root) and the five operators
+STATUS_CODES = 4
+NODE_FEATURES = 14 + OPERATOR_CODES + STATUS_CODES + OPERATORS
+GLOBAL_FEATURES = 8
+
+
+def node_features(obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+    """``([B, N, NODE_FEATURES], [B, GLOBAL_FEATURES])`` from a FlatActions observation."""
+    score, status = obs["score"], obs["status"].long()
+    batch, n = score.shape
+    exists = (status > 0).float()
+    scored = exists * (status != 2).float()
+    count = exists.sum(1, keepdim=True).clamp(min=1)
+    best = (score * scored).max(1, keepdim=True).values
+    mean = (score * scored).sum(1, keepdim=True) / scored.sum(1, keepdim=True).clamp(min=1)
+    slot = torch.arange(n, device=score.device).expand(batch, n)
+    mask = obs["action_mask"].reshape(batch, OPERATORS, n).transpose(1, 2).float()
+    per_node = [
+        exists, (slot == 0).float(), score, score - best, score - mean,
+        (score >= best - 1e-6).float() * scored, obs["depth"].float() / 10,
+        obs["visits"].float() / n, obs["self_verify"].float(),
+        obs["components"].float() / 8, obs["flat_component"].float(),
+        obs["dominant_component"].float(), (obs["failure"] > 0).float(), obs["frames"].float(),
+    ]
+    operator = nn.functional.one_hot(obs["operator"].long() + 1, OPERATOR_CODES).float()
+    status_1h = nn.functional.one_hot(status.clamp(0, STATUS_CODES - 1), STATUS_CODES).float()
+    nodes = torch.cat([torch.stack(per_node, -1), operator, status_1h, mask], -1)
+    task = obs["task"].float()
+    glob = torch.cat([obs["budget_left"].float() / n, count / n, best, mean,
+                      task[:, :1] / 100, task[:, 1:2] / 10, task[:, 2:3] / 10,
+                      torch.ones_like(best)], -1)
+    return nodes, glob
+
+
+class TreeFeatures(BaseFeaturesExtractor):
+    """Flattens ``node_features`` (node block, then the global block) for SB3."""
+
+    def __init__(self, observation_space: spaces.Dict) -> None:
+        self.capacity = int(observation_space["score"].shape[0])
+        super().__init__(observation_space, self.capacity * NODE_FEATURES + GLOBAL_FEATURES)
+
+    def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        nodes, glob = node_features(obs)
+        return torch.cat([nodes.flatten(1), glob], -1)
+
+
+def _split(flat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The node block ``[B, N, F]`` and the global block of flat features, for any ``N``
+    (a policy trained on one budget acts on trees of another)."""
+    capacity = (flat.shape[1] - GLOBAL_FEATURES) // NODE_FEATURES
+    nodes = flat[:, :capacity * NODE_FEATURES].reshape(-1, capacity, NODE_FEATURES)
+    return nodes, flat[:, capacity * NODE_FEATURES:]
+
+
+class NodeScorer(nn.Module):
+    """Logits ``[B, 5 * N]`` (operator-major) from the flat features, one MLP for all
+    nodes."""
+
+    def __init__(self, hidden: int = 64) -> None:
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(NODE_FEATURES + GLOBAL_FEATURES, hidden), nn.Tanh(),
+                                 nn.Linear(hidden, hidden), nn.Tanh(),
+                                 nn.Linear(hidden, OPERATORS))
+        nn.init.orthogonal_(self.net[-1].weight, gain=0.01)
+        nn.init.zeros_(self.net[-1].bias)
+
+    def forward(self, flat: torch.Tensor) -> torch.Tensor:
+        nodes, glob = _split(flat)
+        both = torch.cat([nodes, glob[:, None, :].expand(-1, nodes.shape[1], -1)], -1)
+        return self.net(both).transpose(1, 2).flatten(1)
+
+
+class PooledValue(nn.Module):
+    """Mean- and max-pooled node features with the global ones (the value net's input)."""
+
+    latent_dim = 2 * NODE_FEATURES + GLOBAL_FEATURES
+
+    def forward(self, flat: torch.Tensor) -> torch.Tensor:
+        nodes, glob = _split(flat)
+        exists = nodes[..., :1]
+        mean = (nodes * exists).sum(1) / exists.sum(1).clamp(min=1)
+        top = (nodes + (exists - 1) * 1e3).max(1).values
+        return torch.cat([mean, top, glob], -1)
+
+
+class _Extractor(nn.Module):
+    """SB3's ``mlp_extractor`` shape: the raw features for the policy, pooled for the value."""
+
+    def __init__(self, capacity: int, hidden: int = 64) -> None:
+        super().__init__()
+        self.pool = PooledValue()
+        self.value = nn.Sequential(nn.Linear(self.pool.latent_dim, hidden), nn.Tanh(),
+                                   nn.Linear(hidden, hidden), nn.Tanh())
+        self.latent_dim_pi = capacity * NODE_FEATURES + GLOBAL_FEATURES
+        self.latent_dim_vf = hidden
+
+    def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return features, self.forward_critic(features)
+
+    def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
+        return features
+
+    def forward_critic(self, features: torch.Tensor) -> torch.Tensor:
+        return self.value(self.pool(features))
+
+
+class TreePolicy(MaskableActorCriticPolicy):
+    """``MaskableActorCriticPolicy`` with the shared node scorer (see the module docstring).
+    Use as ``MaskablePPO(TreePolicy, env)`` on a :class:`rf_gym.rl.FlatActions` env."""
+
+    def __init__(self, observation_space: spaces.Dict, action_space: spaces.Discrete,
+                 lr_schedule, **kwargs) -> None:
+        kwargs.setdefault("features_extractor_class", TreeFeatures)
+        kwargs.setdefault("ortho_init", False)
+        super().__init__(observation_space, action_space, lr_schedule, **kwargs)
+
+    def _build_mlp_extractor(self) -> None:
+        self.mlp_extractor = _Extractor(self.features_extractor.capacity)
+
+    def _build(self, lr_schedule) -> None:
+        super()._build(lr_schedule)
+        self.action_net = NodeScorer()
+        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1),
+                                              **self.optimizer_kwargs)
+
+
+def action_logits(policy: TreePolicy, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+    """The policy's logits ``[B, 5 * N]`` for observations of any tree capacity ``N``
+    (SB3's ``predict`` would insist on the capacity it was trained with)."""
+    features = torch.cat([t.flatten(1) for t in node_features(obs)], -1)
+    return policy.action_net(policy.mlp_extractor.forward_actor(features))

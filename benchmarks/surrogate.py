@@ -1,0 +1,159 @@
+"""How good, and how fast, the surrogate executor is.
+
+1. Held-out quality, per task: Spearman's rank correlation between predicted and real scaled
+   scores, each training predicted by a model fitted without its run (grouped 5-fold), and
+   the mean absolute error; against a baseline that predicts the task's mean.
+2. Do the four built-in searchers rank the same on the surrogate as on real trainings? The
+   real side is the packaged comparison (``searchers_real.json``: re-evaluated scores of
+   real ``rf-gym compare`` runs); the surrogate side reruns the same comparison (same
+   agents, seeds, budget and frames) with ``--executor surrogate``.
+3. The cost of one surrogate meta-step (designer, sandbox and bookkeeping included) at 256
+   nodes, against the same step with an instant stand-in executor (the surrogate's own
+   share is the difference).
+
+    python benchmarks/surrogate.py                  # all tasks, ~3 min
+    python benchmarks/surrogate.py --quick          # one task's searchers, fewer steps
+    python benchmarks/surrogate.py --build-data DIR # (re)build the packaged data from
+                                                    # rf-gym compare folders under DIR
+
+The last line is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import kendalltau
+
+import agents
+import envs
+import rf_gym
+from rf_gym.lab.compare import CompareConfig, compare, run_score
+from rf_gym.surrogate import SurrogateExecutor, collect, fitted, records, surrogate_tasks
+
+REAL = Path(records.__file__).parent / "data" / "searchers_real.json"
+AGENTS = ("mcts", "greedy", "evolutionary", "random")
+
+
+def build_data(folder: Path) -> None:
+    """Packages the records and the real searcher scores of compare folders under ``folder``."""
+    found = collect([folder])
+    print(f"{records.save(found, records.PACKAGED)} records -> {records.PACKAGED}")
+    real: dict = {}
+    for path in sorted(folder.rglob("summary.json")):
+        summary = json.loads(path.read_text())
+        if not summary.get("reevaluation") or summary.get("simulated"):
+            continue
+        scaled = float(summary["reevaluation"]["scaled_mean"])
+        runs = real.setdefault(summary["task"], {}).setdefault(summary["agent"], {})
+        runs[str(summary["seed"])] = scaled
+        real[summary["task"]].setdefault("_config", {"budget": summary["budget"]})
+    REAL.write_text(json.dumps(real, indent=1, sort_keys=True))
+    print(f"real searcher scores of {sorted(real)} -> {REAL}")
+
+
+def held_out() -> dict:
+    out = {}
+    for task in surrogate_tasks():
+        model = fitted(envs.make_task(task))
+        real, predicted = model.held_out
+        out[task] = {"records": model.records, "runs": len({r.run for r in records.load()
+                                                            if r.task == task}),
+                     "spearman": model.rank_correlation(),
+                     "mae": float(np.mean(np.abs(real - predicted))),
+                     "mae_of_the_mean": float(np.mean(np.abs(real - real.mean())))}
+        print(f"{task}: {json.dumps(out[task])}", flush=True)
+    return out
+
+
+def searcher_ranks(tasks: list[str], folder: Path) -> dict:
+    real_all = json.loads(REAL.read_text())
+    out = {}
+    for task in tasks:
+        real = real_all[task]
+        seeds = sorted(int(s) for s in real["mcts"])
+        budget = real["_config"]["budget"]
+        cfg = CompareConfig(tasks=(task,), agents=AGENTS, seeds=tuple(seeds), budget=budget,
+                            frames_per_candidate=fitted(envs.make_task(task)).frames,
+                            executor="surrogate", references=False, reeval_seeds=3,
+                            run_dir=folder / task, cache=False)
+        result = compare(cfg, progress=False)
+        low, high = envs.make_task(task).score_range
+        sur = {a: float(np.mean([(run_score(r) - low) / (high - low) for r in result["runs"]
+                                 if r["arm"] == a])) for a in AGENTS}
+        rea = {a: float(np.mean(list(real[a].values()))) for a in AGENTS}
+        order_real = sorted(AGENTS, key=lambda a: -rea[a])
+        order_sur = sorted(AGENTS, key=lambda a: -sur[a])
+        out[task] = {"real": rea, "surrogate": sur, "real_order": order_real,
+                     "surrogate_order": order_sur, "same_order": order_real == order_sur,
+                     "kendall_tau": float(kendalltau([rea[a] for a in AGENTS],
+                                                     [sur[a] for a in AGENTS]).statistic),
+                     "seeds": len(seeds)}
+        print(f"{task}: {json.dumps(out[task])}", flush=True)
+    return out
+
+
+def instant(job):
+    from rf_gym.training import TrainingResult
+
+    return TrainingResult(job.task_name, "program", True, 0.5, 0.5, [0.5], {}, job.frames, 0.0,
+                          job.seed)
+
+
+def step_ms(size: int, steps: int, agent_name: str) -> dict:
+    task = "cartpole-swingup"
+    frames = fitted(envs.make_task(task)).frames
+    out = {}
+    for label, executor in (("surrogate", SurrogateExecutor()),
+                            ("instant", rf_gym.InlineExecutor(instant))):
+        env = rf_gym.RewardDesignEnv(task=task, budget=size + steps + 1, executor=executor,
+                                     frames_per_candidate=frames)
+        agent = agents.make(agent_name, seed=0)
+        obs, info = env.reset(seed=0)
+        agent.reset(seed=0)
+        while len(env.tree) < size:
+            obs, _, _, _, info = env.step(agent.act(obs, info))
+        times = []
+        for _ in range(steps):
+            action = agent.act(obs, info)
+            start = time.perf_counter()
+            obs, _, _, _, info = env.step(action)
+            times.append(time.perf_counter() - start)
+        env.close()
+        out[f"{label}_step_ms_median"] = float(np.median(times) * 1e3)
+        out[f"{label}_step_ms_p90"] = float(np.percentile(times, 90) * 1e3)
+    out["surrogate_share_ms"] = out["surrogate_step_ms_median"] - out["instant_step_ms_median"]
+    out["goal_ms"] = 5.0
+    out["ratio_to_goal"] = out["surrogate_step_ms_median"] / 5.0
+    print(f"{agent_name} at {size} nodes: {json.dumps(out)}", flush=True)
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--build-data", type=Path, default=None)
+    parser.add_argument("--size", type=int, default=256)
+    parser.add_argument("--steps", type=int, default=50)
+    args = parser.parse_args()
+    if args.build_data is not None:
+        build_data(args.build_data)
+        return
+    real_tasks = sorted(t for t in json.loads(REAL.read_text()) if t in surrogate_tasks())
+    report = {"held_out": held_out()}
+    with tempfile.TemporaryDirectory() as folder:
+        tasks = real_tasks[:1] if args.quick else real_tasks
+        report["searchers"] = searcher_ranks(tasks, Path(folder))
+    steps = 20 if args.quick else args.steps
+    report["step"] = {a: step_ms(args.size, steps, a)
+                      for a in (("mcts",) if args.quick else ("mcts", "greedy", "random"))}
+    print(json.dumps(report))
+
+
+if __name__ == "__main__":
+    main()

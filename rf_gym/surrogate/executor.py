@@ -1,0 +1,80 @@
+"""``SurrogateExecutor``: candidate "trainings" predicted in about a millisecond.
+
+For quick demos, teaching, and training a searcher by RL (``examples/train_searcher.py``):
+a job's result is what the task's :class:`~rf_gym.surrogate.model.Surrogate` predicts from
+the code, not a training. Every result says so: its feedback starts with
+:data:`FEEDBACK_NOTE`, its ``score_name`` ends with ``(surrogate)``, and the run's tree
+settings, summary, report and tables carry the executor's name. No README result is made
+with it, and the training cache never stores its results.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator, Sequence
+
+import envs
+from rf_gym.executors import Executor, TrainJob, failed_result
+from rf_gym.surrogate.model import Surrogate, fitted
+from rf_gym.surrogate.records import PACKAGED, load
+from rf_gym.training import TrainingResult
+
+FEEDBACK_NOTE = ("[surrogate] No policy was trained and nothing was evaluated: the lines "
+                 "below have a training's format, filled with a surrogate model's prediction "
+                 "from the reward code.")
+LABEL = " (surrogate)"
+
+
+def surrogate_tasks(records_path: str | None = None) -> list[str]:
+    """Tasks with enough recorded trainings for a surrogate."""
+    from rf_gym.surrogate.model import MIN_RECORDS
+
+    counts: dict[str, int] = {}
+    for record in load(records_path or PACKAGED):
+        counts[record.task] = counts.get(record.task, 0) + 1
+    return sorted(t for t, n in counts.items() if n >= MIN_RECORDS)
+
+
+class SurrogateExecutor(Executor):
+    """Answers jobs with a surrogate's prediction (see the module docstring).
+
+    Args:
+        records: A records file (:func:`rf_gym.surrogate.records.save`); default: the
+            packaged records of the README's comparison runs.
+    """
+
+    name = "surrogate"
+    needs_pickling = False
+    simulated = FEEDBACK_NOTE
+
+    def __init__(self, records: str | None = None) -> None:
+        self.records = records
+
+    def surrogate(self, task: str | envs.TaskSpec) -> Surrogate:
+        return fitted(envs.make_task(task), self.records)
+
+    def run_iter(self, jobs: Sequence[TrainJob]) -> Iterator[tuple[int, TrainingResult]]:
+        for index, job in enumerate(jobs):
+            yield index, self._predict(job)
+
+    def _predict(self, job: TrainJob) -> TrainingResult:
+        start = time.perf_counter()
+        if job.code is None:
+            return failed_result(job, f"the surrogate predicts reward programs only, not the "
+                                 f"{job.reward_source} reward")
+        model = self.surrogate(job.task)
+        scaled = model.sample(job.code, len(job.components), job.seed)
+        low, high = model.task.score_range
+        score = low + (high - low) * scaled
+        return TrainingResult(job.task_name, job.reward_source, True, score, scaled, [score],
+                              _curves(model, scaled, job.frames), job.frames,
+                              time.perf_counter() - start, job.seed,
+                              score_name=model.task.score_name + LABEL)
+
+    def __repr__(self) -> str:
+        return f"SurrogateExecutor(records={self.records or 'packaged'})"
+
+
+def _curves(model: Surrogate, scaled: float, frames: int) -> dict[str, list]:
+    curve = model.curve(scaled, frames)
+    return {"score": curve} if curve else {}

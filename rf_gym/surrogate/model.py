@@ -1,0 +1,138 @@
+"""A fitted surrogate of one task's inner training: code features -> scaled score.
+
+The model is scikit-learn's ``GradientBoostingRegressor`` on :mod:`features`, fitted on
+recorded real trainings of that task. (Its histogram variant ranked worse where both were
+tried, held-out rho 0.35 against 0.41 on cartpole-balance, and its OpenMP start-up made one
+prediction cost ~7 ms instead of ~0.25 ms.) A prediction is the model's estimate plus one
+draw of its own held-out error (seeded by the training seed), so that two trainings of the same
+code differ about as much as the model is unsure, and a searcher cannot win by exploiting
+an exactly repeatable oracle. The score curve is the recorded trainings' median shape,
+scaled to the predicted score (coarse: enough for the feedback's trend, no more), and there
+is none where the recorded trainings logged none.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.stats import spearmanr
+from sklearn.ensemble import GradientBoostingRegressor
+from sklearn.model_selection import GroupKFold
+
+from envs import TaskSpec
+from rf_gym.surrogate import records as stored
+from rf_gym.surrogate.features import code_features
+from rf_gym.surrogate.records import CURVE_POINTS, Record
+
+MIN_RECORDS = 40
+"""Fewest recorded trainings a task needs before a surrogate is fitted for it."""
+HELD_OUT_FOLDS = 5
+
+
+def _regressor(seed: int) -> GradientBoostingRegressor:
+    return GradientBoostingRegressor(n_estimators=150, learning_rate=0.05, max_depth=3,
+                                     min_samples_leaf=5, subsample=0.8, random_state=seed)
+
+
+class Surrogate:
+    """Predicts one task's training outcome from reward code (see the module docstring).
+
+    Args:
+        task: The task.
+        records: Its recorded trainings (others are ignored).
+        seed: Seeds the model's fit.
+
+    Raises:
+        ValueError: Fewer than :data:`MIN_RECORDS` recorded trainings of the task.
+    """
+
+    def __init__(self, task: TaskSpec, records: Sequence[Record], seed: int = 0) -> None:
+        mine = [r for r in records if r.task == task.name]
+        if len(mine) < MIN_RECORDS:
+            raise ValueError(f"the surrogate needs at least {MIN_RECORDS} recorded trainings of "
+                             f"{task.name!r}, found {len(mine)}")
+        self.task = task
+        self.variables = tuple(task.state_variables)
+        self.records = len(mine)
+        self.frames = int(np.median([r.frames for r in mine]))
+        x, y, groups = self._data(mine)
+        self.model = _regressor(seed).fit(x, y)
+        self.held_out = held_out_predictions(x, y, groups, seed)
+        self.errors = self.held_out[1] - self.held_out[0]
+        self.shape = _median_shape(mine)
+
+    def _data(self, records: Sequence[Record]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        x = np.stack([self.features(r.code, r.components) for r in records])
+        y = np.array([r.scaled_score for r in records])
+        runs = {run: i for i, run in enumerate(sorted({r.run for r in records}))}
+        return x, y, np.array([runs[r.run] for r in records])
+
+    def features(self, code: str, components: int) -> np.ndarray:
+        return code_features(code, self.variables, components)
+
+    def predict(self, code: str, components: int) -> float:
+        """The model's estimate of the scaled score, in ``[0, 1]``."""
+        x = self.features(code, components)[None, :]
+        return float(np.clip(self.model.predict(x)[0], 0.0, 1.0))
+
+    def sample(self, code: str, components: int, seed: int) -> float:
+        """One simulated training's scaled score: the estimate plus a held-out error draw."""
+        rng = np.random.default_rng(seed)
+        error = float(self.errors[rng.integers(len(self.errors))])
+        return float(np.clip(self.predict(code, components) + error, 0.0, 1.0))
+
+    def curve(self, scaled: float, frames: int) -> list[tuple[int, float]]:
+        """A coarse score curve (task units) ending at ``scaled``; empty when the recorded
+        trainings logged no score curve (their episodes outlast a batch)."""
+        if self.shape is None:
+            return []
+        low, high = self.task.score_range
+        at = np.linspace(frames / CURVE_POINTS, frames, CURVE_POINTS)
+        return [(int(f), float(low + (high - low) * scaled * s))
+                for f, s in zip(at, self.shape, strict=True)]
+
+    def rank_correlation(self) -> float:
+        """Spearman's rho of held-out predictions and real scores (grouped by run)."""
+        real, predicted = self.held_out
+        return float(spearmanr(real, predicted).statistic)
+
+
+def held_out_predictions(x: np.ndarray, y: np.ndarray, groups: np.ndarray, seed: int = 0
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """``(real, predicted)``: each training predicted by a model fitted without its run."""
+    folds = GroupKFold(n_splits=min(HELD_OUT_FOLDS, len(set(groups.tolist()))))
+    predicted = np.zeros_like(y)
+    for train, test in folds.split(x, y, groups):
+        predicted[test] = np.clip(_regressor(seed).fit(x[train], y[train]).predict(x[test]),
+                                  0.0, 1.0)
+    return y, predicted
+
+
+def _median_shape(records: Sequence[Record]) -> np.ndarray | None:
+    """The median score curve divided by its end, over records that logged one (None if
+    too few did: no curve is made up)."""
+    shapes = [np.array(r.curve) / r.curve[-1] for r in records
+              if len(r.curve) == CURVE_POINTS and r.curve[-1] > 1e-3]
+    if len(shapes) < MIN_RECORDS // 2:
+        return None
+    return np.clip(np.median(np.stack(shapes), axis=0), 0.0, None)
+
+
+_FITTED: dict[tuple[str, str], Surrogate] = {}
+
+
+def fitted(task: TaskSpec, records_path: str | None = None) -> Surrogate:
+    """The surrogate of ``task`` fitted on a records file (default: the packaged records),
+    fitted once per process."""
+    path = str(records_path or stored.PACKAGED)
+    key = (task.name, path)
+    if key not in _FITTED:
+        _FITTED[key] = Surrogate(task, load_records(path))
+    return _FITTED[key]
+
+
+@functools.lru_cache(maxsize=8)
+def load_records(path: str) -> tuple[Record, ...]:
+    return tuple(stored.load(path))

@@ -1,0 +1,103 @@
+"""Recorded real trainings: what a surrogate is fitted on.
+
+A record is one trained candidate read from a run folder's tree (``tree.sqlite``): its task,
+code, frames, scaled score and the shape of its score curve. ``rf_gym/surrogate/data``
+ships the records of the comparison runs the README's surrogate figures come from;
+:func:`collect` reads any run folders (``rf-gym run`` or ``rf-gym compare`` output) to fit
+on your own.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import gzip
+import json
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+import envs
+from rf_gym.tree import DB_NAME, SearchTree
+
+PACKAGED = Path(__file__).parent / "data" / "records.jsonl.gz"
+CURVE_POINTS = 8
+"""Points of the score curve kept, evenly spaced over the training's frames."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Record:
+    """One real training of one candidate.
+
+    Attributes:
+        task: Task name.
+        code: The reward code.
+        components: How many components it returned.
+        frames: Training frames.
+        scaled_score: The task score scaled to ``[0, 1]``.
+        curve: The score curve at :data:`CURVE_POINTS` evenly spaced points, as fractions
+            of the task's score range (empty if the training logged none).
+        run: The run folder it came from (held-out evaluation splits by run).
+    """
+
+    task: str
+    code: str
+    components: int
+    frames: int
+    scaled_score: float
+    curve: tuple[float, ...]
+    run: str
+
+
+def collect(folders: Iterable[str | Path]) -> list[Record]:
+    """The fully trained candidates (status ``ok``) of every run folder under ``folders``.
+
+    Raises:
+        FileNotFoundError: A folder holds no run (no ``tree.sqlite`` under it).
+    """
+    records = []
+    for folder in folders:
+        paths = sorted(Path(folder).rglob(DB_NAME))
+        if not paths:
+            raise FileNotFoundError(f"no run under {folder}: no {DB_NAME} found in it")
+        for path in paths:
+            tree = SearchTree.load(path)
+            low, high = envs.make_task(tree.task).score_range
+            for node in tree.candidates:
+                if node.status != "ok" or not node.code:
+                    continue
+                records.append(Record(tree.task, node.code, _components(node.curves),
+                                      node.frames, float(node.scaled_score),
+                                      _curve(node.curves.get("score", []), node.frames, low,
+                                             high), str(path.parent)))
+    return records
+
+
+def _components(curves: dict) -> int:
+    return sum(1 for key in curves if key.startswith("component/"))
+
+
+def _curve(points: list, frames: int, low: float, high: float) -> tuple[float, ...]:
+    if not points or frames <= 0:
+        return ()
+    at = np.array([p[0] for p in points], float)
+    values = (np.array([p[1] for p in points], float) - low) / (high - low)
+    grid = np.linspace(frames / CURVE_POINTS, frames, CURVE_POINTS)
+    return tuple(float(v) for v in np.interp(grid, at, values))
+
+
+def save(records: Iterable[Record], path: str | Path) -> int:
+    """Writes records as gzipped JSON lines; returns how many."""
+    count = 0
+    with gzip.open(path, "wt", encoding="utf-8") as out:
+        for record in records:
+            out.write(json.dumps(dataclasses.asdict(record)) + "\n")
+            count += 1
+    return count
+
+
+def load(path: str | Path = PACKAGED) -> list[Record]:
+    """Records written by :func:`save` (default: the packaged ones)."""
+    with gzip.open(path, "rt", encoding="utf-8") as lines:
+        return [Record(**{**json.loads(line), "curve": tuple(json.loads(line)["curve"])})
+                for line in lines]

@@ -1,0 +1,135 @@
+"""The surrogate executor: features read from code, a model fitted on the packaged real
+trainings, outputs that say they are predictions, and the errors a user can hit."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import envs
+import rf_gym
+from rf_gym.cache import CachedExecutor, TrainingCache
+from rf_gym.config import ConfigError
+from rf_gym.executors import TrainJob
+from rf_gym.lab.compare import CompareConfig, compare
+from rf_gym.surrogate import (
+    FEEDBACK_NOTE,
+    SurrogateExecutor,
+    collect,
+    fitted,
+    records,
+    surrogate_tasks,
+)
+from rf_gym.surrogate.features import code_features, feature_names
+
+TASKS = surrogate_tasks()
+CODE = '''import torch
+
+def compute_reward(state, action):
+    up = torch.exp(-torch.abs(state["pole_angle_cos"] - 1.0) / 0.25)
+    still = -0.01 * torch.sum(action ** 2, dim=-1)
+    return up + still + 0.5 * torch.tanh(state["pole_angle_cos"]), {"up": up, "still": still}
+'''
+
+
+def test_the_packaged_records_cover_several_tasks():
+    assert len(TASKS) >= 4
+    assert {"cartpole-swingup", "reacher-easy", "finger-spin"} <= set(TASKS)
+
+
+def test_features_count_what_the_code_reads_and_calls():
+    names = feature_names(["pole_angle_cos", "cart_position"])
+    x = dict(zip(names, code_features(CODE, ["pole_angle_cos", "cart_position"], 2),
+                 strict=True))
+    assert x["reads/pole_angle_cos"] == 2 and x["reads/cart_position"] == 0
+    assert x["call/exp"] == x["call/abs"] == x["call/tanh"] == x["call/sum"] == 1
+    assert x["power_ops"] == 1 and x["action_reads"] == 1 and x["components"] == 2
+    assert x["log_constant_min"] == pytest.approx(np.log10(0.01))
+    assert x["log_constant_max"] == pytest.approx(np.log10(2))
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_held_out_predictions_rank_real_scores(task):
+    """Fitted without a training's run, the model still orders real scores better than
+    chance (the README gives each task's figure)."""
+    model = fitted(envs.make_task(task))
+    real, predicted = model.held_out
+    assert model.records >= 100 and len(real) == model.records
+    assert model.rank_correlation() > 0.2
+
+
+def test_a_prediction_repeats_for_a_seed_and_varies_across_seeds():
+    task = envs.make_task("cartpole-swingup")
+    run = SurrogateExecutor().run
+    jobs = [TrainJob(task, CODE, 61_440, seed, components=("up", "still")) for seed in range(6)]
+    first, again = run(jobs), run(jobs)
+    assert [r.scaled_score for r in first] == [r.scaled_score for r in again]
+    assert len({r.scaled_score for r in first}) > 1
+    assert all(r.ok and 0 <= r.scaled_score <= 1 and r.score_name.endswith("(surrogate)")
+               for r in first)
+    low, high = task.score_range
+    assert first[0].score == pytest.approx(low + (high - low) * first[0].scaled_score)
+
+
+def test_records_are_read_from_run_folders(tmp_path, fake_executor):
+    env = rf_gym.RewardDesignEnv(task="cartpole-swingup", budget=4, executor=fake_executor,
+                                 run_dir=tmp_path / "run")
+    obs, info = env.reset(seed=0)
+    for _ in range(4):
+        obs, *_, info = env.step({"operator": 0, "node": 0})
+    tree = env.tree
+    env.close()
+    found = collect([tmp_path])
+    assert [r.code for r in found] == [n.code for n in tree.candidates if n.status == "ok"]
+    assert all(r.task == "cartpole-swingup" and r.run == str(tmp_path / "run") for r in found)
+    path = tmp_path / "records.jsonl.gz"
+    assert records.save(found, path) == len(found) and records.load(path) == found
+    with pytest.raises(FileNotFoundError, match="no run under"):
+        collect([tmp_path / "nothing"])
+
+
+def test_run_outputs_say_they_are_predictions(tmp_path):
+    cache = tmp_path / "cache"
+    out = subprocess.run(
+        [sys.executable, "-m", "rf_gym.lab.cli", "run", "--executor", "surrogate",
+         "--task", "cartpole-swingup", "--budget", "5", "--frames-per-candidate", "61440",
+         "--reeval-seeds", "2", "--run-dir", str(tmp_path / "run"), "--cache-dir", str(cache),
+         "--no-progress"], capture_output=True, text=True, timeout=300,
+        env={**os.environ, "PYTHONWARNINGS": "ignore"})
+    assert out.returncode == 0, out.stderr[-2000:]
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["executor"] == "surrogate" and summary["simulated"] == FEEDBACK_NOTE
+    assert summary["candidates"] == 5 and summary["reevaluation"]["scores"]
+    feedback = sorted((tmp_path / "run" / "candidates").glob("*/feedback.txt"))
+    assert len(feedback) == 5
+    assert all(f.read_text().startswith(FEEDBACK_NOTE) for f in feedback)
+    assert "Not trained" in (tmp_path / "run" / "report.html").read_text()
+    assert not (cache / "trainings.sqlite").exists()  # predictions never enter the cache
+
+
+def test_compare_tables_say_so_and_refuse_references(tmp_path):
+    cfg = CompareConfig(tasks=("cartpole-balance",), agents=("greedy", "random"), seeds=(0,),
+                        budget=4, executor="surrogate", references=False, reeval_seeds=1,
+                        run_dir=tmp_path)
+    result = compare(cfg, progress=False)
+    assert result["simulated"] == FEEDBACK_NOTE
+    for name in ("per_task.md", "per_task.csv"):
+        assert FEEDBACK_NOTE in (tmp_path / name).read_text().splitlines()[0]
+    with pytest.raises(ConfigError, match="--no-references"):
+        compare(cfg.replace(references=True), progress=False)
+
+
+def test_bad_input_gets_a_clear_error(tmp_path):
+    missing = next(t for t in envs.list_tasks() if t not in TASKS)
+    with pytest.raises(ConfigError, match=f"task='{missing}'.*recorded trainings of"):
+        rf_gym.RewardDesignEnv(task=missing, executor="surrogate")
+    with pytest.raises(ValueError, match="must not enter the training cache"):
+        CachedExecutor(SurrogateExecutor(), TrainingCache(tmp_path))
+    job = TrainJob("cartpole-swingup", None, 1000, 0, reward_source="native")
+    result = SurrogateExecutor().run([job])[0]
+    assert not result.ok and "reward programs only" in result.error
