@@ -4,8 +4,8 @@ The searcher is ``sb3_contrib.MaskablePPO`` with the node-sharing policy of
 ``agents.learned_policy``, on ``rf_gym.rl.FlatActions`` over the surrogate executor (a
 meta-step costs milliseconds: no policy is trained inside), one env per training task. The
 episode's return is the surrogate's noise-free estimate of the best node's score when the
-budget is spent: the analogue of the re-evaluated score a real run reports, so the searcher
-cannot profit from a lucky draw. The saved file is what ``--agent learned --agent-file``
+budget is spent (paid step by step, as it changes): the analogue of the re-evaluated score a
+real run reports, so the searcher cannot profit from a lucky draw. The saved file is what ``--agent learned --agent-file``
 loads, for ``rf-gym run`` and ``rf-gym compare`` with real trainings.
 
     python examples/train_searcher.py                       # ~10 min on 2 cores
@@ -35,13 +35,17 @@ TASKS = ("cartpole-swingup", "reacher-easy", "finger-spin")
 
 
 class ReEvaluatedReturn(gym.Wrapper):
-    """Reward 0 until the budget is spent, then the surrogate's estimate of the best node."""
+    """Each step's reward is the change in the surrogate's noise-free estimate of the best
+    node, so an episode's return is that estimate when the budget is spent."""
+
+    def reset(self, **kwargs):
+        self.last = 0.0
+        return self.env.reset(**kwargs)
 
     def step(self, action):
         obs, _, terminated, truncated, info = self.env.step(action)
-        reward = 0.0
-        if terminated or truncated:
-            reward = best_estimate(self.env.unwrapped.core)
+        now = best_estimate(self.env.unwrapped.core)
+        reward, self.last = now - self.last, now
         return obs, reward, terminated, truncated, info
 
 
@@ -69,9 +73,11 @@ def train(tasks, budget: int, steps: int, seed: int, out: Path) -> Path:
     from agents.learned_policy import TreePolicy
 
     venv = DummyVecEnv([lambda t=t: make_env(t, budget) for t in tasks])
+    # lr 3e-3 with 8 epochs beat random with each of 3 training seeds after 1,024 steps on
+    # cartpole-swingup; lr 1e-3 with 4 epochs (and ent_coef 0.01) did not (2 of 3)
     model = MaskablePPO(TreePolicy, venv, n_steps=max(budget * 4, 32), batch_size=64,
-                        n_epochs=4, learning_rate=1e-3, gamma=1.0, gae_lambda=0.95,
-                        ent_coef=0.01, seed=seed, device="cpu", verbose=0)
+                        n_epochs=8, learning_rate=3e-3, gamma=1.0, gae_lambda=0.95,
+                        ent_coef=0.0, seed=seed, device="cpu", verbose=0)
     model.learn(total_timesteps=steps)
     out.parent.mkdir(parents=True, exist_ok=True)
     model.save(out)
@@ -102,6 +108,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=30_000, help="meta-steps of training")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eval-seeds", type=int, default=20)
+    parser.add_argument("--against", nargs="*", default=["random"],
+                        help="agents to score beside the learned one (e.g. mcts greedy)")
     parser.add_argument("--out", type=Path, default=Path("runs/learned_searcher.zip"))
     args = parser.parse_args()
     start = time.perf_counter()
@@ -113,12 +121,12 @@ def main() -> None:
               "path": str(path), "scores": "surrogate estimates, not trainings", "tasks": {}}
     for task in args.tasks:
         row = {}
-        for name, agent in (("learned", agents.make("learned", path=path)),
-                            ("random", agents.make("random"))):
+        for name in ("learned", *args.against):
+            agent = agents.make(name, path=path) if name == "learned" else agents.make(name)
             row[name] = float(np.mean(evaluate(agent, task, args.budget, seeds)))
         report["tasks"][task] = row
-        print(f"{task}: learned {row['learned']:.3f}, random {row['random']:.3f} "
-              f"(mean estimated best over {args.eval_seeds} searches)")
+        print(f"{task}: " + ", ".join(f"{k} {v:.3f}" for k, v in row.items()) +
+              f" (mean estimated best over {args.eval_seeds} searches)")
     print(json.dumps(report))
 
 

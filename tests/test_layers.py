@@ -16,6 +16,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("evaluation", ("rf_gym.version", "rf_gym.reward", "rf_gym.training", "rf_gym.executors",
                     "rf_gym.cache")),
     ("search state", ("rf_gym.tree", "rf_gym.operators")),
+    ("surrogate", ("rf_gym.surrogate",)),  # an executor fitted on recorded trees
     ("designers", ("rf_gym.designers",)),
     ("meta-env", ("rf_gym.config", "rf_gym.parts", "rf_gym.core", "rf_gym.spaces",
                   "rf_gym.meta_env", "rf_gym.parallel_env", "rf_gym")),

@@ -91,7 +91,7 @@ def test_no_zombies_and_parent_limits_unchanged():
             compile_code(code, timeout_s=0.5)
         assert info.value.kind == kind
     # the killed smoke-test children are reaped; only the reused one may be left running
-    assert _children() - before <= {shared_server(MEMORY_MB).pid}
+    assert _children() - before <= {shared_server(sandbox.build_in_child, MEMORY_MB).pid}
     assert (
         resource.getrlimit(resource.RLIMIT_AS),
         resource.getrlimit(resource.RLIMIT_CPU),

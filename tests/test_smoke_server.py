@@ -45,7 +45,7 @@ def alive(pid: int) -> bool:
 
 
 def test_one_child_serves_many_tests():
-    server = SmokeServer(MEMORY_MB)
+    server = SmokeServer(sandbox.build_in_child, MEMORY_MB)
     try:
         assert run(server, OK) == ("up",)
         pid = server.pid
@@ -64,7 +64,7 @@ def test_one_child_serves_many_tests():
 def test_same_outcome_as_a_fork_per_test(code, kind, needle):
     """Every runtime entry of the hostile corpus fails the same way in the reused child
     (then a well-behaved program still passes in whatever child follows)."""
-    server = SmokeServer(MEMORY_MB)
+    server = SmokeServer(sandbox.build_in_child, MEMORY_MB)
     try:
         with pytest.raises(RewardCodeError) as fresh:
             fork_per_test(code)
@@ -78,7 +78,7 @@ def test_same_outcome_as_a_fork_per_test(code, kind, needle):
 
 
 def test_a_hang_kills_the_child_and_the_next_test_forks_a_fresh_one():
-    server = SmokeServer(1024)
+    server = SmokeServer(sandbox.build_in_child, 1024)
     try:
         run(server, OK)
         first = server.pid
@@ -93,7 +93,7 @@ def test_a_hang_kills_the_child_and_the_next_test_forks_a_fresh_one():
 
 
 def test_a_child_killed_between_tests_is_replaced():
-    server = SmokeServer(MEMORY_MB)
+    server = SmokeServer(sandbox.build_in_child, MEMORY_MB)
     try:
         run(server, OK)
         os.kill(server.pid, signal.SIGKILL)
@@ -108,7 +108,7 @@ def test_the_child_dies_with_its_parent():
     pid = os.fork()
     if pid == 0:  # a parent that starts a server, reports its pid and is killed
         try:
-            server = SmokeServer(MEMORY_MB)
+            server = SmokeServer(sandbox.build_in_child, MEMORY_MB)
             run(server, OK)
             os.write(write_fd, str(server.pid).encode())
             time.sleep(60)

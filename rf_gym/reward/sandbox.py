@@ -244,6 +244,14 @@ def compile_reward(
     return build(components)
 
 
+def build_in_child(code: str, task_name: str, variables: tuple, action_dim: int,
+                   compiled: bytes | None) -> RewardProgram:
+    """The smoke-test child's program (with the parent's code object, when it sent one)."""
+    if compiled is not None:
+        remember_compiled(code, marshal.loads(compiled))
+    return RewardProgram(code, task_name, variables, action_dim)
+
+
 def _input_fingerprint(task: Any) -> tuple:
     """What a task's sample inputs depend on, besides its name: the declared shapes."""
     return tuple((name, tuple(getattr(var, "shape", ()) or ()))
@@ -262,7 +270,7 @@ def _smoke(code: str, compiled: bytes, task: Any, build: Callable[[], Any], line
     outcome: tuple[str, ...] | RewardCodeError
     try:
         if hasattr(os, "fork"):
-            outcome = shared_server(memory_mb).test(
+            outcome = shared_server(build_in_child, memory_mb).test(
                 code, task, lambda: sample_inputs(task, batch), timeout_s, compiled,
                 key=(batch, _input_fingerprint(task)))
         else:

@@ -17,7 +17,6 @@ from __future__ import annotations
 import atexit
 import ctypes
 import json
-import marshal
 import math
 import os
 import pickle
@@ -41,14 +40,22 @@ _HEADER = struct.Struct("!I")
 _PR_SET_PDEATHSIG = 1
 
 
+Build = Callable[[str, str, tuple, int, "bytes | None"], Callable]
+"""``build(code, task_name, variables, action_dim, compiled)``: the program to call, made in
+the child (``compiled``: the marshalled code object the parent made, or None)."""
+
+
 class SmokeServer:
     """Runs smoke tests in one reused child process (see the module docstring).
 
     Args:
+        build: Makes a program in the child (the sandbox's ``RewardProgram``); the child is
+            forked, so it is inherited, never pickled.
         memory_mb: Memory the child may allocate beyond its size when forked (MiB).
     """
 
-    def __init__(self, memory_mb: int = 1024) -> None:
+    def __init__(self, build: Build, memory_mb: int = 1024) -> None:
+        self.build = build
         self.memory_mb = memory_mb
         self.owner = os.getpid()
         self.pid: int | None = None
@@ -123,7 +130,7 @@ class SmokeServer:
         if pid == 0:  # child: never returns
             os.close(to_child_w)
             os.close(from_child_r)
-            _serve(to_child_r, from_child_w, parent, self.memory_mb)
+            _serve(self.build, to_child_r, from_child_w, parent, self.memory_mb)
         os.close(to_child_r)
         os.close(from_child_w)
         self.pid, self._to_child, self._from_child = pid, to_child_w, from_child_r
@@ -149,7 +156,7 @@ _servers: dict[int, SmokeServer] = {}
 _servers_owner = os.getpid()
 
 
-def shared_server(memory_mb: int = 1024) -> SmokeServer:
+def shared_server(build: Build, memory_mb: int = 1024) -> SmokeServer:
     """This process's smoke server for a memory allowance (a forked process gets its own,
     never its parent's)."""
     global _servers_owner
@@ -157,7 +164,7 @@ def shared_server(memory_mb: int = 1024) -> SmokeServer:
         _servers.clear()
         _servers_owner = os.getpid()
     if memory_mb not in _servers:
-        _servers[memory_mb] = SmokeServer(memory_mb)
+        _servers[memory_mb] = SmokeServer(build, memory_mb)
     return _servers[memory_mb]
 
 
@@ -168,7 +175,7 @@ def _close_shared() -> None:
 
 
 # ------------------------------------------------------------------------ the child
-def _serve(read_fd: int, write_fd: int, parent: int, memory_mb: int) -> None:
+def _serve(build: Build, read_fd: int, write_fd: int, parent: int, memory_mb: int) -> None:
     try:
         _die_with(parent)
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is for the parent to handle
@@ -181,7 +188,7 @@ def _serve(read_fd: int, write_fd: int, parent: int, memory_mb: int) -> None:
             request = _read_request(read_fd, parent)
             if request is None:
                 break
-            message = _run_one(request)
+            message = _run_one(build, request)
             grown = smoke.address_space()
             if served == MAX_TESTS or (start is not None and grown is not None
                                        and grown - start > memory_mb * 2**19):
@@ -206,16 +213,12 @@ _inputs: dict[Any, tuple[Mapping, torch.Tensor]] = {}
 """The child's inputs, by key (see :meth:`SmokeServer.test`)."""
 
 
-def _run_one(request: bytes) -> dict[str, Any]:
-    from rf_gym.reward.sandbox import RewardProgram, remember_compiled
-
+def _run_one(build: Build, request: bytes) -> dict[str, Any]:
     code, task_name, key, batch, timeout_s, compiled = pickle.loads(request)
     if batch is not None:
         _inputs[key] = batch
     state, action = _inputs[key]
     _, variables, action_dim, _ = key
-    if compiled is not None:
-        remember_compiled(code, marshal.loads(compiled))
     lines = code.splitlines()
     _, hard = resource.getrlimit(resource.RLIMIT_CPU)
     used = resource.getrusage(resource.RUSAGE_SELF)
@@ -224,8 +227,7 @@ def _run_one(request: bytes) -> dict[str, Any]:
         resource.setrlimit(resource.RLIMIT_CPU, (cpu_limit, hard))
 
     def body() -> list[str]:
-        program = RewardProgram(code, task_name, variables, action_dim)
-        _, components = program(state, action)
+        _, components = build(code, task_name, variables, action_dim, compiled)(state, action)
         return list(components)
 
     try:
