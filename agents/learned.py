@@ -21,7 +21,7 @@ PACKAGED = Path(__file__).parent / "data" / "learned_searcher.zip"
 
 
 class LearnedAgent(Agent):
-    """Acts with a MaskablePPO policy trained on the meta-env (see the module docstring).
+    """A searcher learned by RL on the meta-env: a MaskablePPO policy (module docstring).
 
     Args:
         seed: Seeds the action draws.

@@ -1,10 +1,10 @@
 """The meta-environment's own cost per step, training excluded, at 64 and 512 nodes.
 
 Training is replaced by an instant stand-in (this measures everything else: the designer's
-proposal, the sandbox's compile and forked smoke test, self-verify, partner choice, the
-SQLite commit, the mask and the observation). Each part is timed separately too. The
-baseline is the same step with the bookkeeping alone (designer and sandbox excluded), so
-the ratio says where the time goes. Usage:
+proposal, the sandbox's compile and smoke test (in the reused smoke-test child),
+self-verify, partner choice, the SQLite commit, the mask and the observation). The mask,
+the observation arrays and a fresh smoke test are also timed on their own, and the step is
+reported against its goal (20 ms). Usage:
     python benchmarks/meta_env_overhead.py [--sizes 64 512] [--steps 30]
     python benchmarks/meta_env_overhead.py --quick     # 64 nodes, 10 steps
 The last line is one JSON object.
@@ -61,13 +61,14 @@ def time_parts(core, steps: int) -> dict[str, float]:
     for _ in range(steps):
         tree.arrays(rf_gym.OPERATOR_INDEX)
     parts["tree_arrays_ms"] = (time.perf_counter() - start) / steps * 1e3
-    from rf_gym.reward import compile_reward
+    from rf_gym.reward import compile_reward, sandbox
 
-    code = tree.best().code
+    codes = [n.code for n in tree.candidates[-steps:]]
     start = time.perf_counter()
-    for _ in range(steps):
+    for code in codes:  # each a smoke test in the child: its outcome is not kept yet
+        sandbox._smoke_outcomes.clear()
         compile_reward(code, core.task)
-    parts["sandbox_compile_and_smoke_ms"] = (time.perf_counter() - start) / steps * 1e3
+    parts["sandbox_compile_and_smoke_ms"] = (time.perf_counter() - start) / len(codes) * 1e3
     return parts
 
 

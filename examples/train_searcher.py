@@ -5,8 +5,9 @@ The searcher is ``sb3_contrib.MaskablePPO`` with the node-sharing policy of
 meta-step costs milliseconds: no policy is trained inside), one env per training task. The
 episode's return is the surrogate's noise-free estimate of the best node's score when the
 budget is spent (paid step by step, as it changes): the analogue of the re-evaluated score a
-real run reports, so the searcher cannot profit from a lucky draw. The saved file is what ``--agent learned --agent-file``
-loads, for ``rf-gym run`` and ``rf-gym compare`` with real trainings.
+real run reports, so the searcher cannot profit from a lucky draw. The saved file is what
+``--agent learned --agent-file`` loads, for ``rf-gym run`` and ``rf-gym compare`` with real
+trainings.
 
     python examples/train_searcher.py                       # ~10 min on 2 cores
     python examples/train_searcher.py --steps 512 --eval-seeds 8 --out /tmp/s.zip
