@@ -71,10 +71,18 @@ class LearnedAgent(Agent):
 
 
 def _task_of(tree):
+    """The tree's task spec and frames per candidate (for an unregistered task: zeros for
+    its dimensions, which the policy then reads as an unknown task)."""
+    import types
+
     import envs
 
-    task = envs.make_task(tree.task)
-    return task, int(tree.settings.get("frames_per_candidate") or task.frames_per_candidate)
+    frames = tree.settings.get("frames_per_candidate")
+    try:
+        task = envs.make_task(tree.task)
+    except KeyError:
+        return types.SimpleNamespace(observation_dim=0, action_dim=0), int(frames or 1)
+    return task, int(frames or task.frames_per_candidate)
 
 
 def load_policy(path: Path):

@@ -92,13 +92,19 @@ def test_a_hang_kills_the_child_and_the_next_test_forks_a_fresh_one():
         server.close()
 
 
-def test_a_child_killed_between_tests_is_replaced():
+@pytest.mark.parametrize("new_inputs", [False, True])
+def test_a_child_killed_between_tests_is_replaced(new_inputs):
+    """Whether the next test's inputs were sent to the dead child or not."""
     server = SmokeServer(sandbox.build_in_child, MEMORY_MB)
     try:
         run(server, OK)
         os.kill(server.pid, signal.SIGKILL)
         time.sleep(0.1)
-        assert run(server, OK) == ("up",) and server.forks == 2
+        if new_inputs:
+            out = server.test(OK, TASK, lambda: sample_inputs(TASK, 4), 3.0, key=4)
+        else:
+            out = run(server, OK)
+        assert out == ("up",) and server.forks == 2
     finally:
         server.close()
 

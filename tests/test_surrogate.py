@@ -133,3 +133,15 @@ def test_bad_input_gets_a_clear_error(tmp_path):
     job = TrainJob("cartpole-swingup", None, 1000, 0, reward_source="native")
     result = SurrogateExecutor().run([job])[0]
     assert not result.ok and "reward programs only" in result.error
+
+
+def test_too_few_records_or_runs_are_refused():
+    from rf_gym.surrogate import Surrogate
+
+    task = envs.make_task("cartpole-swingup")
+    mine = [r for r in records.load() if r.task == task.name]
+    with pytest.raises(ValueError, match="at least 40 recorded trainings"):
+        Surrogate(task, mine[:10])
+    one_run = [r for r in mine if r.run == mine[0].run] * 4
+    with pytest.raises(ValueError, match="from at least 2 runs"):
+        Surrogate(task, one_run)

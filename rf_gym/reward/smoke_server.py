@@ -92,10 +92,12 @@ class SmokeServer:
                 state, action = inputs()
                 batch = (dict(state), action)
             request = pickle.dumps((code, task.name, key, batch, timeout_s, compiled))
-            if not self._send(request) and batch is None:  # a fresh child: send the inputs
-                state, action = inputs()
-                self._send(pickle.dumps((code, task.name, key, (dict(state), action),
-                                         timeout_s, compiled)))
+            if not self._send(request):  # the child had gone: a fresh one needs the inputs
+                if batch is None:
+                    state, action = inputs()
+                    request = pickle.dumps((code, task.name, key, (dict(state), action),
+                                            timeout_s, compiled))
+                self._send(request)  # should this fail too, the read reports the death
             self._sent.add(key)
             payload, late = _read_reply(self._from_child, time.monotonic() + timeout_s)
             if payload is None:

@@ -53,6 +53,9 @@ class Surrogate:
         if len(mine) < MIN_RECORDS:
             raise ValueError(f"the surrogate needs at least {MIN_RECORDS} recorded trainings of "
                              f"{task.name!r}, found {len(mine)}")
+        if len({r.run for r in mine}) < 2:
+            raise ValueError(f"the surrogate needs recorded trainings of {task.name!r} from at "
+                             "least 2 runs (its held-out error is measured run by run)")
         self.task = task
         self.variables = tuple(task.state_variables)
         self.records = len(mine)
