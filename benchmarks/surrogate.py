@@ -13,8 +13,8 @@
 
     python benchmarks/surrogate.py                  # all tasks, ~3 min
     python benchmarks/surrogate.py --quick          # one task's searchers, fewer steps
-    python benchmarks/surrogate.py --build-data DIR # (re)build the packaged data from
-                                                    # rf-gym compare folders under DIR
+    python benchmarks/surrogate.py --build-data DIR [DIR ...]  # (re)build the packaged
+                                         # data from rf-gym compare folders
 
 The last line is one JSON object.
 """
@@ -40,12 +40,12 @@ REAL = Path(records.__file__).parent / "data" / "searchers_real.json"
 AGENTS = ("mcts", "greedy", "evolutionary", "random")
 
 
-def build_data(folder: Path) -> None:
-    """Packages the records and the real searcher scores of compare folders under ``folder``."""
-    found = collect([folder])
+def build_data(folders: list[Path]) -> None:
+    """Packages the records and the real searcher scores of compare folders."""
+    found = collect(folders)
     print(f"{records.save(found, records.PACKAGED)} records -> {records.PACKAGED}")
     real: dict = {}
-    for path in sorted(folder.rglob("summary.json")):
+    for path in sorted(p for folder in folders for p in folder.rglob("summary.json")):
         summary = json.loads(path.read_text())
         if not summary.get("reevaluation") or summary.get("simulated"):
             continue
@@ -137,7 +137,8 @@ def step_ms(size: int, steps: int, agent_name: str) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--build-data", type=Path, default=None)
+    parser.add_argument("--build-data", type=Path, nargs="+", default=None,
+                        help="rf-gym compare folders to package the records of")
     parser.add_argument("--size", type=int, default=256)
     parser.add_argument("--steps", type=int, default=50)
     args = parser.parse_args()

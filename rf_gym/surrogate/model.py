@@ -69,8 +69,13 @@ class Surrogate:
     def _data(self, records: Sequence[Record]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         x = np.stack([self.features(r.code, r.components) for r in records])
         y = np.array([r.scaled_score for r in records])
-        runs = {run: i for i, run in enumerate(sorted({r.run for r in records}))}
-        return x, y, np.array([runs[r.run] for r in records])
+        # a code's trainings all go with the run where the code first appears, so no code
+        # is on both sides of a held-out split
+        home: dict[str, str] = {}
+        for r in records:
+            home.setdefault(r.code, r.run)
+        runs = {run: i for i, run in enumerate(sorted(set(home.values())))}
+        return x, y, np.array([runs[home[r.code]] for r in records])
 
     def features(self, code: str, components: int) -> np.ndarray:
         return code_features(code, self.variables, components)
@@ -97,7 +102,8 @@ class Surrogate:
                 for f, s in zip(at, self.shape, strict=True)]
 
     def rank_correlation(self) -> float:
-        """Spearman's rho of held-out predictions and real scores (grouped by run)."""
+        """Spearman's rho of held-out predictions and real scores (grouped by run, every
+        training of one code in one group)."""
         real, predicted = self.held_out
         return float(spearmanr(real, predicted).statistic)
 

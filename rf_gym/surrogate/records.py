@@ -38,6 +38,7 @@ class Record:
         curve: The score curve at :data:`CURVE_POINTS` evenly spaced points, as fractions
             of the task's score range (empty if the training logged none).
         run: The run folder it came from (held-out evaluation splits by run).
+        seed: The training seed.
     """
 
     task: str
@@ -47,15 +48,18 @@ class Record:
     scaled_score: float
     curve: tuple[float, ...]
     run: str
+    seed: int = 0
 
 
 def collect(folders: Iterable[str | Path]) -> list[Record]:
-    """The fully trained candidates (status ``ok``) of every run folder under ``folders``.
+    """The fully trained candidates (status ``ok``) of every run folder under ``folders``,
+    each training once: runs of one comparison share their first candidates (same code, same
+    seed, so the same training), and a repeat would sit on both sides of a held-out split.
 
     Raises:
         FileNotFoundError: A folder holds no run (no ``tree.sqlite`` under it).
     """
-    records = []
+    records, seen = [], set()
     for folder in folders:
         paths = sorted(Path(folder).rglob(DB_NAME))
         if not paths:
@@ -64,12 +68,14 @@ def collect(folders: Iterable[str | Path]) -> list[Record]:
             tree = SearchTree.load(path)
             low, high = envs.make_task(tree.task).score_range
             for node in tree.candidates:
-                if node.status != "ok" or not node.code:
+                key = (tree.task, node.code, node.frames, node.seed)
+                if node.status != "ok" or not node.code or key in seen:
                     continue
+                seen.add(key)
                 records.append(Record(tree.task, node.code, _components(node.curves),
                                       node.frames, float(node.scaled_score),
                                       _curve(node.curves.get("score", []), node.frames, low,
-                                             high), str(path.parent)))
+                                             high), str(path.parent), node.seed))
     return records
 
 
