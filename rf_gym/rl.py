@@ -10,12 +10,16 @@ searcher sees what off-the-shelf algorithms expect:
 - the observation adds per-node features an RL policy can use besides the tree's own
   arrays: reward components, flat and dominant component flags (the feedback's tips),
   failure kind, pruned flag and frames, and a few task features; all inside the
-  observation space (``check_env``-clean);
+  observation space (``check_env``-clean), each node's computed once (:class:`NodeFeatures`,
+  which the ``learned`` agent uses too);
 - ``info`` keeps only plain values (no live tree, no SQLite handle), so
   ``gymnasium.vector`` sync and subprocess vector envs work.
 
     env = FlatActions(gym.make("rf_gym/RewardDesign-v0", task="cartpole-swingup", budget=16))
     model = MaskablePPO("MultiInputPolicy", env)   # sb3_contrib
+
+``examples/train_searcher.py`` trains one on the surrogate executor with the node-sharing
+policy of ``agents.learned_policy``.
 """
 
 from __future__ import annotations

@@ -66,3 +66,16 @@ def test_a_bad_file_gets_a_clear_error(tmp_path):
     junk.write_text("not a model")
     with pytest.raises(ValueError, match="is not a saved MaskablePPO model"):
         agents.make("learned", path=junk)
+
+
+def test_an_agent_file_without_the_learned_agent_is_refused(tmp_path):
+    from rf_gym.config import ConfigError
+    from rf_gym.lab.compare import CompareConfig
+    from rf_gym.lab.runs import RunConfig
+
+    with pytest.raises(ConfigError, match="agent_file=.*no learned agent is asked for"):
+        RunConfig(agent="mcts", agent_file=tmp_path / "s.zip")
+    with pytest.raises(ConfigError, match="agents: mcts, greedy"):
+        CompareConfig(agents=("mcts", "greedy"), agent_file=tmp_path / "s.zip")
+    assert RunConfig(agent="learned", agent_file=tmp_path / "s.zip").agent_kwargs() == {
+        "path": tmp_path / "s.zip"}

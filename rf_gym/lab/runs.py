@@ -44,6 +44,11 @@ class LabConfig(SearchConfig):
                 getattr(self, "reeval_seeds", 0) < 0:
             raise ConfigError(f"invalid option reeval_seeds={self.reeval_seeds!r}: must be an "
                               "integer >= 0")
+        searchers = getattr(self, "agents", None) or (getattr(self, "agent", None),)
+        if self.agent_file is not None and "learned" not in searchers:
+            raise ConfigError(f"invalid option agent_file={str(self.agent_file)!r}: it is the "
+                              "learned agent's policy, and no learned agent is asked for "
+                              f"(agents: {', '.join(map(str, searchers))})")
 
     def agent_kwargs(self, agent: str) -> dict[str, Any]:
         """Arguments this config gives the agent ``agent`` (the learned agent's file)."""
