@@ -18,6 +18,8 @@ from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
+from rf_gym.tree import STATUS_FAILED
+
 OPERATORS = 5
 OPERATOR_CODES = 6  # -1 (the root) and the five operators
 STATUS_CODES = 4
@@ -30,7 +32,7 @@ def node_features(obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Ten
     score, status = obs["score"], obs["status"].long()
     batch, n = score.shape
     exists = (status > 0).float()
-    scored = exists * (status != 2).float()
+    scored = exists * (status != STATUS_FAILED).float()
     count = exists.sum(1, keepdim=True).clamp(min=1)
     best = (score * scored).max(1, keepdim=True).values
     mean = (score * scored).sum(1, keepdim=True) / scored.sum(1, keepdim=True).clamp(min=1)
@@ -148,5 +150,5 @@ class TreePolicy(MaskableActorCriticPolicy):
 def action_logits(policy: TreePolicy, obs: dict[str, torch.Tensor]) -> torch.Tensor:
     """The policy's logits ``[B, 5 * N]`` for observations of any tree capacity ``N``
     (SB3's ``predict`` would insist on the capacity it was trained with)."""
-    features = torch.cat([t.flatten(1) for t in node_features(obs)], -1)
+    features = policy.features_extractor(obs)
     return policy.action_net(policy.mlp_extractor.forward_actor(features))

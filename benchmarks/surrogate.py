@@ -24,10 +24,10 @@ from __future__ import annotations
 import argparse
 import json
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from meta_env_overhead import grow, time_steps  # same folder: run as a script
 from scipy.stats import kendalltau
 
 import agents
@@ -35,6 +35,7 @@ import envs
 import rf_gym
 from rf_gym.lab.compare import CompareConfig, compare, run_score
 from rf_gym.surrogate import SurrogateExecutor, collect, fitted, records, surrogate_tasks
+from rf_gym.surrogate.model import load_records
 
 REAL = Path(records.__file__).parent / "data" / "searchers_real.json"
 AGENTS = ("mcts", "greedy", "evolutionary", "random")
@@ -62,8 +63,8 @@ def held_out() -> dict:
     for task in surrogate_tasks():
         model = fitted(envs.make_task(task))
         real, predicted = model.held_out
-        out[task] = {"records": model.records, "runs": len({r.run for r in records.load()
-                                                            if r.task == task}),
+        runs = {r.run for r in load_records(str(records.PACKAGED)) if r.task == task}
+        out[task] = {"records": model.records, "runs": len(runs),
                      "spearman": model.rank_correlation(),
                      "mae": float(np.mean(np.abs(real - predicted))),
                      "mae_of_the_mean": float(np.mean(np.abs(real - real.mean())))}
@@ -114,16 +115,9 @@ def step_ms(size: int, steps: int, agent_name: str) -> dict:
         env = rf_gym.RewardDesignEnv(task=task, budget=size + steps + 1, executor=executor,
                                      frames_per_candidate=frames)
         agent = agents.make(agent_name, seed=0)
-        obs, info = env.reset(seed=0)
         agent.reset(seed=0)
-        while len(env.tree) < size:
-            obs, _, _, _, info = env.step(agent.act(obs, info))
-        times = []
-        for _ in range(steps):
-            action = agent.act(obs, info)
-            start = time.perf_counter()
-            obs, _, _, _, info = env.step(action)
-            times.append(time.perf_counter() - start)
+        obs, info = grow(env, agent, size)
+        times = time_steps(env, agent, obs, info, steps)
         env.close()
         out[f"{label}_step_ms_median"] = float(np.median(times) * 1e3)
         out[f"{label}_step_ms_p90"] = float(np.percentile(times, 90) * 1e3)

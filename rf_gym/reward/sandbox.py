@@ -233,8 +233,8 @@ def compile_reward(
 
     components: tuple[str, ...] = ()
     if smoke_test:
-        key = (hashlib.sha256(code.encode()).digest(), task.name,
-               tuple(task.state_variables), task.action_dim, batch, timeout_s, memory_mb)
+        key = (hashlib.sha256(code.encode()).digest(), task.name, _input_fingerprint(task),
+               task.action_dim, batch, timeout_s, memory_mb)
         components = _smoke_outcomes.get(key)
         if components is None:
             components = _smoke(code, marshal.dumps(code_object), task, build, lines, batch,

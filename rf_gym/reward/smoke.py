@@ -105,11 +105,7 @@ def _child(
     try:
         _limit_resources(memory_mb, timeout_s)
         torch.set_num_threads(1)
-        message: dict[str, Any] = {"ok": _run_guarded(body, lines, timeout_s)}
-    except RewardCodeError as exc:
-        message = {"error": exc.to_tuple()}
-    except _SmokeTimeout:
-        message = {"error": RewardCodeError("timeout", _timeout_message(timeout_s)).to_tuple()}
+        message = answer(body, lines, timeout_s)
     except BaseException as exc:  # noqa: BLE001 - the child must always answer and exit
         message = {"error": from_exception(exc, lines).to_tuple()}
     try:
@@ -118,6 +114,19 @@ def _child(
             data = data[os.write(fd, data) :]
     finally:
         os._exit(0)
+
+
+def answer(body: Callable[[], Any], lines: list[str], timeout_s: float) -> dict[str, Any]:
+    """A smoke-test child's answer: ``{"ok": body()}``, or ``{"error": fields}`` for whatever
+    it raised, a timeout included (run under the alarm; never raises)."""
+    try:
+        return {"ok": _run_guarded(body, lines, timeout_s)}
+    except RewardCodeError as exc:
+        return {"error": exc.to_tuple()}
+    except _SmokeTimeout:
+        return {"error": RewardCodeError("timeout", _timeout_message(timeout_s)).to_tuple()}
+    except BaseException as exc:  # noqa: BLE001 - the child must always answer
+        return {"error": from_exception(exc, lines).to_tuple()}
 
 
 def _run_guarded(body: Callable[[], Any], lines: list[str], timeout_s: float | None) -> Any:

@@ -32,7 +32,7 @@ from typing import Any
 import torch
 
 from rf_gym.reward import smoke
-from rf_gym.reward.errors import RewardCodeError, from_exception, line_text
+from rf_gym.reward.errors import RewardCodeError, line_text
 
 MAX_TESTS = 256
 """Tests one child runs before it is replaced."""
@@ -232,14 +232,7 @@ def _run_one(build: Build, request: bytes) -> dict[str, Any]:
         _, components = build(code, task_name, variables, action_dim, compiled)(state, action)
         return list(components)
 
-    try:
-        return {"ok": smoke._run_guarded(body, lines, timeout_s)}
-    except RewardCodeError as exc:
-        return {"error": exc.to_tuple()}
-    except smoke._SmokeTimeout:
-        return {"error": RewardCodeError("timeout", smoke._timeout_message(timeout_s)).to_tuple()}
-    except BaseException as exc:  # noqa: BLE001 - the child must always answer
-        return {"error": from_exception(exc, lines).to_tuple()}
+    return smoke.answer(body, lines, timeout_s)
 
 
 def _read_request(fd: int, parent: int) -> bytes | None:

@@ -15,8 +15,8 @@ from collections.abc import Iterator, Sequence
 
 import envs
 from rf_gym.executors import Executor, TrainJob, failed_result
-from rf_gym.surrogate.model import Surrogate, fitted
-from rf_gym.surrogate.records import PACKAGED, load
+from rf_gym.surrogate.model import MIN_RECORDS, Surrogate, fitted, load_records
+from rf_gym.surrogate.records import PACKAGED
 from rf_gym.training import TrainingResult
 
 FEEDBACK_NOTE = ("[surrogate] No policy was trained and nothing was evaluated: the lines "
@@ -27,10 +27,8 @@ LABEL = " (surrogate)"
 
 def surrogate_tasks(records_path: str | None = None) -> list[str]:
     """Tasks with enough recorded trainings for a surrogate."""
-    from rf_gym.surrogate.model import MIN_RECORDS
-
     counts: dict[str, int] = {}
-    for record in load(records_path or PACKAGED):
+    for record in load_records(str(records_path or PACKAGED)):
         counts[record.task] = counts.get(record.task, 0) + 1
     return sorted(t for t, n in counts.items() if n >= MIN_RECORDS)
 
