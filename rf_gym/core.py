@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import pickle
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -19,10 +19,10 @@ import numpy as np
 import envs
 from rf_gym import operators as ops
 from rf_gym.config import ConfigError, SearchConfig
-from rf_gym.designers import Designer, DesignRequest, Proposal
+from rf_gym.designers import Designer, DesignRequest, Proposal, Usage
 from rf_gym.executors import Executor, TrainJob
 from rf_gym.parts import make_designer, make_executor, make_task, name_of
-from rf_gym.reward import RewardCodeError, compile_reward
+from rf_gym.reward import RewardCodeError, start_compile
 from rf_gym.training import TrainingResult, build_feedback, failure_feedback
 from rf_gym.training.pruning import checkpoint_scores
 from rf_gym.training.trainer import fit_config
@@ -281,11 +281,20 @@ class SearchCore:
         request = DesignRequest(op.name, parents, self.task, derive_seed(self.seed, node_id, 0),
                                 variant, node_id)
         proposal = self.designer.propose(request, context)
-        components, error, failure = self._compile(proposal)
-        verify = 0.0
-        if error is None and self.config.self_verify:
+        compiled = self._start_compile(proposal)
+        verify, usage = 0.0, Usage()
+        early = self.config.self_verify and self.designer.verify_is_local
+        try:
+            if early:  # while the smoke test runs in its child
+                verify, usage = self.designer.verify(proposal, request, context)
+        finally:
+            components, error, failure = compiled()
+        if error is None and self.config.self_verify and not early:
             verify, usage = self.designer.verify(proposal, request, context)
+        if error is None:
             proposal.usage = proposal.usage + usage
+        else:
+            verify = 0.0
         parent = action.node if op is not ops.INIT else ROOT
         node = Node(node_id, parent, op.name, partners, thought=proposal.thought,
                     code=proposal.code, self_verify=float(np.clip(verify, -1, 1)),
@@ -308,16 +317,26 @@ class SearchCore:
         return {"checkpoint_frames": checkpoints,
                 "prune_below": pruner.thresholds(checkpoints, history)}
 
-    def _compile(self, proposal: Proposal) -> tuple[tuple[str, ...], str | None, str | None]:
-        """Smoke-tests the code here, so invalid code never reaches a worker; returns the
-        component names, or the error and what failed."""
+    def _start_compile(self, proposal: Proposal
+                       ) -> Callable[[], tuple[tuple[str, ...], str | None, str | None]]:
+        """Compiles the code and starts its smoke test here, so invalid code never reaches a
+        worker; the returned function waits for the test and gives the component names, or
+        the error and what failed."""
         if proposal.error:
-            return (), proposal.error, "designer"
+            return lambda: ((), proposal.error, "designer")
         try:
-            program = compile_reward(proposal.code, self.task)
+            finish = start_compile(proposal.code, self.task)
         except RewardCodeError as exc:
-            return (), f"reward code rejected: {exc}", "reward_code"
-        return program.component_names, None, None
+            rejected = f"reward code rejected: {exc}"
+            return lambda: ((), rejected, "reward_code")
+
+        def wait() -> tuple[tuple[str, ...], str | None, str | None]:
+            try:
+                return finish().component_names, None, None
+            except RewardCodeError as exc:
+                return (), f"reward code rejected: {exc}", "reward_code"
+
+        return wait
 
     def _finish(self, draft: _Draft, result: TrainingResult | None) -> Node:
         node, usage = draft.node, draft.proposal.usage

@@ -139,6 +139,7 @@ class SearchTree:
         self.settings = dict(settings or {})
         self.nodes: list[Node] = []
         self._children: list[list[int]] = []
+        self._derived()
         self._db = None if path is None else _open_db(Path(path))
         if self._db is not None:
             self._write_settings()
@@ -167,6 +168,11 @@ class SearchTree:
                 self._db.execute("INSERT OR REPLACE INTO nodes VALUES (?, ?)",
                                  (node.id, node.to_json()))
 
+    def _derived(self) -> None:
+        """Statistics kept up to date as nodes are appended (nodes never change once in)."""
+        self._best: tuple[Node | None, int] = (None, 1)  # best so far, nodes scanned
+        self._arrays: tuple[Mapping[str, int], dict[str, np.ndarray], int] | None = None
+
     def _write_settings(self) -> None:
         with self._db:
             rows = [("task", json.dumps(self.task)), ("capacity", json.dumps(self.capacity))]
@@ -189,6 +195,7 @@ class SearchTree:
         tree = cls.__new__(cls)
         tree.task, tree.capacity = settings.pop("task"), settings.pop("capacity")
         tree.settings, tree.nodes, tree._children, tree._db = settings, [], [], None
+        tree._derived()
         for (text,) in rows:
             tree._append(Node.from_json(text))
         tree._db = _open_db(path)
@@ -202,6 +209,7 @@ class SearchTree:
         view.nodes = self.nodes[:max(1, n)]
         keep = len(view.nodes)
         view._children = [[c for c in kids if c < keep] for kids in self._children[:keep]]
+        view._derived()
         return view
 
     def close(self) -> None:
@@ -260,7 +268,11 @@ class SearchTree:
 
     def best(self) -> Node | None:
         """The fully trained candidate with the highest scaled score (lowest id on ties)."""
-        return best_of(self.candidates)
+        best, scanned = self._best
+        if scanned < len(self.nodes):
+            best = best_of(([best] if best is not None else []) + self.nodes[scanned:])
+            self._best = best, len(self.nodes)
+        return best
 
     def best_scaled_score(self) -> float:
         best = self.best()
@@ -277,9 +289,32 @@ class SearchTree:
         Args:
             operator_index: Operator name -> its action index (unknown names, such as the
                 root's, get -1).
+
+        Returns:
+            New arrays (kept ones are updated with the nodes appended since the last call,
+            then copied).
         """
+        if self._arrays is None or self._arrays[0] is not operator_index:
+            self._arrays = operator_index, self._empty_arrays(), 0
+        _, out, filled = self._arrays
+        for node in self.nodes[filled:]:
+            i = node.id
+            out["score"][i] = node.scaled_score
+            out["parent"][i] = node.parent
+            out["depth"][i] = node.depth
+            out["operator"][i] = operator_index.get(node.operator, -1)
+            out["status"][i] = STATUS_CODES[node.status]
+            out["self_verify"][i] = node.self_verify
+            out["visits"][i] = 1
+            while node.parent != NO_PARENT:  # one more node in each ancestor's subtree
+                out["visits"][node.parent] += 1
+                node = self.nodes[node.parent]
+        self._arrays = operator_index, out, len(self.nodes)
+        return {key: value.copy() for key, value in out.items()}
+
+    def _empty_arrays(self) -> dict[str, np.ndarray]:
         cap = self.capacity
-        out = {
+        return {
             "score": np.zeros(cap, np.float32),
             "parent": np.full(cap, NO_PARENT, np.int64),
             "depth": np.zeros(cap, np.int64),
@@ -288,23 +323,6 @@ class SearchTree:
             "status": np.zeros(cap, np.int8),
             "self_verify": np.zeros(cap, np.float32),
         }
-        sizes = self._subtree_sizes()
-        for node in self.nodes:
-            i = node.id
-            out["score"][i] = node.scaled_score
-            out["parent"][i] = node.parent
-            out["depth"][i] = node.depth
-            out["visits"][i] = sizes[i]
-            out["operator"][i] = operator_index.get(node.operator, -1)
-            out["status"][i] = STATUS_CODES[node.status]
-            out["self_verify"][i] = node.self_verify
-        return out
-
-    def _subtree_sizes(self) -> list[int]:
-        sizes = [1] * len(self.nodes)
-        for node in reversed(self.nodes[1:]):
-            sizes[node.parent] += sizes[node.id]
-        return sizes
 
     def render(self) -> str:
         """One line per candidate, indented by depth."""

@@ -87,6 +87,9 @@ class Designer(abc.ABC):
     """
 
     name: str = "designer"
+    verify_is_local: bool = False
+    """Self-verify calls no model (it only reads the tree): the meta-env may then run it
+    while the candidate's smoke test runs, and drops its rating if the test fails."""
 
     @abc.abstractmethod
     def propose(self, request: DesignRequest, tree: SearchTree) -> Proposal:

@@ -11,7 +11,7 @@ from __future__ import annotations
 from rf_gym.reward.errors import KINDS, RewardCodeError
 from rf_gym.reward.guards import LOOP_BUDGET
 from rf_gym.reward.limits import MAX_ELEMENTS
-from rf_gym.reward.sandbox import RewardProgram, compile_reward
+from rf_gym.reward.sandbox import RewardProgram, compile_reward, start_compile
 from rf_gym.reward.smoke import sample_inputs
 
 __all__ = [
@@ -22,4 +22,5 @@ __all__ = [
     "RewardProgram",
     "compile_reward",
     "sample_inputs",
+    "start_compile",
 ]

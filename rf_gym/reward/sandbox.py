@@ -223,6 +223,26 @@ def compile_reward(
         RewardCodeError: If the code does not parse, uses anything the sandbox forbids, has no
             proper ``compute_reward``, or fails the smoke test.
     """
+    return start_compile(code, task, smoke_test=smoke_test, batch=batch, timeout_s=timeout_s,
+                         memory_mb=memory_mb)()
+
+
+def start_compile(
+    code: str,
+    task: Any,
+    *,
+    smoke_test: bool = True,
+    batch: int = 8,
+    timeout_s: float = 5.0,
+    memory_mb: int = 1024,
+) -> Callable[[], RewardProgram]:
+    """:func:`compile_reward` in two halves, so the caller can work during the smoke test.
+
+    Compiles now (raising :class:`RewardCodeError` for code that does not compile) and
+    starts the smoke test in the child; the returned function waits for the test and
+    returns the program or raises what :func:`compile_reward` would. Call it before the
+    next compile in this thread; it may be called again and gives the same answer.
+    """
     lines = code.splitlines()
     code_object = _compile_cached(code)  # compile errors need no child process
 
@@ -231,17 +251,21 @@ def compile_reward(
             code, task.name, tuple(task.state_variables), task.action_dim, components
         )
 
-    components: tuple[str, ...] = ()
-    if smoke_test:
-        key = (hashlib.sha256(code.encode()).digest(), task.name, _input_fingerprint(task),
-               task.action_dim, batch, timeout_s, memory_mb)
-        components = _smoke_outcomes.get(key)
-        if components is None:
-            components = _smoke(code, marshal.dumps(code_object), task, build, lines, batch,
-                                timeout_s, memory_mb, key)
+    if not smoke_test:
+        return build
+    key = (hashlib.sha256(code.encode()).digest(), task.name, _input_fingerprint(task),
+           task.action_dim, batch, timeout_s, memory_mb)
+    known = _smoke_outcomes.get(key)
+    outcome = (lambda: known) if known is not None else _start_smoke(
+        code, marshal.dumps(code_object), task, build, lines, batch, timeout_s, memory_mb, key)
+
+    def finish() -> RewardProgram:
+        components = outcome()
         if isinstance(components, RewardCodeError):
             raise RewardCodeError(*components.to_tuple())
-    return build(components)
+        return build(components)
+
+    return finish
 
 
 def build_in_child(code: str, task_name: str, variables: tuple, action_dim: int,
@@ -264,23 +288,30 @@ _smoke_outcomes: OrderedDict[tuple, tuple[str, ...] | RewardCodeError] = Ordered
 a timeout or a memory failure is not kept, it may depend on the machine's load."""
 
 
-def _smoke(code: str, compiled: bytes, task: Any, build: Callable[[], Any], lines: list[str],
-           batch: int, timeout_s: float, memory_mb: int, key: tuple
-           ) -> tuple[str, ...] | RewardCodeError:
-    outcome: tuple[str, ...] | RewardCodeError
-    try:
-        if hasattr(os, "fork"):
-            outcome = shared_server(build_in_child, memory_mb).test(
-                code, task, lambda: sample_inputs(task, batch), timeout_s, compiled,
-                key=(batch, _input_fingerprint(task)))
-        else:
-            outcome = run_smoke_test(build, lines, task, batch=batch, timeout_s=timeout_s,
-                                     memory_mb=memory_mb)
-    except RewardCodeError as exc:
-        if exc.kind in ("timeout", "memory"):
-            raise
-        outcome = exc
-    _smoke_outcomes[key] = outcome
-    if len(_smoke_outcomes) > SMOKE_CACHE_SIZE:
-        _smoke_outcomes.popitem(last=False)
+def _start_smoke(code: str, compiled: bytes, task: Any, build: Callable[[], Any],
+                 lines: list[str], batch: int, timeout_s: float, memory_mb: int, key: tuple
+                 ) -> Callable[[], tuple[str, ...] | RewardCodeError]:
+    """Starts a smoke test; the returned function waits for its outcome and keeps it."""
+    if hasattr(os, "fork"):
+        wait = shared_server(build_in_child, memory_mb).start(
+            code, task, lambda: sample_inputs(task, batch), timeout_s, compiled,
+            key=(batch, _input_fingerprint(task)))
+    else:
+        def wait() -> tuple[str, ...]:
+            return run_smoke_test(build, lines, task, batch=batch, timeout_s=timeout_s,
+                                  memory_mb=memory_mb)
+
+    def outcome() -> tuple[str, ...] | RewardCodeError:
+        result: tuple[str, ...] | RewardCodeError
+        try:
+            result = wait()
+        except RewardCodeError as exc:
+            if exc.kind in ("timeout", "memory"):
+                raise
+            result = exc
+        _smoke_outcomes[key] = result
+        if len(_smoke_outcomes) > SMOKE_CACHE_SIZE:
+            _smoke_outcomes.popitem(last=False)
+        return result
+
     return outcome

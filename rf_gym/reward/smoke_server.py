@@ -82,34 +82,74 @@ class SmokeServer:
         Raises:
             RewardCodeError: Whatever failed, including kinds ``timeout`` and ``memory``.
         """
-        lines = code.splitlines()
+        return self.start(code, task, inputs, timeout_s, compiled, key)()
+
+    def start(self, code: str, task: Any, inputs: Callable[[], tuple[Mapping, torch.Tensor]],
+              timeout_s: float, compiled: bytes | None = None, key: Any = None
+              ) -> Callable[[], tuple[str, ...]]:
+        """:meth:`test` in two halves: sends the test to the child and returns at once with
+        a function that waits for its answer (what :meth:`test` returns or raises), so the
+        caller can work while the child tests. The server runs one test at a time: call the
+        returned function (once; later calls repeat its answer) before the next test."""
+        self._lock.acquire()
+        try:
+            deadline = self._send_test(code, task, inputs, timeout_s, compiled, key)
+        except BaseException:
+            self._lock.release()
+            raise
+        answer: list = []
+
+        def wait() -> tuple[str, ...]:
+            if not answer:
+                try:
+                    answer.append(self._answer(deadline, timeout_s, code.splitlines()))
+                except RewardCodeError as exc:
+                    answer.append(exc)
+                except BaseException as exc:  # interrupted: its reply would come late
+                    self._stop(kill=True)
+                    answer.append(exc)
+                finally:
+                    self._lock.release()
+            if isinstance(answer[0], BaseException):
+                raise answer[0]
+            return tuple(answer[0])
+
+        return wait
+
+    def _send_test(self, code: str, task: Any,
+                   inputs: Callable[[], tuple[Mapping, torch.Tensor]], timeout_s: float,
+                   compiled: bytes | None, key: Any) -> float:
+        """Sends one test (forking a child first if there is none); returns its deadline."""
         key = (task.name, tuple(task.state_variables), task.action_dim, key)
-        with self._lock:
-            if self.pid is None:
-                self._fork()
-            batch = None
-            if key not in self._sent:
+        if self.pid is None:
+            self._fork()
+        batch = None
+        if key not in self._sent:
+            state, action = inputs()
+            batch = (dict(state), action)
+        request = pickle.dumps((code, task.name, key, batch, timeout_s, compiled))
+        if not self._send(request):  # the child had gone: a fresh one needs the inputs
+            if batch is None:
                 state, action = inputs()
-                batch = (dict(state), action)
-            request = pickle.dumps((code, task.name, key, batch, timeout_s, compiled))
-            if not self._send(request):  # the child had gone: a fresh one needs the inputs
-                if batch is None:
-                    state, action = inputs()
-                    request = pickle.dumps((code, task.name, key, (dict(state), action),
-                                            timeout_s, compiled))
-                self._send(request)  # should this fail too, the read reports the death
-            self._sent.add(key)
-            payload, late = _read_reply(self._from_child, time.monotonic() + timeout_s)
-            if payload is None:
-                status = self._stop(kill=late)
-                if late:
-                    raise RewardCodeError("timeout", smoke._timeout_message(timeout_s))
-                raise smoke._death_error(status)
-            message = json.loads(payload)
-            if message.get("leaving"):
-                self._stop(kill=False)
+                request = pickle.dumps((code, task.name, key, (dict(state), action),
+                                        timeout_s, compiled))
+            self._send(request)  # should this fail too, the read reports the death
+        self._sent.add(key)
+        return time.monotonic() + timeout_s
+
+    def _answer(self, deadline: float, timeout_s: float, lines: list[str]) -> list[str]:
+        """Reads the child's answer to the test in flight."""
+        payload, late = _read_reply(self._from_child, deadline)
+        if payload is None:
+            status = self._stop(kill=late)
+            if late:
+                raise RewardCodeError("timeout", smoke._timeout_message(timeout_s))
+            raise smoke._death_error(status)
+        message = json.loads(payload)
+        if message.get("leaving"):
+            self._stop(kill=False)
         if "ok" in message:
-            return tuple(message["ok"])
+            return message["ok"]
         kind, detail, lineno, line = message["error"]
         raise RewardCodeError(kind, detail, lineno, line or line_text(lines, lineno))
 
@@ -277,8 +317,8 @@ def _read_reply(fd: int | None, deadline: float) -> tuple[bytes | None, bool]:
             need, buffer = _HEADER.unpack(buffer[:need])[0], buffer[need:]
             header_done = True
             continue
-        left = deadline - time.monotonic()
-        if left <= 0 or not select.select([fd], [], [], left)[0]:
+        left = max(deadline - time.monotonic(), 0.0)  # past it: a reply already sent counts
+        if not select.select([fd], [], [], left)[0]:
             return None, True
         chunk = os.read(fd, 65536)
         if not chunk:

@@ -58,6 +58,7 @@ class ProgrammaticDesigner(Designer):
     """
 
     name = "programmatic"
+    verify_is_local = True
 
     def __init__(
         self,

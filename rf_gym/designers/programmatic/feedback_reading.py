@@ -10,7 +10,6 @@ numbers are, the designer applies the tips' own thresholds (those of
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 from collections.abc import Mapping
@@ -35,7 +34,20 @@ WIDEN, NARROW = 2.5, 0.4
 def node_terms(node: Node | None, task: TaskSpec) -> list[Term] | None:
     """The node's terms (new objects) if it has any that fit the task, else None."""
     stored = (node.designer_data or {}).get("terms") if node is not None else None
-    return load_terms(stored, task) or None
+    if stored is None:
+        return None
+    hit = _READ.get(id(node))
+    if hit is None or hit[0] is not node or hit[1] is not stored or hit[2] is not task:
+        if len(_READ) >= _READ_MAX:
+            _READ.clear()
+        hit = _READ[id(node)] = (node, stored, task, tuple(load_terms(stored, task)))
+    return [term.copy() for term in hit[3]] or None
+
+
+_READ: dict[int, tuple[Node, object, TaskSpec, tuple[Term, ...]]] = {}
+"""The terms read from each node (a node's stored terms are not edited once it is made),
+so reading a large tree again costs a copy, not a parse."""
+_READ_MAX = 65_536
 
 
 @dataclasses.dataclass(frozen=True)
@@ -146,7 +158,7 @@ def apply_feedback(
         if i in drops:
             notes.append(f"'{sig.name}' stayed flat during training, so it was dropped")
             continue
-        term = copy.deepcopy(term)
+        term = term.copy()
         if sig.dominant:
             term.weight = round_sig(term.weight * DOMINANT_FACTOR)
             notes.append(

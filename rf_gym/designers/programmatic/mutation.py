@@ -8,7 +8,6 @@ designer turns into the design thought. The mechanism changes (``_swap_kind``,
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 from collections.abc import Callable, Mapping
@@ -46,7 +45,7 @@ PARAM_SIGMA = 0.3
 # ---------------------------------------------------------------------- parameters
 def perturb_term(term: Term, rng: np.random.Generator, sigma: float = PARAM_SIGMA) -> Term:
     """A copy of ``term`` (gate included) with every number tweaked, structure kept."""
-    term = copy.deepcopy(term)
+    term = term.copy()
     for t in (term, term.gate):
         if not t:
             continue
@@ -282,7 +281,7 @@ def mutate_mechanism(
     """
     before = [structure(t) for t in terms]
     signals = read_feedback(parent, terms) if use_feedback else {}
-    out, notes, _ = apply_feedback(copy.deepcopy(terms), signals, rng, allow_drop=True)
+    out, notes, _ = apply_feedback([t.copy() for t in terms], signals, rng, allow_drop=True)
     dropped = {t.var or sp.ACTION for t in terms} - {t.var or sp.ACTION for t in out}
     c = _Ctx(out, profile_task(task), task, rng, max_terms, frozenset(dropped))
     if near_zero_score(parent) and (note := _change_variable(c) or _swap_kind(c)):

@@ -7,7 +7,6 @@ then falls back and says so).
 
 from __future__ import annotations
 
-import copy
 from collections import Counter
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
@@ -51,8 +50,8 @@ def _with_terms(nodes: Sequence[Node], task: TaskSpec) -> list[tuple[Node, list[
 def _blend(a: Term, b: Term) -> Term:
     """``a`` with each number averaged with ``b``'s (same structure), else ``b``."""
     if structure(a) != structure(b):
-        return copy.deepcopy(b)
-    out = copy.deepcopy(a)
+        return b.copy()
+    out = a.copy()
     for key in params(a):
         out.set_param(key, round_sig((a.param(key) + b.param(key)) / 2))
     return out
@@ -125,7 +124,7 @@ def _take_from(
             result[j] = (_blend(result[j][0], term), partner.id)
             blended.append(result[j][0])
         else:
-            result.append((copy.deepcopy(term), partner.id))
+            result.append((term.copy(), partner.id))
 
 
 def _among(term: Term, terms: list[Term]) -> bool:
@@ -208,7 +207,7 @@ class _PathEdit:
                 )
         for term in removed:
             if _find(self.current, term) is None and len(self.current) < self.max_terms:
-                self.current.append(copy.deepcopy(term))
+                self.current.append(term.copy())
                 self.notes.append(
                     f"restored {component_name(term)}: removing it at node {nid} lowered the score"
                 )
@@ -230,7 +229,7 @@ def path_reasoning(
     path = [(n, t) for n, t in _with_terms(parents, task) if n.ok]
     if len(path) < 2 or path[0][0] is not parents[0]:
         return None, []
-    edit = _PathEdit(copy.deepcopy(path[0][1]), max_terms)
+    edit = _PathEdit([t.copy() for t in path[0][1]], max_terms)
     for (newer, new_terms), (older, old_terms) in zip(path, path[1:], strict=False):
         delta = newer.scaled_score - older.scaled_score
         if abs(delta) < TREND_EPS:

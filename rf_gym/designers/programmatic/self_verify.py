@@ -58,8 +58,6 @@ def similarity(a: Sequence[Term], b: Sequence[Term]) -> float:
     return _similarity(signature(a), signature(b))
 
 
-_CHECKED: dict[int, tuple[Node, np.ndarray | None]] = {}
-_CHECKED_MAX = 65_536
 _IDS: dict[object, int] = {None: -1}
 
 
@@ -69,40 +67,108 @@ def _codes(sig: list[Signature]) -> np.ndarray:
                     dtype=np.int64).T.reshape(3, len(sig))
 
 
-def _evidence(node: Node, task: TaskSpec) -> np.ndarray | None:
-    """The :func:`_codes` of ``node_terms``, memoized per node object (a trained node's terms
-    never change), so rating a candidate against a large tree does not re-read every node."""
-    hit = _CHECKED.get(id(node))
-    if hit is not None and hit[0] is node:
-        return hit[1]
-    if len(_CHECKED) >= _CHECKED_MAX:
-        _CHECKED.clear()
-    terms = node_terms(node, task)
-    codes = _codes(signature(terms)) if terms else None
-    _CHECKED[id(node)] = (node, codes)
-    return codes
+class _Evidence:
+    """The tree's evidence (each ok node's score and, if it has terms, their :func:`_codes`),
+    read once per node: trees only grow and a prefix view shares their node objects, so a
+    grown tree adds only its new nodes, and a prefix reads the first part of what is kept.
+    The codes sit side by side in one ``int [3, width]`` buffer."""
+
+    def __init__(self, task: TaskSpec) -> None:
+        self.task = task
+        self._clear()
+
+    def _clear(self) -> None:
+        self.nodes: list[Node] = []  # every non-root node read, in tree order
+        self.scores: list[float] = []  # the ok ones' scaled scores
+        self.found: list[float] = []  # the scores of those with terms
+        self.starts: list[int] = []  # their codes' first column
+        self.sizes: list[int] = []  # and number of terms
+        self.upto: list[tuple[int, int]] = []  # per node read: (len(scores), len(found))
+        self.matrix = np.empty((3, 256), np.int64)
+        self.width = 0
+
+    def view(self, nodes: list[Node]) -> tuple[list[float], list[float], np.ndarray,
+                                                 np.ndarray, np.ndarray]:
+        """For ``nodes`` (a tree's, root excluded): the ok scores, the scores of those with
+        terms, and their codes, starts and sizes."""
+        n, known = len(nodes), len(self.nodes)
+        if n > known:  # the same tree grown, or another one
+            if known and nodes[known - 1] is not self.nodes[-1]:
+                self._clear()
+            for node in nodes[len(self.nodes):]:
+                self._read(node)
+        elif n and nodes[n - 1] is not self.nodes[n - 1]:  # another tree
+            self._clear()
+            for node in nodes:
+                self._read(node)
+        oks, found = self.upto[n - 1] if n else (0, 0)
+        width = self.starts[found - 1] + self.sizes[found - 1] if found else 0
+        return (self.scores[:oks], self.found[:found], self.matrix[:, :width],
+                np.array(self.starts[:found], np.int64), np.array(self.sizes[:found], np.int64))
+
+    def _read(self, node: Node) -> None:
+        self.nodes.append(node)
+        if node.ok and math.isfinite(node.scaled_score):
+            self.scores.append(node.scaled_score)
+            terms = node_terms(node, self.task)
+            if terms:
+                codes = _codes(signature(terms))
+                size = codes.shape[1]
+                if self.width + size > self.matrix.shape[1]:
+                    grown = np.empty((3, 2 * (self.width + size)), np.int64)
+                    grown[:, :self.width] = self.matrix[:, :self.width]
+                    self.matrix = grown
+                self.matrix[:, self.width:self.width + size] = codes
+                self.found.append(node.scaled_score)
+                self.starts.append(self.width)
+                self.sizes.append(size)
+                self.width += size
+        self.upto.append((len(self.scores), len(self.found)))
+
+
+_EVIDENCE: dict[int, _Evidence] = {}
+"""The evidence kept per task object (a run rates one tree after another as it grows)."""
+
+
+def _evidence(task: TaskSpec) -> _Evidence:
+    kept = _EVIDENCE.get(id(task))
+    if kept is None or kept.task is not task:
+        if len(_EVIDENCE) >= 64:
+            _EVIDENCE.clear()
+        kept = _EVIDENCE[id(task)] = _Evidence(task)
+    return kept
 
 
 def _similarities(mine: np.ndarray, others: list[np.ndarray]) -> list[float]:
-    """:func:`_similarity` of ``mine`` with each of ``others`` (all :func:`_codes`), the match
-    matrix built at once; the sums run in the same order as ``_similarity``'s, so the values
-    are the same to the last bit."""
-    tree = np.concatenate(others, axis=1)
+    """:func:`_similarity` of ``mine`` with each of ``others`` (all :func:`_codes`)."""
+    sizes = np.array([o.shape[1] for o in others], np.int64)
+    starts = np.cumsum(np.concatenate([[0], sizes[:-1]])).astype(np.int64)
+    return _similarities_at(mine, np.concatenate(others, axis=1), starts, sizes).tolist()
+
+
+def _similarities_at(mine: np.ndarray, tree: np.ndarray, starts: np.ndarray,
+                     sizes: np.ndarray) -> np.ndarray:
+    """:func:`_similarity` of ``mine`` with each term list ``tree[:, start:start + size]``,
+    the match matrix built at once; every sum adds the same numbers in the same order as
+    ``_similarity``'s (one column of terms at a time), so the values are the same to the
+    last bit."""
     same_pair = mine[0][:, None] == tree[0][None, :]
     match = np.where(same_pair, np.where(mine[1][:, None] == tree[1][None, :], 1.0, SAME_PAIR),
                      np.where((mine[2][:, None] == tree[2][None, :]) & (mine[2][:, None] >= 0),
                               SAME_VARIABLE, 0.0))
-    sizes = [o.shape[1] for o in others]
-    starts = np.cumsum([0, *sizes[:-1]])
-    best_of_theirs = np.maximum.reduceat(match, starts, axis=1).T.tolist()
-    best_of_mine = match.max(axis=0).tolist()
-    k = mine.shape[1]
-    out = []
-    for start, size, column in zip(starts.tolist(), sizes, best_of_theirs, strict=True):
-        ab = sum(column) / k
-        ba = sum(best_of_mine[start:start + size]) / size
-        out.append((ab + ba) / 2)
-    return out
+    best_of_theirs = np.maximum.reduceat(match, starts, axis=1)  # [k, others]
+    ab = best_of_theirs[0].copy()
+    for row in best_of_theirs[1:]:
+        ab += row
+    best_of_mine = np.append(match.max(axis=0), 0.0)  # the 0 pads short term lists
+    offsets = np.arange(int(sizes.max()))
+    index = np.where(offsets[None, :] < sizes[:, None], starts[:, None] + offsets[None, :],
+                     len(best_of_mine) - 1)
+    mine_best = best_of_mine[index]  # [others, longest]
+    ba = mine_best[:, 0].copy()
+    for column in mine_best.T[1:]:
+        ba += column
+    return (ab / mine.shape[1] + ba / sizes) / 2
 
 
 def surrogate_score(terms: Sequence[Term], tree: SearchTree, task: TaskSpec) -> float:
@@ -113,19 +179,18 @@ def surrogate_score(terms: Sequence[Term], tree: SearchTree, task: TaskSpec) -> 
         tree: The search tree; its ok candidates with terms are the evidence.
         task: The task spec, to read the nodes' terms.
     """
-    ok = [n for n in tree.nodes[1:] if n.ok and math.isfinite(n.scaled_score)]
     if not terms:
         return 0.0
-    found = [(codes, n.scaled_score) for n in ok if (codes := _evidence(n, task)) is not None]
+    scores, found, codes, starts, sizes = _evidence(task).view(tree.nodes[1:])
     if not found:
         return 0.0
-    similar = _similarities(_codes(signature(terms)), [codes for codes, _ in found])
-    evidence = [(sim ** 2, score) for sim, (_, score) in zip(similar, found, strict=True)]
+    similar = _similarities_at(_codes(signature(terms)), codes, starts, sizes).tolist()
+    evidence = [(sim ** 2, score) for sim, score in zip(similar, found, strict=True)]
     weight = sum(w for w, _ in evidence)
     if weight <= 0:
         return 0.0
-    scores = np.array([n.scaled_score for n in ok], dtype=float)
-    centre, spread = float(scores.mean()), max(float(scores.std()), MIN_SPREAD)
+    ok = np.array(scores, dtype=float)
+    centre, spread = float(ok.mean()), max(float(ok.std()), MIN_SPREAD)
     deviation = sum(w * (s - centre) for w, s in evidence) / weight
     confidence = weight / (weight + 1.0)
     return float(np.clip(math.tanh(GAIN * deviation / spread) * confidence, -1.0, 1.0))

@@ -55,7 +55,7 @@ class Term:
 
     Fields a term does not use are None: only ``maximize`` has a ``sign``, only ``tanh``
     terms a ``scale``, only ``index`` reductions an ``index``, and so on (see the module
-    docstring). Operators edit terms in place, so copy one (``copy.deepcopy``) before
+    docstring). Operators edit terms in place, so copy one (:meth:`copy`) before
     changing a term you do not own.
 
     Attributes:
@@ -113,6 +113,14 @@ class Term:
     def set_param(self, key: str, value: float) -> None:
         """Sets the number ``key`` (one of :data:`POSITIVE_PARAMS`, :data:`LOCATION_PARAMS`)."""
         setattr(self, _number_field(key), value)
+
+    def copy(self) -> Term:
+        """A copy to edit, gate included (what ``copy.deepcopy`` gives: every other field is
+        a number or a string)."""
+        out = copy.copy(self)
+        if self.gate is not None:
+            out.gate = self.gate.copy()
+        return out
 
     def to_dict(self) -> dict[str, object]:
         """The plain-JSON form stored in ``designer_data["terms"]`` (None fields left out)."""
@@ -213,17 +221,19 @@ def load_terms(stored: object, task: TaskSpec) -> list[Term]:
     """
     if not isinstance(stored, list):
         return []
-    return check_terms([t for t in map(Term.from_dict, stored) if t is not None], task)
+    fresh = [t for t in map(Term.from_dict, stored) if t is not None]
+    return _checked(fresh, task, copies=False)  # from_dict made new terms already
 
 
 def check_terms(terms: Sequence[Term], task: TaskSpec) -> list[Term]:
-    """Deep copies of the well-formed terms that fit ``task`` (others are dropped), with
-    their numbers rounded and a default ``role`` filled in."""
-    out = []
-    for term in terms:
-        if term.weight is not None and _fits(term, task) and _gate_fits(term, task):
-            out.append(_rounded(copy.deepcopy(term)))
-    return out
+    """Copies of the well-formed terms that fit ``task`` (others are dropped), with their
+    numbers rounded and a default ``role`` filled in."""
+    return _checked(terms, task, copies=True)
+
+
+def _checked(terms: Sequence[Term], task: TaskSpec, copies: bool) -> list[Term]:
+    return [_rounded(t.copy() if copies else t) for t in terms
+            if t.weight is not None and _fits(t, task) and _gate_fits(t, task)]
 
 
 def _rounded(term: Term) -> Term:
