@@ -165,6 +165,37 @@ def test_failed_code_becomes_a_failed_node(fake_executor):
     assert obs["action_mask"][1:, 1].tolist() == [1, 0, 1, 0]
 
 
+@pytest.mark.parametrize("local", [True, False])
+def test_self_verify_counts_only_for_code_that_passes_its_smoke_test(fake_executor, local):
+    """A local self-verify runs while the smoke test does (so also for code that then fails
+    it), a model's only after the test passes; a failed node never keeps a rating."""
+    from rf_gym.designers import Usage
+
+    class Rating(ProgrammaticDesigner):  # a spy: counts verify calls, rates everything 0.5
+        verify_is_local = local
+        calls = 0
+
+        def propose(self, request, tree):
+            proposal = super().propose(request, tree)
+            if request.node_id == 2:
+                proposal.code = "def compute_reward(state, action):\n    return 1 / 0, {}\n"
+            return proposal
+
+        def verify(self, proposal, request, tree):
+            Rating.calls += 1
+            return 0.5, Usage(prompt_tokens=7)
+
+    env = gym.make(rf_gym.ENV_ID, task="cartpole-swingup", designer=Rating(), budget=3,
+                   executor=fake_executor)
+    env.reset(seed=0)
+    env.step(act(0, 0, 4))
+    *_, info = env.step(act(0, 0, 4))
+    good, bad = env.unwrapped.tree.nodes[1:]
+    assert (good.status, good.self_verify, good.prompt_tokens) == ("ok", 0.5, 7)
+    assert (bad.status, bad.self_verify, bad.prompt_tokens) == ("failed", 0.0, 0)
+    assert "ZeroDivisionError" in bad.error and Rating.calls == (2 if local else 1)
+
+
 def test_parallel_slots_share_one_step(fake_executor):
     env = rf_gym.parallel_env(task="cartpole-swingup", slots=3, budget=4, executor=fake_executor)
     obs, infos = env.reset(seed=0)

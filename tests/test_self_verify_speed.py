@@ -24,3 +24,44 @@ def test_vectorized_similarity_is_the_same_number():
         fast = self_verify._similarities(self_verify._codes(mine),
                                          [self_verify._codes(o) for o in others])
         assert fast == [self_verify._similarity(mine, o) for o in others]
+
+
+def grown_tree(fake_executor, seed: int, size: int):
+    """A real programmatic search tree (the test-double training scores it)."""
+    import agents
+    import rf_gym
+
+    env = rf_gym.RewardDesignEnv(task="cartpole-swingup", budget=size,
+                                 executor=fake_executor)
+    agent = agents.make("random", seed=seed)
+    obs, info = env.reset(seed=seed)
+    while len(env.unwrapped.tree) <= size:
+        obs, _, terminated, _, info = env.step(agent.act(obs, info))
+        if terminated:
+            break
+    tree, task = env.unwrapped.tree, env.unwrapped.core.task
+    env.close()
+    return tree, task
+
+
+def test_kept_evidence_rates_as_a_fresh_read(fake_executor):
+    """Self-verify keeps each tree's evidence between calls; rating against prefixes in any
+    order, and against two trees in turn, gives what reading the tree afresh gives."""
+    from rf_gym.designers.programmatic.feedback_reading import node_terms
+
+    one, task = grown_tree(fake_executor, 0, 40)
+    two, _ = grown_tree(fake_executor, 1, 30)
+    candidates = [t for n in two.candidates[:5] if (t := node_terms(n, task))]
+    rng = np.random.default_rng(0)
+    sizes = [len(one), *rng.integers(1, len(one), 8), 3, len(one), 1, *rng.integers(1, 40, 4)]
+    trees = [one.prefix(int(n)) for n in sizes]
+    trees[5:5] = [two, two.prefix(10)]  # another tree in between
+    for tree in trees:
+        for terms in candidates:
+            kept = self_verify.surrogate_score(terms, tree, task)
+            assert kept == self_verify.surrogate_score(terms, tree, task)
+            saved = dict(self_verify._EVIDENCE)
+            self_verify._EVIDENCE.clear()
+            assert kept == self_verify.surrogate_score(terms, tree, task)
+            self_verify._EVIDENCE.update(saved)  # the kept evidence goes on growing
+    assert any(self_verify.surrogate_score(t, one, task) != 0 for t in candidates)

@@ -133,13 +133,13 @@ def test_the_child_dies_with_its_parent():
 
 def test_outcomes_are_kept_by_code_hash(monkeypatch):
     calls = []
-    real = SmokeServer.test
+    real = SmokeServer.start
 
     def counting(self, code, *args, **kwargs):  # a spy around the real server
         calls.append(code)
         return real(self, code, *args, **kwargs)
 
-    monkeypatch.setattr(SmokeServer, "test", counting)
+    monkeypatch.setattr(SmokeServer, "start", counting)
     code = body("return state['height'] * 7.5, {'kept': state['height']}")
     bad = body("return state['nope'], {}")
     for _ in range(3):
@@ -148,3 +148,31 @@ def test_outcomes_are_kept_by_code_hash(monkeypatch):
             sandbox.compile_reward(bad, TASK)
         assert "nope" in str(info.value)
     assert calls == [code, bad]
+
+
+def test_a_started_test_lets_the_caller_work_past_the_time_limit():
+    """``start`` returns at once; an answer the child sent in time counts even when the
+    caller collects it after the time limit, and the server is free for the next test."""
+    server = SmokeServer(sandbox.build_in_child, MEMORY_MB)
+    try:
+        wait = server.start(OK, TASK, lambda: sample_inputs(TASK, 8), 0.3, key=8)
+        time.sleep(0.6)
+        assert wait() == ("up",) and wait() == ("up",)
+        wait = server.start(body("return state['nope'], {}"), TASK,
+                            lambda: sample_inputs(TASK, 8), 3.0, key=8)
+        with pytest.raises(RewardCodeError, match="nope"):
+            wait()
+        assert run(server, OK) == ("up",) and server.forks == 1
+    finally:
+        server.close()
+
+
+def test_start_compile_refuses_at_once_and_fails_at_the_wait():
+    with pytest.raises(RewardCodeError) as info:
+        sandbox.start_compile(body("import os", "return state['height'], {}"), TASK)
+    assert info.value.kind == "forbidden"
+    finish = sandbox.start_compile(body("return state['gone'] * 2, {}"), TASK)
+    with pytest.raises(RewardCodeError, match="gone"):
+        finish()
+    finish = sandbox.start_compile(OK, TASK)
+    assert finish().component_names == ("up",)

@@ -10,7 +10,7 @@ import signal
 import numpy as np
 import pytest
 
-from rf_gym import NO_PARENT, ROOT, Node, SearchTree
+from rf_gym import NO_PARENT, ROOT, Node, SearchTree, best_of
 from rf_gym.operators import OPERATOR_INDEX
 from rf_gym.tree import STATUS_FAILED, STATUS_OK
 
@@ -109,3 +109,38 @@ def test_prefix_view_hides_newer_nodes():
     view = tree.prefix(3)
     assert len(view) == 3 and [c.id for c in view.children(1)] == []
     assert view.best().id == 2
+
+
+def _random_tree(seed: int, size: int = 60) -> SearchTree:
+    rng = np.random.default_rng(seed)
+    tree = SearchTree("cartpole-swingup", size + 1)
+    operators = ["init", "mutation", "crossover", "path_reasoning", "different_thought"]
+    for i in range(1, size + 1):
+        status = ["ok", "failed", "pruned"][int(rng.choice(3, p=[0.7, 0.2, 0.1]))]
+        score = float(rng.choice([0.25, 0.5, rng.uniform()]))  # ties on purpose
+        tree.add(Node(i, int(rng.integers(i)), str(rng.choice(operators)), status=status,
+                      scaled_score=score, self_verify=float(rng.uniform(-1, 1))))
+    return tree
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_kept_statistics_equal_a_recount_at_every_size(seed):
+    """The best node and the arrays the tree keeps up to date as it grows are what a fresh
+    count over its nodes gives, for the tree and for every prefix view of it."""
+    full = _random_tree(seed)
+    grown = SearchTree(full.task, full.capacity)
+    for node in full.candidates:
+        grown.add(node)
+        for tree in (grown, full.prefix(len(grown))):
+            assert tree.best() is best_of(tree.candidates)
+            arrays = tree.arrays(OPERATOR_INDEX)
+            visits = [len(tree.subtree(n.id)) for n in tree.nodes]
+            np.testing.assert_array_equal(arrays["visits"][:len(tree)], visits)
+            np.testing.assert_array_equal(arrays["parent"][:len(tree)],
+                                          [n.parent for n in tree.nodes])
+            np.testing.assert_array_equal(arrays["score"][:len(tree)],
+                                          np.float32([n.scaled_score for n in tree.nodes]))
+            assert not arrays["visits"][len(tree):].any()
+    arrays = grown.arrays(OPERATOR_INDEX)
+    arrays["visits"][:] = -7  # the caller's copy: the kept arrays are not touched
+    assert grown.arrays(OPERATOR_INDEX)["visits"][ROOT] == len(grown)

@@ -51,7 +51,10 @@ def compile_candidate(code: str) -> types.CodeType:
     """
     lines = code.splitlines()
     tree = _parse(code, lines)
-    tree = ast.fix_missing_locations(_Prepare(lines).visit(tree))
+    prepare = _Prepare(lines)
+    tree = prepare.visit(tree)
+    if prepare.new_nodes:
+        tree = ast.fix_missing_locations(tree)
     _StaticCheck(lines).run(tree)
     result = compile_restricted_exec(tree, FILENAME, policy=_Transformer)
     if result.errors:
@@ -93,6 +96,7 @@ class _Prepare(ast.NodeTransformer):
     def __init__(self, lines: list[str]) -> None:
         self.lines = lines
         self.rewrites = 0
+        self.new_nodes = False  # then they need locations
 
     def visit_FunctionDef(self, node: ast.FunctionDef) -> ast.AST:
         args = node.args
@@ -103,6 +107,7 @@ class _Prepare(ast.NodeTransformer):
         return self.generic_visit(node)
 
     def visit_AnnAssign(self, node: ast.AnnAssign) -> ast.AST:
+        self.new_nodes = True
         if node.value is None:
             return ast.copy_location(ast.Pass(), node)
         assign = ast.Assign(targets=[node.target], value=node.value)
@@ -110,9 +115,11 @@ class _Prepare(ast.NodeTransformer):
 
     def visit_ImportFrom(self, node: ast.ImportFrom) -> ast.AST:
         if node.module == "__future__":
+            self.new_nodes = True
             return ast.copy_location(ast.Pass(), node)
         module = MODULES.get(node.module or "")
         if module is not None and not node.level and [a.name for a in node.names] == ["*"]:
+            self.new_nodes = True
             names = [ast.alias(name) for name in sorted(module.members) if name.isidentifier()]
             return ast.copy_location(ast.ImportFrom(node.module, names, 0), node)
         return node
@@ -125,6 +132,7 @@ class _Prepare(ast.NodeTransformer):
         self.generic_visit(node)
         if not isinstance(node.target, ast.Subscript):
             return node
+        self.new_nodes = True
         self.rewrites += 1
         tag = f"_rfaug{self.rewrites}"
         target, key, value = (f"{tag}t", f"{tag}k", f"{tag}v")
