@@ -40,14 +40,15 @@ def grow(env, agent, n_nodes: int):
     return obs, info
 
 
-def time_steps(env, agent, obs, info, steps: int) -> list[float]:
+def time_steps(env, agent, obs, info, steps: int) -> tuple[list[float], dict, dict]:
+    """Seconds per ``env.step`` (the agent's choice excluded), and the last obs and info."""
     times = []
     for _ in range(steps):
         action = agent.act(obs, info)
         start = time.perf_counter()
         obs, _, _, _, info = env.step(action)
         times.append(time.perf_counter() - start)
-    return times
+    return times, obs, info
 
 
 def time_parts(core, steps: int) -> dict[str, float]:
@@ -88,7 +89,7 @@ def main() -> None:
                                          executor=InlineExecutor(instant_train), run_dir=run_dir)
             agent = agents.make(args.agent, seed=0)
             obs, info = grow(env, agent, size)
-            step_ms = np.array(time_steps(env, agent, obs, info, args.steps)) * 1e3
+            step_ms = np.array(time_steps(env, agent, obs, info, args.steps)[0]) * 1e3
             parts = time_parts(env.core, args.steps)
             env.close()
         report[size] = {"step_ms_median": float(np.median(step_ms)),

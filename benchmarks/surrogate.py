@@ -12,7 +12,7 @@
    share is the difference).
 
     python benchmarks/surrogate.py                  # all tasks, ~3 min
-    python benchmarks/surrogate.py --quick          # one task's searchers, fewer steps
+    python benchmarks/surrogate.py --quick          # one task's searchers, MCTS steps only
     python benchmarks/surrogate.py --build-data DIR [DIR ...]  # (re)build the packaged
                                          # data from rf-gym compare folders
 
@@ -106,10 +106,15 @@ def instant(job):
                           job.seed)
 
 
-def step_ms(size: int, steps: int, agent_name: str) -> dict:
+def step_ms(size: int, steps: int, agent_name: str, rounds: int = 5) -> dict:
+    """Median step time with the surrogate and with the instant stand-in, both grown to
+    ``size`` nodes, then timed in ``rounds`` alternating rounds (this VM's speed drifts by
+    up to 2x within minutes, so both sides see the same drift). ``best_round`` is the
+    lowest round median: what the step costs when the machine is not slowed down, the
+    reading ``timeit`` recommends."""
     task = "cartpole-swingup"
     frames = fitted(envs.make_task(task)).frames
-    out = {}
+    sides = {}
     for label, executor in (("surrogate", SurrogateExecutor()),
                             ("instant", rf_gym.InlineExecutor(instant))):
         env = rf_gym.RewardDesignEnv(task=task, budget=size + steps + 1, executor=executor,
@@ -117,13 +122,24 @@ def step_ms(size: int, steps: int, agent_name: str) -> dict:
         agent = agents.make(agent_name, seed=0)
         agent.reset(seed=0)
         obs, info = grow(env, agent, size)
-        times = time_steps(env, agent, obs, info, steps)
-        env.close()
-        out[f"{label}_step_ms_median"] = float(np.median(times) * 1e3)
-        out[f"{label}_step_ms_p90"] = float(np.percentile(times, 90) * 1e3)
+        sides[label] = {"env": env, "agent": agent, "obs": obs, "info": info, "times": [],
+                        "rounds": []}
+    for _ in range(rounds):
+        for side in sides.values():
+            timed, side["obs"], side["info"] = time_steps(
+                side["env"], side["agent"], side["obs"], side["info"], max(1, steps // rounds))
+            side["times"] += timed
+            side["rounds"].append(float(np.median(timed)))
+    out = {}
+    for label, side in sides.items():
+        side["env"].close()
+        out[f"{label}_step_ms_median"] = float(np.median(side["times"]) * 1e3)
+        out[f"{label}_step_ms_p90"] = float(np.percentile(side["times"], 90) * 1e3)
+        out[f"{label}_step_ms_best_round"] = float(min(side["rounds"]) * 1e3)
     out["surrogate_share_ms"] = out["surrogate_step_ms_median"] - out["instant_step_ms_median"]
     out["goal_ms"] = 5.0
     out["ratio_to_goal"] = out["surrogate_step_ms_median"] / 5.0
+    out["best_round_ratio_to_goal"] = out["surrogate_step_ms_best_round"] / 5.0
     print(f"{agent_name} at {size} nodes: {json.dumps(out)}", flush=True)
     return out
 
@@ -144,8 +160,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         tasks = real_tasks[:1] if args.quick else real_tasks
         report["searchers"] = searcher_ranks(tasks, Path(folder))
-    steps = 20 if args.quick else args.steps
-    report["step"] = {a: step_ms(args.size, steps, a)
+    report["step"] = {a: step_ms(args.size, args.steps, a)
                       for a in (("mcts",) if args.quick else ("mcts", "greedy", "random"))}
     print(json.dumps(report))
 

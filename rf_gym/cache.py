@@ -161,6 +161,9 @@ class CachedExecutor(Executor):
             self.cache.put(jobs[missing[k]], result)
             yield missing[k], result
 
+    def prepare(self, task: str, code: str) -> None:
+        self.inner.prepare(task, code)
+
     def close(self) -> None:
         self.inner.close()
         self.cache.close()

@@ -329,6 +329,7 @@ class SearchCore:
         except RewardCodeError as exc:
             rejected = f"reward code rejected: {exc}"
             return lambda: ((), rejected, "reward_code")
+        self.executor.prepare(self.task.name, proposal.code)
 
         def wait() -> tuple[tuple[str, ...], str | None, str | None]:
             try:

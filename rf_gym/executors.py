@@ -142,6 +142,11 @@ class Executor(abc.ABC):
         """Runs ``jobs`` (concurrently where it can), yielding ``(index, result)`` as each
         finishes, so a caller can keep finished work before the batch is done."""
 
+    def prepare(self, task: str, code: str) -> None:
+        """A job training ``code`` on ``task`` will probably follow (the code is being
+        smoke-tested): an executor may start on what needs only the code. Nothing by
+        default."""
+
     def run(self, jobs: Sequence[TrainJob]) -> list[TrainingResult]:
         """Runs ``jobs`` and returns their results in job order."""
         results: list[TrainingResult | None] = [None] * len(jobs)

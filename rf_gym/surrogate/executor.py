@@ -51,6 +51,10 @@ class SurrogateExecutor(Executor):
     def surrogate(self, task: str | envs.TaskSpec) -> Surrogate:
         return fitted(envs.make_task(task), self.records)
 
+    def prepare(self, task: str, code: str) -> None:
+        """Reads the code's features while its smoke test runs."""
+        self.surrogate(task).read(code)
+
     def run_iter(self, jobs: Sequence[TrainJob]) -> Iterator[tuple[int, TrainingResult]]:
         for index, job in enumerate(jobs):
             yield index, self._predict(job)

@@ -14,6 +14,7 @@ is none where the recorded trainings logged none.
 from __future__ import annotations
 
 import functools
+from collections import OrderedDict
 from collections.abc import Sequence
 
 import numpy as np
@@ -23,12 +24,15 @@ from sklearn.model_selection import GroupKFold
 
 from envs import TaskSpec
 from rf_gym.surrogate import records as stored
-from rf_gym.surrogate.features import code_features
+from rf_gym.surrogate.features import GENERAL, code_features
 from rf_gym.surrogate.records import CURVE_POINTS, Record
 
 MIN_RECORDS = 40
 """Fewest recorded trainings a task needs before a surrogate is fitted for it."""
 HELD_OUT_FOLDS = 5
+READ_CACHE = 64
+"""Codes whose features a surrogate keeps (read ahead while their smoke test runs)."""
+COMPONENTS = GENERAL.index("components")
 
 
 def _regressor(seed: int) -> GradientBoostingRegressor:
@@ -58,6 +62,7 @@ class Surrogate:
                              "least 2 runs (its held-out error is measured run by run)")
         self.task = task
         self.variables = tuple(task.state_variables)
+        self._read: OrderedDict[str, np.ndarray] = OrderedDict()
         self.records = len(mine)
         self.frames = int(np.median([r.frames for r in mine]))
         x, y, groups = self._data(mine)
@@ -77,8 +82,19 @@ class Surrogate:
         runs = {run: i for i, run in enumerate(sorted(set(home.values())))}
         return x, y, np.array([runs[home[r.code]] for r in records])
 
+    def read(self, code: str) -> np.ndarray:
+        """The code's features (with 0 components), kept for the last few codes read."""
+        hit = self._read.get(code)
+        if hit is None:
+            hit = self._read[code] = code_features(code, self.variables)
+            if len(self._read) > READ_CACHE:
+                self._read.popitem(last=False)
+        return hit
+
     def features(self, code: str, components: int) -> np.ndarray:
-        return code_features(code, self.variables, components)
+        x = self.read(code).copy()
+        x[COMPONENTS] = components
+        return x
 
     def predict(self, code: str, components: int) -> float:
         """The model's estimate of the scaled score, in ``[0, 1]``."""
