@@ -281,9 +281,9 @@ class SearchCore:
         request = DesignRequest(op.name, parents, self.task, derive_seed(self.seed, node_id, 0),
                                 variant, node_id)
         proposal = self.designer.propose(request, context)
-        compiled = self._start_compile(proposal)
+        compiled, testing = self._start_compile(proposal)
         verify, usage = 0.0, Usage()
-        early = self.config.self_verify and self.designer.verify_is_local
+        early = testing and self.config.self_verify and self.designer.verify_is_local
         try:
             if early:  # while the smoke test runs in its child
                 verify, usage = self.designer.verify(proposal, request, context)
@@ -318,17 +318,19 @@ class SearchCore:
                 "prune_below": pruner.thresholds(checkpoints, history)}
 
     def _start_compile(self, proposal: Proposal
-                       ) -> Callable[[], tuple[tuple[str, ...], str | None, str | None]]:
+                       ) -> tuple[Callable[[], tuple[tuple[str, ...], str | None, str | None]],
+                                  bool]:
         """Compiles the code and starts its smoke test here, so invalid code never reaches a
-        worker; the returned function waits for the test and gives the component names, or
-        the error and what failed."""
+        worker. Returns a function that waits for the test and gives the component names,
+        or the error and what failed; and whether a test is under way (False when the code
+        was refused before one)."""
         if proposal.error:
-            return lambda: ((), proposal.error, "designer")
+            return (lambda: ((), proposal.error, "designer")), False
         try:
             finish = start_compile(proposal.code, self.task)
         except RewardCodeError as exc:
             rejected = f"reward code rejected: {exc}"
-            return lambda: ((), rejected, "reward_code")
+            return (lambda: ((), rejected, "reward_code")), False
         self.executor.prepare(self.task.name, proposal.code)
 
         def wait() -> tuple[tuple[str, ...], str | None, str | None]:
@@ -337,7 +339,7 @@ class SearchCore:
             except RewardCodeError as exc:
                 return (), f"reward code rejected: {exc}", "reward_code"
 
-        return wait
+        return wait, True
 
     def _finish(self, draft: _Draft, result: TrainingResult | None) -> Node:
         node, usage = draft.node, draft.proposal.usage
