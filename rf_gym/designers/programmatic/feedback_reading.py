@@ -47,7 +47,7 @@ def node_terms(node: Node | None, task: TaskSpec) -> list[Term] | None:
 _READ: dict[int, tuple[Node, object, TaskSpec, tuple[Term, ...]]] = {}
 """The terms read from each node (a node's stored terms are not edited once it is made),
 so reading a large tree again costs a copy, not a parse."""
-_READ_MAX = 65_536
+_READ_MAX = 16_384
 
 
 @dataclasses.dataclass(frozen=True)

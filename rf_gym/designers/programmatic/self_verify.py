@@ -8,6 +8,7 @@ and squashed by ``tanh``, then shrunk towards 0 when little similar evidence exi
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -126,16 +127,19 @@ class _Evidence:
         self.upto.append((len(self.scores), len(self.found)))
 
 
-_EVIDENCE: dict[int, _Evidence] = {}
-"""The evidence kept per task object (a run rates one tree after another as it grows)."""
+_EVIDENCE: OrderedDict[int, _Evidence] = OrderedDict()
+"""The evidence kept per task object, for the few trees rated last (a run rates one tree
+after another as it grows; each kept entry holds its tree's nodes)."""
+_EVIDENCE_KEPT = 8
 
 
 def _evidence(task: TaskSpec) -> _Evidence:
     kept = _EVIDENCE.get(id(task))
     if kept is None or kept.task is not task:
-        if len(_EVIDENCE) >= 64:
-            _EVIDENCE.clear()
         kept = _EVIDENCE[id(task)] = _Evidence(task)
+        while len(_EVIDENCE) > _EVIDENCE_KEPT:
+            _EVIDENCE.popitem(last=False)
+    _EVIDENCE.move_to_end(id(task))
     return kept
 
 
