@@ -176,3 +176,17 @@ def test_start_compile_refuses_at_once_and_fails_at_the_wait():
         finish()
     finish = sandbox.start_compile(OK, TASK)
     assert finish().component_names == ("up",)
+
+
+def test_a_second_start_first_reads_the_answer_in_flight():
+    server = SmokeServer(sandbox.build_in_child, MEMORY_MB)
+    try:
+        bad = server.start(body("return state['nope'], {}"), TASK,
+                           lambda: sample_inputs(TASK, 8), 3.0, key=8)
+        good = server.start(OK, TASK, lambda: sample_inputs(TASK, 8), 3.0, key=8)
+        assert good() == ("up",)
+        with pytest.raises(RewardCodeError, match="nope"):
+            bad()
+        assert run(server, OK) == ("up",) and server.forks == 1
+    finally:
+        server.close()

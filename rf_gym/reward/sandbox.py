@@ -240,8 +240,9 @@ def start_compile(
 
     Compiles now (raising :class:`RewardCodeError` for code that does not compile) and
     starts the smoke test in the child; the returned function waits for the test and
-    returns the program or raises what :func:`compile_reward` would. Call it before the
-    next compile in this thread; it may be called again and gives the same answer.
+    returns the program or raises what :func:`compile_reward` would; it may be called again
+    and gives the same answer. One smoke test is in flight at a time: a later compile first
+    reads this one's answer, which the function then gives at once.
     """
     lines = code.splitlines()
     code_object = _compile_cached(code)  # compile errors need no child process

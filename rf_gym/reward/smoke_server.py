@@ -62,7 +62,8 @@ class SmokeServer:
         self.forks = 0
         self._to_child: int | None = None
         self._from_child: int | None = None
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
+        self._in_flight: Callable[[], None] | None = None
         self._sent: set = set()
 
     def test(self, code: str, task: Any, inputs: Callable[[], tuple[Mapping, torch.Tensor]],
@@ -89,32 +90,37 @@ class SmokeServer:
               ) -> Callable[[], tuple[str, ...]]:
         """:meth:`test` in two halves: sends the test to the child and returns at once with
         a function that waits for its answer (what :meth:`test` returns or raises), so the
-        caller can work while the child tests. The server runs one test at a time: call the
-        returned function (once; later calls repeat its answer) before the next test."""
-        self._lock.acquire()
-        try:
+        caller can work while the child tests. One test is in flight at a time: starting
+        another first reads the answer of the one in flight (its function then gives it at
+        once). The function may be called again and repeats its answer."""
+        with self._lock:
+            if self._in_flight is not None:
+                self._in_flight()
             deadline = self._send_test(code, task, inputs, timeout_s, compiled, key)
-        except BaseException:
-            self._lock.release()
-            raise
-        answer: list = []
+            answer: list = []
 
-        def wait() -> tuple[str, ...]:
-            if not answer:
-                try:
-                    answer.append(self._answer(deadline, timeout_s, code.splitlines()))
-                except RewardCodeError as exc:
-                    answer.append(exc)
-                except BaseException as exc:  # interrupted: its reply would come late
-                    self._stop(kill=True)
-                    answer.append(exc)
-                finally:
-                    self._lock.release()
-            if isinstance(answer[0], BaseException):
-                raise answer[0]
-            return tuple(answer[0])
+            def collect() -> None:
+                with self._lock:
+                    if answer:
+                        return
+                    self._in_flight = None
+                    try:
+                        answer.append(self._answer(deadline, timeout_s, code.splitlines()))
+                    except RewardCodeError as exc:
+                        answer.append(exc)
+                    except BaseException as exc:  # interrupted: its reply would come late
+                        self._stop(kill=True)
+                        answer.append(exc)
+                        raise
 
-        return wait
+            def wait() -> tuple[str, ...]:
+                collect()
+                if isinstance(answer[0], BaseException):
+                    raise answer[0]
+                return tuple(answer[0])
+
+            self._in_flight = collect
+            return wait
 
     def _send_test(self, code: str, task: Any,
                    inputs: Callable[[], tuple[Mapping, torch.Tensor]], timeout_s: float,
