@@ -2,7 +2,9 @@
 
 1. Held-out quality, per task: Spearman's rank correlation between predicted and real scaled
    scores, each training predicted by a model fitted without its run (grouped 5-fold), and
-   the mean absolute error; against a baseline that predicts the task's mean.
+   the mean absolute error, against a baseline that predicts the task's mean; and how often
+   the curves copied from other runs' nearest trainings flag a component flat or dominant as
+   its real curves do, against always answering the commoner flag.
 2. Do the four built-in searchers rank the same on the surrogate as on real trainings? The
    real side is the packaged comparison (``searchers_real.json``: re-evaluated scores of
    real ``rf-gym compare`` runs); the surrogate side reruns the same comparison (same
@@ -67,7 +69,8 @@ def held_out() -> dict:
         out[task] = {"records": model.records, "runs": len(runs),
                      "spearman": model.rank_correlation(),
                      "mae": float(np.mean(np.abs(real - predicted))),
-                     "mae_of_the_mean": float(np.mean(np.abs(real - real.mean())))}
+                     "mae_of_the_mean": float(np.mean(np.abs(real - real.mean()))),
+                     "copied_curve_flags": model.flag_agreement()}
         print(f"{task}: {json.dumps(out[task])}", flush=True)
     return out
 

@@ -74,9 +74,10 @@ def train(tasks, budget: int, steps: int, seed: int, out: Path) -> Path:
     from agents.learned_policy import TreePolicy
 
     venv = DummyVecEnv([lambda t=t: make_env(t, budget) for t in tasks])
-    # After 1,024 steps on cartpole-swingup, lr 3e-3 with 8 epochs beat random for each of
-    # 3 training seeds, on the packaged surrogate as on an earlier fit; lr 1e-3 with 4 epochs
-    # and ent_coef 0.01 did for 2 of 3 (earlier fit)
+    # After 2,048 steps on cartpole-swingup, lr 3e-3 with 8 epochs beat random for each of
+    # 3 training seeds on the packaged surrogate (after 1,024, for 2 of 3 since its results
+    # carry copied curves; for 3 of 3 before); lr 1e-3 with 4 epochs and ent_coef 0.01 did
+    # for 2 of 3 (an earlier fit)
     model = MaskablePPO(TreePolicy, venv, n_steps=max(budget * 4, 32), batch_size=64,
                         n_epochs=8, learning_rate=3e-3, gamma=1.0, gae_lambda=0.95,
                         ent_coef=0.0, seed=seed, device="cpu", verbose=0)

@@ -1,7 +1,7 @@
 """The learned searcher: trained by MaskablePPO on the surrogate meta-env, it must beat the
 random agent there; saved, it is an agent of ``rf-gym run``; a bad file gets a clear error.
 
-These are real trainings of the searcher (a thousand surrogate meta-steps), not doubles.
+These are real trainings of the searcher (two thousand surrogate meta-steps), not doubles.
 """
 
 from __future__ import annotations
@@ -24,13 +24,13 @@ ENV = {**os.environ, "PYTHONWARNINGS": "ignore"}
 def test_a_short_training_beats_random_on_the_surrogate(tmp_path):
     path = tmp_path / "searcher.zip"
     out = subprocess.run([sys.executable, str(EXAMPLE), "--tasks", "cartpole-swingup",
-                          "--steps", "1024", "--eval-seeds", "12", "--out", str(path)],
+                          "--steps", "2048", "--eval-seeds", "12", "--out", str(path)],
                          capture_output=True, text=True, timeout=600, env=ENV)
     assert out.returncode == 0, out.stderr[-3000:]
     report = json.loads(out.stdout.strip().splitlines()[-1])
     row = report["tasks"]["cartpole-swingup"]
     assert row["learned"] > row["random"], row
-    assert report["steps"] == 1024 and path.is_file()
+    assert report["steps"] == 2048 and path.is_file()
 
     run = subprocess.run([sys.executable, "-m", "rf_gym.lab.cli", "run", "--agent", "learned",
                           "--agent-file", str(path), "--executor", "surrogate", "--budget", "6",

@@ -100,6 +100,40 @@ def test_a_prediction_repeats_for_a_seed_and_varies_across_seeds():
     assert first[0].score == pytest.approx(low + (high - low) * first[0].scaled_score)
 
 
+def test_curves_are_copied_from_the_nearest_recorded_trainings():
+    """Each component's curve is a recorded training's curve of that component, nearest
+    first; the reward is their sum; a name no training recorded gets no curve (nor a sum)."""
+    task = envs.make_task("cartpole-swingup")
+    model = fitted(task)
+    record = next(r for r in records.load() if r.task == task.name and len(r.curves) > 2)
+    names = tuple(k.split("/", 1)[1] for k in record.curves if k.startswith("component/"))
+    result = SurrogateExecutor().run([TrainJob(task, record.code, 61_440, 3,
+                                               components=names)])[0]
+    assert sorted(result.curves) == sorted(["reward", *(f"component/{n}" for n in names)])
+    recorded = {r.curves.get(k) for r in model.nearest.records for k in r.curves}
+    for key, points in result.curves.items():
+        assert len(points) == 10 and points[-1][0] == 61_440
+        values = tuple(v for _, v in points)
+        if key != "reward":
+            assert values in recorded
+    total = np.sum([[v for _, v in result.curves[f"component/{n}"]] for n in names], axis=0)
+    np.testing.assert_allclose([v for _, v in result.curves["reward"]], total)
+    assert all(f"{n} (mean per step)" in rf_gym.training.build_feedback(result) for n in names)
+    odd = SurrogateExecutor().run([TrainJob(task, record.code, 61_440, 3,
+                                            components=(*names, "never_recorded"))])[0]
+    assert "component/never_recorded" not in odd.curves and "reward" not in odd.curves
+
+
+def test_the_held_out_flag_check_covers_most_components():
+    """It compares flags for most recorded components, and reports shares in [0, 1]."""
+    for task in TASKS:
+        found = fitted(envs.make_task(task)).flag_agreement()
+        assert found["components"] > 100 and 0.5 < found["covered"] <= 1.0
+        for flag in ("flat", "dominant"):
+            assert 0.0 <= found[flag]["agreement"] <= 1.0
+            assert 0.5 <= found[flag]["base"] <= 1.0
+
+
 def test_records_are_read_from_run_folders(tmp_path, fake_executor):
     env = rf_gym.RewardDesignEnv(task="cartpole-swingup", budget=4, executor=fake_executor,
                                  run_dir=tmp_path / "run")

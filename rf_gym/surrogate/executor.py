@@ -52,8 +52,9 @@ class SurrogateExecutor(Executor):
         return fitted(envs.make_task(task), self.records)
 
     def prepare(self, task: str, code: str) -> None:
-        """Reads the code's features while its smoke test runs."""
-        self.surrogate(task).read(code)
+        """Reads the code's features and finds its nearest recorded trainings while its
+        smoke test runs."""
+        self.surrogate(task).read_ahead(code)
 
     def run_iter(self, jobs: Sequence[TrainJob]) -> Iterator[tuple[int, TrainingResult]]:
         for index, job in enumerate(jobs):
@@ -69,7 +70,7 @@ class SurrogateExecutor(Executor):
         low, high = model.task.score_range
         score = low + (high - low) * scaled
         return TrainingResult(job.task_name, job.reward_source, True, score, scaled, [score],
-                              _curves(model, scaled, job.frames), job.frames,
+                              _curves(model, job, scaled), job.frames,
                               time.perf_counter() - start, job.seed,
                               score_name=model.task.score_name + LABEL)
 
@@ -77,6 +78,9 @@ class SurrogateExecutor(Executor):
         return f"SurrogateExecutor(records={self.records or 'packaged'})"
 
 
-def _curves(model: Surrogate, scaled: float, frames: int) -> dict[str, list]:
-    curve = model.curve(scaled, frames)
-    return {"score": curve} if curve else {}
+def _curves(model: Surrogate, job: TrainJob, scaled: float) -> dict[str, list]:
+    curves: dict[str, list] = dict(model.training_curves(job.code, job.components, job.frames))
+    score = model.curve(scaled, job.frames)
+    if score:
+        curves["score"] = score
+    return curves

@@ -8,7 +8,8 @@ draw of its own held-out error (seeded by the training seed), so that two traini
 code differ about as much as the model is unsure, and a searcher cannot win by exploiting
 an exactly repeatable oracle. The score curve is the recorded trainings' median shape,
 scaled to the predicted score (coarse: enough for the feedback's trend, no more), and there
-is none where the recorded trainings logged none.
+is none where the recorded trainings logged none. The reward and component curves are
+copied from the nearest recorded trainings (:mod:`curves`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from sklearn.model_selection import GroupKFold
 
 from envs import TaskSpec
 from rf_gym.surrogate import records as stored
+from rf_gym.surrogate.curves import NearestCurves, flag_agreement
 from rf_gym.surrogate.features import GENERAL, code_features
 from rf_gym.surrogate.records import CURVE_POINTS, Record
 
@@ -70,6 +72,11 @@ class Surrogate:
         self.held_out = held_out_predictions(x, y, groups, seed)
         self.errors = self.held_out[1] - self.held_out[0]
         self.shape = _median_shape(mine)
+        code_only = x.copy()
+        code_only[:, COMPONENTS] = 0  # so the neighbours can be found before the smoke test
+        self.nearest = NearestCurves(code_only, mine)
+        self._nearest: OrderedDict[str, list[int]] = OrderedDict()
+        self._fitted_on = code_only, mine, groups
 
     def _data(self, records: Sequence[Record]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         x = np.stack([self.features(r.code, r.components) for r in records])
@@ -90,6 +97,14 @@ class Surrogate:
             if len(self._read) > READ_CACHE:
                 self._read.popitem(last=False)
         return hit
+
+    def read_ahead(self, code: str) -> None:
+        """Reads the code's features and finds its nearest recorded trainings (while its
+        smoke test runs), for the last few codes."""
+        if code not in self._nearest:
+            self._nearest[code] = self.nearest.order(self.read(code))
+            if len(self._nearest) > READ_CACHE:
+                self._nearest.popitem(last=False)
 
     def features(self, code: str, components: int) -> np.ndarray:
         x = self.read(code).copy()
@@ -116,6 +131,21 @@ class Surrogate:
         at = np.linspace(frames / CURVE_POINTS, frames, CURVE_POINTS)
         return [(int(f), float(low + (high - low) * scaled * s))
                 for f, s in zip(at, self.shape, strict=True)]
+
+    def training_curves(self, code: str, components: Sequence[str], frames: int
+                        ) -> dict[str, list[tuple[int, float]]]:
+        """Coarse ``reward`` and ``component/<name>`` curves: the nearest recorded
+        trainings' (:class:`~rf_gym.surrogate.curves.NearestCurves`), at ``frames``."""
+        self.read_ahead(code)
+        order, x = self._nearest[code], self.read(code)
+        at = np.linspace(frames / CURVE_POINTS, frames, CURVE_POINTS).astype(int).tolist()
+        return {key: list(zip(at, values, strict=True))
+                for key, values in self.nearest.curves(x, order, components).items()}
+
+    def flag_agreement(self) -> dict:
+        """:func:`~rf_gym.surrogate.curves.flag_agreement` on the fitted records, run by run
+        held out."""
+        return flag_agreement(*self._fitted_on)
 
     def rank_correlation(self) -> float:
         """Spearman's rho of held-out predictions and real scores (grouped by run, every

@@ -1,10 +1,10 @@
 """Recorded real trainings: what a surrogate is fitted on.
 
 A record is one trained candidate read from a run folder's tree (``tree.sqlite``): its task,
-code, frames, scaled score and the shape of its score curve. ``rf_gym/surrogate/data``
-ships the records of the comparison runs the README's surrogate figures come from;
-:func:`collect` reads any run folders (``rf-gym run`` or ``rf-gym compare`` output) to fit
-on your own.
+code, frames, scaled score, the shape of its score curve and its reward and component
+curves. ``rf_gym/surrogate/data`` ships the records of the comparison runs the README's
+surrogate figures come from; :func:`collect` reads any run folders (``rf-gym run`` or
+``rf-gym compare`` output) to fit on your own.
 """
 
 from __future__ import annotations
@@ -18,11 +18,13 @@ from pathlib import Path
 import numpy as np
 
 import envs
+from rf_gym.training.feedback import POINTS
 from rf_gym.tree import DB_NAME, SearchTree
 
 PACKAGED = Path(__file__).parent / "data" / "records.jsonl.gz"
-CURVE_POINTS = 8
-"""Points of the score curve kept, evenly spaced over the training's frames."""
+CURVE_POINTS = POINTS
+"""Points of each curve kept, evenly spaced over the training's frames (as many as the
+feedback shows)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,6 +41,8 @@ class Record:
             of the task's score range (empty if the training logged none).
         run: The run folder it came from (held-out evaluation splits by run).
         seed: The training seed.
+        curves: Its ``reward`` and ``component/<name>`` training curves (mean per step) at
+            :data:`CURVE_POINTS` evenly spaced points, in the training's own units.
     """
 
     task: str
@@ -49,6 +53,7 @@ class Record:
     curve: tuple[float, ...]
     run: str
     seed: int = 0
+    curves: dict[str, tuple[float, ...]] = dataclasses.field(default_factory=dict)
 
 
 def collect(folders: Iterable[str | Path]) -> list[Record]:
@@ -75,7 +80,8 @@ def collect(folders: Iterable[str | Path]) -> list[Record]:
                 records.append(Record(tree.task, node.code, _components(node.curves),
                                       node.frames, float(node.scaled_score),
                                       _curve(node.curves.get("score", []), node.frames, low,
-                                             high), str(path.parent), node.seed))
+                                             high), str(path.parent), node.seed,
+                                      _training_curves(node.curves, node.frames)))
     return records
 
 
@@ -84,12 +90,25 @@ def _components(curves: dict) -> int:
 
 
 def _curve(points: list, frames: int, low: float, high: float) -> tuple[float, ...]:
+    resampled = _resampled(points, frames)
+    return tuple((v - low) / (high - low) for v in resampled)
+
+
+def _training_curves(curves: dict, frames: int) -> dict[str, tuple[float, ...]]:
+    return {key: values for key, points in curves.items()
+            if (key == "reward" or key.startswith("component/"))
+            and (values := _resampled(points, frames))}
+
+
+def _resampled(points: list, frames: int) -> tuple[float, ...]:
+    """A curve's values at :data:`CURVE_POINTS` evenly spaced frames (empty if it has no
+    finite points)."""
+    points = [p for p in points if np.isfinite(p[1])]
     if not points or frames <= 0:
         return ()
     at = np.array([p[0] for p in points], float)
-    values = (np.array([p[1] for p in points], float) - low) / (high - low)
     grid = np.linspace(frames / CURVE_POINTS, frames, CURVE_POINTS)
-    return tuple(float(v) for v in np.interp(grid, at, values))
+    return tuple(float(v) for v in np.interp(grid, at, [p[1] for p in points]))
 
 
 def save(records: Iterable[Record], path: str | Path) -> int:
@@ -105,5 +124,9 @@ def save(records: Iterable[Record], path: str | Path) -> int:
 def load(path: str | Path = PACKAGED) -> list[Record]:
     """Records written by :func:`save` (default: the packaged ones)."""
     with gzip.open(path, "rt", encoding="utf-8") as lines:
-        return [Record(**{**json.loads(line), "curve": tuple(json.loads(line)["curve"])})
-                for line in lines]
+        return [_record(json.loads(line)) for line in lines]
+
+
+def _record(data: dict) -> Record:
+    curves = {key: tuple(values) for key, values in data.pop("curves", {}).items()}
+    return Record(**{**data, "curve": tuple(data["curve"]), "curves": curves})
