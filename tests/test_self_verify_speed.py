@@ -21,8 +21,12 @@ def test_vectorized_similarity_is_the_same_number():
     for _ in range(50):
         mine = random_signature(rng)
         others = [random_signature(rng) for _ in range(int(rng.integers(1, 40)))]
-        fast = self_verify._similarities(self_verify._codes(mine),
-                                         [self_verify._codes(o) for o in others])
+        codes = [self_verify._codes(o) for o in others]
+        sizes = np.array([c.shape[1] for c in codes], np.int64)
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+        fast = self_verify._similarities_at(self_verify._codes(mine),
+                                            np.concatenate(codes, axis=1), starts,
+                                            sizes).tolist()
         assert fast == [self_verify._similarity(mine, o) for o in others]
 
 

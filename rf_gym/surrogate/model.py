@@ -27,13 +27,14 @@ from envs import TaskSpec
 from rf_gym.surrogate import records as stored
 from rf_gym.surrogate.curves import NearestCurves, flag_agreement
 from rf_gym.surrogate.features import GENERAL, code_features
-from rf_gym.surrogate.records import CURVE_POINTS, Record
+from rf_gym.surrogate.records import CURVE_POINTS, Record, curve_frames
 
 MIN_RECORDS = 40
 """Fewest recorded trainings a task needs before a surrogate is fitted for it."""
 HELD_OUT_FOLDS = 5
 READ_CACHE = 64
-"""Codes whose features a surrogate keeps (read ahead while their smoke test runs)."""
+"""Codes whose features and nearest records a surrogate keeps (read ahead while their smoke
+test runs)."""
 COMPONENTS = GENERAL.index("components")
 
 
@@ -64,7 +65,7 @@ class Surrogate:
                              "least 2 runs (its held-out error is measured run by run)")
         self.task = task
         self.variables = tuple(task.state_variables)
-        self._read: OrderedDict[str, np.ndarray] = OrderedDict()
+        self._read: OrderedDict[str, list] = OrderedDict()
         self.records = len(mine)
         self.frames = int(np.median([r.frames for r in mine]))
         x, y, groups = self._data(mine)
@@ -75,7 +76,6 @@ class Surrogate:
         code_only = x.copy()
         code_only[:, COMPONENTS] = 0  # so the neighbours can be found before the smoke test
         self.nearest = NearestCurves(code_only, mine)
-        self._nearest: OrderedDict[str, list[int]] = OrderedDict()
         self._fitted_on = code_only, mine, groups
 
     def _data(self, records: Sequence[Record]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -89,22 +89,26 @@ class Surrogate:
         runs = {run: i for i, run in enumerate(sorted(set(home.values())))}
         return x, y, np.array([runs[home[r.code]] for r in records])
 
-    def read(self, code: str) -> np.ndarray:
-        """The code's features (with 0 components), kept for the last few codes read."""
+    def _entry(self, code: str) -> list:
+        """``[features, nearest records or None]`` of a code, kept for the last few codes."""
         hit = self._read.get(code)
         if hit is None:
-            hit = self._read[code] = code_features(code, self.variables)
+            hit = self._read[code] = [code_features(code, self.variables), None]
             if len(self._read) > READ_CACHE:
                 self._read.popitem(last=False)
         return hit
 
-    def read_ahead(self, code: str) -> None:
-        """Reads the code's features and finds its nearest recorded trainings (while its
-        smoke test runs), for the last few codes."""
-        if code not in self._nearest:
-            self._nearest[code] = self.nearest.order(self.read(code))
-            if len(self._nearest) > READ_CACHE:
-                self._nearest.popitem(last=False)
+    def read(self, code: str) -> np.ndarray:
+        """The code's features (with 0 components)."""
+        return self._entry(code)[0]
+
+    def read_ahead(self, code: str) -> list[int]:
+        """Reads the code's features and finds its nearest recorded trainings (done while
+        its smoke test runs); returns those, nearest first."""
+        entry = self._entry(code)
+        if entry[1] is None:
+            entry[1] = self.nearest.order(entry[0])
+        return entry[1]
 
     def features(self, code: str, components: int) -> np.ndarray:
         x = self.read(code).copy()
@@ -128,19 +132,18 @@ class Surrogate:
         if self.shape is None:
             return []
         low, high = self.task.score_range
-        at = np.linspace(frames / CURVE_POINTS, frames, CURVE_POINTS)
         return [(int(f), float(low + (high - low) * scaled * s))
-                for f, s in zip(at, self.shape, strict=True)]
+                for f, s in zip(curve_frames(frames), self.shape, strict=True)]
 
     def training_curves(self, code: str, components: Sequence[str], frames: int
                         ) -> dict[str, list[tuple[int, float]]]:
         """Coarse ``reward`` and ``component/<name>`` curves: the nearest recorded
         trainings' (:class:`~rf_gym.surrogate.curves.NearestCurves`), at ``frames``."""
-        self.read_ahead(code)
-        order, x = self._nearest[code], self.read(code)
-        at = np.linspace(frames / CURVE_POINTS, frames, CURVE_POINTS).astype(int).tolist()
+        order = self.read_ahead(code)
+        at = curve_frames(frames).astype(int).tolist()
         return {key: list(zip(at, values, strict=True))
-                for key, values in self.nearest.curves(x, order, components).items()}
+                for key, values in self.nearest.curves(self.read(code), order,
+                                                         components).items()}
 
     def flag_agreement(self) -> dict:
         """:func:`~rf_gym.surrogate.curves.flag_agreement` on the fitted records, run by run

@@ -107,8 +107,13 @@ def _resampled(points: list, frames: int) -> tuple[float, ...]:
     if not points or frames <= 0:
         return ()
     at = np.array([p[0] for p in points], float)
-    grid = np.linspace(frames / CURVE_POINTS, frames, CURVE_POINTS)
-    return tuple(float(v) for v in np.interp(grid, at, [p[1] for p in points]))
+    return tuple(float(v) for v in np.interp(curve_frames(frames), at, [p[1] for p in points]))
+
+
+def curve_frames(frames: int) -> np.ndarray:
+    """The frames a kept curve's :data:`CURVE_POINTS` points stand at, for a training of
+    ``frames``."""
+    return np.linspace(frames / CURVE_POINTS, frames, CURVE_POINTS)
 
 
 def save(records: Iterable[Record], path: str | Path) -> int:

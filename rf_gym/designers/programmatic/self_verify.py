@@ -143,13 +143,6 @@ def _evidence(task: TaskSpec) -> _Evidence:
     return kept
 
 
-def _similarities(mine: np.ndarray, others: list[np.ndarray]) -> list[float]:
-    """:func:`_similarity` of ``mine`` with each of ``others`` (all :func:`_codes`)."""
-    sizes = np.array([o.shape[1] for o in others], np.int64)
-    starts = np.cumsum(np.concatenate([[0], sizes[:-1]])).astype(np.int64)
-    return _similarities_at(mine, np.concatenate(others, axis=1), starts, sizes).tolist()
-
-
 def _similarities_at(mine: np.ndarray, tree: np.ndarray, starts: np.ndarray,
                      sizes: np.ndarray) -> np.ndarray:
     """:func:`_similarity` of ``mine`` with each term list ``tree[:, start:start + size]``,
