@@ -10,6 +10,8 @@ core, unless ``--physics-threads`` says otherwise), per task:
    the same simulator wrapped as a TorchRL env (the alternative the tight loop replaced);
 2. ``train_fps_vs_sb3``, ``score_vs_sb3``: PPO at SB3's settings (8 envs, 2048 frames per
    batch, 10 epochs, minibatch 64, 64x64 tanh, MSE value loss), frames/s and final score;
+   ``train_fps_vs_sb3_compiled``: the same with the update compiled (``compile=True``), once
+   for all the seeds as a worker would, the compiling counted in the first seed's time;
 3. ``time_to_target_vs_sb3``: training seconds to a target score, rf_gym's defaults against
    SB3's defaults (one env), median over seeds, with every seed's time shown;
 4. ``native_score_60s``: the native reward's score after 60 s of training;
@@ -43,7 +45,7 @@ from physics_backends import dm_control_rate  # noqa: E402
 import envs  # noqa: E402
 from rf_gym.training import BatchedTaskEnv, PPOConfig, train  # noqa: E402
 from rf_gym.training.ppo import GaussianSampler, make_actor_critic  # noqa: E402
-from rf_gym.training.rollout import Rollout  # noqa: E402
+from rf_gym.training.trainer import training_rollout  # noqa: E402
 
 TASKS = ("cartpole-swingup", "cheetah-run", "walker-walk")
 TARGETS = {"cartpole-swingup": 200.0, "cheetah-run": 100.0, "walker-walk": 150.0}
@@ -82,8 +84,10 @@ def physics_fps(task: str, copies: int, steps: int = 1000) -> float:
 
 
 def collect_fps(task: str, cfg: PPOConfig, device: str, frames: int = 65536) -> float:
+    """The collection a training runs (``training_rollout``: observation normalizer and
+    reward scaler included), with the trainer's sampler, native reward."""
     spec = envs.make_task(task)
-    rollout = Rollout(spec, cfg.num_envs, "native", seed=0, device=device)
+    rollout = training_rollout(spec, "native", cfg, seed=0, device=device)
     actor, _ = make_actor_critic(spec.observation_dim, spec.action_dim, cfg, torch.device(device))
     sampler = GaussianSampler(actor)  # what the trainer collects with
     steps = cfg.frames_per_batch // cfg.num_envs
@@ -91,7 +95,9 @@ def collect_fps(task: str, cfg: PPOConfig, device: str, frames: int = 65536) -> 
     start, done = time.perf_counter(), 0
     while done < frames:
         done += rollout.collect(sampler, steps)[0].numel()
-    return done / (time.perf_counter() - start)
+    fps = done / (time.perf_counter() - start)
+    rollout.close()
+    return fps
 
 
 def collector_fps(task: str, cfg: PPOConfig, frames: int = 32768) -> float:
@@ -168,11 +174,19 @@ def bench(task: str, seeds: list[int], quick: bool, device: str) -> dict:
         float(np.median(column)) for column in zip(*trials, strict=True))
     out["memory_kib_per_copy"] = memory_per_copy(task)
     matched_frames = 32768 if quick else 102400
-    rf = [train(task, "native", frames=matched_frames, seed=s, config=MATCHED, device=device)
-          for s in seeds]
-    sb = [sb3.train(task, matched_frames, s, n_envs=8, matched=True) for s in seeds]
+    compiled = dataclasses.replace(MATCHED, compile=True)
+    rf, rf_compiled, sb = [], [], []
+    for s in seeds:  # seed by seed, so that the machine's drift hits the three alike
+        rf.append(train(task, "native", frames=matched_frames, seed=s, config=MATCHED,
+                        device=device))
+        # compiled once in this process (the first training's time includes compiling)
+        rf_compiled.append(train(task, "native", frames=matched_frames, seed=s,
+                                 config=compiled, device=device))
+        sb.append(sb3.train(task, matched_frames, s, n_envs=8, matched=True))
     out["matched"] = {"rf_fps": [r.frames / r.train_time for r in rf],
+                      "rf_compiled_fps": [r.frames / r.train_time for r in rf_compiled],
                       "sb3_fps": [s["fps"] for s in sb], "rf_scores": [r.score for r in rf],
+                      "rf_compiled_scores": [r.score for r in rf_compiled],
                       "sb3_scores": [s["score"] for s in sb]}
     cap = 300_000 if quick else 600_000
     sb3_seeds = seeds if not quick or task == "cartpole-swingup" else []  # SB3 is slow
@@ -207,6 +221,8 @@ def ratios(r: dict) -> dict:
         "collect_vs_raw": r["collect_fps"] / r["raw_fps"],
         "collect_vs_collector": r["collect_fps"] / r["collector_fps"],
         "train_fps_vs_sb3": float(np.mean(m["rf_fps"]) / np.mean(m["sb3_fps"])),
+        "train_fps_vs_sb3_compiled": float(np.mean(m["rf_compiled_fps"])
+                                           / np.mean(m["sb3_fps"])),
         "score_vs_sb3": float(np.mean(m["rf_scores"]) / max(np.mean(m["sb3_scores"]), 1e-9)),
         "time_to_target_vs_sb3": rf_t / sb_t if rf_t is not None and sb_t else None,
         "native_score_60s": float(np.median(r["native_60s"]["scores"])),

@@ -58,9 +58,21 @@ CONFIGS = {
     "B64-4k-mb1024-e5-lr1e-3-anneal": PPOConfig(num_envs=64, frames_per_batch=4096,
                                                 minibatch_size=1024, epochs=5, lr=1e-3,
                                                 anneal_lr=True),
+    "B64-4k-mb1024-e5-lr1e-3-g995": PPOConfig(num_envs=64, frames_per_batch=4096,
+                                              minibatch_size=1024, epochs=5, lr=1e-3,
+                                              gamma=0.995),
+    "B128-8k-mb2048-e5-lr1e-3-g995": PPOConfig(num_envs=128, frames_per_batch=8192,
+                                               minibatch_size=2048, epochs=5, lr=1e-3,
+                                               gamma=0.995),
+    "B128-8k-mb2048-e5-lr1e-3-g995-ent1e-2": PPOConfig(num_envs=128, frames_per_batch=8192,
+                                                       minibatch_size=2048, epochs=5,
+                                                       lr=1e-3, gamma=0.995,
+                                                       entropy_coeff=1e-2),
 }
 """Copies-frames per batch-minibatch-epochs; observation normalization and reward scaling are
-on unless the name ends in -raw; -anneal decays the learning rate to 0."""
+on unless the name ends in -raw; -anneal decays the learning rate to 0; -g995 discounts by
+0.995 instead of 0.99 and -ent1e-2 adds an entropy bonus of 0.01 (MuJoCo Playground's PPO
+settings for the dm-control suite use both)."""
 
 
 def one(job: tuple[str, str, int, float, int]) -> dict:

@@ -10,6 +10,7 @@ the optimizer is fused Adam.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Iterator
 
 import torch
@@ -138,33 +139,50 @@ class GaussianSampler:
 
     The same draws as calling the :class:`ProbabilisticActor` with random exploration
     (``torch.normal(loc, scale)`` and the :class:`IndependentNormal` log-probability; a test
-    checks they are identical), at a sixth of its cost: with 64 copies, the TensorDict,
+    checks they are identical), at a fraction of its cost: with 64 copies, the TensorDict,
     module and distribution plumbing around a 64x64 MLP took 0.38 ms of a 1.8 ms collection
-    step, this path 0.06 ms. It reads the actor's parameters in place, so it follows every
-    update; ``ClipPPOLoss`` still computes the new log-probabilities through the actor.
+    step. The log-density's per-row constant is computed once per update, not per element
+    (0.13 to 0.10 ms a step on cartpole-swingup). It reads the actor's parameters in place,
+    so it follows every update; ``ClipPPOLoss`` still computes the new log-probabilities
+    through the actor.
     Networks of another shape than :func:`make_actor_critic`'s are called as modules.
     """
 
     def __init__(self, actor: ProbabilisticActor) -> None:
         self.net = actor[0].module  # obs -> (loc, scale)
         self.layers = _plain_layers(self.net)
+        self._kept: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
     def __call__(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(action, log_prob)`` for a batch of observations."""
         if self.layers is None:
             loc, scale = self.net(obs)
-        else:
-            linears, act, head = self.layers
-            x = obs
-            for layer in linears[:-1]:
-                x = act(torch.addmm(layer.bias, x, layer.weight.t()))
-            loc = torch.addmm(linears[-1].bias, x, linears[-1].weight.t())
-            scale = head.state_independent_scale.exp().expand_as(loc).clamp_min(head.scale_lb)
-        action = torch.normal(loc, scale)
-        log_prob = Normal(loc, scale, validate_args=False).log_prob(action).sum(-1)
-        return action, log_prob
+            action = torch.normal(loc, scale)
+            return action, Normal(loc, scale, validate_args=False).log_prob(action).sum(-1)
+        linears, act, head = self.layers
+        x = obs
+        for layer in linears[:-1]:
+            x = act(torch.addmm(layer.bias, x, layer.weight.t()))
+        loc = torch.addmm(linears[-1].bias, x, linears[-1].weight.t())
+        scale, constant = self._scale(head)
+        action = torch.normal(loc, scale.expand_as(loc))
+        # the Gaussian log-density: -|z|^2 / 2 - sum(log scale) - A log(2 pi) / 2
+        z = (action - loc) / scale
+        return action, z.square_().sum(-1).mul_(-0.5).sub_(constant)
+
+    def _scale(self, head) -> tuple[torch.Tensor, torch.Tensor]:
+        """The ``[A]`` scale every row shares, and the log-density's constant; recomputed only
+        when the log-scale parameter's values changed (fused Adam updates it in place without
+        bumping its version counter, so the values are compared)."""
+        param = head.state_independent_scale
+        if self._kept is None or not torch.equal(self._kept[0], param):
+            scale = param.exp().clamp_min(head.scale_lb)
+            self._kept = (param.detach().clone(), scale,
+                          scale.log().sum() + _HALF_LOG_2PI * scale.numel())
+        return self._kept[1], self._kept[2]
 
 
+_HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 _FUNCTIONAL = {nn.Tanh: torch.tanh, nn.ReLU: torch.relu, nn.ELU: nn.functional.elu}
 
 
@@ -208,8 +226,9 @@ def _minibatches(data: TensorDictBase, cfg: PPOConfig, gen: torch.Generator
     n = flat.shape[0]
     for _ in range(cfg.epochs):
         perm = torch.randperm(n, generator=gen).to(flat.device)  # CPU generator, any device
+        shuffled = flat[perm]  # one gather per epoch; each minibatch is then a slice (a view)
         for start in range(0, n - cfg.minibatch_size + 1, cfg.minibatch_size):
-            yield flat[perm[start:start + cfg.minibatch_size]]
+            yield shuffled[start:start + cfg.minibatch_size]
 
 
 class PPOUpdater:

@@ -230,6 +230,19 @@ class _Plan:
     prune_below: dict[int, float] = dataclasses.field(default_factory=dict)
 
 
+def training_rollout(spec: TaskSpec, reward, cfg: PPOConfig, seed: int,
+                     device: torch.device | str = "cpu",
+                     limits: TrainingLimits = DEFAULT_LIMITS) -> Rollout:
+    """The collection of one training: ``cfg``'s copies, backend, observation normalizer
+    and reward scaler, every copy seeded from ``seed``."""
+    normalizer = ObservationNormalizer(spec.observation_dim) if cfg.normalize_observations \
+        else None
+    scaler = ReturnScaler(cfg.num_envs, cfg.gamma) if cfg.scale_rewards else None
+    return Rollout(spec, cfg.num_envs, reward, _components(reward), seed=seed * 7919,
+                   device=device, backend=cfg.backend, threads=cfg.physics_threads,
+                   normalizer=normalizer, scaler=scaler, limits=limits)
+
+
 def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device: torch.device,
          plan: _Plan, progress=None) -> _Run:
     limits, max_train_seconds = plan.limits, plan.max_train_seconds
@@ -238,12 +251,8 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
     if hasattr(reward, "reseed"):  # the reward's own random ops draw from the training seed
         reward.reseed(seed)
     names = _components(reward)
-    normalizer = ObservationNormalizer(spec.observation_dim) if cfg.normalize_observations \
-        else None
-    scaler = ReturnScaler(cfg.num_envs, cfg.gamma) if cfg.scale_rewards else None
-    rollout = Rollout(spec, cfg.num_envs, reward, names, seed=seed * 7919, device=device,
-                      backend=cfg.backend, threads=cfg.physics_threads, normalizer=normalizer,
-                      scaler=scaler, limits=limits)
+    rollout = training_rollout(spec, reward, cfg, seed, device, limits)
+    normalizer = rollout.normalizer
     actor, critic, updater = build_learner(spec.observation_dim, spec.action_dim, cfg, device,
                                            seed)
     sampler = GaussianSampler(actor)
