@@ -47,9 +47,10 @@ class PPOConfig:
     anneal_lr: bool = False
     """Decay the learning rate linearly to 0 over the training (its frames, or its time
     budget when that binds first), as CleanRL's PPO does. Off by default: with 60-s
-    trainings it lowered the mean score on the three benchmark tasks (490 to 392 over two
-    seeds each; ``benchmarks/tune_defaults.py --configs
-    B64-4k-mb1024-e5-lr1e-3 B64-4k-mb1024-e5-lr1e-3-anneal``)."""
+    trainings it lowered the scores on cheetah-run and walker-walk and left cartpole-swingup
+    within the noise (3 seeds each: 624 / 449 / 246 against 641 / 604 / 429;
+    ``benchmarks/tune_defaults.py --seeds 0 1 2 --configs B64-4k-mb1024-e5-lr1e-3
+    B64-4k-mb1024-e5-lr1e-3-anneal``)."""
     gamma: float = 0.99
     """Discount factor."""
     gae_lambda: float = 0.95
