@@ -152,28 +152,27 @@ def test_collection_sampler_draws_what_the_actor_draws(activation):
     sampler = GaussianSampler(actor)
     assert sampler.layers is not None  # the fast path, not the module fallback
     obs = torch.randn(32, 5)
-    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-        torch.manual_seed(7)
-        td = actor(TensorDict({"observation": obs}, batch_size=[32]))
-        torch.manual_seed(7)
-        action, log_prob = sampler(obs)
+
+    def both_draw():
+        """The actor's and the sampler's draws from the same random state."""
+        with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+            torch.manual_seed(7)
+            td = actor(TensorDict({"observation": obs}, batch_size=[32]))
+            torch.manual_seed(7)
+            return td, sampler(obs)
+
+    td, (action, log_prob) = both_draw()
     assert torch.equal(action, td["action"])
     torch.testing.assert_close(log_prob, td["action_log_prob"], rtol=0, atol=1e-6)
-    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+    with torch.no_grad():
         actor[0].module[0][0].weight.add_(1.0)  # it follows the actor's updated parameters
-        torch.manual_seed(7)
-        td = actor(TensorDict({"observation": obs}, batch_size=[32]))
-        torch.manual_seed(7)
-        assert torch.equal(sampler(obs)[0], td["action"])
+    td, (action, _) = both_draw()
+    assert torch.equal(action, td["action"])
     # ... the log-scale too, after the sampler kept its scale: changed by an optimizer step
     log_scale = actor[0].module[1].state_independent_scale
     optim = torch.optim.Adam([log_scale], lr=0.1, fused=True)
     log_scale.grad = torch.ones_like(log_scale)
     optim.step()
-    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-        torch.manual_seed(7)
-        td = actor(TensorDict({"observation": obs}, batch_size=[32]))
-        torch.manual_seed(7)
-        action, log_prob = sampler(obs)
+    td, (action, log_prob) = both_draw()
     assert torch.equal(action, td["action"])
     torch.testing.assert_close(log_prob, td["action_log_prob"], rtol=0, atol=1e-6)

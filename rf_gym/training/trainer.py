@@ -250,9 +250,8 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
     torch.manual_seed(seed)
     if hasattr(reward, "reseed"):  # the reward's own random ops draw from the training seed
         reward.reseed(seed)
-    names = _components(reward)
     rollout = training_rollout(spec, reward, cfg, seed, device, limits)
-    normalizer = rollout.normalizer
+    names, normalizer = rollout.component_names, rollout.normalizer
     actor, critic, updater = build_learner(spec.observation_dim, spec.action_dim, cfg, device,
                                            seed)
     sampler = GaussianSampler(actor)
