@@ -88,6 +88,7 @@ class SearchCore:
         self.run_dir = config.run_dir
         self.seed = 0
         self.tree = SearchTree(task.name, self.capacity)
+        self._mask: tuple[SearchTree, int, np.ndarray] | None = None
         if executor.needs_pickling:
             _check_picklable(task)
 
@@ -164,13 +165,18 @@ class SearchCore:
         return self.capacity - len(self.tree)
 
     def action_mask(self) -> np.ndarray:
-        """``int8 [5, N]``: which (operator, node) pairs are legal now."""
-        mask = np.zeros((len(ops.OPERATORS), self.capacity), np.int8)
-        if self.budget_left <= 0:
-            return mask
-        for op in ops.OPERATORS:
-            mask[op.index, op.legal_nodes(self.tree)] = 1
-        return mask
+        """``int8 [5, N]``: which (operator, node) pairs are legal now (a fresh array).
+
+        Legality depends only on the nodes, which are only ever appended, so the mask is
+        kept per tree and size (a step reads it before acting and again to observe)."""
+        kept = self._mask
+        if kept is None or kept[0] is not self.tree or kept[1] != len(self.tree):
+            mask = np.zeros((len(ops.OPERATORS), self.capacity), np.int8)
+            if self.budget_left > 0:
+                for op in ops.OPERATORS:
+                    mask[op.index, op.legal_nodes(self.tree)] = 1
+            kept = self._mask = (self.tree, len(self.tree), mask)
+        return kept[2].copy()
 
     def observation(self, mask: np.ndarray | None = None) -> dict[str, np.ndarray]:
         obs = self.tree.arrays(ops.OPERATOR_INDEX)

@@ -66,8 +66,9 @@ class Operator:
         return self.max_partners > 0
 
     def legal_nodes(self, tree: SearchTree) -> list[int]:
-        """Ids of the nodes it may act on now (the ``action_mask`` row): every candidate."""
-        return [n.id for n in tree.candidates]
+        """Ids of the nodes it may act on now (the ``action_mask`` row): every candidate
+        (a node's id is its position in the tree)."""
+        return list(range(1, len(tree)))
 
     def is_legal(self, tree: SearchTree, node: int) -> bool:
         return node in self.legal_nodes(tree)

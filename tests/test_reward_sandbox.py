@@ -114,3 +114,47 @@ def test_guards_refuse_direct_use():
         with pytest.raises(RewardCodeError) as info:
             call()
         assert info.value.kind == "forbidden"
+
+
+def _outcome(code: str):
+    """The compiler's answer: the code object's bytes, or the refusal's fields."""
+    import marshal
+
+    try:
+        return marshal.dumps(compiler.compile_candidate(code))
+    except RewardCodeError as exc:
+        return exc.to_tuple()
+
+
+def test_skipping_the_prepare_pass_changes_no_answer(monkeypatch):
+    """The compiler skips ``_Prepare`` when its one survey walk finds nothing for it; on every
+    corpus program (refused and accepted, annotated or not) the answer is the one the full
+    pass gives."""
+    from reward_corpus_accepted import PROBES, PROGRAMS
+    from test_reward_acceptance import _probe
+
+    codes = [c[1] for c in CORPUS] + [p[2] for p in PROGRAMS] + [_probe(p) for p in PROBES.values()]
+    fast = [_outcome(code) for code in codes]
+    skipped = sum(not compiler._survey(compiler.ast.parse(code))[1]
+                  for code in codes if _parses(code))
+    monkeypatch.setattr(compiler, "_survey",
+                        lambda tree, survey=compiler._survey: (survey(tree)[0], True))
+    assert [_outcome(code) for code in codes] == fast
+    assert 0 < skipped < len(codes)  # both paths are exercised
+
+
+def _parses(code: str) -> bool:
+    try:
+        compiler.ast.parse(code)
+        return True
+    except (SyntaxError, ValueError):
+        return False
+
+
+@pytest.mark.parametrize("line", [
+    "def f(x: int):\n    return x", "def f(x) -> int:\n    return x", "y: int = 1", "y: int",
+    "class A:\n    pass", "from __future__ import annotations", "from math import *",
+    "t = [1]\nt[0] += 1"])
+def test_the_survey_sends_every_construct_prepare_handles_through_it(line):
+    assert compiler._survey(compiler.ast.parse(line))[1]
+    assert not compiler._survey(compiler.ast.parse("t = 1\nt += 1\nfrom math import exp"))[1]

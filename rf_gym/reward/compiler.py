@@ -51,11 +51,14 @@ def compile_candidate(code: str) -> types.CodeType:
     """
     lines = code.splitlines()
     tree = _parse(code, lines)
-    prepare = _Prepare(lines)
-    tree = prepare.visit(tree)
-    if prepare.new_nodes:
-        tree = ast.fix_missing_locations(tree)
-    _StaticCheck(lines).run(tree)
+    bound, needs_prepare = _survey(tree)
+    if needs_prepare:  # most code has nothing to prepare: skip that pass
+        prepare = _Prepare(lines)
+        tree = prepare.visit(tree)
+        if prepare.new_nodes:
+            tree = ast.fix_missing_locations(tree)
+        bound = _bound_names(tree)
+    _StaticCheck(lines, bound).run(tree)
     result = compile_restricted_exec(tree, FILENAME, policy=_Transformer)
     if result.errors:
         raise _restriction_error(result.errors[0], lines)
@@ -170,14 +173,13 @@ def _index_value(index: ast.expr) -> ast.expr:
 class _StaticCheck(ast.NodeVisitor):
     """Refuses imports, attributes and builtins outside the sandbox, with their lines."""
 
-    def __init__(self, lines: list[str]) -> None:
+    def __init__(self, lines: list[str], bound: set[str]) -> None:
         self.lines = lines
         self.aliases: dict[str, SafeModule] = {}
-        self.bound: set[str] = set()
+        self.bound = bound  # the tree's _bound_names
 
     def run(self, tree: ast.Module) -> None:
         """Checks the whole tree; raises the first problem found."""
-        self.bound = _bound_names(tree)
         self.visit(tree)
 
     def visit_Import(self, node: ast.Import) -> None:
@@ -239,15 +241,34 @@ def _attribute_refusal(attr: str) -> str:
 
 def _bound_names(tree: ast.Module) -> set[str]:
     """Names the candidate assigns, defines or takes as arguments (imports excluded)."""
+    return _survey(tree)[0]
+
+
+def _survey(tree: ast.Module) -> tuple[set[str], bool]:
+    """One walk: :func:`_bound_names`, and whether :class:`_Prepare` has anything to do
+    (annotations, a class, a ``__future__`` or star import, an item augmented
+    assignment)."""
     bound: set[str] = set()
+    prepare = False
     for node in ast.walk(tree):
-        if isinstance(node, ast.Name) and not isinstance(node.ctx, ast.Load):
-            bound.add(node.id)
-        elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-            bound.add(node.name)
-        elif isinstance(node, ast.arg):
+        kind = type(node)
+        if kind is ast.Name:
+            if type(node.ctx) is not ast.Load:
+                bound.add(node.id)
+        elif kind is ast.arg:
             bound.add(node.arg)
-    return bound
+            prepare = prepare or node.annotation is not None
+        elif kind is ast.FunctionDef or kind is ast.AsyncFunctionDef:
+            bound.add(node.name)
+            prepare = prepare or node.returns is not None
+        elif kind is ast.AnnAssign or kind is ast.ClassDef:
+            prepare = True
+        elif kind is ast.ImportFrom:
+            prepare = prepare or node.module == "__future__" or any(
+                a.name == "*" for a in node.names)
+        elif kind is ast.AugAssign:
+            prepare = prepare or type(node.target) is ast.Subscript
+    return bound, prepare
 
 
 # Private names like `_helper` are allowed; dunders and names ending in `_` (the guards) are not.

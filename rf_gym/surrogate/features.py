@@ -42,33 +42,32 @@ def code_features(code: str, variables: Sequence[str], components: int = 0) -> n
     general = dict.fromkeys(GENERAL, 0.0)
     decades: list[float] = []
     for node in ast.walk(tree):
-        if isinstance(node, ast.Call):
+        kind = type(node)
+        if kind not in _COUNTED:  # most nodes (contexts, attributes, ...): one set lookup
+            continue
+        if kind is ast.Call:
             general["calls"] += 1
             name = _call_name(node.func)
             if name in counts:
                 counts[name] += 1
-        elif isinstance(node, ast.Constant):
+        elif kind is ast.Constant:
             if isinstance(node.value, str) and node.value in reads:
                 reads[node.value] += 1
             elif isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
                 general["constants"] += 1
                 if node.value:
                     decades.append(math.log10(abs(node.value)))
-        elif isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub) \
-                and isinstance(node.operand, ast.Constant):
-            general["negative_constants"] += 1
-        elif isinstance(node, (ast.Assign, ast.AugAssign, ast.AnnAssign)):
-            general["assignments"] += 1
-        elif isinstance(node, ast.Compare):
-            general["comparisons"] += 1
-        elif isinstance(node, (ast.If, ast.IfExp)):
-            general["branches"] += 1
-        elif isinstance(node, ast.FunctionDef):
-            general["functions"] += 1
-        elif isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
-            general["power_ops"] += 1
-        elif isinstance(node, ast.Name) and node.id == "action":
-            general["action_reads"] += 1
+        elif kind is ast.UnaryOp:
+            if isinstance(node.op, ast.USub) and isinstance(node.operand, ast.Constant):
+                general["negative_constants"] += 1
+        elif kind is ast.BinOp:
+            if isinstance(node.op, ast.Pow):
+                general["power_ops"] += 1
+        elif kind is ast.Name:
+            if node.id == "action":
+                general["action_reads"] += 1
+        else:
+            general[_COUNTED[kind]] += 1
     general["lines"] = len(code.splitlines())
     general["log_chars"] = math.log10(max(len(code), 1))
     if decades:
@@ -77,6 +76,15 @@ def code_features(code: str, variables: Sequence[str], components: int = 0) -> n
         general["log_constant_mean"] = sum(decades) / len(decades)
     general["components"] = components
     return np.array([*general.values(), *counts.values(), *reads.values()], np.float64)
+
+
+_COUNTED: dict[type, str | None] = {
+    ast.Call: None, ast.Constant: None, ast.UnaryOp: None, ast.BinOp: None, ast.Name: None,
+    ast.Assign: "assignments", ast.AugAssign: "assignments", ast.AnnAssign: "assignments",
+    ast.Compare: "comparisons", ast.If: "branches", ast.IfExp: "branches",
+    ast.FunctionDef: "functions",
+}
+"""The node types :func:`code_features` looks at (the counted ones with their entry)."""
 
 
 def _call_name(func: ast.expr) -> str | None:

@@ -11,6 +11,7 @@ they apply to any registered task, novel ones included.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import re
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
@@ -350,9 +351,21 @@ def profile_variable(var: StateVariable, task_description: str) -> VarProfile:
 
 def profile_task(task: TaskSpec) -> dict[str, VarProfile]:
     """Profiles of the task's usable state variables (``skip`` ones left out), in order."""
+    variables = tuple(task.state_variables.values())
+    try:
+        return dict(_profiles(task.description, variables))
+    except TypeError:  # a variable that cannot be hashed (a shape given as a list)
+        return dict(_profiles.__wrapped__(task.description, variables))
+
+
+@functools.lru_cache(maxsize=64)
+def _profiles(description: str, variables: tuple[StateVariable, ...]
+              ) -> dict[str, VarProfile]:
+    """:func:`profile_task` of a description and its variables (pure: kept; the designer
+    profiles its task at every proposal)."""
     out = {}
-    for var in task.state_variables.values():
-        profile = profile_variable(var, task.description)
+    for var in variables:
+        profile = profile_variable(var, description)
         if profile.role != "skip":
             out[var.name] = profile
     return out
