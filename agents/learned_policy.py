@@ -147,6 +147,20 @@ class TreePolicy(MaskableActorCriticPolicy):
                                               **self.optimizer_kwargs)
 
 
+def learner(env, budget: int, seed: int = 0):
+    """``sb3_contrib.MaskablePPO`` with :class:`TreePolicy` and the settings the packaged
+    searcher was trained with, on a (vector) env of :class:`rf_gym.rl.FlatActions` at
+    ``budget``: a rollout of four episodes, the undiscounted return (the best node's score
+    when the budget is spent). After 2,048 meta-steps on the cartpole-swingup surrogate, lr
+    3e-3 with 8 epochs beat random for each of 3 training seeds (lr 1e-3 with 4 epochs and
+    ``ent_coef`` 0.01 did for 2 of 3, on an earlier fit)."""
+    from sb3_contrib import MaskablePPO
+
+    return MaskablePPO(TreePolicy, env, n_steps=max(budget * 4, 32), batch_size=64,
+                       n_epochs=8, learning_rate=3e-3, gamma=1.0, gae_lambda=0.95,
+                       ent_coef=0.0, seed=seed, device="cpu", verbose=0)
+
+
 def action_logits(policy: TreePolicy, obs: dict[str, torch.Tensor]) -> torch.Tensor:
     """The policy's logits ``[B, 5 * N]`` for observations of any tree capacity ``N``
     (SB3's ``predict`` would insist on the capacity it was trained with)."""

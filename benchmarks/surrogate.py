@@ -9,7 +9,11 @@
    real side is the packaged comparison (``searchers_real.json``: re-evaluated scores of
    real ``rf-gym compare`` runs); the surrogate side reruns the same comparison (same
    agents, seeds, budget and frames) with ``--executor surrogate``.
-3. The cost of one surrogate meta-step (designer, sandbox and bookkeeping included) at 256
+3. How much the search choices matter on the surrogate: the noise-free estimate of the best
+   node after searches of budget 16, for single-operator rules (always that operator, on a
+   best-scored node or on any node) against uniformly random choices, on the same seeds:
+   the most a learned searcher could gain from such a rule.
+4. The cost of one surrogate meta-step (designer, sandbox and bookkeeping included) at 256
    nodes, against the same step with an instant stand-in executor (the surrogate's own
    share is the difference).
 
@@ -102,6 +106,59 @@ def searcher_ranks(tasks: list[str], folder: Path) -> dict:
     return out
 
 
+class Rule(agents.Agent):
+    """A fixed search rule: always ``operator`` (uniform over all legal pairs when it is
+    None or not legal), on a best-scored node (``on_best``) or on any node."""
+
+    name = "rule"
+
+    def __init__(self, seed: int | None = 0, operator: int | None = None,
+                 on_best: bool = False) -> None:
+        super().__init__(seed)
+        self.operator, self.on_best = operator, on_best
+
+    def plan(self, obs, info, slots: int) -> list:
+        mask, rng = obs["action_mask"], self.rng(info["tree"])
+        capacity = mask.shape[1]
+        if self.operator is None or not mask[self.operator].any():
+            op, node = np.argwhere(mask > 0)[rng.integers(int((mask > 0).sum()))]
+            return [agents.make_action(int(op), int(node), capacity)]
+        legal = np.flatnonzero(mask[self.operator])
+        if self.on_best:
+            score = np.where(obs["status"][legal] > 0, obs["score"][legal], -np.inf)
+            legal = legal[score >= score.max()]
+        return [agents.make_action(self.operator, int(rng.choice(legal)), capacity)]
+
+
+def rule_search(agent: agents.Agent, task: str, seed: int, budget: int = 16) -> float:
+    """The surrogate's noise-free estimate of the best node after one search by ``agent``."""
+    executor = SurrogateExecutor()
+    env = rf_gym.RewardDesignEnv(task=task, budget=budget, executor=executor,
+                                 frames_per_candidate=fitted(envs.make_task(task)).frames)
+    obs, info = env.reset(seed=seed)
+    agent.reset(seed=seed)
+    while obs["budget_left"][0] > 0:
+        obs, _, _, _, info = env.step(agent.act(obs, info))
+    return executor.best_estimate(env.unwrapped.tree, task)
+
+
+def rules(tasks: list[str], searches: int) -> dict:
+    out = {}
+    seeds = range(1000, 1000 + searches)
+    for task in tasks:
+        random = np.array([rule_search(Rule(), task, s) for s in seeds])
+        row: dict = {"random": float(random.mean()), "searches": searches}
+        for op in rf_gym.OPERATOR_NAMES[1:]:
+            for on_best in (True, False):
+                rule = Rule(operator=rf_gym.OPERATOR_INDEX[op], on_best=on_best)
+                gain = np.array([rule_search(rule, task, s) for s in seeds]) - random
+                row[f"{op} on {'a best' if on_best else 'any'} node"] = {
+                    "gain": float(gain.mean()), "se": float(gain.std() / np.sqrt(searches))}
+        out[task] = row
+        print(f"{task}: {json.dumps(row)}", flush=True)
+    return out
+
+
 def instant(job):
     from rf_gym.training import TrainingResult
 
@@ -154,6 +211,8 @@ def main() -> None:
                         help="rf-gym compare folders to package the records of")
     parser.add_argument("--size", type=int, default=256)
     parser.add_argument("--steps", type=int, default=50)
+    parser.add_argument("--searches", type=int, default=40,
+                        help="searches per rule and task in the rules comparison")
     args = parser.parse_args()
     if args.build_data is not None:
         build_data(args.build_data)
@@ -163,6 +222,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         tasks = real_tasks[:1] if args.quick else real_tasks
         report["searchers"] = searcher_ranks(tasks, Path(folder))
+    report["rules"] = rules(real_tasks[:1] if args.quick else real_tasks,
+                            8 if args.quick else args.searches)
     report["step"] = {a: step_ms(args.size, args.steps, a)
                       for a in (("mcts",) if args.quick else ("mcts", "greedy", "random"))}
     print(json.dumps(report))

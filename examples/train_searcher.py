@@ -28,7 +28,6 @@ import numpy as np
 
 import agents
 import rf_gym
-from rf_gym.reward import compile_reward
 from rf_gym.rl import FlatActions
 from rf_gym.surrogate import SurrogateExecutor
 
@@ -45,18 +44,10 @@ class ReEvaluatedReturn(gym.Wrapper):
 
     def step(self, action):
         obs, _, terminated, truncated, info = self.env.step(action)
-        now = best_estimate(self.env.unwrapped.core)
+        core = self.env.unwrapped.core
+        now = core.executor.best_estimate(core.tree, core.task)
         reward, self.last = now - self.last, now
         return obs, reward, terminated, truncated, info
-
-
-def best_estimate(core) -> float:
-    """The surrogate's noise-free scaled score of the tree's best node (0 if none)."""
-    best = core.tree.best()
-    if best is None:
-        return 0.0
-    components = compile_reward(best.code, core.task).component_names  # kept by code hash
-    return core.executor.surrogate(core.task).predict(best.code, len(components))
 
 
 def make_env(task: str, budget: int) -> gym.Env:
@@ -68,19 +59,12 @@ def make_env(task: str, budget: int) -> gym.Env:
 
 
 def train(tasks, budget: int, steps: int, seed: int, out: Path) -> Path:
-    from sb3_contrib import MaskablePPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from agents.learned_policy import TreePolicy
+    from agents.learned_policy import learner
 
     venv = DummyVecEnv([lambda t=t: make_env(t, budget) for t in tasks])
-    # After 2,048 steps on cartpole-swingup, lr 3e-3 with 8 epochs beat random for each of
-    # 3 training seeds on the packaged surrogate (after 1,024, for 2 of 3 since its results
-    # carry copied curves; for 3 of 3 before); lr 1e-3 with 4 epochs and ent_coef 0.01 did
-    # for 2 of 3 (an earlier fit)
-    model = MaskablePPO(TreePolicy, venv, n_steps=max(budget * 4, 32), batch_size=64,
-                        n_epochs=8, learning_rate=3e-3, gamma=1.0, gae_lambda=0.95,
-                        ent_coef=0.0, seed=seed, device="cpu", verbose=0)
+    model = learner(venv, budget, seed)
     model.learn(total_timesteps=steps)
     out.parent.mkdir(parents=True, exist_ok=True)
     model.save(out)
@@ -99,7 +83,8 @@ def evaluate(agent: agents.Agent, task: str, budget: int, seeds) -> list[float]:
         while not done:
             obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
             done = terminated or truncated
-        values.append(best_estimate(env.unwrapped.core))
+        core = env.unwrapped.core
+        values.append(core.executor.best_estimate(core.tree, core.task))
         env.close()
     return values
 

@@ -1,7 +1,12 @@
 """The learned searcher: trained by MaskablePPO on the surrogate meta-env, it must beat the
-random agent there; saved, it is an agent of ``rf-gym run``; a bad file gets a clear error.
+random agent there; a few hundred meta-steps must teach it a rule a reward pays for; saved,
+it is an agent of ``rf-gym run``; a bad file gets a clear error.
 
-These are real trainings of the searcher (two thousand surrogate meta-steps), not doubles.
+These are real trainings of the searcher on the real meta-env (designer, sandbox and
+surrogate executor). The one test double is the reward of
+``test_a_few_hundred_meta_steps_learn_what_pays``, which pays for one search rule instead of
+the surrogate's scores: on the packaged surrogate no fixed rule beats random by more than
+about 0.01 (README), too little for a few hundred meta-steps to show.
 """
 
 from __future__ import annotations
@@ -12,9 +17,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import gymnasium as gym
+import numpy as np
 import pytest
 
 import agents
+import rf_gym
 from agents.learned import PACKAGED
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "train_searcher.py"
@@ -24,7 +32,7 @@ ENV = {**os.environ, "PYTHONWARNINGS": "ignore"}
 def test_a_short_training_beats_random_on_the_surrogate(tmp_path):
     path = tmp_path / "searcher.zip"
     out = subprocess.run([sys.executable, str(EXAMPLE), "--tasks", "cartpole-swingup",
-                          "--steps", "2048", "--eval-seeds", "12", "--out", str(path)],
+                          "--steps", "2048", "--eval-seeds", "40", "--out", str(path)],
                          capture_output=True, text=True, timeout=600, env=ENV)
     assert out.returncode == 0, out.stderr[-3000:]
     report = json.loads(out.stdout.strip().splitlines()[-1])
@@ -40,6 +48,77 @@ def test_a_short_training_beats_random_on_the_surrogate(tmp_path):
     assert run.returncode == 0, run.stderr[-3000:]
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["agent"] == "learned" and summary["candidates"] == 6
+
+
+def _mutates_a_best_node(obs: dict, action: dict) -> bool:
+    scored = np.where(obs["status"] > 0, obs["score"], -np.inf)
+    scored[0] = -np.inf  # the root
+    node = int(action["node"])
+    return int(action["operator"]) == 1 and np.isfinite(scored[node]) \
+        and scored[node] >= scored.max()
+
+
+class PaysForMutatingTheBest(gym.Wrapper):
+    """Test double of the outcome: a step pays 1 when it mutates a best-scored node, else 0
+    (the env, its designer, sandbox and surrogate run as they are)."""
+
+    def reset(self, **kwargs):
+        self.obs, info = self.env.reset(**kwargs)
+        return self.obs, info
+
+    def step(self, action):
+        raw = self.env.unflatten(action)
+        paid = float(_mutates_a_best_node(self.obs, raw))
+        self.obs, _, terminated, truncated, info = self.env.step(action)
+        return self.obs, paid, terminated, truncated, info
+
+    def action_masks(self) -> np.ndarray:
+        return self.env.action_masks()
+
+
+def _share_mutating_the_best(agent: agents.Agent, episodes: int = 8) -> float:
+    """How often the agent mutates a best-scored node, over searches of budget 16."""
+    from rf_gym.surrogate import SurrogateExecutor
+
+    hits = steps = 0
+    for seed in range(100, 100 + episodes):
+        env = rf_gym.RewardDesignEnv(task="cartpole-swingup", budget=16,
+                                     executor=SurrogateExecutor(), frames_per_candidate=61440)
+        obs, info = env.reset(seed=seed)
+        agent.reset(seed=seed)
+        done = False
+        while not done:
+            action = agent.act(obs, info)
+            hits += _mutates_a_best_node(obs, action)
+            steps += 1
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+    return hits / steps
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_few_hundred_meta_steps_learn_what_pays(tmp_path, seed):
+    """384 meta-steps of the shipped learner settings make the searcher take the paid action
+    (one of about 4N legal ones) at least twice as often as random, which wires the flat
+    action, the mask, the shared node scorer and saving to one another. Measured: random
+    0.07; learned 0.20-0.48 for training seeds 0-2."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.learned_policy import learner
+    from rf_gym.rl import FlatActions
+    from rf_gym.surrogate import SurrogateExecutor
+
+    def make():
+        env = gym.make(rf_gym.ENV_ID, task="cartpole-swingup", budget=16,
+                       executor=SurrogateExecutor(), frames_per_candidate=61440)
+        return PaysForMutatingTheBest(FlatActions(env))
+
+    model = learner(DummyVecEnv([make]), budget=16, seed=seed)
+    model.learn(total_timesteps=384)
+    model.save(tmp_path / "searcher.zip")
+    learned = _share_mutating_the_best(agents.make("learned", path=tmp_path / "searcher.zip"))
+    chance = _share_mutating_the_best(agents.make("random"))
+    assert learned >= 2 * chance, (learned, chance)
 
 
 def test_the_packaged_searcher_acts_on_any_budget(fake_executor):

@@ -15,6 +15,7 @@ from collections.abc import Iterator, Sequence
 
 import envs
 from rf_gym.executors import Executor, TrainJob, failed_result
+from rf_gym.reward import compile_reward
 from rf_gym.surrogate.model import MIN_RECORDS, Surrogate, fitted, load_records
 from rf_gym.surrogate.records import PACKAGED
 from rf_gym.training import TrainingResult
@@ -50,6 +51,16 @@ class SurrogateExecutor(Executor):
 
     def surrogate(self, task: str | envs.TaskSpec) -> Surrogate:
         return fitted(envs.make_task(task), self.records)
+
+    def best_estimate(self, tree, task: str | envs.TaskSpec) -> float:
+        """The surrogate's noise-free scaled score of ``tree``'s best node (0 if none): what
+        a real run's re-evaluation of that node estimates, without the draw of a training's
+        luck."""
+        best = tree.best()
+        if best is None:
+            return 0.0
+        components = compile_reward(best.code, envs.make_task(task)).component_names  # kept
+        return self.surrogate(task).predict(best.code, len(components))
 
     def prepare(self, task: str, code: str) -> None:
         """Reads the code's features and finds its nearest recorded trainings while its
