@@ -101,7 +101,7 @@ def test_a_few_hundred_meta_steps_learn_what_pays(tmp_path, seed):
     """384 meta-steps of the shipped learner settings make the searcher take the paid action
     (one of about 4N legal ones) at least twice as often as random, which wires the flat
     action, the mask, the shared node scorer and saving to one another. Measured: random
-    0.07; learned 0.20-0.48 for training seeds 0-2."""
+    0.07; learned 0.25-0.34 for training seeds 0-5."""
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from agents.learned_policy import learner
