@@ -74,9 +74,33 @@ def held_out() -> dict:
                      "spearman": model.rank_correlation(),
                      "mae": float(np.mean(np.abs(real - predicted))),
                      "mae_of_the_mean": float(np.mean(np.abs(real - real.mean()))),
-                     "copied_curve_flags": model.flag_agreement()}
+                     "copied_curve_flags": model.flag_agreement(),
+                     **hidden_quality(model, task)}
         print(f"{task}: {json.dumps(out[task])}", flush=True)
     return out
+
+
+def hidden_quality(model, task: str) -> dict:
+    """Is there code quality the model misses that nearby codes share? The correlation of
+    each training's held-out error with that of its nearest training (standardized code
+    features) from another run; and the spread of repeated trainings of one code (from
+    other seeds), which is the training's own luck."""
+    mine = [r for r in load_records(str(records.PACKAGED)) if r.task == task]
+    x, y, groups = model._data(mine)
+    real, predicted = model.held_out
+    error = real - predicted
+    z = (x - x.mean(0)) / np.where(x.std(0) > 0, x.std(0), 1.0)
+    distance = np.sqrt(((z[:, None, :] - z[None, :, :]) ** 2).sum(-1))
+    distance[groups[:, None] == groups[None, :]] = np.inf
+    nearest = distance.argmin(1)
+    repeats: dict[str, list[float]] = {}
+    for record in mine:
+        repeats.setdefault(record.code, []).append(record.scaled_score)
+    spreads = [np.std(v, ddof=1) for v in repeats.values() if len(v) > 1]
+    return {"error_sd": float(error.std()), "prediction_sd": float(predicted.std()),
+            "nearest_error_corr": float(np.corrcoef(error, error[nearest])[0, 1]),
+            "repeated_codes": len(spreads),
+            "repeat_sd": float(np.sqrt(np.mean(np.square(spreads)))) if spreads else None}
 
 
 def searcher_ranks(tasks: list[str], folder: Path) -> dict:
