@@ -55,8 +55,12 @@ class PPOConfig:
     """Discount factor."""
     gae_lambda: float = 0.95
     """GAE lambda."""
-    clip_epsilon: float = 0.2
-    """PPO ratio clipping."""
+    clip_epsilon: float = 0.1
+    """PPO ratio clipping. 0.1, not PPO's usual 0.2: after 60 s of training, 3 seeds each
+    run side by side, it scored 741 / 637 / 451 on cartpole-swingup / cheetah-run /
+    walker-walk against 0.2's 422 / 517 / 461, and it ended the swing-up's bimodality (the
+    seeds' spread fell from 265 to 16; ``benchmarks/tune_defaults.py --seeds 0 1 2 --configs
+    B64-4k-mb1024-e5-lr1e-3 B64-4k-mb1024-e5-lr1e-3-clip0.1``)."""
     entropy_coeff: float = 0.0
     """Entropy bonus weight (0 disables the entropy term entirely)."""
     critic_coeff: float = 0.5
