@@ -30,7 +30,7 @@ from rf_gym.training import PPOConfig, train  # noqa: E402
 TASKS = ("cartpole-swingup", "cheetah-run", "walker-walk")
 TARGETS = {"cartpole-swingup": 700.0, "cheetah-run": 250.0, "walker-walk": 300.0}
 RAW = {"normalize_observations": False, "scale_rewards": False}
-CONFIGS = {name: dataclasses.replace(config, clip_epsilon=0.2) for name, config in {
+CONFIGS = {
     "B16-4k-mb256-e10-raw": PPOConfig(num_envs=16, frames_per_batch=4096, minibatch_size=256,
                                       epochs=10, **RAW),
     "B64-4k-mb1024-e5-raw": PPOConfig(num_envs=64, frames_per_batch=4096, minibatch_size=1024,
@@ -68,22 +68,20 @@ CONFIGS = {name: dataclasses.replace(config, clip_epsilon=0.2) for name, config 
                                                        minibatch_size=2048, epochs=5,
                                                        lr=1e-3, gamma=0.995,
                                                        entropy_coeff=1e-2),
-}.items()}
-"""Configurations measured with PPO's usual ratio clip of 0.2 (the default before 0.1)."""
-BASE = PPOConfig(num_envs=64, frames_per_batch=4096, minibatch_size=1024, epochs=5, lr=1e-3)
+}
+BASE = CONFIGS["B64-4k-mb1024-e5-lr1e-3"]  # the default
 CONFIGS.update({
     "B64-4k-mb1024-e5-lr1e-3-clip0.1": dataclasses.replace(BASE, clip_epsilon=0.1),
-    "B64-4k-mb1024-e3-lr1e-3": dataclasses.replace(BASE, epochs=3, clip_epsilon=0.2),
-    "B64-4k-mb1024-e5-lr1e-3-logstd-0.5": dataclasses.replace(BASE, init_log_std=-0.5,
-                                                             clip_epsilon=0.2),
+    "B64-4k-mb1024-e3-lr1e-3": dataclasses.replace(BASE, epochs=3),
+    "B64-4k-mb1024-e5-lr1e-3-logstd-0.5": dataclasses.replace(BASE, init_log_std=-0.5),
     "B64-4k-mb1024-e5-lr1e-3-gn1-l2": dataclasses.replace(BASE, max_grad_norm=1.0,
-                                                         critic_loss="l2", clip_epsilon=0.2),
+                                                         critic_loss="l2"),
 })
 """Copies-frames per batch-minibatch-epochs; observation normalization and reward scaling are
 on unless the name ends in -raw; -anneal decays the learning rate to 0; -g995 discounts by
 0.995 instead of 0.99 and -ent1e-2 adds an entropy bonus of 0.01 (MuJoCo Playground's PPO
-settings for the dm-control suite use both); -clip0.1 clips the policy ratio at 0.1 (the
-default since it won this table), where every other configuration clips at 0.2; -logstd-0.5
+settings for the dm-control suite use both); -clip0.1 clips the policy ratio at 0.1, where
+every other configuration clips at 0.2 (PPOConfig's default); -logstd-0.5
 starts the policy's log std at -0.5; -gn1-l2 clips gradients at norm 1 and fits the value
 with the squared loss."""
 

@@ -55,12 +55,14 @@ class PPOConfig:
     """Discount factor."""
     gae_lambda: float = 0.95
     """GAE lambda."""
-    clip_epsilon: float = 0.1
-    """PPO ratio clipping. 0.1, not PPO's usual 0.2: after 60 s of training, 3 seeds each
-    run side by side, it scored 741 / 637 / 451 on cartpole-swingup / cheetah-run /
-    walker-walk against 0.2's 422 / 517 / 461, and it ended the swing-up's bimodality (the
-    seeds' spread fell from 265 to 16; ``benchmarks/tune_defaults.py --seeds 0 1 2 --configs
-    B64-4k-mb1024-e5-lr1e-3 B64-4k-mb1024-e5-lr1e-3-clip0.1``)."""
+    clip_epsilon: float = 0.2
+    """PPO ratio clipping. After 60 s of training 0.1 scored higher on two tasks of three (3
+    seeds each, side by side: 741 / 637 / 451 on cartpole-swingup / cheetah-run / walker-walk
+    against 0.2's 422 / 517 / 461), but it learns more slowly early: at the default candidate lengths (200k frames on
+    walker-walk, 300k on cheetah-run) 0.2 scored 257-381 and 201-273 where 0.1 scored 60-244
+    and 67-293. A candidate is trained for those lengths, so 0.2 stays
+    (``benchmarks/tune_defaults.py --configs B64-4k-mb1024-e5-lr1e-3
+    B64-4k-mb1024-e5-lr1e-3-clip0.1``; the README's table)."""
     entropy_coeff: float = 0.0
     """Entropy bonus weight (0 disables the entropy term entirely)."""
     critic_coeff: float = 0.5
