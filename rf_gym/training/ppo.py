@@ -56,12 +56,12 @@ class PPOConfig:
     gae_lambda: float = 0.95
     """GAE lambda."""
     clip_epsilon: float = 0.2
-    """PPO ratio clipping. After 60 s of training 0.1 scored higher on two tasks of three (3
-    seeds each, side by side: 741 / 637 / 451 on cartpole-swingup / cheetah-run / walker-walk
-    against 0.2's 422 / 517 / 461), but it learns more slowly early: at the default candidate lengths (200k frames on
-    walker-walk, 300k on cheetah-run) 0.2 scored 257-381 and 201-273 where 0.1 scored 60-244
-    and 67-293. A candidate is trained for those lengths, so 0.2 stays
-    (``benchmarks/tune_defaults.py --configs B64-4k-mb1024-e5-lr1e-3
+    """PPO ratio clipping. After 60 s of training 0.1 scored higher on two tasks of three
+    (3 seeds each, side by side: 741 / 637 / 451 on cartpole-swingup / cheetah-run /
+    walker-walk against 0.2's 422 / 517 / 461), but it learns more slowly early: at the
+    default candidate lengths (200k frames on walker-walk, 300k on cheetah-run) 0.2 scored
+    257-381 and 201-273 where 0.1 scored 60-244 and 67-293. A candidate is trained for those
+    lengths, so 0.2 stays (``benchmarks/tune_defaults.py --configs B64-4k-mb1024-e5-lr1e-3
     B64-4k-mb1024-e5-lr1e-3-clip0.1``; the README's table)."""
     entropy_coeff: float = 0.0
     """Entropy bonus weight (0 disables the entropy term entirely)."""
