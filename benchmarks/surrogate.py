@@ -130,9 +130,9 @@ def searcher_ranks(tasks: list[str], folder: Path) -> dict:
     return out
 
 
-class Rule(agents.Agent):
-    """A fixed search rule: always ``operator`` (uniform over all legal pairs when it is
-    None or not legal), on a best-scored node (``on_best``) or on any node."""
+class Rule(agents.RandomAgent):
+    """A fixed search rule: always ``operator`` on a best-scored node (``on_best``) or on
+    any node; the random agent's uniform choice when it is None or not legal."""
 
     name = "rule"
 
@@ -142,16 +142,15 @@ class Rule(agents.Agent):
         self.operator, self.on_best = operator, on_best
 
     def plan(self, obs, info, slots: int) -> list:
-        mask, rng = obs["action_mask"], self.rng(info["tree"])
-        capacity = mask.shape[1]
+        mask = obs["action_mask"]
         if self.operator is None or not mask[self.operator].any():
-            op, node = np.argwhere(mask > 0)[rng.integers(int((mask > 0).sum()))]
-            return [agents.make_action(int(op), int(node), capacity)]
+            return super().plan(obs, info, 1)
         legal = np.flatnonzero(mask[self.operator])
         if self.on_best:
             score = np.where(obs["status"][legal] > 0, obs["score"][legal], -np.inf)
             legal = legal[score >= score.max()]
-        return [agents.make_action(self.operator, int(rng.choice(legal)), capacity)]
+        rng = self.rng(info["tree"])
+        return [agents.make_action(self.operator, int(rng.choice(legal)), mask.shape[1])]
 
 
 def rule_search(agent: agents.Agent, task: str, seed: int, budget: int = 16) -> float:
@@ -170,7 +169,7 @@ def rules(tasks: list[str], searches: int) -> dict:
     out = {}
     seeds = range(1000, 1000 + searches)
     for task in tasks:
-        random = np.array([rule_search(Rule(), task, s) for s in seeds])
+        random = np.array([rule_search(agents.RandomAgent(), task, s) for s in seeds])
         row: dict = {"random": float(random.mean()), "searches": searches}
         for op in rf_gym.OPERATOR_NAMES[1:]:
             for on_best in (True, False):

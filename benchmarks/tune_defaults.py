@@ -69,6 +69,13 @@ CONFIGS = {
                                                        lr=1e-3, gamma=0.995,
                                                        entropy_coeff=1e-2),
 }
+"""Copies-frames per batch-minibatch-epochs; observation normalization and reward scaling are
+on unless the name ends in -raw; -anneal decays the learning rate to 0; -g995 discounts by
+0.995 instead of 0.99 and -ent1e-2 adds an entropy bonus of 0.01 (MuJoCo Playground's PPO
+settings for the dm-control suite use both); -clip0.1 clips the policy ratio at 0.1, where
+every other configuration clips at 0.2 (PPOConfig's default); -logstd-0.5
+starts the policy's log std at -0.5; -gn1-l2 clips gradients at norm 1 and fits the value
+with the squared loss."""
 BASE = CONFIGS["B64-4k-mb1024-e5-lr1e-3"]  # the default
 CONFIGS.update({
     "B64-4k-mb1024-e5-lr1e-3-clip0.1": dataclasses.replace(BASE, clip_epsilon=0.1),
@@ -77,13 +84,6 @@ CONFIGS.update({
     "B64-4k-mb1024-e5-lr1e-3-gn1-l2": dataclasses.replace(BASE, max_grad_norm=1.0,
                                                          critic_loss="l2"),
 })
-"""Copies-frames per batch-minibatch-epochs; observation normalization and reward scaling are
-on unless the name ends in -raw; -anneal decays the learning rate to 0; -g995 discounts by
-0.995 instead of 0.99 and -ent1e-2 adds an entropy bonus of 0.01 (MuJoCo Playground's PPO
-settings for the dm-control suite use both); -clip0.1 clips the policy ratio at 0.1, where
-every other configuration clips at 0.2 (PPOConfig's default); -logstd-0.5
-starts the policy's log std at -0.5; -gn1-l2 clips gradients at norm 1 and fits the value
-with the squared loss."""
 
 
 def one(job: tuple[str, str, int, float, int]) -> dict:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import os
 import resource
 import time
@@ -135,7 +136,7 @@ def test_skipping_the_prepare_pass_changes_no_answer(monkeypatch):
 
     codes = [c[1] for c in CORPUS] + [p[2] for p in PROGRAMS] + [_probe(p) for p in PROBES.values()]
     fast = [_outcome(code) for code in codes]
-    skipped = sum(not compiler._survey(compiler.ast.parse(code))[1]
+    skipped = sum(not compiler._survey(ast.parse(code))[1]
                   for code in codes if _parses(code))
     monkeypatch.setattr(compiler, "_survey",
                         lambda tree, survey=compiler._survey: (survey(tree)[0], True))
@@ -145,7 +146,7 @@ def test_skipping_the_prepare_pass_changes_no_answer(monkeypatch):
 
 def _parses(code: str) -> bool:
     try:
-        compiler.ast.parse(code)
+        ast.parse(code)
         return True
     except (SyntaxError, ValueError):
         return False
@@ -156,5 +157,5 @@ def _parses(code: str) -> bool:
     "class A:\n    pass", "from __future__ import annotations", "from math import *",
     "t = [1]\nt[0] += 1"])
 def test_the_survey_sends_every_construct_prepare_handles_through_it(line):
-    assert compiler._survey(compiler.ast.parse(line))[1]
-    assert not compiler._survey(compiler.ast.parse("t = 1\nt += 1\nfrom math import exp"))[1]
+    assert compiler._survey(ast.parse(line))[1]
+    assert not compiler._survey(ast.parse("t = 1\nt += 1\nfrom math import exp"))[1]
