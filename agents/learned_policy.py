@@ -152,8 +152,8 @@ def learner(env, budget: int, seed: int = 0):
     searcher was trained with, on a (vector) env of :class:`rf_gym.rl.FlatActions` at
     ``budget``: a rollout of four episodes, the undiscounted return (the best node's score
     when the budget is spent). After 2,048 meta-steps on the cartpole-swingup surrogate, lr
-    3e-3 with 8 epochs beat random for each of 3 training seeds (lr 1e-3 with 4 epochs and
-    ``ent_coef`` 0.01 did for 2 of 3, on an earlier fit)."""
+    3e-3 with 8 epochs beat random for each of 3 training seeds, by 0.016-0.031 over 40
+    searches."""
     from sb3_contrib import MaskablePPO
 
     return MaskablePPO(TreePolicy, env, n_steps=max(budget * 4, 32), batch_size=64,
