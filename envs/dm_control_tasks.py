@@ -17,6 +17,12 @@ steps. Sparse rewards (1 when the task's main tolerance is fully met, else 0):
 one worker's training with the default PPO settings (300k, 300k and 200k frames), chosen from
 ``benchmarks/tune_defaults.py`` (the README's table); the others keep the budget where PPO
 showed progress before the batched backend, not re-tuned.
+
+``ppo_defaults``: cartpole-swingup clips PPO's ratio at 0.1, every other task at PPO's usual
+0.2. Over 12 seeds of a default-length (300k-frame) candidate, 0.1 scored a median of 273
+(mean 298) against 0.2's 220 (mean 213), higher on 8 seeds of 12, and after 60 s of training
+741 ± 16 against 422 ± 265 over 3 seeds; on cheetah-run and walker-walk 0.1 learned more
+slowly within their default lengths (the README's table).
 """
 
 from __future__ import annotations
@@ -63,6 +69,7 @@ def _suite_spec(
     state_variables: dict[str, StateVariable],
     frames_per_candidate: int,
     tags: tuple[str, ...],
+    ppo_defaults: dict[str, float] | None = None,
 ) -> TaskSpec:
     """A dm-control suite task: native reward as fitness, return over 1000 steps as score."""
     return TaskSpec(
@@ -76,6 +83,7 @@ def _suite_spec(
         score_range=(0.0, 1000.0),
         factory=factory,
         frames_per_candidate=frames_per_candidate,
+        ppo_defaults=ppo_defaults or {},
         batched=BATCHED[factory],
         sparse_is_native=factory in SPARSE_IS_NATIVE,
         source="dm_control",
@@ -107,6 +115,7 @@ SPECS: tuple[TaskSpec, ...] = (
         CARTPOLE_VARIABLES,
         300_000,
         ("classic",),
+        {"clip_epsilon": 0.1},
     ),
     _suite_spec(
         "pendulum-swingup",

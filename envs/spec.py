@@ -122,6 +122,9 @@ class TaskSpec:
         sparse_is_native: The native reward is already sparse (the sparse reward equals it),
             so a human-normalized score is 0/0 by construction.
         frames_per_candidate: Training frames of one candidate, by default.
+        ppo_defaults: PPO settings this task trains with where the PPO configuration leaves
+            them to the task (its fields that default to None, such as ``clip_epsilon``),
+            by field name; measured per task, like ``frames_per_candidate``.
         batched: A batched backend for all copies at once, as ``"module:Class"`` (a
             :class:`~envs.simulator.BatchedSimulator` taking ``(spec, num_envs, threads)``),
             or None: the copies are per-copy instances behind an adapter.
@@ -142,6 +145,7 @@ class TaskSpec:
     has_native_reward: bool = True
     sparse_is_native: bool = False
     frames_per_candidate: int = 100_000
+    ppo_defaults: Mapping[str, float] = dataclasses.field(default_factory=dict)
     batched: str | None = None
     source: str = "dm_control"
     tags: tuple[str, ...] = ()
@@ -163,6 +167,12 @@ class TaskSpec:
             if value is not None and (not isinstance(value, int) or value < 1):
                 raise ValueError(f"task {self.name!r}: {field} must be an integer >= 1, "
                                  f"got {value!r}")
+
+        for key, value in self.ppo_defaults.items():
+            if (not isinstance(key, str) or isinstance(value, bool)
+                    or not isinstance(value, (int, float))):
+                raise ValueError(f"task {self.name!r}: ppo_defaults maps PPO field names to "
+                                 f"numbers, got {key!r}: {value!r}")
 
     def make(self) -> TaskInstance:
         """Builds one simulator copy."""

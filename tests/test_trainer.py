@@ -176,3 +176,36 @@ def test_collection_sampler_draws_what_the_actor_draws(activation):
     td, (action, log_prob) = both_draw()
     assert torch.equal(action, td["action"])
     torch.testing.assert_close(log_prob, td["action_log_prob"], rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("task", envs.list_tasks())
+def test_every_task_fills_what_the_ppo_config_leaves_to_it(task):
+    """cartpole-swingup clips at 0.1 (its measured ppo_defaults), every other task at the
+    usual 0.2; a clip the configuration names wins on every task."""
+    spec = envs.make_task(task)
+    assert PPOConfig().clip_epsilon is None
+    expected = 0.1 if task == "cartpole-swingup" else 0.2
+    assert PPOConfig().for_task(spec.ppo_defaults).clip_epsilon == expected
+    assert PPOConfig(clip_epsilon=0.3).for_task(spec.ppo_defaults).clip_epsilon == 0.3
+
+
+def test_a_training_uses_the_task_clip_unless_the_config_names_one():
+    """The same seed with the clip left to the task, named as the task's 0.1, and named 0.2:
+    the first two train identically, the third does not."""
+    task = "cartpole-swingup"
+    runs = [train(task, "native", frames=3072, seed=1,
+                  config=dataclasses.replace(SMALL, clip_epsilon=clip))
+            for clip in (None, 0.1, 0.2)]
+    assert runs[0].score == runs[1].score and runs[0].curves == runs[1].curves
+    assert runs[0].curves != runs[2].curves
+
+
+def test_bad_task_ppo_defaults_are_refused():
+    spec = envs.make_task("cartpole-swingup")
+    with pytest.raises(ValueError, match=r"ppo_defaults may set only \['clip_epsilon'\], "
+                                         r"got \['lr'\]"):
+        PPOConfig().for_task({"lr": 1e-3})
+    with pytest.raises(ValueError, match="ppo_defaults maps PPO field names to numbers"):
+        dataclasses.replace(spec, ppo_defaults={"clip_epsilon": "small"})
+    with pytest.raises(ValueError, match=r"clip_epsilon must be > 0 or None"):
+        PPOConfig(clip_epsilon=0.0)

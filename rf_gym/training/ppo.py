@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 
 import torch
 from tensordict import TensorDictBase
@@ -23,6 +23,9 @@ from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
+TASK_TUNED: dict[str, float] = {"clip_epsilon": 0.2}
+"""The fields a task may set (``TaskSpec.ppo_defaults``), with the value a task that sets none
+trains with."""
 LOSS_KEYS = ("observation", "action", "action_log_prob", "advantage", "value_target")
 """What ClipPPOLoss reads once GAE has run; minibatches carry nothing else (indexing the
 whole collected TensorDict costs ~35x more per minibatch)."""
@@ -55,13 +58,15 @@ class PPOConfig:
     """Discount factor."""
     gae_lambda: float = 0.95
     """GAE lambda."""
-    clip_epsilon: float = 0.2
-    """PPO ratio clipping. After 60 s of training 0.1 scored higher on two tasks of three
-    (3 seeds each, side by side: 741 / 637 / 451 on cartpole-swingup / cheetah-run /
-    walker-walk against 0.2's 422 / 517 / 461), but it learns more slowly early: at the
-    default candidate lengths (200k frames on walker-walk, 300k on cheetah-run) 0.2 scored
-    257-381 and 201-273 where 0.1 scored 60-244 and 67-293. A candidate is trained for those
-    lengths, so 0.2 stays (``benchmarks/tune_defaults.py --configs B64-4k-mb1024-e5-lr1e-3
+    clip_epsilon: float | None = None
+    """PPO ratio clipping; None: the task's own (its ``ppo_defaults``), else 0.2
+    (:data:`TASK_TUNED`). cartpole-swingup clips at 0.1; every other task at 0.2. After 60 s of
+    training 0.1 scored higher on two tasks of three (3 seeds each, side by side: 741 / 637 /
+    451 on cartpole-swingup / cheetah-run / walker-walk against 0.2's 422 / 517 / 461), but
+    within the default candidate lengths (200k frames on walker-walk, 300k on cheetah-run) 0.2
+    scored 257-381 and 201-273 where 0.1 scored 60-244 and 67-293. On cartpole-swingup 0.1 is
+    also ahead at its default length: a median of 273 against 220 over 12 seeds of 300k frames
+    (``benchmarks/tune_defaults.py --configs B64-4k-mb1024-e5-lr1e-3
     B64-4k-mb1024-e5-lr1e-3-clip0.1``; the README's table)."""
     entropy_coeff: float = 0.0
     """Entropy bonus weight (0 disables the entropy term entirely)."""
@@ -105,9 +110,24 @@ class PPOConfig:
         if self.backend not in ("auto", "batched", "instances"):
             raise ValueError(f"PPOConfig.backend must be auto, batched or instances, "
                              f"got {self.backend!r}")
+        if self.clip_epsilon is not None and not self.clip_epsilon > 0:
+            raise ValueError(f"PPOConfig.clip_epsilon must be > 0 or None (the task's own), "
+                             f"got {self.clip_epsilon}")
         if self.frames_per_batch % self.num_envs:
             raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a multiple "
                              f"of num_envs ({self.num_envs})")
+
+
+    def for_task(self, defaults: Mapping[str, float]) -> PPOConfig:
+        """This configuration with each field it leaves to the task (None) filled in: the
+        task's ``ppo_defaults`` value, else the usual one (:data:`TASK_TUNED`)."""
+        unknown = sorted(set(defaults) - set(TASK_TUNED))
+        if unknown:
+            raise ValueError(f"a task's ppo_defaults may set only {sorted(TASK_TUNED)}, "
+                             f"got {unknown}")
+        filled = {name: float(defaults.get(name, usual)) for name, usual in TASK_TUNED.items()
+                  if getattr(self, name) is None}
+        return dataclasses.replace(self, **filled) if filled else self
 
 
 def _mlp(n_in: int, n_out: int, cfg: PPOConfig, out_gain: float) -> nn.Sequential:
@@ -209,7 +229,9 @@ def _plain_layers(net: nn.Module):
 
 
 def make_loss(actor, critic, cfg: PPOConfig) -> ClipPPOLoss:
-    """ClipPPOLoss with per-minibatch extras off, and a GAE value estimator."""
+    """ClipPPOLoss with per-minibatch extras off, and a GAE value estimator (a field left to
+    the task that no task filled gets its usual value)."""
+    cfg = cfg.for_task({})
     loss = ClipPPOLoss(
         actor,
         critic,

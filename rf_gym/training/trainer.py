@@ -118,7 +118,8 @@ def train(
         reward: ``"native"``, ``"sparse"`` or a :class:`~rf_gym.reward.RewardProgram`.
         frames: Training frames (default: the task's ``frames_per_candidate``).
         seed: Seeds the networks, the minibatch order and every simulator copy.
-        config: PPO hyperparameters.
+        config: PPO hyperparameters; the fields it leaves to the task (None) take the
+            task's ``ppo_defaults``.
         device: Where the networks live; physics always runs on the CPU.
         num_threads: torch intra-op threads (1 keeps runs reproducible and leaves the other
             cores to parallel candidates); None leaves torch's setting alone.
@@ -146,7 +147,7 @@ def train(
     frames = int(frames if frames is not None else spec.frames_per_candidate)
     if frames < 1:
         raise ValueError(f"frames must be >= 1, got {frames}")
-    cfg = fit_config(config or PPOConfig(), frames)
+    cfg = fit_config((config or PPOConfig()).for_task(spec.ppo_defaults), frames)
     _check_reward(reward, spec)
     if num_threads is not None:
         torch.set_num_threads(num_threads)
