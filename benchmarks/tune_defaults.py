@@ -6,9 +6,12 @@ excluded) on one worker, and is scored by deterministic evaluations along the wa
 gives the score at the end of the budget (mean ± std over seeds) and the training seconds to
 reach each task's target; the defaults are the configuration with the best mean normalized
 score. Trainings run ``--workers`` at a time, one core each, as a search's workers do.
+``--frames`` trains a fixed number of frames instead (a candidate's length), for learning
+within what a search gives each candidate.
 
 Usage:
-    python benchmarks/tune_defaults.py [--seconds 60] [--seeds 0 1] [--workers 2] [--quick]
+    python benchmarks/tune_defaults.py [--seconds 60 | --frames 300000] [--seeds 0 1]
+        [--workers 2] [--quick]
 The last line is one JSON object.
 """
 
@@ -91,13 +94,13 @@ CONFIGS = {name: dataclasses.replace(cfg, clip_epsilon=cfg.clip_epsilon or 0.2)
 CONFIGS["shipped"] = PPOConfig()
 
 
-def one(job: tuple[str, str, int, float, int]) -> dict:
-    name, task, seed, seconds, eval_every = job
+def one(job: tuple[str, str, int, float, int, int | None]) -> dict:
+    name, task, seed, seconds, eval_every, frames = job
     import torch
 
     torch.set_num_threads(1)
-    result = train(task, "native", frames=10**9, seed=seed, config=CONFIGS[name],
-                   eval_every=eval_every, max_train_seconds=seconds)
+    result = train(task, "native", frames=frames or 10**9, seed=seed, config=CONFIGS[name],
+                   eval_every=eval_every, max_train_seconds=None if frames else seconds)
     target = TARGETS[task]
     reached = next((t for _, t, s in result.checkpoints if s >= target), None)
     return {"config": name, "task": task, "seed": seed, "score": result.score,
@@ -131,6 +134,9 @@ def table(rows: list[dict], configs: list[str], tasks: list[str]) -> tuple[str, 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0)
+    parser.add_argument("--frames", type=int, default=None,
+                        help="train this many frames instead of --seconds (a candidate's "
+                             "length: 300000 on cartpole-swingup)")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
     parser.add_argument("--tasks", nargs="+", default=list(TASKS))
     parser.add_argument("--configs", nargs="+", default=list(CONFIGS))
@@ -142,7 +148,9 @@ def main() -> None:
     if args.quick:
         args.seconds, args.seeds = 20.0, [0]
         args.configs = ["B16-4k-mb256-e10-raw", "B64-4k-mb1024-e5"]
-    jobs = [(c, t, s, args.seconds, args.eval_every)
+    if args.frames is not None and args.frames < 1:
+        parser.error(f"--frames must be >= 1, got {args.frames}")
+    jobs = [(c, t, s, args.seconds, args.eval_every, args.frames)
             for c in args.configs for t in args.tasks for s in args.seeds]
     import envs.mujoco_batch.dm_tasks  # noqa: F401  (imported before the workers fork)
 
@@ -150,13 +158,15 @@ def main() -> None:
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         rows = list(pool.map(one, jobs))
     text, summary = table(rows, args.configs, args.tasks)
-    print(f"score of the native reward after {args.seconds:g} s of training (mean ± std over "
+    length = f"{args.frames} frames" if args.frames else f"{args.seconds:g} s"
+    print(f"score of the native reward after {length} of training (mean ± std over "
           f"seeds {args.seeds}), and median training seconds to the target:")
     print(text)
     chosen = max(summary, key=lambda c: summary[c]["mean_normalized"])
     print(f"best: {chosen} = {dataclasses.asdict(CONFIGS[chosen])}; "
           f"{time.perf_counter() - start:.0f} s in all")
-    print(json.dumps({"seconds": args.seconds, "seeds": args.seeds, "best": chosen,
+    print(json.dumps({"seconds": args.seconds, "frames": args.frames, "seeds": args.seeds,
+                      "best": chosen,
                       "summary": summary, "runs": rows}))
 
 

@@ -26,6 +26,12 @@ def test_tasks_and_agents_list_everything(capsys):
     assert main(["tasks"]) == 0
     out = capsys.readouterr().out
     assert all(name in out for name in envs.list_tasks())
+    rows = {line.split()[0]: line for line in out.splitlines()[1:]}
+    for name in envs.list_tasks():  # each task's training defaults are shown
+        spec = envs.make_task(name)
+        assert f" {spec.frames_per_candidate} " in rows[name]
+    assert "clip_epsilon=0.1" in rows["cartpole-swingup"]
+    assert "clip_epsilon" not in rows["cheetah-run"]
     assert main(["agents"]) == 0
     out = capsys.readouterr().out
     assert all(name in out for name in agents.list_agents())

@@ -163,12 +163,14 @@ def cmd_train(args: TrainArgs) -> int:
 
 
 def cmd_tasks(_: TasksArgs) -> int:
-    print(f"{'task':<22} {'source':<10} {'simulator':<13} {'score':<17} goal")
+    print(f"{'task':<22} {'source':<10} {'simulator':<13} {'score':<17} {'frames':>8}  "
+          f"{'ppo':<18} goal")
     for name in envs.list_tasks():
         spec = envs.make_task(name)
         first = spec.description.split(". ")[0].rstrip(".")
+        ppo = ", ".join(f"{k}={v:g}" for k, v in spec.ppo_defaults.items()) or "-"
         print(f"{name:<22} {spec.source:<10} {envs.backend_name(spec):<13} "
-              f"{spec.score_name:<17} {first}.")
+              f"{spec.score_name:<17} {spec.frames_per_candidate:>8}  {ppo:<18} {first}.")
     return 0
 
 
