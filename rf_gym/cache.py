@@ -27,8 +27,9 @@ import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
+import envs
 from rf_gym.executors import Executor, TrainJob
-from rf_gym.training import TrainingResult
+from rf_gym.training import PPOConfig, TrainingResult
 from rf_gym.version import __version__
 
 DB_NAME = "trainings.sqlite"
@@ -54,9 +55,12 @@ def canonical_code(code: str) -> str:
 
 
 def job_key(job: TrainJob) -> str:
-    """A digest of everything that determines the job's result."""
+    """A digest of everything that determines the job's result. The PPO settings are the
+    ones the training runs with, the task's own filled in (``TaskSpec.ppo_defaults``), so
+    leaving a setting to the task and naming the task's value are one key."""
     reward = canonical_code(job.code) if job.code is not None else job.reward_source
-    config = dataclasses.asdict(job.config) if job.config is not None else None
+    spec = envs.make_task(job.task)
+    config = dataclasses.asdict((job.config or PPOConfig()).for_task(spec.ppo_defaults))
     record = {"reward": reward, "task": job.task_name, "frames": job.frames, "seed": job.seed,
               "config": config, "device": job.device, "components": list(job.components),
               **({"checkpoints": list(job.checkpoint_frames),
