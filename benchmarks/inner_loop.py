@@ -21,7 +21,7 @@ core, unless ``--physics-threads`` says otherwise), per task:
    (compiling) and a second one (reusing the compiled step), against eager;
 6. memory per simulator copy.
 
-Usage: python benchmarks/inner_loop.py [--seeds 5] [--quick] [--device cpu]
+Usage: python benchmarks/inner_loop.py [--seeds 5] [--quick] [--device cpu] [--physics-threads 1]
 The last line is one JSON object with the ratios per task.
 """
 
@@ -62,12 +62,12 @@ def raw_fps(task: str, steps: int = 5000) -> float:
     return dm_control_rate(task, steps)
 
 
-def physics_fps(task: str, copies: int, steps: int = 1000) -> float:
+def physics_fps(task: str, copies: int, steps: int = 1000, threads: int = 1) -> float:
     """``mujoco.batch`` alone: the copies reset to the task's initial states, then stepped
     with fresh uniform random controls every control step, through the stage the task's
     observations need (``mjSTAGE_VEL`` for dm-control's, as dm-control's own step computes),
     and ``qpos`` read back."""
-    sim = envs.make_simulator(envs.make_task(task), copies)
+    sim = envs.make_simulator(envs.make_task(task), copies, threads=threads)
     sim.reset(np.arange(copies), list(range(copies)))
     controls = np.random.default_rng(0).uniform(-1, 1, (steps, *sim.ctrl.shape))
     qpos = sim.batch.bind("qpos")
@@ -164,11 +164,11 @@ def compile_costs(task: str, cfg: PPOConfig, device: str) -> dict[str, float]:
     return {"eager_s": eager, "compiled_first_s": first, "compiled_reused_s": second}
 
 
-def bench(task: str, seeds: list[int], quick: bool, device: str) -> dict:
-    cfg = PPOConfig()
-    out: dict = {"task": task, "copies": cfg.num_envs}
+def bench(task: str, seeds: list[int], quick: bool, device: str, threads: int = 1) -> dict:
+    cfg = PPOConfig(physics_threads=threads)
+    out: dict = {"task": task, "copies": cfg.num_envs, "physics_threads": threads}
     out["raw_fps"] = raw_fps(task)
-    trials = [(physics_fps(task, cfg.num_envs), collect_fps(task, cfg, device),
+    trials = [(physics_fps(task, cfg.num_envs, threads=threads), collect_fps(task, cfg, device),
                collector_fps(task, cfg)) for _ in range(1 if quick else 3)]
     # interleaved, so that the machine's drift hits all three alike; medians
     out["physics_fps"], out["collect_fps"], out["collector_fps"] = (
@@ -202,7 +202,7 @@ def bench(task: str, seeds: list[int], quick: bool, device: str) -> dict:
                          "goal": GOALS_60S[task]}
     if task == "cartpole-swingup":
         out["candidate_seconds_100k"] = train(task, "native", frames=100_000, seed=0,
-                                              device=device).wall_time
+                                              config=cfg, device=device).wall_time
         if not quick:
             out["compile"] = compile_costs(task, cfg, device)
     out["ratios"] = ratios(out)
@@ -238,15 +238,20 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="+", default=list(TASKS))
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--physics-threads", type=int, default=1,
+                        help="threads of the batched physics in the physics-alone figure and "
+                             "in the default-settings trainings (SB3-matched ones keep 1)")
     parser.add_argument("--quick", action="store_true",
                         help="one seed, shorter runs, SB3's time to target on cartpole-swingup "
                              "only, no compile study (under 10 minutes)")
     args = parser.parse_args()
+    if args.physics_threads < 1:
+        parser.error(f"--physics-threads must be >= 1, got {args.physics_threads}")
     torch.set_num_threads(1)
     seeds = [0] if args.quick else list(range(args.seeds))
     results = {}
     for task in args.tasks:
-        r = bench(task, seeds, args.quick, args.device)
+        r = bench(task, seeds, args.quick, args.device, args.physics_threads)
         results[task] = r["ratios"]
         print(json.dumps(r, default=float), flush=True)
     print(json.dumps(results, default=float))
