@@ -19,7 +19,11 @@ core, unless ``--physics-threads`` says otherwise), per task:
    included) with the defaults;
 5. the compiled update: a default-length candidate with ``compile=True``, the first one
    (compiling) and a second one (reusing the compiled step), against eager;
-6. memory per simulator copy.
+6. memory per simulator copy;
+7. ``sampler_us``: the collection sampler's microseconds per call with its network as numpy
+   ops (the CPU default) and as torch ops, and their ratio ``sampler_numpy_vs_torch``;
+   ``collect_vs_torch_sampler``: the collection with the default sampler against the same
+   collection with the torch-ops one.
 
 Usage: python benchmarks/inner_loop.py [--seeds 5] [--quick] [--device cpu] [--physics-threads 1]
 The last line is one JSON object with the ratios per task.
@@ -44,7 +48,8 @@ from physics_backends import dm_control_rate  # noqa: E402
 
 import envs  # noqa: E402
 from rf_gym.training import BatchedTaskEnv, PPOConfig, train  # noqa: E402
-from rf_gym.training.ppo import GaussianSampler, make_actor_critic  # noqa: E402
+from rf_gym.training.ppo import make_actor_critic  # noqa: E402
+from rf_gym.training.sampler import GaussianSampler  # noqa: E402
 from rf_gym.training.trainer import training_rollout  # noqa: E402
 
 TASKS = ("cartpole-swingup", "cheetah-run", "walker-walk")
@@ -84,13 +89,15 @@ def physics_fps(task: str, copies: int, steps: int = 1000, threads: int = 1) -> 
     return fps
 
 
-def collect_fps(task: str, cfg: PPOConfig, device: str, frames: int = 65536) -> float:
+def collect_fps(task: str, cfg: PPOConfig, device: str, frames: int = 65536,
+                numpy: bool | None = None) -> float:
     """The collection a training runs (``training_rollout``: observation normalizer and
-    reward scaler included), with the trainer's sampler, native reward."""
+    reward scaler included), with the trainer's sampler, native reward; ``numpy=False``
+    runs the sampler's network as torch ops instead of its CPU default."""
     spec = envs.make_task(task)
     rollout = training_rollout(spec, "native", cfg, seed=0, device=device)
     actor, _ = make_actor_critic(spec.observation_dim, spec.action_dim, cfg, torch.device(device))
-    sampler = GaussianSampler(actor)  # what the trainer collects with
+    sampler = GaussianSampler(actor, numpy=numpy)  # what the trainer collects with
     steps = cfg.frames_per_batch // cfg.num_envs
     rollout.collect(sampler, steps)
     start, done = time.perf_counter(), 0
@@ -99,6 +106,26 @@ def collect_fps(task: str, cfg: PPOConfig, device: str, frames: int = 65536) -> 
     fps = done / (time.perf_counter() - start)
     rollout.close()
     return fps
+
+
+def sampler_us(task: str, cfg: PPOConfig, calls: int = 2000) -> dict[str, float]:
+    """Microseconds per call of the collection sampler at the default copies, its network as
+    numpy ops (the CPU default) and as torch ops (other devices), alternated five times;
+    medians."""
+    spec = envs.make_task(task)
+    actor, _ = make_actor_critic(spec.observation_dim, spec.action_dim, cfg, torch.device("cpu"))
+    obs = torch.randn(cfg.num_envs, spec.observation_dim)
+    times: dict[str, list[float]] = {"numpy": [], "torch": []}
+    with torch.no_grad():
+        for _ in range(5):
+            for name in times:
+                sampler = GaussianSampler(actor, numpy=name == "numpy")
+                sampler(obs)
+                start = time.perf_counter()
+                for _ in range(calls):
+                    sampler(obs)
+                times[name].append((time.perf_counter() - start) / calls * 1e6)
+    return {name: float(np.median(values)) for name, values in times.items()}
 
 
 def collector_fps(task: str, cfg: PPOConfig, frames: int = 32768) -> float:
@@ -169,11 +196,14 @@ def bench(task: str, seeds: list[int], quick: bool, device: str, threads: int = 
     out: dict = {"task": task, "copies": cfg.num_envs, "physics_threads": threads}
     out["raw_fps"] = raw_fps(task)
     trials = [(physics_fps(task, cfg.num_envs, threads=threads), collect_fps(task, cfg, device),
-               collector_fps(task, cfg)) for _ in range(1 if quick else 3)]
-    # interleaved, so that the machine's drift hits all three alike; medians
-    out["physics_fps"], out["collect_fps"], out["collector_fps"] = (
-        float(np.median(column)) for column in zip(*trials, strict=True))
+               collector_fps(task, cfg), collect_fps(task, cfg, device, numpy=False))
+              for _ in range(1 if quick else 3)]
+    # interleaved, so that the machine's drift hits all four alike; medians
+    (out["physics_fps"], out["collect_fps"], out["collector_fps"],
+     out["collect_fps_torch_sampler"]) = (float(np.median(column))
+                                          for column in zip(*trials, strict=True))
     out["memory_kib_per_copy"] = memory_per_copy(task)
+    out["sampler_us"] = sampler_us(task, cfg)
     matched_frames = 32768 if quick else 102400
     compiled = dataclasses.replace(MATCHED, compile=True)
     rf, rf_compiled, sb = [], [], []
@@ -221,6 +251,8 @@ def ratios(r: dict) -> dict:
         "collect_vs_physics": r["collect_fps"] / r["physics_fps"],
         "collect_vs_raw": r["collect_fps"] / r["raw_fps"],
         "collect_vs_collector": r["collect_fps"] / r["collector_fps"],
+        "sampler_numpy_vs_torch": r["sampler_us"]["numpy"] / r["sampler_us"]["torch"],
+        "collect_vs_torch_sampler": r["collect_fps"] / r["collect_fps_torch_sampler"],
         "train_fps_vs_sb3": float(np.mean(m["rf_fps"]) / np.mean(m["sb3_fps"])),
         "train_fps_vs_sb3_compiled": float(np.mean(m["rf_compiled_fps"])
                                            / np.mean(m["sb3_fps"])),

@@ -140,42 +140,49 @@ def test_training_on_either_simulator_backend_is_the_same(task):
     assert runs[0].curves == runs[1].curves
 
 
+@pytest.mark.parametrize("numpy", [True, False], ids=["numpy", "torch"])
 @pytest.mark.parametrize("activation", ["tanh", "relu", "elu"])
-def test_collection_sampler_draws_what_the_actor_draws(activation):
+def test_collection_sampler_draws_what_the_actor_draws(activation, numpy):
+    """From the same random state, the sampler and TorchRL's ProbabilisticActor draw the same
+    actions with the same log-probabilities: identically with the network as torch ops, to
+    float32 rounding with it in numpy (the noise is the same torch draw either way); and
+    both follow the actor's updated parameters."""
     from tensordict import TensorDict
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-    from rf_gym.training.ppo import GaussianSampler, make_actor_critic
+    from rf_gym.training.ppo import make_actor_critic
+    from rf_gym.training.sampler import GaussianSampler
 
     cfg = PPOConfig(activation=activation, hidden_sizes=(16, 8), init_log_std=-0.5)
     actor, _ = make_actor_critic(5, 3, cfg, torch.device("cpu"))
-    sampler = GaussianSampler(actor)
-    assert sampler.layers is not None  # the fast path, not the module fallback
+    sampler = GaussianSampler(actor, numpy=numpy)
+    assert sampler.layers is not None and sampler.numpy == numpy  # a fast path
+    assert GaussianSampler(actor).numpy  # on the CPU, numpy by default
     obs = torch.randn(32, 5)
 
-    def both_draw():
-        """The actor's and the sampler's draws from the same random state."""
+    def check():
         with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
             torch.manual_seed(7)
             td = actor(TensorDict({"observation": obs}, batch_size=[32]))
             torch.manual_seed(7)
-            return td, sampler(obs)
+            action, log_prob = sampler(obs)
+        assert action.dtype == log_prob.dtype == torch.float32
+        if numpy:
+            torch.testing.assert_close(action, td["action"], rtol=0, atol=1e-5)
+        else:
+            assert torch.equal(action, td["action"])
+        torch.testing.assert_close(log_prob, td["action_log_prob"], rtol=0, atol=1e-5)
 
-    td, (action, log_prob) = both_draw()
-    assert torch.equal(action, td["action"])
-    torch.testing.assert_close(log_prob, td["action_log_prob"], rtol=0, atol=1e-6)
+    check()
     with torch.no_grad():
         actor[0].module[0][0].weight.add_(1.0)  # it follows the actor's updated parameters
-    td, (action, _) = both_draw()
-    assert torch.equal(action, td["action"])
+    check()
     # ... the log-scale too, after the sampler kept its scale: changed by an optimizer step
     log_scale = actor[0].module[1].state_independent_scale
     optim = torch.optim.Adam([log_scale], lr=0.1, fused=True)
     log_scale.grad = torch.ones_like(log_scale)
     optim.step()
-    td, (action, log_prob) = both_draw()
-    assert torch.equal(action, td["action"])
-    torch.testing.assert_close(log_prob, td["action_log_prob"], rtol=0, atol=1e-6)
+    check()
 
 
 @pytest.mark.parametrize("task", envs.list_tasks())

@@ -10,14 +10,12 @@ the optimizer is fused Adam.
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Iterator, Mapping
 
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import AddStateIndependentNormalScale, TensorDictModule
 from torch import nn
-from torch.distributions import Normal
 from torchrl.data import Bounded
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
@@ -159,73 +157,6 @@ def make_actor_critic(obs_dim: int, act_dim: int, cfg: PPOConfig, device: torch.
     )
     critic = ValueOperator(_mlp(obs_dim, 1, cfg, out_gain=1.0).to(device), in_keys=["observation"])
     return actor, critic
-
-
-class GaussianSampler:
-    """Draws the actor's exploration actions straight from its weights, for collection.
-
-    The same draws as calling the :class:`ProbabilisticActor` with random exploration
-    (``torch.normal(loc, scale)`` and the :class:`IndependentNormal` log-probability; a test
-    checks they are identical), at a fraction of its cost: with 64 copies, the TensorDict,
-    module and distribution plumbing around a 64x64 MLP took 0.38 ms of a 1.8 ms collection
-    step. The log-density's per-row constant is computed once per update, not per element
-    (0.13 to 0.10 ms a step on cartpole-swingup). It reads the actor's parameters in place,
-    so it follows every update; ``ClipPPOLoss`` still computes the new log-probabilities
-    through the actor.
-    Networks of another shape than :func:`make_actor_critic`'s are called as modules.
-    """
-
-    def __init__(self, actor: ProbabilisticActor) -> None:
-        self.net = actor[0].module  # obs -> (loc, scale)
-        self.layers = _plain_layers(self.net)
-        self._kept: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
-
-    def __call__(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """``(action, log_prob)`` for a batch of observations."""
-        if self.layers is None:
-            loc, scale = self.net(obs)
-            action = torch.normal(loc, scale)
-            return action, Normal(loc, scale, validate_args=False).log_prob(action).sum(-1)
-        linears, act, head = self.layers
-        x = obs
-        for layer in linears[:-1]:
-            x = act(torch.addmm(layer.bias, x, layer.weight.t()))
-        loc = torch.addmm(linears[-1].bias, x, linears[-1].weight.t())
-        scale, constant = self._scale(head)
-        action = torch.normal(loc, scale.expand_as(loc))
-        # the Gaussian log-density: -|z|^2 / 2 - sum(log scale) - A log(2 pi) / 2
-        z = (action - loc) / scale
-        return action, z.square_().sum(-1).mul_(-0.5).sub_(constant)
-
-    def _scale(self, head) -> tuple[torch.Tensor, torch.Tensor]:
-        """The ``[A]`` scale every row shares, and the log-density's constant; recomputed only
-        when the log-scale parameter's values changed (fused Adam updates it in place without
-        bumping its version counter, so the values are compared)."""
-        param = head.state_independent_scale
-        if self._kept is None or not torch.equal(self._kept[0], param):
-            scale = param.exp().clamp_min(head.scale_lb)
-            self._kept = (param.detach().clone(), scale,
-                          scale.log().sum() + _HALF_LOG_2PI * scale.numel())
-        return self._kept[1], self._kept[2]
-
-
-_HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
-_FUNCTIONAL = {nn.Tanh: torch.tanh, nn.ReLU: torch.relu, nn.ELU: nn.functional.elu}
-
-
-def _plain_layers(net: nn.Module):
-    """``(linears, activation, scale head)`` of a :func:`make_actor_critic` body, else None."""
-    if not (isinstance(net, nn.Sequential) and len(net) == 2
-            and isinstance(net[1], AddStateIndependentNormalScale)
-            and net[1].scale_mapping == "exp" and isinstance(net[0], nn.Sequential)):
-        return None
-    mlp = list(net[0])
-    linears, acts = mlp[0::2], mlp[1::2]
-    kinds = {type(a) for a in acts}
-    if (not all(type(m) is nn.Linear for m in linears) or len(kinds) > 1
-            or len(acts) != len(linears) - 1 or not kinds <= set(_FUNCTIONAL)):
-        return None
-    return linears, _FUNCTIONAL[kinds.pop()] if kinds else (lambda x: x), net[1]
 
 
 def make_loss(actor, critic, cfg: PPOConfig) -> ClipPPOLoss:

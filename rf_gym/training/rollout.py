@@ -102,7 +102,7 @@ class Rollout:
 
         ``policy`` is a TorchRL policy module (writing ``action`` and ``action_log_prob``)
         or a sampler ``obs -> (action, log_prob)`` such as
-        :class:`~rf_gym.training.ppo.GaussianSampler`."""
+        :class:`~rf_gym.training.sampler.GaussianSampler`."""
         sample = _as_sampler(policy)
         b, dev = self.num_envs, self.device
         buf = _Buffer(b, steps, self.spec, len(self.component_names), dev)

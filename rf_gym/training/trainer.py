@@ -17,9 +17,10 @@ from rf_gym.reward import RewardCodeError
 from rf_gym.training.feedback import FAILURE_KINDS, build_feedback
 from rf_gym.training.limits import DEFAULT_LIMITS, TrainingLimits, TrainingTimeLimit
 from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler
-from rf_gym.training.ppo import GaussianSampler, PPOConfig, build_learner
+from rf_gym.training.ppo import PPOConfig, build_learner
 from rf_gym.training.pruning import CHECKPOINT_CURVE
 from rf_gym.training.rollout import Episodes, Rollout
+from rf_gym.training.sampler import GaussianSampler
 
 Curve = list[tuple[int, float]]
 EVAL_SEED_OFFSET = 1_000_003
