@@ -115,7 +115,6 @@ class PPOConfig:
             raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a multiple "
                              f"of num_envs ({self.num_envs})")
 
-
     def for_task(self, defaults: Mapping[str, float]) -> PPOConfig:
         """This configuration with each field it leaves to the task (None) filled in: the
         task's ``ppo_defaults`` value, else the usual one (:data:`TASK_TUNED`)."""
