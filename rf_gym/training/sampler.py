@@ -51,6 +51,8 @@ class GaussianSampler:
             raise ValueError("GaussianSampler(numpy=True) needs the actor's parameters on "
                              "the CPU")
         self._kept: tuple | None = None
+        kind = self.layers[1] if self.layers is not None else None
+        self._act = (NUMPY_ACTIVATIONS if self.numpy else TORCH_ACTIVATIONS).get(kind, _identity)
         if self.numpy:  # live views: an in-place optimizer step shows through them
             linears, _, head = self.layers
             self._arrays = [(m.weight.detach().numpy().T, m.bias.detach().numpy())
@@ -65,10 +67,9 @@ class GaussianSampler:
         return self._numpy(obs) if self.numpy else self._torch(obs)
 
     def _numpy(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        act = NUMPY_ACTIVATIONS.get(self.layers[1], _identity)
         x = obs.detach().numpy()
         for weight, bias in self._arrays[:-1]:
-            x = act(x @ weight + bias)
+            x = self._act(x @ weight + bias)
         weight, bias = self._arrays[-1]
         loc = x @ weight + bias
         scale, constant = self._numpy_scale()
@@ -89,11 +90,10 @@ class GaussianSampler:
         return self._kept[1], self._kept[2]
 
     def _torch(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        linears, kind, head = self.layers
-        act = TORCH_ACTIVATIONS.get(kind, _identity)
+        linears, _, head = self.layers
         x = obs
         for layer in linears[:-1]:
-            x = act(torch.addmm(layer.bias, x, layer.weight.t()))
+            x = self._act(torch.addmm(layer.bias, x, layer.weight.t()))
         loc = torch.addmm(linears[-1].bias, x, linears[-1].weight.t())
         param = head.state_independent_scale
         if self._kept is None or not torch.equal(self._kept[0], param):
