@@ -86,7 +86,7 @@ def hidden_quality(model, task: str) -> dict:
     features) from another run; and the spread of repeated trainings of one code (from
     other seeds), which is the training's own luck."""
     mine = [r for r in load_records(str(records.PACKAGED)) if r.task == task]
-    x, y, groups = model._data(mine)
+    x, y, groups = model.dataset(mine)
     real, predicted = model.held_out
     error = real - predicted
     z = (x - x.mean(0)) / np.where(x.std(0) > 0, x.std(0), 1.0)

@@ -124,6 +124,7 @@ class SearchCore:
         """Starts a new tree, or reloads the run folder's tree when ``resume`` is set."""
         self.seed = seed
         self.tree.close()
+        self._mask = None  # it holds the closed tree
         path = None if self.run_dir is None else self.run_dir / DB_NAME
         if resume and path is not None and path.exists():
             self.tree = SearchTree.load(path)

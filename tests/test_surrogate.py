@@ -61,7 +61,7 @@ def test_held_out_splits_keep_each_code_on_one_side(task):
     mine = [r for r in records.load() if r.task == task]
     assert len({(r.code, r.seed) for r in mine}) == len(mine)
     model = fitted(envs.make_task(task))
-    _, _, groups = model._data(mine)
+    _, _, groups = model.dataset(mine)
     by_code: dict[str, set] = {}
     for r, g in zip(mine, groups.tolist(), strict=True):
         by_code.setdefault(r.code, set()).add(g)

@@ -68,7 +68,7 @@ class Surrogate:
         self._read: OrderedDict[str, list] = OrderedDict()
         self.records = len(mine)
         self.frames = int(np.median([r.frames for r in mine]))
-        x, y, groups = self._data(mine)
+        x, y, groups = self.dataset(mine)
         self.model = _regressor(seed).fit(x, y)
         self.held_out = held_out_predictions(x, y, groups, seed)
         self.errors = self.held_out[1] - self.held_out[0]
@@ -78,7 +78,9 @@ class Surrogate:
         self.nearest = NearestCurves(code_only, mine)
         self._fitted_on = code_only, mine, groups
 
-    def _data(self, records: Sequence[Record]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def dataset(self, records: Sequence[Record]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(x, y, groups)`` the model is fitted and held out on: each training's features,
+        its scaled score, and the index of the run its code first appears in."""
         x = np.stack([self.features(r.code, r.components) for r in records])
         y = np.array([r.scaled_score for r in records])
         # a code's trainings all go with the run where the code first appears, so no code
