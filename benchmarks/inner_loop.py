@@ -58,7 +58,7 @@ GOALS_60S = {"cartpole-swingup": 700.0, "cheetah-run": 250.0, "walker-walk": 300
 MATCHED = PPOConfig(num_envs=8, frames_per_batch=2048, epochs=10, minibatch_size=64,
                     hidden_sizes=(64, 64), activation="tanh", critic_loss="l2", lr=3e-4,
                     anneal_lr=False, normalize_observations=False, scale_rewards=False,
-                    clip_epsilon=0.2)
+                    clip_epsilon=0.2, gamma=0.99)
 """SB3's PPO defaults, but for 8 envs."""
 
 

@@ -76,9 +76,10 @@ CONFIGS = {
 on unless the name ends in -raw; -anneal decays the learning rate to 0; -g995 discounts by
 0.995 instead of 0.99 and -ent1e-2 adds an entropy bonus of 0.01 (MuJoCo Playground's PPO
 settings for the dm-control suite use both); -clip0.1 clips the policy ratio at 0.1, where
-every other configuration clips at 0.2 on every task (PPOConfig leaves the clip to the task,
-so these name it); ``shipped`` is ``PPOConfig()`` as shipped, each task with its own
-``ppo_defaults`` (cartpole-swingup clips at 0.1); -logstd-0.5
+every other configuration clips at 0.2 and discounts by 0.99 on every task (PPOConfig leaves
+the clip and the discount to the task, so these name them); ``shipped`` is ``PPOConfig()`` as
+shipped, each task with its own ``ppo_defaults`` (cartpole-swingup clips at 0.1, cheetah-run
+discounts by 0.995); -logstd-0.5
 starts the policy's log std at -0.5; -gn1-l2 clips gradients at norm 1 and fits the value
 with the squared loss."""
 BASE = CONFIGS["B64-4k-mb1024-e5-lr1e-3"]  # the default, but for the clip
@@ -89,8 +90,7 @@ CONFIGS.update({
     "B64-4k-mb1024-e5-lr1e-3-gn1-l2": dataclasses.replace(BASE, max_grad_norm=1.0,
                                                          critic_loss="l2"),
 })
-CONFIGS = {name: dataclasses.replace(cfg, clip_epsilon=cfg.clip_epsilon or 0.2)
-           for name, cfg in CONFIGS.items()}
+CONFIGS = {name: cfg.for_task({}) for name, cfg in CONFIGS.items()}  # as they were measured
 CONFIGS["shipped"] = PPOConfig()
 
 

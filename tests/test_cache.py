@@ -42,8 +42,9 @@ def test_the_key_is_the_reward_not_its_formatting():
 
 
 def test_the_key_is_the_ppo_settings_the_training_runs_with():
-    """cartpole-swingup's own clip is 0.1, every other task's 0.2: leaving the clip to the
-    task and naming that value train alike and share a key; another value does not."""
+    """cartpole-swingup's own clip is 0.1, every other task's 0.2 (and cheetah-run's own
+    discount 0.995): leaving a value to the task and naming that value train alike and share
+    a key; another value does not."""
     swingup = {"task": "cartpole-swingup"}
     assert job_key(job(**swingup, config=None)) == job_key(job(**swingup))
     assert job_key(job(**swingup, config=PPOConfig(clip_epsilon=0.1))) == job_key(job(**swingup))
@@ -51,6 +52,10 @@ def test_the_key_is_the_ppo_settings_the_training_runs_with():
     balance = {"task": "cartpole-balance"}
     assert job_key(job(**balance, config=PPOConfig(clip_epsilon=0.2))) == \
         job_key(job(**balance))
+    cheetah = {"task": "cheetah-run"}  # its own discount is 0.995, every other task's 0.99
+    assert job_key(job(**cheetah, config=PPOConfig(gamma=0.995))) == job_key(job(**cheetah))
+    assert job_key(job(**cheetah, config=PPOConfig(gamma=0.99))) != job_key(job(**cheetah))
+    assert job_key(job(**balance, config=PPOConfig(gamma=0.99))) == job_key(job(**balance))
 
 
 def test_hits_return_the_stored_result_without_training(tmp_path):

@@ -32,6 +32,7 @@ def test_tasks_and_agents_list_everything(capsys):
         assert f" {spec.frames_per_candidate} " in rows[name]
     assert "clip_epsilon=0.1" in rows["cartpole-swingup"]
     assert "clip_epsilon" not in rows["cheetah-run"]
+    assert "gamma=0.995" in rows["cheetah-run"] and "gamma" not in rows["cartpole-swingup"]
     assert main(["agents"]) == 0
     out = capsys.readouterr().out
     assert all(name in out for name in agents.list_agents())

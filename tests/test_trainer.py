@@ -185,34 +185,46 @@ def test_collection_sampler_draws_what_the_actor_draws(activation, numpy):
     check()
 
 
+TASK_OWN = {("cartpole-swingup", "clip_epsilon"): 0.1, ("cheetah-run", "gamma"): 0.995}
+"""The measured ppo_defaults of the built-in tasks (every other task and field: the usual)."""
+
+
 @pytest.mark.parametrize("task", envs.list_tasks())
 def test_every_task_fills_what_the_ppo_config_leaves_to_it(task):
-    """cartpole-swingup clips at 0.1 (its measured ppo_defaults), every other task at the
-    usual 0.2; a clip the configuration names wins on every task."""
+    """cartpole-swingup clips at 0.1 and cheetah-run discounts by 0.995 (their measured
+    ppo_defaults), every other task clips at the usual 0.2 and discounts by 0.99; a value the
+    configuration names wins on every task."""
     spec = envs.make_task(task)
-    assert PPOConfig().clip_epsilon is None
-    expected = 0.1 if task == "cartpole-swingup" else 0.2
-    assert PPOConfig().for_task(spec.ppo_defaults).clip_epsilon == expected
-    assert PPOConfig(clip_epsilon=0.3).for_task(spec.ppo_defaults).clip_epsilon == 0.3
+    for name, usual in (("clip_epsilon", 0.2), ("gamma", 0.99)):
+        assert getattr(PPOConfig(), name) is None
+        filled = PPOConfig().for_task(spec.ppo_defaults)
+        assert getattr(filled, name) == TASK_OWN.get((task, name), usual), name
+        named = PPOConfig(**{name: 0.3}).for_task(spec.ppo_defaults)
+        assert getattr(named, name) == 0.3, name
 
 
-def test_a_training_uses_the_task_clip_unless_the_config_names_one():
-    """The same seed with the clip left to the task, named as the task's 0.1, and named 0.2:
-    the first two train identically, the third does not."""
-    task = "cartpole-swingup"
+@pytest.mark.parametrize(("task", "name", "usual"), [("cartpole-swingup", "clip_epsilon", 0.2),
+                                                     ("cheetah-run", "gamma", 0.99)])
+def test_a_training_uses_the_task_value_unless_the_config_names_one(task, name, usual):
+    """The same seed with the field left to the task, named as the task's own value, and
+    named as the usual one: the first two train identically, the third does not."""
+    own = TASK_OWN[task, name]
     runs = [train(task, "native", frames=3072, seed=1,
-                  config=dataclasses.replace(SMALL, clip_epsilon=clip))
-            for clip in (None, 0.1, 0.2)]
+                  config=dataclasses.replace(SMALL, **{name: value}))
+            for value in (None, own, usual)]
     assert runs[0].score == runs[1].score and runs[0].curves == runs[1].curves
     assert runs[0].curves != runs[2].curves
 
 
 def test_bad_task_ppo_defaults_are_refused():
     spec = envs.make_task("cartpole-swingup")
-    with pytest.raises(ValueError, match=r"ppo_defaults may set only \['clip_epsilon'\], "
-                                         r"got \['lr'\]"):
+    with pytest.raises(ValueError, match=r"ppo_defaults may set only \['clip_epsilon', "
+                                         r"'gamma'\], got \['lr'\]"):
         PPOConfig().for_task({"lr": 1e-3})
     with pytest.raises(ValueError, match="ppo_defaults maps PPO field names to numbers"):
         dataclasses.replace(spec, ppo_defaults={"clip_epsilon": "small"})
     with pytest.raises(ValueError, match=r"clip_epsilon must be > 0 or None"):
         PPOConfig(clip_epsilon=0.0)
+    for gamma in (0.0, 1.5):
+        with pytest.raises(ValueError, match=r"gamma must be in \(0, 1\] or None"):
+            PPOConfig(gamma=gamma)

@@ -21,7 +21,7 @@ from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
-TASK_TUNED: dict[str, float] = {"clip_epsilon": 0.2}
+TASK_TUNED: dict[str, float] = {"clip_epsilon": 0.2, "gamma": 0.99}
 """The fields a task may set (``TaskSpec.ppo_defaults``), with the value a task that sets none
 trains with."""
 LOSS_KEYS = ("observation", "action", "action_log_prob", "advantage", "value_target")
@@ -52,8 +52,14 @@ class PPOConfig:
     within the noise (3 seeds each: 624 / 449 / 246 against 641 / 604 / 429;
     ``benchmarks/tune_defaults.py --seeds 0 1 2 --configs B64-4k-mb1024-e5-lr1e-3
     B64-4k-mb1024-e5-lr1e-3-anneal``)."""
-    gamma: float = 0.99
-    """Discount factor."""
+    gamma: float | None = None
+    """Discount factor, of GAE and of the reward scaler's returns; None: the task's own (its
+    ``ppo_defaults``), else 0.99 (:data:`TASK_TUNED`). cheetah-run discounts by 0.995, every
+    other task by 0.99. Over 12 seeds of cheetah-run's 300k-frame candidate, 0.995 scored a
+    median of 313 against 0.99's 240, higher on 10 seeds (``benchmarks/tune_defaults.py
+    --tasks cheetah-run --frames 300000 --configs B64-4k-mb1024-e5-lr1e-3
+    B64-4k-mb1024-e5-lr1e-3-g995``; the README's table); on cartpole-swingup it scored lower
+    after 60 s (433 against 641, 3 seeds)."""
     gae_lambda: float = 0.95
     """GAE lambda."""
     clip_epsilon: float | None = None
@@ -111,6 +117,9 @@ class PPOConfig:
         if self.clip_epsilon is not None and not self.clip_epsilon > 0:
             raise ValueError(f"PPOConfig.clip_epsilon must be > 0 or None (the task's own), "
                              f"got {self.clip_epsilon}")
+        if self.gamma is not None and not 0 < self.gamma <= 1:
+            raise ValueError(f"PPOConfig.gamma must be in (0, 1] or None (the task's own), "
+                             f"got {self.gamma}")
         if self.frames_per_batch % self.num_envs:
             raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a multiple "
                              f"of num_envs ({self.num_envs})")

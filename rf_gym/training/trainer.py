@@ -236,7 +236,9 @@ def training_rollout(spec: TaskSpec, reward, cfg: PPOConfig, seed: int,
                      device: torch.device | str = "cpu",
                      limits: TrainingLimits = DEFAULT_LIMITS) -> Rollout:
     """The collection of one training: ``cfg``'s copies, backend, observation normalizer
-    and reward scaler, every copy seeded from ``seed``."""
+    and reward scaler, every copy seeded from ``seed`` (fields ``cfg`` leaves to the task
+    filled in)."""
+    cfg = cfg.for_task(spec.ppo_defaults)
     normalizer = ObservationNormalizer(spec.observation_dim) if cfg.normalize_observations \
         else None
     scaler = ReturnScaler(cfg.num_envs, cfg.gamma) if cfg.scale_rewards else None
