@@ -7,7 +7,9 @@ fraction of the cost. With 64 copies, the TensorDict, module and distribution pl
 a 64x64 MLP took 0.38 ms of a 1.8 ms collection step; the same network written as torch ops
 takes 57-64 us a call, and as numpy ops on live views of the same parameters 38-42 us (one
 core, ``benchmarks/inner_loop.py``'s ``sampler_us`` on its three tasks; collection 1.14x and
-1.18x faster on cartpole-swingup and cheetah-run). So on the CPU the network runs in numpy
+1.18x faster on cartpole-swingup and cheetah-run in medians of 3 trials, though one later
+run measured 0.87x on cheetah-run: whole collections vary by +-15% between runs on this
+machine, the sampler's own cost does not). So on the CPU the network runs in numpy
 and only the noise is torch's; on another device it runs as torch ops where the parameters
 live. It reads the actor's parameters in place, so it follows every update;
 ``ClipPPOLoss`` still computes the new log-probabilities through the actor. Networks of
