@@ -97,7 +97,7 @@ def collect_fps(task: str, cfg: PPOConfig, device: str, frames: int = 65536,
     spec = envs.make_task(task)
     rollout = training_rollout(spec, "native", cfg, seed=0, device=device)
     actor, _ = make_actor_critic(spec.observation_dim, spec.action_dim, cfg, torch.device(device))
-    sampler = GaussianSampler(actor, numpy=numpy)  # what the trainer collects with
+    sampler = GaussianSampler(actor, numpy=numpy)  # numpy=None: what the trainer collects with
     steps = cfg.frames_per_batch // cfg.num_envs
     rollout.collect(sampler, steps)
     start, done = time.perf_counter(), 0
