@@ -155,10 +155,14 @@ def learner(env, budget: int, seed: int = 0):
     3e-3 with 8 epochs beat random for each of 3 training seeds, by 0.016-0.031 over 40
     searches."""
     from sb3_contrib import MaskablePPO
+    from stable_baselines3.common.logger import Logger
 
-    return MaskablePPO(TreePolicy, env, n_steps=max(budget * 4, 32), batch_size=64,
-                       n_epochs=8, learning_rate=3e-3, gamma=1.0, gae_lambda=0.95,
-                       ent_coef=0.0, seed=seed, device="cpu", verbose=0)
+    model = MaskablePPO(TreePolicy, env, n_steps=max(budget * 4, 32), batch_size=64,
+                        n_epochs=8, learning_rate=3e-3, gamma=1.0, gae_lambda=0.95,
+                        ent_coef=0.0, seed=seed, device="cpu", verbose=0)
+    # SB3's own logger makes an empty tempdir/SB3-<time> folder at every learn(); log nowhere.
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
 
 
 def action_logits(policy: TreePolicy, obs: dict[str, torch.Tensor]) -> torch.Tensor:

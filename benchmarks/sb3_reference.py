@@ -67,12 +67,14 @@ def train(task: str, frames: int, seed: int, n_envs: int = 1, matched: bool = Fa
     (evaluations excluded), the final score, and the training seconds to ``target``."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     torch.set_num_threads(1)
     vec = DummyVecEnv([lambda i=i: TaskEnv(task, seed * 100 + i) for i in range(n_envs)])
     n_steps = 2048 // n_envs if matched else 2048
     model = PPO("MlpPolicy", vec, n_steps=n_steps, seed=seed, verbose=0, device="cpu")
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no empty tempdir/SB3-* folder
     clock = {"train": 0.0, "tick": 0.0, "hit": None}
 
     class Checkpoint(BaseCallback):

@@ -15,6 +15,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import gymnasium as gym
@@ -97,7 +98,7 @@ def _share_mutating_the_best(agent: agents.Agent, episodes: int = 8) -> float:
 
 
 @pytest.mark.parametrize("seed", [0, 1])
-def test_a_few_hundred_meta_steps_learn_what_pays(tmp_path, seed):
+def test_a_few_hundred_meta_steps_learn_what_pays(tmp_path, seed, monkeypatch):
     """384 meta-steps of the shipped learner settings make the searcher take the paid action
     (one of about 4N legal ones) at least twice as often as random, which wires the flat
     action, the mask, the shared node scorer and saving to one another. Measured: random
@@ -114,7 +115,11 @@ def test_a_few_hundred_meta_steps_learn_what_pays(tmp_path, seed):
         return PaysForMutatingTheBest(FlatActions(env))
 
     model = learner(DummyVecEnv([make]), budget=16, seed=seed)
+    scratch = tmp_path / "tempdir"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
     model.learn(total_timesteps=384)
+    assert not list(scratch.iterdir()), "SB3's logger left a folder in the tempdir"
     model.save(tmp_path / "searcher.zip")
     learned = _share_mutating_the_best(agents.make("learned", path=tmp_path / "searcher.zip"))
     chance = _share_mutating_the_best(agents.make("random"))
