@@ -228,3 +228,18 @@ def test_bad_task_ppo_defaults_are_refused():
     for gamma in (0.0, 1.5):
         with pytest.raises(ValueError, match=r"gamma must be in \(0, 1\] or None"):
             PPOConfig(gamma=gamma)
+
+
+def test_the_loss_refuses_a_config_that_leaves_fields_to_its_task():
+    """The loss cannot know the task, so it must not guess its clip or discount: a config
+    left to the task is refused with what to do, one resolved for it is accepted."""
+    from rf_gym.training.ppo import make_actor_critic, make_loss
+
+    actor, critic = make_actor_critic(5, 3, PPOConfig(), torch.device("cpu"))
+    with pytest.raises(ValueError, match=r"leaves \['clip_epsilon', 'gamma'\] to the task "
+                                         r"\(None\); pass cfg.for_task\(spec.ppo_defaults\)"):
+        make_loss(actor, critic, PPOConfig())
+    resolved = PPOConfig(clip_epsilon=0.1).for_task(envs.make_task("cheetah-run").ppo_defaults)
+    loss = make_loss(actor, critic, resolved)
+    assert loss.clip_epsilon.item() == pytest.approx(0.1)
+    assert loss.value_estimator.gamma.item() == pytest.approx(0.995)

@@ -135,6 +135,10 @@ class PPOConfig:
                   if getattr(self, name) is None}
         return dataclasses.replace(self, **filled) if filled else self
 
+    def left_to_task(self) -> list[str]:
+        """The fields this configuration leaves to the task (None), in :data:`TASK_TUNED`."""
+        return [name for name in TASK_TUNED if getattr(self, name) is None]
+
 
 def _mlp(n_in: int, n_out: int, cfg: PPOConfig, out_gain: float) -> nn.Sequential:
     layers: list[nn.Module] = []
@@ -168,9 +172,13 @@ def make_actor_critic(obs_dim: int, act_dim: int, cfg: PPOConfig, device: torch.
 
 
 def make_loss(actor, critic, cfg: PPOConfig) -> ClipPPOLoss:
-    """ClipPPOLoss with per-minibatch extras off, and a GAE value estimator (a field left to
-    the task that no task filled gets its usual value)."""
-    cfg = cfg.for_task({})
+    """ClipPPOLoss with per-minibatch extras off, and a GAE value estimator, from a
+    configuration resolved for its task (``cfg.for_task(spec.ppo_defaults)``): the loss does
+    not know the task, so it refuses to guess its clip or discount."""
+    left = cfg.left_to_task()
+    if left:
+        raise ValueError(f"make_loss needs a PPOConfig resolved for its task, but it leaves "
+                         f"{left} to the task (None); pass cfg.for_task(spec.ppo_defaults)")
     loss = ClipPPOLoss(
         actor,
         critic,
