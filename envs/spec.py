@@ -18,6 +18,12 @@ import numpy as np
 ScoreReduction = Literal["sum", "max"]
 
 
+PPO_TUNABLE: dict[str, tuple[float, float]] = {"clip_epsilon": (0.0, float("inf")),
+                                               "gamma": (0.0, 1.0)}
+"""The PPO settings a task may declare in ``TaskSpec.ppo_defaults``, each with the interval
+``(low, high]`` its value must lie in (the trainer holds the usual values)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class StateVariable:
     """One named quantity the reward code may read, computed from the simulator each step.
@@ -173,6 +179,13 @@ class TaskSpec:
                     or not isinstance(value, (int, float))):
                 raise ValueError(f"task {self.name!r}: ppo_defaults maps PPO field names to "
                                  f"numbers, got {key!r}: {value!r}")
+            if key not in PPO_TUNABLE:
+                raise ValueError(f"task {self.name!r}: ppo_defaults may set only "
+                                 f"{sorted(PPO_TUNABLE)}, got {key!r}")
+            low, high = PPO_TUNABLE[key]
+            if not low < value <= high:
+                raise ValueError(f"task {self.name!r}: ppo_defaults[{key!r}] must be in "
+                                 f"({low}, {high}], got {value!r}")
 
     def make(self) -> TaskInstance:
         """Builds one simulator copy."""

@@ -11,8 +11,10 @@ import torch
 from torchrl.envs.utils import check_env_specs
 
 import envs
+from envs.spec import PPO_TUNABLE
 from rf_gym.reward import compile_reward
 from rf_gym.training import BatchedTaskEnv, FeedbackOptions, PPOConfig, build_feedback, train
+from rf_gym.training.ppo import TASK_TUNED
 
 UPRIGHT = '''
 def compute_reward(state, action):
@@ -223,6 +225,16 @@ def test_bad_task_ppo_defaults_are_refused():
         PPOConfig().for_task({"lr": 1e-3})
     with pytest.raises(ValueError, match="ppo_defaults maps PPO field names to numbers"):
         dataclasses.replace(spec, ppo_defaults={"clip_epsilon": "small"})
+    # a task's spec refuses what no training could use, naming the task, when it is made
+    with pytest.raises(ValueError, match=r"task 'cartpole-swingup': ppo_defaults may set only "
+                                         r"\['clip_epsilon', 'gamma'\], got 'lr'"):
+        dataclasses.replace(spec, ppo_defaults={"lr": 1e-3})
+    for name, bad in (("gamma", 1.5), ("gamma", 0.0), ("clip_epsilon", -0.1),
+                      ("clip_epsilon", float("nan"))):
+        with pytest.raises(ValueError, match=rf"task 'cartpole-swingup': "
+                                             rf"ppo_defaults\['{name}'\] must be in"):
+            dataclasses.replace(spec, ppo_defaults={name: bad})
+    assert set(PPO_TUNABLE) == set(TASK_TUNED)  # the tasks' vocabulary is the trainer's
     with pytest.raises(ValueError, match=r"clip_epsilon must be > 0 or None"):
         PPOConfig(clip_epsilon=0.0)
     for gamma in (0.0, 1.5):
