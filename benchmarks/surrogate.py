@@ -11,8 +11,9 @@
    agents, seeds, budget and frames) with ``--executor surrogate``.
 3. How much the search choices matter on the surrogate: the noise-free estimate of the best
    node after searches of budget 16, for single-operator rules (always that operator, on a
-   best-scored node or on any node) against uniformly random choices, on the same seeds:
-   the most a learned searcher could gain from such a rule.
+   best-scored node or on any node; init, on the root, its only node: fresh designs only)
+   against uniformly random choices, on the same seeds: what a learned searcher could gain
+   from such a rule.
 4. The cost of one surrogate meta-step (designer, sandbox and bookkeeping included) at 256
    nodes, against the same step with an instant stand-in executor (the surrogate's own
    share is the difference).
@@ -171,12 +172,15 @@ def rules(tasks: list[str], searches: int) -> dict:
     for task in tasks:
         random = np.array([rule_search(agents.RandomAgent(), task, s) for s in seeds])
         row: dict = {"random": float(random.mean()), "searches": searches}
-        for op in rf_gym.OPERATOR_NAMES[1:]:
-            for on_best in (True, False):
+        for op in rf_gym.OPERATOR_NAMES:
+            # init acts on the root only: always init is a best-of-budget of fresh designs
+            for on_best in (False,) if op == "init" else (True, False):
                 rule = Rule(operator=rf_gym.OPERATOR_INDEX[op], on_best=on_best)
                 gain = np.array([rule_search(rule, task, s) for s in seeds]) - random
-                row[f"{op} on {'a best' if on_best else 'any'} node"] = {
-                    "gain": float(gain.mean()), "se": float(gain.std() / np.sqrt(searches))}
+                name = "on the root" if op == "init" else \
+                    f"on {'a best' if on_best else 'any'} node"
+                row[f"{op} {name}"] = {"gain": float(gain.mean()),
+                                       "se": float(gain.std() / np.sqrt(searches))}
         out[task] = row
         print(f"{task}: {json.dumps(row)}", flush=True)
     return out

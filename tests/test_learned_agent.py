@@ -5,8 +5,10 @@ it is an agent of ``rf-gym run``; a bad file gets a clear error.
 These are real trainings of the searcher on the real meta-env (designer, sandbox and
 surrogate executor). The one test double is the reward of
 ``test_a_few_hundred_meta_steps_learn_what_pays``, which pays for one search rule instead of
-the surrogate's scores: on the packaged surrogate no fixed rule beats random by more than
-about 0.01 (README), too little for a few hundred meta-steps to show.
+the surrogate's scores: on the packaged surrogate the best fixed rule (fresh designs only)
+beats random by about 0.02-0.03, and a 384-step training on its scores beat random for only
+6 of 8 training seeds, by +0.0065 on average (README): too little for one such training to
+show reliably.
 """
 
 from __future__ import annotations
