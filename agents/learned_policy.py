@@ -147,21 +147,37 @@ class TreePolicy(MaskableActorCriticPolicy):
                                               **self.optimizer_kwargs)
 
 
-def learner(env, budget: int, seed: int = 0):
+def learner(env, budget: int, seed: int = 0, **settings):
     """``sb3_contrib.MaskablePPO`` with :class:`TreePolicy` and the settings the packaged
     searcher was trained with, on a (vector) env of :class:`rf_gym.rl.FlatActions` at
     ``budget``: a rollout of four episodes, the undiscounted return (the best node's score
-    when the budget is spent). After 2,048 meta-steps on the cartpole-swingup surrogate, lr
-    3e-3 with 8 epochs beat random for each of 3 training seeds, by 0.016-0.031 over 40
-    searches."""
+    when the budget is spent); ``settings`` (MaskablePPO's keywords) replace any of them.
+    After 2,048 meta-steps on the cartpole-swingup surrogate, lr 3e-3 with 8 epochs beat
+    random for each of 3 training seeds, by 0.016-0.031 over 40 searches."""
     from sb3_contrib import MaskablePPO
     from stable_baselines3.common.logger import Logger
 
-    model = MaskablePPO(TreePolicy, env, n_steps=max(budget * 4, 32), batch_size=64,
-                        n_epochs=8, learning_rate=3e-3, gamma=1.0, gae_lambda=0.95,
-                        ent_coef=0.0, seed=seed, device="cpu", verbose=0)
+    shipped = dict(n_steps=max(budget * 4, 32), batch_size=64, n_epochs=8, learning_rate=3e-3,
+                   gamma=1.0, gae_lambda=0.95, ent_coef=0.0)
+    model = MaskablePPO(TreePolicy, env, **{**shipped, **settings}, seed=seed, device="cpu",
+                        verbose=0)
     # SB3's own logger makes an empty tempdir/SB3-<time> folder at every learn(); log nowhere.
     model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
+
+
+def train_on_surrogate(tasks, budget: int, steps: int, seed: int = 0, **settings):
+    """A :func:`learner` trained for ``steps`` meta-steps on the surrogate meta-envs of
+    ``tasks`` (one env each, :func:`rf_gym.rl.surrogate_env`: the return is the best node's
+    noise-free estimate)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from rf_gym.rl import surrogate_env
+
+    venv = DummyVecEnv([lambda t=t: surrogate_env(t, budget) for t in tasks])
+    model = learner(venv, budget, seed, **settings)
+    model.learn(total_timesteps=steps)
+    venv.close()
     return model
 
 

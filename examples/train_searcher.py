@@ -23,70 +23,21 @@ import json
 import time
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 
 import agents
-import rf_gym
-from rf_gym.rl import FlatActions
-from rf_gym.surrogate import SurrogateExecutor
+from agents.learned_policy import train_on_surrogate
+from rf_gym.rl import best_estimates
+from rf_gym.surrogate import surrogate_tasks
 
 TASKS = ("cartpole-swingup", "reacher-easy", "finger-spin")
 
 
-class ReEvaluatedReturn(gym.Wrapper):
-    """Each step's reward is the change in the surrogate's noise-free estimate of the best
-    node, so an episode's return is that estimate when the budget is spent."""
-
-    def reset(self, **kwargs):
-        self.last = 0.0
-        return self.env.reset(**kwargs)
-
-    def step(self, action):
-        obs, _, terminated, truncated, info = self.env.step(action)
-        core = self.env.unwrapped.core
-        now = core.executor.best_estimate(core.tree, core.task)
-        reward, self.last = now - self.last, now
-        return obs, reward, terminated, truncated, info
-
-
-def make_env(task: str, budget: int) -> gym.Env:
-    executor = SurrogateExecutor()
-    frames = executor.surrogate(task).frames
-    env = gym.make(rf_gym.ENV_ID, task=task, budget=budget, executor=executor,
-                   frames_per_candidate=frames)
-    return FlatActions(ReEvaluatedReturn(env))
-
-
 def train(tasks, budget: int, steps: int, seed: int, out: Path) -> Path:
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
-    from agents.learned_policy import learner
-
-    venv = DummyVecEnv([lambda t=t: make_env(t, budget) for t in tasks])
-    model = learner(venv, budget, seed)
-    model.learn(total_timesteps=steps)
+    model = train_on_surrogate(tasks, budget, steps, seed)
     out.parent.mkdir(parents=True, exist_ok=True)
     model.save(out)
-    venv.close()
     return out
-
-
-def evaluate(agent: agents.Agent, task: str, budget: int, seeds) -> list[float]:
-    """The surrogate's estimate of the best node after a search, one per seed."""
-    values = []
-    for seed in seeds:
-        env = make_env(task, budget).env  # the plain meta-env, as rf-gym run drives it
-        obs, info = env.reset(seed=int(seed))
-        agent.reset(seed=int(seed))
-        done = False
-        while not done:
-            obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
-            done = terminated or truncated
-        core = env.unwrapped.core
-        values.append(core.executor.best_estimate(core.tree, core.task))
-        env.close()
-    return values
 
 
 def main() -> None:
@@ -100,6 +51,13 @@ def main() -> None:
                         help="agents to score beside the learned one (e.g. mcts greedy)")
     parser.add_argument("--out", type=Path, default=Path("runs/learned_searcher.zip"))
     args = parser.parse_args()
+    unknown = sorted(set(args.tasks) - set(surrogate_tasks()))
+    if unknown:
+        parser.error(f"--tasks: the surrogate has recorded trainings of {surrogate_tasks()} "
+                     f"only, got {unknown}")
+    if args.steps < 1 or args.eval_seeds < 1 or args.budget < 1:
+        parser.error(f"--steps, --eval-seeds and --budget must be >= 1, got {args.steps}, "
+                     f"{args.eval_seeds} and {args.budget}")
     start = time.perf_counter()
     path = train(args.tasks, args.budget, args.steps, args.seed, args.out)
     trained_s = time.perf_counter() - start
@@ -111,7 +69,7 @@ def main() -> None:
         row = {}
         for name in ("learned", *args.against):
             agent = agents.make(name, path=path) if name == "learned" else agents.make(name)
-            row[name] = float(np.mean(evaluate(agent, task, args.budget, seeds)))
+            row[name] = float(np.mean(best_estimates(agent, task, args.budget, seeds)))
         report["tasks"][task] = row
         print(f"{task}: " + ", ".join(f"{k} {v:.3f}" for k, v in row.items()) +
               f" (mean estimated best over {args.eval_seeds} searches)")

@@ -18,8 +18,10 @@ searcher sees what off-the-shelf algorithms expect:
     env = FlatActions(gym.make("rf_gym/RewardDesign-v0", task="cartpole-swingup", budget=16))
     model = MaskablePPO("MultiInputPolicy", env)   # sb3_contrib
 
-``examples/train_searcher.py`` trains one on the surrogate executor with the node-sharing
-policy of ``agents.learned_policy``.
+For learning on the surrogate executor, :func:`surrogate_env` builds that env with
+:class:`ReEvaluatedReturn` as its reward, and :func:`best_estimates` scores any agent on it;
+``examples/train_searcher.py`` trains a searcher there with the node-sharing policy of
+``agents.learned_policy``, and ``benchmarks/learned_searcher.py`` measures short trainings.
 """
 
 from __future__ import annotations
@@ -139,3 +141,52 @@ FEATURE_DTYPES = {"components": np.int64, "flat_component": np.int8,
 def plain(info: dict[str, Any]) -> dict[str, Any]:
     """``info`` without what cannot be pickled or copied cheaply (the live tree)."""
     return {k: v for k, v in info.items() if k != "tree"}
+
+
+class ReEvaluatedReturn(gym.Wrapper):
+    """Each step's reward is the change in the executor's noise-free estimate of the tree's
+    best node (``executor.best_estimate``, which the surrogate executor has), so an
+    episode's return is that estimate when the budget is spent: the analogue of a real
+    run's re-evaluated score, which a lucky draw cannot raise."""
+
+    def reset(self, **kwargs):
+        self.last = 0.0
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        obs, _, terminated, truncated, info = self.env.step(action)
+        core = self.env.unwrapped.core
+        now = core.executor.best_estimate(core.tree, core.task)
+        reward, self.last = now - self.last, now
+        return obs, reward, terminated, truncated, info
+
+
+def surrogate_env(task: str, budget: int) -> FlatActions:
+    """The meta-env of ``task`` on a fresh surrogate executor, at the frames its recorded
+    trainings had, with :class:`ReEvaluatedReturn` as its reward and flat actions."""
+    from rf_gym import ENV_ID
+    from rf_gym.surrogate import SurrogateExecutor
+
+    executor = SurrogateExecutor()
+    env = gym.make(ENV_ID, task=task, budget=budget, executor=executor,
+                   frames_per_candidate=executor.surrogate(task).frames)
+    return FlatActions(ReEvaluatedReturn(env))
+
+
+def best_estimates(agent, task: str, budget: int, seeds) -> list[float]:
+    """Per seed, the surrogate's noise-free estimate of the best node after one search of
+    ``budget`` by ``agent`` (any ``agents.Agent``), driving the meta-env with its own dict
+    actions, as ``rf-gym run`` does."""
+    values = []
+    for seed in seeds:
+        env = surrogate_env(task, budget).env  # under the flat actions
+        obs, info = env.reset(seed=int(seed))
+        agent.reset(seed=int(seed))
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
+            done = terminated or truncated
+        core = env.unwrapped.core
+        values.append(core.executor.best_estimate(core.tree, core.task))
+        env.close()
+    return values

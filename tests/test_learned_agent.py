@@ -165,3 +165,12 @@ def test_an_agent_file_without_the_learned_agent_is_refused(tmp_path):
         CompareConfig(agents=("mcts", "greedy"), agent_file=tmp_path / "s.zip")
     assert RunConfig(agent="learned", agent_file=tmp_path / "s.zip").agent_kwargs() == {
         "path": tmp_path / "s.zip"}
+
+
+def test_the_example_refuses_a_task_the_surrogate_cannot_predict():
+    out = subprocess.run([sys.executable, str(EXAMPLE), "--tasks", "walker-walk"],
+                         capture_output=True, text=True, timeout=120, env=ENV)
+    assert out.returncode == 2
+    assert "--tasks: the surrogate has recorded trainings of ['cartpole-balance', " \
+           "'cartpole-swingup', 'finger-spin', 'reacher-easy'] only, got ['walker-walk']" \
+           in out.stderr
