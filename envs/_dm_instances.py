@@ -10,6 +10,7 @@ views stay valid for the instance's life: dm-control resets ``MjData`` in place
 
 from __future__ import annotations
 
+import abc
 from typing import Any, ClassVar
 
 import numpy as np
@@ -107,14 +108,17 @@ class DmControlInstance(TaskInstance):
         """Returns ``(native_reward, sparse_reward, fitness)``; fitness is the native reward."""
         return native, self._sparse(native), native
 
+    @abc.abstractmethod
     def _bind(self, model: Any, data: Any) -> None:
         """Caches indices and array views into the ``mujoco.MjModel`` / ``mujoco.MjData``."""
         raise NotImplementedError
 
+    @abc.abstractmethod
     def _state(self) -> dict[str, np.ndarray]:
         """The declared state variables, computed from the cached views."""
         raise NotImplementedError
 
+    @abc.abstractmethod
     def _sparse(self, native: float) -> float:
         """The task's sparse reward for the current physics state."""
         raise NotImplementedError

@@ -18,6 +18,7 @@ Humanoid: torso z outside [1.0, 2.0] m).
 
 from __future__ import annotations
 
+import abc
 from typing import Any
 
 import numpy as np
@@ -79,12 +80,15 @@ class GymMujocoInstance(TaskInstance):
         """The policy observation: the env's own vector by default."""
         return obs
 
+    @abc.abstractmethod
     def _make_env(self, **env_kwargs: Any) -> Any:
         raise NotImplementedError
 
+    @abc.abstractmethod
     def _state(self) -> dict[str, np.ndarray]:
         raise NotImplementedError
 
+    @abc.abstractmethod
     def _rewards(self, native: float, info: dict[str, Any]) -> tuple[float, float, float]:
         """Returns ``(native_reward, sparse_reward, fitness)`` for the step just taken."""
         raise NotImplementedError

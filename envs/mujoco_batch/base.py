@@ -20,6 +20,7 @@ BADQPOS/BADQVEL/BADQACC warnings, on which MuJoCo resets it) is reported as dive
 
 from __future__ import annotations
 
+import abc
 from types import SimpleNamespace
 from typing import Any, ClassVar
 
@@ -70,10 +71,12 @@ class MujocoSimulator(BatchedSimulator):
         self._bad = self._bad_count()
 
     # -------------------------------------------------------- per-family hooks
+    @abc.abstractmethod
     def physics_of(self, instance: TaskInstance) -> tuple[Any, Any]:
         """The resetter's ``(MjModel, MjData)``."""
         raise NotImplementedError
 
+    @abc.abstractmethod
     def substeps_of(self, instance: TaskInstance) -> int:
         """MuJoCo steps per control step."""
         raise NotImplementedError
@@ -85,6 +88,7 @@ class MujocoSimulator(BatchedSimulator):
     def _on_reset(self, i: int, observation: np.ndarray) -> None:
         """Per-copy data after copy ``i`` was reset from the resetter (no-op by default)."""
 
+    @abc.abstractmethod
     def _outputs(self, actions: np.ndarray) -> SimStep:
         """Observations, state variables, rewards and termination from the bound fields."""
         raise NotImplementedError
