@@ -74,6 +74,9 @@ def main() -> None:
     parser.add_argument("--n-steps", type=int, default=None,
                         help="meta-steps per rollout (the shipped setting: 4 episodes)")
     parser.add_argument("--clip-range", type=float, default=None)
+    parser.add_argument("--learning-rate", type=float, default=None)
+    parser.add_argument("--epochs", type=int, default=None, help="epochs per rollout")
+    parser.add_argument("--batch-size", type=int, default=None, help="minibatch size")
     parser.add_argument("--quick", action="store_true",
                         help="two training seeds, 50 searches")
     args = parser.parse_args()
@@ -85,8 +88,13 @@ def main() -> None:
                      f"{surrogate_tasks()} only, got {args.task!r}")
     if args.quick:
         args.training_seeds, args.searches = args.training_seeds[:2], 50
-    settings = {k: v for k, v in (("n_steps", args.n_steps), ("clip_range", args.clip_range))
+    settings = {k: v for k, v in (("n_steps", args.n_steps), ("clip_range", args.clip_range),
+                                  ("learning_rate", args.learning_rate),
+                                  ("n_epochs", args.epochs), ("batch_size", args.batch_size))
                 if v is not None}
+    bad = {k: v for k, v in settings.items() if not v > 0}
+    if bad:
+        parser.error(f"the learner's settings must be > 0, got {bad}")
     torch.set_num_threads(1)
     report = gains(args.task, args.steps, args.training_seeds, args.searches, settings)
     print(f"{args.task}, {args.steps} meta-steps: {report['above_random']} of "
