@@ -3,10 +3,11 @@ training seed, on the surrogate.
 
 For each training seed, a searcher is trained for ``--steps`` meta-steps on one task's
 surrogate meta-env (``agents.learned_policy.train_on_surrogate``: the example's training,
-with any of its settings replaced), then it and the random agent search the same
-``--searches`` seeds at budget 16; the figure is the gain in the surrogate's noise-free
-estimate of the best node, with its paired standard error. The spread across training
-seeds is the training's own: the same searches score every searcher.
+with any of its settings replaced, at ``--train-budget``), then it and the random agent
+search the same ``--searches`` seeds at budget 16. The figure is the gain in the
+surrogate's noise-free estimate of the best node, with its paired standard error. The
+spread across training seeds is the training's own: the same searches score every
+searcher.
 
     python benchmarks/learned_searcher.py --steps 384 --searches 400          # ~5 min
     python benchmarks/learned_searcher.py --steps 384 --n-steps 32
@@ -37,7 +38,7 @@ FIRST_SEARCH = 1000  # not the training episodes' seeds, as in examples/train_se
 
 
 def gains(task: str, steps: int, training_seeds: list[int], searches: int,
-          settings: dict) -> dict:
+          settings: dict, train_budget: int = BUDGET) -> dict:
     seeds = range(FIRST_SEARCH, FIRST_SEARCH + searches)
     random = np.array(best_estimates(agents.make("random"), task, BUDGET, seeds))
     print(f"random: {random.mean():.4f} over {searches} searches", flush=True)
@@ -46,7 +47,7 @@ def gains(task: str, steps: int, training_seeds: list[int], searches: int,
         for seed in training_seeds:
             start = time.perf_counter()
             path = Path(folder) / f"searcher{seed}.zip"
-            train_on_surrogate([task], BUDGET, steps, seed, **settings).save(path)
+            train_on_surrogate([task], train_budget, steps, seed, **settings).save(path)
             trained = time.perf_counter() - start
             learned = np.array(best_estimates(agents.make("learned", path=path), task, BUDGET,
                                               seeds))
@@ -57,7 +58,8 @@ def gains(task: str, steps: int, training_seeds: list[int], searches: int,
             print(json.dumps(rows[-1]), flush=True)
     per_seed = np.array([row["gain"] for row in rows])
     spread = per_seed.std(ddof=1) / np.sqrt(len(per_seed)) if len(per_seed) > 1 else None
-    return {"task": task, "steps": steps, "searches": searches, "settings": settings,
+    return {"task": task, "steps": steps, "train_budget": train_budget, "search_budget": BUDGET,
+            "searches": searches, "settings": settings,
             "random": float(random.mean()), "training_seeds": rows,
             "above_random": int((per_seed > 0).sum()), "mean_gain": float(per_seed.mean()),
             "se_across_seeds": None if spread is None else float(spread),
@@ -71,6 +73,8 @@ def main() -> None:
     parser.add_argument("--training-seeds", type=int, nargs="+", default=list(range(8)))
     parser.add_argument("--searches", type=int, default=200,
                         help="searches that score each searcher and random")
+    parser.add_argument("--train-budget", type=int, default=BUDGET,
+                        help="the budget of the training episodes (the searches use 16)")
     parser.add_argument("--n-steps", type=int, default=None,
                         help="meta-steps per rollout (the shipped setting: 4 episodes)")
     parser.add_argument("--clip-range", type=float, default=None)
@@ -80,9 +84,9 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true",
                         help="two training seeds, 50 searches")
     args = parser.parse_args()
-    if args.steps < 1 or args.searches < 2:
-        parser.error(f"--steps must be >= 1 and --searches >= 2, got {args.steps} and "
-                     f"{args.searches}")
+    if args.steps < 1 or args.searches < 2 or args.train_budget < 1:
+        parser.error(f"--steps and --train-budget must be >= 1 and --searches >= 2, got "
+                     f"{args.steps}, {args.train_budget} and {args.searches}")
     if args.task not in surrogate_tasks():
         parser.error(f"--task: the surrogate has recorded trainings of "
                      f"{surrogate_tasks()} only, got {args.task!r}")
@@ -96,7 +100,8 @@ def main() -> None:
     if bad:
         parser.error(f"the learner's settings must be > 0, got {bad}")
     torch.set_num_threads(1)
-    report = gains(args.task, args.steps, args.training_seeds, args.searches, settings)
+    report = gains(args.task, args.steps, args.training_seeds, args.searches, settings,
+                   args.train_budget)
     print(f"{args.task}, {args.steps} meta-steps: {report['above_random']} of "
           f"{len(args.training_seeds)} training seeds above random, mean gain "
           f"{report['mean_gain']:+.4f}", flush=True)
