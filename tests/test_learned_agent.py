@@ -174,3 +174,25 @@ def test_the_example_refuses_a_task_the_surrogate_cannot_predict():
     assert "--tasks: the surrogate has recorded trainings of ['cartpole-balance', " \
            "'cartpole-swingup', 'finger-spin', 'reacher-easy'] only, got ['walker-walk']" \
            in out.stderr
+
+
+def test_the_surrogate_return_adds_up_to_the_final_best_estimate():
+    """The learning env pays the change in the best node's noise-free estimate, so an
+    episode's return is that estimate when the budget is spent, as ``best_estimates``
+    reads it after a search by the same actions."""
+    from rf_gym.rl import best_estimates, surrogate_env
+
+    env = surrogate_env("cartpole-swingup", budget=6)
+    env.reset(seed=3)
+    rng, total, done, steps = np.random.default_rng(0), 0.0, False, 0
+    while not done:
+        _, reward, terminated, truncated, _ = env.step(rng.choice(np.flatnonzero(
+            env.action_masks())))
+        total, done, steps = total + reward, terminated or truncated, steps + 1
+    core = env.unwrapped.core
+    assert steps == 6 and total > 0
+    assert total == pytest.approx(core.executor.best_estimate(core.tree, core.task), abs=1e-12)
+    env.close()
+    twice = [best_estimates(agents.make("random"), "cartpole-swingup", 6, [3, 4])
+             for _ in range(2)]
+    assert twice[0] == twice[1] and all(v > 0 for v in twice[0])
