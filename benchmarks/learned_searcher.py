@@ -11,7 +11,7 @@ searcher.
 
     python benchmarks/learned_searcher.py --steps 384 --searches 400          # ~5 min
     python benchmarks/learned_searcher.py --steps 384 --n-steps 32
-    python benchmarks/learned_searcher.py --quick                               # ~1 min
+    python benchmarks/learned_searcher.py --quick                               # ~30 s
 
 The README's session-9 table is this benchmark at 384 and 768 meta-steps. The scores are
 surrogate estimates, not trainings. The last line is one JSON object.
