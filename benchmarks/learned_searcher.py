@@ -38,7 +38,7 @@ FIRST_SEARCH = 1000  # not the training episodes' seeds, as in examples/train_se
 
 
 def gains(task: str, steps: int, training_seeds: list[int], searches: int,
-          settings: dict, train_budget: int = BUDGET) -> dict:
+          settings: dict, train_budget: int = BUDGET, deterministic: bool = False) -> dict:
     seeds = range(FIRST_SEARCH, FIRST_SEARCH + searches)
     random = np.array(best_estimates(agents.make("random"), task, BUDGET, seeds))
     print(f"random: {random.mean():.4f} over {searches} searches", flush=True)
@@ -49,8 +49,8 @@ def gains(task: str, steps: int, training_seeds: list[int], searches: int,
             path = Path(folder) / f"searcher{seed}.zip"
             train_on_surrogate([task], train_budget, steps, seed, **settings).save(path)
             trained = time.perf_counter() - start
-            learned = np.array(best_estimates(agents.make("learned", path=path), task, BUDGET,
-                                              seeds))
+            searcher = agents.make("learned", path=path, deterministic=deterministic)
+            learned = np.array(best_estimates(searcher, task, BUDGET, seeds))
             diff = learned - random
             rows.append({"seed": seed, "gain": float(diff.mean()),
                          "se": float(diff.std() / np.sqrt(searches)),
@@ -59,6 +59,7 @@ def gains(task: str, steps: int, training_seeds: list[int], searches: int,
     per_seed = np.array([row["gain"] for row in rows])
     spread = per_seed.std(ddof=1) / np.sqrt(len(per_seed)) if len(per_seed) > 1 else None
     return {"task": task, "steps": steps, "train_budget": train_budget, "search_budget": BUDGET,
+            "deterministic": deterministic,
             "searches": searches, "settings": settings,
             "random": float(random.mean()), "training_seeds": rows,
             "above_random": int((per_seed > 0).sum()), "mean_gain": float(per_seed.mean()),
@@ -81,6 +82,9 @@ def main() -> None:
     parser.add_argument("--learning-rate", type=float, default=None)
     parser.add_argument("--epochs", type=int, default=None, help="epochs per rollout")
     parser.add_argument("--batch-size", type=int, default=None, help="minibatch size")
+    parser.add_argument("--deterministic", action="store_true",
+                        help="the trained searchers take their most likely legal action "
+                             "instead of sampling one")
     parser.add_argument("--quick", action="store_true",
                         help="two training seeds, 50 searches")
     args = parser.parse_args()
@@ -101,7 +105,7 @@ def main() -> None:
         parser.error(f"the learner's settings must be > 0, got {bad}")
     torch.set_num_threads(1)
     report = gains(args.task, args.steps, args.training_seeds, args.searches, settings,
-                   args.train_budget)
+                   args.train_budget, args.deterministic)
     print(f"{args.task}, {args.steps} meta-steps: {report['above_random']} of "
           f"{len(args.training_seeds)} training seeds above random, mean gain "
           f"{report['mean_gain']:+.4f}", flush=True)
