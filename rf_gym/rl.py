@@ -161,16 +161,21 @@ class ReEvaluatedReturn(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
-def surrogate_env(task: str, budget: int) -> FlatActions:
+def _surrogate_meta_env(task: str, budget: int) -> gym.Env:
     """The meta-env of ``task`` on a fresh surrogate executor, at the frames its recorded
-    trainings had, with :class:`ReEvaluatedReturn` as its reward and flat actions."""
+    trainings had, with its own dict actions and meta-reward."""
     from rf_gym import ENV_ID
     from rf_gym.surrogate import SurrogateExecutor
 
     executor = SurrogateExecutor()
-    env = gym.make(ENV_ID, task=task, budget=budget, executor=executor,
-                   frames_per_candidate=executor.surrogate(task).frames)
-    return FlatActions(ReEvaluatedReturn(env))
+    return gym.make(ENV_ID, task=task, budget=budget, executor=executor,
+                    frames_per_candidate=executor.surrogate(task).frames)
+
+
+def surrogate_env(task: str, budget: int) -> FlatActions:
+    """The surrogate meta-env of ``task`` with :class:`ReEvaluatedReturn` as its reward and
+    flat actions: what a searcher learns on."""
+    return FlatActions(ReEvaluatedReturn(_surrogate_meta_env(task, budget)))
 
 
 def best_estimates(agent, task: str, budget: int, seeds) -> list[float]:
@@ -179,7 +184,7 @@ def best_estimates(agent, task: str, budget: int, seeds) -> list[float]:
     actions, as ``rf-gym run`` does."""
     values = []
     for seed in seeds:
-        env = surrogate_env(task, budget).env  # under the flat actions
+        env = _surrogate_meta_env(task, budget)  # the estimate is read once, at the end
         obs, info = env.reset(seed=int(seed))
         agent.reset(seed=int(seed))
         done = False
