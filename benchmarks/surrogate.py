@@ -41,6 +41,7 @@ import agents
 import envs
 import rf_gym
 from rf_gym.lab.compare import CompareConfig, compare, run_score
+from rf_gym.rl import best_estimates
 from rf_gym.surrogate import SurrogateExecutor, collect, fitted, records, surrogate_tasks
 from rf_gym.surrogate.model import load_records
 
@@ -154,29 +155,17 @@ class Rule(agents.RandomAgent):
         return [agents.make_action(self.operator, int(rng.choice(legal)), mask.shape[1])]
 
 
-def rule_search(agent: agents.Agent, task: str, seed: int, budget: int = 16) -> float:
-    """The surrogate's noise-free estimate of the best node after one search by ``agent``."""
-    executor = SurrogateExecutor()
-    env = rf_gym.RewardDesignEnv(task=task, budget=budget, executor=executor,
-                                 frames_per_candidate=fitted(envs.make_task(task)).frames)
-    obs, info = env.reset(seed=seed)
-    agent.reset(seed=seed)
-    while obs["budget_left"][0] > 0:
-        obs, _, _, _, info = env.step(agent.act(obs, info))
-    return executor.best_estimate(env.unwrapped.tree, task)
-
-
 def rules(tasks: list[str], searches: int) -> dict:
     out = {}
     seeds = range(1000, 1000 + searches)
     for task in tasks:
-        random = np.array([rule_search(agents.RandomAgent(), task, s) for s in seeds])
+        random = np.array(best_estimates(agents.RandomAgent(), task, 16, seeds))
         row: dict = {"random": float(random.mean()), "searches": searches}
         for op in rf_gym.OPERATOR_NAMES:
             # init acts on the root only: always init is a best-of-budget of fresh designs
             for on_best in (False,) if op == "init" else (True, False):
                 rule = Rule(operator=rf_gym.OPERATOR_INDEX[op], on_best=on_best)
-                gain = np.array([rule_search(rule, task, s) for s in seeds]) - random
+                gain = np.array(best_estimates(rule, task, 16, seeds)) - random
                 name = "on the root" if op == "init" else \
                     f"on {'a best' if on_best else 'any'} node"
                 row[f"{op} {name}"] = {"gain": float(gain.mean()),
