@@ -147,6 +147,15 @@ class TreePolicy(MaskableActorCriticPolicy):
                                               **self.optimizer_kwargs)
 
 
+SHORT_TRAINING = dict(gamma=0.0, n_steps=128, batch_size=128, n_epochs=10)
+"""``learner`` settings for a training of a few hundred meta-steps: each step scored by its
+own gain (no discount past it) and each update made on one whole rollout of 128 steps. On
+the cartpole-swingup surrogate, after 384 meta-steps, they moved the searcher toward the
+operators whose steps gain most (init, different thought) for each of 8 training seeds,
+where the shipped settings (rollouts of 64, minibatches of 64, the episode's return) moved
+some seeds the other way (README, session 10)."""
+
+
 def learner(env, budget: int, seed: int = 0, **settings):
     """``sb3_contrib.MaskablePPO`` with :class:`TreePolicy` and the settings the packaged
     searcher was trained with, on a (vector) env of :class:`rf_gym.rl.FlatActions` at

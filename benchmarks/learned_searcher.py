@@ -9,12 +9,16 @@ surrogate's noise-free estimate of the best node, with its paired standard error
 spread across training seeds is the training's own: the same searches score every
 searcher.
 
-    python benchmarks/learned_searcher.py --steps 384 --searches 400          # ~5 min
+    python benchmarks/learned_searcher.py --steps 384 --searches 400          # ~8 min
     python benchmarks/learned_searcher.py --steps 384 --n-steps 32
+    python benchmarks/learned_searcher.py --short-training --searches 400      # ~8 min
     python benchmarks/learned_searcher.py --quick                               # ~30 s
 
-The README's session-9 table is this benchmark at 384 and 768 meta-steps. The scores are
-surrogate estimates, not trainings. The last line is one JSON object.
+The README's session-9 and session-10 tables are this benchmark at 384 and 768 meta-steps.
+Each searcher's share of each operator is printed with its gain, and so is what each
+operator's steps gain under random choice, which is what a training scored step by step
+(``--gamma 0``) learns from. The scores are surrogate estimates, not trainings. The last
+line is one JSON object.
 """
 
 from __future__ import annotations
@@ -29,19 +33,68 @@ import numpy as np
 import torch
 
 import agents
-from agents.learned_policy import train_on_surrogate
-from rf_gym.rl import best_estimates
+from agents.learned_policy import SHORT_TRAINING, train_on_surrogate
+from rf_gym.operators import OPERATORS
+from rf_gym.rl import best_estimates, surrogate_env
 from rf_gym.surrogate import surrogate_tasks
 
 BUDGET = 16
 FIRST_SEARCH = 1000  # not the training episodes' seeds, as in examples/train_searcher.py
 
 
+class CountsOperators:
+    """An agent as it is, counting the operators of the actions it takes."""
+
+    def __init__(self, agent) -> None:
+        self.agent, self.counts = agent, np.zeros(len(OPERATORS), int)
+
+    def reset(self, seed=None) -> None:
+        self.agent.reset(seed=seed)
+
+    def act(self, obs, info):
+        action = self.agent.act(obs, info)
+        self.counts[int(action["operator"])] += 1
+        return action
+
+    def shares(self) -> dict[str, float]:
+        return {op.name: round(int(c) / max(int(self.counts.sum()), 1), 3)
+                for op, c in zip(OPERATORS, self.counts, strict=True)}
+
+
+def operator_gains(task: str, searches: int) -> dict[str, float]:
+    """Per operator, the mean gain in the best node's noise-free estimate of the random
+    agent's steps that applied it, less the mean gain of all its steps at the same point of
+    the search: what a searcher that scores each step by its own gain (``--gamma 0``)
+    learns from."""
+    agent = agents.make("random")
+    env = surrogate_env(task, BUDGET).env  # its reward is the step's gain; dict actions
+    rows = []
+    for seed in range(FIRST_SEARCH, FIRST_SEARCH + searches):
+        obs, info = env.reset(seed=seed)
+        agent.reset(seed=seed)
+        done, t = False, 0
+        while not done:
+            action = agent.act(obs, info)
+            obs, gain, terminated, truncated, info = env.step(action)
+            rows.append((t, int(action["operator"]), gain))
+            done, t = terminated or truncated, t + 1
+    env.close()
+    t, op, gain = (np.array(c) for c in zip(*rows, strict=True))
+    step_mean = np.array([gain[t == i].mean() for i in range(t.max() + 1)])
+    relative = gain - step_mean[t]
+    return {o.name: float(relative[op == o.index].mean()) for o in OPERATORS
+            if (op == o.index).any()}
+
+
 def gains(task: str, steps: int, training_seeds: list[int], searches: int,
           settings: dict, train_budget: int = BUDGET, deterministic: bool = False) -> dict:
     seeds = range(FIRST_SEARCH, FIRST_SEARCH + searches)
-    random = np.array(best_estimates(agents.make("random"), task, BUDGET, seeds))
-    print(f"random: {random.mean():.4f} over {searches} searches", flush=True)
+    counted = CountsOperators(agents.make("random"))
+    random = np.array(best_estimates(counted, task, BUDGET, seeds))
+    chance = counted.shares()
+    paid = operator_gains(task, searches)
+    print(f"random: {random.mean():.4f} over {searches} searches, operators {chance}, "
+          f"gain per step by operator {json.dumps(paid)}", flush=True)
     rows = []
     with tempfile.TemporaryDirectory() as folder:
         for seed in training_seeds:
@@ -49,19 +102,22 @@ def gains(task: str, steps: int, training_seeds: list[int], searches: int,
             path = Path(folder) / f"searcher{seed}.zip"
             train_on_surrogate([task], train_budget, steps, seed, **settings).save(path)
             trained = time.perf_counter() - start
-            searcher = agents.make("learned", path=path, deterministic=deterministic)
+            searcher = CountsOperators(agents.make("learned", path=path,
+                                                   deterministic=deterministic))
             learned = np.array(best_estimates(searcher, task, BUDGET, seeds))
             diff = learned - random
             rows.append({"seed": seed, "gain": float(diff.mean()),
                          "se": float(diff.std() / np.sqrt(searches)),
-                         "train_seconds": trained})
+                         "train_seconds": trained, "operators": searcher.shares()})
             print(json.dumps(rows[-1]), flush=True)
     per_seed = np.array([row["gain"] for row in rows])
     spread = per_seed.std(ddof=1) / np.sqrt(len(per_seed)) if len(per_seed) > 1 else None
     return {"task": task, "steps": steps, "train_budget": train_budget, "search_budget": BUDGET,
             "deterministic": deterministic,
             "searches": searches, "settings": settings,
-            "random": float(random.mean()), "training_seeds": rows,
+            "random": float(random.mean()), "random_operators": chance,
+            "random_gain_per_step_by_operator": paid,
+            "training_seeds": rows,
             "above_random": int((per_seed > 0).sum()), "mean_gain": float(per_seed.mean()),
             "se_across_seeds": None if spread is None else float(spread),
             "scores": "surrogate estimates, not trainings"}
@@ -76,12 +132,22 @@ def main() -> None:
                         help="searches that score each searcher and random")
     parser.add_argument("--train-budget", type=int, default=BUDGET,
                         help="the budget of the training episodes (the searches use 16)")
+    parser.add_argument("--short-training", action="store_true",
+                        help="start from agents.learned_policy.SHORT_TRAINING (the settings "
+                             "for a few hundred meta-steps) instead of the shipped ones; the "
+                             "options below still replace any of them")
     parser.add_argument("--n-steps", type=int, default=None,
                         help="meta-steps per rollout (the shipped setting: 4 episodes)")
     parser.add_argument("--clip-range", type=float, default=None)
     parser.add_argument("--learning-rate", type=float, default=None)
     parser.add_argument("--epochs", type=int, default=None, help="epochs per rollout")
     parser.add_argument("--batch-size", type=int, default=None, help="minibatch size")
+    parser.add_argument("--gamma", type=float, default=None,
+                        help="the discount, in [0, 1] (shipped: 1, the episode's return); 0 "
+                             "scores each meta-step by its own gain in the best estimate")
+    parser.add_argument("--gae-lambda", type=float, default=None,
+                        help="GAE's lambda, in [0, 1] (shipped: 0.95); 0 scores each "
+                             "meta-step by its own reward and the value of the next tree")
     parser.add_argument("--deterministic", action="store_true",
                         help="the trained searchers take their most likely legal action "
                              "instead of sampling one")
@@ -96,13 +162,20 @@ def main() -> None:
                      f"{surrogate_tasks()} only, got {args.task!r}")
     if args.quick:
         args.training_seeds, args.searches = args.training_seeds[:2], 50
-    settings = {k: v for k, v in (("n_steps", args.n_steps), ("clip_range", args.clip_range),
+    chosen = {k: v for k, v in (("n_steps", args.n_steps), ("clip_range", args.clip_range),
                                   ("learning_rate", args.learning_rate),
                                   ("n_epochs", args.epochs), ("batch_size", args.batch_size))
                 if v is not None}
-    bad = {k: v for k, v in settings.items() if not v > 0}
+    bad = {k: v for k, v in chosen.items() if not v > 0}
     if bad:
         parser.error(f"the learner's settings must be > 0, got {bad}")
+    settings = {**(SHORT_TRAINING if args.short_training else {}), **chosen}
+    for name, key in (("gamma", "gamma"), ("gae_lambda", "gae_lambda")):
+        value = getattr(args, name)
+        if value is not None:
+            if not 0.0 <= value <= 1.0:
+                parser.error(f"--{name.replace('_', '-')} must be in [0, 1], got {value}")
+            settings[key] = value
     torch.set_num_threads(1)
     report = gains(args.task, args.steps, args.training_seeds, args.searches, settings,
                    args.train_budget, args.deterministic)

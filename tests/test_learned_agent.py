@@ -1,14 +1,16 @@
 """The learned searcher: trained by MaskablePPO on the surrogate meta-env, it must beat the
-random agent there; a few hundred meta-steps must teach it a rule a reward pays for; saved,
-it is an agent of ``rf-gym run``; a bad file gets a clear error.
+random agent there; a few hundred meta-steps must move it toward what the surrogate pays
+for, and teach it a rule that a test-double reward pays for; saved, it is an agent of
+``rf-gym run``; a bad file gets a clear error.
 
 These are real trainings of the searcher on the real meta-env (designer, sandbox and
-surrogate executor). The one test double is the reward of
-``test_a_few_hundred_meta_steps_learn_what_pays``, which pays for one search rule instead of
-the surrogate's scores: on the packaged surrogate the best fixed rule (fresh designs only)
-beats random by about 0.02-0.03, and a 384-step training on its scores beat random for only
-6 of 8 training seeds, by +0.0065 on average (README): too little for one such training to
-show reliably.
+surrogate executor). The test doubles are two rewards: the negated surrogate reward of the
+control in ``test_a_few_hundred_meta_steps_on_the_surrogate_favour_what_it_pays``, and the
+reward of ``test_a_few_hundred_meta_steps_learn_what_pays``, which pays for one search rule
+instead of the surrogate's scores. On the packaged surrogate the best fixed rule (fresh
+designs only) beats random by about 0.02-0.03, and a 384-step training gains a few
+thousandths on average (README): too little for one such training's score to show, so the
+few-hundred-step test on the surrogate's own reward reads the policy instead.
 """
 
 from __future__ import annotations
@@ -126,6 +128,94 @@ def test_a_few_hundred_meta_steps_learn_what_pays(tmp_path, seed, monkeypatch):
     learned = _share_mutating_the_best(agents.make("learned", path=tmp_path / "searcher.zip"))
     chance = _share_mutating_the_best(agents.make("random"))
     assert learned >= 2 * chance, (learned, chance)
+
+
+def _random_steps(searches: int):
+    """Observations of uniformly random searches of budget 16 on the cartpole-swingup
+    surrogate learning env, with each step's operator and gain in the best estimate."""
+    from rf_gym.rl import surrogate_env
+
+    env = surrogate_env("cartpole-swingup", 16)
+    steps = []
+    for seed in range(2000, 2000 + searches):
+        obs, _ = env.reset(seed=seed)
+        rng, done, t = np.random.default_rng(seed), False, 0
+        while not done:
+            action = int(rng.choice(np.flatnonzero(env.action_masks())))
+            after, gain, terminated, truncated, _ = env.step(action)
+            steps.append((obs, t, action // env.capacity, gain))
+            obs, done, t = after, terminated or truncated, t + 1
+    env.close()
+    return steps
+
+
+def _mass_on(policy, observations, operators) -> tuple[float, float]:
+    """The policy's mean probability of a legal action of ``operators`` over the
+    observations, and uniform choice's (the random agent's)."""
+    import torch
+
+    from agents.learned_policy import action_logits
+
+    batch = {k: torch.as_tensor(np.stack([o[k] for o in observations]))
+             for k in observations[0]}
+    mask = batch["action_mask"].reshape(len(observations), -1).bool()
+    ops = torch.arange(mask.shape[1]) // (mask.shape[1] // 5)
+    paid = torch.isin(ops, torch.tensor(sorted(operators)))
+    with torch.no_grad():
+        probs = action_logits(policy, batch).masked_fill(~mask, -torch.inf).softmax(1)
+    chance = (mask & paid).sum(1) / mask.sum(1)
+    return float((probs * paid).sum(1).mean()), float(chance.mean())
+
+
+class NegatedReward(gym.Wrapper):
+    """Test double of the outcome: the surrogate's gain with its sign turned."""
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, -reward, terminated, truncated, info
+
+    def action_masks(self) -> np.ndarray:
+        return self.env.action_masks()
+
+
+def test_a_few_hundred_meta_steps_on_the_surrogate_favour_what_it_pays():
+    """384 meta-steps on the surrogate's own reward (``SHORT_TRAINING``) move the searcher
+    toward the operators whose steps gain most, and the same training on the negated reward
+    moves it away from them.
+
+    What the operators gain is read from 100 uniformly random searches: on this surrogate
+    init and different thought gain more than the average step, the others less
+    (``benchmarks/learned_searcher.py`` prints it). Their probability is read from the
+    policy on those searches' trees, so no action draws add noise. Measured (uniform
+    choice: 0.244): 0.296, 0.283 and 0.377 for training seeds 0-2, 0.259-0.348 for seeds
+    3-7; negated, 0.136. The shipped settings gave 0.221-0.440 for seeds 3-7, one below
+    uniform. The score this buys is small: over 400 searches such trainings gained
+    -0.001 to +0.012 over random, 7 of 8 seeds above it (README), too little for a test of
+    this size to read, which is why the test reads the policy."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.learned_policy import SHORT_TRAINING, learner, train_on_surrogate
+    from rf_gym.operators import OPERATORS
+    from rf_gym.rl import surrogate_env
+
+    steps = _random_steps(100)
+    t, op, gain = (np.array(column) for column in list(zip(*steps, strict=True))[1:])
+    relative = gain - np.array([gain[t == i].mean() for i in range(16)])[t]
+    by_operator = {o.name: relative[op == o.index].mean() for o in OPERATORS}
+    top_two = sorted(by_operator, key=by_operator.get)[-2:]
+    assert set(top_two) == {"init", "different_thought"}, by_operator
+    paid = {o.index for o in OPERATORS if o.name in top_two}
+    trees, masses = [s[0] for s in steps], []
+    for seed in (0, 1, 2):
+        model = train_on_surrogate(["cartpole-swingup"], 16, 384, seed, **SHORT_TRAINING)
+        learned, chance = _mass_on(model.policy, trees, paid)
+        masses.append(learned)
+        assert learned > chance, (seed, learned, chance)
+    assert np.mean(masses) > 1.15 * chance, (masses, chance)
+    negated = learner(DummyVecEnv([lambda: NegatedReward(surrogate_env("cartpole-swingup", 16))]),
+                      16, 0, **SHORT_TRAINING)
+    negated.learn(total_timesteps=384)
+    assert _mass_on(negated.policy, trees, paid)[0] < 0.9 * chance
 
 
 def test_the_packaged_searcher_acts_on_any_budget(fake_executor):
