@@ -10,7 +10,11 @@ real run reports, so the searcher cannot profit from a lucky draw. The saved fil
 trainings.
 
     python examples/train_searcher.py                       # ~10 min on 2 cores
-    python examples/train_searcher.py --steps 512 --eval-seeds 8 --out /tmp/s.zip
+    python examples/train_searcher.py --steps 384 --short-training --eval-seeds 8 --out /tmp/s.zip
+
+``--short-training`` uses ``agents.learned_policy.SHORT_TRAINING``, the settings for a
+training of a few hundred meta-steps (each step scored by its own gain, updates on whole
+rollouts); without it, the settings the packaged searcher was trained with.
 
 It ends by scoring the saved searcher against the random agent on each training task, on
 the surrogate (estimates, not trainings); the last line is one JSON object.
@@ -26,15 +30,15 @@ from pathlib import Path
 import numpy as np
 
 import agents
-from agents.learned_policy import train_on_surrogate
+from agents.learned_policy import SHORT_TRAINING, train_on_surrogate
 from rf_gym.rl import best_estimates
 from rf_gym.surrogate import surrogate_tasks
 
 TASKS = ("cartpole-swingup", "reacher-easy", "finger-spin")
 
 
-def train(tasks, budget: int, steps: int, seed: int, out: Path) -> Path:
-    model = train_on_surrogate(tasks, budget, steps, seed)
+def train(tasks, budget: int, steps: int, seed: int, out: Path, settings: dict) -> Path:
+    model = train_on_surrogate(tasks, budget, steps, seed, **settings)
     out.parent.mkdir(parents=True, exist_ok=True)
     model.save(out)
     return out
@@ -46,6 +50,8 @@ def main() -> None:
     parser.add_argument("--budget", type=int, default=16)
     parser.add_argument("--steps", type=int, default=30_000, help="meta-steps of training")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--short-training", action="store_true",
+                        help="the learner settings for a few hundred meta-steps")
     parser.add_argument("--eval-seeds", type=int, default=20)
     parser.add_argument("--against", nargs="*", default=["random"],
                         help="agents to score beside the learned one (e.g. mcts greedy)")
@@ -59,11 +65,13 @@ def main() -> None:
         parser.error(f"--steps, --eval-seeds and --budget must be >= 1, got {args.steps}, "
                      f"{args.eval_seeds} and {args.budget}")
     start = time.perf_counter()
-    path = train(args.tasks, args.budget, args.steps, args.seed, args.out)
+    settings = dict(SHORT_TRAINING) if args.short_training else {}
+    path = train(args.tasks, args.budget, args.steps, args.seed, args.out, settings)
     trained_s = time.perf_counter() - start
     print(f"trained {args.steps} meta-steps in {trained_s:.0f} s; saved {path}")
     seeds = range(1000, 1000 + args.eval_seeds)  # not the training episodes' seeds
-    report = {"steps": args.steps, "train_seconds": trained_s, "budget": args.budget,
+    report = {"steps": args.steps, "settings": settings or "shipped",
+              "train_seconds": trained_s, "budget": args.budget,
               "path": str(path), "scores": "surrogate estimates, not trainings", "tasks": {}}
     for task in args.tasks:
         row = {}
