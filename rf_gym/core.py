@@ -26,7 +26,7 @@ from rf_gym.reward import RewardCodeError, start_compile
 from rf_gym.training import TrainingResult, build_feedback, failure_feedback
 from rf_gym.training.pruning import checkpoint_scores
 from rf_gym.training.trainer import fit_config
-from rf_gym.tree import DB_NAME, ROOT, Node, SearchTree
+from rf_gym.tree import DB_NAME, ROOT, Node, SearchTree, UnwrittenTree
 
 
 class IllegalActionError(ValueError):
@@ -127,9 +127,13 @@ class SearchCore:
         self._mask = None  # it holds the closed tree
         path = None if self.run_dir is None else self.run_dir / DB_NAME
         if resume and path is not None and path.exists():
-            self.tree = SearchTree.load(path)
-            self._check_resume()
-            return
+            try:
+                self.tree = SearchTree.load(path)
+            except UnwrittenTree:
+                pass  # killed before its root was written: nothing to continue, start afresh
+            else:
+                self._check_resume()
+                return
         if path is not None and path.exists():
             path.unlink()
         settings = {"seed": seed, "budget": self.budget,

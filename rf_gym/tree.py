@@ -27,6 +27,11 @@ STATUS_EMPTY, STATUS_OK, STATUS_FAILED, STATUS_PRUNED = 0, 1, 2, 3
 STATUS_CODES = {"ok": STATUS_OK, "failed": STATUS_FAILED, "pruned": STATUS_PRUNED}
 
 
+class UnwrittenTree(FileNotFoundError):
+    """A tree file that its run created but stopped before writing the root node: it holds
+    no candidate (a run killed as it started). ``--resume`` starts such a tree afresh."""
+
+
 @dataclasses.dataclass
 class Node:
     """One reward candidate (or the root).
@@ -188,10 +193,19 @@ class SearchTree:
         if not path.is_file():
             raise FileNotFoundError(f"no search tree at {path}")
         db = sqlite3.connect(path)
-        table = "settings" if _has_table(db, "settings") else "meta"  # "meta": older runs
-        settings = {k: json.loads(v) for k, v in db.execute(f"SELECT key, value FROM {table}")}
-        rows = db.execute("SELECT json FROM nodes ORDER BY id").fetchall()
-        db.close()
+        try:
+            table = "settings" if _has_table(db, "settings") else "meta"  # "meta": older runs
+            written = _has_table(db, table) and _has_table(db, "nodes")
+            settings = {k: json.loads(v) for k, v in
+                        db.execute(f"SELECT key, value FROM {table}")} if written else {}
+            rows = db.execute("SELECT json FROM nodes ORDER BY id").fetchall() if written \
+                else []
+        finally:
+            db.close()
+        if "task" not in settings or not rows:
+            raise UnwrittenTree(f"no search tree at {path}: the file was created but its run "
+                                "stopped before writing the root node, so it holds no "
+                                "candidate")
         tree = cls.__new__(cls)
         tree.task, tree.capacity = settings.pop("task"), settings.pop("capacity")
         tree.settings, tree.nodes, tree._children, tree._db = settings, [], [], None

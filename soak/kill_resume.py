@@ -52,10 +52,10 @@ def snapshot(folder: Path) -> dict[int, tuple]:
     """Every stored candidate: ``id -> (everything compared, wall time)``."""
     from rf_gym.tree import DB_NAME, SearchTree
 
-    path = folder / DB_NAME
-    if not path.exists():
+    try:
+        tree = SearchTree.load(folder / DB_NAME)
+    except FileNotFoundError:  # none yet, or killed before its root was written (UnwrittenTree)
         return {}
-    tree = SearchTree.load(path)
     try:
         return {n.id: ((n.parent, n.operator, n.partners, n.code, n.status, n.score, n.seed,
                         n.frames, json.dumps(n.curves, sort_keys=True)), n.wall_time)

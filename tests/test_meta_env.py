@@ -211,6 +211,18 @@ def test_parallel_slots_share_one_step(fake_executor):
     assert all(terms.values()) and env.agents == []
 
 
+def test_resume_of_a_run_killed_before_its_root_starts_afresh(tmp_path, fake_executor):
+    """A run killed between creating its tree file and writing the root stored nothing:
+    resuming it runs the search from the start. The soak test once killed a run there, and
+    resuming failed on a missing table."""
+    import sqlite3
+
+    sqlite3.connect(tmp_path / "tree.sqlite").close()
+    resumed = run_random(make(fake_executor, budget=3, run_dir=tmp_path, resume=True), seed=1)
+    assert resumed == run_random(make(fake_executor, budget=3), seed=1)
+    assert len(SearchTree.load(tmp_path)) == 4
+
+
 def test_finished_nodes_of_a_batch_are_committed_before_the_batch_ends(tmp_path):
     from doubles import fake_train
 

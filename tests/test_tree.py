@@ -81,6 +81,29 @@ def test_load_missing_file_names_the_path(tmp_path):
         SearchTree.load(tmp_path / "nowhere")
 
 
+@pytest.mark.parametrize("stage", ["empty file", "tables", "settings"])
+def test_a_tree_file_killed_before_its_root_is_written_holds_no_tree(tmp_path, stage):
+    """A run killed as it started leaves a file without a root node: loading it says so
+    (a FileNotFoundError, as for no file), it does not fail on a missing table."""
+    import sqlite3
+
+    from rf_gym.tree import UnwrittenTree, _open_db
+
+    path = tmp_path / "tree.sqlite"
+    if stage == "empty file":
+        sqlite3.connect(path).close()
+    else:
+        db = _open_db(path)
+        if stage == "settings":
+            with db:
+                db.execute("INSERT INTO settings VALUES ('task', '\"t\"')")
+                db.execute("INSERT INTO settings VALUES ('capacity', '5')")
+        db.close()
+    with pytest.raises(UnwrittenTree, match="stopped before writing the root node"):
+        SearchTree.load(path)
+    assert issubclass(UnwrittenTree, FileNotFoundError)
+
+
 def _writer(path, ready):
     tree = SearchTree("t", 100, path)
     for i in range(1, 60):
