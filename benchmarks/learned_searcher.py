@@ -163,18 +163,18 @@ def main() -> None:
     if args.quick:
         args.training_seeds, args.searches = args.training_seeds[:2], 50
     chosen = {k: v for k, v in (("n_steps", args.n_steps), ("clip_range", args.clip_range),
-                                  ("learning_rate", args.learning_rate),
-                                  ("n_epochs", args.epochs), ("batch_size", args.batch_size))
-                if v is not None}
+                                ("learning_rate", args.learning_rate),
+                                ("n_epochs", args.epochs), ("batch_size", args.batch_size))
+              if v is not None}
     bad = {k: v for k, v in chosen.items() if not v > 0}
     if bad:
         parser.error(f"the learner's settings must be > 0, got {bad}")
     settings = {**(SHORT_TRAINING if args.short_training else {}), **chosen}
-    for name, key in (("gamma", "gamma"), ("gae_lambda", "gae_lambda")):
-        value = getattr(args, name)
+    for key in ("gamma", "gae_lambda"):
+        value = getattr(args, key)
         if value is not None:
             if not 0.0 <= value <= 1.0:
-                parser.error(f"--{name.replace('_', '-')} must be in [0, 1], got {value}")
+                parser.error(f"--{key.replace('_', '-')} must be in [0, 1], got {value}")
             settings[key] = value
     torch.set_num_threads(1)
     report = gains(args.task, args.steps, args.training_seeds, args.searches, settings,
