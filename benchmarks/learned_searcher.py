@@ -42,6 +42,12 @@ BUDGET = 16
 FIRST_SEARCH = 1000  # not the training episodes' seeds, as in examples/train_searcher.py
 
 
+def shares(counts: np.ndarray) -> dict[str, float]:
+    """Each operator's share of ``counts`` (one count per operator)."""
+    return {op.name: round(int(c) / max(int(counts.sum()), 1), 3)
+            for op, c in zip(OPERATORS, counts, strict=True)}
+
+
 class CountsOperators:
     """An agent as it is, counting the operators of the actions it takes."""
 
@@ -56,20 +62,17 @@ class CountsOperators:
         self.counts[int(action["operator"])] += 1
         return action
 
-    def shares(self) -> dict[str, float]:
-        return {op.name: round(int(c) / max(int(self.counts.sum()), 1), 3)
-                for op, c in zip(OPERATORS, self.counts, strict=True)}
 
-
-def operator_gains(task: str, searches: int) -> dict[str, float]:
-    """Per operator, the mean gain in the best node's noise-free estimate of the random
-    agent's steps that applied it, less the mean gain of all its steps at the same point of
-    the search: what a searcher that scores each step by its own gain (``--gamma 0``)
-    learns from."""
+def random_searches(task: str, seeds) -> tuple[np.ndarray, dict, dict]:
+    """The random agent's searches, scored step by step: each search's final best estimate
+    (what ``best_estimates`` reads), its operators' shares, and per operator the mean gain
+    in the best node's noise-free estimate of the steps that applied it, less the mean gain
+    of all steps at the same point of the search: what a searcher that scores each step by
+    its own gain (``--gamma 0``) learns from."""
     agent = agents.make("random")
     env = surrogate_env(task, BUDGET).env  # its reward is the step's gain; dict actions
-    rows = []
-    for seed in range(FIRST_SEARCH, FIRST_SEARCH + searches):
+    finals, rows = [], []
+    for seed in seeds:
         obs, info = env.reset(seed=seed)
         agent.reset(seed=seed)
         done, t = False, 0
@@ -78,21 +81,20 @@ def operator_gains(task: str, searches: int) -> dict[str, float]:
             obs, gain, terminated, truncated, info = env.step(action)
             rows.append((t, int(action["operator"]), gain))
             done, t = terminated or truncated, t + 1
+        finals.append(env.last)  # the estimate after the last step
     env.close()
     t, op, gain = (np.array(c) for c in zip(*rows, strict=True))
     step_mean = np.array([gain[t == i].mean() for i in range(t.max() + 1)])
     relative = gain - step_mean[t]
-    return {o.name: float(relative[op == o.index].mean()) for o in OPERATORS
+    paid = {o.name: float(relative[op == o.index].mean()) for o in OPERATORS
             if (op == o.index).any()}
+    return np.array(finals), shares(np.bincount(op, minlength=len(OPERATORS))), paid
 
 
 def gains(task: str, steps: int, training_seeds: list[int], searches: int,
           settings: dict, train_budget: int = BUDGET, deterministic: bool = False) -> dict:
     seeds = range(FIRST_SEARCH, FIRST_SEARCH + searches)
-    counted = CountsOperators(agents.make("random"))
-    random = np.array(best_estimates(counted, task, BUDGET, seeds))
-    chance = counted.shares()
-    paid = operator_gains(task, searches)
+    random, chance, paid = random_searches(task, seeds)
     print(f"random: {random.mean():.4f} over {searches} searches, operators {chance}, "
           f"gain per step by operator {json.dumps(paid)}", flush=True)
     rows = []
@@ -108,7 +110,7 @@ def gains(task: str, steps: int, training_seeds: list[int], searches: int,
             diff = learned - random
             rows.append({"seed": seed, "gain": float(diff.mean()),
                          "se": float(diff.std() / np.sqrt(searches)),
-                         "train_seconds": trained, "operators": searcher.shares()})
+                         "train_seconds": trained, "operators": shares(searcher.counts)})
             print(json.dumps(rows[-1]), flush=True)
     per_seed = np.array([row["gain"] for row in rows])
     spread = per_seed.std(ddof=1) / np.sqrt(len(per_seed)) if len(per_seed) > 1 else None
