@@ -195,11 +195,11 @@ class SearchTree:
         db = sqlite3.connect(path)
         try:
             table = "settings" if _has_table(db, "settings") else "meta"  # "meta": older runs
-            written = _has_table(db, table) and _has_table(db, "nodes")
-            settings = {k: json.loads(v) for k, v in
-                        db.execute(f"SELECT key, value FROM {table}")} if written else {}
-            rows = db.execute("SELECT json FROM nodes ORDER BY id").fetchall() if written \
-                else []
+            settings, rows = {}, []
+            if _has_table(db, table) and _has_table(db, "nodes"):
+                settings = {k: json.loads(v)
+                            for k, v in db.execute(f"SELECT key, value FROM {table}")}
+                rows = db.execute("SELECT json FROM nodes ORDER BY id").fetchall()
         finally:
             db.close()
         if "task" not in settings or not rows:
