@@ -12,7 +12,7 @@ searcher.
     python benchmarks/learned_searcher.py --steps 384 --searches 400          # ~8 min
     python benchmarks/learned_searcher.py --steps 384 --n-steps 32
     python benchmarks/learned_searcher.py --short-training --searches 400      # ~8 min
-    python benchmarks/learned_searcher.py --quick                               # ~30 s
+    python benchmarks/learned_searcher.py --quick                               # ~20 s
 
 The README's session-9 and session-10 tables are this benchmark at 384 and 768 meta-steps.
 Each searcher's share of each operator is printed with its gain, and so is what each
