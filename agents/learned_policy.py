@@ -129,12 +129,21 @@ class _Extractor(nn.Module):
 
 class TreePolicy(MaskableActorCriticPolicy):
     """``MaskableActorCriticPolicy`` with the shared node scorer (see the module docstring).
-    Use as ``MaskablePPO(TreePolicy, env)`` on a :class:`rf_gym.rl.FlatActions` env."""
+    Use as ``MaskablePPO(TreePolicy, env)`` on a :class:`rf_gym.rl.FlatActions` env.
+
+    ``zero_value_head=True`` starts the value head's output layer at zero, so the value of
+    every tree starts at 0. A meta-step's reward is a few thousandths (the gain in the best
+    node's estimate; most steps gain nothing), while PyTorch's default initialisation makes
+    the head's first outputs tenths. With SB3's normalised advantages, that initial noise
+    (and not the rewards) then steers the first updates: trained on a zero reward for 384
+    meta-steps, the policy drifted by up to 0.04 in the probability it put on one pair of
+    operators, and at zero it does not move at all (README, session 11)."""
 
     def __init__(self, observation_space: spaces.Dict, action_space: spaces.Discrete,
-                 lr_schedule, **kwargs) -> None:
+                 lr_schedule, zero_value_head: bool = False, **kwargs) -> None:
         kwargs.setdefault("features_extractor_class", TreeFeatures)
         kwargs.setdefault("ortho_init", False)
+        self.zero_value_head = zero_value_head  # read by _build, which the base class calls
         super().__init__(observation_space, action_space, lr_schedule, **kwargs)
 
     def _build_mlp_extractor(self) -> None:
@@ -143,17 +152,23 @@ class TreePolicy(MaskableActorCriticPolicy):
     def _build(self, lr_schedule) -> None:
         super()._build(lr_schedule)
         self.action_net = NodeScorer()
+        if self.zero_value_head:
+            nn.init.zeros_(self.value_net.weight)
+            nn.init.zeros_(self.value_net.bias)
         self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1),
                                               **self.optimizer_kwargs)
 
 
-SHORT_TRAINING = dict(gamma=0.0, n_steps=128, batch_size=128, n_epochs=10)
+SHORT_TRAINING = dict(gamma=0.0, n_steps=128, batch_size=128, n_epochs=10,
+                      policy_kwargs=dict(zero_value_head=True))
 """``learner`` settings for a training of a few hundred meta-steps: each step scored by its
-own gain (no discount past it) and each update made on one whole rollout of 128 steps. On
-the cartpole-swingup surrogate, after 384 meta-steps, they moved the searcher toward the
-operators whose steps gain most (init, different thought) for each of 8 training seeds,
-where the shipped settings (rollouts of 64, minibatches of 64, the episode's return) moved
-some seeds the other way (README, session 10)."""
+own gain (no discount past it), each update made on one whole rollout of 128 steps, and the
+value head started at zero (:class:`TreePolicy`). On the cartpole-swingup surrogate, after
+384 meta-steps, they moved the searcher toward the operators whose steps gain most (init,
+different thought) for each of 8 training seeds, and 7 of 8 beat random, by +0.008 on
+average; without the zero value head, by +0.004 (README, session 11). The shipped settings
+(rollouts of 64, minibatches of 64, the episode's return, PyTorch's initialisation) moved
+some seeds the other way."""
 
 
 def learner(env, budget: int, seed: int = 0, **settings):

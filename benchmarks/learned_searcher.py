@@ -12,9 +12,11 @@ searcher.
     python benchmarks/learned_searcher.py --steps 384 --searches 400          # ~8 min
     python benchmarks/learned_searcher.py --steps 384 --n-steps 32
     python benchmarks/learned_searcher.py --short-training --searches 400      # ~8 min
+    python benchmarks/learned_searcher.py --short-training --value-head pytorch  # session 10's
     python benchmarks/learned_searcher.py --quick                               # ~20 s
 
-The README's session-9 and session-10 tables are this benchmark at 384 and 768 meta-steps.
+The README's session-9, session-10 and session-11 tables are this benchmark at 384 and 768
+meta-steps.
 Each searcher's share of each operator is printed with its gain, and so is what each
 operator's steps gain under random choice, which is what a training scored step by step
 (``--gamma 0``) learns from. The scores are surrogate estimates, not trainings. The last
@@ -150,6 +152,9 @@ def main() -> None:
     parser.add_argument("--gae-lambda", type=float, default=None,
                         help="GAE's lambda, in [0, 1] (shipped: 0.95); 0 scores each "
                              "meta-step by its own reward and the value of the next tree")
+    parser.add_argument("--value-head", choices=("pytorch", "zero"), default=None,
+                        help="the value head's initial output layer: PyTorch's default (as "
+                             "shipped) or zero (as in SHORT_TRAINING)")
     parser.add_argument("--deterministic", action="store_true",
                         help="the trained searchers take their most likely legal action "
                              "instead of sampling one")
@@ -178,6 +183,8 @@ def main() -> None:
             if not 0.0 <= value <= 1.0:
                 parser.error(f"--{key.replace('_', '-')} must be in [0, 1], got {value}")
             settings[key] = value
+    if args.value_head is not None:
+        settings["policy_kwargs"] = dict(zero_value_head=args.value_head == "zero")
     torch.set_num_threads(1)
     report = gains(args.task, args.steps, args.training_seeds, args.searches, settings,
                    args.train_budget, args.deterministic)

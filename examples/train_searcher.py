@@ -14,7 +14,8 @@ trainings.
 
 ``--short-training`` uses ``agents.learned_policy.SHORT_TRAINING``, the settings for a
 training of a few hundred meta-steps (each step scored by its own gain, updates on whole
-rollouts); without it, the settings the packaged searcher was trained with.
+rollouts, the value head started at zero); without it, the settings the packaged searcher
+was trained with.
 
 It ends by scoring the saved searcher against the random agent on each training task, on
 the surrogate (estimates, not trainings); the last line is one JSON object.

@@ -1,16 +1,14 @@
 """The learned searcher: trained by MaskablePPO on the surrogate meta-env, it must beat the
-random agent there; a few hundred meta-steps must move it toward what the surrogate pays
-for, and teach it a rule that a test-double reward pays for; saved, it is an agent of
-``rf-gym run``; a bad file gets a clear error.
+random agent there, after 2,048 meta-steps of the shipped settings and after 384 of
+``SHORT_TRAINING``; those 384 must move it toward what the surrogate pays for, and teach it
+a rule that a test-double reward pays for; saved, it is an agent of ``rf-gym run``; a bad
+file gets a clear error.
 
 These are real trainings of the searcher on the real meta-env (designer, sandbox and
-surrogate executor). The test doubles are two rewards: the negated surrogate reward of the
-control in ``test_a_few_hundred_meta_steps_on_the_surrogate_favour_what_it_pays``, and the
-reward of ``test_a_few_hundred_meta_steps_learn_what_pays``, which pays for one search rule
-instead of the surrogate's scores. On the packaged surrogate the best fixed rule (fresh
-designs only) beats random by about 0.02-0.03, and a 384-step training gains a few
-thousandths on average (README): too little for one such training's score to show, so the
-few-hundred-step test on the surrogate's own reward reads the policy instead.
+surrogate executor). The test doubles are three rewards: the negated surrogate reward of the
+control in ``test_a_few_hundred_meta_steps_on_the_surrogate_favour_what_it_pays``, a reward
+of zero for every step, and the reward of ``test_a_few_hundred_meta_steps_learn_what_pays``,
+which pays for one search rule instead of the surrogate's scores.
 """
 
 from __future__ import annotations
@@ -178,7 +176,38 @@ class NegatedReward(gym.Wrapper):
         return self.env.action_masks()
 
 
-def test_a_few_hundred_meta_steps_on_the_surrogate_favour_what_it_pays():
+class ZeroReward(NegatedReward):
+    """Test double of the outcome: every step pays 0."""
+
+    def step(self, action):
+        obs, _, terminated, truncated, info = self.env.step(action)
+        return obs, 0.0, terminated, truncated, info
+
+
+SEARCHES = range(2000, 2100)  # _random_steps' seeds
+
+
+@pytest.fixture(scope="module")
+def random_steps():
+    return _random_steps(len(SEARCHES))
+
+
+@pytest.fixture(scope="module")
+def short_trainings(tmp_path_factory):
+    """Searchers trained for 384 meta-steps with ``SHORT_TRAINING``, training seeds 0-2,
+    each with the file it was saved to."""
+    from agents.learned_policy import SHORT_TRAINING, train_on_surrogate
+
+    folder, trained = tmp_path_factory.mktemp("short_trainings"), []
+    for seed in (0, 1, 2):
+        model = train_on_surrogate(["cartpole-swingup"], 16, 384, seed, **SHORT_TRAINING)
+        model.save(folder / f"searcher{seed}.zip")
+        trained.append((model, folder / f"searcher{seed}.zip"))
+    return trained
+
+
+def test_a_few_hundred_meta_steps_on_the_surrogate_favour_what_it_pays(random_steps,
+                                                                       short_trainings):
     """384 meta-steps on the surrogate's own reward (``SHORT_TRAINING``) move the searcher
     toward the operators whose steps gain most, and the same training on the negated reward
     moves it away from them.
@@ -187,35 +216,70 @@ def test_a_few_hundred_meta_steps_on_the_surrogate_favour_what_it_pays():
     init and different thought gain more than the average step, the others less
     (``benchmarks/learned_searcher.py`` prints it). Their probability is read from the
     policy on those searches' trees, so no action draws add noise. Measured (uniform
-    choice: 0.244): 0.296, 0.283 and 0.377 for training seeds 0-2, 0.259-0.348 for seeds
-    3-7; negated, 0.136. The shipped settings gave 0.221-0.440 for seeds 3-7, one below
-    uniform. The score this buys is small: over 400 searches such trainings gained
-    -0.001 to +0.012 over random, 7 of 8 seeds above it (README), too little for a test of
-    this size to read, which is why the test reads the policy."""
+    choice: 0.244): 0.277, 0.318 and 0.456 for training seeds 0-2, 0.333-0.465 for seeds
+    3-7; negated, 0.193 (0.077-0.250 for seeds 0-7)."""
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from agents.learned_policy import SHORT_TRAINING, learner, train_on_surrogate
+    from agents.learned_policy import SHORT_TRAINING, learner
     from rf_gym.operators import OPERATORS
     from rf_gym.rl import surrogate_env
 
-    steps = _random_steps(100)
-    t, op, gain = (np.array(column) for column in list(zip(*steps, strict=True))[1:])
+    t, op, gain = (np.array(column) for column in list(zip(*random_steps, strict=True))[1:])
     relative = gain - np.array([gain[t == i].mean() for i in range(16)])[t]
     by_operator = {o.name: relative[op == o.index].mean() for o in OPERATORS}
     top_two = sorted(by_operator, key=by_operator.get)[-2:]
     assert set(top_two) == {"init", "different_thought"}, by_operator
     paid = {o.index for o in OPERATORS if o.name in top_two}
-    trees, masses = [s[0] for s in steps], []
-    for seed in (0, 1, 2):
-        model = train_on_surrogate(["cartpole-swingup"], 16, 384, seed, **SHORT_TRAINING)
+    trees, masses = [s[0] for s in random_steps], []
+    for seed, (model, _) in enumerate(short_trainings):
         learned, chance = _mass_on(model.policy, trees, paid)
         masses.append(learned)
         assert learned > chance, (seed, learned, chance)
-    assert np.mean(masses) > 1.15 * chance, (masses, chance)
+    assert np.mean(masses) > 1.25 * chance, (masses, chance)
     negated = learner(DummyVecEnv([lambda: NegatedReward(surrogate_env("cartpole-swingup", 16))]),
                       16, 0, **SHORT_TRAINING)
     negated.learn(total_timesteps=384)
     assert _mass_on(negated.policy, trees, paid)[0] < 0.9 * chance
+
+
+def test_a_few_hundred_meta_steps_on_the_surrogate_beat_random(random_steps, short_trainings):
+    """The three 384-step searchers, each searching the same 100 seeds as the random agent
+    (budget 16, the surrogate's noise-free estimate of the best node), beat it together.
+    Measured: +0.010, +0.004 and +0.017 for training seeds 0-2 (random 0.120), +0.011 in
+    all, 3.7 times the standard error of the 300 paired differences (0.003). Across
+    training seeds the margin is thinner than that: over the benchmark's 400 searches,
+    seeds 0-7 gained -0.003 to +0.017, +0.008 +- 0.003 on average (README, session 11)."""
+    from rf_gym.rl import best_estimates
+
+    random = np.array([s[3] for s in random_steps]).reshape(len(SEARCHES), 16).sum(1)
+    diffs = np.stack([np.array(best_estimates(agents.make("learned", path=path),
+                                              "cartpole-swingup", 16, SEARCHES)) - random
+                      for _, path in short_trainings])
+    assert diffs.mean() > 0, (diffs.mean(1), diffs.std() / np.sqrt(diffs.size), random.mean())
+
+
+@pytest.mark.parametrize("zero_value_head", [True, False])
+def test_on_a_zero_reward_a_short_training_moves_the_policy_only_from_its_value_noise(
+        zero_value_head):
+    """With every meta-step paying 0, only the value head's initial outputs can make the
+    advantages differ from 0. ``SHORT_TRAINING`` starts that head at zero, and 384
+    meta-steps leave the policy's parameters exactly as they started; with PyTorch's
+    initialisation the same training moves them (by up to 0.04 in the probability of init
+    and different thought, README)."""
+    import torch
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.learned_policy import SHORT_TRAINING, learner
+    from rf_gym.rl import surrogate_env
+
+    settings = {**SHORT_TRAINING, "policy_kwargs": dict(zero_value_head=zero_value_head)}
+    model = learner(DummyVecEnv([lambda: ZeroReward(surrogate_env("cartpole-swingup", 16))]),
+                    16, 0, **settings)
+    before = {k: v.clone() for k, v in model.policy.action_net.state_dict().items()}
+    model.learn(total_timesteps=384)
+    after = model.policy.action_net.state_dict()
+    unchanged = all(torch.equal(before[k], after[k]) for k in before)
+    assert unchanged == zero_value_head
 
 
 def test_the_packaged_searcher_acts_on_any_budget(fake_executor):
