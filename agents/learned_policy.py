@@ -132,12 +132,14 @@ class TreePolicy(MaskableActorCriticPolicy):
     Use as ``MaskablePPO(TreePolicy, env)`` on a :class:`rf_gym.rl.FlatActions` env.
 
     ``zero_value_head=True`` starts the value head's output layer at zero, so the value of
-    every tree starts at 0. A meta-step's reward is a few thousandths (the gain in the best
-    node's estimate; most steps gain nothing), while PyTorch's default initialisation makes
-    the head's first outputs tenths. With SB3's normalised advantages, that initial noise
-    (and not the rewards) then steers the first updates: trained on a zero reward for 384
-    meta-steps, the policy drifted by up to 0.04 in the probability it put on one pair of
-    operators, and at zero it does not move at all (README, session 11)."""
+    every tree starts at 0. A meta-step's reward is the gain in the best node's estimate:
+    after a search's first step it averages 0.0009 and varies by about 0.02 (most steps gain
+    nothing). With PyTorch's default initialisation the untrained head's outputs vary from
+    tree to tree by 0.02-0.04, so the first advantages are as much that noise as the
+    rewards, and SB3's advantage normalisation scales both alike. Trained on a zero reward
+    for 384 meta-steps, the policy then drifted by up to 0.04 in the probability it put on
+    one pair of operators; with the zero head it does not move at all (README, session
+    11)."""
 
     def __init__(self, observation_space: spaces.Dict, action_space: spaces.Discrete,
                  lr_schedule, zero_value_head: bool = False, **kwargs) -> None:
