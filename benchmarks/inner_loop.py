@@ -26,6 +26,7 @@ core, unless ``--physics-threads`` says otherwise), per task:
    collection with the torch-ops one.
 
 Usage: python benchmarks/inner_loop.py [--seeds 5] [--quick] [--device cpu] [--physics-threads 1]
+       [--copies 64]
 The last line is one JSON object with the ratios per task.
 """
 
@@ -191,12 +192,16 @@ def compile_costs(task: str, cfg: PPOConfig, device: str) -> dict[str, float]:
     return {"eager_s": eager, "compiled_first_s": first, "compiled_reused_s": second}
 
 
-def bench(task: str, seeds: list[int], quick: bool, device: str, threads: int = 1) -> dict:
+def bench(task: str, seeds: list[int], quick: bool, device: str, threads: int = 1,
+          copies: int | None = None) -> dict:
     cfg = PPOConfig(physics_threads=threads)
-    out: dict = {"task": task, "copies": cfg.num_envs, "physics_threads": threads}
+    # the collection figures' copies (the trainings keep the default's), >= 16 steps a batch
+    cc = cfg if copies is None else dataclasses.replace(
+        cfg, num_envs=copies, frames_per_batch=max(cfg.frames_per_batch, 16 * copies))
+    out: dict = {"task": task, "copies": cc.num_envs, "physics_threads": threads}
     out["raw_fps"] = raw_fps(task)
-    trials = [(physics_fps(task, cfg.num_envs, threads=threads), collect_fps(task, cfg, device),
-               collector_fps(task, cfg), collect_fps(task, cfg, device, numpy=False))
+    trials = [(physics_fps(task, cc.num_envs, threads=threads), collect_fps(task, cc, device),
+               collector_fps(task, cc), collect_fps(task, cc, device, numpy=False))
               for _ in range(1 if quick else 3)]
     # interleaved, so that the machine's drift hits all four alike; medians
     (out["physics_fps"], out["collect_fps"], out["collector_fps"],
@@ -273,17 +278,23 @@ def main() -> None:
     parser.add_argument("--physics-threads", type=int, default=1,
                         help="threads of the batched physics in the physics-alone figure and "
                              "in the default-settings trainings (SB3-matched ones keep 1)")
+    parser.add_argument("--copies", type=int, default=None,
+                        help="copies of the collection figures (physics alone, collection, "
+                             "TorchRL's Collector; default: the PPO default's 64); the "
+                             "trainings keep the default")
     parser.add_argument("--quick", action="store_true",
                         help="one seed, shorter runs, SB3's time to target on cartpole-swingup "
                              "only, no compile study (under 10 minutes)")
     args = parser.parse_args()
     if args.physics_threads < 1:
         parser.error(f"--physics-threads must be >= 1, got {args.physics_threads}")
+    if args.copies is not None and args.copies < 1:
+        parser.error(f"--copies must be >= 1, got {args.copies}")
     torch.set_num_threads(1)
     seeds = [0] if args.quick else list(range(args.seeds))
     results = {}
     for task in args.tasks:
-        r = bench(task, seeds, args.quick, args.device, args.physics_threads)
+        r = bench(task, seeds, args.quick, args.device, args.physics_threads, args.copies)
         results[task] = r["ratios"]
         print(json.dumps(r, default=float), flush=True)
     print(json.dumps(results, default=float))

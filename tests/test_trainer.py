@@ -142,6 +142,37 @@ def test_training_on_either_simulator_backend_is_the_same(task):
     assert runs[0].curves == runs[1].curves
 
 
+def test_a_collection_holds_numpy_blas_to_one_thread_and_gives_it_back():
+    """OpenBLAS's idle threads spin on the cores a batched simulator's own threads step on,
+    so while a collection runs, numpy's BLAS is held to one thread (the sampler's matrices
+    gain nothing from more); after it, the process has its threads back."""
+    from threadpoolctl import threadpool_info
+
+    from rf_gym.training.ppo import make_actor_critic
+    from rf_gym.training.sampler import GaussianSampler
+    from rf_gym.training.trainer import training_rollout
+
+    def blas_threads() -> list[int]:
+        return [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
+
+    before = blas_threads()
+    assert before, "numpy's BLAS was not found"
+    spec = envs.make_task("cartpole-swingup")
+    rollout = training_rollout(spec, "native", SMALL, seed=0)
+    actor, _ = make_actor_critic(spec.observation_dim, spec.action_dim, SMALL,
+                                 torch.device("cpu"))
+    sampler, seen = GaussianSampler(actor), []
+
+    def recording(obs):
+        seen.append(blas_threads())
+        return sampler(obs)
+
+    rollout.collect(recording, 4)
+    rollout.close()
+    assert seen == [[1] * len(before)] * 4
+    assert blas_threads() == before
+
+
 @pytest.mark.parametrize("numpy", [True, False], ids=["numpy", "torch"])
 @pytest.mark.parametrize("activation", ["tanh", "relu", "elu"])
 def test_collection_sampler_draws_what_the_actor_draws(activation, numpy):

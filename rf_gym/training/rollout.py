@@ -15,6 +15,7 @@ and component returns are logged.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable
 
@@ -22,6 +23,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
+from threadpoolctl import ThreadpoolController
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from envs import TaskSpec, make_simulator
@@ -29,6 +31,16 @@ from rf_gym.training.limits import DEFAULT_LIMITS, TrainingLimits
 from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler
 
 Sampler = Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
+
+
+@functools.cache
+def _blas():
+    """numpy's BLAS libraries, found once per process. A collection holds them to one thread:
+    the sampler's matrices are too small to gain from more, and OpenBLAS's idle threads spin
+    on the cores a batched simulator's own threads step on (cheetah-run, 512 copies on two
+    physics threads: 92.7k frames/s with them, 139.5k without; README, session 11)."""
+    return ThreadpoolController().select(user_api="blas")
+
 RewardFn = Callable[[dict[str, torch.Tensor], torch.Tensor], tuple[torch.Tensor, dict]]
 REWARD_SOURCES = ("native", "sparse")
 
@@ -108,7 +120,8 @@ class Rollout:
         buf = _Buffer(b, steps, self.spec, len(self.component_names), dev)
         episodes = Episodes()
         diverged_before = self.sim.diverged_episodes
-        with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM), \
+                _blas().limit(limits=1):
             for t in range(steps):
                 obs = torch.from_numpy(self.obs).to(dev)
                 action, log_prob = sample(obs)
