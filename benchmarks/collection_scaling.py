@@ -20,7 +20,6 @@ The last line is one JSON object.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 
@@ -29,18 +28,9 @@ import torch
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
-from inner_loop import collect_fps, physics_fps, raw_fps  # noqa: E402
+from inner_loop import at_copies, collect_fps, physics_fps, raw_fps  # noqa: E402
 
 from envs import dm_control_tasks  # noqa: E402
-from rf_gym.training import PPOConfig  # noqa: E402
-
-
-def settings(copies: int, threads: int) -> PPOConfig:
-    """The default PPO settings at ``copies`` and ``threads``, with at least 16 steps of
-    every copy per batch (the default: 4,096 frames, 64 steps of 64 copies)."""
-    default = PPOConfig()
-    return dataclasses.replace(default, num_envs=copies, physics_threads=threads,
-                               frames_per_batch=max(default.frames_per_batch, 16 * copies))
 
 
 def scaling(task: str, copies: list[int], threads: list[int], rounds: int,
@@ -50,7 +40,7 @@ def scaling(task: str, copies: list[int], threads: list[int], rounds: int,
         raws.append(raw_fps(task))
         for (n, t), cell in cells.items():
             cell["physics"].append(physics_fps(task, n, threads=t))
-            cell["collect"].append(collect_fps(task, settings(n, t), "cpu", frames=frames))
+            cell["collect"].append(collect_fps(task, at_copies(n, t), "cpu", frames=frames))
     raw = float(np.median(raws))
     rows = []
     for (n, t), cell in cells.items():

@@ -63,6 +63,14 @@ MATCHED = PPOConfig(num_envs=8, frames_per_batch=2048, epochs=10, minibatch_size
 """SB3's PPO defaults, but for 8 envs."""
 
 
+def at_copies(copies: int, threads: int = 1) -> PPOConfig:
+    """The default PPO settings at ``copies`` and ``threads``, with at least 16 steps of
+    every copy per batch (the default: 4,096 frames, 64 steps of 64 copies)."""
+    default = PPOConfig()
+    return dataclasses.replace(default, num_envs=copies, physics_threads=threads,
+                               frames_per_batch=max(default.frames_per_batch, 16 * copies))
+
+
 def raw_fps(task: str, steps: int = 5000) -> float:
     """Plain dm-control ``env.step`` with random actions (``physics_backends``' reference)."""
     return dm_control_rate(task, steps)
@@ -195,9 +203,7 @@ def compile_costs(task: str, cfg: PPOConfig, device: str) -> dict[str, float]:
 def bench(task: str, seeds: list[int], quick: bool, device: str, threads: int = 1,
           copies: int | None = None) -> dict:
     cfg = PPOConfig(physics_threads=threads)
-    # the collection figures' copies (the trainings keep the default's), >= 16 steps a batch
-    cc = cfg if copies is None else dataclasses.replace(
-        cfg, num_envs=copies, frames_per_batch=max(cfg.frames_per_batch, 16 * copies))
+    cc = cfg if copies is None else at_copies(copies, threads)  # the collection figures
     out: dict = {"task": task, "copies": cc.num_envs, "physics_threads": threads}
     out["raw_fps"] = raw_fps(task)
     trials = [(physics_fps(task, cc.num_envs, threads=threads), collect_fps(task, cc, device),
