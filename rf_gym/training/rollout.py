@@ -32,6 +32,9 @@ from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler
 
 Sampler = Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
 
+RewardFn = Callable[[dict[str, torch.Tensor], torch.Tensor], tuple[torch.Tensor, dict]]
+REWARD_SOURCES = ("native", "sparse")
+
 
 @functools.cache
 def _blas():
@@ -40,9 +43,6 @@ def _blas():
     on the cores a batched simulator's own threads step on (cheetah-run, 512 copies on two
     physics threads: 92.7k frames/s with them, 139.5k without; README, session 11)."""
     return ThreadpoolController().select(user_api="blas")
-
-RewardFn = Callable[[dict[str, torch.Tensor], torch.Tensor], tuple[torch.Tensor, dict]]
-REWARD_SOURCES = ("native", "sparse")
 
 
 @dataclasses.dataclass
