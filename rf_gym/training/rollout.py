@@ -31,7 +31,6 @@ from rf_gym.training.limits import DEFAULT_LIMITS, TrainingLimits
 from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler
 
 Sampler = Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
-
 RewardFn = Callable[[dict[str, torch.Tensor], torch.Tensor], tuple[torch.Tensor, dict]]
 REWARD_SOURCES = ("native", "sparse")
 
