@@ -141,7 +141,7 @@ def collector_fps(task: str, cfg: PPOConfig, frames: int = 32768) -> float:
     from torchrl.collectors import Collector
 
     spec = envs.make_task(task)
-    env = BatchedTaskEnv(spec, cfg.num_envs)
+    env = BatchedTaskEnv(spec, cfg.num_envs, threads=cfg.physics_threads)
     actor, _ = make_actor_critic(spec.observation_dim, spec.action_dim, cfg, torch.device("cpu"))
     collector = Collector(env, actor, frames_per_batch=cfg.frames_per_batch,
                           total_frames=frames + cfg.frames_per_batch,

@@ -34,6 +34,7 @@ class BatchedTaskEnv(EnvBase):
             components)`` such as a :class:`~rf_gym.reward.RewardProgram`.
         component_names: Names of the reward components to log, in order.
         seed: Starts the seed stream every reset of every copy draws from.
+        threads: Threads of a batched simulator.
 
     ``episode_stats`` columns: task score so far, episode length, designed return, then each
     component's return, in ``component_names`` order.
@@ -46,6 +47,7 @@ class BatchedTaskEnv(EnvBase):
         reward: str | RewardFn = "native",
         component_names: tuple[str, ...] = (),
         seed: int = 0,
+        threads: int = 1,
     ) -> None:
         super().__init__(batch_size=torch.Size([num_envs]), device="cpu")
         if isinstance(reward, str) and reward not in REWARD_SOURCES:
@@ -54,7 +56,7 @@ class BatchedTaskEnv(EnvBase):
         self.num_envs = num_envs
         self.reward_source = reward
         self.component_names = tuple(component_names)
-        self.simulator = make_simulator(task, num_envs)
+        self.simulator = make_simulator(task, num_envs, threads=threads)
         self._seed_sequence = np.random.SeedSequence(seed)
         self._episode = np.zeros((num_envs, 3 + len(self.component_names)), dtype=np.float64)
         self._last_obs = np.zeros((num_envs, task.observation_dim), dtype=np.float32)
