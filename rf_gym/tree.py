@@ -194,9 +194,10 @@ class SearchTree:
             raise FileNotFoundError(f"no search tree at {path}")
         db = sqlite3.connect(path)
         try:
-            table = "settings" if _has_table(db, "settings") else "meta"  # "meta": older runs
+            # "meta": older runs; neither, or no nodes table: a run stopped as it started
+            table = next((t for t in ("settings", "meta") if _has_table(db, t)), None)
             settings, rows = {}, []
-            if _has_table(db, table) and _has_table(db, "nodes"):
+            if table is not None and _has_table(db, "nodes"):
                 settings = {k: json.loads(v)
                             for k, v in db.execute(f"SELECT key, value FROM {table}")}
                 rows = db.execute("SELECT json FROM nodes ORDER BY id").fetchall()
