@@ -61,9 +61,16 @@ def _mutates_a_best_node(obs: dict, action: dict) -> bool:
         and scored[node] >= scored.max()
 
 
-class PaysForMutatingTheBest(gym.Wrapper):
-    """Test double of the outcome: a step pays 1 when it mutates a best-scored node, else 0
-    (the env, its designer, sandbox and surrogate run as they are)."""
+class RewardDouble(gym.Wrapper):
+    """Base of the test doubles of the outcome: the env, its designer, sandbox, surrogate and
+    action mask run as they are; a subclass replaces the reward."""
+
+    def action_masks(self) -> np.ndarray:
+        return self.env.action_masks()
+
+
+class PaysForMutatingTheBest(RewardDouble):
+    """Test double of the outcome: a step pays 1 when it mutates a best-scored node, else 0."""
 
     def reset(self, **kwargs):
         self.obs, info = self.env.reset(**kwargs)
@@ -74,9 +81,6 @@ class PaysForMutatingTheBest(gym.Wrapper):
         paid = float(_mutates_a_best_node(self.obs, raw))
         self.obs, _, terminated, truncated, info = self.env.step(action)
         return self.obs, paid, terminated, truncated, info
-
-    def action_masks(self) -> np.ndarray:
-        return self.env.action_masks()
 
 
 def _share_mutating_the_best(agent: agents.Agent, episodes: int = 8) -> float:
@@ -165,18 +169,15 @@ def _mass_on(policy, observations, operators) -> tuple[float, float]:
     return float((probs * paid).sum(1).mean()), float(chance.mean())
 
 
-class NegatedReward(gym.Wrapper):
+class NegatedReward(RewardDouble):
     """Test double of the outcome: the surrogate's gain with its sign turned."""
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         return obs, -reward, terminated, truncated, info
 
-    def action_masks(self) -> np.ndarray:
-        return self.env.action_masks()
 
-
-class ZeroReward(NegatedReward):
+class ZeroReward(RewardDouble):
     """Test double of the outcome: every step pays 0."""
 
     def step(self, action):
