@@ -8,11 +8,11 @@ policy sampler, simulator, native reward, observation normalizer and reward scal
 dm-control ``env.step`` (``raw_fps``), all measured in this run, in ``--rounds`` alternating
 rounds; the figures are the rounds' medians, and the ratios are of those medians.
 
-    python benchmarks/collection_scaling.py                       # ~5 min, cheetah-run
+    python benchmarks/collection_scaling.py                       # ~2 min, cheetah-run
     python benchmarks/collection_scaling.py --tasks cartpole-swingup cheetah-run walker-walk
     python benchmarks/collection_scaling.py --quick               # ~15 s
 
-The README's session-11 table is the second command (17 min).
+The README's session-11 table is the second command with ``--copies 64 256`` (under 5 min).
 
 The last line is one JSON object.
 """
