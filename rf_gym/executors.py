@@ -111,10 +111,14 @@ def run_job(job: TrainJob) -> TrainingResult:
             return failed_result(job, f"reward code rejected: {exc}", failure="reward_code")
         if job.components:
             reward.component_names = tuple(job.components)
-    return train(task, reward, frames=job.frames, seed=job.seed, config=job.config,
-                 device=job.device, limits=job.limits,
-                 checkpoint_frames=job.checkpoint_frames, prune_below=job.prune_below,
-                 progress=lambda frames, score: report_progress(job.job_id, frames, score))
+    try:
+        return train(task, reward, frames=job.frames, seed=job.seed, config=job.config,
+                     device=job.device, limits=job.limits,
+                     checkpoint_frames=job.checkpoint_frames, prune_below=job.prune_below,
+                     progress=lambda frames, score: report_progress(job.job_id, frames, score))
+    finally:
+        if hasattr(reward, "close"):  # the candidate's objects go now, not at some later GC
+            reward.close()
 
 
 def failed_result(job: TrainJob, error: str, wall_time: float = 0.0,

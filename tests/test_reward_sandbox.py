@@ -106,7 +106,7 @@ def test_guards_refuse_direct_use():
         lambda: guarded_getattr(torch_ns, "load"),
         lambda: guarded_getattr(torch.zeros(2), "numpy"),
         lambda: guarded_getattr(torch.zeros(2), "__class__"),
-        lambda: guarded_getattr("{}", "format"),
+        lambda: guarded_getattr("{}", "format_map"),
         lambda: guarded_getattr(str, "format_map"),
         lambda: guarded_import("os"),
         lambda: guarded_import("torch", level=1),
@@ -154,8 +154,8 @@ def _parses(code: str) -> bool:
 
 @pytest.mark.parametrize("line", [
     "def f(x: int):\n    return x", "def f(x) -> int:\n    return x", "y: int = 1", "y: int",
-    "class A:\n    pass", "from __future__ import annotations", "from math import *",
-    "t = [1]\nt[0] += 1"])
+    "try:\n    pass\nexcept:\n    pass", "from __future__ import annotations",
+    "from math import *", "t = [1]\nt[0] += 1", "c = a @ b"])
 def test_the_survey_sends_every_construct_prepare_handles_through_it(line):
     assert compiler._survey(ast.parse(line))[1]
     assert not compiler._survey(ast.parse("t = 1\nt += 1\nfrom math import exp"))[1]

@@ -80,7 +80,7 @@ def test_reward_slow_only_at_training_batch_size_is_stopped_by_its_time_share():
     assert time.perf_counter() - start < 30  # 100k frames of it would take many minutes
 
 
-def test_one_slow_call_is_a_timeout():
+def test_one_slow_call_is_interrupted_at_its_line():
     slow = reward(UPRIGHT, "total = upright * 0.0",
                   "for j in range(20000):",
                   "    total = total + upright * 0.0",
@@ -88,8 +88,24 @@ def test_one_slow_call_is_a_timeout():
     program = compile_reward(slow, envs.make_task(TASK))
     result = train(TASK, program, frames=4096, seed=0, config=SMALL,
                    limits=TrainingLimits(call_s=0.01))
-    assert not result.ok and "one call of compute_reward took" in result.error
-    assert "(limit 0.01 s per call)" in result.error
+    assert not result.ok and result.failure == "reward_runtime"
+    assert "one call of compute_reward ran past its limit of 0.01 s" in result.error
+    assert "line 7: total = total + upright * 0.0" in result.error
+
+
+def test_a_construct_the_loop_budget_does_not_count_is_interrupted_too():
+    """sorted(key=...) calls candidate code a million times without a loop: only the
+    per-call deadline stops it, mid-call."""
+    slow = reward(UPRIGHT, "n = 10 ** 6 if upright.shape[0] > 8 else 1",
+                  "keys = sorted(range(n), key=lambda i: math.sin(i) * math.cos(i) * i)",
+                  "return upright, {}")
+    program = compile_reward(slow, envs.make_task(TASK))
+    cfg = PPOConfig(num_envs=16, frames_per_batch=512, minibatch_size=256, epochs=1)
+    start = time.perf_counter()
+    result = train(TASK, program, frames=4096, seed=0, config=cfg,
+                   limits=TrainingLimits(call_s=0.05))
+    assert not result.ok and "ran past its limit of 0.05 s" in result.error, result.error
+    assert time.perf_counter() - start < 10
 
 
 def test_training_past_its_time_limit_stops_itself():

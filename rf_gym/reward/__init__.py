@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from rf_gym.reward.errors import KINDS, RewardCodeError
 from rf_gym.reward.guards import LOOP_BUDGET
+from rf_gym.reward.isolation import reset_torch_state
 from rf_gym.reward.limits import MAX_ELEMENTS
 from rf_gym.reward.sandbox import RewardProgram, compile_reward, start_compile
 from rf_gym.reward.smoke import sample_inputs
@@ -21,6 +22,7 @@ __all__ = [
     "RewardCodeError",
     "RewardProgram",
     "compile_reward",
+    "reset_torch_state",
     "sample_inputs",
     "start_compile",
 ]

@@ -5,14 +5,21 @@ Three passes over the syntax tree, all before anything runs:
 1. :class:`_Prepare` strips type hints (they are never needed to run, and evaluating them
    would need ``typing`` internals), drops ``from __future__`` imports, spells out
    ``from <sandboxed module> import *``, rewrites augmented assignment to an item or slice
-   (``r[mask] += 1.0``, which RestrictedPython refuses) into Python's own three steps, and
-   refuses classes.
+   (``r[mask] += 1.0``, which RestrictedPython refuses) into Python's own three steps, turns
+   a bare ``except:`` into ``except Exception:`` (so no handler can swallow the sandbox's own
+   limits) and ``a @ b`` into a size-checked call.
 2. :class:`_StaticCheck` refuses imports other than torch/math/typing, attribute names that no
-   whitelist allows (``x.numpy``, ``torch.load``, ``'{}'.format``), attribute assignment and
-   unsafe builtins (``open``, ``globals``, ...), each with the line where it appears, even in
-   a branch the smoke test never reaches.
+   whitelist allows (``x.numpy``, ``torch.load``), attribute assignment outside a plain
+   class's methods, generators and coroutines (their suspended code would run later, outside
+   the call and its limits), classes with bases, keywords or decorators, and unsafe builtins
+   (``open``, ``globals``, ``hash``, ...), each with the line where it appears, even in a
+   branch the smoke test never reaches.
 3. RestrictedPython's transformer (subclassed by :class:`_Transformer` to count ``while`` passes)
    rewrites attribute, item and iteration access into calls of the guards in ``guards.py``.
+
+Whatever Python raises while checking (a ``RecursionError`` on absurdly nested code, say) is a
+:class:`RewardCodeError`; code nested deeper than :data:`MAX_NESTING` is refused, with its
+line, before any recursive pass sees it.
 """
 
 from __future__ import annotations
@@ -34,6 +41,8 @@ from rf_gym.reward.guards import (
 from rf_gym.reward.safe_torch import MODULES, SafeModule
 
 MAX_CODE_CHARS = 100_000
+MAX_NESTING = 100
+"""Deepest nesting of syntax-tree nodes accepted (the LLM-written corpus reaches 11)."""
 
 
 def compile_candidate(code: str) -> types.CodeType:
@@ -51,6 +60,17 @@ def compile_candidate(code: str) -> types.CodeType:
     """
     lines = code.splitlines()
     tree = _parse(code, lines)
+    try:
+        return _check_and_compile(tree, lines)
+    except RewardCodeError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - whatever Python raises is the code's fault
+        raise RewardCodeError(
+            "syntax", f"cannot compile the code ({type(exc).__name__}: {exc})"[:600]) from None
+
+
+def _check_and_compile(tree: ast.Module, lines: list[str]) -> types.CodeType:
+    _check_nesting(tree, lines)
     bound, needs_prepare = _survey(tree)
     if needs_prepare:  # most code has nothing to prepare: skip that pass
         prepare = _Prepare(lines)
@@ -58,11 +78,23 @@ def compile_candidate(code: str) -> types.CodeType:
         if prepare.new_nodes:
             tree = ast.fix_missing_locations(tree)
         bound = _bound_names(tree)
-    _StaticCheck(lines, bound).run(tree)
+    _StaticCheck(lines, bound, _class_attributes(tree)).run(tree)
     result = compile_restricted_exec(tree, FILENAME, policy=_Transformer)
     if result.errors:
         raise _restriction_error(result.errors[0], lines)
     return result.code
+
+
+def _check_nesting(tree: ast.Module, lines: list[str]) -> None:
+    """Refuses code nested deeper than :data:`MAX_NESTING` (an iterative walk: the later
+    passes recurse, and would fail with a bare ``RecursionError``)."""
+    stack = [(tree, 1)]
+    while stack:
+        node, depth = stack.pop()
+        if depth > MAX_NESTING:
+            raise _refuse(node, f"the code is nested more than {MAX_NESTING} levels deep",
+                          lines, kind="syntax")
+        stack.extend((child, depth + 1) for child in ast.iter_child_nodes(node))
 
 
 def _parse(code: str, lines: list[str]) -> ast.Module:
@@ -87,14 +119,15 @@ def _restriction_error(message: str, lines: list[str]) -> RewardCodeError:
     return RewardCodeError("forbidden", match.group(2), lineno, line_text(lines, lineno))
 
 
-def _refuse(node: ast.AST, detail: str, lines: list[str]) -> RewardCodeError:
+def _refuse(node: ast.AST, detail: str, lines: list[str], kind: str = "forbidden"
+            ) -> RewardCodeError:
     lineno = getattr(node, "lineno", None)
-    return RewardCodeError("forbidden", detail, lineno, line_text(lines, lineno))
+    return RewardCodeError(kind, detail, lineno, line_text(lines, lineno))
 
 
 class _Prepare(ast.NodeTransformer):
     """Strips hints and ``__future__`` imports, expands star imports of sandboxed modules,
-    rewrites item augmented assignment; refuses class definitions."""
+    rewrites item augmented assignment, bare ``except:`` and ``@``."""
 
     def __init__(self, lines: list[str]) -> None:
         self.lines = lines
@@ -155,8 +188,22 @@ class _Prepare(ast.NodeTransformer):
         ]
         return [ast.copy_location(step, node) for step in steps]
 
-    def visit_ClassDef(self, node: ast.ClassDef) -> ast.AST:
-        raise _refuse(node, "class definitions are not allowed in reward code", self.lines)
+    def visit_ExceptHandler(self, node: ast.ExceptHandler) -> ast.AST:
+        """A bare ``except:`` catches ``Exception`` only: the sandbox's own limits are
+        ``BaseException``s, and no handler may swallow them."""
+        if node.type is None:
+            self.new_nodes = True
+            node.type = ast.copy_location(ast.Name("Exception", ast.Load()), node)
+        return self.generic_visit(node)
+
+    def visit_BinOp(self, node: ast.BinOp) -> ast.AST:
+        """``a @ b`` as ``_matmul_(a, b)``, which checks the result's size first."""
+        self.generic_visit(node)
+        if not isinstance(node.op, ast.MatMult):
+            return node
+        self.new_nodes = True
+        call = ast.Call(ast.Name("_matmul_", ast.Load()), [node.left, node.right], [])
+        return ast.copy_location(call, node)
 
 
 def _index_value(index: ast.expr) -> ast.expr:
@@ -173,10 +220,49 @@ def _index_value(index: ast.expr) -> ast.expr:
 class _StaticCheck(ast.NodeVisitor):
     """Refuses imports, attributes and builtins outside the sandbox, with their lines."""
 
-    def __init__(self, lines: list[str], bound: set[str]) -> None:
+    def __init__(self, lines: list[str], bound: set[str], class_attributes: set[str]) -> None:
         self.lines = lines
-        self.aliases: dict[str, SafeModule] = {}
+        # torch and math are in scope without an import (make_globals)
+        self.aliases: dict[str, SafeModule] = {
+            name: MODULES[name] for name in ("torch", "math") if name not in bound}
         self.bound = bound  # the tree's _bound_names
+        self.class_attributes = class_attributes  # public names candidate classes define
+        self.selves: list[str | None] = []  # the instance parameter of each enclosing def
+
+    def visit_ClassDef(self, node: ast.ClassDef) -> None:
+        if node.bases or node.keywords or node.decorator_list:
+            raise _refuse(node, f"class {node.name}: reward-code classes are plain (no base "
+                          "classes, keywords or decorators)", self.lines)
+        for item in node.body:
+            if isinstance(item, ast.FunctionDef):
+                if item.decorator_list:
+                    raise _refuse(item, f"method {item.name} of class {node.name} may not "
+                                  "have decorators in reward code", self.lines)
+                args = item.args.posonlyargs + item.args.args
+                self.selves.append(args[0].arg if args else None)
+                self.generic_visit(item)
+                self.selves.pop()
+            elif isinstance(item, (ast.Assign, ast.Pass, ast.Expr)):
+                self.visit(item)
+            else:
+                raise _refuse(item, f"class {node.name} may hold only assignments and methods "
+                              "in reward code", self.lines)
+
+    def visit_FunctionDef(self, node: ast.FunctionDef) -> None:
+        self.selves.append(None)  # a nested def is no method: its attributes stay refused
+        self.generic_visit(node)
+        self.selves.pop()
+
+    def visit_Lambda(self, node: ast.Lambda) -> None:
+        self.visit_FunctionDef(node)  # type: ignore[arg-type]
+
+    def _refuse_suspending(self, node: ast.AST) -> None:
+        raise _refuse(node, "generators and coroutines (yield, await, async) are not allowed "
+                      "in reward code: their suspended code would run later, outside the call "
+                      "and its limits; build and return a list instead", self.lines)
+
+    visit_Yield = visit_YieldFrom = visit_Await = _refuse_suspending
+    visit_AsyncFunctionDef = visit_AsyncFor = visit_AsyncWith = _refuse_suspending
 
     def run(self, tree: ast.Module) -> None:
         """Checks the whole tree; raises the first problem found."""
@@ -203,15 +289,20 @@ class _StaticCheck(ast.NodeVisitor):
 
     def visit_Attribute(self, node: ast.Attribute) -> None:
         self.generic_visit(node)  # inner attributes first: `x.numpy().ctypes` names numpy
-        if not isinstance(node.ctx, ast.Load):
-            raise _refuse(node, f"assigning to attribute '{node.attr}' is not allowed", self.lines)
         if node.attr.startswith("_"):
             detail = f"attribute '{node.attr}' is not allowed (no names starting with '_')"
             raise _refuse(node, detail, self.lines)
+        if not isinstance(node.ctx, ast.Load):
+            method_self = self.selves[-1] if self.selves else None
+            if not (isinstance(node.value, ast.Name) and node.value.id == method_self):
+                raise _refuse(node, f"assigning to attribute '{node.attr}' is not allowed "
+                              "(only to self.<name> in a method of a class the code defines)",
+                              self.lines)
+            return
         owner = self._module_of(node.value)
         if owner is not None and node.attr not in owner.members:
             raise _refuse(node, owner.missing_message(node.attr), self.lines)
-        if node.attr not in ALLOWED_ATTRIBUTE_NAMES:
+        if node.attr not in ALLOWED_ATTRIBUTE_NAMES and node.attr not in self.class_attributes:
             raise _refuse(node, _attribute_refusal(node.attr), self.lines)
 
     def visit_Name(self, node: ast.Name) -> None:
@@ -239,6 +330,24 @@ def _attribute_refusal(attr: str) -> str:
     )
 
 
+def _class_attributes(tree: ast.Module) -> set[str]:
+    """Public names that classes in the code define: class-level assignments, methods, and
+    ``self.<name>`` assignments (what reading ``obj.<name>`` may then name)."""
+    names: set[str] = set()
+    for cls in ast.walk(tree):
+        if not isinstance(cls, ast.ClassDef):
+            continue
+        for node in ast.walk(cls):
+            if isinstance(node, ast.FunctionDef):
+                names.add(node.name)
+            elif isinstance(node, ast.Attribute) and not isinstance(node.ctx, ast.Load):
+                names.add(node.attr)
+        for item in cls.body:
+            if isinstance(item, ast.Assign):
+                names.update(t.id for t in item.targets if isinstance(t, ast.Name))
+    return {name for name in names if not name.startswith("_")}
+
+
 def _bound_names(tree: ast.Module) -> set[str]:
     """Names the candidate assigns, defines or takes as arguments (imports excluded)."""
     return _survey(tree)[0]
@@ -246,8 +355,8 @@ def _bound_names(tree: ast.Module) -> set[str]:
 
 def _survey(tree: ast.Module) -> tuple[set[str], bool]:
     """One walk: :func:`_bound_names`, and whether :class:`_Prepare` has anything to do
-    (annotations, a class, a ``__future__`` or star import, an item augmented
-    assignment)."""
+    (annotations, a ``__future__`` or star import, an item augmented assignment, a bare
+    ``except:``, a ``@``)."""
     bound: set[str] = set()
     prepare = False
     for node in ast.walk(tree):
@@ -261,8 +370,12 @@ def _survey(tree: ast.Module) -> tuple[set[str], bool]:
         elif kind is ast.FunctionDef or kind is ast.AsyncFunctionDef:
             bound.add(node.name)
             prepare = prepare or node.returns is not None
-        elif kind is ast.AnnAssign or kind is ast.ClassDef:
+        elif kind is ast.AnnAssign or kind is ast.ExceptHandler and node.type is None:
             prepare = True
+        elif kind is ast.BinOp:
+            prepare = prepare or type(node.op) is ast.MatMult
+        elif kind is ast.ClassDef:
+            bound.add(node.name)
         elif kind is ast.ImportFrom:
             prepare = prepare or node.module == "__future__" or any(
                 a.name == "*" for a in node.names)
@@ -287,7 +400,16 @@ class _Transformer(RestrictingNodeTransformer):
     ) -> None:
         if name is not None and name != "_print" and _PRIVATE_NAME.fullmatch(name):
             return
+        if name == "_matmul_":  # what _Prepare writes for `a @ b`
+            return
         super().check_name(node, name, allow_magic_methods)
+
+    def visit_ClassDef(self, node: ast.ClassDef) -> ast.AST:
+        """RestrictedPython's class node (built anew, at line 1) at the class's own line."""
+        new = super().visit_ClassDef(node)
+        for part in (new, *new.keywords, *ast.walk(new.keywords[0])):
+            ast.copy_location(part, node)
+        return new
 
     def visit_While(self, node: ast.While) -> ast.AST:
         node = super().visit_While(node)

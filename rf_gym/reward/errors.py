@@ -8,6 +8,7 @@ to the designer unchanged.
 
 from __future__ import annotations
 
+import dis
 import types
 
 # Filename the candidate code is compiled under; tracebacks are mapped back through it.
@@ -88,7 +89,24 @@ def candidate_lineno(tb: types.TracebackType | None) -> int | None:
     return lineno
 
 
+_RAISES = frozenset(dis.opmap[name] for name in ("RAISE_VARARGS", "RERAISE"))
+
+
+def raised_by_candidate(exc: BaseException) -> bool:
+    """Whether a ``raise`` statement of the candidate raised ``exc`` (not torch, nor Python
+    running out of memory): its deepest frame is candidate code, stopped at a raise."""
+    tb = exc.__traceback__
+    if tb is None:
+        return False
+    while tb.tb_next is not None:
+        tb = tb.tb_next
+    code = tb.tb_frame.f_code
+    return code.co_filename == FILENAME and code.co_code[tb.tb_lasti] in _RAISES
+
+
 def _is_out_of_memory(exc: BaseException) -> bool:
+    if raised_by_candidate(exc):
+        return False  # `raise MemoryError("...")` is the code's own error, not a limit
     if isinstance(exc, MemoryError):
         return True
     text = str(exc)

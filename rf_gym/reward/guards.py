@@ -11,8 +11,18 @@ write into ``_write_(obj)[key] = value``, every ``for`` and comprehension into
 * ``__import__`` hands out :class:`~rf_gym.reward.safe_torch.SafeModule` namespaces, never a
   real module.
 * ``_getiter_`` and the ``_tick_()`` call injected at the top of every ``while`` body count
-  loop iterations against a per-call :class:`LoopBudget`.
-* ``_write_`` allows item assignment into dicts, lists, tensors and the state view only.
+  loop iterations against a per-call :class:`LoopBudget`, and so do ``map``, ``filter``,
+  ``zip``, ``enumerate`` and ``reversed`` (Python-level stand-ins: nesting a million of them
+  ends in a ``RecursionError``, not in a C stack overflow). A set is iterated in sorted
+  order, so the order never depends on the process's string-hash seed.
+* ``_write_`` allows item assignment into dicts, lists, tensors and the state view, and
+  attribute assignment on instances of the plain classes reward code defines.
+
+The loop budget names the line of a runaway loop quickly; the bound that no construct
+bypasses (``sorted(key=...)``, recursion, a handler that catches the budget's error) is time:
+the per-call deadline (``isolation.call_deadline``) in a training, the alarm and CPU-time
+limit in the smoke test. Once the budget has run out it stays out for the rest of the call,
+and the call fails even if the code caught the error.
 """
 
 from __future__ import annotations
@@ -31,7 +41,10 @@ from RestrictedPython.Guards import (
     safe_builtins,
 )
 
+from rf_gym.reward.classes import CandidateClass, build_class, is_candidate_object
 from rf_gym.reward.errors import RewardCodeError
+from rf_gym.reward.formatting import safe_format
+from rf_gym.reward.products import guarded_matmul
 from rf_gym.reward.rotations import HELPERS
 from rf_gym.reward.safe_torch import (
     MODULES,
@@ -95,38 +108,70 @@ class LoopBudgetExceeded(BaseException):
 
 
 class LoopBudget:
-    """Counts loop iterations of one call of candidate code."""
+    """Counts loop iterations of one call of candidate code.
 
-    __slots__ = ("limit", "left")
+    Once it has run out, or been :meth:`trip`-ped by a deadline, every further count raises
+    again until :meth:`reset`, and :attr:`tripped` holds the error the call reports."""
+
+    __slots__ = ("limit", "left", "tripped")
 
     def __init__(self, limit: int = LOOP_BUDGET) -> None:
         self.limit = limit
         self.left = limit
+        self.tripped: RewardCodeError | None = None
 
     def reset(self) -> None:
         """Refills the budget (at the start of every call)."""
         self.left = self.limit
+        self.tripped = None
+
+    def trip(self, error: RewardCodeError | None = None) -> None:
+        """Ends the budget now: loops stop at their next count and the call fails."""
+        self.left = -1
+        self.tripped = self.tripped or error or self._exhausted()
 
     def tick(self) -> None:
         """Counts one pass of a ``while`` loop."""
         self.left -= 1
         if self.left < 0:
+            self.trip()
             raise LoopBudgetExceeded
 
     def iterate(self, iterable: Iterable[Any]) -> Iterator[Any]:
-        """Yields the items of ``iterable``, counting each."""
+        """Yields the items of ``iterable`` (a set's in sorted order), counting each."""
+        if type(iterable) in (set, frozenset):
+            iterable = sorted(iterable, key=_order_key)
         for item in iterable:
             self.left -= 1
             if self.left < 0:
+                self.trip()
                 raise LoopBudgetExceeded
             yield item
 
+    def builtins(self) -> dict[str, Callable[..., Any]]:
+        """``map``, ``filter``, ``zip``, ``enumerate`` and ``reversed``, counted."""
+        count = self.iterate
+        return {
+            "map": lambda fn, *its: (fn(*items) for items in count(zip(*its))),
+            "filter": lambda fn, it: (x for x in count(it) if (fn(x) if fn else x)),
+            "zip": lambda *its, strict=False: count(zip(*its, strict=strict)),
+            "enumerate": lambda it, start=0: count(enumerate(it, start)),
+            "reversed": lambda seq: count(reversed(seq)),
+        }
+
     def error(self) -> RewardCodeError:
-        """The error reported when the budget ran out."""
+        """The error the call reports: the deadline's, or the budget's."""
+        return self.tripped or self._exhausted()
+
+    def _exhausted(self) -> RewardCodeError:
         return RewardCodeError(
             "timeout",
             f"loops ran more than {self.limit:,} iterations in one call (an endless loop?)",
         )
+
+
+def _order_key(item: Any) -> tuple[str, str]:
+    return type(item).__name__, repr(item)
 
 
 def _words(text: str) -> frozenset[str]:
@@ -139,7 +184,7 @@ TYPE_ATTRIBUTES: dict[type, frozenset[str]] = {
     StateView: _words("get items keys values"),
     list: _words("append extend insert pop remove index count copy reverse sort clear"),
     tuple: _words("count index"),
-    str: _words("lower upper strip lstrip rstrip split join startswith endswith replace"),
+    str: _words("lower upper strip lstrip rstrip split join startswith endswith replace format"),
     int: _NUMBER,
     float: _NUMBER,
     bool: _NUMBER,
@@ -201,6 +246,10 @@ def guarded_getattr(obj: Any, name: str, *default: Any) -> Any:
         return functools.partial(checked, obj) if checked else getattr(obj, name)
     if type(obj) is SafeModule:
         return obj.lookup(name)
+    if is_candidate_object(obj):
+        return getattr(obj, name, *default)
+    if type(obj) is str and name == "format":
+        return functools.partial(safe_format, obj)
     if name not in _allowed(type(obj)):
         raise forbidden_attribute(obj, name)
     return getattr(obj, name, *default)
@@ -221,7 +270,12 @@ class _ItemWriter:
     __slots__ = ("_target",)
 
     def __init__(self, target: torch.Tensor) -> None:
-        self._target = target
+        object.__setattr__(self, "_target", target)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise RewardCodeError("forbidden", f"cannot assign attribute '{name}' of a tensor in "
+                              "reward code (only to self.<name> in a method of a class the "
+                              "code defines)")
 
     def __setitem__(self, key: Any, value: Any) -> None:
         self._target[key] = value
@@ -232,7 +286,7 @@ class _ItemWriter:
 
 def guarded_write(obj: Any) -> Any:
     """``_write_``: the target of an item assignment, if it may be written."""
-    if type(obj) in (dict, list, StateView):
+    if type(obj) in (dict, list, StateView) or is_candidate_object(obj):
         return obj
     if isinstance(obj, torch.Tensor):
         return _ItemWriter(obj)
@@ -254,7 +308,7 @@ _INPLACE_OPERATORS: dict[str, Callable[[Any, Any], Any]] = {
     "^=": operator.ixor,
     "&=": operator.iand,
     "//=": operator.ifloordiv,
-    "@=": operator.imatmul,
+    "@=": guarded_matmul,
 }
 
 
@@ -273,7 +327,11 @@ def guarded_import(
     """The ``__import__`` builtin: sandboxed ``torch``, ``math`` and ``typing`` only."""
     module = MODULES.get(name)
     if level or module is None:
-        raise RewardCodeError("forbidden", import_refusal(name))
+        # The static check refuses every other import statement, so this is torch's own
+        # code importing one of its modules from inside a call the candidate made.
+        internal = name.startswith("torch.")
+        raise RewardCodeError("forbidden", internal_import_refusal(name) if internal
+                              else import_refusal(name))
     for member in fromlist or ():
         if member not in module.members:
             raise RewardCodeError("forbidden", module.missing_message(member))
@@ -288,6 +346,15 @@ def import_refusal(name: str) -> str:
         "(quat_mul, quat_rotate_inverse, ...) from isaacgym.torch_utils or "
         "utils.torch_jit_utils"
     )
+
+
+def internal_import_refusal(name: str) -> str:
+    """Why a torch call that imports torch's module ``name`` is refused."""
+    if name.startswith(("torch.cuda", "torch.utils._device", "torch.mps", "torch.xpu")):
+        return ("this line needs another device (torch.device(...) as a context, or a GPU): "
+                "reward code runs on the CPU tensors it is given")
+    return (f"this line needs torch's internal module '{name}', which reward code cannot "
+            "reach; use elementwise math, reductions, shape and creation ops")
 
 
 class NullPrint:
@@ -323,7 +390,7 @@ def capped_range(*args: int) -> range:
 FORBIDDEN_BUILTINS = _words(
     "open eval exec compile globals locals vars dir type input breakpoint help exit quit "
     "memoryview bytearray bytes object super classmethod staticmethod property setattr "
-    "delattr iter id __import__ __build_class__"
+    "delattr iter id __import__ hash aiter anext"
 )
 _UNSAFE_EXCEPTIONS = _words("BaseException SystemExit KeyboardInterrupt GeneratorExit")
 
@@ -337,6 +404,9 @@ def _refuse_builtin(name: str) -> Callable[..., Any]:
 
 def forbidden_builtin_message(name: str) -> str:
     """Why the builtin ``name`` is refused."""
+    if name == "hash":
+        return ("'hash' is not available in reward code: a string's hash changes from one "
+                "process to the next, so the reward would too")
     return f"'{name}' is not available in reward code (no file, network or interpreter access)"
 
 
@@ -347,6 +417,7 @@ def _builtins() -> dict[str, Any]:
     table |= {name: getattr(builtins, name) for name in (plain + "frozenset next").split()}
     table |= {"range": capped_range, "getattr": guarded_getattr, "hasattr": guarded_hasattr}
     table["__import__"] = guarded_import
+    table["__build_class__"] = build_class
     return table
 
 
@@ -361,8 +432,11 @@ def make_globals(budget: LoopBudget) -> dict[str, Any]:
         "torch": MODULES["torch"],  # DESIGN §5: torch and math are in scope without imports
         "math": MODULES["math"],
         **HELPERS,  # quat_mul, quat_rotate_inverse, ... as Isaac Gym reward code calls them
+        "__metaclass__": CandidateClass,
         "_getattr_": guarded_getattr,
+        "_matmul_": guarded_matmul,
         "_getitem_": operator.getitem,
+        **budget.builtins(),
         "_getiter_": budget.iterate,
         "_tick_": budget.tick,
         "_write_": guarded_write,

@@ -54,10 +54,26 @@ def coerce_reward(value: Any, batch: int) -> torch.Tensor:
     return value.detach() if value.requires_grad else value
 
 
-def coerce_component(name: Any, value: Any, batch: int, device: torch.device) -> torch.Tensor:
-    """One component as a float32 tensor ``[batch]``; numbers and 0-d tensors broadcast."""
+MAX_COMPONENTS = 32
+"""Most components one call may return (they become curves and lines of the feedback)."""
+MAX_NAME_CHARS = 64
+"""Longest component name."""
+
+
+def check_name(name: Any) -> None:
+    """Refuses a component name that is no short, printable, one-line string."""
     if not isinstance(name, str):
         raise RewardCodeError("dtype", f"component names must be strings, got {_describe(name)}")
+    if not name or len(name) > MAX_NAME_CHARS or not name.isprintable():
+        shown = repr(name[:40]) + ("..." if len(name) > 40 else "")
+        raise RewardCodeError(
+            "components", f"component name {shown} ({len(name):,} characters) is not allowed: "
+            f"names are 1 to {MAX_NAME_CHARS} printable characters on one line")
+
+
+def coerce_component(name: Any, value: Any, batch: int, device: torch.device) -> torch.Tensor:
+    """One component as a float32 tensor ``[batch]``; numbers and 0-d tensors broadcast."""
+    check_name(name)
     what = f"component '{name}'"
     if isinstance(value, (bool, int, float)):
         return torch.full((batch,), float(value), device=device)
@@ -83,7 +99,9 @@ def coerce_outputs(out: Any, batch: int) -> tuple[torch.Tensor, dict[str, torch.
         ``(reward, components)``: float32 ``[B]`` and a dict of float32 ``[B]``.
 
     Raises:
-        RewardCodeError: kind ``dtype``, ``shape`` or ``nonfinite``.
+        RewardCodeError: kind ``dtype``, ``shape``, ``nonfinite`` or ``components`` (more
+            than :data:`MAX_COMPONENTS`, or a name that is not 1 to :data:`MAX_NAME_CHARS`
+            printable characters).
     """
     if not isinstance(out, (tuple, list)) or len(out) != 2:
         raise RewardCodeError(
@@ -96,6 +114,9 @@ def coerce_outputs(out: Any, batch: int) -> tuple[torch.Tensor, dict[str, torch.
         raise RewardCodeError(
             "dtype", f"components must be a dict of name -> tensor [B], got {_describe(out[1])}"
         )
+    if len(out[1]) > MAX_COMPONENTS:
+        raise RewardCodeError("components", f"compute_reward returned {len(out[1]):,} "
+                              f"components; at most {MAX_COMPONENTS} are allowed")
     components = {
         name: coerce_component(name, value, batch, reward.device) for name, value in out[1].items()
     }

@@ -23,6 +23,7 @@ import torch.nn.functional as torch_functional
 
 from rf_gym.reward.errors import RewardCodeError
 from rf_gym.reward.limits import check_numel, dims_of, prod
+from rf_gym.reward.products import TENSOR_PRODUCTS, TORCH_PRODUCTS
 from rf_gym.reward.random_ops import TENSOR_RANDOM, TORCH_RANDOM
 from rf_gym.reward.rotations import HELPERS
 from rf_gym.reward.scalars import scalar_tolerant
@@ -148,6 +149,16 @@ def _new_sized(method: str) -> Callable:
         return getattr(t, method)(*size, **kwargs)
 
     return new
+
+
+def tensor_to(t: torch.Tensor, *args: Any, **kwargs: Any) -> torch.Tensor:
+    """``t.to(...)``: dtypes and the CPU only (reward code gets CPU tensors and returns
+    them; another device would need torch modules outside the sandbox)."""
+    for arg in (*args, kwargs.get("device")):
+        if isinstance(arg, (str, torch.device)) and torch.device(arg).type != "cpu":
+            raise RewardCodeError("forbidden", f".to({str(arg)!r}) is not allowed: reward code "
+                                  "runs on the CPU tensors it is given (no other devices)")
+    return t.to(*args, **kwargs)
 
 
 def jit_identity(obj: Any = None, *args: Any, **kwargs: Any) -> Any:
@@ -290,6 +301,11 @@ hardsigmoid hardswish logsigmoid tanhshrink softmax softmin log_softmax normaliz
 cosine_similarity pairwise_distance mse_loss l1_loss smooth_l1_loss huber_loss
 """
 _LINALG = "norm vector_norm matrix_norm cross vecdot det inv"
+_SPECIAL = """
+expit logit erf erfc erfcx erfinv exp2 expm1 log1p log_softmax softmax sinc round xlogy
+xlog1py entr ndtr ndtri log_ndtr i0 i0e i1 i1e logsumexp psi digamma gammaln polygamma
+multigammaln zeta
+"""
 _TYPING = "Any Callable Dict Iterable List Literal Mapping Optional Sequence Tuple Union"
 
 TENSOR_CHECKED_METHODS: dict[str, Callable] = {
@@ -300,6 +316,8 @@ TENSOR_CHECKED_METHODS: dict[str, Callable] = {
     "new_zeros": _new_sized("new_zeros"),
     "new_ones": _new_sized("new_ones"),
     "new_full": _new_sized("new_full"),
+    "to": tensor_to,
+    **TENSOR_PRODUCTS,
     **TENSOR_RANDOM,
 }
 TENSOR_ATTRIBUTES = frozenset(_TENSOR_PLAIN.split()) | frozenset(TENSOR_CHECKED_METHODS)
@@ -317,7 +335,7 @@ def _torch_members() -> dict[str, Any]:
     members |= {n: _product_of_sizes(getattr(torch, n), n) for n in ("outer", "kron")}
     members |= {"broadcast_to": _broadcast_to, "repeat_interleave": tensor_repeat_interleave}
     members |= {"empty": members["zeros"], "empty_like": _zeros_like, "cdist": _cdist}
-    members |= scalar_tolerant(torch) | TORCH_RANDOM
+    members |= scalar_tolerant(torch) | TORCH_RANDOM | TORCH_PRODUCTS
     members["Tensor"] = Tensor
     return members
 
@@ -326,14 +344,17 @@ def _build_modules() -> dict[str, SafeModule]:
     functional = SafeModule("torch.nn.functional", _pick(torch_functional, _FUNCTIONAL))
     nn = SafeModule("torch.nn", {"functional": functional})
     linalg = SafeModule("torch.linalg", _pick(torch.linalg, _LINALG))
+    special = SafeModule("torch.special", _pick(torch.special, _SPECIAL))
     jit = SafeModule("torch.jit", {n: jit_identity for n in ("script", "ignore", "unused",
                                                              "export", "script_method")}
                      | {"annotate": jit_annotate, "is_scripting": jit_false,
                         "is_tracing": jit_false})
-    torch_ns = SafeModule("torch", _torch_members() | {"nn": nn, "linalg": linalg, "jit": jit})
+    torch_ns = SafeModule("torch", _torch_members() | {"nn": nn, "linalg": linalg, "jit": jit,
+                                                       "special": special})
     math_ns = SafeModule("math", {n: getattr(math, n) for n in dir(math) if n[0] != "_"})
     typing_ns = SafeModule("typing", _pick(typing, _TYPING))
-    modules = [torch_ns, nn, functional, linalg, jit, math_ns, typing_ns, *_helper_modules()]
+    modules = [torch_ns, nn, functional, linalg, special, jit, math_ns, typing_ns,
+               *_helper_modules()]
     return {module.name: module for module in modules}
 
 
@@ -363,5 +384,6 @@ MISSING_NAMES = {
         ("torch", _TORCH_FUNCTIONS + _TORCH_CONSTANTS),
         ("torch.nn.functional", _FUNCTIONAL),
         ("torch.linalg", _LINALG),
+        ("torch.special", _SPECIAL),
     ]
 }

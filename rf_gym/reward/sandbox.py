@@ -24,6 +24,7 @@ import torch
 from rf_gym.reward.compiler import compile_candidate
 from rf_gym.reward.errors import FILENAME, RewardCodeError, from_exception
 from rf_gym.reward.guards import LoopBudget, LoopBudgetExceeded, StateView, make_globals
+from rf_gym.reward.isolation import CallTimeout, TorchState, call_deadline, changed_state_error
 from rf_gym.reward.outputs import coerce_outputs
 from rf_gym.reward.random_ops import RandomSource, drawing_from
 from rf_gym.reward.smoke import run_smoke_test, sample_inputs
@@ -63,9 +64,15 @@ class RewardProgram:
     always returns float32 tensors: ``reward`` of shape ``[B]`` and ``components``, a dict of
     ``[B]`` tensors (a ``[B, 1]`` output is squeezed; a component given as a Python number or a
     0-d tensor is broadcast to ``[B]``). Any failure, including a loop that runs more than
-    :data:`~rf_gym.reward.guards.LOOP_BUDGET` iterations or an output with NaN or inf, raises
-    :class:`RewardCodeError`. Pickling keeps only the code; unpickling recompiles it (without
-    a smoke test).
+    :data:`~rf_gym.reward.guards.LOOP_BUDGET` iterations, a call past :attr:`call_limit_s`,
+    an output with NaN or inf, or torch's grad mode left changed, raises
+    :class:`RewardCodeError`.
+
+    The candidate's module code runs when the program is built (``instantiate=True``) or
+    at its first call: :func:`compile_reward` builds it un-instantiated, so that candidate
+    code runs only in the smoke-test child and in the process that trains with it, never in
+    the process that compiled it. Pickling keeps only the code; unpickling recompiles it
+    (without a smoke test, and without running it).
 
     Attributes:
         code: The candidate source.
@@ -74,6 +81,7 @@ class RewardProgram:
         action_dim: The task's action size.
         component_names: Component names seen in the smoke test (empty if none was run).
         source_lines: ``code`` split into lines (for error messages).
+        call_limit_s: Wall-time limit of one call (None: none; a training sets its own).
     """
 
     def __init__(
@@ -83,6 +91,7 @@ class RewardProgram:
         variable_names: tuple[str, ...],
         action_dim: int,
         component_names: tuple[str, ...] = (),
+        instantiate: bool = True,
     ) -> None:
         self.code = code
         self.task_name = task_name
@@ -90,9 +99,13 @@ class RewardProgram:
         self.action_dim = action_dim
         self.component_names = tuple(component_names)
         self.source_lines = code.splitlines()
+        self.call_limit_s: float | None = None
         self._budget = LoopBudget()
         self._random = RandomSource()
-        self._fn = self._instantiate()
+        self._namespace: dict[str, Any] = {}
+        self._fn: Callable[..., Any] | None = None
+        if instantiate:
+            self._instantiate()
 
     def reseed(self, seed: int) -> None:
         """Restarts the stream the program's random ops (``torch.rand``, ...) draw from.
@@ -102,15 +115,14 @@ class RewardProgram:
         self._random.seed(seed)
 
     def _instantiate(self) -> Callable[..., Any]:
-        namespace = make_globals(self._budget)
-        code_object = _compile_cached(self.code)
-        self._budget.reset()
-        try:
-            with drawing_from(self._random):
-                exec(code_object, namespace)
-        except (Exception, LoopBudgetExceeded) as exc:
-            raise self._translate(exc) from None
-        return check_signature(namespace.get(ENTRY_POINT), self.source_lines)
+        """Runs the module code (once) and returns ``compute_reward``."""
+        if self._fn is None:
+            namespace = make_globals(self._budget)
+            code_object = _compile_cached(self.code)
+            self._run(lambda: exec(code_object, namespace))
+            self._namespace = namespace
+            self._fn = check_signature(namespace.get(ENTRY_POINT), self.source_lines)
+        return self._fn
 
     def __call__(
         self, state: Mapping[str, torch.Tensor], action: torch.Tensor
@@ -127,14 +139,11 @@ class RewardProgram:
         Raises:
             RewardCodeError: Whatever went wrong, with the candidate's line where known.
         """
+        fn = self._instantiate()
         view = StateView({name: value.detach().clone() for name, value in state.items()})
-        self._budget.reset()
-        try:
-            with drawing_from(self._random):
-                out = self._fn(view, action.detach().clone())
-            reward, components = coerce_outputs(out, action.shape[0])
-        except (Exception, LoopBudgetExceeded) as exc:
-            raise self._translate(exc) from None
+        copy = action.detach().clone()
+        reward, components = self._run(
+            lambda: coerce_outputs(fn(view, copy), action.shape[0]))
         if self.component_names and components.keys() != set(self.component_names):
             raise RewardCodeError(
                 "components",
@@ -143,8 +152,39 @@ class RewardProgram:
                 "on every call")
         return reward, components
 
+    def _run(self, thunk: Callable[[], Any]) -> Any:
+        """Runs candidate code: its loops counted, its random ops on its own stream, under
+        the call's deadline, and torch's global state checked after it."""
+        budget = self._budget
+        budget.reset()
+        before = TorchState.now()
+        try:
+            with drawing_from(self._random), call_deadline(self.call_limit_s, self._late):
+                out = thunk()
+            if budget.tripped is not None:  # it caught the budget's error, and went on
+                raise LoopBudgetExceeded
+        except (Exception, LoopBudgetExceeded, CallTimeout) as exc:
+            before.restore()
+            raise self._translate(exc) from None
+        changed = before.restore()
+        if changed:
+            raise changed_state_error(changed)
+        return out
+
+    def _late(self) -> None:
+        self._budget.trip(RewardCodeError(
+            "timeout", f"one call of compute_reward ran past its limit of "
+            f"{self.call_limit_s:g} s"))
+
+    def close(self) -> None:
+        """Drops the candidate's namespace (its functions and module-level objects) now,
+        rather than whenever the garbage collector gets to it. A later call runs the module
+        code again."""
+        namespace, self._namespace, self._fn = self._namespace, {}, None
+        namespace.clear()
+
     def _translate(self, exc: BaseException) -> RewardCodeError:
-        if isinstance(exc, LoopBudgetExceeded):
+        if isinstance(exc, (LoopBudgetExceeded, CallTimeout)):
             error = self._budget.error()
             error.__traceback__ = exc.__traceback__
             exc = error
@@ -153,7 +193,8 @@ class RewardProgram:
     def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
         return (
             RewardProgram,
-            (self.code, self.task_name, self.variable_names, self.action_dim, self.component_names),
+            (self.code, self.task_name, self.variable_names, self.action_dim,
+             self.component_names, False),
         )
 
     def __repr__(self) -> str:
@@ -217,7 +258,9 @@ def compile_reward(
         memory_mb: Memory the smoke test may allocate, MiB.
 
     Returns:
-        The compiled program; ``component_names`` is filled in by the smoke test.
+        The compiled program; ``component_names`` is filled in by the smoke test. With a
+        smoke test the candidate's code has run in the child only: here it runs at the
+        program's first call. Without one it has run here already.
 
     Raises:
         RewardCodeError: If the code does not parse, uses anything the sandbox forbids, has no
@@ -247,13 +290,12 @@ def start_compile(
     lines = code.splitlines()
     code_object = _compile_cached(code)  # compile errors need no child process
 
-    def build(components: tuple[str, ...] = ()) -> RewardProgram:
-        return RewardProgram(
-            code, task.name, tuple(task.state_variables), task.action_dim, components
-        )
+    def build(components: tuple[str, ...] = (), instantiate: bool = False) -> RewardProgram:
+        return RewardProgram(code, task.name, tuple(task.state_variables), task.action_dim,
+                             components, instantiate)
 
-    if not smoke_test:
-        return build
+    if not smoke_test:  # no child: the code runs here, now
+        return lambda: build(instantiate=True)
     key = (hashlib.sha256(code.encode()).digest(), task.name, _input_fingerprint(task),
            task.action_dim, batch, timeout_s, memory_mb)
     known = _smoke_outcomes.get(key)

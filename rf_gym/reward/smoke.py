@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import resource
 import select
 import signal
@@ -26,7 +27,15 @@ import torch
 
 from rf_gym.reward.errors import RewardCodeError, candidate_lineno, from_exception, line_text
 
-_DEATH_BY_MEMORY = {signal.SIGKILL, signal.SIGSEGV, signal.SIGBUS, signal.SIGABRT}
+_DEATH_BY_MEMORY = {signal.SIGKILL, signal.SIGABRT}
+_DEATH_BY_CRASH = {signal.SIGSEGV, signal.SIGBUS, signal.SIGILL, signal.SIGFPE}
+_CRASH_LINE = re.compile(r'File "<reward>", line (\d+)')
+
+
+def crash_line(report: str) -> int | None:
+    """The candidate line a ``faulthandler`` report names first (the innermost frame)."""
+    match = _CRASH_LINE.search(report)
+    return int(match.group(1)) if match else None
 
 
 class _SmokeTimeout(BaseException):
@@ -235,16 +244,27 @@ def _decode(payload: bytes | None, status: int, lines: list[str], timeout_s: flo
     raise RewardCodeError(kind, detail, lineno, line or line_text(lines, lineno))
 
 
-def _death_error(status: int) -> RewardCodeError:
+def _death_error(status: int, crash_report: str = "", lines: list[str] | None = None
+                 ) -> RewardCodeError:
+    """Why the smoke-test child died, with the candidate's line when the crash report
+    (``faulthandler``'s traceback) names one."""
     if os.WIFSIGNALED(status):
         sig = signal.Signals(os.WTERMSIG(status))
         if sig is signal.SIGXCPU:
             return RewardCodeError("timeout", "the smoke test ran out of CPU time")
+        lineno = crash_line(crash_report)
+        where = line_text(lines or [], lineno)
+        if sig in _DEATH_BY_CRASH:
+            return RewardCodeError(
+                "runtime", f"the smoke-test process crashed ({sig.name}) inside a C function "
+                "called by the reward code: most often structures nested too deeply (iterators "
+                "of iterators, say) or an address-space limit reached", lineno, where)
         if sig in _DEATH_BY_MEMORY:
             return RewardCodeError(
-                "memory", f"the smoke-test process was killed by {sig.name} (out of memory?)"
-            )
-        return RewardCodeError("runtime", f"the smoke-test process was killed by {sig.name}")
+                "memory", f"the smoke-test process was killed by {sig.name} (out of memory?)",
+                lineno, where)
+        return RewardCodeError("runtime", f"the smoke-test process was killed by {sig.name}",
+                               lineno, where)
     code = os.WEXITSTATUS(status) if os.WIFEXITED(status) else status
     return RewardCodeError("runtime", f"the smoke-test process exited ({code}) without answer")
 

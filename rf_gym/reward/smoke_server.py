@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import faulthandler
+import fcntl
 import json
 import math
 import os
@@ -33,6 +35,7 @@ import torch
 
 from rf_gym.reward import smoke
 from rf_gym.reward.errors import RewardCodeError, line_text
+from rf_gym.reward.isolation import reset_torch_state
 
 MAX_TESTS = 256
 """Tests one child runs before it is replaced."""
@@ -62,6 +65,7 @@ class SmokeServer:
         self.forks = 0
         self._to_child: int | None = None
         self._from_child: int | None = None
+        self._crashes: int | None = None  # the child's faulthandler reports
         self._lock = threading.RLock()
         self._in_flight: Callable[[], None] | None = None
         self._sent: set = set()
@@ -147,10 +151,11 @@ class SmokeServer:
         """Reads the child's answer to the test in flight."""
         payload, late = _read_reply(self._from_child, deadline)
         if payload is None:
+            report = _read_available(self._crashes)
             status = self._stop(kill=late)
             if late:
                 raise RewardCodeError("timeout", smoke._timeout_message(timeout_s))
-            raise smoke._death_error(status)
+            raise smoke._death_error(status, report, lines)
         message = json.loads(payload)
         if message.get("leaving"):
             self._stop(kill=False)
@@ -173,24 +178,30 @@ class SmokeServer:
     def _fork(self) -> None:
         to_child_r, to_child_w = os.pipe()
         from_child_r, from_child_w = os.pipe()
+        crash_r, crash_w = os.pipe()
         parent = os.getpid()
         pid = os.fork()
         if pid == 0:  # child: never returns
             os.close(to_child_w)
             os.close(from_child_r)
-            _serve(self.build, to_child_r, from_child_w, parent, self.memory_mb)
+            os.close(crash_r)
+            _serve(self.build, to_child_r, from_child_w, parent, self.memory_mb, crash_w)
         os.close(to_child_r)
         os.close(from_child_w)
+        os.close(crash_w)
+        fcntl.fcntl(crash_r, fcntl.F_SETFL, fcntl.fcntl(crash_r, fcntl.F_GETFL) | os.O_NONBLOCK)
         self.pid, self._to_child, self._from_child = pid, to_child_w, from_child_r
+        self._crashes = crash_r
         self._sent: set = set()
         self.forks += 1
 
     def _stop(self, kill: bool) -> int:
         """Closes the pipes and reaps the child (killing it if asked); returns its status."""
-        for fd in (self._to_child, self._from_child):
+        for fd in (self._to_child, self._from_child, self._crashes):
             if fd is not None:
                 os.close(fd)
         pid, self.pid, self._to_child, self._from_child = self.pid, None, None, None
+        self._crashes = None
         return 0 if pid is None else smoke._reap(pid, kill=kill)
 
     def close(self) -> None:
@@ -223,9 +234,11 @@ def _close_shared() -> None:
 
 
 # ------------------------------------------------------------------------ the child
-def _serve(build: Build, read_fd: int, write_fd: int, parent: int, memory_mb: int) -> None:
+def _serve(build: Build, read_fd: int, write_fd: int, parent: int, memory_mb: int,
+           crash_fd: int) -> None:
     try:
         _die_with(parent)
+        faulthandler.enable(_CrashFile(crash_fd), all_threads=False)
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is for the parent to handle
         torch.set_num_threads(1)
         smoke._lower_limit(resource.RLIMIT_CORE, 0)
@@ -257,6 +270,33 @@ def _die_with(parent: int) -> None:
         os._exit(0)
 
 
+class _CrashFile:
+    """What ``faulthandler`` writes a crash's traceback to: the crash pipe."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+
+    def fileno(self) -> int:
+        return self.fd
+
+    def flush(self) -> None:
+        pass
+
+
+def _read_available(fd: int | None) -> str:
+    """What the child's crash pipe holds now (its ``faulthandler`` report, if it crashed)."""
+    chunks = []
+    while fd is not None:
+        try:
+            chunk = os.read(fd, 65536)
+        except (BlockingIOError, OSError):
+            break
+        if not chunk:
+            break
+        chunks.append(chunk)
+    return b"".join(chunks).decode(errors="replace")
+
+
 _inputs: dict[Any, tuple[Mapping, torch.Tensor]] = {}
 """The child's inputs, by key (see :meth:`SmokeServer.test`)."""
 
@@ -275,7 +315,12 @@ def _run_one(build: Build, request: bytes) -> dict[str, Any]:
         resource.setrlimit(resource.RLIMIT_CPU, (cpu_limit, hard))
 
     def body() -> list[str]:
-        _, components = build(code, task_name, variables, action_dim, compiled)(state, action)
+        reset_torch_state()
+        program = build(code, task_name, variables, action_dim, compiled)
+        try:
+            _, components = program(state, action)
+        finally:
+            program.close()
         return list(components)
 
     return smoke.answer(body, lines, timeout_s)

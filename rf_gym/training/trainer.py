@@ -13,7 +13,7 @@ import torch
 from tensordict import TensorDictBase
 
 from envs import TaskSpec, make_task
-from rf_gym.reward import RewardCodeError
+from rf_gym.reward import RewardCodeError, reset_torch_state
 from rf_gym.training.feedback import FAILURE_KINDS, build_feedback
 from rf_gym.training.limits import DEFAULT_LIMITS, TrainingLimits, TrainingTimeLimit
 from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler
@@ -251,9 +251,12 @@ def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device:
          plan: _Plan, progress=None) -> _Run:
     limits, max_train_seconds = plan.limits, plan.max_train_seconds
     start, time_limit = time.perf_counter(), limits.time_s(frames)
+    reset_torch_state()  # whatever ran before in this process (another candidate's code)
     torch.manual_seed(seed)
     if hasattr(reward, "reseed"):  # the reward's own random ops draw from the training seed
         reward.reseed(seed)
+    if hasattr(reward, "call_limit_s"):  # a reward program interrupts a call past its limit
+        reward.call_limit_s = limits.call_s
     rollout = training_rollout(spec, reward, cfg, seed, device, limits)
     names, normalizer = rollout.component_names, rollout.normalizer
     actor, critic, updater = build_learner(spec.observation_dim, spec.action_dim, cfg, device,

@@ -1,0 +1,106 @@
+"""What keeps one call of candidate code from outliving itself.
+
+* :func:`reset_torch_state` puts back the process-wide torch state a training relies on
+  (grad mode on, no inference mode, no torch-function mode); it runs at the start of every
+  training and every smoke test, and refuses to go on where the state cannot be put back.
+* :class:`TorchState` is taken before each call of candidate code and checked after it:
+  a call that leaves grad mode changed fails, and the mode is put back.
+* :func:`call_deadline` interrupts a call that runs past its wall-clock limit (``SIGALRM``
+  in the main thread), whatever construct it is stuck in, as long as it is Python code: a
+  single long torch op is bounded by the element cap and by the whole training's limit.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator
+
+import torch
+
+from rf_gym.reward.errors import RewardCodeError
+
+
+class CallTimeout(BaseException):
+    """Raised by :func:`call_deadline`'s alarm; a BaseException so ``except Exception``
+    cannot swallow it."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TorchState:
+    """The process-wide torch switches candidate code could leave changed."""
+
+    grad: bool
+    inference: bool
+    function_modes: int
+
+    @classmethod
+    def now(cls) -> TorchState:
+        return cls(torch.is_grad_enabled(), torch.is_inference_mode_enabled(),
+                   torch._C._len_torch_function_stack())
+
+    def restore(self) -> list[str]:
+        """Puts grad mode back as it was; returns what had changed (empty: nothing)."""
+        now = TorchState.now()
+        changed = [name for name in ("grad", "inference", "function_modes")
+                   if getattr(now, name) != getattr(self, name)]
+        if now.grad != self.grad:
+            torch.set_grad_enabled(self.grad)
+        while torch._C._len_torch_function_stack() > self.function_modes:
+            torch._C._pop_torch_function_stack()
+        return changed
+
+
+def reset_torch_state() -> None:
+    """Grad mode on, no torch-function mode: the state every training and smoke test starts
+    from, whatever ran before it in this process.
+
+    Raises:
+        RuntimeError: Inference mode is on (it cannot be switched off from outside the
+            ``with`` block that entered it), so this process cannot train correctly.
+    """
+    torch.set_grad_enabled(True)
+    while torch._C._len_torch_function_stack():
+        torch._C._pop_torch_function_stack()
+    if torch.is_inference_mode_enabled():
+        raise RuntimeError("torch inference mode is on in this process; a training needs it "
+                           "off (start the training outside torch.inference_mode())")
+
+
+def changed_state_error(changed: list[str]) -> RewardCodeError:
+    """The error for a call of candidate code that left torch's state changed."""
+    what = {"grad": "grad mode", "inference": "inference mode",
+            "function_modes": "the torch-function mode stack"}
+    return RewardCodeError("forbidden", "compute_reward left " + " and ".join(
+        what[name] for name in changed) + " changed after it returned; reward code must "
+        "leave torch's global state as it found it (use `with torch.no_grad():` blocks)")
+
+
+@contextlib.contextmanager
+def call_deadline(seconds: float | None, on_timeout: Callable[[], None] = lambda: None
+                  ) -> Iterator[None]:
+    """Raises :class:`CallTimeout` in the body once ``seconds`` of wall time have passed
+    (calling ``on_timeout`` first). A no-op for None, or outside the main thread. An alarm
+    that was already set (a smoke test's) is put back, less the time the body took."""
+    if seconds is None or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def on_alarm(signum: int, frame: object) -> None:
+        on_timeout()
+        raise CallTimeout
+
+    start = time.monotonic()
+    previous = signal.signal(signal.SIGALRM, on_alarm)
+    outer = signal.getitimer(signal.ITIMER_REAL)[0]
+    signal.setitimer(signal.ITIMER_REAL, min(seconds, outer) if outer else seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+        if outer:
+            signal.setitimer(signal.ITIMER_REAL, max(outer - (time.monotonic() - start), 1e-3))
