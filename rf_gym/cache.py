@@ -28,7 +28,7 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import envs
-from rf_gym.executors import Executor, TrainJob
+from rf_gym.executors import Executor, ExecutorWrapper, TrainJob
 from rf_gym.training import PPOConfig, TrainingResult
 from rf_gym.version import __version__
 
@@ -54,10 +54,11 @@ def canonical_code(code: str) -> str:
     return ast.dump(tree, annotate_fields=False, include_attributes=False)
 
 
-def job_key(job: TrainJob) -> str:
+def job_key(job: TrainJob, numerics: str = "native") -> str:
     """A digest of everything that determines the job's result. The PPO settings are the
     ones the training runs with, the task's own filled in (``TaskSpec.ppo_defaults``), so
-    leaving a setting to the task and naming the task's value are one key."""
+    leaving a setting to the task and naming the task's value are one key; a training with
+    pinned float kernels (``numerics="pinned"``) is another key than this machine's own."""
     reward = canonical_code(job.code) if job.code is not None else job.reward_source
     spec = envs.make_task(job.task)
     config = dataclasses.asdict((job.config or PPOConfig()).for_task(spec.ppo_defaults))
@@ -66,6 +67,7 @@ def job_key(job: TrainJob) -> str:
               **({"checkpoints": list(job.checkpoint_frames),
                   "prune_below": [list(p) for p in job.prune_below]}
                  if job.checkpoint_frames or job.prune_below else {}),
+              **({"numerics": numerics} if numerics != "native" else {}),
               "version": __version__}
     return hashlib.sha256(json.dumps(record, sort_keys=True, default=str).encode()).hexdigest()
 
@@ -101,10 +103,10 @@ class TrainingCache:
         self._lock = threading.Lock()
         self.stats = CacheStats()
 
-    def get(self, job: TrainJob) -> TrainingResult | None:
+    def get(self, job: TrainJob, numerics: str = "native") -> TrainingResult | None:
         with self._lock:
             row = self._db.execute("SELECT result FROM trainings WHERE key = ?",
-                                   (job_key(job),)).fetchone()
+                                   (job_key(job, numerics),)).fetchone()
         if row is None:
             self.stats.misses += 1
             return None
@@ -113,12 +115,13 @@ class TrainingCache:
         self.stats.seconds_saved += result.wall_time
         return result
 
-    def put(self, job: TrainJob, result: TrainingResult) -> None:
+    def put(self, job: TrainJob, result: TrainingResult, numerics: str = "native") -> None:
         if not result.ok:
             return
         with self._lock, self._db:
             self._db.execute("INSERT OR REPLACE INTO trainings VALUES (?, ?, ?)",
-                             (job_key(job), json.dumps(result.to_dict()), time.time()))
+                             (job_key(job, numerics), json.dumps(result.to_dict()),
+                              time.time()))
 
     def __len__(self) -> int:
         with self._lock:
@@ -136,7 +139,7 @@ def result_from_dict(record: dict) -> TrainingResult:
     return TrainingResult(**record)
 
 
-class CachedExecutor(Executor):
+class CachedExecutor(ExecutorWrapper):
     """An executor that answers from a :class:`TrainingCache` where it can.
 
     Args:
@@ -148,25 +151,21 @@ class CachedExecutor(Executor):
         if inner.simulated:
             raise ValueError(f"{inner!r} does not train (its results are predictions); they "
                              "must not enter the training cache")
-        self.inner, self.cache = inner, cache
-        self.workers = inner.workers
-        self.name = inner.name
-        self.needs_pickling = inner.needs_pickling
+        super().__init__(inner)
+        self.cache = cache
 
     def run_iter(self, jobs: Sequence[TrainJob]) -> Iterator[tuple[int, TrainingResult]]:
         missing = []
+        numerics = self.inner.numerics
         for index, job in enumerate(jobs):
-            hit = self.cache.get(job)
+            hit = self.cache.get(job, numerics)
             if hit is None:
                 missing.append(index)
             else:
                 yield index, hit
         for k, result in self.inner.run_iter([jobs[i] for i in missing]):
-            self.cache.put(jobs[missing[k]], result)
+            self.cache.put(jobs[missing[k]], result, numerics)
             yield missing[k], result
-
-    def prepare(self, task: str, code: str) -> None:
-        self.inner.prepare(task, code)
 
     def close(self) -> None:
         self.inner.close()

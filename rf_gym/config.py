@@ -74,6 +74,9 @@ class SearchConfig:
     on this machine."""
     workers: int | None = None
     """Parallel trainings (default: one per core, at most one per expansion slot)."""
+    reproducible: bool = False
+    """Train with pinned float kernels, in workers started for it, so that a training gives
+    the same floats on any x86-64 machine (process executor only)."""
     cache: bool = True
     """Answer trainings already done from the training cache (exact: same reward code,
     task, frames, seed and PPO settings); off for timing studies."""
@@ -208,6 +211,7 @@ _CHECKS = (
     ("run_dir", lambda v: v is None or isinstance(v, (str, Path)), "a folder path or None"),
     ("cache_dir", lambda v: v is None or isinstance(v, (str, Path)), "a folder path or None"),
     *((flag, lambda v: isinstance(v, bool), "True or False")
-      for flag in ("resume", "strict", "self_verify", "thought_align", "cache")),
+      for flag in ("resume", "strict", "self_verify", "thought_align", "cache",
+                   "reproducible")),
 )
 

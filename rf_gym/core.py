@@ -23,7 +23,7 @@ from rf_gym.designers import Designer, DesignRequest, Proposal, Usage
 from rf_gym.executors import Executor, TrainJob
 from rf_gym.parts import make_designer, make_executor, make_task, name_of
 from rf_gym.reward import RewardCodeError, start_compile
-from rf_gym.training import TrainingResult, build_feedback, failure_feedback
+from rf_gym.training import TrainingResult, build_feedback, failure_feedback, numerics
 from rf_gym.training.pruning import checkpoint_scores
 from rf_gym.training.trainer import fit_config
 from rf_gym.tree import DB_NAME, ROOT, Node, SearchTree, UnwrittenTree
@@ -138,10 +138,16 @@ class SearchCore:
             path.unlink()
         settings = {"seed": seed, "budget": self.budget,
                     "frames_per_candidate": self.frames_per_candidate,
-                    "designer": repr(self.designer)}
+                    "designer": repr(self.designer), "numerics": self.numerics}
         if self.executor.simulated:
             settings["simulated"] = self.executor.simulated
         self.tree = SearchTree(self.task.name, self.capacity, path, settings)
+
+    @property
+    def numerics(self) -> dict[str, str]:
+        """How float kernels are chosen in the trainings and in this (the search's)
+        process: ``pinned`` (the same on any x86-64 machine) or ``native``."""
+        return {"trainings": self.executor.numerics, "search": numerics.mode()}
 
     def _check_resume(self) -> None:
         stored = self.tree.settings
@@ -341,6 +347,9 @@ class SearchCore:
             finish = start_compile(proposal.code, self.task)
         except RewardCodeError as exc:
             rejected = f"reward code rejected: {exc}"
+            return (lambda: ((), rejected, "reward_code")), False
+        except Exception as exc:  # noqa: BLE001 - the sandbox's own fault must not end a search
+            rejected = f"reward code rejected: the sandbox failed on it ({exc!r})"
             return (lambda: ((), rejected, "reward_code")), False
         self.executor.prepare(self.task.name, proposal.code)
 

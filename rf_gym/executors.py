@@ -12,6 +12,7 @@ implementing that one method.
 from __future__ import annotations
 
 import abc
+import contextlib
 import dataclasses
 import multiprocessing as mp
 import os
@@ -21,7 +22,7 @@ from multiprocessing.connection import wait
 from typing import TYPE_CHECKING
 
 from rf_gym.reward.smoke import address_space
-from rf_gym.training import DEFAULT_LIMITS, PPOConfig, TrainingLimits, TrainingResult
+from rf_gym.training import DEFAULT_LIMITS, PPOConfig, TrainingLimits, TrainingResult, numerics
 
 if TYPE_CHECKING:
     from envs import TaskSpec
@@ -137,6 +138,8 @@ class Executor(abc.ABC):
     """Whether jobs cross a process boundary (then a job's task spec must pickle)."""
     progress: ProgressFn | None = None
     """Called with each running training's progress (set by a live view)."""
+    reproducible: bool = False
+    """Whether trainings run in processes started with pinned float kernels."""
     simulated: str = ""
     """Non-empty when results are not real trainings (a surrogate's predictions): then it
     says so, and every node's feedback, the tree's settings and the run's outputs carry it."""
@@ -169,6 +172,55 @@ class Executor(abc.ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(workers={self.workers})"
+
+    @property
+    def numerics(self) -> str:
+        """How this executor's trainings choose their float kernels: ``"pinned"`` (the same
+        on any x86-64 machine) or ``"native"`` (this machine's fastest)."""
+        return "pinned" if self.reproducible else numerics.mode()
+
+
+class ExecutorWrapper(Executor):
+    """An executor in front of another (Gymnasium's ``Wrapper`` pattern): what it does not
+    override is the inner executor's. Attributes are read through, and ``progress`` is set
+    through, so a live view's callback reaches the executor that runs the trainings.
+
+    Args:
+        inner: The executor wrapped.
+    """
+
+    def __init__(self, inner: Executor) -> None:
+        self.inner = inner
+
+    workers = property(lambda self: self.inner.workers)
+    name = property(lambda self: self.inner.name)
+    needs_pickling = property(lambda self: self.inner.needs_pickling)
+    simulated = property(lambda self: self.inner.simulated)
+    reproducible = property(lambda self: self.inner.reproducible)
+
+    @property
+    def numerics(self) -> str:
+        return self.inner.numerics
+
+    @property
+    def progress(self) -> ProgressFn | None:
+        return self.inner.progress
+
+    @progress.setter
+    def progress(self, callback: ProgressFn | None) -> None:
+        self.inner.progress = callback
+
+    def run_iter(self, jobs: Sequence[TrainJob]) -> Iterator[tuple[int, TrainingResult]]:
+        return self.inner.run_iter(jobs)
+
+    def prepare(self, task: str, code: str) -> None:
+        self.inner.prepare(task, code)
+
+    def close(self) -> None:
+        self.inner.close()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.inner!r})"
 
 
 class InlineExecutor(Executor):
@@ -212,7 +264,7 @@ def _limit_memory(memory_mb: int | None) -> None:
     resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
 
 
-def _worker_main(conn, train_fn: TrainFn) -> None:
+def _worker_main(conn, train_fn: TrainFn, pinned: bool = False) -> None:
     """Worker loop: receive a job, run it under its memory limit (sending progress
     messages), send the result; exits when the pipe closes."""
     global _progress
@@ -223,6 +275,12 @@ def _worker_main(conn, train_fn: TrainFn) -> None:
     import rf_gym.training  # noqa: F401  (pay the imports before the first job's clock starts)
 
     torch.set_num_threads(1)
+    if pinned:
+        try:
+            numerics.check_pinned_process()
+        except RuntimeError as exc:
+            conn.send(str(exc))
+            return
     conn.send(READY)
     while True:
         try:
@@ -268,8 +326,13 @@ class ProcessExecutor(Executor):
             job's own). A job past its time limit is killed and fails; its memory limit caps
             the worker's address space (``RLIMIT_AS``) while it runs.
         train_fn: What runs a job (with ``"spawn"``, a picklable module-level function).
-        start_method: ``"fork"`` (default: instant start, and scripts need no
-            ``if __name__ == "__main__"`` guard) or ``"spawn"`` (a fresh interpreter).
+        start_method: ``"fork"`` (the default without ``reproducible``: instant start, and
+            scripts need no ``if __name__ == "__main__"`` guard) or ``"spawn"`` (a fresh
+            interpreter; the default, and the only choice, with ``reproducible`` in a
+            process that was not itself started pinned).
+        reproducible: Start the workers with pinned float kernels
+            (:mod:`rf_gym.training.numerics`), so that a training gives the same floats on
+            any x86-64 machine; each worker checks that it got them before its first job.
 
     Workers start when the executor is built, before any progress bar or other thread.
     """
@@ -277,7 +340,8 @@ class ProcessExecutor(Executor):
     name = "process"
 
     def __init__(self, workers: int | None = None, limits: TrainingLimits | None = None,
-                 train_fn: TrainFn = run_job, start_method: str = "fork") -> None:
+                 train_fn: TrainFn = run_job, start_method: str | None = None,
+                 reproducible: bool = False) -> None:
         self.workers = workers or os.cpu_count() or 1
         if self.workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
@@ -285,17 +349,25 @@ class ProcessExecutor(Executor):
             raise TypeError(f"limits must be a TrainingLimits or None, got {limits!r}")
         self.limits = limits
         self.train_fn = train_fn
+        self.reproducible = bool(reproducible)
+        inherit = not self.reproducible or numerics.is_pinned()  # a fork keeps our kernels
+        start_method = start_method or ("fork" if inherit else "spawn")
         if start_method not in ("fork", "spawn", "forkserver"):
             raise ValueError(f"start_method must be 'fork', 'spawn' or 'forkserver', "
                              f"got {start_method!r}")
+        if not inherit and start_method != "spawn":
+            raise ValueError(f"reproducible=True in a process without pinned kernels starts "
+                             f"workers with 'spawn' (a forked worker keeps its parent's "
+                             f"kernels), got {start_method!r}")
         self._ctx = mp.get_context(start_method)
         self._pool: list[_Worker] = [self._spawn() for _ in range(self.workers)]
 
     def _spawn(self) -> _Worker:
         parent, child = self._ctx.Pipe()
         proc = self._ctx.Process(target=_worker_main, daemon=True,
-                                 args=(child, self.train_fn))
-        proc.start()
+                                 args=(child, self.train_fn, self.reproducible))
+        with numerics.pinned_for_children() if self.reproducible else contextlib.nullcontext():
+            proc.start()
         child.close()
         return _Worker(proc, parent)
 
@@ -356,10 +428,13 @@ class ProcessExecutor(Executor):
     def _starting(self, worker: _Worker, readable: bool) -> None:
         if readable:
             try:
-                worker.ready = worker.conn.recv() == READY
+                message = worker.conn.recv()
             except (EOFError, OSError):
                 raise RuntimeError(f"a training worker failed to start: {self._death(worker)}"
                                    ) from None
+            if message != READY:
+                raise RuntimeError(f"a training worker failed to start: {message}")
+            worker.ready = True
         elif time.perf_counter() - worker.started > STARTUP_LIMIT_S:
             raise RuntimeError(f"a training worker did not start within {STARTUP_LIMIT_S:g} s")
 

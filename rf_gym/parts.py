@@ -44,8 +44,13 @@ def make_designer(config: SearchConfig) -> Designer:
 def make_executor(config: SearchConfig, default_workers: int = 1) -> Executor:
     """The executor ``config.executor`` names (``workers`` defaults to
     ``default_workers``), behind the training cache unless ``config.cache`` is off."""
+    if config.reproducible and config.executor not in ("process", "surrogate"):
+        raise ConfigError(f"invalid option reproducible=True with executor="
+                          f"{config.executor!r}: pinned float kernels need workers started "
+                          "for them; use executor='process'")
     if config.executor == "process":
-        executor: Executor = ProcessExecutor(workers=config.workers or default_workers)
+        executor: Executor = ProcessExecutor(workers=config.workers or default_workers,
+                                             reproducible=config.reproducible)
     elif config.executor == "inline":
         executor = InlineExecutor()
     elif config.executor == "ray":

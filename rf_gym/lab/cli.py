@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -18,6 +19,7 @@ import envs
 from rf_gym.config import ConfigError
 from rf_gym.lab.compare import CompareConfig, compare
 from rf_gym.lab.runs import RunConfig, load_config, run_search
+from rf_gym.training import numerics
 
 
 @dataclasses.dataclass
@@ -340,13 +342,40 @@ COMMANDS = {
 }
 
 
+PINNED_USAGE = """usage: rf-gym pinned -- COMMAND [ARGS ...]
+
+Runs COMMAND with pinned float kernels (the same floats on any x86-64 machine), e.g.
+`rf-gym pinned -- python my_search.py`; `rf-gym run --reproducible` does this by itself."""
+
+
+def cmd_pinned(command: list[str]) -> int:
+    """``rf-gym pinned -- COMMAND``: COMMAND, started with the pinned environment."""
+    command = command[1:] if command[:1] == ["--"] else command
+    if not command or command[0] in ("-h", "--help"):
+        print(PINNED_USAGE, file=sys.stdout if command else sys.stderr)
+        return 0 if command else 2
+    try:
+        os.execvpe(command[0], command, numerics.pinned_environ())
+    except OSError as exc:
+        print(f"error: cannot run {command[0]!r}: {exc.strerror}", file=sys.stderr)
+        return 2
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``rf-gym`` console script."""
+    words = sys.argv[1:] if argv is None else argv
+    if words[:1] == ["pinned"]:
+        return cmd_pinned(words[1:])
     try:
         args = tyro.extras.subcommand_cli_from_dict(
             {name: cls for name, (cls, _) in COMMANDS.items()}, args=argv, prog="rf-gym")
     except ConfigError as exc:
         raise SystemExit(f"error: {exc}") from None
+    if argv is None and getattr(args, "reproducible", False) and not numerics.is_pinned():
+        # pinned kernels for this process too (the designer's and agents' floats): libraries
+        # read their variables when a process starts, so start this command again with them
+        os.execve(sys.executable, [sys.executable, "-m", "rf_gym.lab.cli", *sys.argv[1:]],
+                  numerics.pinned_environ())
     handler = next(fn for cls, fn in COMMANDS.values() if isinstance(args, cls))
     return handler(args)
 

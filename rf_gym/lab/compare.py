@@ -29,7 +29,7 @@ import numpy as np
 import agents
 import envs
 from rf_gym.config import ConfigError
-from rf_gym.executors import Executor
+from rf_gym.executors import ExecutorWrapper
 from rf_gym.lab import stats
 from rf_gym.lab.plots import plot_curves
 from rf_gym.lab.reeval import eval_seeds
@@ -83,15 +83,12 @@ class CompareConfig(LabConfig):
         return RunConfig(**shared, agent=arm.agent, seed=seed, reeval_seeds=self.reeval_seeds)
 
 
-class _KeepOpen(Executor):
-    """Shares one executor (and its cache) across the runs of a comparison."""
+class _KeepOpen(ExecutorWrapper):
+    """Shares one executor (and its cache) across the runs of a comparison: closing it
+    leaves the inner one open."""
 
-    def __init__(self, inner: Executor) -> None:
-        self.inner, self.workers, self.name = inner, inner.workers, inner.name
-        self.needs_pickling, self.simulated = inner.needs_pickling, inner.simulated
-
-    def run_iter(self, jobs):
-        return self.inner.run_iter(jobs)
+    def close(self) -> None:
+        pass
 
 
 def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: bool = True,

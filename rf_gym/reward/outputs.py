@@ -56,7 +56,7 @@ def coerce_reward(value: Any, batch: int) -> torch.Tensor:
 
 MAX_COMPONENTS = 32
 """Most components one call may return (they become curves and lines of the feedback)."""
-MAX_NAME_CHARS = 64
+MAX_NAME_CHARS = 128
 """Longest component name."""
 
 
