@@ -152,7 +152,7 @@ class LoopBudget:
         """``map``, ``filter``, ``zip``, ``enumerate`` and ``reversed``, counted."""
         count = self.iterate
         return {
-            "map": lambda fn, *its: (fn(*items) for items in count(zip(*its))),
+            "map": lambda fn, *its: (fn(*items) for items in count(zip(*its, strict=False))),
             "filter": lambda fn, it: (x for x in count(it) if (fn(x) if fn else x)),
             "zip": lambda *its, strict=False: count(zip(*its, strict=strict)),
             "enumerate": lambda it, start=0: count(enumerate(it, start)),
