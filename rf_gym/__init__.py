@@ -12,7 +12,7 @@ import gymnasium as _gym
 
 from rf_gym.config import ConfigError, LLMOptions, SearchConfig
 from rf_gym.core import CheckedAction, IllegalActionError, SearchCore, derive_seed
-from rf_gym.executors import Executor, InlineExecutor, ProcessExecutor, TrainJob, run_job
+from rf_gym.executors import Executor, InlineExecutor, TrainJob, run_job
 from rf_gym.meta_env import RewardDesignEnv
 from rf_gym.operators import (
     MUTATION_VARIANTS,
@@ -24,6 +24,7 @@ from rf_gym.operators import (
 )
 from rf_gym.parallel_env import RewardDesignParallelEnv, parallel_env
 from rf_gym.parts import make_designer, make_executor
+from rf_gym.process_executor import ProcessExecutor
 from rf_gym.tree import NO_PARENT, ROOT, Node, SearchTree, best_of
 from rf_gym.version import __version__
 

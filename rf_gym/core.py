@@ -9,7 +9,6 @@ adds the finished nodes in order, each as soon as it and every earlier one are d
 from __future__ import annotations
 
 import dataclasses
-import pickle
 import time
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -21,7 +20,7 @@ from rf_gym import operators as ops
 from rf_gym.config import ConfigError, SearchConfig
 from rf_gym.designers import Designer, DesignRequest, Proposal, Usage
 from rf_gym.executors import Executor, TrainJob
-from rf_gym.parts import make_designer, make_executor, make_task, name_of
+from rf_gym.parts import check_picklable, make_designer, make_executor, make_task, name_of
 from rf_gym.reward import RewardCodeError, start_compile
 from rf_gym.training import TrainingResult, build_feedback, failure_feedback, numerics
 from rf_gym.training.pruning import checkpoint_scores
@@ -90,7 +89,7 @@ class SearchCore:
         self.tree = SearchTree(task.name, self.capacity)
         self._mask: tuple[SearchTree, int, np.ndarray] | None = None
         if executor.needs_pickling:
-            _check_picklable(task)
+            check_picklable(task)
 
     @classmethod
     def build(cls, config: SearchConfig | None = None, *, default_workers: int = 1,
@@ -383,18 +382,6 @@ class SearchCore:
         node.cost = usage.cost
         node.wall_time = time.perf_counter() - draft.start
         return node
-
-
-def _check_picklable(task: envs.TaskSpec) -> None:
-    """Refuses, up front, a task spec that cannot reach worker processes."""
-    try:
-        pickle.dumps(task)
-    except Exception as exc:  # noqa: BLE001 - any pickling failure means the same
-        raise ConfigError(
-            f"invalid option task={task.name!r}: the TaskSpec cannot be sent to training "
-            f"worker processes ({type(exc).__name__}: {exc}). Give it a module-level factory "
-            "(a class or a def, not a lambda or a local function), or use executor='inline'"
-        ) from None
 
 
 def node_record(node: Node) -> dict[str, Any]:

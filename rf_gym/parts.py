@@ -7,13 +7,15 @@ Each ``make_*`` turns a :class:`~rf_gym.config.SearchConfig` name into the objec
 from __future__ import annotations
 
 import os
+import pickle
 from typing import Any
 
 import envs
 from rf_gym.cache import CachedExecutor, TrainingCache
 from rf_gym.config import DESIGNERS, EXECUTORS, ConfigError, SearchConfig
 from rf_gym.designers import Designer, LLMDesigner, ProgrammaticDesigner
-from rf_gym.executors import Executor, InlineExecutor, ProcessExecutor
+from rf_gym.executors import Executor, InlineExecutor
+from rf_gym.process_executor import ProcessExecutor
 
 LLM_CACHE_DIR = "llm_cache"
 """Run-folder subfolder of the LLM response cache."""
@@ -88,3 +90,15 @@ def default_workers(slots: int) -> int:
 def name_of(part: Any) -> str:
     """The name a config records for a task spec, designer or executor object."""
     return str(getattr(part, "name", type(part).__name__))
+
+
+def check_picklable(task: envs.TaskSpec) -> None:
+    """Refuses, up front, a task spec that cannot reach worker processes."""
+    try:
+        pickle.dumps(task)
+    except Exception as exc:  # noqa: BLE001 - any pickling failure means the same
+        raise ConfigError(
+            f"invalid option task={task.name!r}: the TaskSpec cannot be sent to training "
+            f"worker processes ({type(exc).__name__}: {exc}). Give it a module-level factory "
+            "(a class or a def, not a lambda or a local function), or use executor='inline'"
+        ) from None

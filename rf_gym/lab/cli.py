@@ -246,8 +246,8 @@ def cmd_experiment(args: ExperimentArgs) -> int:
 
 
 def cmd_reeval(args: ReevalArgs) -> int:
-    from rf_gym.executors import ProcessExecutor
     from rf_gym.lab.runs import reevaluate_run
+    from rf_gym.process_executor import ProcessExecutor
 
     try:
         with ProcessExecutor(workers=args.workers) as executor:

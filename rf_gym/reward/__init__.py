@@ -8,8 +8,8 @@ smoke-tests it in a time- and memory-limited child process and returns a picklab
 
 from __future__ import annotations
 
+from rf_gym.reward.budget import LOOP_BUDGET
 from rf_gym.reward.errors import KINDS, RewardCodeError
-from rf_gym.reward.guards import LOOP_BUDGET
 from rf_gym.reward.isolation import reset_torch_state
 from rf_gym.reward.limits import MAX_ELEMENTS
 from rf_gym.reward.sandbox import RewardProgram, compile_reward, start_compile

@@ -25,20 +25,16 @@ line, before any recursive pass sees it.
 from __future__ import annotations
 
 import ast
-import difflib
 import re
 import types
 
 from RestrictedPython import RestrictingNodeTransformer, compile_restricted_exec
 
 from rf_gym.reward.errors import FILENAME, RewardCodeError, line_text
-from rf_gym.reward.guards import (
-    ALLOWED_ATTRIBUTE_NAMES,
-    FORBIDDEN_BUILTINS,
-    forbidden_builtin_message,
-    import_refusal,
-)
-from rf_gym.reward.safe_torch import MODULES, SafeModule
+from rf_gym.reward.safe_torch import MODULES
+from rf_gym.reward.static_check import StaticCheck as _StaticCheck
+from rf_gym.reward.static_check import class_attributes
+from rf_gym.reward.static_check import refuse as _refuse
 
 MAX_CODE_CHARS = 100_000
 MAX_NESTING = 100
@@ -78,7 +74,7 @@ def _check_and_compile(tree: ast.Module, lines: list[str]) -> types.CodeType:
         if prepare.new_nodes:
             tree = ast.fix_missing_locations(tree)
         bound = _bound_names(tree)
-    _StaticCheck(lines, bound, _class_attributes(tree)).run(tree)
+    _StaticCheck(lines, bound, class_attributes(tree)).run(tree)
     result = compile_restricted_exec(tree, FILENAME, policy=_Transformer)
     if result.errors:
         raise _restriction_error(result.errors[0], lines)
@@ -117,12 +113,6 @@ def _restriction_error(message: str, lines: list[str]) -> RewardCodeError:
         return RewardCodeError("forbidden", message)
     lineno = int(match.group(1))
     return RewardCodeError("forbidden", match.group(2), lineno, line_text(lines, lineno))
-
-
-def _refuse(node: ast.AST, detail: str, lines: list[str], kind: str = "forbidden"
-            ) -> RewardCodeError:
-    lineno = getattr(node, "lineno", None)
-    return RewardCodeError(kind, detail, lineno, line_text(lines, lineno))
 
 
 class _Prepare(ast.NodeTransformer):
@@ -215,137 +205,6 @@ def _index_value(index: ast.expr) -> ast.expr:
     if isinstance(index, ast.Tuple):
         return ast.Tuple([_index_value(e) for e in index.elts], ast.Load())
     return index
-
-
-class _StaticCheck(ast.NodeVisitor):
-    """Refuses imports, attributes and builtins outside the sandbox, with their lines."""
-
-    def __init__(self, lines: list[str], bound: set[str], class_attributes: set[str]) -> None:
-        self.lines = lines
-        # torch and math are in scope without an import (make_globals)
-        self.aliases: dict[str, SafeModule] = {
-            name: MODULES[name] for name in ("torch", "math") if name not in bound}
-        self.bound = bound  # the tree's _bound_names
-        self.class_attributes = class_attributes  # public names candidate classes define
-        self.selves: list[str | None] = []  # the instance parameter of each enclosing def
-
-    def visit_ClassDef(self, node: ast.ClassDef) -> None:
-        if node.bases or node.keywords or node.decorator_list:
-            raise _refuse(node, f"class {node.name}: reward-code classes are plain (no base "
-                          "classes, keywords or decorators)", self.lines)
-        for item in node.body:
-            if isinstance(item, ast.FunctionDef):
-                if item.decorator_list:
-                    raise _refuse(item, f"method {item.name} of class {node.name} may not "
-                                  "have decorators in reward code", self.lines)
-                args = item.args.posonlyargs + item.args.args
-                self.selves.append(args[0].arg if args else None)
-                self.generic_visit(item)
-                self.selves.pop()
-            elif isinstance(item, (ast.Assign, ast.Pass, ast.Expr)):
-                self.visit(item)
-            else:
-                raise _refuse(item, f"class {node.name} may hold only assignments and methods "
-                              "in reward code", self.lines)
-
-    def visit_FunctionDef(self, node: ast.FunctionDef) -> None:
-        self.selves.append(None)  # a nested def is no method: its attributes stay refused
-        self.generic_visit(node)
-        self.selves.pop()
-
-    def visit_Lambda(self, node: ast.Lambda) -> None:
-        self.visit_FunctionDef(node)  # type: ignore[arg-type]
-
-    def _refuse_suspending(self, node: ast.AST) -> None:
-        raise _refuse(node, "generators and coroutines (yield, await, async) are not allowed "
-                      "in reward code: their suspended code would run later, outside the call "
-                      "and its limits; build and return a list instead", self.lines)
-
-    visit_Yield = visit_YieldFrom = visit_Await = _refuse_suspending
-    visit_AsyncFunctionDef = visit_AsyncFor = visit_AsyncWith = _refuse_suspending
-
-    def run(self, tree: ast.Module) -> None:
-        """Checks the whole tree; raises the first problem found."""
-        self.visit(tree)
-
-    def visit_Import(self, node: ast.Import) -> None:
-        for alias in node.names:
-            if alias.name not in MODULES:
-                raise _refuse(node, import_refusal(alias.name), self.lines)
-            top = alias.name.partition(".")[0]
-            name = alias.asname or top
-            self.aliases[name] = MODULES[alias.name if alias.asname else top]
-
-    def visit_ImportFrom(self, node: ast.ImportFrom) -> None:
-        module = MODULES.get(node.module or "")
-        if node.level or module is None:
-            raise _refuse(node, import_refusal("." * node.level + (node.module or "")), self.lines)
-        for alias in node.names:
-            if alias.name not in module.members:
-                raise _refuse(node, module.missing_message(alias.name), self.lines)
-            member = module.members[alias.name]
-            if isinstance(member, SafeModule):
-                self.aliases[alias.asname or alias.name] = member
-
-    def visit_Attribute(self, node: ast.Attribute) -> None:
-        self.generic_visit(node)  # inner attributes first: `x.numpy().ctypes` names numpy
-        if node.attr.startswith("_"):
-            detail = f"attribute '{node.attr}' is not allowed (no names starting with '_')"
-            raise _refuse(node, detail, self.lines)
-        if not isinstance(node.ctx, ast.Load):
-            method_self = self.selves[-1] if self.selves else None
-            if not (isinstance(node.value, ast.Name) and node.value.id == method_self):
-                raise _refuse(node, f"assigning to attribute '{node.attr}' is not allowed "
-                              "(only to self.<name> in a method of a class the code defines)",
-                              self.lines)
-            return
-        owner = self._module_of(node.value)
-        if owner is not None and node.attr not in owner.members:
-            raise _refuse(node, owner.missing_message(node.attr), self.lines)
-        if node.attr not in ALLOWED_ATTRIBUTE_NAMES and node.attr not in self.class_attributes:
-            raise _refuse(node, _attribute_refusal(node.attr), self.lines)
-
-    def visit_Name(self, node: ast.Name) -> None:
-        if node.id in FORBIDDEN_BUILTINS and node.id not in self.bound:
-            raise _refuse(node, forbidden_builtin_message(node.id), self.lines)
-
-    def _module_of(self, node: ast.AST) -> SafeModule | None:
-        """The sandboxed module an expression like ``torch.nn`` denotes, if any."""
-        if isinstance(node, ast.Name) and node.id not in self.bound:
-            return self.aliases.get(node.id)
-        if isinstance(node, ast.Attribute):
-            owner = self._module_of(node.value)
-            member = owner.members.get(node.attr) if owner is not None else None
-            return member if isinstance(member, SafeModule) else None
-        return None
-
-
-def _attribute_refusal(attr: str) -> str:
-    near = difflib.get_close_matches(attr, ALLOWED_ATTRIBUTE_NAMES, n=3)
-    hint = f"; did you mean {', '.join(near)}?" if near else ""
-    return (
-        f"attribute '{attr}' is not allowed in reward code (tensors allow math, reductions, "
-        f"shape ops, .item(), .tolist() and .to(); no .numpy(), storage, hooks, file or "
-        f"interpreter access){hint}"
-    )
-
-
-def _class_attributes(tree: ast.Module) -> set[str]:
-    """Public names that classes in the code define: class-level assignments, methods, and
-    ``self.<name>`` assignments (what reading ``obj.<name>`` may then name)."""
-    names: set[str] = set()
-    for cls in ast.walk(tree):
-        if not isinstance(cls, ast.ClassDef):
-            continue
-        for node in ast.walk(cls):
-            if isinstance(node, ast.FunctionDef):
-                names.add(node.name)
-            elif isinstance(node, ast.Attribute) and not isinstance(node.ctx, ast.Load):
-                names.add(node.attr)
-        for item in cls.body:
-            if isinstance(item, ast.Assign):
-                names.update(t.id for t in item.targets if isinstance(t, ast.Name))
-    return {name for name in names if not name.startswith("_")}
 
 
 def _bound_names(tree: ast.Module) -> set[str]:

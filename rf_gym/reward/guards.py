@@ -31,7 +31,7 @@ import builtins
 import difflib
 import functools
 import operator
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
 import torch
@@ -41,6 +41,7 @@ from RestrictedPython.Guards import (
     safe_builtins,
 )
 
+from rf_gym.reward.budget import LOOP_BUDGET, LoopBudget
 from rf_gym.reward.classes import CandidateClass, build_class, is_candidate_object
 from rf_gym.reward.errors import RewardCodeError
 from rf_gym.reward.formatting import safe_format
@@ -52,9 +53,6 @@ from rf_gym.reward.safe_torch import (
     TENSOR_CHECKED_METHODS,
     SafeModule,
 )
-
-# Loop iterations (while-loop passes plus items drawn by for-loops) allowed in one call.
-LOOP_BUDGET = 1_000_000
 
 
 class UnknownStateVariable(KeyError):
@@ -101,77 +99,6 @@ class StateView(Mapping):
 
     def __repr__(self) -> str:
         return f"StateView({list(self._data)})"
-
-
-class LoopBudgetExceeded(BaseException):
-    """Raised by the loop counter; a BaseException so that ``except Exception`` can't eat it."""
-
-
-class LoopBudget:
-    """Counts loop iterations of one call of candidate code.
-
-    Once it has run out, or been :meth:`trip`-ped by a deadline, every further count raises
-    again until :meth:`reset`, and :attr:`tripped` holds the error the call reports."""
-
-    __slots__ = ("limit", "left", "tripped")
-
-    def __init__(self, limit: int = LOOP_BUDGET) -> None:
-        self.limit = limit
-        self.left = limit
-        self.tripped: RewardCodeError | None = None
-
-    def reset(self) -> None:
-        """Refills the budget (at the start of every call)."""
-        self.left = self.limit
-        self.tripped = None
-
-    def trip(self, error: RewardCodeError | None = None) -> None:
-        """Ends the budget now: loops stop at their next count and the call fails."""
-        self.left = -1
-        self.tripped = self.tripped or error or self._exhausted()
-
-    def tick(self) -> None:
-        """Counts one pass of a ``while`` loop."""
-        self.left -= 1
-        if self.left < 0:
-            self.trip()
-            raise LoopBudgetExceeded
-
-    def iterate(self, iterable: Iterable[Any]) -> Iterator[Any]:
-        """Yields the items of ``iterable`` (a set's in sorted order), counting each."""
-        if type(iterable) in (set, frozenset):
-            iterable = sorted(iterable, key=_order_key)
-        for item in iterable:
-            self.left -= 1
-            if self.left < 0:
-                self.trip()
-                raise LoopBudgetExceeded
-            yield item
-
-    def builtins(self) -> dict[str, Callable[..., Any]]:
-        """``map``, ``filter``, ``zip``, ``enumerate`` and ``reversed``, counted."""
-        count = self.iterate
-        return {
-            "map": lambda fn, *its: (fn(*items) for items in count(zip(*its, strict=False))),
-            "filter": lambda fn, it: (x for x in count(it) if (fn(x) if fn else x)),
-            "zip": lambda *its, strict=False: count(zip(*its, strict=strict)),
-            "enumerate": lambda it, start=0: count(enumerate(it, start)),
-            "reversed": lambda seq: count(reversed(seq)),
-        }
-
-    def error(self) -> RewardCodeError:
-        """The error the call reports: the deadline's, or the budget's."""
-        return self.tripped or self._exhausted()
-
-    def _exhausted(self) -> RewardCodeError:
-        return RewardCodeError(
-            "timeout",
-            f"loops ran more than {self.limit:,} iterations in one call (an endless loop?)",
-        )
-
-
-def _order_key(item: Any) -> tuple[str, str]:
-    return type(item).__name__, repr(item)
 
 
 def _words(text: str) -> frozenset[str]:

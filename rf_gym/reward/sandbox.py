@@ -21,9 +21,10 @@ from typing import Any
 
 import torch
 
+from rf_gym.reward.budget import LoopBudget, LoopBudgetExceeded
 from rf_gym.reward.compiler import compile_candidate
 from rf_gym.reward.errors import FILENAME, RewardCodeError, from_exception
-from rf_gym.reward.guards import LoopBudget, LoopBudgetExceeded, StateView, make_globals
+from rf_gym.reward.guards import StateView, make_globals
 from rf_gym.reward.isolation import CallTimeout, TorchState, call_deadline, changed_state_error
 from rf_gym.reward.outputs import coerce_outputs
 from rf_gym.reward.random_ops import RandomSource, drawing_from

@@ -1,0 +1,90 @@
+"""The loop budget: how many loop iterations one call of candidate code may make.
+
+RestrictedPython turns every ``for`` and comprehension into ``_getiter_(iterable)``, and the
+compiler puts a ``_tick_()`` call at the top of every ``while`` body; both count against a
+:class:`LoopBudget`, and so do the ``map``, ``filter``, ``zip``, ``enumerate`` and
+``reversed`` of reward code (Python-level stand-ins: nesting a million of them ends in a
+``RecursionError``, not in a C stack overflow). A set is iterated in sorted order, so the
+order never depends on the process's string-hash seed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
+
+from rf_gym.reward.errors import RewardCodeError
+
+# Loop iterations (while-loop passes plus items drawn by for-loops) allowed in one call.
+LOOP_BUDGET = 1_000_000
+
+
+class LoopBudgetExceeded(BaseException):
+    """Raised by the loop counter; a BaseException so that ``except Exception`` can't eat it."""
+
+
+class LoopBudget:
+    """Counts loop iterations of one call of candidate code.
+
+    Once it has run out, or been :meth:`trip`-ped by a deadline, every further count raises
+    again until :meth:`reset`, and :attr:`tripped` holds the error the call reports."""
+
+    __slots__ = ("limit", "left", "tripped")
+
+    def __init__(self, limit: int = LOOP_BUDGET) -> None:
+        self.limit = limit
+        self.left = limit
+        self.tripped: RewardCodeError | None = None
+
+    def reset(self) -> None:
+        """Refills the budget (at the start of every call)."""
+        self.left = self.limit
+        self.tripped = None
+
+    def trip(self, error: RewardCodeError | None = None) -> None:
+        """Ends the budget now: loops stop at their next count and the call fails."""
+        self.left = -1
+        self.tripped = self.tripped or error or self._exhausted()
+
+    def tick(self) -> None:
+        """Counts one pass of a ``while`` loop."""
+        self.left -= 1
+        if self.left < 0:
+            self.trip()
+            raise LoopBudgetExceeded
+
+    def iterate(self, iterable: Iterable[Any]) -> Iterator[Any]:
+        """Yields the items of ``iterable`` (a set's in sorted order), counting each."""
+        if type(iterable) in (set, frozenset):
+            iterable = sorted(iterable, key=_order_key)
+        for item in iterable:
+            self.left -= 1
+            if self.left < 0:
+                self.trip()
+                raise LoopBudgetExceeded
+            yield item
+
+    def builtins(self) -> dict[str, Callable[..., Any]]:
+        """``map``, ``filter``, ``zip``, ``enumerate`` and ``reversed``, counted."""
+        count = self.iterate
+        return {
+            "map": lambda fn, *its: (fn(*items) for items in count(zip(*its, strict=False))),
+            "filter": lambda fn, it: (x for x in count(it) if (fn(x) if fn else x)),
+            "zip": lambda *its, strict=False: count(zip(*its, strict=strict)),
+            "enumerate": lambda it, start=0: count(enumerate(it, start)),
+            "reversed": lambda seq: count(reversed(seq)),
+        }
+
+    def error(self) -> RewardCodeError:
+        """The error the call reports: the deadline's, or the budget's."""
+        return self.tripped or self._exhausted()
+
+    def _exhausted(self) -> RewardCodeError:
+        return RewardCodeError(
+            "timeout",
+            f"loops ran more than {self.limit:,} iterations in one call (an endless loop?)",
+        )
+
+
+def _order_key(item: Any) -> tuple[str, str]:
+    return type(item).__name__, repr(item)
