@@ -62,6 +62,8 @@ def _worker_main(conn, train_fn: TrainFn, pinned: bool = False) -> None:
             job = conn.recv()
         except (EOFError, OSError):
             return
+        if job is None:  # asked to leave (a forked sibling may hold our pipe open: no EOF)
+            return
         start = time.perf_counter()
         try:
             _limit_memory(job.memory_limit_mb)
@@ -228,9 +230,13 @@ class ProcessExecutor(Executor):
         self._pool[self._pool.index(worker)] = self._spawn()
 
     def close(self) -> None:
+        for worker in self._pool:  # ask all to leave first, so they leave together
+            if not worker.busy:
+                with contextlib.suppress(OSError, ValueError):
+                    worker.conn.send(None)
         for worker in self._pool:
             worker.conn.close()
-            worker.proc.join(timeout=5)
+            worker.proc.join(timeout=0 if worker.busy else 5)
             if worker.proc.is_alive():
                 worker.proc.kill()
                 worker.proc.join(timeout=5)

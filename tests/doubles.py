@@ -87,3 +87,16 @@ def scripted_train(job: TrainJob) -> TrainingResult:
     if "RAISE" in code:
         raise RuntimeError("injected error")
     return fake_train(job)
+
+
+def numerics_probe(job: TrainJob) -> TrainingResult:
+    """No training: reports, as curves, how the worker process chose its float kernels."""
+    import torch
+
+    from rf_gym.training import numerics
+
+    capability = torch.backends.cpu.get_cpu_capability()
+    curves = {"pinned": [(1, float(numerics.is_pinned()))],
+              "default_kernels": [(1, float(capability == "DEFAULT"))]}
+    return TrainingResult(job.task_name, "program", True, 0.0, 0.0, [0.0], curves, 1, 0.0,
+                          job.seed)

@@ -1,0 +1,162 @@
+"""What pinned float kernels cost, and that they hold: native against pinned, in one run.
+
+Every measurement runs in a fresh process, as a training worker is one, alternately with
+this machine's own kernels (``native``) and with ``rf_gym.training.numerics.PINNED_ENV``
+(``pinned``), on the same seeds:
+
+1. ``candidate_s``: one candidate's training wall time (its evaluation included, the
+   process start not), native reward at the task's default frames; ``pinned_vs_native`` is
+   the ratio of the medians;
+2. ``identical_under_imitation``: a pinned training started from an environment that makes
+   the libraries pick other kernels (as another CPU would: ``IMITATIONS``) gives the same
+   curves, bit for bit, as one started from a clean environment; ``native_changes`` says
+   the imitation does change a native training (so the check is not empty);
+3. ``meta_step_ms``: the meta-environment's own step (``meta_env_overhead.py --quick``),
+   native and pinned, for a search process started pinned (``rf-gym run --reproducible``);
+4. ``worker_start_s``: building a two-worker executor and running one tiny job, forked
+   (native) against spawned with pinned kernels.
+
+Usage: python benchmarks/numerics.py [--quick] [--tasks cartpole-swingup ...] [--repeats 3]
+The last line is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+TASKS = ("cartpole-swingup", "cheetah-run", "walker-walk")
+IMITATIONS = {"ATEN_CPU_CAPABILITY": "avx2", "MKL_CBWR": "AVX2", "OPENBLAS_CORETYPE": "Prescott",
+              "NPY_DISABLE_CPU_FEATURES": "X86_V3", "GLIBC_TUNABLES": "glibc.cpu.hwcaps=-FMA"}
+
+
+def one_training(task: str, frames: int | None, seed: int) -> dict:
+    """Runs in the child: one native-reward training, its time and a digest of its curves."""
+    os.environ.setdefault("MUJOCO_GL", "disable")
+    from rf_gym.training import numerics, train
+
+    result = train(task, "native", frames=frames, seed=seed)
+    digest = hashlib.sha256(json.dumps(result.curves, sort_keys=True).encode()).hexdigest()
+    return {"wall_s": result.wall_time, "score": result.score, "curves": digest[:16],
+            "numerics": numerics.mode()}
+
+
+def child(args: list[str], env: dict[str, str]) -> dict:
+    done = subprocess.run([sys.executable, __file__, *args], env=env, capture_output=True,
+                          text=True, timeout=1800, check=False)
+    if done.returncode:
+        raise RuntimeError(done.stderr[-2000:])
+    return json.loads(done.stdout.splitlines()[-1])
+
+
+def environments() -> dict[str, dict[str, str]]:
+    from rf_gym.training import numerics
+
+    return {"native": dict(os.environ), "pinned": numerics.pinned_environ()}
+
+
+def bench_task(task: str, frames: int | None, repeats: int) -> dict:
+    envs_ = environments()
+    times: dict[str, list[float]] = {"native": [], "pinned": []}
+    digests: dict[str, set[str]] = {"native": set(), "pinned": set()}
+    for rep in range(repeats):
+        order = ("native", "pinned") if rep % 2 == 0 else ("pinned", "native")
+        for mode in order:
+            out = child(["--one", task, str(frames or 0), "0"], envs_[mode])
+            assert out["numerics"] == mode, out
+            times[mode].append(out["wall_s"])
+            digests[mode].add(out["curves"])
+    imitated = {**os.environ, **IMITATIONS}
+    pinned_imitated = child(["--one", task, str(frames or 0), "0"],
+                            {**imitated, **_pinned_over(imitated)})
+    native_imitated = child(["--one", task, str(frames or 0), "0"], imitated)
+    return {
+        "candidate_s": {mode: [round(t, 2) for t in ts] for mode, ts in times.items()},
+        "pinned_vs_native": statistics.median(times["pinned"]) /
+        statistics.median(times["native"]),
+        "repeatable": {mode: len(d) == 1 for mode, d in digests.items()},
+        "identical_under_imitation": {pinned_imitated["curves"]} == digests["pinned"],
+        "native_changes": native_imitated["curves"] not in digests["native"],
+    }
+
+
+def _pinned_over(base: dict[str, str]) -> dict[str, str]:
+    from rf_gym.training import numerics
+
+    return numerics.pinned_environ(base)
+
+
+def meta_step() -> dict:
+    out = {}
+    for mode, env in environments().items():
+        done = subprocess.run([sys.executable, str(HERE / "meta_env_overhead.py"), "--quick"],
+                              env=env, capture_output=True, text=True, timeout=900,
+                              check=True)
+        out[mode] = json.loads(done.stdout.splitlines()[-1])["64"]["step_ms_median"]
+    out["pinned_vs_native"] = out["pinned"] / out["native"]
+    return out
+
+
+def worker_start() -> dict:
+    from rf_gym.executors import TrainJob
+    from rf_gym.process_executor import ProcessExecutor
+    from rf_gym.training import PPOConfig
+
+    cfg = PPOConfig(num_envs=4, frames_per_batch=256, minibatch_size=128, epochs=1,
+                    eval_episodes=1)
+    job = TrainJob("cartpole-swingup", None, 256, 0, reward_source="native", config=cfg)
+    out = {}
+    for mode, reproducible in (("native", False), ("pinned", True)):
+        start = time.perf_counter()
+        with ProcessExecutor(workers=2, reproducible=reproducible) as executor:
+            (result,) = executor.run([job])
+        assert result.ok, result.error
+        out[mode] = round(time.perf_counter() - start, 2)
+    return out
+
+
+def machine() -> dict:
+    import platform
+
+    cpu = next((line.split(":", 1)[1].strip() for line in
+                Path("/proc/cpuinfo").read_text().splitlines()
+                if line.startswith("model name")), platform.processor())
+    return {"platform": platform.platform(), "cpu": cpu, "cores": os.cpu_count()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true",
+                        help="cartpole-swingup only, 50,000 frames, 2 repeats (about 2 min)")
+    parser.add_argument("--tasks", nargs="+", default=list(TASKS))
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--one", nargs=3, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.one:
+        task, frames, seed = args.one
+        print(json.dumps(one_training(task, int(frames) or None, int(seed))))
+        return
+    tasks = ["cartpole-swingup"] if args.quick else args.tasks
+    frames = 50_000 if args.quick else None
+    repeats = 2 if args.quick else args.repeats
+    report = {"command": " ".join(["python", "benchmarks/numerics.py", *sys.argv[1:]]),
+              "machine": machine(), "frames": frames or "the task's default",
+              "tasks": {}}
+    for task in tasks:
+        report["tasks"][task] = bench_task(task, frames, repeats)
+        print(task, json.dumps(report["tasks"][task]), flush=True)
+    report["meta_step_ms"] = meta_step()
+    report["worker_start_s"] = worker_start()
+    print(json.dumps(report))
+
+
+if __name__ == "__main__":
+    main()
