@@ -14,9 +14,13 @@ this machine's own kernels (``native``) and with ``rf_gym.training.numerics.PINN
 3. ``meta_step_ms``: the meta-environment's own step (``meta_env_overhead.py --quick``),
    native and pinned, for a search process started pinned (``rf-gym run --reproducible``);
 4. ``worker_start_s``: building a two-worker executor and running one tiny job, forked
-   (native) against spawned with pinned kernels.
+   (native) against spawned with pinned kernels;
+5. with ``--baseline DIR`` (a checkout of earlier code): ``vs_baseline``, this code's
+   candidate (a reward program, so the sandbox's per-call work counts; cartpole-swingup at
+   its default frames) and meta-step against the same from DIR, native kernels, alternating.
 
 Usage: python benchmarks/numerics.py [--quick] [--tasks cartpole-swingup ...] [--repeats 3]
+       [--baseline DIR]
 The last line is one JSON object.
 """
 
@@ -38,15 +42,32 @@ IMITATIONS = {"ATEN_CPU_CAPABILITY": "avx2", "MKL_CBWR": "AVX2", "OPENBLAS_CORET
               "NPY_DISABLE_CPU_FEATURES": "X86_V3", "GLIBC_TUNABLES": "glibc.cpu.hwcaps=-FMA"}
 
 
-def one_training(task: str, frames: int | None, seed: int) -> dict:
-    """Runs in the child: one native-reward training, its time and a digest of its curves."""
+EXAMPLE_REWARD = """
+def compute_reward(state, action):
+    upright_temperature = 0.5
+    upright = torch.exp((state["pole_angle_cos"] - 1.0) / upright_temperature)
+    centred = torch.exp(-torch.abs(state["cart_position"]))
+    effort = -0.01 * (action ** 2).sum(dim=-1)
+    return upright * centred + effort, {"upright": upright, "centred": centred,
+                                        "effort": effort}
+"""
+"""The README's example reward (cartpole), with one more term."""
+
+
+def one_training(task: str, frames: int | None, seed: int, reward: str = "native") -> dict:
+    """Runs in the child: one training, its time and a digest of its curves."""
     os.environ.setdefault("MUJOCO_GL", "disable")
+    import envs
+    from rf_gym.reward import compile_reward
     from rf_gym.training import numerics, train
 
-    result = train(task, "native", frames=frames, seed=seed)
+    if reward == "program":
+        reward = compile_reward(EXAMPLE_REWARD, envs.make_task(task))
+    result = train(task, reward, frames=frames, seed=seed)
     digest = hashlib.sha256(json.dumps(result.curves, sort_keys=True).encode()).hexdigest()
+    assert result.ok, result.error
     return {"wall_s": result.wall_time, "score": result.score, "curves": digest[:16],
-            "numerics": numerics.mode()}
+            "numerics": getattr(numerics, "mode", lambda: "native")()}
 
 
 def child(args: list[str], env: dict[str, str]) -> dict:
@@ -94,15 +115,40 @@ def _pinned_over(base: dict[str, str]) -> dict[str, str]:
     return numerics.pinned_environ(base)
 
 
+def meta_step_ms(env: dict[str, str], code: Path = HERE.parent) -> float:
+    done = subprocess.run([sys.executable, str(code / "benchmarks" / "meta_env_overhead.py"),
+                           "--quick"], env=env, capture_output=True, text=True, timeout=900,
+                          check=True)
+    return json.loads(done.stdout.splitlines()[-1])["64"]["step_ms_median"]
+
+
 def meta_step() -> dict:
-    out = {}
-    for mode, env in environments().items():
-        done = subprocess.run([sys.executable, str(HERE / "meta_env_overhead.py"), "--quick"],
-                              env=env, capture_output=True, text=True, timeout=900,
-                              check=True)
-        out[mode] = json.loads(done.stdout.splitlines()[-1])["64"]["step_ms_median"]
+    out = {mode: meta_step_ms(env) for mode, env in environments().items()}
     out["pinned_vs_native"] = out["pinned"] / out["native"]
     return out
+
+
+def vs_baseline(baseline: Path, repeats: int, frames: int | None) -> dict:
+    """This code against ``baseline``'s, native kernels, alternating, in fresh processes."""
+    trees = {"this": dict(os.environ),
+             "baseline": {**os.environ, "PYTHONPATH": str(baseline.resolve())}}
+    times: dict[str, list[float]] = {name: [] for name in trees}
+    steps: dict[str, list[float]] = {name: [] for name in trees}
+    scores: dict[str, set[float]] = {name: set() for name in trees}
+    for rep in range(repeats):
+        for name in (("this", "baseline") if rep % 2 == 0 else ("baseline", "this")):
+            out = child(["--one", "cartpole-swingup", str(frames or 0), "0", "program"],
+                        trees[name])
+            times[name].append(out["wall_s"])
+            scores[name].add(out["score"])
+            code = HERE.parent if name == "this" else baseline
+            steps[name].append(meta_step_ms(trees[name], code))
+    median = statistics.median
+    return {"candidate_s": {k: [round(t, 2) for t in v] for k, v in times.items()},
+            "candidate_this_vs_baseline": median(times["this"]) / median(times["baseline"]),
+            "meta_step_ms": {k: [round(t, 2) for t in v] for k, v in steps.items()},
+            "meta_step_this_vs_baseline": median(steps["this"]) / median(steps["baseline"]),
+            "same_score": scores["this"] == scores["baseline"]}
 
 
 def worker_start() -> dict:
@@ -138,11 +184,13 @@ def main() -> None:
                         help="cartpole-swingup only, 50,000 frames, 2 repeats (about 2 min)")
     parser.add_argument("--tasks", nargs="+", default=list(TASKS))
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--one", nargs=3, help=argparse.SUPPRESS)
+    parser.add_argument("--baseline", type=Path,
+                        help="a checkout of earlier code to measure this code against")
+    parser.add_argument("--one", nargs="+", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.one:
-        task, frames, seed = args.one
-        print(json.dumps(one_training(task, int(frames) or None, int(seed))))
+        task, frames, seed, *reward = args.one
+        print(json.dumps(one_training(task, int(frames) or None, int(seed), *reward)))
         return
     tasks = ["cartpole-swingup"] if args.quick else args.tasks
     frames = 50_000 if args.quick else None
@@ -155,6 +203,9 @@ def main() -> None:
         print(task, json.dumps(report["tasks"][task]), flush=True)
     report["meta_step_ms"] = meta_step()
     report["worker_start_s"] = worker_start()
+    if args.baseline:
+        report["vs_baseline"] = vs_baseline(args.baseline, repeats, frames)
+        print("vs_baseline", json.dumps(report["vs_baseline"]), flush=True)
     print(json.dumps(report))
 
 
