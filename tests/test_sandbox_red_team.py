@@ -321,7 +321,7 @@ def test_a_crash_in_the_smoke_test_names_its_line_and_is_not_called_memory():
         server.close()
     error = info.value
     assert error.kind == "runtime" and "crashed (SIGSEGV)" in str(error), str(error)
-    assert error.lineno == 3 and "out of memory" not in str(error)
+    assert error.lineno == 3 and "out of memory" not in str(error), server._last_report
 
 
 # ------------------------------------------------------------------- in a search

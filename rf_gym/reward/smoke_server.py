@@ -66,6 +66,7 @@ class SmokeServer:
         self._to_child: int | None = None
         self._from_child: int | None = None
         self._crashes: int | None = None  # the child's faulthandler reports
+        self._last_report = ""  # what the crash pipe held when the last child was stopped
         self._lock = threading.RLock()
         self._in_flight: Callable[[], None] | None = None
         self._sent: set = set()
@@ -151,8 +152,7 @@ class SmokeServer:
         """Reads the child's answer to the test in flight."""
         payload, late = _read_reply(self._from_child, deadline)
         if payload is None:
-            report = _read_available(self._crashes)
-            status = self._stop(kill=late)
+            status, report = self._stop(kill=late), self._last_report
             if late:
                 raise RewardCodeError("timeout", smoke._timeout_message(timeout_s))
             raise smoke._death_error(status, report, lines)
@@ -196,13 +196,16 @@ class SmokeServer:
         self.forks += 1
 
     def _stop(self, kill: bool) -> int:
-        """Closes the pipes and reaps the child (killing it if asked); returns its status."""
+        """Reaps the child (killing it if asked), keeps what its crash pipe holds in
+        ``_last_report``, closes the pipes; returns the child's status."""
+        pid, self.pid = self.pid, None
+        status = 0 if pid is None else smoke._reap(pid, kill=kill)
+        self._last_report = _read_available(self._crashes)  # complete: the child is gone
         for fd in (self._to_child, self._from_child, self._crashes):
             if fd is not None:
                 os.close(fd)
-        pid, self.pid, self._to_child, self._from_child = self.pid, None, None, None
-        self._crashes = None
-        return 0 if pid is None else smoke._reap(pid, kill=kill)
+        self._to_child, self._from_child, self._crashes = None, None, None
+        return status
 
     def close(self) -> None:
         """Stops the child (the next test forks a new one)."""
@@ -238,6 +241,7 @@ def _serve(build: Build, read_fd: int, write_fd: int, parent: int, memory_mb: in
            crash_fd: int) -> None:
     try:
         _die_with(parent)
+        faulthandler.disable()  # else enable() keeps whatever handler replaced its own since
         faulthandler.enable(_CrashFile(crash_fd), all_threads=False)
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is for the parent to handle
         torch.set_num_threads(1)
