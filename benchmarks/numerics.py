@@ -11,8 +11,9 @@ this machine's own kernels (``native``) and with ``rf_gym.training.numerics.PINN
    the libraries pick other kernels (as another CPU would: ``IMITATIONS``) gives the same
    curves, bit for bit, as one started from a clean environment; ``native_changes`` says
    the imitation does change a native training (so the check is not empty);
-3. ``meta_step_ms``: the meta-environment's own step (``meta_env_overhead.py --quick``),
-   native and pinned, for a search process started pinned (``rf-gym run --reproducible``);
+3. ``meta_step_ms``: the meta-environment's own step (``meta_env_overhead.py``, 64 nodes,
+   median of 60 steps), native and pinned, for a search process started pinned
+   (``rf-gym run --reproducible``);
 4. ``worker_start_s``: building a two-worker executor and running one tiny job, forked
    (native) against spawned with pinned kernels;
 5. with ``--baseline DIR`` (a checkout of earlier code): ``vs_baseline``, this code's
@@ -59,7 +60,13 @@ def one_training(task: str, frames: int | None, seed: int, reward: str = "native
     os.environ.setdefault("MUJOCO_GL", "disable")
     import envs
     from rf_gym.reward import compile_reward
-    from rf_gym.training import numerics, train
+    from rf_gym.training import train
+
+    try:
+        from rf_gym.training.numerics import mode
+    except ImportError:  # a baseline checkout from before pinned kernels existed
+        def mode() -> str:
+            return "native"
 
     if reward == "program":
         reward = compile_reward(EXAMPLE_REWARD, envs.make_task(task))
@@ -67,7 +74,7 @@ def one_training(task: str, frames: int | None, seed: int, reward: str = "native
     digest = hashlib.sha256(json.dumps(result.curves, sort_keys=True).encode()).hexdigest()
     assert result.ok, result.error
     return {"wall_s": result.wall_time, "score": result.score, "curves": digest[:16],
-            "numerics": getattr(numerics, "mode", lambda: "native")()}
+            "numerics": mode()}
 
 
 def child(args: list[str], env: dict[str, str]) -> dict:
@@ -117,8 +124,8 @@ def _pinned_over(base: dict[str, str]) -> dict[str, str]:
 
 def meta_step_ms(env: dict[str, str], code: Path = HERE.parent) -> float:
     done = subprocess.run([sys.executable, str(code / "benchmarks" / "meta_env_overhead.py"),
-                           "--quick"], env=env, capture_output=True, text=True, timeout=900,
-                          check=True)
+                           "--sizes", "64", "--steps", "60"], env=env, capture_output=True,
+                          text=True, timeout=900, check=True)
     return json.loads(done.stdout.splitlines()[-1])["64"]["step_ms_median"]
 
 

@@ -66,7 +66,8 @@ def numerics_page(result: dict) -> str:
     step, start = result["meta_step_ms"], result["worker_start_s"]
     lines += [
         "",
-        f"- Meta-step (64 nodes, instant training): {step['native']:.2f} ms native, "
+        f"- Meta-step (64 nodes, instant training, median of 60 steps): "
+        f"{step['native']:.2f} ms native, "
         f"{step['pinned']:.2f} ms in a search process started pinned "
         f"({_ratio(step['pinned_vs_native'])}).",
         f"- Two workers started and one tiny job run: {start['native']} s forked (native), "

@@ -1,4 +1,5 @@
-"""Executors run candidate trainings: in-process, or in isolated worker processes.
+"""Executors run candidate trainings: the job, the base class, the in-process executor
+and the wrapper base (the isolated worker processes are in ``process_executor.py``).
 
 An executor takes a batch of :class:`TrainJob` and returns one
 :class:`~rf_gym.training.TrainingResult` per job, in job order. A job that crashes, hangs

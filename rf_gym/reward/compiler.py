@@ -25,6 +25,7 @@ line, before any recursive pass sees it.
 from __future__ import annotations
 
 import ast
+import math
 import re
 import types
 
@@ -66,31 +67,18 @@ def compile_candidate(code: str) -> types.CodeType:
 
 
 def _check_and_compile(tree: ast.Module, lines: list[str]) -> types.CodeType:
-    _check_nesting(tree, lines)
-    bound, needs_prepare = _survey(tree)
+    bound, needs_prepare, has_class = _survey(tree, lines)
     if needs_prepare:  # most code has nothing to prepare: skip that pass
         prepare = _Prepare(lines)
         tree = prepare.visit(tree)
         if prepare.new_nodes:
             tree = ast.fix_missing_locations(tree)
         bound = _bound_names(tree)
-    _StaticCheck(lines, bound, class_attributes(tree)).run(tree)
+    _StaticCheck(lines, bound, class_attributes(tree) if has_class else set()).run(tree)
     result = compile_restricted_exec(tree, FILENAME, policy=_Transformer)
     if result.errors:
         raise _restriction_error(result.errors[0], lines)
     return result.code
-
-
-def _check_nesting(tree: ast.Module, lines: list[str]) -> None:
-    """Refuses code nested deeper than :data:`MAX_NESTING` (an iterative walk: the later
-    passes recurse, and would fail with a bare ``RecursionError``)."""
-    stack = [(tree, 1)]
-    while stack:
-        node, depth = stack.pop()
-        if depth > MAX_NESTING:
-            raise _refuse(node, f"the code is nested more than {MAX_NESTING} levels deep",
-                          lines, kind="syntax")
-        stack.extend((child, depth + 1) for child in ast.iter_child_nodes(node))
 
 
 def _parse(code: str, lines: list[str]) -> ast.Module:
@@ -212,13 +200,22 @@ def _bound_names(tree: ast.Module) -> set[str]:
     return _survey(tree)[0]
 
 
-def _survey(tree: ast.Module) -> tuple[set[str], bool]:
-    """One walk: :func:`_bound_names`, and whether :class:`_Prepare` has anything to do
+def _survey(tree: ast.Module, lines: list[str] | None = None) -> tuple[set[str], bool, bool]:
+    """One walk: :func:`_bound_names`, whether :class:`_Prepare` has anything to do
     (annotations, a ``__future__`` or star import, an item augmented assignment, a bare
-    ``except:``, a ``@``)."""
+    ``except:``, a ``@``), and whether the code defines a class. Given the ``lines``, it also
+    refuses code nested deeper than :data:`MAX_NESTING` (the later passes recurse, and would
+    fail with a bare ``RecursionError``)."""
     bound: set[str] = set()
-    prepare = False
-    for node in ast.walk(tree):
+    prepare = has_class = False
+    limit = MAX_NESTING if lines is not None else math.inf
+    stack: list[tuple[ast.AST, int]] = [(tree, 1)]
+    while stack:
+        node, depth = stack.pop()
+        if depth > limit:
+            raise _refuse(node, f"the code is nested more than {MAX_NESTING} levels deep",
+                          lines or [], kind="syntax")
+        stack.extend((child, depth + 1) for child in ast.iter_child_nodes(node))
         kind = type(node)
         if kind is ast.Name:
             if type(node.ctx) is not ast.Load:
@@ -235,12 +232,13 @@ def _survey(tree: ast.Module) -> tuple[set[str], bool]:
             prepare = prepare or type(node.op) is ast.MatMult
         elif kind is ast.ClassDef:
             bound.add(node.name)
+            has_class = True
         elif kind is ast.ImportFrom:
             prepare = prepare or node.module == "__future__" or any(
                 a.name == "*" for a in node.names)
         elif kind is ast.AugAssign:
             prepare = prepare or type(node.target) is ast.Subscript
-    return bound, prepare
+    return bound, prepare, has_class
 
 
 # Private names like `_helper` are allowed; dunders and names ending in `_` (the guards) are not.
