@@ -138,8 +138,11 @@ def test_skipping_the_prepare_pass_changes_no_answer(monkeypatch):
     fast = [_outcome(code) for code in codes]
     skipped = sum(not compiler._survey(ast.parse(code))[1]
                   for code in codes if _parses(code))
-    monkeypatch.setattr(compiler, "_survey",
-                        lambda tree, survey=compiler._survey: (survey(tree)[0], True))
+    def always_prepare(tree, lines=None, survey=compiler._survey):
+        bound, _, has_class = survey(tree, lines)
+        return bound, True, has_class
+
+    monkeypatch.setattr(compiler, "_survey", always_prepare)
     assert [_outcome(code) for code in codes] == fast
     assert 0 < skipped < len(codes)  # both paths are exercised
 
