@@ -16,6 +16,7 @@ from rf_gym.config import DESIGNERS, EXECUTORS, ConfigError, SearchConfig
 from rf_gym.designers import Designer, LLMDesigner, ProgrammaticDesigner
 from rf_gym.executors import Executor, InlineExecutor
 from rf_gym.process_executor import ProcessExecutor
+from rf_gym.training import numerics
 
 LLM_CACHE_DIR = "llm_cache"
 """Run-folder subfolder of the LLM response cache."""
@@ -46,10 +47,13 @@ def make_designer(config: SearchConfig) -> Designer:
 def make_executor(config: SearchConfig, default_workers: int = 1) -> Executor:
     """The executor ``config.executor`` names (``workers`` defaults to
     ``default_workers``), behind the training cache unless ``config.cache`` is off."""
-    if config.reproducible and config.executor not in ("process", "surrogate"):
+    in_pinned_process = config.executor == "inline" and numerics.is_pinned()
+    if config.reproducible and config.executor not in ("process", "surrogate") \
+            and not in_pinned_process:
         raise ConfigError(f"invalid option reproducible=True with executor="
                           f"{config.executor!r}: pinned float kernels need workers started "
-                          "for them; use executor='process'")
+                          "for them; use executor='process' (or run inline in a process "
+                          "started with `rf-gym pinned -- ...`)")
     if config.executor == "process":
         executor: Executor = ProcessExecutor(workers=config.workers or default_workers,
                                              reproducible=config.reproducible)

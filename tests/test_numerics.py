@@ -104,3 +104,16 @@ def test_rf_gym_pinned_runs_a_command_pinned_and_refuses_a_missing_one():
                               "no-such-command-here"], capture_output=True, text=True,
                              timeout=120)
     assert missing.returncode == 2 and missing.stderr.startswith("error: cannot run")
+
+
+def test_inline_trainings_are_reproducible_in_a_process_started_pinned():
+    probe = ("import rf_gym\n"
+             "env = rf_gym.parallel_env(task='cartpole-swingup', budget=2, executor='inline',"
+             " reproducible=True)\n"
+             "env.reset(seed=0)\n"
+             "print(env.tree.settings['numerics'])\n")
+    done = subprocess.run([sys.executable, "-m", "rf_gym.lab.cli", "pinned", "--",
+                           sys.executable, "-c", probe], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip() == "{'trainings': 'pinned', 'search': 'pinned'}"
