@@ -185,12 +185,37 @@ def test_a_training_starts_from_clean_torch_state_whatever_ran_before():
     ("a = torch.zeros(5000, 1)\n    d = torch.matmul(a, a.T)", "torch.matmul"),
     ("a = torch.zeros(5000, 1)\n    d = a.mm(a.T)", "Tensor.mm"),
     ("a = torch.zeros(10, 5000, 1)\n    d = torch.bmm(a, a.mT)", "torch.bmm"),
+    ("a = torch.zeros(5000, 1)\n    d = torch.inner(a, a)", "torch.inner"),
+    ("a = torch.zeros(3, 2000, 1)\n    b = torch.zeros(4, 2000, 1)\n"
+     "    d = torch.inner(a, b)", "torch.inner"),
 ], ids=["diag", "diag_method", "einsum", "tensordot", "matmul_op", "matmul_inplace",
-        "matmul", "mm", "bmm"])
+        "matmul", "mm", "bmm", "inner", "inner_batched"])
 def test_the_element_cap_holds_for_products(line, what):
     with pytest.raises(RewardCodeError) as info:
         compile_reward(program(line), envs.make_task(CARTPOLE))
     assert info.value.kind == "memory" and what in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize(("fn", "numel", "args"), [
+    (torch.einsum, "einsum_numel", ("i,j->ij", torch.zeros(3), torch.zeros(4))),
+    (torch.einsum, "einsum_numel", ("bij,bjk", torch.zeros(7, 2, 3), torch.zeros(7, 3, 5))),
+    (torch.einsum, "einsum_numel", ("...ij,...jk->...ik", torch.zeros(7, 2, 3),
+                                    torch.zeros(7, 3, 5))),
+    (torch.einsum, "einsum_numel", ("i...,j...->ij...", torch.zeros(3, 6), torch.zeros(4, 6))),
+    (torch.einsum, "einsum_numel", ("i...j,j->i...", torch.zeros(3, 5, 2, 4), torch.zeros(4))),
+    (torch.tensordot, "tensordot_numel", (torch.zeros(3, 4, 5), torch.zeros(4, 5, 6), 2)),
+    (torch.tensordot, "tensordot_numel", (torch.zeros(3, 4), torch.zeros(5, 6), 0)),
+    (torch.tensordot, "tensordot_numel", (torch.zeros(3, 4), torch.zeros(4, 6), ([1], [0]))),
+    (torch.matmul, "matmul_numel", (torch.zeros(5, 2, 3), torch.zeros(3, 4))),
+    (torch.matmul, "matmul_numel", (torch.zeros(1, 2, 3), torch.zeros(6, 3, 4))),
+    (torch.matmul, "matmul_numel", (torch.zeros(3), torch.zeros(3, 4))),
+    (torch.inner, "inner_numel", (torch.zeros(2, 3, 4), torch.zeros(5, 4))),
+    (torch.diag, "diag_numel", (torch.zeros(4), 2)),
+])
+def test_product_sizes_are_worked_out_as_torch_makes_them(fn, numel, args):
+    from rf_gym.reward import products
+
+    assert getattr(products, numel)(*args) == fn(*args).numel()
 
 
 def test_products_under_the_cap_give_torchs_own_results():

@@ -36,6 +36,15 @@ def matmul_numel(a: Any, b: Any) -> int:
     return math.prod(batch) * rows * cols
 
 
+def inner_numel(a: Any, b: Any) -> int:
+    """Elements of ``torch.inner(a, b)``: every leading index of ``a`` with every one of
+    ``b``."""
+    sa, sb = _shape(a), _shape(b)
+    if sa is None or sb is None:
+        return 0
+    return math.prod(sa[:-1]) * math.prod(sb[:-1])
+
+
 def diag_numel(t: Any, diagonal: int = 0, *args: Any, **kwargs: Any) -> int:
     """Elements of ``torch.diag(t, diagonal)``: a vector of n makes an (n+|k|)^2 matrix."""
     shape = _shape(t)
@@ -79,11 +88,16 @@ def einsum_numel(equation: Any, *operands: Any) -> int:
     sizes: dict[str, int] = {}
     ellipsis = 1
     for term, operand in zip(terms, operands, strict=True):
-        letters = term.replace("...", "")
-        rest = operand.shape[:operand.ndim - len(letters)] if "..." in term else ()
-        ellipsis = max(ellipsis, math.prod(rest))
-        shown = operand.shape[len(rest):] if term.startswith("...") else operand.shape
-        for letter, size in zip(letters, shown, strict=False):
+        before, dots, after = term.partition("...")
+        shape = tuple(operand.shape)
+        if dots:  # the letters before and after name the outer dims; the rest is "..."
+            tail = len(shape) - len(after)
+            ellipsis = max(ellipsis, math.prod(shape[len(before):tail]))
+            named = list(zip(before, shape, strict=False)) + list(zip(after, shape[tail:],
+                                                                      strict=False))
+        else:
+            named = list(zip(term, shape, strict=False))
+        for letter, size in named:
             sizes[letter] = max(sizes.get(letter, 1), int(size))
     if not arrow:
         output = "".join(sorted(k for k in sizes if inputs.count(k) == 1))
@@ -110,9 +124,7 @@ TORCH_PRODUCTS: dict[str, Callable] = {
     "matmul": checked(torch.matmul, _first_two(matmul_numel), "torch.matmul"),
     "mm": checked(torch.mm, _first_two(matmul_numel), "torch.mm"),
     "bmm": checked(torch.bmm, _first_two(matmul_numel), "torch.bmm"),
-    "inner": checked(torch.inner, _first_two(
-        lambda a, b: matmul_numel(a, b.mT if isinstance(b, torch.Tensor) and b.ndim > 1
-                                  else b)), "torch.inner"),
+    "inner": checked(torch.inner, _first_two(lambda a, b: inner_numel(a, b)), "torch.inner"),
     "diag": checked(torch.diag, diag_numel, "torch.diag"),
     "tensordot": checked(torch.tensordot, tensordot_numel, "torch.tensordot"),
     "einsum": checked(torch.einsum, einsum_numel, "torch.einsum"),
