@@ -65,7 +65,7 @@ class RewardProgram:
     always returns float32 tensors: ``reward`` of shape ``[B]`` and ``components``, a dict of
     ``[B]`` tensors (a ``[B, 1]`` output is squeezed; a component given as a Python number or a
     0-d tensor is broadcast to ``[B]``). Any failure, including a loop that runs more than
-    :data:`~rf_gym.reward.guards.LOOP_BUDGET` iterations, a call past :attr:`call_limit_s`,
+    :data:`~rf_gym.reward.budget.LOOP_BUDGET` iterations, a call past :attr:`call_limit_s`,
     an output with NaN or inf, or torch's grad mode left changed, raises
     :class:`RewardCodeError`.
 
