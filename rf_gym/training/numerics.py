@@ -35,9 +35,12 @@ PINNED_ENV: dict[str, str] = {
     "OPENBLAS_CORETYPE": "Nehalem",
     "NPY_DISABLE_CPU_FEATURES": "X86_V3,X86_V4,AVX512_ICL,AVX512_SPR",
     "GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX,-AVX2,-FMA,-FMA4,-AVX512F",
+    "ONEDNN_MAX_CPU_ISA": "SSE41",
     "PYTHONHASHSEED": "0",
 }
-"""The environment of a pinned process: each library's most portable path."""
+"""The environment of a pinned process: each library's most portable path. (oneDNN is not
+on a default training's path, where setting it changed nothing; it is pinned for the ops
+that reach it.)"""
 
 MARKER = "RF_GYM_NUMERICS"
 """Set to ``pinned`` in a process started with :data:`PINNED_ENV`."""
