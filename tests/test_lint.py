@@ -1,4 +1,5 @@
-"""The code style gate: ruff, and the small-files rule (no module over ~400 lines)."""
+"""The code style gate: ruff, the small-files rule (no module over ~400 lines), and result
+pages that are generated from their JSON."""
 
 from __future__ import annotations
 
@@ -22,3 +23,12 @@ def test_no_module_is_too_long():
     long = {str(p.relative_to(ROOT)): n for p in ROOT.glob("[!.]*/**/*.py")
             if ".venv" not in p.parts and (n := len(p.read_text().splitlines())) > MAX_LINES}
     assert not long, f"split these modules: {long}"
+
+
+def test_result_pages_are_what_their_json_gives():
+    """``docs/*.md`` result pages are generated (``python docs/generate.py``), never edited."""
+    import sys
+
+    result = subprocess.run([sys.executable, str(ROOT / "docs" / "generate.py"), "--check"],
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr
