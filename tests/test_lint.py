@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -27,8 +28,6 @@ def test_no_module_is_too_long():
 
 def test_result_pages_are_what_their_json_gives():
     """``docs/*.md`` result pages are generated (``python docs/generate.py``), never edited."""
-    import sys
-
     result = subprocess.run([sys.executable, str(ROOT / "docs" / "generate.py"), "--check"],
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
