@@ -26,7 +26,7 @@ from collections.abc import Iterator, Sequence
 from typing import Any
 
 from rf_gym.executors import Executor, TrainFn, TrainJob, failed_result, run_job
-from rf_gym.training import TrainingLimits, TrainingResult
+from rf_gym.training import TrainingLimits, TrainingResult, numerics
 
 POLL_S = 0.5
 
@@ -64,6 +64,12 @@ class RayExecutor(Executor):
     """
 
     name = "ray"
+
+    @property
+    def numerics(self) -> str:
+        """A cluster's workers choose their own kernels (``native``); a Ray instance this
+        process starts inherits its environment, pinned or not."""
+        return numerics.mode() if self._owns else "native"
 
     def __init__(self, address: str | None = None, *, cpus_per_training: float = 1.0,
                  num_cpus: int | None = None, limits: TrainingLimits | None = None,
