@@ -264,7 +264,7 @@ class _Transformer(RestrictingNodeTransformer):
     def visit_ClassDef(self, node: ast.ClassDef) -> ast.AST:
         """RestrictedPython's class node (built anew, at line 1) at the class's own line."""
         new = super().visit_ClassDef(node)
-        for part in (new, *new.keywords, *ast.walk(new.keywords[0])):
+        for part in (new, *ast.walk(new.keywords[0])):  # the class and its metaclass= keyword
             ast.copy_location(part, node)
         return new
 

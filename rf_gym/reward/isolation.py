@@ -62,9 +62,7 @@ def reset_torch_state() -> None:
         RuntimeError: Inference mode is on (it cannot be switched off from outside the
             ``with`` block that entered it), so this process cannot train correctly.
     """
-    torch.set_grad_enabled(True)
-    while torch._C._len_torch_function_stack():
-        torch._C._pop_torch_function_stack()
+    TorchState(grad=True, inference=False, function_modes=0).restore()
     if torch.is_inference_mode_enabled():
         raise RuntimeError("torch inference mode is on in this process; a training needs it "
                            "off (start the training outside torch.inference_mode())")

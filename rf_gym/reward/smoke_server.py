@@ -242,7 +242,7 @@ def _serve(build: Build, read_fd: int, write_fd: int, parent: int, memory_mb: in
     try:
         _die_with(parent)
         faulthandler.disable()  # else enable() keeps whatever handler replaced its own since
-        faulthandler.enable(_CrashFile(crash_fd), all_threads=False)
+        faulthandler.enable(os.fdopen(crash_fd, "wb", buffering=0), all_threads=False)
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is for the parent to handle
         torch.set_num_threads(1)
         smoke._lower_limit(resource.RLIMIT_CORE, 0)
@@ -274,26 +274,13 @@ def _die_with(parent: int) -> None:
         os._exit(0)
 
 
-class _CrashFile:
-    """What ``faulthandler`` writes a crash's traceback to: the crash pipe."""
-
-    def __init__(self, fd: int) -> None:
-        self.fd = fd
-
-    def fileno(self) -> int:
-        return self.fd
-
-    def flush(self) -> None:
-        pass
-
-
 def _read_available(fd: int | None) -> str:
     """What the child's crash pipe holds now (its ``faulthandler`` report, if it crashed)."""
     chunks = []
     while fd is not None:
         try:
             chunk = os.read(fd, 65536)
-        except (BlockingIOError, OSError):
+        except OSError:  # nothing more to read now (BlockingIOError), or closed
             break
         if not chunk:
             break
