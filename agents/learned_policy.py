@@ -138,8 +138,8 @@ class TreePolicy(MaskableActorCriticPolicy):
     tree to tree by 0.02-0.04, so the first advantages are as much that noise as the
     rewards, and SB3's advantage normalisation scales both alike. Trained on a zero reward
     for 384 meta-steps, the policy then drifted by up to 0.04 in the probability it put on
-    one pair of operators; with the zero head it does not move at all (README, session
-    11)."""
+    one pair of operators; with the zero head it does not move at all (measured at commit
+    c522e5f on 2026-12-17)."""
 
     def __init__(self, observation_space: spaces.Dict, action_space: spaces.Discrete,
                  lr_schedule, zero_value_head: bool = False, **kwargs) -> None:
@@ -168,7 +168,7 @@ own gain (no discount past it), each update made on one whole rollout of 128 ste
 value head started at zero (:class:`TreePolicy`). On the cartpole-swingup surrogate, after
 384 meta-steps, they moved the searcher toward the operators whose steps gain most (init,
 different thought) for each of 8 training seeds, and 7 of 8 beat random, by +0.008 on
-average; without the zero value head, by +0.004 (README, session 11). The shipped settings
+average; without the zero value head, by +0.004 (commit c522e5f, 2026-12-17). The shipped settings
 (rollouts of 64, minibatches of 64, the episode's return, PyTorch's initialisation) moved
 some seeds the other way."""
 

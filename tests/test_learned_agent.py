@@ -249,7 +249,8 @@ def test_a_few_hundred_meta_steps_on_the_surrogate_beat_random(random_steps, sho
     Measured: +0.010, +0.004 and +0.017 for training seeds 0-2 (random 0.120), +0.011 in
     all, 3.7 times the standard error of the 300 paired differences (0.003). Across
     training seeds the margin is thinner than that: over the benchmark's 400 searches,
-    seeds 0-7 gained -0.003 to +0.017, +0.008 +- 0.003 on average (README, session 11)."""
+    seeds 0-7 gained -0.003 to +0.017, +0.008 +- 0.003 on average (commit c522e5f,
+    2026-12-17)."""
     from rf_gym.rl import best_estimates
 
     random = np.array([s[3] for s in random_steps]).reshape(len(SEARCHES), 16).sum(1)

@@ -165,8 +165,8 @@ def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: b
 
 def write_outputs(cfg: RunConfig, tree: SearchTree, wall_time: float,
                   llm_failures: Mapping[str, int] | None = None) -> dict[str, Any]:
-    """Per-candidate files and ``summary.json`` (with the designer's failure ledger, this
-    session's, when it keeps one)."""
+    """Per-candidate files and ``summary.json`` (with the designer's failure ledger for this
+    run's process, when it keeps one)."""
     root = cfg.folder()
     for node in tree.candidates:
         _write_candidate(root / "candidates" / f"{node.id:04d}", node)
