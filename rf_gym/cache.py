@@ -29,7 +29,7 @@ from pathlib import Path
 
 import envs
 from rf_gym.executors import Executor, ExecutorWrapper, TrainJob
-from rf_gym.training import PPOConfig, TrainingResult
+from rf_gym.training import PPOConfig, TrainingResult, combine_seeds
 from rf_gym.version import __version__
 
 DB_NAME = "trainings.sqlite"
@@ -63,6 +63,7 @@ def job_key(job: TrainJob, numerics: str = "native") -> str:
     spec = envs.make_task(job.task)
     config = dataclasses.asdict((job.config or PPOConfig()).for_task(spec.ppo_defaults))
     record = {"reward": reward, "task": job.task_name, "frames": job.frames, "seed": job.seed,
+              **({"seeds": list(job.seeds)} if len(job.seeds) > 1 else {}),
               "config": config, "device": job.device, "components": list(job.components),
               **({"checkpoints": list(job.checkpoint_frames),
                   "prune_below": [list(p) for p in job.prune_below]}
@@ -131,16 +132,36 @@ class TrainingCache:
         self._db.close()
 
 
+def _parts(job: TrainJob, result: TrainingResult) -> list[TrainingResult]:
+    """The results to store for each of :func:`cache_units`'s units of ``job`` (a failed
+    job stores nothing: its seeds stopped together, unfinished)."""
+    units = cache_units(job)
+    if len(units) == 1:
+        return [result]
+    if not result.ok:
+        return [TrainingResult.failed(result.task, result.reward, result.error or "", s)
+                for s in job.training_seeds]
+    return result.per_seed()
+
+
 def result_from_dict(record: dict) -> TrainingResult:
-    """The inverse of :meth:`TrainingResult.to_dict` (JSON lists back to tuples)."""
-    record = dict(record)
-    record["curves"] = {k: [tuple(p) for p in v] for k, v in record["curves"].items()}
-    record["checkpoints"] = [tuple(c) for c in record.get("checkpoints", [])]
-    return TrainingResult(**record)
+    """The inverse of :meth:`TrainingResult.to_dict`."""
+    return TrainingResult.from_dict(record)
+
+
+def cache_units(job: TrainJob) -> list[TrainJob]:
+    """The jobs a job is stored as: one per seed (a seed of a k-seed job trains exactly as a
+    one-seed job with that seed, so either reuses the other), or the job itself when a pruner
+    stops all its seeds together on their mean."""
+    seeds = job.training_seeds
+    if len(seeds) == 1 or job.prune_below:
+        return [job]
+    return [job.with_seeds([s]) for s in seeds]
 
 
 class CachedExecutor(ExecutorWrapper):
-    """An executor that answers from a :class:`TrainingCache` where it can.
+    """An executor that answers from a :class:`TrainingCache` where it can: seed by seed,
+    so a k-seed job trains only the seeds not already stored (:func:`cache_units`).
 
     Args:
         inner: Runs the jobs the cache does not hold.
@@ -155,17 +176,40 @@ class CachedExecutor(ExecutorWrapper):
         self.cache = cache
 
     def run_iter(self, jobs: Sequence[TrainJob]) -> Iterator[tuple[int, TrainingResult]]:
-        missing = []
         numerics = self.inner.numerics
+        stored: list[dict[int, TrainingResult]] = []
+        missing: list[tuple[int, TrainJob]] = []
         for index, job in enumerate(jobs):
-            hit = self.cache.get(job, numerics)
-            if hit is None:
-                missing.append(index)
+            units = cache_units(job)
+            hits = {}
+            for unit in units:
+                hit = self.cache.get(unit, numerics)
+                if hit is not None:
+                    hits[unit.seed] = hit
+            stored.append(hits)
+            if len(hits) == len(units):
+                yield index, self._whole(job, hits)
             else:
-                yield index, hit
-        for k, result in self.inner.run_iter([jobs[i] for i in missing]):
-            self.cache.put(jobs[missing[k]], result, numerics)
-            yield missing[k], result
+                todo = [u.seed for u in units if u.seed not in hits]
+                missing.append((index, job if len(units) == 1 else job.with_seeds(todo)))
+        for k, result in self.inner.run_iter([job for _, job in missing]):
+            index, job = missing[k]
+            for unit, part in zip(cache_units(job), _parts(job, result), strict=True):
+                self.cache.put(unit, part, numerics)
+                stored[index][unit.seed] = part
+            if not result.ok:
+                yield index, result
+            else:
+                yield index, self._whole(jobs[index], stored[index])
+
+    @staticmethod
+    def _whole(job: TrainJob, parts: dict[int, TrainingResult]) -> TrainingResult:
+        units = cache_units(job)
+        if len(units) == 1:
+            return parts[units[0].seed]
+        spec = envs.make_task(job.task)
+        results = [parts[s] for s in job.training_seeds]
+        return combine_seeds(results, spec.scale_score)
 
     def close(self) -> None:
         self.inner.close()

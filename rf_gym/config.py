@@ -63,6 +63,15 @@ class SearchConfig:
     """Candidates to train (tree nodes besides the root)."""
     frames_per_candidate: int | None = None
     """Training frames of each candidate (default: the task's own)."""
+    seeds_per_candidate: int = 1
+    """PPO seeds each candidate trains on, together in one job; its score is their mean
+    (with its standard error), on seeds every candidate of the run shares."""
+    intensify: bool = False
+    """Race a candidate that would become the best against the best on the best's seeds
+    (SMAC3's intensification): extra seeds until it loses on the seeds they share, or has
+    every seed of the best; the best gains a seed each race (up to intensify_max_seeds)."""
+    intensify_max_seeds: int = 8
+    """With intensify: the most seeds a candidate is trained on."""
     executor: str = "process"
     """Where trainings run: `process` (isolated, time- and memory-limited workers),
     `inline` (this process, for debugging), `ray` (Ray tasks, on a cluster at
@@ -121,6 +130,10 @@ class SearchConfig:
             value = getattr(self, name)
             if not check(value):
                 raise ConfigError(f"invalid option {name}={value!r}: must be {allowed}")
+        if self.intensify and self.intensify_max_seeds < self.seeds_per_candidate:
+            raise ConfigError(f"invalid option intensify_max_seeds={self.intensify_max_seeds}"
+                              f": must be >= seeds_per_candidate "
+                              f"({self.seeds_per_candidate})")
         for name in ("run_dir", "cache_dir"):
             value = getattr(self, name)
             if value is not None and not isinstance(value, Path):
@@ -202,6 +215,8 @@ _CHECKS = (
      "task's default"),
     ("executor", lambda v: isinstance(v, str) and bool(v), f"one of {', '.join(EXECUTORS)}"),
     ("workers", _optional_positive_int, "an integer >= 1, or None for one per core"),
+    ("seeds_per_candidate", _positive_int, "an integer >= 1"),
+    ("intensify_max_seeds", _positive_int, "an integer >= 1"),
     ("pruner", lambda v: v in PRUNERS, f"one of {', '.join(PRUNERS)}"),
     ("pruner_startup", _positive_int, "an integer >= 1"),
     ("pruner_checkpoints", _positive_int, "an integer >= 1"),
@@ -212,6 +227,6 @@ _CHECKS = (
     ("cache_dir", lambda v: v is None or isinstance(v, (str, Path)), "a folder path or None"),
     *((flag, lambda v: isinstance(v, bool), "True or False")
       for flag in ("resume", "strict", "self_verify", "thought_align", "cache",
-                   "reproducible")),
+                   "reproducible", "intensify")),
 )
 

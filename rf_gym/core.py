@@ -20,8 +20,10 @@ from rf_gym import operators as ops
 from rf_gym.config import ConfigError, SearchConfig
 from rf_gym.designers import Designer, DesignRequest, Proposal, Usage
 from rf_gym.executors import Executor, TrainJob
+from rf_gym.intensify import race_challengers
 from rf_gym.parts import check_picklable, make_designer, make_executor, make_task, name_of
 from rf_gym.reward import RewardCodeError, start_compile
+from rf_gym.seeding import derive_seed, training_seeds
 from rf_gym.training import TrainingResult, build_feedback, failure_feedback, numerics
 from rf_gym.training.pruning import checkpoint_scores
 from rf_gym.training.trainer import fit_config
@@ -56,11 +58,6 @@ class _Draft:
     job: TrainJob | None
     context: SearchTree
     start: float
-
-
-def derive_seed(run_seed: int, node_id: int, stream: int) -> int:
-    """A 32-bit seed for one node and one purpose, independent of evaluation order."""
-    return int(np.random.SeedSequence([run_seed, node_id, stream]).generate_state(1)[0])
 
 
 OBJECT_OPTIONS: dict[str, type] = {"task": envs.TaskSpec, "designer": Designer,
@@ -137,10 +134,17 @@ class SearchCore:
             path.unlink()
         settings = {"seed": seed, "budget": self.budget,
                     "frames_per_candidate": self.frames_per_candidate,
+                    "seeds_per_candidate": self.config.seeds_per_candidate,
+                    "intensify": self.config.intensify,
+                    "score_range": list(self.task.score_range),
                     "designer": repr(self.designer), "numerics": self.numerics}
         if self.executor.simulated:
             settings["simulated"] = self.executor.simulated
         self.tree = SearchTree(self.task.name, self.capacity, path, settings)
+
+    def seeds_for(self, n: int) -> list[int]:
+        """The run's first ``n`` training seeds (:func:`training_seeds`)."""
+        return training_seeds(self.seed, n)
 
     @property
     def numerics(self) -> dict[str, str]:
@@ -152,8 +156,12 @@ class SearchCore:
         stored = self.tree.settings
         if "frames" in stored:  # the key's name before frames_per_candidate
             stored.setdefault("frames_per_candidate", stored.pop("frames"))
+        stored.setdefault("seeds_per_candidate", 1)  # trees written before seeds were kept
+        stored.setdefault("intensify", False)
         for key, mine in (("seed", self.seed), ("budget", self.budget),
-                          ("frames_per_candidate", self.frames_per_candidate)):
+                          ("frames_per_candidate", self.frames_per_candidate),
+                          ("seeds_per_candidate", self.config.seeds_per_candidate),
+                          ("intensify", self.config.intensify)):
             if stored.get(key) != mine:
                 raise ValueError(f"cannot resume {self.run_dir}: it was run with {key}="
                                  f"{stored.get(key)!r}, this run asks for {key}={mine!r}")
@@ -267,7 +275,10 @@ class SearchCore:
         drafts: list[_Draft] = []
         for action in actions:
             drafts.append(self._design(action, len(self.tree) + len(drafts)))
-        return self._add_in_order(drafts)
+        nodes = self._add_in_order(drafts)
+        if self.config.intensify:
+            race_challengers(self, nodes)
+        return nodes
 
     def _add_in_order(self, drafts: list[_Draft]) -> list[Node]:
         """Adds (and commits) each node as soon as it and every earlier one are finished."""
@@ -312,14 +323,15 @@ class SearchCore:
         else:
             verify = 0.0
         parent = action.node if op is not ops.INIT else ROOT
+        seeds = self.seeds_for(self.config.seeds_per_candidate)
         node = Node(node_id, parent, op.name, partners, thought=proposal.thought,
                     code=proposal.code, self_verify=float(np.clip(verify, -1, 1)),
                     variant=variant, designer_data=dict(proposal.designer_data),
-                    seed=derive_seed(self.seed, node_id, 2))
+                    seed=seeds[0], seeds=seeds)
         job = None if error else TrainJob(
-            self.task, proposal.code, self.frames_per_candidate, node.seed,
+            self.task, proposal.code, self.frames_per_candidate, seeds[0],
             config=self.config.ppo, job_id=node_id, components=components,
-            **self._pruning())
+            seeds=tuple(seeds) if len(seeds) > 1 else (), **self._pruning())
         return _Draft(node, proposal, error, failure, job, context, start)
 
     def _pruning(self) -> dict[str, tuple]:
@@ -370,6 +382,8 @@ class SearchCore:
         else:
             node.status = "pruned" if result.pruned is not None else "ok"
             node.score, node.scaled_score = result.score, result.scaled_score
+            node.seeds, node.seed_scores = list(result.seeds), result.scores_by_seed()
+            node.score_se = result.score_se
             node.frames = result.frames
             node.curves = {k: [list(p) for p in v] for k, v in result.curves.items()}
             node.feedback = build_feedback(result, self.config.feedback)
@@ -382,14 +396,3 @@ class SearchCore:
         node.cost = usage.cost
         node.wall_time = time.perf_counter() - draft.start
         return node
-
-
-def node_record(node: Node) -> dict[str, Any]:
-    """The ``info`` record of a new node (its wall time stays on the node: info is
-    deterministic for a seed)."""
-    return {"id": node.id, "operator": node.operator, "parent": node.parent,
-            "partners": list(node.partners), "thought": node.thought, "code": node.code,
-            "score": node.score, "scaled_score": node.scaled_score, "status": node.status,
-            "feedback": node.feedback, "error": node.error, "failure": node.failure,
-            "tokens": node.tokens, "cost": node.cost, "frames": node.frames}
-

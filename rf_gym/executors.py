@@ -34,7 +34,7 @@ class TrainJob:
             job, so a task need not be registered to be trained (it must pickle).
         code: Reward code; None trains on ``reward_source`` instead.
         frames: Training frames.
-        seed: Training seed (derived from the run seed and the node id).
+        seed: Training seed (the first seed, with several).
         reward_source: ``"program"`` when ``code`` is given, else ``"native"`` or ``"sparse"``.
         config: PPO hyperparameters (None: defaults).
         device: Device for the networks.
@@ -45,6 +45,8 @@ class TrainJob:
         checkpoint_frames: Extra evaluations, for a pruner (see
             :mod:`rf_gym.training.pruning`).
         prune_below: ``(frames, threshold)``: stop at that checkpoint below the threshold.
+        seeds: Every seed to train, together in one job (empty: ``seed`` alone); the result
+            is their mean with each seed's own result.
     """
 
     task: str | TaskSpec
@@ -59,6 +61,22 @@ class TrainJob:
     limits: TrainingLimits = DEFAULT_LIMITS
     checkpoint_frames: tuple[int, ...] = ()
     prune_below: tuple[tuple[int, float], ...] = ()
+    seeds: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.seeds and self.seeds[0] != self.seed:
+            raise ValueError(f"TrainJob: seed={self.seed} must be the first of seeds="
+                             f"{list(self.seeds)}")
+
+    @property
+    def training_seeds(self) -> tuple[int, ...]:
+        """The seeds this job trains, in order."""
+        return self.seeds or (self.seed,)
+
+    def with_seeds(self, seeds) -> TrainJob:
+        """This job for ``seeds`` instead (one seed: a one-seed job)."""
+        seeds = tuple(int(s) for s in seeds)
+        return dataclasses.replace(self, seed=seeds[0], seeds=seeds if len(seeds) > 1 else ())
 
     @property
     def task_name(self) -> str:
@@ -66,13 +84,14 @@ class TrainJob:
 
     @property
     def time_limit_s(self) -> float:
-        """Wall-time limit of this training."""
-        return self.limits.time_s(self.frames)
+        """Wall-time limit of this training (all its seeds)."""
+        return self.limits.time_s(self.frames * len(self.training_seeds))
 
     @property
     def memory_limit_mb(self) -> int | None:
         """Memory this training may allocate beyond its worker's size at the start (MiB)."""
-        return self.limits.memory_mb((self.config or PPOConfig()).frames_per_batch)
+        return self.limits.memory_mb((self.config or PPOConfig()).frames_per_batch
+                                     * len(self.training_seeds))
 
 
 TrainFn = Callable[[TrainJob], TrainingResult]
@@ -106,7 +125,8 @@ def run_job(job: TrainJob) -> TrainingResult:
         if job.components:
             reward.component_names = tuple(job.components)
     try:
-        return train(task, reward, frames=job.frames, seed=job.seed, config=job.config,
+        return train(task, reward, frames=job.frames, seeds=list(job.training_seeds),
+                     config=job.config,
                      device=job.device, limits=job.limits,
                      checkpoint_frames=job.checkpoint_frames, prune_below=job.prune_below,
                      progress=lambda frames, score: report_progress(job.job_id, frames, score))
@@ -119,7 +139,7 @@ def failed_result(job: TrainJob, error: str, wall_time: float = 0.0,
                   failure: str = "training") -> TrainingResult:
     """A failed :class:`TrainingResult` for ``job`` (``failure``: what failed)."""
     return TrainingResult.failed(job.task_name, job.reward_source, error, job.seed, wall_time,
-                                 failure=failure)
+                                 failure=failure, seeds=job.training_seeds)
 
 
 class Executor(abc.ABC):

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 from rf_gym.config import SearchConfig
-from rf_gym.core import CheckedAction, IllegalActionError, SearchCore, node_record
+from rf_gym.core import CheckedAction, IllegalActionError, SearchCore
 from rf_gym.spaces import action_space, observation_space
 from rf_gym.tree import SearchTree
 
@@ -99,7 +99,7 @@ class RewardDesignEnv(gym.Env):
         reward = self.core.tree.best_scaled_score() - before
         terminated = self.core.budget_left <= 0
         truncated = not terminated and self._steps >= self.max_steps
-        info = self._info(node=node_record(node))
+        info = self._info(node=node.record())
         return self.core.observation(), float(reward), terminated, truncated, info
 
     def _illegal(self, reason: str, mask: np.ndarray):

@@ -14,7 +14,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from rf_gym.config import ConfigError, SearchConfig
-from rf_gym.core import CheckedAction, IllegalActionError, SearchCore, node_record
+from rf_gym.core import CheckedAction, IllegalActionError, SearchCore
 from rf_gym.parts import default_workers
 from rf_gym.spaces import action_space, observation_space
 from rf_gym.tree import SearchTree
@@ -80,6 +80,19 @@ class RewardDesignParallelEnv(ParallelEnv):
         return ({a: obs for a in self.agents},
                 {a: self._info() for a in self.agents})
 
+    def _race_rewards(self, rewards, accepted, nodes, before: float) -> None:
+        """With intensification the step's improvement is the change in the incumbent's
+        mean: it goes to the slot whose node became the incumbent, else (the incumbent
+        re-scored on a new seed) it is shared by the step's slots."""
+        change = self.core.tree.best_scaled_score() - before
+        winner = self.core.tree.incumbent
+        for (agent, _), node in zip(accepted, nodes, strict=True):
+            if node.id == winner:
+                rewards[agent] = change
+                return
+        for agent, _ in accepted:
+            rewards[agent] = change / len(accepted)
+
     def step(self, actions: dict[str, Any]):
         self._steps += 1
         mask = self.core.action_mask()
@@ -89,9 +102,11 @@ class RewardDesignParallelEnv(ParallelEnv):
         rewards = {a: 0.0 for a in self.agents}
         best = before
         for (agent, _), node in zip(accepted, nodes, strict=True):
-            if node.ok and node.scaled_score > best:
+            if node.ok and node.scaled_score > best and not self.core.config.intensify:
                 rewards[agent], best = node.scaled_score - best, node.scaled_score
-            infos[agent]["node"] = node_record(node)
+            infos[agent]["node"] = node.record()
+        if self.core.config.intensify and accepted:
+            self._race_rewards(rewards, accepted, nodes, before)
         terminated = self.core.budget_left <= 0
         truncated = not terminated and self._steps >= self.max_steps
         obs = self.core.observation()

@@ -21,6 +21,8 @@ def observation_space(capacity: int, budget: int) -> spaces.Dict:
         "operator": spaces.Box(-1, n_ops - 1, (n,), np.int64),
         "status": spaces.Box(0, 3, (n,), np.int8),
         "self_verify": spaces.Box(-1.0, 1.0, (n,), np.float32),
+        "score_se": spaces.Box(0.0, 1.0, (n,), np.float32),
+        "seeds": spaces.Box(0, np.iinfo(np.int32).max, (n,), np.int64),
         "budget_left": spaces.Box(0, budget, (1,), np.int64),
         "action_mask": spaces.Box(0, 1, (n_ops, n), np.int8),
     })

@@ -8,123 +8,39 @@ so a killed process loses at most the node in flight.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import sqlite3
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-ROOT = 0
-NO_PARENT = -1
+from rf_gym.node import (
+    NO_PARENT,
+    ROOT,
+    STATUS_CODES,
+    STATUS_EMPTY,
+    STATUS_FAILED,
+    STATUS_OK,
+    STATUS_PRUNED,
+    Node,
+    best_of,
+)
+
 ELITE_SIZE = 10
 DB_NAME = "tree.sqlite"
-
-STATUS_EMPTY, STATUS_OK, STATUS_FAILED, STATUS_PRUNED = 0, 1, 2, 3
-STATUS_CODES = {"ok": STATUS_OK, "failed": STATUS_FAILED, "pruned": STATUS_PRUNED}
+INCUMBENT = "incumbent"
+__all__ = ["DB_NAME", "ELITE_SIZE", "NO_PARENT", "ROOT", "STATUS_CODES", "STATUS_EMPTY",
+           "STATUS_FAILED", "STATUS_OK", "STATUS_PRUNED", "Node", "SearchTree", "UnwrittenTree",
+           "best_of"]
+"""The node's names are re-exported: a tree and its nodes are one import."""
 
 
 class UnwrittenTree(FileNotFoundError):
     """A tree file that its run created but stopped before writing the root node: it holds
     no candidate (a run killed as it started). ``--resume`` starts such a tree afresh."""
-
-
-@dataclasses.dataclass
-class Node:
-    """One reward candidate (or the root).
-
-    Attributes:
-        id: Position in the tree; the root is 0.
-        parent: Parent id (``NO_PARENT`` for the root).
-        operator: Operator that made it (``"root"`` for the root).
-        partners: Extra nodes the operator used (crossover parents, avoided subtrees).
-        depth: Distance from the root.
-        thought: The design thought in prose.
-        code: The reward code.
-        score: Task score of the trained policy (NaN if failed or root).
-        scaled_score: ``score`` scaled to ``[0, 1]`` by the task's range (0 if failed).
-        status: ``"ok"``, ``"failed"`` or ``"pruned"`` (stopped early by a pruner: it has the
-            score of the checkpoint where it stopped); the root is ``"ok"``.
-        error: Why it failed, or None.
-        failure: What failed, for a failed node (a key of
-            :data:`rf_gym.training.FAILURE_KINDS`), else None.
-        variant: For a mutation, its kind (``"mechanism"`` or ``"parameters"``), else None.
-        feedback: The training feedback text (or the error) a designer reads.
-        self_verify: The designer's rating in ``[-1, 1]`` before training.
-        prompt_tokens, completion_tokens, cost: LLM usage spent on this node.
-        wall_time: Seconds spent on design and training.
-        frames: Training frames.
-        seed: Training seed.
-        designer_data: What the designer stored with the node (e.g. the programmatic
-            designer's terms), JSON-serializable.
-        curves: Training curves, ``name -> [[frames, value], ...]``.
-    """
-
-    id: int
-    parent: int
-    operator: str
-    partners: tuple[int, ...] = ()
-    depth: int = 0
-    thought: str = ""
-    code: str = ""
-    score: float = math.nan
-    scaled_score: float = 0.0
-    status: str = "ok"
-    error: str | None = None
-    failure: str | None = None
-    variant: str | None = None
-    feedback: str = ""
-    self_verify: float = 0.0
-    prompt_tokens: int = 0
-    completion_tokens: int = 0
-    cost: float = 0.0
-    wall_time: float = dataclasses.field(default=0.0, compare=False)
-    frames: int = 0
-    seed: int = 0
-    designer_data: dict[str, Any] = dataclasses.field(default_factory=dict)
-    curves: dict[str, list] = dataclasses.field(default_factory=dict)
-
-    @property
-    def ok(self) -> bool:
-        """Trained and scored: ``"ok"``, or ``"pruned"`` with its partial score."""
-        return self.status in ("ok", "pruned")
-
-    @property
-    def pruned(self) -> bool:
-        return self.status == "pruned"
-
-    @property
-    def tokens(self) -> int:
-        return self.prompt_tokens + self.completion_tokens
-
-    def to_json(self) -> str:
-        record = dataclasses.asdict(self)
-        record["score"] = None if math.isnan(self.score) else self.score
-        return json.dumps(record)
-
-    @classmethod
-    def from_json(cls, text: str) -> Node:
-        record = json.loads(text)
-        record["score"] = math.nan if record["score"] is None else record["score"]
-        record["partners"] = tuple(record["partners"])
-        if "meta" in record:  # written before designer_data had its own name
-            record["designer_data"] = record.pop("meta")
-            record["variant"] = record["designer_data"].pop("variant", None)
-        return cls(**record)
-
-    def summary(self) -> str:
-        score = "failed" if not self.ok else f"{self.scaled_score:.3f}"
-        return f"#{self.id} {self.operator} (parent {self.parent}, depth {self.depth}): {score}"
-
-
-def best_of(nodes: Iterable[Node]) -> Node | None:
-    """The fully trained node with the highest scaled score (lowest id on ties), or None:
-    a pruned node's partial score is not compared with finished trainings."""
-    ok = [n for n in nodes if n.ok and not n.pruned]
-    return max(ok, key=lambda n: (n.scaled_score, -n.id)) if ok else None
 
 
 class SearchTree:
@@ -144,6 +60,8 @@ class SearchTree:
         self.settings = dict(settings or {})
         self.nodes: list[Node] = []
         self._children: list[list[int]] = []
+        self.revision = 0
+        """How many times a node already in the tree was rescored (:meth:`update`)."""
         self._derived()
         self._db = None if path is None else _open_db(Path(path))
         if self._db is not None:
@@ -174,9 +92,33 @@ class SearchTree:
                                  (node.id, node.to_json()))
 
     def _derived(self) -> None:
-        """Statistics kept up to date as nodes are appended (nodes never change once in)."""
+        """Statistics kept up to date as nodes are appended (a node changes once in only
+        when a race gives it more seeds: :meth:`update` then starts these afresh)."""
         self._best: tuple[Node | None, int] = (None, 1)  # best so far, nodes scanned
         self._arrays: tuple[Mapping[str, int], dict[str, np.ndarray], int] | None = None
+
+    def update(self, node: Node) -> None:
+        """Commits a node already in the tree whose seeds and score changed (a race)."""
+        if not 0 < node.id < len(self.nodes) or self.nodes[node.id] is not node:
+            raise ValueError(f"node {node.id} is not a candidate of this tree")
+        if self._db is not None:
+            with self._db:
+                self._db.execute("INSERT OR REPLACE INTO nodes VALUES (?, ?)",
+                                 (node.id, node.to_json()))
+        self.revision += 1
+        self._derived()
+
+    @property
+    def incumbent(self) -> int | None:
+        """With intensification, the id of the candidate the search believes best (the
+        winner of the last race it won); None without."""
+        return self.settings.get(INCUMBENT)
+
+    def set_incumbent(self, node_id: int) -> None:
+        """Makes ``node_id`` the incumbent (committed with the tree's settings)."""
+        self.settings[INCUMBENT] = int(node_id)
+        if self._db is not None:
+            self._write_settings()
 
     def _write_settings(self) -> None:
         with self._db:
@@ -210,6 +152,7 @@ class SearchTree:
         tree = cls.__new__(cls)
         tree.task, tree.capacity = settings.pop("task"), settings.pop("capacity")
         tree.settings, tree.nodes, tree._children, tree._db = settings, [], [], None
+        tree.revision = 0
         tree._derived()
         for (text,) in rows:
             tree._append(Node.from_json(text))
@@ -220,7 +163,7 @@ class SearchTree:
         """A read-only in-memory view of the first ``n`` nodes (sharing the node objects)."""
         view = SearchTree.__new__(SearchTree)
         view.task, view.capacity, view.settings = self.task, self.capacity, self.settings
-        view._db = None
+        view._db, view.revision = None, self.revision
         view.nodes = self.nodes[:max(1, n)]
         keep = len(view.nodes)
         view._children = [[c for c in kids if c < keep] for kids in self._children[:keep]]
@@ -282,7 +225,10 @@ class SearchTree:
         return [n for n in self.candidates if n.ok]
 
     def best(self) -> Node | None:
-        """The fully trained candidate with the highest scaled score (lowest id on ties)."""
+        """The fully trained candidate with the highest scaled score (lowest id on ties);
+        with intensification, the incumbent."""
+        if self.incumbent is not None and self.incumbent < len(self.nodes):
+            return self.nodes[self.incumbent]
         best, scanned = self._best
         if scanned < len(self.nodes):
             best = best_of(([best] if best is not None else []) + self.nodes[scanned:])
@@ -320,6 +266,9 @@ class SearchTree:
             out["operator"][i] = operator_index.get(node.operator, -1)
             out["status"][i] = STATUS_CODES[node.status]
             out["self_verify"][i] = node.self_verify
+            out["seeds"][i] = len(node.seeds) if node.ok else 0
+            if not math.isnan(node.score_se):
+                out["score_se"][i] = min(node.score_se / self.score_span, 1.0)
             out["visits"][i] = 1
             while node.parent != NO_PARENT:  # one more node in each ancestor's subtree
                 out["visits"][node.parent] += 1
@@ -337,7 +286,16 @@ class SearchTree:
             "operator": np.full(cap, -1, np.int64),
             "status": np.zeros(cap, np.int8),
             "self_verify": np.zeros(cap, np.float32),
+            "score_se": np.zeros(cap, np.float32),
+            "seeds": np.zeros(cap, np.int64),
         }
+
+    @property
+    def score_span(self) -> float:
+        """The width of the task's score range (``score_range`` in the settings; 1 when
+        none is stored), which scales a standard error as ``score`` is scaled."""
+        low, high = self.settings.get("score_range", (0.0, 1.0))
+        return float(high - low) or 1.0
 
     def render(self) -> str:
         """One line per candidate, indented by depth."""

@@ -7,11 +7,12 @@ different codes score differently), with curves of the shape the real trainer pr
 
 from __future__ import annotations
 
+import functools
 import hashlib
 
 import envs
 from rf_gym import TrainJob
-from rf_gym.training import TrainingResult
+from rf_gym.training import TrainingResult, combine_seeds
 
 FAKE_FRAMES = 1000
 
@@ -22,6 +23,20 @@ def code_score(code: str) -> float:
     return int.from_bytes(digest[:4], "little") / 2**32
 
 
+def _seed_by_seed(one_seed):
+    """A double that trains a k-seed job as the trainer does: each seed as its own one-seed
+    job, the results combined."""
+    @functools.wraps(one_seed)  # its name too, so a worker process unpickles it
+    def train(job: TrainJob) -> TrainingResult:
+        if len(job.training_seeds) == 1:
+            return one_seed(job)
+        parts = [one_seed(job.with_seeds([s])) for s in job.training_seeds]
+        return combine_seeds(parts, envs.make_task(job.task).scale_score)
+
+    return train
+
+
+@_seed_by_seed
 def fake_train(job: TrainJob) -> TrainingResult:
     task = envs.make_task(job.task)
     if job.code is not None and "FAIL_TRAINING" in job.code:
@@ -37,6 +52,7 @@ def fake_train(job: TrainJob) -> TrainingResult:
                           FAKE_FRAMES, 0.0, job.seed, None, task.score_name)
 
 
+@_seed_by_seed
 def noisy_train(job: TrainJob) -> TrainingResult:
     """Like :func:`fake_train`, but the score also depends on the seed (as a real training's
     does), for re-evaluation tests."""
@@ -49,6 +65,10 @@ def noisy_train(job: TrainJob) -> TrainingResult:
     result.score, result.scaled_score = low + scaled * (high - low), scaled
     result.eval_scores = [result.score]
     return result
+
+
+seeded_train = noisy_train
+"""The seed-aware double of the seeds tests: each seed of a job scores differently."""
 
 
 def sleepy_train(job: TrainJob) -> TrainingResult:

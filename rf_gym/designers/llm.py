@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 from rf_gym.designers.backends import ChatBackend, ChatReply, LLMError, OpenAIBackend
 from rf_gym.designers.base import OPERATOR_NAMES, Designer, DesignRequest, Proposal, Usage
 from rf_gym.designers.replies import extract_code, extract_thought, parse_rating
+from rf_gym.seeding import ALIGN_STREAM, derive_seed
 
 if TYPE_CHECKING:
     from envs import TaskSpec
@@ -261,7 +262,7 @@ class LLMDesigner(Designer):
             return node.thought, Usage()
         prompt = render_align(node, task, max_feedback_chars=self.max_feedback_chars)
         try:
-            reply = self._ask(prompt, node.seed)
+            reply = self._ask(prompt, derive_seed(node.seed, node.id, ALIGN_STREAM))
         except LLMError as exc:
             _reraise_fatal(exc)
             return node.thought, Usage()

@@ -309,7 +309,10 @@ def cmd_show(args: ShowArgs) -> int:
     print(tree.render())
     best = tree.best()
     if best is not None:
-        print(f"\nbest: node {best.id}, score {best.score:.2f} "
+        spread = (f" ± {best.score_se:.2f} (standard error) over seeds "
+                  f"{', '.join(f'{s:.1f}' for s in best.seed_scores)}"
+                  if len(best.seed_scores) > 1 else "")
+        print(f"\nbest: node {best.id}, score {best.score:.2f}{spread} "
               f"(scaled {best.scaled_score:.3f})\nthought: {best.thought}")
         if args.code:
             print(best.code)

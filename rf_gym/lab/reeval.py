@@ -71,12 +71,21 @@ class ReEvaluation:
 
 def reevaluate(tree: SearchTree, task: envs.TaskSpec, node_id: int, frames: int,
                ppo: PPOConfig, seeds: list[int], executor: Executor) -> ReEvaluation:
-    """Retrains node ``node_id``'s reward on ``seeds`` through ``executor``."""
+    """Retrains node ``node_id``'s reward on ``seeds`` through ``executor``: the seeds
+    trained together, in one k-seed job per worker (each seed gives what a training on it
+    alone gives)."""
     node = tree[node_id]
     if node_id == 0 or not node.code:
         raise ValueError(f"node {node_id} has no reward to re-evaluate (the root, or no code)")
-    jobs = [TrainJob(task, node.code, frames, s, config=ppo, job_id=node_id) for s in seeds]
-    results = executor.run(jobs)
+    groups = [g for g in (list(seeds)[i::max(executor.workers, 1)]
+                          for i in range(max(executor.workers, 1))) if g]
+    jobs = [TrainJob(task, node.code, frames, g[0], config=ppo, job_id=node_id,
+                     seeds=tuple(g) if len(g) > 1 else ()) for g in groups]
+    by_seed = {}
+    for group, result in zip(groups, executor.run(jobs), strict=True):
+        parts = result.per_seed() if result.ok else [result] * len(group)
+        by_seed.update({s: part for s, part in zip(group, parts, strict=True)})
+    results = [by_seed[s] for s in seeds]
     return ReEvaluation(node_id, list(seeds), [r.score for r in results],
                         [r.scaled_score for r in results], node.score)
 

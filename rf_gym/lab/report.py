@@ -16,6 +16,7 @@ import base64
 import difflib
 import html
 import json
+import math
 import time
 from pathlib import Path
 
@@ -100,6 +101,8 @@ def _best_line(best, summary: dict | None) -> str:
     if best is None:
         return "no candidate trained successfully yet"
     line = f"best: node {best.id} ({best.operator}), score {best.score:.2f}"
+    if len(best.seed_scores) > 1:
+        line += f" ± {best.score_se:.2f} over {len(best.seed_scores)} seeds"
     reeval = (summary or {}).get("reevaluation")
     if reeval:
         line += (f"; re-evaluated on seeds {reeval['seeds']}: {reeval['mean']:.2f} ± "
@@ -124,7 +127,8 @@ def _node_record(tree: SearchTree, node_id: int) -> dict:
             "diff": _diff(parent_code, n.code, f"node {n.parent}", f"node {n.id}")
             if parent_code else "", "partner_diffs": partner_diffs,
             "feedback": n.feedback, "curves": n.curves, "tokens": n.tokens, "cost": n.cost,
-            "frames": n.frames}
+            "frames": n.frames, "seeds": list(n.seeds), "seed_scores": list(n.seed_scores),
+            "score_se": None if math.isnan(n.score_se) else n.score_se}
 
 
 def tree_svg(tree: SearchTree) -> str:

@@ -191,6 +191,15 @@ class RewardProgram:
             exc = error
         return from_exception(exc, self.source_lines)
 
+    def fresh(self) -> RewardProgram:
+        """A new instance of the same program: its own module state, loop budget and
+        random stream, its module code not yet run (each seed of a k-seed training gets
+        one, so a candidate's state never crosses seeds)."""
+        fresh = RewardProgram(self.code, self.task_name, self.variable_names,
+                              self.action_dim, self.component_names, instantiate=False)
+        fresh.call_limit_s = self.call_limit_s
+        return fresh
+
     def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
         return (
             RewardProgram,

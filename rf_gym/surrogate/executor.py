@@ -18,7 +18,7 @@ from rf_gym.executors import Executor, TrainJob, failed_result
 from rf_gym.reward import compile_reward
 from rf_gym.surrogate.model import MIN_RECORDS, Surrogate, fitted, load_records
 from rf_gym.surrogate.records import PACKAGED
-from rf_gym.training import TrainingResult
+from rf_gym.training import TrainingResult, combine_seeds
 
 FEEDBACK_NOTE = ("[surrogate] No policy was trained and nothing was evaluated: the lines "
                  "below have a training's format, filled with a surrogate model's prediction "
@@ -69,7 +69,12 @@ class SurrogateExecutor(Executor):
 
     def run_iter(self, jobs: Sequence[TrainJob]) -> Iterator[tuple[int, TrainingResult]]:
         for index, job in enumerate(jobs):
-            yield index, self._predict(job)
+            seeds = job.training_seeds
+            if len(seeds) == 1:
+                yield index, self._predict(job)
+            else:  # each seed its own draw, combined as a k-seed training's seeds are
+                parts = [self._predict(job.with_seeds([s])) for s in seeds]
+                yield index, combine_seeds(parts, self.surrogate(job.task).task.scale_score)
 
     def _predict(self, job: TrainJob) -> TrainingResult:
         start = time.perf_counter()

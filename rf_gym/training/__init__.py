@@ -6,6 +6,7 @@ All TorchRL imports of rf_gym live in this package.
 from __future__ import annotations
 
 from rf_gym.training.batched_env import BatchedTaskEnv
+from rf_gym.training.evaluation import evaluate, random_policy_scores
 from rf_gym.training.feedback import (
     FAILURE_KINDS,
     FeedbackOptions,
@@ -14,7 +15,8 @@ from rf_gym.training.feedback import (
 )
 from rf_gym.training.limits import DEFAULT_LIMITS, TrainingLimits
 from rf_gym.training.ppo import PPOConfig
-from rf_gym.training.trainer import TrainingResult, evaluate, random_policy_scores, train
+from rf_gym.training.result import TrainingResult, combine_seeds, standard_error
+from rf_gym.training.trainer import train
 
 __all__ = [
     "FAILURE_KINDS",
@@ -25,8 +27,10 @@ __all__ = [
     "TrainingLimits",
     "TrainingResult",
     "build_feedback",
+    "combine_seeds",
     "failure_feedback",
     "random_policy_scores",
+    "standard_error",
     "evaluate",
     "train",
 ]

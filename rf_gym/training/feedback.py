@@ -119,8 +119,14 @@ def build_feedback(result, options: FeedbackOptions | None = None) -> str:
     if not result.ok:
         return failure_feedback(result.failure or "training", result.error or "unknown error")
     curves = result.curves
-    lines = [f"We trained a PPO policy for {result.frames} frames with this reward. "
-             f"Values at {POINTS} evenly spaced points of training:"]
+    seeds = getattr(result, "seed_results", None) or []
+    if len(seeds) > 1:
+        lines = [f"We trained {len(seeds)} PPO policies (independent seeds) for "
+                 f"{result.frames} frames each with this reward. Values (mean over the seeds) "
+                 f"at {POINTS} evenly spaced points of training:"]
+    else:
+        lines = [f"We trained a PPO policy for {result.frames} frames with this reward. "
+                 f"Values at {POINTS} evenly spaced points of training:"]
     components = component_curves(curves)
     for name, values in components.items():
         lines.append(_line(f"{name} (mean per step)", values, opts))
@@ -130,12 +136,22 @@ def build_feedback(result, options: FeedbackOptions | None = None) -> str:
                        ("episode_length", "episode length")):
         if key in curves:
             lines.append(_line(label, [v for _, v in curves[key]], opts))
+    if len(seeds) > 1:
+        spread = _spread(seeds, "score")
+        if spread:
+            lines.append(_line("task score spread across seeds (std)", spread, opts))
     pruned = getattr(result, "pruned", None)
     if pruned is not None:
         lines.append(f"Training was stopped early, after {pruned[0]} frames: its task score "
                      f"there, {_fmt(result.score)} (scaled: {result.scaled_score:.3f}, "
                      f"deterministic evaluation, {len(result.eval_scores)} episodes), trailed "
                      f"the median of the earlier candidates at that point ({_fmt(pruned[1])}).")
+    elif len(seeds) > 1:
+        per_seed = ", ".join(_fmt(r.score) for r in seeds)
+        lines.append(f"Final task score, mean over {len(seeds)} seeds (deterministic "
+                     f"evaluation, {len(seeds[0].eval_scores)} episodes each): "
+                     f"{_fmt(result.score)} +- {_fmt(result.score_se)} standard error "
+                     f"(scaled: {result.scaled_score:.3f}); per seed: {per_seed}")
     else:
         lines.append(f"Final task score (deterministic evaluation, {len(result.eval_scores)} "
                      f"episodes): {_fmt(result.score)} (scaled: {result.scaled_score:.3f})")
@@ -146,6 +162,16 @@ def build_feedback(result, options: FeedbackOptions | None = None) -> str:
     if opts.tips:
         lines += _tips(result, components)
     return "\n".join(lines)
+
+
+def _spread(results, key: str) -> list[float]:
+    """The standard deviation across seeds of a curve, at the points every seed logged."""
+    by_frames: dict[int, list[float]] = {}
+    for result in results:
+        for frames, value in result.curves.get(key, []):
+            by_frames.setdefault(int(frames), []).append(float(value))
+    return [float(np.std(v, ddof=1)) for _, v in sorted(by_frames.items())
+            if len(v) == len(results)]
 
 
 def failure_feedback(kind: str, error: str) -> str:

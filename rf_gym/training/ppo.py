@@ -276,18 +276,20 @@ _PER_TRAINING = ("num_envs", "frames_per_batch", "epochs", "eval_episodes", "bac
 
 
 def build_learner(obs_dim: int, act_dim: int, cfg: PPOConfig, device: torch.device,
-                  seed: int) -> tuple[ProbabilisticActor, ValueOperator, PPOUpdater]:
+                  seed: int, slot: int = 0
+                  ) -> tuple[ProbabilisticActor, ValueOperator, PPOUpdater]:
     """The actor, the critic and the updater of one training, freshly initialized from the
     torch seed already set.
 
     With ``cfg.compile`` the process keeps them: a later training with the same shapes and
     loss settings gets the same modules, with freshly initialized weights copied in and the
-    optimizer reset, so its compiled minibatch step is reused instead of compiled again.
+    optimizer reset, so its compiled minibatch step is reused instead of compiled again;
+    ``slot`` tells apart the seeds of one training, which each keep their own.
     """
     actor, critic = make_actor_critic(obs_dim, act_dim, cfg, device)
     if not cfg.compile:
         return actor, critic, PPOUpdater(actor, critic, cfg, seed)
-    key = repr((obs_dim, act_dim, str(device),
+    key = repr((slot, obs_dim, act_dim, str(device),
                 dataclasses.replace(cfg, **{f: getattr(PPOConfig, f) for f in _PER_TRAINING})))
     if key not in _REUSABLE:
         _REUSABLE[key] = (actor, critic, PPOUpdater(actor, critic, cfg, seed))

@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import torch
@@ -27,6 +27,7 @@ from threadpoolctl import ThreadpoolController
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from envs import TaskSpec, make_simulator
+from rf_gym.reward import RewardCodeError
 from rf_gym.training.limits import DEFAULT_LIMITS, TrainingLimits
 from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler
 
@@ -56,52 +57,81 @@ class Episodes:
 
 
 class Rollout:
-    """B copies of a task, a reward, and episode bookkeeping; :meth:`collect` fills a batch.
+    """B copies of a task per seed, a reward, and episode bookkeeping; :meth:`collect` fills
+    a batch.
+
+    With k seeds (a k-seed training) the simulator steps k blocks of B copies together, one
+    physics call for all of them, and everything else stays the block's own: its reset seeds,
+    its reward (a program instance per block, so a reward's state or random draws never cross
+    seeds), its observation normalizer and its reward scaler. Block ``i`` of a k-seed
+    rollout collects exactly what a one-seed rollout with seed ``seeds[i]`` collects.
 
     Args:
         spec: The task.
-        num_envs: Copies B.
-        reward: ``"native"``, ``"sparse"`` or a callable ``(state, action) -> (reward,
-            components)`` such as a :class:`~rf_gym.reward.RewardProgram`; None: no reward
-            (evaluation).
+        num_envs: Copies B (per seed).
+        reward: ``"native"``, ``"sparse"``, a callable ``(state, action) -> (reward,
+            components)`` such as a :class:`~rf_gym.reward.RewardProgram`, or one such callable
+            per seed; None: no reward (evaluation).
         component_names: The reward components to log, in order.
-        seed: Starts the stream every reset of every copy draws its seed from.
+        seed: Starts the stream every reset of every copy draws its seed from; a sequence:
+            one stream per block.
         device: Where the policy lives (the simulator stays on the CPU).
         backend: Simulator backend (see :func:`envs.make_simulator`).
         threads: Threads of a batched simulator.
-        normalizer: Normalizes observations as they arrive (None: raw observations).
-        scaler: Scales the rewards PPO learns from (None: unscaled).
+        normalizer: Normalizes observations as they arrive (None: raw observations); a
+            sequence: one per block.
+        scaler: Scales the rewards PPO learns from (None: unscaled); a sequence: one per
+            block.
         limits: Bounds one call of a reward program (``call_s``); the time all calls took
             is kept in :attr:`reward_seconds` for the trainer's reward-time budget.
     """
 
     def __init__(self, spec: TaskSpec, num_envs: int, reward: str | RewardFn | None = "native",
-                 component_names: tuple[str, ...] = (), seed: int = 0,
+                 component_names: tuple[str, ...] = (), seed: int | Sequence[int] = 0,
                  device: torch.device | str = "cpu", backend: str = "auto",
-                 threads: int = 1, normalizer: ObservationNormalizer | None = None,
-                 scaler: ReturnScaler | None = None,
+                 threads: int = 1,
+                 normalizer: ObservationNormalizer | Sequence | None = None,
+                 scaler: ReturnScaler | Sequence | None = None,
                  limits: TrainingLimits = DEFAULT_LIMITS) -> None:
         if isinstance(reward, str) and reward not in REWARD_SOURCES:
             raise ValueError(f"reward must be one of {REWARD_SOURCES} or a program, "
                              f"got {reward!r}")
-        self.spec, self.num_envs, self.reward = spec, num_envs, reward
+        seeds = [seed] if isinstance(seed, (int, np.integer)) else [int(s) for s in seed]
+        if not seeds:
+            raise ValueError("a rollout needs at least one seed")
+        self.k, self.num_envs = len(seeds), num_envs
+        self.spec, self.reward = spec, reward
+        self.rewards = _per_block(reward, self.k, "reward") \
+            if reward is not None and not isinstance(reward, str) else [reward] * self.k
         self.component_names = tuple(component_names)
         self.device = torch.device(device)
-        self.sim = make_simulator(spec, num_envs, backend=backend, threads=threads)
-        self._seeds = np.random.SeedSequence(seed)
-        self._sums = np.zeros((num_envs, 3 + len(self.component_names)))
-        self.normalizer, self.scaler, self.limits = normalizer, scaler, limits
+        n = self.k * num_envs
+        self.sim = make_simulator(spec, n, backend=backend, threads=threads)
+        self._seeds = [np.random.SeedSequence(s) for s in seeds]
+        self._sums = np.zeros((n, 3 + len(self.component_names)))
+        self.normalizers = _per_block(normalizer, self.k, "normalizer")
+        self.scalers = _per_block(scaler, self.k, "scaler")
+        self.normalizer, self.scaler = self.normalizers[0], self.scalers[0]
+        self.limits = limits
         self.reward_seconds, self.frames_done = 0.0, 0
-        self.obs = self._observe(self.sim.reset(np.arange(num_envs), self._next_seeds(num_envs)))
+        self.obs = np.empty((n, spec.observation_dim), np.float32)
+        for i in range(self.k):
+            rows = np.arange(i * num_envs, (i + 1) * num_envs)
+            self.obs[rows] = self._observe(i, self.sim.reset(rows, self._next_seeds(i, num_envs)))
 
-    def _observe(self, raw: np.ndarray) -> np.ndarray:
-        """What the policy sees of newly arrived observations (normalized once, now)."""
-        if self.normalizer is None:
+    def _block(self, i: int) -> slice:
+        return slice(i * self.num_envs, (i + 1) * self.num_envs)
+
+    def _observe(self, block: int, raw: np.ndarray) -> np.ndarray:
+        """What the policy sees of newly arrived observations of one block (normalized once,
+        now)."""
+        normalizer = self.normalizers[block]
+        if normalizer is None:
             return raw.astype(np.float32)
-        return self.normalizer(raw)
+        return normalizer(raw)
 
-    def _next_seeds(self, n: int) -> list[int]:
-        return [int(s.generate_state(1)[0]) for s in self._seeds.spawn(n)]
+    def _next_seeds(self, block: int, n: int) -> list[int]:
+        return [int(s.generate_state(1)[0]) for s in self._seeds[block].spawn(n)]
 
     def close(self) -> None:
         self.sim.close()
@@ -110,16 +140,26 @@ class Rollout:
     def collect(self, policy: TensorDictModuleBase | Sampler, steps: int
                 ) -> tuple[TensorDict, Episodes]:
         """``steps`` steps of every copy with ``policy`` (sampling): a ``[B, steps]`` batch
-        with the keys GAE and ``ClipPPOLoss`` read, and the episodes that finished.
+        with the keys GAE and ``ClipPPOLoss`` read, and the episodes that finished (one
+        seed; :meth:`collect_blocks` gives each seed's).
 
         ``policy`` is a TorchRL policy module (writing ``action`` and ``action_log_prob``)
         or a sampler ``obs -> (action, log_prob)`` such as
         :class:`~rf_gym.training.sampler.GaussianSampler`."""
+        if self.k != 1:
+            raise ValueError(f"this rollout has {self.k} seeds; use collect_blocks")
+        data, episodes = self.collect_blocks(policy, steps)
+        return data[0], episodes[0]
+
+    def collect_blocks(self, policy: TensorDictModuleBase | Sampler, steps: int
+                       ) -> tuple[list[TensorDict], list[Episodes]]:
+        """:meth:`collect` for every seed at once: per seed, its ``[B, steps]`` batch (a
+        view of one buffer) and its finished episodes."""
         sample = _as_sampler(policy)
-        b, dev = self.num_envs, self.device
-        buf = _Buffer(b, steps, self.spec, len(self.component_names), dev)
-        episodes = Episodes()
-        diverged_before = self.sim.diverged_episodes
+        n, dev = self.k * self.num_envs, self.device
+        buf = _Buffer(n, steps, self.spec, len(self.component_names), dev)
+        episodes = [Episodes() for _ in range(self.k)]
+        diverged = np.zeros(n, np.int64)
         with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM), \
                 _blas().limit(limits=1):
             for t in range(steps):
@@ -127,35 +167,54 @@ class Rollout:
                 action, log_prob = sample(obs)
                 clamped = action.clamp(-1.0, 1.0).cpu()
                 out = self.sim.step(clamped.numpy())
-                self.frames_done += b
+                self.frames_done += n
+                diverged += out.diverged
                 reward, comps = self._reward(out, clamped)
-                next_obs = self._observe(out.observation)
-                learned = reward.numpy() if self.scaler is None else \
-                    self.scaler(reward.numpy().astype(np.float64), out.done)
+                next_obs = np.empty_like(self.obs)
+                learned = np.empty(n, np.float32)
+                for i in range(self.k):
+                    rows = self._block(i)
+                    next_obs[rows] = self._observe(i, out.observation[rows])
+                    scaler = self.scalers[i]
+                    learned[rows] = reward[rows].numpy() if scaler is None else \
+                        scaler(reward[rows].numpy().astype(np.float64), out.done[rows])
                 buf.write(t, obs, action, log_prob, out, next_obs, learned, comps)
                 self._log(out, next_obs, reward, comps, episodes)
-        episodes.diverged = self.sim.diverged_episodes - diverged_before
-        return buf.tensordict(), episodes
+        for i, block in enumerate(episodes):
+            block.diverged = int(diverged[self._block(i)].sum())
+        data = buf.tensordict()  # each seed's batch a fresh copy (see sampler.blocks)
+        return [data[self._block(i)].clone() for i in range(self.k)], episodes
 
     def _reward(self, out, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         if self.reward in (None, "native"):
             return torch.from_numpy(out.native_reward.astype(np.float32)), _NONE
         if self.reward == "sparse":
             return torch.from_numpy(out.sparse_reward.astype(np.float32)), _NONE
-        state = {name: torch.from_numpy(value.astype(np.float32))
-                 for name, value in out.state.items()}
-        tick = time.perf_counter()
-        reward, comps = self.reward(state, action)
-        seconds = time.perf_counter() - tick
-        self.reward_seconds += seconds
-        self.limits.check_call_time(seconds, self.num_envs)
+        rewards, columns = [], []
+        for i, program in enumerate(self.rewards):
+            rows = self._block(i)
+            state = {name: torch.from_numpy(value[rows].astype(np.float32))
+                     for name, value in out.state.items()}
+            tick = time.perf_counter()
+            try:
+                reward, comps = program(state, action[rows])
+            except RewardCodeError as exc:
+                exc.block = i  # which seed's data it failed on
+                raise
+            seconds = time.perf_counter() - tick
+            self.reward_seconds += seconds
+            self.limits.check_call_time(seconds, self.num_envs)
+            rewards.append(reward.reshape(-1).float())
+            if self.component_names:
+                columns.append(torch.stack([comps[name] for name in self.component_names],
+                                           dim=-1).float())
+        reward = rewards[0] if self.k == 1 else torch.cat(rewards)
         if not self.component_names:
-            return reward.reshape(-1).float(), _NONE
-        return reward.reshape(-1).float(), torch.stack(
-            [comps[name] for name in self.component_names], dim=-1).float()
+            return reward, _NONE
+        return reward, columns[0] if self.k == 1 else torch.cat(columns)
 
     def _log(self, out, next_obs: np.ndarray, reward: torch.Tensor, comps: torch.Tensor,
-             episodes: Episodes) -> None:
+             episodes: list[Episodes]) -> None:
         sums = self._sums
         if self.spec.score_reduction == "sum":
             sums[:, 0] += out.fitness
@@ -168,35 +227,59 @@ class Rollout:
         done = np.flatnonzero(out.done)
         self.obs = next_obs
         if len(done):
-            episodes.score += sums[done, 0].tolist()
-            episodes.length += sums[done, 1].tolist()
-            episodes.designed_return += sums[done, 2].tolist()
-            sums[done] = 0.0
             self.obs = next_obs.copy()
-            self.obs[done] = self._observe(self.sim.reset(done, self._next_seeds(len(done))))
+            for i in np.unique(done // self.num_envs):
+                rows = done[done // self.num_envs == i]
+                block = episodes[i]
+                block.score += sums[rows, 0].tolist()
+                block.length += sums[rows, 1].tolist()
+                block.designed_return += sums[rows, 2].tolist()
+                sums[rows] = 0.0
+                self.obs[rows] = self._observe(
+                    i, self.sim.reset(rows, self._next_seeds(i, len(rows))))
 
     # -------------------------------------------------------------- evaluation
     def first_episode_scores(self, policy: Callable[[TensorDictBase], TensorDictBase],
                              action_key: str = "action") -> list[float]:
         """Each copy's score over its first episode from now, acting deterministically
-        (``policy`` may be the actor's location module, with ``action_key="loc"``)."""
-        b, dev = self.num_envs, self.device
-        score = np.zeros(b)
-        running = np.ones(b, bool)
+        (``policy`` may be the actor's location module, with ``action_key="loc"``, or a
+        function from an observation tensor to actions, with ``action_key=None``)."""
+        n, dev = self.k * self.num_envs, self.device
+        score = np.zeros(n)
+        running = np.ones(n, bool)
+        ignored = [Episodes() for _ in range(self.k)]
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
             for _ in range(self.spec.episode_length):
                 obs = torch.from_numpy(self.obs).to(dev)
-                td = policy(TensorDict({"observation": obs}, batch_size=[b], device=dev))
-                out = self.sim.step(td[action_key].clamp(-1.0, 1.0).cpu().numpy())
+                if action_key is None:
+                    action = policy(obs)
+                else:
+                    action = policy(TensorDict({"observation": obs}, batch_size=[n],
+                                               device=dev))[action_key]
+                out = self.sim.step(action.clamp(-1.0, 1.0).cpu().numpy())
                 fitness = np.where(running, out.fitness, 0.0)
                 score = score + fitness if self.spec.score_reduction == "sum" else \
                     np.maximum(score, fitness)
                 running &= ~out.done
                 if not running.any():
                     break
-                self._log(out, self._observe(out.observation), torch.zeros(b), _NONE,
-                          Episodes())
+                next_obs = np.empty_like(self.obs)
+                for i in range(self.k):
+                    next_obs[self._block(i)] = self._observe(i, out.observation[self._block(i)])
+                self._log(out, next_obs, torch.zeros(n), _NONE, ignored)
         return score.tolist()
+
+
+def _per_block(value, k: int, what: str) -> list:
+    """One value per block: a sequence of k, or one value for a single block (None is
+    shared: nothing to share)."""
+    if isinstance(value, (list, tuple)):
+        if len(value) != k:
+            raise ValueError(f"a rollout of {k} seeds needs {k} of {what}, got {len(value)}")
+        return list(value)
+    if value is not None and k > 1:
+        raise ValueError(f"a rollout of {k} seeds needs one {what} per seed, got one")
+    return [value] * k
 
 
 _NONE = torch.zeros(0)

@@ -14,85 +14,14 @@ from tensordict import TensorDictBase
 
 from envs import TaskSpec, make_task
 from rf_gym.reward import RewardCodeError, reset_torch_state
-from rf_gym.training.feedback import FAILURE_KINDS, build_feedback
+from rf_gym.training.evaluation import evaluate_members
 from rf_gym.training.limits import DEFAULT_LIMITS, TrainingLimits, TrainingTimeLimit
 from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler
 from rf_gym.training.ppo import PPOConfig, build_learner
 from rf_gym.training.pruning import CHECKPOINT_CURVE
+from rf_gym.training.result import Curve, TrainingResult, combine_seeds
 from rf_gym.training.rollout import Episodes, Rollout
 from rf_gym.training.sampler import GaussianSampler
-
-Curve = list[tuple[int, float]]
-EVAL_SEED_OFFSET = 1_000_003
-"""A training with seed s is evaluated on episodes seeded from s + this."""
-
-
-@dataclasses.dataclass
-class TrainingResult:
-    """What one inner training produced.
-
-    Attributes:
-        task: Task name.
-        reward: ``"native"``, ``"sparse"`` or ``"program"``.
-        ok: False when the training failed; ``error`` then says why.
-        score: Mean task score of the deterministic evaluation episodes (NaN when failed).
-        scaled_score: ``score`` mapped to ``[0, 1]`` by the task's declared range (0 when failed).
-        eval_scores: Score of each evaluation episode.
-        curves: ``name -> [(frames, value), ...]``: ``score`` and ``episode_length`` of finished
-            training episodes, ``reward`` and ``component/<name>`` as mean per step per batch.
-        frames: Environment frames used for training.
-        wall_time: Seconds, training and evaluation.
-        seed: The training seed.
-        error: The failure, as text, or None.
-        score_name: What the score is.
-        train_time: Seconds spent collecting and updating (no evaluation).
-        checkpoints: ``(frames, train_time, score)`` of the evaluations run during training
-            (``eval_every``), for time-to-score measurements.
-        failure: What failed (a key of :data:`~rf_gym.training.feedback.FAILURE_KINDS`),
-            or None.
-        diverged_episodes: Training episodes cut because the physics became invalid.
-        pruned: ``(frames, median)`` when the training was stopped early at that checkpoint
-            because its score trailed the earlier candidates' median there (``score`` is
-            then that checkpoint's); None when it ran to the end.
-    """
-
-    task: str
-    reward: str
-    ok: bool
-    score: float
-    scaled_score: float
-    eval_scores: list[float]
-    curves: dict[str, Curve]
-    frames: int
-    wall_time: float
-    seed: int
-    error: str | None = None
-    score_name: str = "episode return"
-    train_time: float = 0.0
-    checkpoints: list[tuple[int, float, float]] = dataclasses.field(default_factory=list)
-    failure: str | None = None
-    diverged_episodes: int = 0
-    pruned: tuple[int, float] | None = None
-
-    @classmethod
-    def failed(cls, task: str, reward: str, error: str, seed: int, wall_time: float = 0.0,
-               score_name: str = "episode return", failure: str = "training"
-               ) -> TrainingResult:
-        """A failed result: no score, no curves; ``failure`` says what failed and ``error``
-        how."""
-        if failure not in FAILURE_KINDS:
-            raise ValueError(f"failure must be one of {sorted(FAILURE_KINDS)}, got {failure!r}")
-        return cls(task, reward, False, math.nan, 0.0, [], {}, 0, wall_time, seed, error,
-                   score_name, failure=failure)
-
-    @property
-    def feedback(self) -> str:
-        """The training feedback text a designer reads (DESIGN §6)."""
-        return build_feedback(self)
-
-    def to_dict(self) -> dict:
-        """A JSON-ready dict."""
-        return dataclasses.asdict(self)
 
 
 def train(
@@ -101,6 +30,7 @@ def train(
     *,
     frames: int | None = None,
     seed: int = 0,
+    seeds: int | Sequence[int] = 1,
     config: PPOConfig | None = None,
     device: str | torch.device = "cpu",
     num_threads: int | None = 1,
@@ -119,6 +49,11 @@ def train(
         reward: ``"native"``, ``"sparse"`` or a :class:`~rf_gym.reward.RewardProgram`.
         frames: Training frames (default: the task's ``frames_per_candidate``).
         seed: Seeds the networks, the minibatch order and every simulator copy.
+        seeds: How many seeds to train together (``seed``, ``seed + 1``, ...), or the seeds
+            themselves (then ``seed`` must be 0 or the first of them). Each seed is its own
+            training (its own networks, data, optimizer, normalizer and reward scaler) and
+            gives exactly what a one-seed training with that seed gives; they share the
+            simulator calls, the evaluation and the process.
         config: PPO hyperparameters; the fields it leaves to the task (None) take the
             task's ``ppo_defaults``.
         device: Where the networks live; physics always runs on the CPU.
@@ -141,13 +76,16 @@ def train(
             ``pruned``, with the checkpoint's score.
 
     Returns:
-        A :class:`TrainingResult`. A crash inside training (for example the reward code
-        raising on a state the smoke test never saw) gives ``ok=False`` with the error.
+        A :class:`TrainingResult` (with several seeds, their mean score, its standard error
+        and each seed's result). A crash inside training (for example the reward code
+        raising on a state the smoke test never saw) gives ``ok=False`` with the error; with
+        several seeds it stops every seed, and the error names the seed it came from.
     """
     spec = make_task(task)
     frames = int(frames if frames is not None else spec.frames_per_candidate)
     if frames < 1:
         raise ValueError(f"frames must be >= 1, got {frames}")
+    seed_list = resolve_seeds(seed, seeds)
     cfg = fit_config((config or PPOConfig()).for_task(spec.ppo_defaults), frames)
     _check_reward(reward, spec)
     if num_threads is not None:
@@ -158,16 +96,41 @@ def train(
         plan = _Plan(eval_every, stop_score, max_train_seconds, limits or DEFAULT_LIMITS,
                      tuple(sorted(set(checkpoint_frames) | {f for f, _ in prune_below})),
                      dict(prune_below))
-        run = _run(spec, reward, frames, seed, cfg, torch.device(device), plan, progress)
+        members, job = _run(spec, reward, frames, seed_list, cfg, torch.device(device), plan,
+                            progress)
     except Exception as exc:  # noqa: BLE001 - a failed candidate is a result, not a crash
         kind, text = _describe(exc)
-        return TrainingResult.failed(spec.name, source, text, seed,
-                                     time.perf_counter() - start, spec.score_name, kind)
-    score = float(np.mean(run.scores))
-    return TrainingResult(spec.name, source, True, score, spec.scale_score(score), run.scores,
-                          run.curves, run.frames, time.perf_counter() - start, seed, None,
-                          spec.score_name, run.train_time, run.checkpoints,
-                          diverged_episodes=run.diverged, pruned=run.pruned)
+        return TrainingResult.failed(spec.name, source, text, seed_list[0],
+                                     time.perf_counter() - start, spec.score_name, kind,
+                                     seed_list)
+    wall, k = time.perf_counter() - start, len(members)
+    results = []
+    for member in members:
+        run = member.run
+        score = float(np.mean(run.scores))
+        results.append(TrainingResult(
+            spec.name, source, True, score, spec.scale_score(score), run.scores, run.curves,
+            run.frames, wall / k, member.seed, None, spec.score_name, job.train_time / k,
+            run.checkpoints, diverged_episodes=run.diverged, pruned=run.pruned))
+    return combine_seeds(results, spec.scale_score, wall, job.train_time)
+
+
+def resolve_seeds(seed: int, seeds: int | Sequence[int]) -> list[int]:
+    """The seeds a training trains: ``seeds`` of them from ``seed`` on, or the ones named."""
+    if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
+        if seeds < 1:
+            raise ValueError(f"seeds must be >= 1 (how many to train) or a list of seeds, "
+                             f"got {seeds}")
+        return [int(seed) + i for i in range(int(seeds))]
+    named = [int(s) for s in seeds]
+    if not named:
+        raise ValueError("seeds must be >= 1 (how many to train) or a non-empty list of seeds, "
+                         "got an empty list")
+    if len(set(named)) != len(named):
+        raise ValueError(f"the seeds of a training must differ, got {named}")
+    if seed not in (0, named[0]):
+        raise ValueError(f"seed={seed} and seeds={named} disagree: name the seeds in one place")
+    return named
 
 
 def fit_config(cfg: PPOConfig, frames: int) -> PPOConfig:
@@ -213,11 +176,28 @@ def _components(reward) -> tuple[str, ...]:
 class _Run:
     curves: dict[str, Curve] = dataclasses.field(default_factory=dict)
     frames: int = 0
-    train_time: float = 0.0
     scores: list[float] = dataclasses.field(default_factory=list)
     checkpoints: list[tuple[int, float, float]] = dataclasses.field(default_factory=list)
     diverged: int = 0
     pruned: tuple[int, float] | None = None
+
+
+@dataclasses.dataclass
+class _Member:
+    """One seed of a training: its networks, updater, noise stream and record."""
+
+    seed: int
+    actor: object
+    critic: object
+    updater: object
+    noise: torch.Generator
+    reward: object
+    run: _Run = dataclasses.field(default_factory=_Run)
+
+
+@dataclasses.dataclass
+class _Job:
+    train_time: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -232,87 +212,145 @@ class _Plan:
     prune_below: dict[int, float] = dataclasses.field(default_factory=dict)
 
 
-def training_rollout(spec: TaskSpec, reward, cfg: PPOConfig, seed: int,
+def training_rollout(spec: TaskSpec, reward, cfg: PPOConfig, seed: int | Sequence[int],
                      device: torch.device | str = "cpu",
                      limits: TrainingLimits = DEFAULT_LIMITS) -> Rollout:
     """The collection of one training: ``cfg``'s copies, backend, observation normalizer
     and reward scaler, every copy seeded from ``seed`` (fields ``cfg`` leaves to the task
-    filled in)."""
+    filled in); with several seeds, one block of copies each (``reward`` then one reward per
+    seed, or a shared ``"native"`` / ``"sparse"``)."""
     cfg = cfg.for_task(spec.ppo_defaults)
-    normalizer = ObservationNormalizer(spec.observation_dim) if cfg.normalize_observations \
-        else None
-    scaler = ReturnScaler(cfg.num_envs, cfg.gamma) if cfg.scale_rewards else None
-    return Rollout(spec, cfg.num_envs, reward, _components(reward), seed=seed * 7919,
-                   device=device, backend=cfg.backend, threads=cfg.physics_threads,
-                   normalizer=normalizer, scaler=scaler, limits=limits)
+    seeds = [seed] if isinstance(seed, (int, np.integer)) else list(seed)
+    normalizers = [ObservationNormalizer(spec.observation_dim) if cfg.normalize_observations
+                   else None for _ in seeds]
+    scalers = [ReturnScaler(cfg.num_envs, cfg.gamma) if cfg.scale_rewards else None
+               for _ in seeds]
+    rewards = reward if isinstance(reward, str) or len(seeds) == 1 or \
+        isinstance(reward, (list, tuple)) else [reward]
+    one = isinstance(seed, (int, np.integer))
+    return Rollout(spec, cfg.num_envs, rewards, _components(reward if not isinstance(
+        reward, (list, tuple)) else reward[0]), seed=(seed * 7919 if one else
+                                                      [s * 7919 for s in seeds]),
+        device=device, backend=cfg.backend, threads=cfg.physics_threads,
+        normalizer=normalizers[0] if one else normalizers,
+        scaler=scalers[0] if one else scalers, limits=limits)
 
 
-def _run(spec: TaskSpec, reward, frames: int, seed: int, cfg: PPOConfig, device: torch.device,
-         plan: _Plan, progress=None) -> _Run:
-    limits, max_train_seconds = plan.limits, plan.max_train_seconds
-    start, time_limit = time.perf_counter(), limits.time_s(frames)
+def _member_rewards(reward, k: int) -> list:
+    """One reward per seed: a program gets a fresh instance per seed (its module state and
+    random stream its own), a built-in reward is shared."""
+    if isinstance(reward, str):
+        return [reward] * k
+    if k == 1:
+        return [reward]
+    if not hasattr(reward, "fresh"):
+        raise TypeError("training several seeds with a reward callable needs its fresh() "
+                        "(one instance per seed, as RewardProgram has)")
+    return [reward] + [reward.fresh() for _ in range(k - 1)]
+
+
+def _build_members(spec: TaskSpec, reward, seeds: list[int], cfg: PPOConfig,
+                   device: torch.device, limits: TrainingLimits) -> list[_Member]:
+    members = []
+    for slot, (seed, program) in enumerate(zip(seeds, _member_rewards(reward, len(seeds)),
+                                               strict=True)):
+        torch.manual_seed(seed)
+        if hasattr(program, "reseed"):  # the reward's own random ops draw from its seed
+            program.reseed(seed)
+        if hasattr(program, "call_limit_s"):  # a program interrupts a call past its limit
+            program.call_limit_s = limits.call_s
+        actor, critic, updater = build_learner(spec.observation_dim, spec.action_dim, cfg,
+                                               device, seed, slot)
+        noise = torch.Generator()  # the stream torch's global generator goes on with
+        noise.set_state(torch.get_rng_state())
+        members.append(_Member(seed, actor, critic, updater, noise, program))
+    return members
+
+
+def _run(spec: TaskSpec, reward, frames: int, seeds: list[int], cfg: PPOConfig,
+         device: torch.device, plan: _Plan, progress=None) -> tuple[list[_Member], _Job]:
+    limits, max_train_seconds, k = plan.limits, plan.max_train_seconds, len(seeds)
+    start, time_limit = time.perf_counter(), limits.time_s(frames * k)
     reset_torch_state()  # whatever ran before in this process (another candidate's code)
-    torch.manual_seed(seed)
-    if hasattr(reward, "reseed"):  # the reward's own random ops draw from the training seed
-        reward.reseed(seed)
-    if hasattr(reward, "call_limit_s"):  # a reward program interrupts a call past its limit
-        reward.call_limit_s = limits.call_s
-    rollout = training_rollout(spec, reward, cfg, seed, device, limits)
-    names, normalizer = rollout.component_names, rollout.normalizer
-    actor, critic, updater = build_learner(spec.observation_dim, spec.action_dim, cfg, device,
-                                           seed)
-    sampler = GaussianSampler(actor)
+    members = _build_members(spec, reward, seeds, cfg, device, limits)
+    rewards = members[0].reward if isinstance(reward, str) else [m.reward for m in members]
+    rollout = training_rollout(spec, rewards, cfg, seeds if k > 1 else seeds[0], device,
+                               limits)
+    names = rollout.component_names
+    sampler = GaussianSampler([m.actor for m in members], generators=[m.noise for m in members])
     steps = cfg.frames_per_batch // cfg.num_envs
-    run, next_eval = _Run(), plan.eval_every or math.inf
+    job, next_eval = _Job(), plan.eval_every or math.inf
     checkpoints = set(plan.checkpoint_frames)
-    eval_seed = seed + EVAL_SEED_OFFSET
-    batches = math.ceil(frames / cfg.frames_per_batch)
+    batches, done_frames = math.ceil(frames / cfg.frames_per_batch), 0
     try:
-        for k in range(batches):
+        for b in range(batches):
             tick = time.perf_counter()
-            done = max(k / batches, run.train_time / max_train_seconds if max_train_seconds
+            done = max(b / batches, job.train_time / max_train_seconds if max_train_seconds
                        else 0.0)
-            updater.set_progress(done)
-            data, episodes = rollout.collect(sampler, steps)
-            run.frames += data.numel()
-            run.diverged += episodes.diverged
-            _record(run.curves, data, episodes, run.frames, names)
-            updater.update(data)
-            run.train_time += time.perf_counter() - tick
+            data, episodes = rollout.collect_blocks(sampler, steps)
+            done_frames += data[0].numel()
+            for member, block, finished in zip(members, data, episodes, strict=True):
+                run = member.run
+                run.frames = done_frames
+                run.diverged += finished.diverged
+                _record(run.curves, block, finished, run.frames, names)
+                member.updater.set_progress(done)
+                member.updater.update(block)
+            job.train_time += time.perf_counter() - tick
             if not isinstance(reward, str):
-                limits.check_reward_time(rollout.reward_seconds, run.train_time, run.frames)
+                limits.check_reward_time(rollout.reward_seconds, job.train_time,
+                                         done_frames * k)
             if time.perf_counter() - start > time_limit:
-                raise TrainingTimeLimit(f"timed out: {run.frames:,} of {frames:,} frames after "
-                                        f"{time.perf_counter() - start:.0f} s (the limit for "
-                                        f"{frames:,} frames is {time_limit:g} s)")
+                raise TrainingTimeLimit(f"timed out: {done_frames:,} of {frames:,} frames "
+                                        f"{_of_seeds(k)}after {time.perf_counter() - start:.0f}"
+                                        f" s (the limit for {frames * k:,} frames is "
+                                        f"{time_limit:g} s)")
             if progress is not None:
-                progress(run.frames, float(np.mean(episodes.score)) if episodes.score else None)
-            if max_train_seconds is not None and run.train_time >= max_train_seconds:
+                scores = [s for e in episodes for s in e.score]
+                progress(done_frames, float(np.mean(scores)) if scores else None)
+            if max_train_seconds is not None and job.train_time >= max_train_seconds:
                 break
-            if run.frames >= next_eval or run.frames in checkpoints:
-                scores = evaluate(spec, actor, cfg, eval_seed, device, normalizer)
-                score = float(np.mean(scores))
-                run.checkpoints.append((run.frames, run.train_time, score))
-                if run.frames in checkpoints:
-                    run.curves.setdefault(CHECKPOINT_CURVE, []).append((run.frames, score))
-                    threshold = plan.prune_below.get(run.frames)
-                    if threshold is not None and score < threshold:
-                        run.pruned, run.scores = (run.frames, threshold), scores
-                        break
-                if run.frames >= next_eval:
+            if done_frames >= next_eval or done_frames in checkpoints:
+                per_seed = evaluate_members(spec, members, rollout.normalizers, cfg, device)
+                score = float(np.mean([np.mean(s) for s in per_seed]))
+                for member, scores in zip(members, per_seed, strict=True):
+                    run = member.run
+                    run.checkpoints.append((done_frames, job.train_time,
+                                            float(np.mean(scores))))
+                    if done_frames in checkpoints:
+                        run.curves.setdefault(CHECKPOINT_CURVE, []).append(
+                            (done_frames, float(np.mean(scores))))
+                threshold = plan.prune_below.get(done_frames)
+                if done_frames in checkpoints and threshold is not None and score < threshold:
+                    for member, scores in zip(members, per_seed, strict=True):
+                        member.run.pruned, member.run.scores = (done_frames, threshold), scores
+                    break
+                if done_frames >= next_eval:
                     next_eval += plan.eval_every
                     if plan.stop_score is not None and score >= plan.stop_score:
                         break
     except RewardCodeError as exc:
         if exc.kind == "timeout":
             raise
-        raise RewardCodeError(exc.kind, f"{exc.detail} (in training, after "
-                              f"{rollout.frames_done:,} frames)", exc.lineno, exc.line) from None
+        where = f"seed {seeds[exc.block]}, " if k > 1 and getattr(exc, "block", None) \
+            is not None else ""
+        raise RewardCodeError(exc.kind, f"{exc.detail} (in training, {where}after "
+                              f"{rollout.frames_done // k:,} frames)", exc.lineno,
+                              exc.line) from None
     finally:
         rollout.close()
-    if run.pruned is None:
-        run.scores = evaluate(spec, actor, cfg, eval_seed, device, normalizer)
-    return run
+        for member in members[1:]:
+            if hasattr(member.reward, "close"):
+                member.reward.close()
+    if members[0].run.pruned is None:
+        for member, scores in zip(members, evaluate_members(spec, members, rollout.normalizers,
+                                                            cfg, device), strict=True):
+            member.run.scores = scores
+    return members, job
+
+
+def _of_seeds(k: int) -> str:
+    return f"(each of {k} seeds) " if k > 1 else ""
 
 
 def _record(curves: dict[str, Curve], data: TensorDictBase, episodes: Episodes, frames: int,
@@ -325,42 +363,3 @@ def _record(curves: dict[str, Curve], data: TensorDictBase, episodes: Episodes, 
     if episodes.score:
         curves.setdefault("score", []).append((frames, float(np.mean(episodes.score))))
         curves.setdefault("episode_length", []).append((frames, float(np.mean(episodes.length))))
-
-
-def evaluate(spec: TaskSpec, actor, cfg: PPOConfig, seed: int,
-             device: torch.device | str = "cpu",
-             normalizer: ObservationNormalizer | None = None) -> list[float]:
-    """Task score of ``cfg.eval_episodes`` deterministic episodes, run as one batch.
-
-    The deterministic action of the Gaussian policy is its mean, so the actor's location
-    module (``actor[0]``, which outputs ``loc``) is run without building the distribution.
-    """
-    frozen = None if normalizer is None else normalizer.frozen_copy()
-    rollout = Rollout(spec, cfg.eval_episodes, None, seed=seed, device=device,
-                      backend=cfg.backend, threads=cfg.physics_threads, normalizer=frozen)
-    try:
-        return rollout.first_episode_scores(actor[0], action_key="loc")
-    finally:
-        rollout.close()
-
-
-def random_policy_scores(spec: TaskSpec, seeds: list[int], cfg: PPOConfig | None = None
-                         ) -> list[float]:
-    """Per seed, the mean score of uniformly random actions over the evaluation episodes a
-    policy trained with that seed is scored on (the same initial states)."""
-    cfg = cfg or PPOConfig()
-    out = []
-    for seed in seeds:
-        gen = torch.Generator().manual_seed(seed)
-
-        def act(td: TensorDictBase, gen: torch.Generator = gen) -> TensorDictBase:
-            shape = (td.batch_size[0], spec.action_dim)
-            return td.set("action", torch.rand(shape, generator=gen) * 2 - 1)
-
-        rollout = Rollout(spec, cfg.eval_episodes, None, seed=seed + EVAL_SEED_OFFSET,
-                          backend=cfg.backend, threads=cfg.physics_threads)
-        try:
-            out.append(float(np.mean(rollout.first_episode_scores(act))))
-        finally:
-            rollout.close()
-    return out

@@ -70,12 +70,14 @@ def _codes(sig: list[Signature]) -> np.ndarray:
 
 class _Evidence:
     """The tree's evidence (each ok node's score and, if it has terms, their :func:`_codes`),
-    read once per node: trees only grow and a prefix view shares their node objects, so a
-    grown tree adds only its new nodes, and a prefix reads the first part of what is kept.
+    read once per node: trees grow (a node is rescored only by a race, which the tree's
+    ``revision`` counts) and a prefix view shares their node objects, so a grown tree adds
+    only its new nodes, and a prefix reads the first part of what is kept.
     The codes sit side by side in one ``int [3, width]`` buffer."""
 
     def __init__(self, task: TaskSpec) -> None:
         self.task = task
+        self.revision = 0
         self._clear()
 
     def _clear(self) -> None:
@@ -88,10 +90,14 @@ class _Evidence:
         self.matrix = np.empty((3, 256), np.int64)
         self.width = 0
 
-    def view(self, nodes: list[Node]) -> tuple[list[float], list[float], np.ndarray,
-                                                 np.ndarray, np.ndarray]:
+    def view(self, nodes: list[Node], revision: int = 0
+             ) -> tuple[list[float], list[float], np.ndarray, np.ndarray, np.ndarray]:
         """For ``nodes`` (a tree's, root excluded): the ok scores, the scores of those with
-        terms, and their codes, starts and sizes."""
+        terms, and their codes, starts and sizes. ``revision`` is the tree's count of
+        rescored nodes (a race's new seeds): when it changed, everything is read again."""
+        if revision != self.revision:
+            self._clear()
+            self.revision = revision
         n, known = len(nodes), len(self.nodes)
         if n > known:  # the same tree grown, or another one
             if known and nodes[known - 1] is not self.nodes[-1]:
@@ -178,7 +184,7 @@ def surrogate_score(terms: Sequence[Term], tree: SearchTree, task: TaskSpec) -> 
     """
     if not terms:
         return 0.0
-    scores, found, codes, starts, sizes = _evidence(task).view(tree.nodes[1:])
+    scores, found, codes, starts, sizes = _evidence(task).view(tree.nodes[1:], tree.revision)
     if not found:
         return 0.0
     similar = _similarities_at(_codes(signature(terms)), codes, starts, sizes).tolist()

@@ -20,6 +20,19 @@ function chart(name, points){
     `<svg width="${w}" height="${h}"><rect width="${w}" height="${h}" fill="#fafbfc"/>` +
     `<path d="${path}" fill="none" stroke="#2f6fd6" stroke-width="1.5"/></svg></div>`;
 }
+function seedDots(n){
+  // each seed's score as a dot, the mean as a bar, the standard error as a band
+  const v = n.seed_scores || []; if(v.length < 1 || n.score === null) return '';
+  const w = 320, h = 36, lo = Math.min(...v), hi = Math.max(...v);
+  const sx = x => 10 + (hi > lo ? (x - lo) / (hi - lo) : 0.5) * (w - 20);
+  const se = n.score_se ?? 0, mean = n.score;
+  let svg = `<svg class="seeds" width="${w}" height="${h}"><rect width="${w}" height="${h}" fill="#fafbfc"/>`;
+  if(se > 0) svg += `<rect x="${sx(Math.max(mean - se, lo)).toFixed(1)}" y="6" width="${Math.max(sx(Math.min(mean + se, hi)) - sx(Math.max(mean - se, lo)), 1).toFixed(1)}" height="${h - 12}" fill="#dbe6f7"/>`;
+  svg += `<line x1="${sx(mean).toFixed(1)}" x2="${sx(mean).toFixed(1)}" y1="4" y2="${h - 4}" stroke="#2f6fd6" stroke-width="2"/>`;
+  v.forEach((x, i) => { svg += `<circle class="seed" cx="${sx(x).toFixed(1)}" cy="${h / 2}" r="4" fill="#333"><title>seed ${n.seeds[i]}: ${x.toFixed(2)}</title></circle>`; });
+  return `<h3>Seeds</h3><p>${v.length} seed${v.length > 1 ? 's' : ''}: ${v.map(x => x.toFixed(1)).join(', ')}` +
+    (v.length > 1 ? `; mean ${mean} ± ${se.toFixed(2)} (standard error)` : '') + `</p>` + svg + '</svg>';
+}
 function select(id){
   const n = byId[id]; if(!n) return;
   document.querySelectorAll('circle.node').forEach(c => c.classList.toggle('selected', +c.dataset.id === id));
@@ -29,7 +42,7 @@ function select(id){
   let html = `<h2 id="node-title">Node ${n.id}: ${esc(n.operator)}${n.variant ? ' (' + esc(n.variant) + ')' : ''}</h2>` +
     `<p>${status}; parent ${n.parent}${n.partners.length ? ', partners ' + n.partners.join(', ') : ''}; ` +
     `depth ${n.depth}, visits ${n.visits}; ${n.tokens} tokens, $${n.cost.toFixed(4)}</p>` +
-    `<h3>Thought</h3><p id="thought">${esc(n.thought)}</p>` +
+    seedDots(n) + `<h3>Thought</h3><p id="thought">${esc(n.thought)}</p>` +
     `<h3>Diff against its parent (#${n.parent})</h3><div id="diff">${diffHtml(n.diff)}</div>`;
   for(const [pid, d] of Object.entries(n.partner_diffs || {}))
     html += `<h3>Diff against partner #${pid}</h3>${diffHtml(d)}`;

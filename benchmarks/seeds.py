@@ -1,0 +1,325 @@
+"""What k seeds per candidate cost and buy, against one seed, in one run.
+
+Per task:
+
+1. ``wall_k4_vs_k1``: one k=4 job over one k=1 job (native reward, the task's default frames,
+   one process, one thread), the median of ``--repeats``; ``sequential`` is 4, what four
+   one-seed trainings one after another cost. ``parts_s`` says where a k=1 job's time goes
+   (collection, updates, evaluation), from the training's own clocks.
+2. ``noise_k4_vs_k1``: the standard deviation of a candidate's score over ``--evaluations``
+   independent evaluations, k=4 against k=1, for the native reward and two programmatic
+   rewards. The k=4 evaluations are 4-seed jobs on fresh seeds; the k=1 values are the same
+   jobs' seeds taken one by one (each is exactly its one-seed training), so the ratio checks
+   that the seeds are independent: 0.5 is what independent seeds give.
+3. For each setting (``k1``, ``k4``, ``intensify``: k=1 with racing), searches of the main job
+   (``mcts``, programmatic designer) on ``--search-seeds`` seeds, the k=1 search with
+   ``--budget`` candidates and the other two stopped at the k=1 search's wall time (equal
+   wall time), cache off:
+   ``selection_bias`` = search score of the best - its ``--reeval``-fresh-seed mean;
+   ``reeval_best_equal_wall`` = the re-evaluated best, mean with a 95% bootstrap CI (rliable);
+   ``spearman`` = rank correlation between every node's search score and its fresh-seed
+   mean, over the first search seed's nodes.
+4. ``stacking``: one ClipPPOLoss minibatch step of 4 members, as 4 losses one after another
+   against one loss over a batched-linear ensemble (``torch.baddbmm``), ms per step.
+
+Usage: python benchmarks/seeds.py [--quick] [--tasks cartpole-swingup cheetah-run ...]
+The last line is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+
+import envs  # noqa: E402
+from rf_gym import ProcessExecutor, RewardDesignEnv, TrainJob  # noqa: E402
+from rf_gym.lab.reeval import eval_seeds, reevaluate  # noqa: E402
+from rf_gym.training import train  # noqa: E402
+
+TASKS = ("cartpole-swingup", "cheetah-run", "walker-walk")
+SETTINGS = {"k1": dict(seeds_per_candidate=1), "k4": dict(seeds_per_candidate=4),
+            "intensify": dict(seeds_per_candidate=1, intensify=True)}
+
+
+def programmatic_rewards(task: envs.TaskSpec, n: int) -> list[str]:
+    """The first ``n`` init designs of the programmatic designer for ``task``."""
+    env = RewardDesignEnv(task=task.name, budget=n, executor="inline", frames_per_candidate=1)
+    core = env.unwrapped.core
+    env.reset(seed=0)
+    codes = []
+    for i in range(n):
+        from rf_gym.core import CheckedAction
+        from rf_gym.operators import INIT
+        draft = core._design(CheckedAction(INIT, 0), i + 1)
+        codes.append(draft.node.code)
+    env.close()
+    return codes
+
+
+def wall(task: str, frames: int | None, repeats: int) -> dict:
+    out = {}
+    for k in (1, 4):
+        times, parts = [], None
+        for r in range(repeats):
+            tick = time.perf_counter()
+            result = train(task, "native", frames=frames, seed=100 * r, seeds=k)
+            times.append(time.perf_counter() - tick)
+            if k == 1 and parts is None:
+                parts = {"train": round(result.train_time, 2),
+                         "evaluation_and_setup": round(times[-1] - result.train_time, 2)}
+        out[f"k{k}_s"] = round(statistics.median(times), 2)
+        if parts:
+            out["k1_parts_s"] = parts
+    out["wall_k4_vs_k1"] = round(out["k4_s"] / out["k1_s"], 3)
+    out["sequential"] = 4.0
+    return out
+
+
+def noise(task: envs.TaskSpec, frames: int | None, evaluations: int, workers: int) -> dict:
+    rewards = {"native": None}
+    if task.has_native_reward is False:
+        rewards = {}
+    for i, code in enumerate(programmatic_rewards(task, 2)):
+        rewards[f"programmatic-{i + 1}"] = code
+    out = {}
+    with ProcessExecutor(workers=workers) as executor:
+        for name, code in rewards.items():
+            jobs = [TrainJob(task, code, frames or task.frames_per_candidate, 1000 + 4 * e,
+                             reward_source="program" if code else "native",
+                             seeds=tuple(range(1000 + 4 * e, 1004 + 4 * e)))
+                    for e in range(evaluations)]
+            results = executor.run(jobs)
+            ok = [r for r in results if r.ok]
+            singles = [s for r in ok for s in r.seed_scores]
+            means = [r.score for r in ok]
+            k1, k4 = float(np.std(singles, ddof=1)), float(np.std(means, ddof=1))
+            out[name] = {"k1_std": round(k1, 2), "k4_std": round(k4, 2),
+                         "noise_k4_vs_k1": round(k4 / k1, 3) if k1 else None,
+                         "evaluations": len(ok)}
+    ratios = [v["noise_k4_vs_k1"] for v in out.values() if v["noise_k4_vs_k1"]]
+    return {"rewards": out, "noise_k4_vs_k1": round(float(np.mean(ratios)), 3)}
+
+
+def search(task: str, setting: str, seed: int, budget: int, frames: int | None,
+           wall_limit: float | None, workers: int, reeval: int, all_nodes: bool) -> dict:
+    import agents
+    options = SETTINGS[setting]
+    executor = ProcessExecutor(workers=workers)
+    env = RewardDesignEnv(task=task, budget=budget if wall_limit is None else 4 * budget,
+                          frames_per_candidate=frames, executor=executor, **options)
+    agent = agents.make("mcts", seed=seed)
+    obs, info = env.reset(seed=seed)
+    agent.reset(seed=seed)
+    start, done = time.perf_counter(), False
+    while not done:
+        obs, _, term, trunc, info = env.step(agent.act(obs, info))
+        done = term or trunc or (wall_limit is not None and
+                                 time.perf_counter() - start >= wall_limit)
+    seconds = time.perf_counter() - start
+    core = env.unwrapped.core
+    tree, best = core.tree, core.tree.best()
+    out = {"wall_s": round(seconds, 1), "nodes": len(tree) - 1,
+           "trainings": sum(len(n.seeds) for n in tree.candidates if n.ok)}
+    if best is not None:
+        fresh = reevaluate(tree, core.task, best.id, core.frames_per_candidate, core.config.ppo,
+                           eval_seeds(reeval), executor)
+        out.update(best=best.id, search_score=best.score, reeval=float(np.mean(fresh.scores)),
+                   reeval_scaled=float(np.mean(fresh.scaled_scores)),
+                   selection_bias=best.score - float(np.mean(fresh.scores)))
+    if all_nodes:
+        from scipy.stats import spearmanr
+        pairs = []
+        for node in tree.ok_candidates():
+            fresh = reevaluate(tree, core.task, node.id, core.frames_per_candidate,
+                               core.config.ppo, eval_seeds(reeval), executor)
+            pairs.append((node.score, float(np.mean(fresh.scores))))
+        if len(pairs) >= 3:
+            out["spearman"] = float(spearmanr(*zip(*pairs, strict=True)).statistic)
+            out["spearman_nodes"] = len(pairs)
+    env.close()
+    return out
+
+
+def searches(task: str, seeds: list[int], budget: int, frames: int | None, workers: int,
+             reeval: int) -> dict:
+    from rf_gym.lab import stats
+    runs: dict[str, list[dict]] = {s: [] for s in SETTINGS}
+    for seed in seeds:
+        first = search(task, "k1", seed, budget, frames, None, workers, reeval,
+                       seed == seeds[0])
+        runs["k1"].append(first)
+        for setting in ("k4", "intensify"):
+            runs[setting].append(search(task, setting, seed, budget, frames, first["wall_s"],
+                                        workers, reeval, seed == seeds[0]))
+    out = {}
+    scaled = {s: np.array([[r.get("reeval_scaled", 0.0)] for r in rs]) for s, rs in runs.items()}
+    agg = stats.aggregates(scaled) if len(seeds) > 1 else {}
+    for setting, rs in runs.items():
+        biases = [r["selection_bias"] for r in rs if "selection_bias" in r]
+        entry = {"selection_bias": round(float(np.mean(biases)), 2) if biases else None,
+                 "spearman": rs[0].get("spearman"),
+                 "reeval_best_equal_wall": {
+                     "mean": round(float(np.mean([r.get("reeval", 0.0) for r in rs])), 2)},
+                 "wall_s": [r["wall_s"] for r in rs], "nodes": [r["nodes"] for r in rs],
+                 "runs": rs}
+        if setting in agg:
+            entry["reeval_best_equal_wall"]["scaled_iqm_ci"] = agg[setting]
+        out[setting] = entry
+    return out
+
+
+def stacking(steps: int) -> dict:
+    """ms per minibatch step of 4 members: 4 ClipPPOLoss steps against one stacked step."""
+    import torch
+    from tensordict import TensorDict
+    from tensordict.nn import TensorDictModule
+    from torch import nn
+    from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
+    from torchrl.objectives import ClipPPOLoss
+
+    from rf_gym.training.ppo import PPOConfig, make_actor_critic, make_loss
+    torch.set_num_threads(1)
+
+    class Stacked(nn.Module):
+        def __init__(self, k, n_in, n_out):
+            super().__init__()
+            self.weight = nn.Parameter(torch.randn(k, n_in, n_out) / n_in ** 0.5)
+            self.bias = nn.Parameter(torch.zeros(k, 1, n_out))
+
+        def forward(self, x):
+            return torch.baddbmm(self.bias, x, self.weight)
+
+    class Scale(nn.Module):
+        def __init__(self, k, a):
+            super().__init__()
+            self.log_scale = nn.Parameter(torch.zeros(k, 1, a))
+
+        def forward(self, loc):
+            return loc, self.log_scale.exp().expand_as(loc)
+
+    def mlp(k, i, o):
+        return nn.Sequential(Stacked(k, i, 64), nn.Tanh(), Stacked(k, 64, 64), nn.Tanh(),
+                             Stacked(k, 64, o))
+
+    def batch(shape, od, ad):
+        return TensorDict({"observation": torch.randn(*shape, od),
+                           "action": torch.rand(*shape, ad) * 2 - 1,
+                           "action_log_prob": torch.randn(shape),
+                           "advantage": torch.randn(*shape, 1),
+                           "value_target": torch.randn(*shape, 1)}, batch_size=shape)
+
+    def timed(fn) -> float:
+        for _ in range(10):
+            fn()
+        tick = time.perf_counter()
+        for _ in range(steps):
+            fn()
+        return (time.perf_counter() - tick) / steps * 1e3
+
+    out = {}
+    cfg = PPOConfig(clip_epsilon=0.2, gamma=0.99)
+    for od, ad, name in ((5, 1, "cartpole-swingup"), (17, 6, "cheetah-run")):
+        nets = [make_actor_critic(od, ad, cfg, torch.device("cpu")) for _ in range(4)]
+        losses = [make_loss(a, c, cfg) for a, c in nets]
+        optims = [torch.optim.Adam(list(lo.parameters()), lr=1e-3, fused=True)
+                  for lo in losses]
+        data = [batch((1024,), od, ad) for _ in range(4)]
+
+
+        body = nn.Sequential(mlp(4, od, ad), Scale(4, ad))
+        actor = ProbabilisticActor(TensorDictModule(body, ["observation"], ["loc", "scale"]),
+                                   in_keys=["loc", "scale"], distribution_class=IndependentNormal,
+                                   return_log_prob=True)
+        loss = ClipPPOLoss(actor, ValueOperator(mlp(4, od, 1), in_keys=["observation"]),
+                           clip_epsilon=0.2, entropy_bonus=False, critic_coeff=0.5,
+                           normalize_advantage=True, normalize_advantage_exclude_dims=(0,),
+                           reduction="none", functional=False)
+        loss.set_keys(sample_log_prob="action_log_prob")
+        optim = torch.optim.Adam(list(loss.parameters()), lr=1e-3, fused=True)
+        stacked_data = batch((4, 1024), od, ad)
+
+        out[name] = {
+            "separate_ms": round(timed(functools.partial(_separate, losses, optims, data)), 2),
+            "batched_linear_ms": round(timed(functools.partial(_stacked, loss, optim,
+                                                               stacked_data)), 2)}
+    return out
+
+
+def _separate(losses, optims, data) -> None:
+    from torch import nn
+    for lo, op, td in zip(losses, optims, data, strict=True):
+        out = lo(td)
+        (out["loss_objective"] + out["loss_critic"]).backward()
+        nn.utils.clip_grad_norm_(list(lo.parameters()), 0.5)
+        op.step()
+        op.zero_grad(set_to_none=True)
+
+
+def _stacked(loss, optim, data) -> None:
+    out = loss(data)
+    k = data.shape[0]
+    total = out["loss_objective"].reshape(k, -1).mean(1).sum() + \
+        out["loss_critic"].reshape(k, -1).mean(1).sum()
+    total.backward()
+    optim.step()
+    optim.zero_grad(set_to_none=True)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true",
+                        help="one task, shorter trainings and searches (under 10 minutes)")
+    parser.add_argument("--tasks", nargs="+", default=None)
+    parser.add_argument("--repeats", type=int, default=None)
+    parser.add_argument("--evaluations", type=int, default=8)
+    parser.add_argument("--search-seeds", type=int, default=None)
+    parser.add_argument("--budget", type=int, default=16)
+    parser.add_argument("--reeval", type=int, default=5)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--skip", nargs="*", default=[],
+                        choices=["wall", "noise", "searches", "stacking"])
+    parser.add_argument("--out", type=Path, default=None, help="also write the JSON here")
+    args = parser.parse_args(argv)
+    quick = args.quick
+    tasks = args.tasks or (["cartpole-swingup"] if quick else list(TASKS))
+    repeats = args.repeats or (1 if quick else 3)
+    frames = 30_000 if quick else None
+    search_seeds = list(range(args.search_seeds or (2 if quick else 5)))
+    budget = 6 if quick else args.budget
+    result: dict = {"benchmark": "seeds", "quick": quick, "tasks": {}}
+    if "stacking" not in args.skip:
+        result["stacking"] = stacking(40 if quick else 200)
+        print(json.dumps({"stacking": result["stacking"]}), flush=True)
+    for task in tasks:
+        spec = envs.make_task(task)
+        entry: dict = {}
+        if "wall" not in args.skip:
+            entry.update(wall(task, None if not quick or task == tasks[0] else frames, repeats))
+            print(json.dumps({task: entry}), flush=True)
+        if "noise" not in args.skip:
+            entry["noise"] = noise(spec, frames, args.evaluations, args.workers)
+            entry["noise_k4_vs_k1"] = entry["noise"]["noise_k4_vs_k1"]
+            print(json.dumps({task: entry["noise"]}), flush=True)
+        if "searches" not in args.skip:
+            entry["settings"] = searches(task, search_seeds, budget, frames, args.workers,
+                                         args.reeval)
+        result["tasks"][task] = entry
+    line = json.dumps(result, default=float)
+    if args.out:
+        args.out.write_text(line + "\n")
+    print(line)
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,133 @@
+"""One node of the search tree: a reward candidate with its scores (or the root)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Iterable
+from typing import Any
+
+ROOT = 0
+NO_PARENT = -1
+
+STATUS_EMPTY, STATUS_OK, STATUS_FAILED, STATUS_PRUNED = 0, 1, 2, 3
+STATUS_CODES = {"ok": STATUS_OK, "failed": STATUS_FAILED, "pruned": STATUS_PRUNED}
+
+
+@dataclasses.dataclass
+class Node:
+    """One reward candidate (or the root).
+
+    Attributes:
+        id: Position in the tree; the root is 0.
+        parent: Parent id (``NO_PARENT`` for the root).
+        operator: Operator that made it (``"root"`` for the root).
+        partners: Extra nodes the operator used (crossover parents, avoided subtrees).
+        depth: Distance from the root.
+        thought: The design thought in prose.
+        code: The reward code.
+        score: Task score of the trained policy (NaN if failed or root).
+        scaled_score: ``score`` scaled to ``[0, 1]`` by the task's range (0 if failed).
+        status: ``"ok"``, ``"failed"`` or ``"pruned"`` (stopped early by a pruner: it has the
+            score of the checkpoint where it stopped); the root is ``"ok"``.
+        error: Why it failed, or None.
+        failure: What failed, for a failed node (a key of
+            :data:`rf_gym.training.FAILURE_KINDS`), else None.
+        variant: For a mutation, its kind (``"mechanism"`` or ``"parameters"``), else None.
+        feedback: The training feedback text (or the error) a designer reads.
+        self_verify: The designer's rating in ``[-1, 1]`` before training.
+        prompt_tokens, completion_tokens, cost: LLM usage spent on this node.
+        wall_time: Seconds spent on design and training.
+        frames: Training frames (of each seed).
+        seed: Training seed (the first, with several).
+        seeds: Every seed the candidate was trained on (its search score's seeds).
+        seed_scores: The task score of each of ``seeds``; ``score`` is their mean.
+        score_se: Standard error of ``score`` over the seeds (NaN with fewer than two).
+        designer_data: What the designer stored with the node (e.g. the programmatic
+            designer's terms), JSON-serializable.
+        curves: Training curves, ``name -> [[frames, value], ...]``.
+    """
+
+    id: int
+    parent: int
+    operator: str
+    partners: tuple[int, ...] = ()
+    depth: int = 0
+    thought: str = ""
+    code: str = ""
+    score: float = math.nan
+    scaled_score: float = 0.0
+    status: str = "ok"
+    error: str | None = None
+    failure: str | None = None
+    variant: str | None = None
+    feedback: str = ""
+    self_verify: float = 0.0
+    prompt_tokens: int = 0
+    completion_tokens: int = 0
+    cost: float = 0.0
+    wall_time: float = dataclasses.field(default=0.0, compare=False)
+    frames: int = 0
+    seed: int = 0
+    designer_data: dict[str, Any] = dataclasses.field(default_factory=dict)
+    curves: dict[str, list] = dataclasses.field(default_factory=dict)
+    seeds: list[int] = dataclasses.field(default_factory=list)
+    seed_scores: list[float] = dataclasses.field(default_factory=list)
+    score_se: float = math.nan
+
+    @property
+    def ok(self) -> bool:
+        """Trained and scored: ``"ok"``, or ``"pruned"`` with its partial score."""
+        return self.status in ("ok", "pruned")
+
+    @property
+    def pruned(self) -> bool:
+        return self.status == "pruned"
+
+    @property
+    def tokens(self) -> int:
+        return self.prompt_tokens + self.completion_tokens
+
+    def to_json(self) -> str:
+        record = dataclasses.asdict(self)
+        for key in ("score", "score_se"):
+            record[key] = None if math.isnan(record[key]) else record[key]
+        return json.dumps(record)
+
+    @classmethod
+    def from_json(cls, text: str) -> Node:
+        record = json.loads(text)
+        for key in ("score", "score_se"):
+            record[key] = math.nan if record.get(key) is None else record[key]
+        record["partners"] = tuple(record["partners"])
+        if "meta" in record:  # written before designer_data had its own name
+            record["designer_data"] = record.pop("meta")
+            record["variant"] = record["designer_data"].pop("variant", None)
+        return cls(**record)
+
+    def record(self) -> dict[str, Any]:
+        """The meta-environment's ``info`` record of a new node (its wall time stays on the
+        node: info is deterministic for a seed)."""
+        return {"id": self.id, "operator": self.operator, "parent": self.parent,
+                "partners": list(self.partners), "thought": self.thought, "code": self.code,
+                "score": self.score, "scaled_score": self.scaled_score, "status": self.status,
+                "feedback": self.feedback, "error": self.error, "failure": self.failure,
+                "tokens": self.tokens, "cost": self.cost, "frames": self.frames,
+                "seeds": list(self.seeds), "seed_scores": list(self.seed_scores),
+                "score_se": self.score_se}
+
+    def summary(self) -> str:
+        score = "failed" if not self.ok else f"{self.scaled_score:.3f}"
+        if self.ok and len(self.seed_scores) > 1:
+            score += f" ({self.score:.1f} ± {self.score_se:.1f}, {len(self.seed_scores)} seeds)"
+        return f"#{self.id} {self.operator} (parent {self.parent}, depth {self.depth}): {score}"
+
+
+def best_of(nodes: Iterable[Node]) -> Node | None:
+    """The fully trained node with the highest scaled score (lowest id on ties), or None:
+    a pruned node's partial score is not compared with finished trainings."""
+    ok = [n for n in nodes if n.ok and not n.pruned]
+    return max(ok, key=lambda n: (n.scaled_score, -n.id)) if ok else None
+
+
