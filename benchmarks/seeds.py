@@ -23,7 +23,10 @@ Per task:
    against one loss over a batched-linear ensemble (``torch.baddbmm``), ms per step.
 
 Usage: python benchmarks/seeds.py [--quick] [--tasks cartpole-swingup cheetah-run ...]
-The last line is one JSON object.
+       [--cells DIR] [--skip wall noise searches stacking]
+The last line is one JSON object. ``--quick``: cartpole-swingup only, noise and searches at
+30k frames a candidate, budget 6, 2 search seeds (the wall ratio stays at default frames).
+``--noise-frames`` / ``--search-frames`` shorten the trainings of the other parts.
 """
 
 from __future__ import annotations
@@ -52,18 +55,31 @@ SETTINGS = {"k1": dict(seeds_per_candidate=1), "k4": dict(seeds_per_candidate=4)
 
 
 def programmatic_rewards(task: envs.TaskSpec, n: int) -> list[str]:
-    """The first ``n`` init designs of the programmatic designer for ``task``."""
-    env = RewardDesignEnv(task=task.name, budget=n, executor="inline", frames_per_candidate=1)
-    core = env.unwrapped.core
-    env.reset(seed=0)
-    codes = []
-    for i in range(n):
-        from rf_gym.core import CheckedAction
-        from rf_gym.operators import INIT
-        draft = core._design(CheckedAction(INIT, 0), i + 1)
-        codes.append(draft.node.code)
-    env.close()
-    return codes
+    """The programmatic designer's first ``n`` fresh (init) designs for ``task``."""
+    from rf_gym.designers import DesignRequest, ProgrammaticDesigner
+    from rf_gym.seeding import derive_seed
+    from rf_gym.tree import SearchTree
+
+    designer, tree = ProgrammaticDesigner(), SearchTree(task.name, n + 1)
+    return [designer.propose(DesignRequest("init", [tree[0]], task, derive_seed(0, i + 1, 0),
+                                           None, i + 1), tree).code for i in range(n)]
+
+
+CELLS: Path | None = None
+"""With ``--cells DIR``: each measurement's JSON is kept there and a rerun skips it (a long
+run can be stopped and continued)."""
+
+
+def cell(name: str, measure, *args) -> dict:
+    """``measure(*args)``, or what an earlier run of the same cell kept in ``CELLS``."""
+    path = None if CELLS is None else CELLS / f"{name}.json"
+    if path is not None and path.is_file():
+        return json.loads(path.read_text())
+    out = measure(*args)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(out, default=float))
+    return out
 
 
 def wall(task: str, frames: int | None, repeats: int) -> dict:
@@ -155,15 +171,18 @@ def searches(task: str, seeds: list[int], budget: int, frames: int | None, worke
     from rf_gym.lab import stats
     runs: dict[str, list[dict]] = {s: [] for s in SETTINGS}
     for seed in seeds:
-        first = search(task, "k1", seed, budget, frames, None, workers, reeval,
-                       seed == seeds[0])
+        tag = f"search-{task}-b{budget}-f{frames}-s{seed}"
+        first = cell(f"{tag}-k1", search, task, "k1", seed, budget, frames, None, workers,
+                     reeval, seed == seeds[0])
         runs["k1"].append(first)
         for setting in ("k4", "intensify"):
-            runs[setting].append(search(task, setting, seed, budget, frames, first["wall_s"],
-                                        workers, reeval, seed == seeds[0]))
+            runs[setting].append(cell(f"{tag}-{setting}", search, task, setting, seed, budget,
+                                      frames, first["wall_s"], workers, reeval,
+                                      seed == seeds[0]))
     out = {}
     scaled = {s: np.array([[r.get("reeval_scaled", 0.0)] for r in rs]) for s, rs in runs.items()}
     agg = stats.aggregates(scaled) if len(seeds) > 1 else {}
+    poi = stats.improvement(scaled) if len(seeds) > 1 else {}
     for setting, rs in runs.items():
         biases = [r["selection_bias"] for r in rs if "selection_bias" in r]
         entry = {"selection_bias": round(float(np.mean(biases)), 2) if biases else None,
@@ -173,7 +192,10 @@ def searches(task: str, seeds: list[int], budget: int, frames: int | None, worke
                  "wall_s": [r["wall_s"] for r in rs], "nodes": [r["nodes"] for r in rs],
                  "runs": rs}
         if setting in agg:
-            entry["reeval_best_equal_wall"]["scaled_iqm_ci"] = agg[setting]
+            entry["reeval_best_equal_wall"]["scaled_ci"] = {
+                "mean": agg[setting]["Mean"], "iqm": agg[setting]["IQM"]}
+        if setting != "k1" and (setting, "k1") in poi:
+            entry["p_better_than_k1"] = poi[(setting, "k1")]
         out[setting] = entry
     return out
 
@@ -279,7 +301,16 @@ def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true",
                         help="one task, shorter trainings and searches (under 10 minutes)")
-    parser.add_argument("--tasks", nargs="+", default=None)
+    parser.add_argument("--tasks", nargs="+", default=None,
+                        help="tasks of the wall-time ratio (default: three; quick: cartpole)")
+    parser.add_argument("--noise-tasks", nargs="+", default=None,
+                        help="tasks of the noise ratio (default: cartpole-swingup)")
+    parser.add_argument("--search-tasks", nargs="+", default=None,
+                        help="tasks of the searches (default: cartpole-swingup, cheetah-run)")
+    parser.add_argument("--noise-frames", type=int, default=None,
+                        help="frames a noise evaluation's seed trains (default: the task's)")
+    parser.add_argument("--search-frames", type=int, default=None,
+                        help="frames a search's candidate trains (default: the task's)")
     parser.add_argument("--repeats", type=int, default=None)
     parser.add_argument("--evaluations", type=int, default=8)
     parser.add_argument("--search-seeds", type=int, default=None)
@@ -289,28 +320,46 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--skip", nargs="*", default=[],
                         choices=["wall", "noise", "searches", "stacking"])
     parser.add_argument("--out", type=Path, default=None, help="also write the JSON here")
+    parser.add_argument("--cells", type=Path, default=None,
+                        help="keep each measurement here and skip those already kept")
     args = parser.parse_args(argv)
+    global CELLS
+    CELLS = args.cells
     quick = args.quick
     tasks = args.tasks or (["cartpole-swingup"] if quick else list(TASKS))
+    noise_tasks = args.noise_tasks or ["cartpole-swingup"]
+    search_tasks = args.search_tasks or (["cartpole-swingup"] if quick else
+                                         ["cartpole-swingup", "cheetah-run"])
     repeats = args.repeats or (1 if quick else 3)
-    frames = 30_000 if quick else None
+    noise_frames = args.noise_frames or (30_000 if quick else None)
+    frames = args.search_frames or (30_000 if quick else None)
     search_seeds = list(range(args.search_seeds or (2 if quick else 5)))
     budget = 6 if quick else args.budget
-    result: dict = {"benchmark": "seeds", "quick": quick, "tasks": {}}
+    sys.path.insert(0, str(HERE))
+    from numerics import machine  # benchmarks/numerics.py: platform, CPU model, cores
+
+    result: dict = {"benchmark": "seeds", "quick": quick,
+                    "command": " ".join(["python", "benchmarks/seeds.py", *(argv or
+                                                                              sys.argv[1:])]),
+                    "machine": machine(), "settings_frames": frames or "the task's default",
+                    "noise_frames": noise_frames or "the task's default",
+                    "budget": budget, "search_seeds": search_seeds, "tasks": {}}
     if "stacking" not in args.skip:
-        result["stacking"] = stacking(40 if quick else 200)
+        result["stacking"] = cell(f"stacking-{40 if quick else 200}", stacking,
+                                  40 if quick else 200)
         print(json.dumps({"stacking": result["stacking"]}), flush=True)
-    for task in tasks:
+    for task in dict.fromkeys([*tasks, *noise_tasks, *search_tasks]):
         spec = envs.make_task(task)
         entry: dict = {}
-        if "wall" not in args.skip:
-            entry.update(wall(task, None if not quick or task == tasks[0] else frames, repeats))
+        if "wall" not in args.skip and task in tasks:
+            entry.update(cell(f"wall-{task}-r{repeats}", wall, task, None, repeats))
             print(json.dumps({task: entry}), flush=True)
-        if "noise" not in args.skip:
-            entry["noise"] = noise(spec, frames, args.evaluations, args.workers)
+        if "noise" not in args.skip and task in noise_tasks:
+            entry["noise"] = cell(f"noise-{task}-f{noise_frames}-e{args.evaluations}", noise,
+                                  spec, noise_frames, args.evaluations, args.workers)
             entry["noise_k4_vs_k1"] = entry["noise"]["noise_k4_vs_k1"]
             print(json.dumps({task: entry["noise"]}), flush=True)
-        if "searches" not in args.skip:
+        if "searches" not in args.skip and task in search_tasks:
             entry["settings"] = searches(task, search_seeds, budget, frames, args.workers,
                                          args.reeval)
         result["tasks"][task] = entry

@@ -115,7 +115,7 @@ class Node:
                 "feedback": self.feedback, "error": self.error, "failure": self.failure,
                 "tokens": self.tokens, "cost": self.cost, "frames": self.frames,
                 "seeds": list(self.seeds), "seed_scores": list(self.seed_scores),
-                "score_se": self.score_se}
+                "score_se": None if math.isnan(self.score_se) else self.score_se}
 
     def summary(self) -> str:
         score = "failed" if not self.ok else f"{self.scaled_score:.3f}"

@@ -24,6 +24,7 @@ from rf_gym.designers import (
 )
 from rf_gym.reward import compile_reward
 from rf_gym.tree import Node, SearchTree
+from rf_gym.seeding import ALIGN_STREAM, derive_seed
 
 try:  # tests/ as a package, or on sys.path (pytest's default rootdir-less import mode)
     from tests import fake_llm_server as fake
@@ -239,7 +240,8 @@ def test_align_returns_the_new_thought(server, tree):
     assert usage.calls == 1
     prompt = server.last_user_message()
     assert "barely moves" in prompt and tree[2].code.strip() in prompt
-    assert server.requests[0]["seed"] == tree[2].seed
+    # the sampling seed is the node's own (every candidate shares its training seed)
+    assert server.requests[0]["seed"] == derive_seed(tree[2].seed, 2, ALIGN_STREAM)
 
 
 def test_align_keeps_the_thought_of_a_failed_node(server, tree):

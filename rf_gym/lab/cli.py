@@ -33,7 +33,9 @@ class TrainArgs:
     frames: int | None = None
     """Training frames (default: the task's frames per candidate)."""
     seed: int = 0
-    """Training seed."""
+    """Training seed (the first, with several)."""
+    seeds: int = 1
+    """Seeds to train together (seed, seed + 1, ...); the score is their mean."""
     device: str = "cpu"
     """Device for the networks (physics stays on the CPU)."""
     json_out: Path | None = None
@@ -150,13 +152,18 @@ def cmd_train(args: TrainArgs) -> int:
         print(f"The reward code was rejected; no training was started.\n{exc}", file=sys.stderr)
         return 2
     try:
-        result = train(task, reward, frames=args.frames, seed=args.seed, device=args.device)
+        result = train(task, reward, frames=args.frames, seed=args.seed, seeds=args.seeds,
+                       device=args.device)
     except ValueError as exc:
         raise SystemExit(f"error: {exc}") from None
     print(f"task: {task.name}  reward: {args.reward}  frames: {result.frames}  "
           f"seed: {args.seed}  wall time: {result.wall_time:.1f} s")
     if result.ok:
-        print(f"score ({task.score_name}): {result.score:.2f}  scaled: {result.scaled_score:.3f}")
+        spread = (f" ± {result.score_se:.2f} (standard error over {len(result.seeds)} seeds: "
+                  f"{', '.join(f'{s:.2f}' for s in result.seed_scores)})"
+                  if len(result.seeds) > 1 else "")
+        print(f"score ({task.score_name}): {result.score:.2f}{spread}  "
+              f"scaled: {result.scaled_score:.3f}")
     print(result.feedback)
     if args.json_out:
         args.json_out.parent.mkdir(parents=True, exist_ok=True)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -177,9 +178,13 @@ def write_outputs(cfg: RunConfig, tree: SearchTree, wall_time: float,
         "simulated": tree.settings.get("simulated", ""), "candidates": len(tree) - 1,
         "failed": sum(1 for n in tree.candidates if not n.ok),
         "pruned": sum(1 for n in tree.candidates if n.pruned),
-        "frames": sum(n.frames for n in tree.candidates),
+        "frames": sum(n.frames * max(len(n.seeds), 1) for n in tree.candidates),
+        "seeds_per_candidate": tree.settings.get("seeds_per_candidate", 1),
+        "intensify": tree.settings.get("intensify", False),
         "best": None if best is None else {
             "id": best.id, "score": best.score, "scaled_score": best.scaled_score,
+            "seed_scores": best.seed_scores,
+            "score_se": None if math.isnan(best.score_se) else best.score_se,
             "operator": best.operator, "thought": best.thought},
         "best_scaled_score_curve": best_so_far(tree),
         "tokens": sum(n.tokens for n in tree.candidates),
