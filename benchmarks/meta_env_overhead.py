@@ -7,6 +7,7 @@ the observation arrays and a fresh smoke test are also timed on their own, and t
 reported against its goal (20 ms). Usage:
     python benchmarks/meta_env_overhead.py [--sizes 64 512] [--steps 30]
     python benchmarks/meta_env_overhead.py --quick     # 64 nodes, 10 steps
+    python benchmarks/meta_env_overhead.py --seeds-per-candidate 4 [--intensify]
 The last line is one JSON object.
 """
 
@@ -16,21 +17,28 @@ import argparse
 import json
 import tempfile
 import time
+import zlib
 
 import numpy as np
 
 import agents
 import rf_gym
 from rf_gym import InlineExecutor
-from rf_gym.training import TrainingResult
+from rf_gym.training import TrainingResult, combine_seeds
 
 
 def instant_train(job):
-    """No training: a score drawn from the job seed, so the tree grows realistically."""
-    rng = np.random.default_rng(job.seed)
-    scaled = float(rng.uniform())
-    return TrainingResult(job.task, "program", True, scaled * 1000, scaled, [scaled * 1000],
-                          {"score": [(1, scaled)], "reward": [(1, 0.1)]}, 1, 0.0, job.seed)
+    """No training: a score drawn from each job seed (and the code), so the tree grows
+    realistically; several seeds are combined as a k-seed training's are."""
+    parts = []
+    for seed in job.training_seeds:
+        rng = np.random.default_rng([seed, zlib.crc32((job.code or "").encode())])
+        scaled = float(rng.uniform())
+        parts.append(TrainingResult(job.task_name, "program", True, scaled * 1000, scaled,
+                                    [scaled * 1000],
+                                    {"score": [(1, scaled)], "reward": [(1, 0.1)]}, 1, 0.0,
+                                    seed))
+    return combine_seeds(parts, lambda score: score / 1000)
 
 
 def grow(env, agent, n_nodes: int):
@@ -79,6 +87,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=30)
     parser.add_argument("--agent", default="mcts")
     parser.add_argument("--quick", action="store_true", help="64 nodes, 10 steps")
+    parser.add_argument("--seeds-per-candidate", type=int, default=1)
+    parser.add_argument("--intensify", action="store_true")
     args = parser.parse_args()
     if args.quick:
         args.sizes, args.steps = [64], 10
@@ -86,7 +96,9 @@ def main() -> None:
     for size in args.sizes:
         with tempfile.TemporaryDirectory() as run_dir:
             env = rf_gym.RewardDesignEnv(task="cartpole-swingup", budget=size + args.steps + 1,
-                                         executor=InlineExecutor(instant_train), run_dir=run_dir)
+                                         executor=InlineExecutor(instant_train), run_dir=run_dir,
+                                         seeds_per_candidate=args.seeds_per_candidate,
+                                         intensify=args.intensify)
             agent = agents.make(args.agent, seed=0)
             obs, info = grow(env, agent, size)
             step_ms = np.array(time_steps(env, agent, obs, info, args.steps)[0]) * 1e3

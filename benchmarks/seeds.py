@@ -149,16 +149,16 @@ def search(task: str, setting: str, seed: int, budget: int, frames: int | None,
     if best is not None:
         fresh = reevaluate(tree, core.task, best.id, core.frames_per_candidate, core.config.ppo,
                            eval_seeds(reeval), executor)
-        out.update(best=best.id, search_score=best.score, reeval=float(np.mean(fresh.scores)),
-                   reeval_scaled=float(np.mean(fresh.scaled_scores)),
-                   selection_bias=best.score - float(np.mean(fresh.scores)))
+        out.update(best=best.id, search_score=best.score, reeval=fresh.mean,
+                   reeval_scaled=fresh.scaled_mean, reeval_scores=fresh.scores,
+                   selection_bias=best.score - fresh.mean)
     if all_nodes:
         from scipy.stats import spearmanr
         pairs = []
         for node in tree.ok_candidates():
             fresh = reevaluate(tree, core.task, node.id, core.frames_per_candidate,
                                core.config.ppo, eval_seeds(reeval), executor)
-            pairs.append((node.score, float(np.mean(fresh.scores))))
+            pairs.append((node.score, fresh.mean))
         if len(pairs) >= 3:
             out["spearman"] = float(spearmanr(*zip(*pairs, strict=True)).statistic)
             out["spearman_nodes"] = len(pairs)
@@ -288,11 +288,17 @@ def _separate(losses, optims, data) -> None:
 
 
 def _stacked(loss, optim, data) -> None:
+    import torch
     out = loss(data)
     k = data.shape[0]
     total = out["loss_objective"].reshape(k, -1).mean(1).sum() + \
         out["loss_critic"].reshape(k, -1).mean(1).sum()
     total.backward()
+    params = [p for p in loss.parameters() if p.grad is not None]
+    norms = torch.stack([p.grad.reshape(k, -1).norm(dim=1) for p in params]).norm(dim=0)
+    scale = (0.5 / (norms + 1e-6)).clamp(max=1.0)  # each member clipped on its own norm
+    for p in params:
+        p.grad.mul_(scale.view(k, *([1] * (p.grad.dim() - 1))))
     optim.step()
     optim.zero_grad(set_to_none=True)
 
@@ -348,21 +354,22 @@ def main(argv: list[str] | None = None) -> dict:
         result["stacking"] = cell(f"stacking-{40 if quick else 200}", stacking,
                                   40 if quick else 200)
         print(json.dumps({"stacking": result["stacking"]}), flush=True)
-    for task in dict.fromkeys([*tasks, *noise_tasks, *search_tasks]):
-        spec = envs.make_task(task)
-        entry: dict = {}
-        if "wall" not in args.skip and task in tasks:
-            entry.update(cell(f"wall-{task}-r{repeats}", wall, task, None, repeats))
-            print(json.dumps({task: entry}), flush=True)
-        if "noise" not in args.skip and task in noise_tasks:
-            entry["noise"] = cell(f"noise-{task}-f{noise_frames}-e{args.evaluations}", noise,
-                                  spec, noise_frames, args.evaluations, args.workers)
-            entry["noise_k4_vs_k1"] = entry["noise"]["noise_k4_vs_k1"]
-            print(json.dumps({task: entry["noise"]}), flush=True)
-        if "searches" not in args.skip and task in search_tasks:
-            entry["settings"] = searches(task, search_seeds, budget, frames, args.workers,
-                                         args.reeval)
-        result["tasks"][task] = entry
+    entries: dict[str, dict] = {t: {} for t in dict.fromkeys([*tasks, *noise_tasks,
+                                                                 *search_tasks])}
+    # phase by phase, the timed ones first: the noise phase times nothing
+    for task in tasks if "wall" not in args.skip else []:
+        entries[task].update(cell(f"wall-{task}-r{repeats}", wall, task, None, repeats))
+        print(json.dumps({task: entries[task]}), flush=True)
+    for task in search_tasks if "searches" not in args.skip else []:
+        entries[task]["settings"] = searches(task, search_seeds, budget, frames, args.workers,
+                                             args.reeval)
+    for task in noise_tasks if "noise" not in args.skip else []:
+        noise_entry = cell(f"noise-{task}-f{noise_frames}-e{args.evaluations}", noise,
+                           envs.make_task(task), noise_frames, args.evaluations, args.workers)
+        entries[task]["noise"] = noise_entry
+        entries[task]["noise_k4_vs_k1"] = noise_entry["noise_k4_vs_k1"]
+        print(json.dumps({task: noise_entry}), flush=True)
+    result["tasks"] = entries
     line = json.dumps(result, default=float)
     if args.out:
         args.out.write_text(line + "\n")

@@ -45,7 +45,7 @@ def command(folder: Path, args) -> list[str]:
             "--budget", str(budget), "--seed", str(seed), "--frames-per-candidate", "2048",
             "--run-dir", str(folder), "--no-cache", "--no-report", "--no-progress",
             "--reeval-seeds", "0", "--slots", "4", "--workers", "2", *SMALL,
-            *(["--resume"] if resume else [])]
+            *getattr(args, "extra", []), *(["--resume"] if resume else [])]
 
 
 def snapshot(folder: Path) -> dict[int, tuple]:
@@ -158,7 +158,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--agent", default="mcts")
     parser.add_argument("--quick", action="store_true", help="4 kills, budget 8")
+    parser.add_argument("--seeds-per-candidate", type=int, default=1,
+                        help="seeds each candidate trains (a kill then often lands mid-job)")
     args = parser.parse_args(argv)
+    args.extra = ["--seeds-per-candidate", str(args.seeds_per_candidate)]
     if args.quick:
         args.kills, args.budget = 4, 8
     out = soak(args)

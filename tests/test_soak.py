@@ -23,8 +23,12 @@ from rf_gym.designers import LLMDesigner  # noqa: E402
 
 
 @pytest.mark.skipif(not Path("/proc").exists(), reason="reads /proc")
-def test_killed_and_resumed_run_builds_the_uninterrupted_tree():
-    args = argparse.Namespace(kills=2, budget=4, seed=1, agent="mcts")
+@pytest.mark.parametrize("seeds", [1, 2], ids=["k1", "k2"])
+def test_killed_and_resumed_run_builds_the_uninterrupted_tree(seeds):
+    """Killed at random moments (with two seeds a candidate, often in the middle of a
+    two-seed job) and resumed, the run builds the tree of an uninterrupted run."""
+    args = argparse.Namespace(kills=2, budget=4, seed=1, agent="mcts",
+                              extra=["--seeds-per-candidate", str(seeds)])
     out = kill_resume.soak(args)
     assert out["kills"] == 2
     assert out["same_tree_as_uninterrupted"] and out["budget_exact"], out
