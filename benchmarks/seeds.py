@@ -18,12 +18,14 @@ Per task:
    ``selection_bias`` = search score of the best - its ``--reeval``-fresh-seed mean;
    ``reeval_best_equal_wall`` = the re-evaluated best, mean with a 95% bootstrap CI (rliable);
    ``spearman`` = rank correlation between every node's search score and its fresh-seed
-   mean, over the first search seed's nodes.
+   mean, over the first search seed's nodes, on the first search task.
 4. ``stacking``: one ClipPPOLoss minibatch step of 4 members, as 4 losses one after another
    against one loss over a batched-linear ensemble (``torch.baddbmm``), ms per step.
+5. ``meta_step``: the meta-environment's own step at 512 nodes (64 with ``--quick``), one
+   seed, four, and four with racing (``meta_env_overhead.py``, instant trainings).
 
 Usage: python benchmarks/seeds.py [--quick] [--tasks cartpole-swingup cheetah-run ...]
-       [--cells DIR] [--skip wall noise searches stacking]
+       [--cells DIR] [--skip wall noise searches stacking meta_step]
 The last line is one JSON object. ``--quick``: cartpole-swingup only, noise and searches at
 30k frames a candidate, budget 6, 2 search seeds (the wall ratio stays at default frames).
 ``--noise-frames`` / ``--search-frames`` shorten the trainings of the other parts.
@@ -167,18 +169,18 @@ def search(task: str, setting: str, seed: int, budget: int, frames: int | None,
 
 
 def searches(task: str, seeds: list[int], budget: int, frames: int | None, workers: int,
-             reeval: int) -> dict:
+             reeval: int, spearman: bool = True) -> dict:
     from rf_gym.lab import stats
     runs: dict[str, list[dict]] = {s: [] for s in SETTINGS}
     for seed in seeds:
         tag = f"search-{task}-b{budget}-f{frames}-s{seed}"
         first = cell(f"{tag}-k1", search, task, "k1", seed, budget, frames, None, workers,
-                     reeval, seed == seeds[0])
+                     reeval, spearman and seed == seeds[0])
         runs["k1"].append(first)
         for setting in ("k4", "intensify"):
             runs[setting].append(cell(f"{tag}-{setting}", search, task, setting, seed, budget,
                                       frames, first["wall_s"], workers, reeval,
-                                      seed == seeds[0]))
+                                      spearman and seed == seeds[0]))
     out = {}
     scaled = {s: np.array([[r.get("reeval_scaled", 0.0)] for r in rs]) for s, rs in runs.items()}
     agg = stats.aggregates(scaled) if len(seeds) > 1 else {}
@@ -197,6 +199,23 @@ def searches(task: str, seeds: list[int], budget: int, frames: int | None, worke
         if setting != "k1" and (setting, "k1") in poi:
             entry["p_better_than_k1"] = poi[(setting, "k1")]
         out[setting] = entry
+    return out
+
+
+def meta_step(nodes: int, steps: int) -> dict:
+    """``benchmarks/meta_env_overhead.py`` at ``nodes`` nodes with 4 seeds a candidate, with
+    and without racing: ms per meta-step, training excluded."""
+    import subprocess
+    out = {}
+    for name, extra in (("k1", []), ("k4", ["--seeds-per-candidate", "4"]),
+                        ("k4_intensify", ["--seeds-per-candidate", "4", "--intensify"])):
+        done = subprocess.run([sys.executable, str(HERE / "meta_env_overhead.py"), "--sizes",
+                               str(nodes), "--steps", str(steps), *extra], capture_output=True,
+                              text=True, check=True)
+        report = json.loads(done.stdout.strip().splitlines()[-1])[str(nodes)]
+        out[name] = {"step_ms_median": round(report["step_ms_median"], 2),
+                     "step_ms_p90": round(report["step_ms_p90"], 2)}
+    out["nodes"], out["goal_ms"] = nodes, 5.0
     return out
 
 
@@ -274,6 +293,24 @@ def stacking(steps: int) -> dict:
             "separate_ms": round(timed(functools.partial(_separate, losses, optims, data)), 2),
             "batched_linear_ms": round(timed(functools.partial(_stacked, loss, optim,
                                                                stacked_data)), 2)}
+    out["same_floats"] = _same_floats()
+    return out
+
+
+def _same_floats() -> dict[str, dict[str, bool]]:
+    """Per layer shape of the default networks: does member 0 of ``torch.baddbmm`` over 4
+    members give the floats of ``torch.addmm`` on its own, and of ``baddbmm`` over 1?"""
+    import torch
+    gen = torch.Generator().manual_seed(0)
+    out = {}
+    for rows, n_in, n_out in ((1024, 5, 64), (1024, 64, 64), (1024, 64, 1), (1024, 64, 6)):
+        x, w = torch.randn(4, rows, n_in, generator=gen), torch.randn(4, n_in, n_out,
+                                                                       generator=gen)
+        b = torch.randn(4, 1, n_out, generator=gen)
+        stacked = torch.baddbmm(b, x, w)[0]
+        out[f"{rows}x{n_in} by {n_in}x{n_out}"] = {
+            "as_addmm": bool(torch.equal(stacked, torch.addmm(b[0, 0], x[0], w[0]))),
+            "as_one_member": bool(torch.equal(stacked, torch.baddbmm(b[:1], x[:1], w[:1])[0]))}
     return out
 
 
@@ -324,7 +361,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--reeval", type=int, default=5)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--skip", nargs="*", default=[],
-                        choices=["wall", "noise", "searches", "stacking"])
+                        choices=["wall", "noise", "searches", "stacking", "meta_step"])
     parser.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     parser.add_argument("--cells", type=Path, default=None,
                         help="keep each measurement here and skip those already kept")
@@ -357,12 +394,16 @@ def main(argv: list[str] | None = None) -> dict:
     entries: dict[str, dict] = {t: {} for t in dict.fromkeys([*tasks, *noise_tasks,
                                                                  *search_tasks])}
     # phase by phase, the timed ones first: the noise phase times nothing
+    if "meta_step" not in args.skip:
+        result["meta_step"] = cell(f"meta-step-{64 if quick else 512}", meta_step,
+                                   64 if quick else 512, 10 if quick else 30)
+        print(json.dumps({"meta_step": result["meta_step"]}), flush=True)
     for task in tasks if "wall" not in args.skip else []:
         entries[task].update(cell(f"wall-{task}-r{repeats}", wall, task, None, repeats))
         print(json.dumps({task: entries[task]}), flush=True)
     for task in search_tasks if "searches" not in args.skip else []:
         entries[task]["settings"] = searches(task, search_seeds, budget, frames, args.workers,
-                                             args.reeval)
+                                             args.reeval, task == search_tasks[0])
     for task in noise_tasks if "noise" not in args.skip else []:
         noise_entry = cell(f"noise-{task}-f{noise_frames}-e{args.evaluations}", noise,
                            envs.make_task(task), noise_frames, args.evaluations, args.workers)

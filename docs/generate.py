@@ -98,6 +98,10 @@ def numerics_page(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _frames(value) -> str:
+    return f"{value:,}" if isinstance(value, int) else str(value or "the task's default")
+
+
 def _num(value, digits: int = 2) -> str:
     return "n/a" if value is None else f"{value:.{digits}f}"
 
@@ -127,6 +131,14 @@ def seeds_page(result: dict) -> str:
         lines.append(f"| {task} | {row['k1_s']} | {row['k4_s']} | "
                      f"{_ratio(row['wall_k4_vs_k1'])} | {parts.get('train', 'n/a')} | "
                      f"{parts.get('evaluation_and_setup', 'n/a')} |")
+    lines += [
+        "",
+        "A k-seed job shares the process, the set-up, each step's simulator call and the "
+        "evaluation batch. Each seed still steps its own copies (k times the frames of "
+        "physics) and runs its own PPO updates, a ClipPPOLoss of its own, so that it trains "
+        "exactly what a one-seed training trains; physics and updates are nearly all of a "
+        "training (the k=1 columns), so the ratio stays near k. The target of 2x is not met.",
+    ]
     stack = result.get("stacking")
     if stack:
         lines += [
@@ -139,9 +151,31 @@ def seeds_page(result: dict) -> str:
             "|---|---|---|",
         ]
         lines += [f"| {task} | {row['separate_ms']} | {row['batched_linear_ms']} |"
-                  for task, row in stack.items()]
+                  for task, row in stack.items() if task != "same_floats"]
+        same = stack.get("same_floats", {})
+        if same:
+            lines += ["", "Member 0 of `torch.baddbmm` over 4 members, against `torch.addmm` "
+                      "and against `baddbmm` over 1 member, same floats:", "",
+                      "| product | as addmm | as 1 member |", "|---|---|---|"]
+            lines += [f"| {shape} | {'yes' if v['as_addmm'] else 'no'} | "
+                      f"{'yes' if v['as_one_member'] else 'no'} |" for shape, v in same.items()]
+        differs = [shape for shape, v in stack.get("same_floats", {}).items()
+                   if not (v["as_addmm"] and v["as_one_member"])]
+        lines += ["", "A stacked update would save that fraction of the update time"
+                  + (f", but not to the bit: the {', '.join(differs)} product(s) come out "
+                     "otherwise in a batch of 4 (the table above), so seed i of a k-seed job "
+                     "would not be its one-seed training, which the training cache relies on "
+                     "to reuse seeds. The trainer keeps a loss per seed." if differs else
+                     "; every product agrees to the bit here (the table above).")]
+    meta = result.get("meta_step")
+    if meta:
+        lines += ["", f"The meta-environment's own step at {meta['nodes']} nodes (instant "
+                  f"trainings; goal {meta['goal_ms']:g} ms), median [90th percentile] ms:",
+                  "", "| one seed | 4 seeds | 4 seeds, racing |", "|---|---|---|",
+                  "| " + " | ".join(f"{meta[k]['step_ms_median']} [{meta[k]['step_ms_p90']}]"
+                                    for k in ("k1", "k4", "k4_intensify")) + " |"]
     lines += ["", "## Noise of a candidate's score", "",
-              f"Frames a seed trains: {result.get('noise_frames', 'the task default')}. "
+              f"Frames a seed trains: {_frames(result.get('noise_frames'))}. "
               "Standard deviation of the score over independent evaluations: k=4 jobs on fresh "
               "seeds, and the same jobs' seeds one by one (each is exactly its one-seed "
               "training). Independent seeds give 0.5.", "",
@@ -153,7 +187,8 @@ def seeds_page(result: dict) -> str:
                          f"{noise['k4_std']} | {_num(noise['noise_k4_vs_k1'], 3)} |")
     frames = result.get("settings_frames", "task default")
     lines += ["", "## Searches", "",
-              f"The main job (`mcts`, programmatic designer) with {frames} frames a candidate "
+              f"The main job (`mcts`, programmatic designer) with {_frames(frames)} frames a "
+              "candidate "
               f"on search seeds {result.get('search_seeds')}: `k1` with a budget of "
               f"{result.get('budget')} candidates, `k4` and `intensify` (k=1 and racing) "
               "stopped at the k1 search's wall time. Selection bias: the best's search score "
@@ -174,6 +209,19 @@ def seeds_page(result: dict) -> str:
                          f"{_num(entry['spearman'])} | {_num(best['mean'])} | {interval} | "
                          f"{', '.join(map(str, entry['nodes']))} | "
                          f"{', '.join(map(str, entry['wall_s']))} |")
+    reading = []
+    for task, row in result["tasks"].items():
+        settings = row.get("settings", {})
+        if not settings:
+            continue
+        best = max(settings, key=lambda k: settings[k]["reeval_best_equal_wall"]["mean"])
+        honest = min(settings, key=lambda k: abs(settings[k]["selection_bias"] or 0.0))
+        reading.append(f"- {task}: at equal wall time the best re-evaluated mean came from "
+                       f"`{best}` ({settings[best]['reeval_best_equal_wall']['mean']:.1f}); "
+                       f"the smallest selection bias from `{honest}` "
+                       f"({settings[honest]['selection_bias']:.1f}).")
+    if reading:
+        lines += ["", "Read from the table (means over the search seeds):", "", *reading]
     return "\n".join(lines) + "\n"
 
 
