@@ -161,12 +161,14 @@ def seeds_page(result: dict) -> str:
                       f"{'yes' if v['as_one_member'] else 'no'} |" for shape, v in same.items()]
         differs = [shape for shape, v in stack.get("same_floats", {}).items()
                    if not (v["as_addmm"] and v["as_one_member"])]
-        lines += ["", "A stacked update would save that fraction of the update time"
-                  + (f", but not to the bit: the {', '.join(differs)} product(s) come out "
-                     "otherwise in a batch of 4 (the table above), so seed i of a k-seed job "
-                     "would not be its one-seed training, which the training cache relies on "
-                     "to reuse seeds. The trainer keeps a loss per seed." if differs else
-                     "; every product agrees to the bit here (the table above).")]
+        if "same_floats" in stack:
+            lines += ["", "A stacked update would save that fraction of the update time"
+                      + (f", but not to the bit: the {', '.join(differs)} product(s) come "
+                         "out otherwise in a batch of 4 (the table above), so seed i of a "
+                         "k-seed job would not be its one-seed training, which the training "
+                         "cache relies on to reuse seeds. The trainer keeps a loss per seed."
+                         if differs else
+                         "; every product agrees to the bit here (the table above).")]
     meta = result.get("meta_step")
     if meta:
         lines += ["", f"The meta-environment's own step at {meta['nodes']} nodes (instant "

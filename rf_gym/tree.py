@@ -93,7 +93,7 @@ class SearchTree:
 
     def _derived(self) -> None:
         """Statistics kept up to date as nodes are appended (a node changes once in only
-        when a race gives it more seeds: :meth:`update` then starts these afresh)."""
+        when a race gives it more seeds: :meth:`update` then refreshes its entries)."""
         self._best: tuple[Node | None, int] = (None, 1)  # best so far, nodes scanned
         self._arrays: tuple[Mapping[str, int], dict[str, np.ndarray], int] | None = None
 
@@ -106,7 +106,9 @@ class SearchTree:
                 self._db.execute("INSERT OR REPLACE INTO nodes VALUES (?, ?)",
                                  (node.id, node.to_json()))
         self.revision += 1
-        self._derived()
+        self._best = (None, 1)
+        if self._arrays is not None and node.id < self._arrays[2]:
+            self._fill_scores(self._arrays[1], node)  # its other entries do not change
 
     @property
     def incumbent(self) -> int | None:
@@ -260,21 +262,26 @@ class SearchTree:
         _, out, filled = self._arrays
         for node in self.nodes[filled:]:
             i = node.id
-            out["score"][i] = node.scaled_score
             out["parent"][i] = node.parent
             out["depth"][i] = node.depth
             out["operator"][i] = operator_index.get(node.operator, -1)
             out["status"][i] = STATUS_CODES[node.status]
             out["self_verify"][i] = node.self_verify
-            out["seeds"][i] = len(node.seeds) if node.ok else 0
-            if not math.isnan(node.score_se):
-                out["score_se"][i] = min(node.score_se / self.score_span, 1.0)
+            self._fill_scores(out, node)
             out["visits"][i] = 1
             while node.parent != NO_PARENT:  # one more node in each ancestor's subtree
                 out["visits"][node.parent] += 1
                 node = self.nodes[node.parent]
         self._arrays = operator_index, out, len(self.nodes)
         return {key: value.copy() for key, value in out.items()}
+
+    def _fill_scores(self, out: dict[str, np.ndarray], node: Node) -> None:
+        """A node's entries that a race can change: score, standard error, seeds."""
+        i = node.id
+        out["score"][i] = node.scaled_score
+        out["seeds"][i] = len(node.seeds) if node.ok else 0
+        out["score_se"][i] = 0.0 if math.isnan(node.score_se) else \
+            min(node.score_se / self.score_span, 1.0)
 
     def _empty_arrays(self) -> dict[str, np.ndarray]:
         cap = self.capacity

@@ -65,6 +65,23 @@ def test_the_page_renders_every_node_and_shows_a_diff(run_folder, tmp_path):
 
 
 @needs_chromium
+def test_a_k_seed_node_shows_a_dot_per_seed_with_its_mean_and_standard_error(tmp_path):
+    from doubles import noisy_train
+
+    cfg = RunConfig(task="cartpole-swingup", agent="mcts", budget=3, reeval_seeds=0,
+                    seeds_per_candidate=3, run_dir=tmp_path / "run")
+    run_search(cfg, agents.make("mcts"), progress=False,
+               executor=InlineExecutor(train_fn=noisy_train))
+    page = write_report(cfg.folder())
+    node = SearchTree.load(cfg.folder())[1]
+    dom = chromium(tmp_path, "--dump-dom", f"{page.as_uri()}#node=1")
+    assert len(re.findall(r'<circle class="seed"', dom)) == 3
+    assert f"mean {round(node.score, 3)} ± {node.score_se:.2f} (standard error)" in dom
+    for score in node.seed_scores:
+        assert f"{score:.1f}" in dom
+
+
+@needs_chromium
 def test_a_screenshot_of_the_page_is_not_blank(run_folder, tmp_path):
     from PIL import Image
 

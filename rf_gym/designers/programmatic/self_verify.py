@@ -84,6 +84,8 @@ class _Evidence:
         self.nodes: list[Node] = []  # every non-root node read, in tree order
         self.scores: list[float] = []  # the ok ones' scaled scores
         self.found: list[float] = []  # the scores of those with terms
+        self.scored: list[Node] = []  # the nodes of ``scores``
+        self.with_terms: list[Node] = []  # the nodes of ``found``
         self.starts: list[int] = []  # their codes' first column
         self.sizes: list[int] = []  # and number of terms
         self.upto: list[tuple[int, int]] = []  # per node read: (len(scores), len(found))
@@ -95,8 +97,9 @@ class _Evidence:
         """For ``nodes`` (a tree's, root excluded): the ok scores, the scores of those with
         terms, and their codes, starts and sizes. ``revision`` is the tree's count of
         rescored nodes (a race's new seeds): when it changed, everything is read again."""
-        if revision != self.revision:
-            self._clear()
+        if revision != self.revision:  # a race rescored nodes: their terms stay
+            self.scores = [n.scaled_score for n in self.scored]
+            self.found = [n.scaled_score for n in self.with_terms]
             self.revision = revision
         n, known = len(nodes), len(self.nodes)
         if n > known:  # the same tree grown, or another one
@@ -117,6 +120,7 @@ class _Evidence:
         self.nodes.append(node)
         if node.ok and math.isfinite(node.scaled_score):
             self.scores.append(node.scaled_score)
+            self.scored.append(node)
             terms = node_terms(node, self.task)
             if terms:
                 codes = _codes(signature(terms))
@@ -127,6 +131,7 @@ class _Evidence:
                     self.matrix = grown
                 self.matrix[:, self.width:self.width + size] = codes
                 self.found.append(node.scaled_score)
+                self.with_terms.append(node)
                 self.starts.append(self.width)
                 self.sizes.append(size)
                 self.width += size
