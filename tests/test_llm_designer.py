@@ -23,8 +23,8 @@ from rf_gym.designers import (
     llm,
 )
 from rf_gym.reward import compile_reward
-from rf_gym.tree import Node, SearchTree
 from rf_gym.seeding import ALIGN_STREAM, derive_seed
+from rf_gym.tree import Node, SearchTree
 
 try:  # tests/ as a package, or on sys.path (pytest's default rootdir-less import mode)
     from tests import fake_llm_server as fake
