@@ -75,7 +75,7 @@ def test_a_k_seed_node_shows_a_dot_per_seed_with_its_mean_and_standard_error(tmp
     page = write_report(cfg.folder())
     node = SearchTree.load(cfg.folder())[1]
     dom = chromium(tmp_path, "--dump-dom", f"{page.as_uri()}#node=1")
-    assert len(re.findall(r'<circle class="seed"', dom)) == 3
+    assert len(re.findall(r'<circle class="seed" cx="\d', dom)) == 3  # drawn, not the script
     assert f"mean {round(node.score, 3)} ± {node.score_se:.2f} (standard error)" in dom
     for score in node.seed_scores:
         assert f"{score:.1f}" in dom

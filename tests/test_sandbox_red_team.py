@@ -367,9 +367,7 @@ class Planted(ProgrammaticDesigner):
 SMALL = PPOConfig(num_envs=4, frames_per_batch=512, minibatch_size=256, epochs=2,
                   eval_episodes=1)
 GATED_CRASH_QUICK = GATED_CRASH.replace("range(500_000)", "range(50_000)")
-"""The gated crash with 50,000 nested iterators (still 50 times Python's recursion limit):
-the full 500,000 take 9-11 s to unwind on a 2-core machine, against the 10-s limit of one
-reward call, so under load the deadline could come first."""
+"""50,000 nested iterators: 500,000 take 9-11 s here, near one call's 10-s limit."""
 HOSTILE = {1: STUCK_IN_NO_GRAD, 2: GATED_CRASH_QUICK, 4: FINALIZER, 5: RESEEDS, 7: NOT_NOT}
 
 
