@@ -221,19 +221,15 @@ def training_rollout(spec: TaskSpec, reward, cfg: PPOConfig, seed: int | Sequenc
     seed, or a shared ``"native"`` / ``"sparse"``)."""
     cfg = cfg.for_task(spec.ppo_defaults)
     seeds = [seed] if isinstance(seed, (int, np.integer)) else list(seed)
-    normalizers = [ObservationNormalizer(spec.observation_dim) if cfg.normalize_observations
-                   else None for _ in seeds]
-    scalers = [ReturnScaler(cfg.num_envs, cfg.gamma) if cfg.scale_rewards else None
-               for _ in seeds]
-    rewards = reward if isinstance(reward, str) or len(seeds) == 1 or \
-        isinstance(reward, (list, tuple)) else [reward]
-    one = isinstance(seed, (int, np.integer))
-    return Rollout(spec, cfg.num_envs, rewards, _components(reward if not isinstance(
-        reward, (list, tuple)) else reward[0]), seed=(seed * 7919 if one else
-                                                      [s * 7919 for s in seeds]),
-        device=device, backend=cfg.backend, threads=cfg.physics_threads,
-        normalizer=normalizers[0] if one else normalizers,
-        scaler=scalers[0] if one else scalers, limits=limits)
+    rewards = reward if isinstance(reward, (str, list, tuple)) else [reward]
+    first = rewards if isinstance(rewards, str) else rewards[0]
+    return Rollout(spec, cfg.num_envs, rewards, _components(first),
+                   seed=[s * 7919 for s in seeds], device=device, backend=cfg.backend,
+                   threads=cfg.physics_threads,
+                   normalizer=[ObservationNormalizer(spec.observation_dim)
+                               if cfg.normalize_observations else None for _ in seeds],
+                   scaler=[ReturnScaler(cfg.num_envs, cfg.gamma) if cfg.scale_rewards
+                           else None for _ in seeds], limits=limits)
 
 
 def _member_rewards(reward, k: int) -> list:
