@@ -8,7 +8,15 @@ from agents.greedy import GreedyAgent
 from agents.learned import LearnedAgent
 from agents.mcts import MCTSAgent
 from agents.random_agent import RandomAgent
-from agents.registry import describe, list_agents, make, register
+from agents.registry import (
+    agent_class,
+    describe,
+    list_agents,
+    make,
+    paper_profile,
+    register,
+    resolve_profile,
+)
 
 for _cls in (MCTSAgent, GreedyAgent, EvolutionaryAgent, RandomAgent, LearnedAgent):
     register(_cls.name, _cls)
@@ -21,9 +29,12 @@ __all__ = [
     "LearnedAgent",
     "MCTSAgent",
     "RandomAgent",
+    "agent_class",
     "describe",
     "list_agents",
     "make",
     "make_action",
+    "paper_profile",
     "register",
+    "resolve_profile",
 ]

@@ -62,6 +62,9 @@ class Agent(abc.ABC):
     """
 
     name = "agent"
+    paper_profile: str = "controlled"
+    """The profile of the searcher's paper (:data:`rf_gym.profiles.PROFILES`): its retries,
+    LLM features and prompts; ``controlled`` for a searcher that has no paper."""
 
     def __init__(self, seed: int | None = 0) -> None:
         self.seed = 0 if seed is None else int(seed)

@@ -83,6 +83,7 @@ class EvolutionaryAgent(Agent):
     """
 
     name = "evolutionary"
+    paper_profile = "revolve"
 
     def __init__(self, seed: int | None = 0, islands: int = 4, island_size: int = 8,
                  temperature: float = 1.0, crossover_prob: float = 0.5,
@@ -121,6 +122,8 @@ class EvolutionaryAgent(Agent):
             for i, decision in zip(ids, decisions, strict=True):
                 isl.island_of[i] = decision.island
                 self.accept(tree, isl, decision.island, i)
+            if not any(tree[i].ok for i in ids):
+                continue  # REvolve: a generation with no valid child adds none, migrates none
             if np.random.default_rng([self.seed, g, 5]).random() <= self.migration_prob:
                 self.migrate(tree, isl, np.random.default_rng([self.seed, g, 6]))
         return isl

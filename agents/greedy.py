@@ -40,6 +40,7 @@ class GreedyAgent(Agent):
     """
 
     name = "greedy"
+    paper_profile = "eureka"
 
     def __init__(self, seed: int | None = 0, samples_per_iteration: int | None = None,
                  reflect_on: str = "iteration") -> None:

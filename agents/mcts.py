@@ -232,6 +232,7 @@ class MCTSAgent(Agent):
     """
 
     name = "mcts"
+    paper_profile = "rf-agent"
 
     def __init__(self, seed: int | None = 0, operators: tuple[str, ...] = OPERATOR_NAMES,
                  init_children: int = INIT_CHILDREN, max_depth: int = MAX_DEPTH,

@@ -22,14 +22,30 @@ def register(name: str, cls: type[Agent], *, overwrite: bool = False) -> type[Ag
 
 def make(name: str, **kwargs: Any) -> Agent:
     """Builds the agent registered as ``name``; the message lists the choices if unknown."""
+    return agent_class(name)(**kwargs)
+
+
+def agent_class(name: str) -> type[Agent]:
+    """The class registered as ``name``; the message lists the choices if unknown."""
     try:
-        cls = _REGISTRY[name]
+        return _REGISTRY[name]
     except KeyError:
         close = difflib.get_close_matches(str(name), _REGISTRY, n=2)
         hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
         raise KeyError(f"unknown agent {name!r}.{hint} Registered agents: "
                        f"{', '.join(list_agents())}") from None
-    return cls(**kwargs)
+
+
+def paper_profile(name: str) -> str:
+    """The profile the agent ``name`` runs under ``--profile paper``: its paper's."""
+    return agent_class(name).paper_profile
+
+
+def resolve_profile(agent: str, profile: str) -> str:
+    """``profile`` with ``paper`` replaced by the agent's own paper profile."""
+    from rf_gym.profiles import PAPER
+
+    return paper_profile(agent) if profile == PAPER else profile
 
 
 def list_agents() -> list[str]:

@@ -1,59 +1,220 @@
-"""Search efficiency: every searcher on several tasks at equal budgets and seeds.
+"""Searchers compared as their papers ran them, with enough seeds to separate them.
 
-The comparison the README reports: the offline programmatic designer, real PPO trainings,
-every run's best reward re-evaluated on fresh seeds, references trained at the same frames
-and seeds, and rliable's IQM with stratified-bootstrap 95% CIs (see ``rf_gym.lab.compare``).
-It is ``rf-gym compare`` with the suite's settings; the folder holds every table and plot.
+Every searcher (``mcts``, ``greedy``, ``evolutionary``, ``random``, ``learned``) runs its
+paper profile (``--profile paper``) on each task, at equal budget, frames and run seeds,
+with the offline programmatic designer and real PPO trainings; each run's best reward is
+re-evaluated on 5 fresh seeds, and that mean is the run's score. The native reward trained
+on the same fresh seeds and a random policy are each task's references (scores are
+random-normalized: 0 a random policy, 1 the native reward at these frames).
+
+It is resumable: each (task, searcher, seed) cell and each task's references is one JSON
+file under ``--cells``, written when the cell is done (an interrupted run resumes from its
+tree), so the table can be filled over several sittings; seeds run outer-most, so a partial
+table has every searcher on the same seeds. The statistics use the seeds every searcher
+finished on every task: rliable's IQM, mean and median with stratified-bootstrap 95% CIs,
+the probability of improvement of every pair, performance profiles, candidates to reach the
+native reward's score, tokens, and how many search seeds a 0.05 difference in scaled score
+would need at the measured spread (two-sided 5% test, 80% power).
 
 Usage:
-    python benchmarks/search_efficiency.py [--tasks ...] [--seeds 0 1 2 3 4] [--budget 32]
-    python benchmarks/search_efficiency.py --quick      # one task, 2 seeds, budget 8
-The last line is one JSON object (the aggregate and the per-task table).
+    python benchmarks/search_efficiency.py --cells runs/search_efficiency [--hours 2]
+    python benchmarks/search_efficiency.py --cells runs/search_efficiency --summarize
+    python benchmarks/search_efficiency.py --quick      # 1 task, 2 searchers, budget 8
+The last line is one JSON object.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from pathlib import Path
 
-from rf_gym.lab.compare import CompareConfig, compare
-from rf_gym.lab.stats import aggregate_rows, markdown
+import numpy as np
 
-TASKS = ("cartpole-swingup", "cartpole-balance", "cheetah-run")
+import envs
+from rf_gym.lab import stats
+from rf_gym.lab.compare import KeepOpen
+from rf_gym.lab.reeval import eval_seeds
+from rf_gym.lab.references import References, random_normalized, reference_scores
+from rf_gym.lab.runs import RunConfig, run_search
+from rf_gym.parts import make_executor
+from rf_gym.tree import DB_NAME
+
+TASKS = ("cartpole-swingup", "cheetah-run")
+AGENTS = ("mcts", "greedy", "evolutionary", "random", "learned")
+FRAMES = 40_000
+"""Frames per candidate: at this length the native reward scores well above a random policy
+on both tasks (the references in the JSON say by how much), and the whole table (2 tasks, 5
+searchers, 10 seeds, budget 48) fits in about 4 hours of a 2-core machine."""
+BUDGET = 48
+SEEDS = tuple(range(10))
+REEVAL_SEEDS = 5
+DIFFERENCE = 0.05
+"""The scaled-score difference whose required number of search seeds is reported."""
+Z_ALPHA, Z_POWER = 1.959964, 0.841621  # two-sided 5% test, 80% power
+
+
+def cell_path(cells: Path, task: str, agent: str, seed: int) -> Path:
+    return cells / task / f"{agent}-s{seed}.json"
+
+
+def run_cell(cells: Path, task: str, agent: str, seed: int, args, executor) -> dict:
+    """One search, re-evaluated; its JSON is written when it is done."""
+    folder = cells / "runs" / task / f"{agent}-s{seed}"
+    cfg = RunConfig(task=task, agent=agent, seed=seed, budget=args.budget,
+                    frames_per_candidate=args.frames, profile="paper", slots=8,
+                    reeval_seeds=args.reeval_seeds, run_dir=folder, report=False,
+                    resume=(folder / DB_NAME).exists(), workers=args.workers)
+    start = time.perf_counter()
+    summary = run_search(cfg, progress=False, executor=executor)
+    reeval = summary.get("reevaluation") or {}
+    cell = {"task": task, "agent": agent, "seed": seed, "profile": summary["profile"],
+            "budget": args.budget, "frames": args.frames,
+            "score": reeval.get("mean", math.nan), "reeval_scores": reeval.get("scores", []),
+            "search_best": (summary["best"] or {}).get("score", math.nan),
+            "best_scaled_score_curve": summary["best_scaled_score_curve"],
+            "candidates": summary["candidates"], "failed": summary["failed"],
+            "tokens": summary["tokens"], "wall_s": time.perf_counter() - start}
+    path = cell_path(cells, task, agent, seed)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(cell, indent=1))
+    return cell
+
+
+def references(cells: Path, task: str, args, executor) -> References:
+    path = cells / f"references-{task}.json"
+    if path.exists():
+        record = json.loads(path.read_text())
+        return References(**{k: record[k] for k in ("task", "frames", "seeds", "native",
+                                                     "sparse", "random", "sparse_is_native")})
+    refs = reference_scores(task, args.frames, eval_seeds(args.reeval_seeds),
+                            RunConfig().ppo, executor)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(refs.to_dict(), indent=1))
+    return refs
+
+
+def candidates_to(curve: list[float], threshold: float) -> int | None:
+    """Candidates until the best scaled score so far reaches ``threshold`` (None: never)."""
+    return next((i + 1 for i, v in enumerate(curve) if v >= threshold), None)
+
+
+def summarize(cells: Path, args, refs: dict[str, References]) -> dict:
+    """The statistics of the finished cells (seeds every searcher finished on every task)."""
+    found = {(t, a, s): json.loads(cell_path(cells, t, a, s).read_text())
+             for t in args.tasks for a in args.agents for s in args.seeds
+             if cell_path(cells, t, a, s).exists()}
+    complete = [s for s in args.seeds
+                if all((t, a, s) in found for t in args.tasks for a in args.agents)]
+    out: dict = {"tasks": list(args.tasks), "agents": list(args.agents),
+                 "frames": args.frames, "budget": args.budget,
+                 "reeval_seeds": args.reeval_seeds, "seeds_planned": list(args.seeds),
+                 "seeds_complete": complete, "cells_done": len(found),
+                 "cells_total": len(args.tasks) * len(args.agents) * len(args.seeds),
+                 "profiles": sorted({c["profile"] for c in found.values()}),
+                 "references": {}, "per_task": [], "cell_hours": round(
+                     sum(c["wall_s"] for c in found.values()) / 3600, 2)}
+    for task in args.tasks:
+        r = refs[task]
+        native, random = r.mean("native"), r.mean("random")
+        spread = float(np.std(r.native, ddof=1)) if r.native and len(r.native) > 1 else None
+        out["references"][task] = {"native_mean": native, "native_std": spread,
+                                   "random_mean": random, "native_over_random":
+                                   native - random if native is not None else None}
+    if not complete:
+        return out
+    scale = {t: envs.make_task(t).scale_score for t in args.tasks}
+    matrix, sigmas = {}, {t: [] for t in args.tasks}
+    for agent in args.agents:
+        columns = []
+        for task in args.tasks:
+            runs = [found[(task, agent, s)] for s in complete]
+            columns.append([random_normalized(c["score"], refs[task]) for c in runs])
+            scaled = [scale[task](c["score"]) for c in runs]
+            if len(scaled) > 1:
+                sigmas[task].append(float(np.std(scaled, ddof=1)))
+            native_scaled = scale[task](refs[task].mean("native"))
+            reach = [candidates_to(c["best_scaled_score_curve"], native_scaled) for c in runs]
+            out["per_task"].append({
+                "task": task, "agent": agent, "runs": len(runs),
+                "score_mean": float(np.mean([c["score"] for c in runs])),
+                "score_std": float(np.std([c["score"] for c in runs])),
+                "search_best_mean": float(np.mean([c["search_best"] for c in runs])),
+                "normalized_mean": float(np.mean(columns[-1])),
+                "reached_native": sum(v is not None for v in reach),
+                "candidates_to_native_median": _median_reach(reach, args.budget),
+                "tokens": int(sum(c["tokens"] for c in runs)),
+                "failed": int(sum(c["failed"] for c in runs))})
+        matrix[agent] = np.array(columns, dtype=float).T  # [seeds, tasks]
+    out["normalized"] = {a: m.tolist() for a, m in matrix.items()}
+    out["aggregate"] = stats.aggregates(matrix)
+    out["improvement"] = {f"{a} > {b}": v for (a, b), v in stats.improvement(matrix).items()}
+    out["seeds_for_difference"] = {}
+    for task, values in sigmas.items():
+        sigma = float(np.sqrt(np.mean(np.square(values)))) if values else math.nan
+        n = 2 * (Z_ALPHA + Z_POWER) ** 2 * sigma ** 2 / DIFFERENCE ** 2
+        out["seeds_for_difference"][task] = {"difference": DIFFERENCE,
+                                             "pooled_std_scaled": sigma,
+                                             "seeds_per_searcher": math.ceil(n)}
+    return out
+
+
+def _median_reach(reach: list[int | None], budget: int) -> float | None:
+    """The median of the candidates needed, a run that never reached counting as beyond the
+    budget (None when fewer than half reached)."""
+    values = sorted(v if v is not None else budget + 1 for v in reach)
+    median = float(np.median(values))
+    return None if median > budget else median
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cells", type=Path, default=Path("runs/search_efficiency"))
     parser.add_argument("--tasks", nargs="+", default=list(TASKS))
-    parser.add_argument("--agents", nargs="+", default=["mcts", "greedy", "evolutionary",
-                                                         "random"])
-    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
-    parser.add_argument("--budget", type=int, default=32)
-    parser.add_argument("--frames", type=int, default=None,
-                        help="frames per candidate (default: each task's own)")
-    parser.add_argument("--reeval-seeds", type=int, default=5)
-    parser.add_argument("--out", type=Path, default=Path("runs/search_efficiency"))
-    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--agents", nargs="+", default=list(AGENTS))
+    parser.add_argument("--seeds", nargs="+", type=int, default=list(SEEDS))
+    parser.add_argument("--budget", type=int, default=BUDGET)
+    parser.add_argument("--frames", type=int, default=FRAMES)
+    parser.add_argument("--reeval-seeds", type=int, default=REEVAL_SEEDS)
+    parser.add_argument("--workers", type=int, default=None,
+                        help="parallel trainings (default: one per core)")
+    parser.add_argument("--hours", type=float, default=None,
+                        help="start no new cell after this many hours (the sitting ends)")
+    parser.add_argument("--summarize", action="store_true",
+                        help="run nothing: the statistics of the cells already done")
+    parser.add_argument("--quick", action="store_true", help="1 task, 2 searchers, 2 seeds, "
+                        "budget 8, 16,384 frames")
     args = parser.parse_args()
     if args.quick:
-        args.tasks, args.seeds, args.budget, args.reeval_seeds = ["cartpole-balance"], [0, 1], \
-            8, 2
-        args.frames = args.frames or 32768
-    cfg = CompareConfig(tasks=tuple(args.tasks), agents=tuple(args.agents), budget=args.budget,
-                        seeds=tuple(args.seeds), frames_per_candidate=args.frames,
-                        reeval_seeds=args.reeval_seeds, run_dir=args.out)
-    start = time.perf_counter()
-    result = compare(cfg, progress=False)
-    print(markdown(result["per_task"], ["task", "arm", "re-evaluated score",
-                                        "search's own best", "random-normalized",
-                                        "human-normalized"]))
-    if "aggregate" in result:
-        print(markdown(aggregate_rows(result["aggregate"]), ["arm", "IQM", "Mean", "Median"]))
-    print(f"{time.perf_counter() - start:.0f} s in all; folder {args.out}")
-    print(json.dumps({"aggregate": result.get("aggregate"), "per_task": result["per_task"],
-                      "training_cache": result.get("training_cache")}, default=str))
+        args.tasks, args.agents, args.seeds = ["cartpole-swingup"], ["mcts", "greedy"], [0, 1]
+        args.budget, args.frames, args.reeval_seeds = 8, 16_384, 2
+        args.cells = args.cells.with_name(args.cells.name + "-quick")
+    from rf_gym.config import SearchConfig
+
+    executor = make_executor(SearchConfig(task=args.tasks[0], workers=args.workers,
+                                          cache_dir=args.cells / "cache"))
+    shared = KeepOpen(executor)  # one executor and cache for every cell
+    start, refs = time.perf_counter(), {}
+    try:
+        for task in args.tasks:
+            refs[task] = references(args.cells, task, args, shared)
+        for seed in args.seeds:
+            for task in args.tasks:
+                for agent in args.agents:
+                    if cell_path(args.cells, task, agent, seed).exists() or args.summarize:
+                        continue
+                    if args.hours is not None and time.perf_counter() - start > \
+                            args.hours * 3600:
+                        break
+                    cell = run_cell(args.cells, task, agent, seed, args, shared)
+                    print(f"{task} {agent} s{seed}: {cell['score']:.1f} "
+                          f"({cell['wall_s']:.0f} s)", flush=True)
+    finally:
+        executor.close()
+    result = summarize(args.cells, args, refs)
+    print(json.dumps(result, default=float))
 
 
 if __name__ == "__main__":

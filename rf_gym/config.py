@@ -19,7 +19,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from rf_gym.training import FeedbackOptions, PPOConfig
+from rf_gym.profiles import PAPER, PROFILES, Profile, profile
+from rf_gym.training import SCORES, FeedbackOptions, PPOConfig
 from rf_gym.training.pruning import MedianPruner
 
 DESIGNERS = ("programmatic", "llm")
@@ -43,8 +44,6 @@ class LLMOptions:
     """Model name (default: RF_GYM_LLM_MODEL)."""
     temperature: float = 1.0
     """Sampling temperature of design calls."""
-    max_retries: int = 3
-    """Extra replies asked for when a reply has no usable code."""
     request_timeout: float = 120.0
     """Seconds per HTTP request."""
     max_tokens: int | None = None
@@ -107,10 +106,17 @@ class SearchConfig:
     """Steps after which an episode is truncated (default: 4 x budget)."""
     strict: bool = False
     """Raise on an illegal action instead of reporting it in info."""
-    self_verify: bool = True
-    """Ask the designer to rate each candidate before training (ablation: off)."""
-    thought_align: bool = True
-    """Ask the designer to realign each thought with its code after training (ablation: off)."""
+    profile: str = "controlled"
+    """Retries, LLM features and prompts: `controlled` (the same for every searcher) or a
+    paper's own (`rf-agent`, `eureka`, `revolve`; see `rf-gym profiles`)."""
+    score: str = "final"
+    """A candidate's score: `final` (the evaluation at the end of training) or `peak` (the
+    best task score of the training's own episodes, as the official codes take it)."""
+    self_verify: bool | None = None
+    """Ask the designer to rate each candidate (default: as the profile says)."""
+    thought_align: bool | None = None
+    """Ask the designer to realign each trained thought with its code (default: as the
+    profile says)."""
     feedback: FeedbackOptions = dataclasses.field(default_factory=FeedbackOptions)
     """What the training feedback shows the designer."""
     ppo: PPOConfig = dataclasses.field(default_factory=PPOConfig)
@@ -130,6 +136,12 @@ class SearchConfig:
             value = getattr(self, name)
             if not check(value):
                 raise ConfigError(f"invalid option {name}={value!r}: must be {allowed}")
+        if self.profile not in self.profile_choices():
+            hint = "" if PAPER in self.profile_choices() else (
+                f" ({PAPER!r}, a searcher's own, is resolved by the lab, or name it: "
+                "agents.paper_profile(agent))")
+            raise ConfigError(f"invalid option profile={self.profile!r}: must be one of "
+                              f"{', '.join(self.profile_choices())}{hint}")
         if self.intensify and self.intensify_max_seeds < self.seeds_per_candidate:
             raise ConfigError(f"invalid option intensify_max_seeds={self.intensify_max_seeds}"
                               f": must be >= seeds_per_candidate "
@@ -138,6 +150,16 @@ class SearchConfig:
             value = getattr(self, name)
             if value is not None and not isinstance(value, Path):
                 object.__setattr__(self, name, Path(value))
+
+    @classmethod
+    def profile_choices(cls) -> tuple[str, ...]:
+        """The names ``profile`` may take."""
+        return tuple(PROFILES)
+
+    @property
+    def search_profile(self) -> Profile:
+        """The profile this search runs, with the feature switches applied."""
+        return profile(self.profile).with_features(self.self_verify, self.thought_align)
 
     def make_pruner(self) -> MedianPruner | None:
         """The configured pruner, or None."""
@@ -218,6 +240,9 @@ _CHECKS = (
     ("seeds_per_candidate", _positive_int, "an integer >= 1"),
     ("intensify_max_seeds", _positive_int, "an integer >= 1"),
     ("pruner", lambda v: v in PRUNERS, f"one of {', '.join(PRUNERS)}"),
+    ("score", lambda v: v in SCORES, f"one of {', '.join(SCORES)}"),
+    *((flag, lambda v: v is None or isinstance(v, bool), "True, False or None (the "
+       "profile's)") for flag in ("self_verify", "thought_align")),
     ("pruner_startup", _positive_int, "an integer >= 1"),
     ("pruner_checkpoints", _positive_int, "an integer >= 1"),
     ("max_steps", _optional_positive_int, "an integer >= 1, or None for 4 x budget"),
@@ -226,7 +251,6 @@ _CHECKS = (
     ("run_dir", lambda v: v is None or isinstance(v, (str, Path)), "a folder path or None"),
     ("cache_dir", lambda v: v is None or isinstance(v, (str, Path)), "a folder path or None"),
     *((flag, lambda v: isinstance(v, bool), "True or False")
-      for flag in ("resume", "strict", "self_verify", "thought_align", "cache",
-                   "reproducible", "intensify")),
+      for flag in ("resume", "strict", "cache", "reproducible", "intensify")),
 )
 

@@ -18,13 +18,14 @@ import numpy as np
 import envs
 from rf_gym import operators as ops
 from rf_gym.config import ConfigError, SearchConfig
-from rf_gym.designers import Designer, DesignRequest, Proposal, Usage
+from rf_gym.designers import Attempt, Designer, DesignRequest, Proposal, Usage
 from rf_gym.executors import Executor, TrainJob
 from rf_gym.intensify import race_challengers
 from rf_gym.parts import check_picklable, make_designer, make_executor, make_task, name_of
+from rf_gym.profiles import PROFILES
 from rf_gym.reward import RewardCodeError, start_compile
 from rf_gym.seeding import derive_seed, training_seeds
-from rf_gym.training import TrainingResult, build_feedback, failure_feedback, numerics
+from rf_gym.training import TrainingResult, build_feedback, failure_feedback, numerics, rescore
 from rf_gym.training.pruning import checkpoint_scores
 from rf_gym.training.trainer import fit_config
 from rf_gym.tree import DB_NAME, ROOT, Node, SearchTree, UnwrittenTree
@@ -49,7 +50,8 @@ class CheckedAction:
 
 @dataclasses.dataclass
 class _Draft:
-    """A designed node waiting for its training (``job`` is None when it already failed)."""
+    """A designed node waiting for its training (``job`` is None when it already failed),
+    with what a retry of it needs: its request and its attempts so far."""
 
     node: Node
     proposal: Proposal
@@ -58,7 +60,13 @@ class _Draft:
     job: TrainJob | None
     context: SearchTree
     start: float
+    request: DesignRequest
+    usage: Usage = dataclasses.field(default_factory=Usage)
 
+
+TRAINING_RETRIED = ("reward_runtime", "training", "timeout", "memory", "worker")
+"""Failures of a training that a profile with ``retry_training`` designs again (RF-Agent
+retries whatever crashed the training)."""
 
 OBJECT_OPTIONS: dict[str, type] = {"task": envs.TaskSpec, "designer": Designer,
                                    "executor": Executor}
@@ -83,6 +91,7 @@ class SearchCore:
         self.frames_per_candidate = int(config.frames_per_candidate or task.frames_per_candidate)
         self.run_dir = config.run_dir
         self.seed = 0
+        self.profile = config.search_profile
         self.tree = SearchTree(task.name, self.capacity)
         self._mask: tuple[SearchTree, int, np.ndarray] | None = None
         if executor.needs_pickling:
@@ -136,6 +145,7 @@ class SearchCore:
                     "frames_per_candidate": self.frames_per_candidate,
                     "seeds_per_candidate": self.config.seeds_per_candidate,
                     "intensify": self.config.intensify,
+                    "profile": self.profile.to_dict(), "score": self.config.score,
                     "score_range": list(self.task.score_range),
                     "designer": repr(self.designer), "numerics": self.numerics}
         if self.executor.simulated:
@@ -158,11 +168,18 @@ class SearchCore:
             stored.setdefault("frames_per_candidate", stored.pop("frames"))
         stored.setdefault("seeds_per_candidate", 1)  # trees written before seeds were kept
         stored.setdefault("intensify", False)
+        stored.setdefault("score", "final")  # trees written before scores had a kind
+        stored.setdefault("profile", PROFILES["controlled"].to_dict())  # and before profiles
         for key, mine in (("seed", self.seed), ("budget", self.budget),
                           ("frames_per_candidate", self.frames_per_candidate),
                           ("seeds_per_candidate", self.config.seeds_per_candidate),
-                          ("intensify", self.config.intensify)):
+                          ("intensify", self.config.intensify), ("score", self.config.score),
+                          ("profile", self.profile.to_dict())):
             if stored.get(key) != mine:
+                if key == "profile":
+                    raise ValueError(f"cannot resume {self.run_dir}: it was run with the "
+                                     f"profile {stored[key]}, this run asks for {mine}")
+
                 raise ValueError(f"cannot resume {self.run_dir}: it was run with {key}="
                                  f"{stored.get(key)!r}, this run asks for {key}={mine!r}")
 
@@ -281,8 +298,9 @@ class SearchCore:
         return nodes
 
     def _add_in_order(self, drafts: list[_Draft]) -> list[Node]:
-        """Adds (and commits) each node as soon as it and every earlier one are finished."""
-        trained = [i for i, d in enumerate(drafts) if d.job is not None]
+        """Adds (and commits) each node as soon as it and every earlier one are finished.
+        A training that fails is designed and trained again, in rounds, while the profile's
+        retry policy allows it (each round trains its retries together)."""
         results: dict[int, TrainingResult] = {}
         nodes: list[Node] = []
 
@@ -294,10 +312,35 @@ class SearchCore:
                 nodes.append(self.tree.add(self._finish(drafts[i], results.get(i))))
 
         flush()
-        for index, result in self.executor.run_iter([drafts[i].job for i in trained]):
-            results[trained[index]] = result
+        pending = [i for i, d in enumerate(drafts) if d.job is not None]
+        while pending:
+            retries: dict[int, TrainingResult] = {}
+            for index, result in self.executor.run_iter([drafts[i].job for i in pending]):
+                i = pending[index]
+                if self._retry_training(drafts[i], result):
+                    retries[i] = result
+                else:
+                    results[i] = result
+                flush()
+            for i in sorted(retries):
+                drafts[i] = self._retry(drafts[i], retries[i])
+            pending = [i for i in sorted(retries) if drafts[i].job is not None]
             flush()
         return nodes
+
+    def _retry_training(self, draft: _Draft, result: TrainingResult) -> bool:
+        """The training failed on the reward and the policy allows another attempt."""
+        return (not result.ok and self.profile.retry.retry_training
+                and result.failure in TRAINING_RETRIED and draft.request.attempts_left > 1)
+
+    def _retry(self, draft: _Draft, result: TrainingResult) -> _Draft:
+        """The draft designed again after its training failed with ``result``."""
+        failed = draft.request.failed + (
+            Attempt(draft.proposal.reply, draft.proposal.code, f"the training failed: "
+                    f"{result.error}"),)
+        request = dataclasses.replace(draft.request, failed=failed)
+        return self._attempt(request, draft.node, draft.context, draft.start,
+                             draft.usage + draft.proposal.usage)
 
     def _design(self, action: CheckedAction, node_id: int) -> _Draft:
         start = time.perf_counter()
@@ -306,33 +349,49 @@ class SearchCore:
         partners = self.choose_partners(action, node_id, context)
         parents = op.design_parents(self.tree, action.node, partners)
         request = DesignRequest(op.name, parents, self.task, derive_seed(self.seed, node_id, 0),
-                                variant, node_id)
-        proposal = self.designer.propose(request, context)
-        compiled, testing = self._start_compile(proposal)
-        verify, usage = 0.0, Usage()
-        early = testing and self.config.self_verify and self.designer.verify_is_local
-        try:
-            if early:  # while the smoke test runs in its child
-                verify, usage = self.designer.verify(proposal, request, context)
-        finally:
-            components, error, failure = compiled()
-        if error is None and self.config.self_verify and not early:
-            verify, usage = self.designer.verify(proposal, request, context)
-        if error is None:
-            proposal.usage = proposal.usage + usage
-        else:
-            verify = 0.0
-        parent = action.node if op is not ops.INIT else ROOT
+                                variant, node_id, self.profile)
         seeds = self.seeds_for(self.config.seeds_per_candidate)
-        node = Node(node_id, parent, op.name, partners, thought=proposal.thought,
-                    code=proposal.code, self_verify=float(np.clip(verify, -1, 1)),
-                    variant=variant, designer_data=dict(proposal.designer_data),
-                    seed=seeds[0], seeds=seeds)
+        node = Node(node_id, action.node if op is not ops.INIT else ROOT, op.name, partners,
+                    variant=variant, seed=seeds[0], seeds=seeds)
+        return self._attempt(request, node, context, start, Usage())
+
+    def _attempt(self, request: DesignRequest, node: Node, context: SearchTree,
+                 start: float, spent: Usage) -> _Draft:
+        """Designs the node from ``request`` (the attempts so far in it), compiling and
+        smoke-testing the code, and designs again on a rejected code while the policy
+        allows; ``spent`` is the usage of the earlier attempts."""
+        while True:
+            proposal = self.designer.propose(request, context)
+            compiled, testing = self._start_compile(proposal)
+            verify, usage = 0.0, Usage()
+            before = self.profile.self_verify == "before"
+            early = testing and before and self.designer.verify_is_local
+            try:
+                if early:  # while the smoke test runs in its child
+                    verify, usage = self.designer.verify(proposal, request, context)
+            finally:
+                components, error, failure = compiled()
+            used = request.attempt + proposal.attempts
+            if error is None or proposal.error or used >= self.profile.retry.attempts:
+                break
+            spent = spent + proposal.usage + usage
+            request = dataclasses.replace(request, failed=request.failed + proposal.failed + (
+                Attempt(proposal.reply, proposal.code, error),))
+        if error is None and before and not early:
+            verify, usage = self.designer.verify(proposal, request, context)
+        spent = spent + usage  # a rating of code that then failed is spent, and dropped
+        if error is not None:
+            verify = 0.0
+        node = dataclasses.replace(node, thought=proposal.thought, code=proposal.code,
+                                   self_verify=float(np.clip(verify, -1, 1)),
+                                   designer_data={**proposal.designer_data,
+                                                  "attempts": used})
+        seeds = node.seeds
         job = None if error else TrainJob(
             self.task, proposal.code, self.frames_per_candidate, seeds[0],
-            config=self.config.ppo, job_id=node_id, components=components,
+            config=self.config.ppo, job_id=node.id, components=components,
             seeds=tuple(seeds) if len(seeds) > 1 else (), **self._pruning())
-        return _Draft(node, proposal, error, failure, job, context, start)
+        return _Draft(node, proposal, error, failure, job, context, start, request, spent)
 
     def _pruning(self) -> dict[str, tuple]:
         """The pruner's checkpoints, and the thresholds the committed candidates set."""
@@ -373,25 +432,34 @@ class SearchCore:
         return wait, True
 
     def _finish(self, draft: _Draft, result: TrainingResult | None) -> Node:
-        node, usage = draft.node, draft.proposal.usage
+        node, usage = draft.node, draft.usage + draft.proposal.usage
         if result is None or not result.ok:
             node.status = "failed"
             node.error = draft.error or (result.error if result else "no result")
             node.failure = draft.failure or (result.failure if result else "training")
             node.feedback = failure_feedback(node.failure, node.error)
+            if self.profile.self_verify == "after":
+                node.self_verify = -1.0  # RF-Agent's rating of a node that never trained
         else:
+            result = rescore(result, self.config.score, self.task.scale_score)
             node.status = "pruned" if result.pruned is not None else "ok"
             node.score, node.scaled_score = result.score, result.scaled_score
             node.seeds, node.seed_scores = list(result.seeds), result.scores_by_seed()
             node.score_se = result.score_se
+            node.score_kind = self.config.score
             node.frames = result.frames
             node.curves = {k: [list(p) for p in v] for k, v in result.curves.items()}
             node.feedback = build_feedback(result, self.config.feedback)
             if self.executor.simulated:
                 node.feedback = f"{self.executor.simulated}\n{node.feedback}"
-            if self.config.thought_align:
-                node.thought, extra = self.designer.align(node, self.task, draft.context)
+            if self.profile.thought_align:
+                node.thought, extra = self.designer.align(node, self.task, draft.context,
+                                                           draft.request)
                 usage = usage + extra
+            if self.profile.self_verify == "after":  # RF-Agent: after training and align
+                verify, extra = self.designer.verify(draft.proposal, draft.request,
+                                                     draft.context, trained=node)
+                node.self_verify, usage = float(np.clip(verify, -1, 1)), usage + extra
         node.prompt_tokens, node.completion_tokens = usage.prompt_tokens, usage.completion_tokens
         node.cost = usage.cost
         node.wall_time = time.perf_counter() - draft.start

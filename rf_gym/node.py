@@ -44,6 +44,8 @@ class Node:
         seeds: Every seed the candidate was trained on (its search score's seeds).
         seed_scores: The task score of each of ``seeds``; ``score`` is their mean.
         score_se: Standard error of ``score`` over the seeds (NaN with fewer than two).
+        score_kind: How ``score`` was measured (``final`` or ``peak``, see
+            :data:`rf_gym.training.SCORES`).
         designer_data: What the designer stored with the node (e.g. the programmatic
             designer's terms), JSON-serializable.
         curves: Training curves, ``name -> [[frames, value], ...]``.
@@ -75,6 +77,7 @@ class Node:
     seeds: list[int] = dataclasses.field(default_factory=list)
     seed_scores: list[float] = dataclasses.field(default_factory=list)
     score_se: float = math.nan
+    score_kind: str = "final"
 
     @property
     def ok(self) -> bool:
@@ -115,7 +118,8 @@ class Node:
                 "feedback": self.feedback, "error": self.error, "failure": self.failure,
                 "tokens": self.tokens, "cost": self.cost, "frames": self.frames,
                 "seeds": list(self.seeds), "seed_scores": list(self.seed_scores),
-                "score_se": None if math.isnan(self.score_se) else self.score_se}
+                "score_se": None if math.isnan(self.score_se) else self.score_se,
+                "score_kind": self.score_kind}
 
     def summary(self) -> str:
         score = "failed" if not self.ok else f"{self.scaled_score:.3f}"

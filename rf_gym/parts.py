@@ -38,7 +38,7 @@ def make_designer(config: SearchConfig) -> Designer:
         llm = config.llm
         cache = None if config.run_dir is None else config.run_dir / LLM_CACHE_DIR
         return LLMDesigner(base_url=llm.base_url, model=llm.model, temperature=llm.temperature,
-                           max_retries=llm.max_retries, request_timeout=llm.request_timeout,
+                           request_timeout=llm.request_timeout,
                            max_tokens=llm.max_tokens, cache_dir=cache)
     raise ConfigError(f"invalid option designer={config.designer!r}: must be one of "
                       f"{', '.join(DESIGNERS)}, or a Designer instance")

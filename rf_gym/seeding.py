@@ -12,10 +12,15 @@ def derive_seed(run_seed: int, node_id: int, stream: int) -> int:
 
 
 TRAINING_STREAM = 3
-"""The stream of the training seeds (the others: 0 design, 1 partner choice, 4 align)."""
+"""The stream of the training seeds (the others: 0 design, 1 partner choice, 4 align, 5 retry)."""
 ALIGN_STREAM = 4
 """The stream of an LLM's thought-align sampling seed, per node (the training seed is
 shared by every candidate, so it cannot tell two nodes' requests apart)."""
+
+
+RETRY_STREAM = 5
+"""The stream of a retried design's seed, per attempt: attempt ``a`` > 0 of a candidate
+draws its own sample (a blind retry sends the same prompt again)."""
 
 
 def training_seeds(run_seed: int, n: int) -> list[int]:

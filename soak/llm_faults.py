@@ -86,13 +86,12 @@ def run(budget: int, seed: int, rate: float, folder: Path) -> dict:
                     eval_episodes=2)
     cfg = RunConfig(task="cartpole-balance", designer="llm", budget=budget,
                     frames_per_candidate=512, ppo=ppo, cache=False, run_dir=folder,
-                    seed=seed, reeval_seeds=0, report=False, slots=4)
+                    seed=seed, reeval_seeds=0, report=False, slots=4, profile="controlled")
     start = time.perf_counter()
     with FakeLLMServer(schedule) as server:
         # 6 requests per call: a 429 storm (up to 4 in a row) must not exhaust them
         designer = LLMDesigner(base_url=server.base_url, model="fake-model", api_key="x",
-                               request_timeout=TIMEOUT_S, http_attempts=6, backoff_base=0.01,
-                               max_retries=2)
+                               request_timeout=TIMEOUT_S, http_attempts=6, backoff_base=0.01)
         summary = run_search(cfg, designer=designer, executor=InlineExecutor(), progress=False)
         requests = server.request_count
     ledger = dict(designer.ledger)

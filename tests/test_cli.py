@@ -99,7 +99,11 @@ def test_console_script_help():
         assert sub in result.stdout
 
 
-def test_run_with_the_llm_designer_against_a_loopback_server(tmp_path, monkeypatch, capsys):
+@pytest.mark.parametrize(("profile", "calls"), [("paper", 1), ("controlled", 3)])
+def test_run_with_the_llm_designer_against_a_loopback_server(tmp_path, monkeypatch, capsys,
+                                                             profile, calls):
+    """Greedy as Eureka ran it makes one call per node; the controlled profile adds
+    self-verify and thought-align."""
     import fake_llm_server as fake
 
     monkeypatch.delenv("OPENAI_API_KEY", raising=False)
@@ -108,10 +112,12 @@ def test_run_with_the_llm_designer_against_a_loopback_server(tmp_path, monkeypat
         argv = ["run", "--task", "cartpole-swingup", "--agent", "greedy", "--budget", "2",
                 "--frames-per-candidate", "1024", "--workers", "1", "--designer", "llm",
                 "--llm.base-url", server.base_url, "--llm.model", "fake-model", "--run-dir",
-                str(out), "--no-progress"]
+                str(out), "--no-progress", "--profile", profile]
         assert main(argv) == 0
-        assert server.request_count == 3 * 2  # propose, self-verify, thought-align per node
+        assert server.request_count == calls * 2
     tree = SearchTree.load(out)
+    expected = "eureka" if profile == "paper" else "controlled"
+    assert tree.settings["profile"]["name"] == expected
     assert all(n.ok and n.prompt_tokens > 0 for n in tree.candidates)
     assert (out / "llm_cache" / "chat_cache.jsonl").is_file()
     assert "best: node" in capsys.readouterr().out

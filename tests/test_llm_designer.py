@@ -11,6 +11,7 @@ import pytest
 from envs.spec import StateVariable, TaskSpec
 from rf_gym import MUTATION_VARIANTS, OPERATOR_NAMES
 from rf_gym.designers import (
+    Attempt,
     ChatBackend,
     ChatReply,
     DesignRequest,
@@ -21,7 +22,9 @@ from rf_gym.designers import (
     Usage,
     backends,
     llm,
+    prompting,
 )
+from rf_gym.profiles import PROFILES
 from rf_gym.reward import compile_reward
 from rf_gym.seeding import ALIGN_STREAM, derive_seed
 from rf_gym.tree import Node, SearchTree
@@ -72,8 +75,7 @@ def server():
 
 
 def make_designer(server: fake.FakeLLMServer, **kwargs) -> LLMDesigner:
-    options = dict(model="fake-model", prices=PRICES, backoff_base=0.001, request_timeout=5.0,
-                   max_retries=2)
+    options = dict(model="fake-model", prices=PRICES, backoff_base=0.001, request_timeout=5.0)
     options.update(kwargs)
     return LLMDesigner(base_url=server.base_url, **options)
 
@@ -87,7 +89,10 @@ def tree() -> SearchTree:
     t.add(Node(2, 1, "mutation", thought="Upright times centred, minus effort.",
                code=fake.GOOD_CODE.replace("0.01", "0.02"), score=55.0, scaled_score=0.55,
                seed=12,
-               feedback="upright: mean 0.52\neffort: flat at 0.02 (barely moves)"))
+               feedback="upright: mean 0.52\neffort: flat at 0.02 (barely moves)\n\n"
+                        "Analysis tips:\n'effort' is flat: rescale or drop it.",
+               curves={"component/upright": [[1024, 0.31], [2048, 0.52]],
+                       "component/effort": [[1024, 0.02], [2048, 0.02]]}))
     t.add(Node(3, 0, "init", thought="Reward cart velocity.", code="def compute_reward(",
                status="failed", error="line 1: def compute_reward(  -> SyntaxError",
                feedback="line 1: def compute_reward(  -> SyntaxError"))
@@ -95,7 +100,7 @@ def tree() -> SearchTree:
 
 
 def request(tree: SearchTree, operator: str = "init", variant: str | None = None,
-            seed: int = 7) -> DesignRequest:
+            seed: int = 7, profile=PROFILES["controlled"]) -> DesignRequest:
     parents = {
         "init": [0],
         "mutation": [2],
@@ -104,7 +109,7 @@ def request(tree: SearchTree, operator: str = "init", variant: str | None = None
         "different_thought": [2, 3],
     }[operator]
     return DesignRequest(operator, [tree[i] for i in parents], TASK, seed=seed,
-                         variant=variant, node_id=len(tree))
+                         variant=variant, node_id=len(tree), profile=profile)
 
 
 # ------------------------------------------------------------------ propose
@@ -141,15 +146,17 @@ def test_no_code_reply_is_retried_with_the_error(server, tree):
 
 
 def test_broken_code_fails_after_bounded_retries(server, tree):
-    server.push(fake.Reply(fake.SYNTAX_ERROR_REPLY), fake.Reply(fake.FORBIDDEN_REPLY),
-                fake.Reply(fake.SYNTAX_ERROR_REPLY))
-    proposal = make_designer(server, max_retries=2).propose(request(tree), tree)
-    assert server.request_count == 3
-    assert proposal.error is not None and "after 3 replies" in proposal.error
+    """The controlled profile: 4 attempts, each error answered in the conversation."""
+    server.push(fake.Reply(fake.FORBIDDEN_REPLY), fake.Reply(fake.SYNTAX_ERROR_REPLY),
+                fake.Reply(fake.FORBIDDEN_REPLY), fake.Reply(fake.SYNTAX_ERROR_REPLY))
+    proposal = make_designer(server).propose(request(tree), tree)
+    assert server.request_count == 4
+    assert proposal.error is not None and "after 4 attempts" in proposal.error
     assert "never closed" in proposal.error
-    assert "never closed" in server.last_user_message(1)
-    assert "'os'" in server.last_user_message(2)
-    assert proposal.usage.calls == 3 and proposal.code
+    assert "'os'" in server.last_user_message(1)
+    assert "never closed" in server.last_user_message(2)
+    assert proposal.usage.calls == 4 and proposal.code and proposal.attempts == 4
+    assert [a.error for a in proposal.failed][0].startswith("line")
 
 
 @pytest.mark.parametrize("failure", [fake.Status(429, {"Retry-After": "0"}), fake.Status(500),
@@ -328,35 +335,59 @@ def test_thought_section_and_plain_prose():
 
 
 # ------------------------------------------------------------------ golden prompts
-def rendered_prompts(tree: SearchTree) -> dict[str, str]:
-    out = {"system": llm.fill("system"), "code_error": llm.fill("code_error", error="line 3: "
-                                                                "x = (  -> SyntaxError")}
+PROMPT_SETS = {"controlled": "controlled", "rf-agent": "rf-agent", "eureka": "eureka",
+               "revolve": "revolve"}
+"""Each prompt set, by the profile that uses it."""
+
+
+def as_text(messages: list[dict]) -> str:
+    return "\n".join(f"=== {m['role']}\n{m['content']}" for m in messages)
+
+
+def rendered_prompts(tree: SearchTree, profile_name: str = "controlled") -> dict[str, str]:
+    """Every message list a profile's designer sends: each operator (each mutation variant),
+    the second attempt after a rejected reply, self-verify (before and after training) and
+    thought-align."""
+    prof = PROFILES[profile_name]
+    out = {}
     for op in OPERATOR_NAMES:
-        variant = "mechanism" if op == "mutation" else None
-        out[op] = llm.render_prompt(request(tree, op, variant), tree)
-    out["mutation_parameters"] = llm.render_prompt(request(tree, "mutation", "parameters"), tree)
+        for variant in (MUTATION_VARIANTS if op == "mutation" else (None,)):
+            name = f"{op}_{variant}" if variant else op
+            out[name] = as_text(prompting.render_messages(request(tree, op, variant,
+                                                                  profile=prof), tree))
+    req = request(tree, "mutation", "mechanism", profile=prof)
+    failed = [Attempt(fake.SYNTAX_ERROR_REPLY, "def compute_reward(", "line 3: x = (  -> "
+                      "SyntaxError")]
+    first = prompting.render_messages(req, tree)
+    out["retry"] = as_text(prompting.attempt_messages(req, first, failed))
     proposal = Proposal(fake.GOOD_THOUGHT, fake.GOOD_CODE)
-    out["self_verify"] = llm.render_verify(proposal, request(tree, "crossover"))
-    out["thought_align"] = llm.render_align(tree[2], TASK)
+    out["self_verify"] = as_text(prompting.verify_messages(proposal, request(
+        tree, "crossover", profile=prof)))
+    out["self_verify_after"] = as_text(prompting.verify_messages(proposal, request(
+        tree, "crossover", profile=prof), trained=tree[2]))
+    out["thought_align"] = as_text(prompting.align_messages(tree[2], TASK, prof.prompts))
     return out
 
 
-def test_prompts_match_golden_files(tree):
+@pytest.mark.parametrize("profile_name", PROMPT_SETS)
+def test_prompts_match_golden_files(tree, profile_name):
+    """Golden prompts per profile: a change of any profile's prompts fails here."""
     update = os.environ.get("RF_GYM_UPDATE_GOLDEN") == "1"
-    for name, text in rendered_prompts(tree).items():
-        path = GOLDEN / f"{name}.txt"
+    for name, text in rendered_prompts(tree, profile_name).items():
+        path = GOLDEN / PROMPT_SETS[profile_name] / f"{name}.txt"
         if update:
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(text, encoding="utf-8")
         assert path.is_file(), f"missing {path}; run with RF_GYM_UPDATE_GOLDEN=1 to write it"
-        assert text == path.read_text(encoding="utf-8"), f"{name} prompt changed; rerun " \
-            "with RF_GYM_UPDATE_GOLDEN=1 if intended"
+        assert text == path.read_text(encoding="utf-8"), f"{profile_name} {name} prompt " \
+            "changed; rerun with RF_GYM_UPDATE_GOLDEN=1 if intended"
 
 
 def test_prompts_carry_what_each_operator_needs(tree):
     prompts = rendered_prompts(tree)
     assert "Candidate" not in prompts["init"] and "toy-cartpole" in prompts["init"]
-    assert "barely moves" in prompts["mutation"] and "mechanism" in prompts["mutation"]
+    assert "barely moves" in prompts["mutation_mechanism"]
+    assert "mechanism" in prompts["mutation_mechanism"]
     assert "temperatures" in prompts["mutation_parameters"]
     assert "#2" in prompts["crossover"] and "#1" in prompts["crossover"]
     assert "#1 0.400 -> #2 0.550" in prompts["path_reasoning"]

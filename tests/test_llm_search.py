@@ -52,11 +52,11 @@ def test_llm_without_usable_code_becomes_a_failed_node(tmp_path, fake_executor, 
     monkeypatch.delenv("OPENAI_API_KEY", raising=False)
     with fake.FakeLLMServer() as server:
         server.push(*[fake.Reply(fake.NO_CODE_REPLY)] * 4)
-        designer = LLMDesigner(base_url=server.base_url, model="fake-model", max_retries=3,
+        designer = LLMDesigner(base_url=server.base_url, model="fake-model",
                                backoff_base=0.001, request_timeout=5.0)
         env = gym.make(rf_gym.ENV_ID, task="cartpole-swingup", designer=designer, budget=2,
                        executor=fake_executor)
         obs, info = env.reset(seed=0)
         obs, reward, *_, info = env.step(agents.make("random").act(obs, info))
     assert info["node"]["status"] == "failed" and reward == 0.0
-    assert "no usable reward code after 4 replies" in info["node"]["error"]
+    assert "no usable reward code after 4 attempts" in info["node"]["error"]

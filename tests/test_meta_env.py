@@ -168,7 +168,9 @@ def test_failed_code_becomes_a_failed_node(fake_executor):
 @pytest.mark.parametrize("local", [True, False])
 def test_self_verify_counts_only_for_code_that_passes_its_smoke_test(fake_executor, local):
     """A local self-verify runs while the smoke test does (so also for code that then fails
-    it), a model's only after the test passes; a failed node never keeps a rating."""
+    it), a model's only after the test passes; a failed node never keeps a rating, and the
+    tokens of every attempt count. The controlled profile designs a rejected code again, up
+    to 4 attempts."""
     from rf_gym.designers import Usage
 
     class Rating(ProgrammaticDesigner):  # a spy: counts verify calls, rates everything 0.5
@@ -192,8 +194,10 @@ def test_self_verify_counts_only_for_code_that_passes_its_smoke_test(fake_execut
     *_, info = env.step(act(0, 0, 4))
     good, bad = env.unwrapped.tree.nodes[1:]
     assert (good.status, good.self_verify, good.prompt_tokens) == ("ok", 0.5, 7)
-    assert (bad.status, bad.self_verify, bad.prompt_tokens) == ("failed", 0.0, 0)
-    assert "ZeroDivisionError" in bad.error and Rating.calls == (2 if local else 1)
+    assert (bad.status, bad.self_verify, bad.prompt_tokens) == ("failed", 0.0,
+                                                                  28 if local else 0)
+    assert bad.designer_data["attempts"] == 4
+    assert "ZeroDivisionError" in bad.error and Rating.calls == (5 if local else 1)
 
 
 def test_parallel_slots_share_one_step(fake_executor):

@@ -16,6 +16,7 @@ from rf_gym.designers.backends import (
     ResponseCache,
 )
 from rf_gym.designers.base import (
+    Attempt,
     Designer,
     DesignRequest,
     Proposal,
@@ -26,6 +27,7 @@ from rf_gym.designers.programmatic import ProgrammaticDesigner
 
 __all__ = [
     "DEFAULT_PRICES",
+    "Attempt",
     "ChatBackend",
     "ChatReply",
     "DesignRequest",

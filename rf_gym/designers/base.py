@@ -8,13 +8,14 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 from rf_gym.operators import MUTATION_VARIANTS, OPERATOR_NAMES
+from rf_gym.profiles import PROFILES, Profile
 
 if TYPE_CHECKING:
     from envs import TaskSpec
     from rf_gym.tree import Node, SearchTree
 
-__all__ = ["MUTATION_VARIANTS", "OPERATOR_NAMES", "DesignRequest", "Designer", "Proposal",
-           "Usage"]
+__all__ = ["MUTATION_VARIANTS", "OPERATOR_NAMES", "Attempt", "DesignRequest", "Designer",
+           "Proposal", "Usage"]
 
 
 @dataclasses.dataclass
@@ -48,6 +49,9 @@ class Proposal:
             the programmatic designer's term list, so later operators can work on it.
         error: Set when the designer gave up (no usable code after its retries); the node
             then fails with this as its feedback.
+        reply: The model's whole reply the code came from ("" for designers without one).
+        attempts: Attempts this proposal took (replies asked for), its own retries included.
+        failed: The attempts that failed on the way to it, in order.
     """
 
     thought: str
@@ -55,6 +59,19 @@ class Proposal:
     usage: Usage = dataclasses.field(default_factory=Usage)
     designer_data: dict[str, Any] = dataclasses.field(default_factory=dict)
     error: str | None = None
+    reply: str = ""
+    attempts: int = 1
+    failed: tuple[Attempt, ...] = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class Attempt:
+    """A failed attempt at a candidate: the reply (or, without one, the code) and why it
+    failed (a rejected reply, a failed smoke test or a failed training)."""
+
+    reply: str
+    code: str
+    error: str
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,6 +87,9 @@ class DesignRequest:
         seed: Seed for this proposal, derived from the run seed and the new node's id.
         variant: For mutation, one of :data:`MUTATION_VARIANTS`.
         node_id: Id the new node will get.
+        profile: The search's profile: its retry policy and its prompt set.
+        failed: The candidate's attempts that failed so far (the next is attempt
+            ``len(failed)``, counted from 0).
     """
 
     operator: str
@@ -78,6 +98,18 @@ class DesignRequest:
     seed: int
     variant: str | None = None
     node_id: int = -1
+    profile: Profile = PROFILES["controlled"]
+    failed: tuple[Attempt, ...] = ()
+
+    @property
+    def attempt(self) -> int:
+        """The number of the attempt asked for (0: the first)."""
+        return len(self.failed)
+
+    @property
+    def attempts_left(self) -> int:
+        """Attempts the retry policy still allows, this one included."""
+        return max(0, self.profile.retry.attempts - self.attempt)
 
 
 class Designer(abc.ABC):
@@ -95,13 +127,16 @@ class Designer(abc.ABC):
     def propose(self, request: DesignRequest, tree: SearchTree) -> Proposal:
         """Returns a new design thought and reward code for ``request``."""
 
-    def verify(self, proposal: Proposal, request: DesignRequest,
-               tree: SearchTree) -> tuple[float, Usage]:
-        """Self-verify: rates the candidate in ``[-1, 1]`` before training (0 by default)."""
+    def verify(self, proposal: Proposal, request: DesignRequest, tree: SearchTree,
+               trained: Node | None = None) -> tuple[float, Usage]:
+        """Self-verify: rates the candidate in ``[-1, 1]`` (0 by default): before training
+        (``trained`` is None), or after it from the trained node (the profile says when)."""
         return 0.0, Usage()
 
-    def align(self, node: Node, task: TaskSpec, tree: SearchTree) -> tuple[str, Usage]:
-        """Thought-align: rewrites the node's thought to match its code (unchanged by default)."""
+    def align(self, node: Node, task: TaskSpec, tree: SearchTree,
+              request: DesignRequest | None = None) -> tuple[str, Usage]:
+        """Thought-align: rewrites the node's thought to match its code (unchanged by
+        default); ``request`` is the one the node was designed for (its profile)."""
         return node.thought, Usage()
 
     def __repr__(self) -> str:

@@ -1,8 +1,8 @@
 """Reading a model's reply: its reward code, its design thought, its self-verify rating.
 
 Models wrap code in fences (tagged or not, sometimes cut off by the token limit), put the
-thought before or after it, under "Thought:" or in plain prose, and rate with "Rating: x" or
-a bare number; these functions accept all of that.
+thought before or after it, under "Thought:", in curly braces or in plain prose, and rate
+with "Rating: x", "[x]" or a bare number; these functions accept all of that.
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ CODE_HEADER = re.compile(r"^[\s#*_]*(reward\s+)?(code|function|implementation)[\
                          re.I | re.M)
 RATING = re.compile(r"rating[\s*_]*[:=]?[\s*_]*([-+]?(?:\d+(?:\.\d*)?|\.\d+))", re.I)
 NUMBER = re.compile(r"[-+]?(?:\d+(?:\.\d*)?|\.\d+)")
+BRACKETED = re.compile(r"\[\s*([-+]?(?:\d+(?:\.\d*)?|\.\d+))\s*\]")
+BRACED = re.compile(r"\{([^{}]+)\}")
 
 
 def _split_fences(text: str) -> tuple[list[tuple[str, str]], list[str]]:
@@ -76,6 +78,10 @@ def extract_thought(text: str) -> str:
         mark = THOUGHT_MARK.search(part)
         if mark:
             return _cut_code_header(part[mark.end():])
+    for part in prose:  # an idea in curly braces, as RF-Agent's prompts ask for
+        braced = BRACED.search(part)
+        if braced:
+            return braced.group(1).strip()
     return "\n\n".join(p.strip() for p in prose if p.strip())
 
 
@@ -85,9 +91,9 @@ def _cut_code_header(text: str) -> str:
 
 
 def parse_rating(text: str) -> float:
-    """A self-verify rating in ``[-1, 1]``: the last "Rating: x", else the last number of the
-    last line; 0.0 if there is none."""
-    found = RATING.findall(text)
+    """A self-verify rating in ``[-1, 1]``: the last "Rating: x", else the last "[x]", else
+    the last number of the last line; 0.0 if there is none."""
+    found = RATING.findall(text) or BRACKETED.findall(text)
     if not found:
         lines = [ln for ln in text.strip().splitlines() if ln.strip()]
         found = NUMBER.findall(lines[-1]) if lines else []

@@ -83,7 +83,7 @@ class CompareConfig(LabConfig):
         return RunConfig(**shared, agent=arm.agent, seed=seed, reeval_seeds=self.reeval_seeds)
 
 
-class _KeepOpen(ExecutorWrapper):
+class KeepOpen(ExecutorWrapper):
     """Shares one executor (and its cache) across the runs of a comparison: closing it
     leaves the inner one open."""
 
@@ -101,9 +101,9 @@ def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: boo
             raise ConfigError("invalid option references=True with executor='surrogate': the "
                               "references are real trainings of the native and sparse "
                               "rewards; pass --no-references")
-    executor = parts.pop("executor", None) or make_executor(cfg.search_config(),
-                                                           default_workers(cfg.slots))
-    shared = _KeepOpen(executor)
+    executor = parts.pop("executor", None) or make_executor(  # the profile plays no part
+        cfg.search_config(arms[0].agent), default_workers(cfg.slots))
+    shared = KeepOpen(executor)
     runs: list[dict[str, Any]] = []
     refs: dict[str, References] = {}
     try:
@@ -176,7 +176,8 @@ def task_row(task: str, label: str, runs: list[dict], refs: References | None) -
     """One row of the per-task table."""
     scores = [run_score(r) for r in runs]
     search_best = [r["best"]["score"] if r.get("best") else math.nan for r in runs]
-    row = {"task": task, "arm": label, "runs": len(runs),
+    profiles = sorted({r.get("profile", "controlled") for r in runs})
+    row = {"task": task, "arm": label, "profile": ", ".join(profiles), "runs": len(runs),
            "re-evaluated score": _mean_std(scores), "search's own best": _mean_std(search_best),
            "failed candidates": sum(r["failed"] for r in runs),
            "tokens": sum(r["tokens"] for r in runs), "cost": round(sum(r["cost"] for r in runs),

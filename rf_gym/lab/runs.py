@@ -25,12 +25,19 @@ from rf_gym.lab.reeval import DEFAULT_SEEDS, ReEvaluation, eval_seeds, record, r
 from rf_gym.lab.report import write_report
 from rf_gym.parallel_env import RewardDesignParallelEnv
 from rf_gym.parts import default_workers, make_executor
+from rf_gym.profiles import PAPER, PROFILES
 from rf_gym.tree import Node, SearchTree
 
 
 @dataclasses.dataclass(frozen=True)
 class LabConfig(SearchConfig):
     """A search run by the lab: the search options, plus how many expansions act at once."""
+
+    profile: str = PAPER
+    """Retries, LLM features and prompts: `paper` (each searcher as its paper ran it:
+    mcts as RF-Agent, greedy as Eureka, evolutionary as REvolve; searchers without a paper
+    run `controlled`), `controlled` (the same for every searcher, to isolate the search
+    rule), or one profile by name for all (see `rf-gym profiles`)."""
 
     slots: int = 8
     """Expansion slots acting at once (MCTS sends its 8-child expansion together)."""
@@ -55,10 +62,22 @@ class LabConfig(SearchConfig):
         """Arguments this config gives the agent ``agent`` (the learned agent's file)."""
         return {"path": self.agent_file} if agent == "learned" and self.agent_file else {}
 
-    def search_config(self) -> SearchConfig:
-        """The :class:`SearchConfig` part (what the meta-environment takes)."""
+    @classmethod
+    def profile_choices(cls) -> tuple[str, ...]:
+        return (PAPER, *PROFILES)
+
+    def search_config(self, agent: str | None = None) -> SearchConfig:
+        """The :class:`SearchConfig` part (what the meta-environment takes), its profile
+        resolved for ``agent`` (``paper``: the agent's own)."""
         fields = {f.name for f in dataclasses.fields(SearchConfig)}
-        return SearchConfig(**{k: v for k, v in self._shallow().items() if k in fields})
+        values = {k: v for k, v in self._shallow().items() if k in fields}
+        agent = agent or getattr(self, "agent", None)
+        if self.profile == PAPER:
+            if agent is None:
+                raise ConfigError("profile 'paper' needs the searcher to be known: name a "
+                                  f"profile ({', '.join(PROFILES)}) or an agent")
+            values["profile"] = agents.resolve_profile(agent, PAPER)
+        return SearchConfig(**values)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,6 +127,9 @@ def load_config(run_dir: str | Path) -> RunConfig:
     record = json.loads(path.read_text())
     record["run_dir"] = str(run_dir)
     record["operators"] = tuple(record.get("operators", ()))
+    record.setdefault("profile", "controlled")  # written before profiles: their rules
+    if "llm" in record:
+        record["llm"] = {k: v for k, v in record["llm"].items() if k != "max_retries"}
     return RunConfig.from_dict(record)
 
 
@@ -181,6 +203,8 @@ def write_outputs(cfg: RunConfig, tree: SearchTree, wall_time: float,
         "frames": sum(n.frames * max(len(n.seeds), 1) for n in tree.candidates),
         "seeds_per_candidate": tree.settings.get("seeds_per_candidate", 1),
         "intensify": tree.settings.get("intensify", False),
+        "profile": tree.settings.get("profile", {}).get("name", "controlled"),
+        "score_kind": tree.settings.get("score", "final"),
         "best": None if best is None else {
             "id": best.id, "score": best.score, "scaled_score": best.scaled_score,
             "seed_scores": best.seed_scores,

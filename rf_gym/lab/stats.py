@@ -18,7 +18,7 @@ import numpy as np
 
 REPS = 2000
 """Bootstrap resamples."""
-PER_TASK_COLUMNS = ["task", "arm", "runs", "re-evaluated score", "search's own best",
+PER_TASK_COLUMNS = ["task", "arm", "profile", "runs", "re-evaluated score", "search's own best",
                     "random-normalized", "human-normalized", "failed candidates", "tokens",
                     "cost"]
 """The columns of a comparison's per-task table."""

@@ -15,11 +15,12 @@ from rf_gym.training.feedback import (
 )
 from rf_gym.training.limits import DEFAULT_LIMITS, TrainingLimits
 from rf_gym.training.ppo import PPOConfig
-from rf_gym.training.result import TrainingResult, combine_seeds, standard_error
+from rf_gym.training.result import SCORES, TrainingResult, combine_seeds, rescore, standard_error
 from rf_gym.training.trainer import train
 
 __all__ = [
     "FAILURE_KINDS",
+    "SCORES",
     "BatchedTaskEnv",
     "DEFAULT_LIMITS",
     "FeedbackOptions",
@@ -30,6 +31,7 @@ __all__ = [
     "combine_seeds",
     "failure_feedback",
     "random_policy_scores",
+    "rescore",
     "standard_error",
     "evaluate",
     "train",

@@ -180,8 +180,18 @@ def failure_feedback(kind: str, error: str) -> str:
     return f"{FAILURE_KINDS[kind]}\nError: {error}"
 
 
+TIPS_HEADER = "Analysis tips:"
+"""The line that opens the feedback's analysis tips."""
+
+
+def without_tips(feedback: str) -> str:
+    """A feedback text without its analysis tips (its statistics and score only)."""
+    head, _, _ = feedback.partition("\n" + TIPS_HEADER)
+    return head.rstrip()
+
+
 def _tips(result, components: dict[str, list[float]]) -> list[str]:
-    tips = ["", "Analysis tips:"]
+    tips = ["", TIPS_HEADER]
     if result.scaled_score < NEAR_ZERO_SCORE:
         tips.append("The task score is near zero: the policy did not learn the task. "
                     "Rethink the whole reward function rather than tuning it.")
@@ -239,7 +249,7 @@ def read_feedback_text(text: str) -> FeedbackReport:
             flat.add(m["name"])
         elif m := _DOMINANT_TIP.match(line):
             dominant[m["name"]] = int(m["share"]) / 100
-    return FeedbackReport(components, "Analysis tips:" in text, frozenset(flat), dominant)
+    return FeedbackReport(components, TIPS_HEADER in text, frozenset(flat), dominant)
 
 
 def _component(rest: str) -> ComponentReport:

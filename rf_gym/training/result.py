@@ -16,6 +16,11 @@ import numpy as np
 from rf_gym.training.feedback import FAILURE_KINDS, build_feedback
 
 Curve = list[tuple[int, float]]
+SCORES = ("final", "peak")
+"""Score definitions of a training: ``final`` (the deterministic evaluation of the policy
+at the end) or ``peak`` (the highest point of the training's ``score`` curve, the mean task
+score of the episodes finished in a batch, as the official codes take the maximum of their
+training curve; the final evaluation where no episode finished)."""
 
 
 @dataclasses.dataclass
@@ -182,3 +187,25 @@ def _mean_checkpoints(results: Sequence[TrainingResult]) -> list[tuple[int, floa
         return []
     return [(rows[0][0], float(np.mean([r[1] for r in rows])),
              float(np.mean([r[2] for r in rows]))) for rows in zip(*points, strict=True)]
+
+
+def peak_score(result: TrainingResult) -> float:
+    """The highest point of one seed's training ``score`` curve (its final score if the
+    curve is empty)."""
+    points = [value for _, value in result.curves.get("score", [])]
+    return float(max(points)) if points else result.score
+
+
+def rescore(result: TrainingResult, kind: str, scale: Callable[[float], float]
+            ) -> TrainingResult:
+    """``result`` scored by definition ``kind`` (:data:`SCORES`), seed by seed and then
+    combined as a k-seed job is; a failed result is returned as it is."""
+    if kind not in SCORES:
+        raise ValueError(f"unknown score {kind!r}; expected one of {', '.join(SCORES)}")
+    if kind == "final" or not result.ok:
+        return result
+    if result.seed_results:
+        return combine_seeds([rescore(r, kind, scale) for r in result.seed_results], scale,
+                             result.wall_time, result.train_time)
+    score = peak_score(result)
+    return dataclasses.replace(result, score=score, scaled_score=scale(score))

@@ -33,6 +33,7 @@ from rf_gym.designers.programmatic.prose import describe_terms
 from rf_gym.designers.programmatic.self_verify import surrogate_score
 from rf_gym.designers.programmatic.terms import Term, check_terms, load_terms
 from rf_gym.operators import MUTATION_VARIANTS
+from rf_gym.seeding import RETRY_STREAM, derive_seed
 
 if TYPE_CHECKING:
     from envs import TaskSpec
@@ -98,7 +99,7 @@ class ProgrammaticDesigner(Designer):
                 f"unknown operator {request.operator!r}; expected one of "
                 f"{', '.join(self._handlers)}"
             )
-        rng = np.random.default_rng((request.seed + self.seed_offset) % 2**63)
+        rng = np.random.default_rng(self._seed(request))
         terms, opening, notes = handler(request, tree, rng)
         terms = self._finish(terms, request.task, rng)
         stored = [term.to_dict() for term in terms]
@@ -109,13 +110,16 @@ class ProgrammaticDesigner(Designer):
         )
 
     def verify(
-        self, proposal: Proposal, request: DesignRequest, tree: SearchTree
+        self, proposal: Proposal, request: DesignRequest, tree: SearchTree,
+        trained: Node | None = None,
     ) -> tuple[float, Usage]:
-        """Surrogate self-verify in ``[-1, 1]`` from the tree's trained nodes (0 with none)."""
+        """Surrogate self-verify in ``[-1, 1]`` from the tree's trained nodes (0 with none):
+        a forecast from the code, before or after its own training alike."""
         terms = load_terms(proposal.designer_data.get("terms"), request.task)
         return surrogate_score(terms, tree, request.task), Usage()
 
-    def align(self, node: Node, task: TaskSpec, tree: SearchTree) -> tuple[str, Usage]:
+    def align(self, node: Node, task: TaskSpec, tree: SearchTree,
+              request: DesignRequest | None = None) -> tuple[str, Usage]:
         """Rewrites the thought from the node's terms, so it says what the code does."""
         terms = node_terms(node, task)
         return (describe_terms(terms) if terms else node.thought), Usage()
@@ -126,6 +130,12 @@ class ProgrammaticDesigner(Designer):
             f"max_terms={self.max_terms}, min_init_terms={self.min_init_terms}, "
             f"use_feedback={self.use_feedback})"
         )
+
+    def _seed(self, request: DesignRequest) -> int:
+        """The request's seed; a retry (attempt ``a`` > 0) draws from its own stream, so it
+        designs another candidate."""
+        seed = (request.seed + self.seed_offset) % 2**63
+        return seed if request.attempt == 0 else derive_seed(seed, request.attempt, RETRY_STREAM)
 
     # ------------------------------------------------------------------- handlers
     def _fresh(self, task: TaskSpec, rng: np.random.Generator) -> list[Term]:
@@ -148,7 +158,9 @@ class ProgrammaticDesigner(Designer):
                 f"{', '.join(MUTATION_VARIANTS)}"
             )
         if variant == "open":
-            coin = np.random.default_rng([request.seed + self.seed_offset, 1]).random()
+            if request.profile.prompts == "revolve":
+                return "component"  # REvolve's mutation changes one single component
+            coin = np.random.default_rng([self._seed(request), 1]).random()
             return "mechanism" if coin < 0.5 else "parameters"
         return variant
 
@@ -161,6 +173,10 @@ class ProgrammaticDesigner(Designer):
         if variant == "parameters":
             new, notes = mut.mutate_parameters(terms, parent, rng, self.use_feedback)
             return new, f"Tuned the parameters of node {parent.id}", notes
+        if variant == "component":
+            new, notes = mut.mutate_component(terms, parent, request.task, rng,
+                                              self.use_feedback)
+            return new, f"Changed one component of node {parent.id}", notes
         new, notes = mut.mutate_mechanism(
             terms, parent, request.task, rng, self.max_terms, self.use_feedback
         )

@@ -122,7 +122,7 @@ def near_zero_score(node: Node) -> bool:
     return bool(node.ok and math.isfinite(node.score) and node.scaled_score < NEAR_ZERO_SCORE)
 
 
-def _rescale_flat(term: Term, level: float) -> str:
+def rescale_flat(term: Term, level: float) -> str:
     """Changes a flat term's temperature, margin or scale (or weight); returns what."""
     kind = term.kind
     if kind in ("near", "band"):
@@ -167,7 +167,7 @@ def apply_feedback(
             )
         if sig.flat:
             notes.append(
-                f"'{sig.name}' stayed flat during training, so I {_rescale_flat(term, sig.level)}"
+                f"'{sig.name}' stayed flat during training, so I {rescale_flat(term, sig.level)}"
             )
         touched.add(len(out))
         out.append(term)

@@ -21,6 +21,7 @@ from rf_gym.designers.programmatic.feedback_reading import (
     apply_feedback,
     near_zero_score,
     read_feedback,
+    rescale_flat,
 )
 from rf_gym.designers.programmatic.profiles import VarProfile, profile_task
 from rf_gym.designers.programmatic.prose import component_names, describe_term
@@ -134,11 +135,12 @@ class _Ctx:
         return [i for i, t in enumerate(self.terms) if t.kind != "action"]
 
 
-def _swap_kind(c: _Ctx) -> str | None:
+def _swap_kind(c: _Ctx, at: int | None = None) -> str | None:
+    """Gives a term (the one at ``at``, else a random one) another kind on its variable."""
     slots = c.var_terms()
-    if not slots:
+    if not slots or (at is not None and at not in slots):
         return None
-    i = int(c.rng.choice(slots))
+    i = int(c.rng.choice(slots)) if at is None else at
     old = c.terms[i]
     p = _profile(c.profiles, c.task, old.var)
     kinds = [
@@ -296,9 +298,10 @@ def mutate_mechanism(
     return c.terms, notes
 
 
-def _replace_term(c: _Ctx) -> str | None:
-    """Last resort: swaps one term for a new one on another (variable, kind) pair."""
-    i = int(c.rng.integers(len(c.terms)))
+def _replace_term(c: _Ctx, at: int | None = None) -> str | None:
+    """Last resort: swaps one term (the one at ``at``, else a random one) for a new one on
+    another (variable, kind) pair."""
+    i = int(c.rng.integers(len(c.terms))) if at is None else at
     old = c.terms[i]
     pool = [
         o
@@ -310,3 +313,36 @@ def _replace_term(c: _Ctx) -> str | None:
     var, kind = sp.pick(pool, c.rng)
     c.terms[i] = sp.build(c.profiles, var, kind, c.rng)
     return f"replaced '{component_names([old])[0]}' by a term that {describe_term(c.terms[i])}"
+
+
+def mutate_component(
+    terms: list[Term],
+    parent: Node,
+    task: TaskSpec,
+    rng: np.random.Generator,
+    use_feedback: bool = True,
+) -> tuple[list[Term], Notes]:
+    """REvolve's mutation: exactly one component changes. The component is one whose curve
+    stayed flat (the feedback's reading) if there is one, else any; it is rescaled (its
+    temperature, margin, scale or weight), rewritten (another form, or another variable) or,
+    when flat and not the only one, dropped."""
+    signals = read_feedback(parent, terms) if use_feedback else {}
+    flat = [i for i in sorted(signals) if signals[i].flat]
+    i = int(rng.choice(flat)) if flat else int(rng.integers(len(terms)))
+    name = component_names(terms)[i]
+    out = [t.copy() for t in terms]
+    choice = rng.random()
+    if i in flat and len(terms) > 1 and choice < 1 / 3:
+        del out[i]
+        return out, [f"'{name}' stayed flat during training, so it was dropped"]
+    if choice < 2 / 3:
+        if i in flat:
+            return out, [f"'{name}' stayed flat during training, so I "
+                         f"{rescale_flat(out[i], signals[i].level)}"]
+        out[i] = perturb_term(out[i], rng)
+        if out[i] == terms[i]:
+            out[i].weight = round_sig(out[i].weight * 1.25)
+        return out, [f"rescaled '{name}' ({_changes(terms[i], out[i])})"]
+    c = _Ctx(out, profile_task(task), task, rng, len(out))
+    note = _swap_kind(c, at=i) or _replace_term(c, at=i)
+    return c.terms, [f"rewrote '{name}': {note}"] if note else []

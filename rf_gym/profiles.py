@@ -1,0 +1,136 @@
+"""Search profiles: everything around a searcher's decision rule that its paper fixed.
+
+A searcher's paper ran its rule with its own retry policy, its own LLM features (thought
+alignment, self-verify) and its own prompts. A *paper* profile reproduces those, so that
+``mcts``, ``greedy`` and ``evolutionary`` run as RF-Agent, Eureka and REvolve ran; the
+``controlled`` profile gives every searcher the same retries, features and prompts, so that
+a comparison isolates the search rule. The meta-environment reads the retry policy and the
+features; the designer reads the prompt style.
+
+>>> PROFILES["eureka"].retry.attempts, PROFILES["eureka"].self_verify
+(1, 'off')
+>>> profile("controlled").prompts
+'controlled'
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+
+SELF_VERIFY_WHEN = ("off", "before", "after")
+"""When self-verify rates a candidate: never, before its training (a forecast from the code)
+or after it (a judgement of the code and its training feedback)."""
+RETRY_FEEDBACK = ("conversation", "fix", "none")
+"""How a failed attempt is fed back (:attr:`RetryPolicy.feedback`)."""
+PAPER = "paper"
+"""The profile name that means "the profile of the searcher's own paper"."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RetryPolicy:
+    """How often a candidate is designed again before it counts as failed."""
+
+    attempts: int
+    """Designer replies a candidate may take, the first included."""
+    feedback: str
+    """What the designer is told of a failed attempt (:data:`RETRY_FEEDBACK`):
+    ``conversation`` (the failed reply and its error are appended to the conversation),
+    ``fix`` (a fresh request showing only the failed code and its error, without the
+    operator's context) or ``none`` (the next reply is asked for blind, from the original
+    prompt)."""
+    restart_after: int | None = None
+    """After this many failed attempts in a row, the next one starts again from the original
+    prompt; None: never."""
+    retry_training: bool = False
+    """A training that fails on the reward (an exception, NaN, the time limit) is a failed
+    attempt too, and the candidate is designed again; False: it costs the candidate."""
+
+    def __post_init__(self) -> None:
+        if self.feedback not in RETRY_FEEDBACK:
+            raise ValueError(f"feedback must be one of {', '.join(RETRY_FEEDBACK)}, "
+                             f"got {self.feedback!r}")
+        if self.attempts < 1:
+            raise ValueError(f"attempts must be >= 1, got {self.attempts}")
+        if self.restart_after is not None and self.restart_after < 1:
+            raise ValueError(f"restart_after must be >= 1 or None, got {self.restart_after}")
+
+    def fresh(self, attempt: int) -> bool:
+        """Attempt ``attempt`` (0-based) starts from the original prompt: the first, every
+        attempt after ``restart_after`` failures in a row, and every blind one."""
+        if attempt == 0 or self.feedback == "none":
+            return True
+        return self.restart_after is not None and attempt % self.restart_after == 0
+
+    def since_fresh(self, attempt: int) -> int:
+        """The attempt that the conversation of attempt ``attempt`` began with."""
+        while not self.fresh(attempt):
+            attempt -= 1
+        return attempt
+
+
+@dataclasses.dataclass(frozen=True)
+class Profile:
+    """Retries, features and prompts of a search."""
+
+    name: str
+    """The profile's name (a key of :data:`PROFILES`)."""
+    source: str
+    """Whose procedure it follows."""
+    retry: RetryPolicy
+    """How failed designs and trainings are retried."""
+    self_verify: str
+    """When the designer rates a candidate (:data:`SELF_VERIFY_WHEN`)."""
+    thought_align: bool
+    """The designer rewrites each trained candidate's thought to match its code."""
+    prompts: str
+    """The LLM designer's prompt set (and the programmatic designer's reading of it)."""
+
+    def __post_init__(self) -> None:
+        if self.self_verify not in SELF_VERIFY_WHEN:
+            raise ValueError(f"self_verify must be one of {', '.join(SELF_VERIFY_WHEN)}, "
+                             f"got {self.self_verify!r}")
+
+    def with_features(self, self_verify: bool | None = None,
+                      thought_align: bool | None = None) -> Profile:
+        """This profile with a feature switched on or off (None: as it is). Self-verify
+        switched on runs when the profile runs it, or before training if it does not."""
+        changes = {}
+        if self_verify is not None:
+            on = self.self_verify if self.self_verify != "off" else "before"
+            changes["self_verify"] = on if self_verify else "off"
+        if thought_align is not None:
+            changes["thought_align"] = thought_align
+        return dataclasses.replace(self, **changes) if changes else self
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+PROFILES: dict[str, Profile] = {
+    "controlled": Profile(
+        "controlled", "rf_gym: the same retries, features and prompts for every searcher",
+        RetryPolicy(attempts=4, feedback="conversation"), "before", True, "controlled"),
+    "rf-agent": Profile(
+        "rf-agent", "RF-Agent (deng-ai-lab/RF-Agent, rfagent_algo.py)",
+        RetryPolicy(attempts=9, feedback="fix", restart_after=3, retry_training=True),
+        "after", True, "rf-agent"),
+    "eureka": Profile(
+        "eureka", "Eureka (eureka-research/Eureka, eureka.py)",
+        RetryPolicy(attempts=1, feedback="none"), "off", False, "eureka"),
+    "revolve": Profile(
+        "revolve", "REvolve (RishiHazra/Revolve, main.py)",
+        RetryPolicy(attempts=10, feedback="none"), "off", False, "revolve"),
+}
+"""Every profile by name: ``controlled`` and one per paper."""
+
+
+def profile(name: str) -> Profile:
+    """The profile ``name``; the message lists the choices if it is unknown."""
+    try:
+        return PROFILES[name]
+    except KeyError:
+        close = difflib.get_close_matches(str(name), PROFILES, n=2)
+        hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
+        raise ValueError(f"unknown profile {name!r}.{hint} The profiles are: "
+                         f"{', '.join(PROFILES)} (or {PAPER!r}: the searcher's own)") from None
