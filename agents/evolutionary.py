@@ -64,13 +64,30 @@ class EvolutionaryAgent(Agent):
     generator seeded by (seed, node or generation, purpose), and the islands are replayed
     from the tree: the agent keeps no state.
 
+    A generation in which no child trained adds none and migrates none (REvolve's
+    ``continue``), and still counts.
+
+    Under its paper profile (``--profile paper``: ``revolve``) a child is regenerated up to 10
+    times from the same prompt with no error fed back, no self-verify and no thought-align
+    run, and the designers follow REvolve's mutation and crossover: the LLM designer shows
+    each parent as its code, its fitness and its components' values and asks to change one
+    single component (mutation) or to combine the parents' strongest components
+    (crossover); the programmatic designer's mutation changes exactly one component
+    (rescaled, rewritten or, when flat, dropped).
+
     Fitness is the scaled task score in [0, 1] (REvolve uses T = 1 on its raw fitness, a
     velocity of a few m/s). Remaining differences from the official code: where it would
     loop forever (no island has two members for a crossover) the child is a mutation, and
-    where it would crash (an empty island to reset, a generation with no valid reward) the
-    step is skipped; ties in trimming follow join order, where REvolve reads members in
-    filesystem order; the final best is re-evaluated by the lab (REvolve has no
-    re-evaluation).
+    where it would crash (an empty island to reset; a training that fails, which aborts
+    REvolve's run; ten failed regenerations) the step is skipped or the child fails; ties in
+    trimming follow join order, where REvolve reads members in filesystem order; a migrant
+    keeps its history (REvolve loses its reward-history file, a bug); the component values
+    are means per step at 10 points of training, where REvolve sums each component per
+    episode; the fitness is, by default, the final evaluation (``--score peak``: the
+    training curve's maximum, where REvolve averages the velocity over 2,000 steps around its
+    peak); the final best is re-evaluated by the lab (REvolve has no re-evaluation); the
+    first generation's user prompt is one line asking for the function (REvolve sends the
+    system prompt alone).
 
     Args:
         seed: Seeds every random choice.

@@ -25,10 +25,22 @@ class GreedyAgent(Agent):
     so either front end takes the same decisions. The iteration and the slot within it follow
     from the tree's size: the agent keeps no state.
 
-    Remaining differences from the official code: a sample whose code does not compile still
-    costs a candidate (Eureka drops it before training and re-samples nothing, so an
-    iteration then trains fewer than K); the run's final best (the best overall, which
-    Eureka re-trains on 5 seeds) is re-evaluated by the lab, not by the agent.
+    Under its paper profile (``--profile paper``: ``eureka``) a sample gets one reply and no
+    retry (a reply without usable code, or a crashed training, is a failed sample, as in
+    Eureka), no self-verify and no thought-align run, and the LLM designer holds Eureka's
+    conversation: the system prompt, the task, the reflected sample's whole reply and its
+    training statistics with Eureka's fixed advice (or its error).
+
+    Remaining differences from the official code: a sample whose code cannot be parsed
+    still costs a candidate and shows as a failed node (Eureka skips it before training, so
+    it costs a sample all the same); the K samples are K requests, not one request for K
+    completions; the statistics are rf_gym's training feedback (the total reward, each
+    component and the task score of the training episodes at 10 points of training, with
+    max, mean and min, and the final evaluation's score), where Eureka lists every logged
+    metric per epoch; the score is, by default, the final
+    evaluation (``--score peak`` takes the training curve's maximum, as Eureka does); the run's
+    final best (the best overall, which Eureka re-trains on 5 seeds) is re-evaluated by the
+    lab, not by the agent.
 
     Args:
         seed: Unused by the decisions (they are deterministic); kept for the common API.

@@ -23,6 +23,8 @@ PACKAGED = Path(__file__).parent / "data" / "learned_searcher.zip"
 class LearnedAgent(Agent):
     """A searcher learned by RL on the meta-env: a MaskablePPO policy (module docstring).
 
+    It follows no paper: under ``--profile paper`` it runs the ``controlled`` profile.
+
     Args:
         seed: Seeds the action draws.
         path: The saved model (``MaskablePPO.save``); default: the packaged one.

@@ -205,17 +205,30 @@ class MCTSAgent(Agent):
     when the expansion began (``context``), so the Gymnasium env (one child a step) and
     ``parallel_env`` (the children together) take the same decisions.
 
+    Under its paper profile (``--profile paper``, :data:`rf_gym.profiles.PROFILES`
+    ``rf-agent``) the meta-env retries as RF-Agent does (9 tries a node, the original prompt
+    at tries 1, 4 and 7 and a fix prompt with the last failed code and its error in between,
+    a crashed training retried too), aligns each trained thought and then self-verifies it
+    after training against an imagined expert, and the LLM designer uses RF-Agent's prompt
+    structure (numbered idea/code/result blocks, partners first and the acted-on node last,
+    the path oldest first, the different-thought advice).
+
     Remaining differences from the official code, all deliberate:
 
     - backups are replayed in node order; the official code backs a batch up in completion
       order, which is not reproducible;
     - the budget is exact: the last expansion is cut to the budget left, where the official
       loop finishes the batch (86 trainings for ``simulations: 80``);
-    - self-verify is rf_gym's rating of the candidate before training; the official code
-      rates after training, on a prompt that (a bug) holds no code on a first success;
-    - the score is rf_gym's evaluation of the trained policy, in the task's scaled range,
-      rather than the peak of a training metric; a run's final best is re-evaluated by the
-      lab on fresh seeds, as RF-Agent's ``num_eval``;
+    - self-verify rates the candidate's own code and aligned thought; the official call
+      (a bug) reads the node before they are set, so a first success is rated on no code;
+    - the score is, by default, the evaluation of the trained policy at the end of training
+      (``--score final``); ``--score peak`` takes the highest point of the training curve,
+      as the official ``max(consecutive_successes)`` does; either is in the task's scaled
+      range, and a run's final best is re-evaluated by the lab on fresh seeds, as RF-Agent's
+      ``num_eval``;
+    - a training that hangs is stopped by the executor's time limit and not retried (the
+      official code waits about 1000 s for a training to start, then gives the node up);
+    - a reply without any code fails that attempt (the official code crashes the run);
     - when fewer than 2 candidates (crossover) or root subtrees (different thought) exist,
       those children become mechanism mutations (the official code never meets that case
       with 6 init children).

@@ -11,7 +11,8 @@ class RandomAgent(Agent):
     """Picks a legal (operator, node) pair uniformly; the env chooses partners, mutations
     are open and the designer sees the whole tree.
 
-    The simplest baseline for comparisons: any searcher should beat it at equal budget. Its
+    The simplest baseline for comparisons: any searcher should beat it at equal budget. It
+    follows no paper (under ``--profile paper`` it runs the ``controlled`` profile). Its
     draws are seeded by the tree's size, so through ``parallel_env`` (several actions drawn
     from one tree) it takes other decisions than through the Gymnasium env (one action per
     tree): the only built-in whose decisions depend on the front end, by design, since a

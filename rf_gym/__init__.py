@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import gymnasium as _gym
 
+from rf_gym.actions import CheckedAction, IllegalActionError
 from rf_gym.config import ConfigError, LLMOptions, SearchConfig
-from rf_gym.core import CheckedAction, IllegalActionError, SearchCore, derive_seed
+from rf_gym.core import SearchCore, derive_seed
 from rf_gym.executors import Executor, InlineExecutor, TrainJob, run_job
 from rf_gym.meta_env import RewardDesignEnv
 from rf_gym.operators import (

@@ -10,42 +10,26 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 import envs
 from rf_gym import operators as ops
+from rf_gym.actions import CheckedAction, check_action
 from rf_gym.config import ConfigError, SearchConfig
 from rf_gym.designers import Attempt, Designer, DesignRequest, Proposal, Usage
 from rf_gym.executors import Executor, TrainJob
 from rf_gym.intensify import race_challengers
 from rf_gym.parts import check_picklable, make_designer, make_executor, make_task, name_of
-from rf_gym.profiles import PROFILES
+from rf_gym.profiles import PROFILES, describe_difference
 from rf_gym.reward import RewardCodeError, start_compile
 from rf_gym.seeding import derive_seed, training_seeds
 from rf_gym.training import TrainingResult, build_feedback, failure_feedback, numerics, rescore
 from rf_gym.training.pruning import checkpoint_scores
 from rf_gym.training.trainer import fit_config
 from rf_gym.tree import DB_NAME, ROOT, Node, SearchTree, UnwrittenTree
-
-
-class IllegalActionError(ValueError):
-    """An action the mask forbids; the message says which part and why."""
-
-
-@dataclasses.dataclass(frozen=True)
-class CheckedAction:
-    """An action that passed :meth:`SearchCore.check`: operator, node, partners (possibly
-    empty: the env then picks them), the mutation variant (None for other operators) and the
-    number of tree nodes the designer sees (0: all)."""
-
-    operator: ops.Operator
-    node: int
-    partners: tuple[int, ...] = ()
-    variant: str | None = None
-    context: int = 0
 
 
 @dataclasses.dataclass
@@ -177,8 +161,9 @@ class SearchCore:
                           ("profile", self.profile.to_dict())):
             if stored.get(key) != mine:
                 if key == "profile":
+                    was, now = describe_difference(stored[key], mine)
                     raise ValueError(f"cannot resume {self.run_dir}: it was run with the "
-                                     f"profile {stored[key]}, this run asks for {mine}")
+                                     f"profile {was}, this run asks for {now}")
 
                 raise ValueError(f"cannot resume {self.run_dir}: it was run with {key}="
                                  f"{stored.get(key)!r}, this run asks for {key}={mine!r}")
@@ -222,60 +207,8 @@ class SearchCore:
     # --------------------------------------------------------------- checks
     def check(self, action: Any, mask: np.ndarray | None = None) -> CheckedAction:
         """Validates an action dict; raises :class:`IllegalActionError` naming the problem."""
-        mask = self.action_mask() if mask is None else mask
-        if not isinstance(action, Mapping):
-            raise IllegalActionError(
-                f"action must be a dict with 'operator' and 'node' (and optionally 'partners', "
-                f"'variant', 'context'), got a {type(action).__name__}: {action!r}")
-        try:
-            index, node = int(np.asarray(action["operator"])), int(np.asarray(action["node"]))
-            partners = np.asarray(action.get("partners", np.zeros(self.capacity)), dtype=int)
-            variant = int(np.asarray(action.get("variant", 0)))
-            context = int(np.asarray(action.get("context", 0)))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise IllegalActionError(
-                f"action must be a dict with 'operator' and 'node' (and optionally 'partners', "
-                f"'variant', 'context'), got {action!r}") from exc
-        if not 0 <= index < len(ops.OPERATORS):
-            names = ", ".join(ops.OPERATOR_NAMES)
-            raise IllegalActionError(f"operator {index} is out of range "
-                                     f"0..{len(ops.OPERATORS) - 1} ({names})")
-        op = ops.OPERATORS[index]
-        if self.budget_left <= 0:
-            raise IllegalActionError("the budget is spent; no operator is legal")
-        if not 0 <= node < self.capacity:
-            raise IllegalActionError(f"node {node} is out of range 0..{self.capacity - 1}")
-        if not mask[index, node]:
-            raise IllegalActionError(f"{op.name} on node {node} is illegal: "
-                                     f"{op.why_illegal(self.tree, node)}")
-        if not 0 <= variant < len(ops.MUTATION_VARIANTS):
-            raise IllegalActionError(f"variant {variant} is out of range "
-                                     f"0..{len(ops.MUTATION_VARIANTS) - 1} "
-                                     f"({', '.join(ops.MUTATION_VARIANTS)})")
-        if context and not node < context <= len(self.tree):
-            raise IllegalActionError(f"context {context} must be 0 (the whole tree) or a node "
-                                     f"count from {node + 1} (the acted-on node included) to "
-                                     f"{len(self.tree)} (the tree's size)")
-        return CheckedAction(op, node, self._check_partners(op, node, partners),
-                             ops.MUTATION_VARIANTS[variant] if op is ops.MUTATION else None,
-                             context)
-
-    def _check_partners(self, op: ops.Operator, node: int, partners: np.ndarray
-                        ) -> tuple[int, ...]:
-        if not op.takes_partners:
-            return ()
-        if partners.shape != (self.capacity,):
-            raise IllegalActionError(f"partners must have shape ({self.capacity},), "
-                                     f"got {partners.shape}")
-        chosen = tuple(int(i) for i in np.flatnonzero(partners))
-        if len(chosen) > op.max_partners:
-            raise IllegalActionError(f"{op.name} takes at most {op.max_partners} partners, "
-                                     f"got {len(chosen)}")
-        for pid in chosen:
-            if pid == node or pid >= len(self.tree) or pid == ROOT:
-                raise IllegalActionError(f"partner {pid} must be a finished candidate other "
-                                         f"than node {node}")
-        return chosen
+        return check_action(action, self.tree, self.capacity, self.budget_left,
+                            self.action_mask() if mask is None else mask)
 
     # ------------------------------------------------------------- partners
     def choose_partners(self, action: CheckedAction, new_id: int, context: SearchTree
@@ -464,3 +397,4 @@ class SearchCore:
         node.cost = usage.cost
         node.wall_time = time.perf_counter() - draft.start
         return node
+

@@ -7,8 +7,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from rf_gym.actions import CheckedAction, IllegalActionError
 from rf_gym.config import SearchConfig
-from rf_gym.core import CheckedAction, IllegalActionError, SearchCore
+from rf_gym.core import SearchCore
 from rf_gym.spaces import action_space, observation_space
 from rf_gym.tree import SearchTree
 

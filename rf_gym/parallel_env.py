@@ -13,8 +13,9 @@ from typing import Any
 import numpy as np
 from pettingzoo import ParallelEnv
 
+from rf_gym.actions import CheckedAction, IllegalActionError
 from rf_gym.config import ConfigError, SearchConfig
-from rf_gym.core import CheckedAction, IllegalActionError, SearchCore
+from rf_gym.core import SearchCore
 from rf_gym.parts import default_workers
 from rf_gym.spaces import action_space, observation_space
 from rf_gym.tree import SearchTree

@@ -134,3 +134,13 @@ def profile(name: str) -> Profile:
         hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
         raise ValueError(f"unknown profile {name!r}.{hint} The profiles are: "
                          f"{', '.join(PROFILES)} (or {PAPER!r}: the searcher's own)") from None
+
+
+def describe_difference(was: dict, now: dict) -> tuple[str, str]:
+    """Two profiles (as :meth:`Profile.to_dict` gives them) by name, with the settings that
+    differ where the names agree."""
+    if was.get("name") != now["name"]:
+        return str(was.get("name")), now["name"]
+    keys = [k for k in now if was.get(k) != now[k]]
+    return tuple(f"{d['name']} ({', '.join(f'{k}={d.get(k)!r}' for k in keys)})"
+                 for d in (was, now))

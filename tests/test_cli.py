@@ -35,7 +35,19 @@ def test_tasks_and_agents_list_everything(capsys):
     assert "gamma=0.995" in rows["cheetah-run"] and "gamma" not in rows["cartpole-swingup"]
     assert main(["agents"]) == 0
     out = capsys.readouterr().out
-    assert all(name in out for name in agents.list_agents())
+    rows = {line.split()[0]: line.split()[1] for line in out.splitlines()}
+    assert rows == {name: agents.paper_profile(name) for name in agents.list_agents()}
+
+
+def test_profiles_list_every_profile_with_its_searchers(capsys):
+    from rf_gym.profiles import PROFILES
+
+    assert main(["profiles"]) == 0
+    out = capsys.readouterr().out
+    for name, prof in PROFILES.items():
+        assert f"{name}: {prof.source}" in out
+        assert f"{prof.retry.attempts} attempts a candidate" in out
+    assert "`--profile paper` for: mcts" in out and "for: greedy" in out
 
 
 def test_train_a_reward_file(tmp_path, capsys):
@@ -88,14 +100,16 @@ def test_run_resume_and_show(tmp_path, capsys):
     assert main(["resume", "--run", str(out), "--no-progress"]) == 0
     assert [n.code for n in SearchTree.load(out).nodes] == before  # nothing redone
     assert main(["show", "--run", str(out)]) == 0
-    assert "best: node" in capsys.readouterr().out
+    shown = capsys.readouterr().out
+    assert "best: node" in shown and "profile: rf-agent; 9 attempts a candidate" in shown
+    assert summary["profile"] == "rf-agent" and "score: final" in shown
 
 
 def test_console_script_help():
     result = subprocess.run([sys.executable, "-m", "rf_gym.lab.cli", "--help"],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0
-    for sub in ("train", "run", "resume", "compare", "show", "tasks", "agents"):
+    for sub in ("train", "run", "resume", "compare", "show", "tasks", "agents", "profiles"):
         assert sub in result.stdout
 
 

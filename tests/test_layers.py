@@ -20,6 +20,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("surrogate", ("rf_gym.surrogate",)),  # an executor fitted on recorded trees
     ("designers", ("rf_gym.designers",)),
     ("meta-env", ("rf_gym.config", "rf_gym.parts", "rf_gym.core", "rf_gym.intensify",
+                  "rf_gym.actions",
                   "rf_gym.spaces",
                   "rf_gym.meta_env", "rf_gym.parallel_env", "rf_gym")),
     ("agents", ("agents",)),

@@ -132,3 +132,15 @@ def test_workers_report_progress_to_the_live_view():
     view.planned(1, [{"operator": 1}, {"operator": 2}])
     view.on_progress(2, 512, 10.0)
     assert view.running[2] == {"operator": "crossover", "frames": 512, "score": 10.0}
+
+
+def test_the_report_and_the_comparison_name_each_runs_profile(run_folder, tmp_path):
+    text = write_report(run_folder).read_text()
+    assert "profile: rf-agent; 9 attempts a candidate (feedback: fix, trainings retried)" \
+        in text and "score: final" in text
+    cfg = CompareConfig(agents=("greedy", "random"), budget=4, seeds=(0,), reeval_seeds=0,
+                        references=False, run_dir=tmp_path / "cmp")
+    result = compare(cfg, progress=False, executor=InlineExecutor(train_fn=fake_train))
+    assert {r["arm"]: r["profile"] for r in result["per_task"]} == {"greedy": "eureka",
+                                                                   "random": "controlled"}
+    assert "| profile |" in (cfg.folder() / "per_task.md").read_text()

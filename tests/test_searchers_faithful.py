@@ -217,3 +217,38 @@ def test_r8_a_migrant_takes_its_island_with_it():
     EvolutionaryAgent(islands=2).migrate(tree, isl, np.random.default_rng(0))
     migrant = isl.members[1][1]
     assert isl.island_of[migrant] == 1
+
+
+def test_r9_a_generation_with_no_valid_child_adds_none_and_migrates_none():
+    """REvolve ``main.py``: ``if len(policies) == 0: continue`` skips the insertion and the
+    migration inside it; the generation still counts."""
+    agent = EvolutionaryAgent(seed=1, migration_prob=1.0)  # a migration after every generation
+    rows = inits(*np.linspace(0.1, 0.9, 15)) + [(1, "mutation", None, 0.0)] * 15
+    tree = tree_of(rows, capacity=60)
+    start = agent.islands(tree, 1).members
+    assert agent.islands(tree, 2).members == start  # all failed: nothing moved
+    rows_ok = rows[:15] + [(1, "mutation", 0.05, 0.0)] + rows[16:]
+    with_one = agent.islands(tree_of(rows_ok, capacity=60), 2).members
+    assert with_one != start  # one valid child: the migration runs (weak half reset)
+    assert agent.generation(31) == 2 and agent.first_of(2) == 31  # the failed one counted
+
+
+def test_r10_island_and_parent_softmax_numbers():
+    """REvolve ``rewards_database.sample_in_context``: the island by softmax(mean fitness / T)
+    over the islands with enough members, then the parents by softmax(fitness / T) among the
+    island's members, without replacement. With T = 1, islands of means 0.2 and 0.8 are drawn
+    with e^0.2 / (e^0.2 + e^0.8) = 0.354344 and 0.645656; in the island [0.7, 0.9], a mutation
+    parent is the 0.7 member with e^0.7 / (e^0.7 + e^0.9) = 0.450166; a crossover takes
+    both, in the order of a draw without replacement."""
+    tree = tree_of(inits(0.1, 0.3, 0.7, 0.9), capacity=20000)
+    isl = Islands([[1, 2], [3, 4], [], []], {1: 0, 2: 0, 3: 1, 4: 1})
+    agent = EvolutionaryAgent(crossover_prob=0.0)
+    decisions = [agent.decide(tree, isl, i) for i in range(16, 16016)]
+    share = np.mean([d.island == 0 for d in decisions])
+    assert share == pytest.approx(0.354344, abs=0.015)
+    in_one = [d.parents[0] for d in decisions if d.island == 1]
+    assert np.mean([p == 3 for p in in_one]) == pytest.approx(0.450166, abs=0.02)
+    pairs = [EvolutionaryAgent(crossover_prob=1.0).decide(tree, isl, i) for i in range(16, 4016)]
+    assert all(sorted(d.parents) in ([1, 2], [3, 4]) for d in pairs)
+    first_is_4 = np.mean([d.parents[0] == 4 for d in pairs if d.island == 1])
+    assert first_is_4 == pytest.approx(1 - 0.450166, abs=0.03)

@@ -17,6 +17,14 @@ import tyro
 
 import envs
 from rf_gym.config import ConfigError
+from rf_gym.lab.catalog import (
+    AgentsArgs,
+    ProfilesArgs,
+    TasksArgs,
+    cmd_agents,
+    cmd_profiles,
+    cmd_tasks,
+)
 from rf_gym.lab.compare import CompareConfig, compare
 from rf_gym.lab.runs import RunConfig, load_config, run_search
 from rf_gym.training import numerics
@@ -40,16 +48,6 @@ class TrainArgs:
     """Device for the networks (physics stays on the CPU)."""
     json_out: Path | None = None
     """Also write the full result (score, curves, feedback) to this JSON file."""
-
-
-@dataclasses.dataclass
-class TasksArgs:
-    """List the registered tasks, one line each."""
-
-
-@dataclasses.dataclass
-class AgentsArgs:
-    """List the registered agents (searchers), one line each."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -169,26 +167,6 @@ def cmd_train(args: TrainArgs) -> int:
         args.json_out.parent.mkdir(parents=True, exist_ok=True)
         args.json_out.write_text(json.dumps({**result.to_dict(), "feedback": result.feedback}))
     return 0 if result.ok else 1
-
-
-def cmd_tasks(_: TasksArgs) -> int:
-    print(f"{'task':<22} {'source':<10} {'simulator':<13} {'score':<17} {'frames':>8}  "
-          f"{'ppo':<18} goal")
-    for name in envs.list_tasks():
-        spec = envs.make_task(name)
-        first = spec.description.split(". ")[0].rstrip(".")
-        ppo = ", ".join(f"{k}={v:g}" for k, v in spec.ppo_defaults.items()) or "-"
-        print(f"{name:<22} {spec.source:<10} {envs.backend_name(spec):<13} "
-              f"{spec.score_name:<17} {spec.frames_per_candidate:>8}  {ppo:<18} {first}.")
-    return 0
-
-
-def cmd_agents(_: AgentsArgs) -> int:
-    import agents
-
-    for name in agents.list_agents():
-        print(f"{name:<14} {agents.describe(name)}")
-    return 0
 
 
 def cmd_run(args: RunArgs) -> int:
@@ -311,8 +289,11 @@ def cmd_show(args: ShowArgs) -> int:
         tree = SearchTree.load(args.run)
     except FileNotFoundError as exc:
         raise SystemExit(f"error: {exc}") from None
+    from rf_gym.lab.report import profile_line
+
     print(f"task: {tree.task}  nodes: {len(tree) - 1}/{tree.capacity - 1}  "
           f"settings: {tree.settings}")
+    print(profile_line(tree.settings))
     print(tree.render())
     best = tree.best()
     if best is not None:
@@ -342,6 +323,7 @@ COMMANDS = {
     "train": (TrainArgs, cmd_train),
     "tasks": (TasksArgs, cmd_tasks),
     "agents": (AgentsArgs, cmd_agents),
+    "profiles": (ProfilesArgs, cmd_profiles),
     "run": (RunArgs, cmd_run),
     "resume": (ResumeArgs, cmd_resume),
     "compare": (CompareArgs, cmd_compare),

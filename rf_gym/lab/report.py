@@ -78,7 +78,8 @@ def _run_body(folder: Path, tree: SearchTree, config: dict | None,
     agent = (config or {}).get("agent", "?")
     best = tree.best()
     head = (f"<header><h1>{html.escape(tree.task)} · {html.escape(str(agent))} · "
-            f"{done}/{budget} candidates</h1><p>{_best_line(best, summary)}</p></header>")
+            f"{done}/{budget} candidates</h1><p>{_best_line(best, summary)}</p>"
+            f'<p class="muted">{html.escape(profile_line(tree.settings))}</p></header>')
     if tree.settings.get("simulated"):
         head += (f'<div class="banner">Not trained: {html.escape(tree.settings["simulated"])}'
                  "</div>")
@@ -95,6 +96,20 @@ def _run_body(folder: Path, tree: SearchTree, config: dict | None,
     data = {"nodes": [_node_record(tree, n.id) for n in tree.candidates],
             "best": best.id if best else None}
     return body, json.dumps(data).replace("</", "<\\/"), live
+
+
+def profile_line(settings: dict) -> str:
+    """The run's profile and score definition, in one line."""
+    prof = settings.get("profile") or {"name": "controlled"}
+    retry = prof.get("retry", {})
+    parts = [f"profile: {prof['name']}"]
+    if retry:
+        parts.append(f"{retry['attempts']} attempts a candidate (feedback: {retry['feedback']}"
+                     f"{', trainings retried' if retry.get('retry_training') else ''})")
+        parts.append(f"self-verify: {prof['self_verify']}, thought-align: "
+                     f"{'on' if prof['thought_align'] else 'off'}, prompts: {prof['prompts']}")
+    parts.append(f"score: {settings.get('score', 'final')}")
+    return "; ".join(parts)
 
 
 def _best_line(best, summary: dict | None) -> str:

@@ -1,0 +1,60 @@
+"""The listing commands of ``rf-gym``: the registered tasks, agents and search profiles."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import envs
+
+
+@dataclasses.dataclass
+class TasksArgs:
+    """List the registered tasks, one line each."""
+
+
+@dataclasses.dataclass
+class AgentsArgs:
+    """List the registered agents (searchers), one line each, with the profile each runs
+    under `--profile paper`."""
+
+
+@dataclasses.dataclass
+class ProfilesArgs:
+    """List the search profiles: each one's retries, LLM features and prompts."""
+
+
+def cmd_tasks(_: TasksArgs) -> int:
+    print(f"{'task':<22} {'source':<10} {'simulator':<13} {'score':<17} {'frames':>8}  "
+          f"{'ppo':<18} goal")
+    for name in envs.list_tasks():
+        spec = envs.make_task(name)
+        first = spec.description.split(". ")[0].rstrip(".")
+        ppo = ", ".join(f"{k}={v:g}" for k, v in spec.ppo_defaults.items()) or "-"
+        print(f"{name:<22} {spec.source:<10} {envs.backend_name(spec):<13} "
+              f"{spec.score_name:<17} {spec.frames_per_candidate:>8}  {ppo:<18} {first}.")
+    return 0
+
+
+def cmd_agents(_: AgentsArgs) -> int:
+    import agents
+
+    for name in agents.list_agents():
+        print(f"{name:<14} {agents.paper_profile(name):<11} {agents.describe(name)}")
+    return 0
+
+
+def cmd_profiles(_: ProfilesArgs) -> int:
+    import agents
+    from rf_gym.profiles import PROFILES
+
+    for name, prof in PROFILES.items():
+        users = [a for a in agents.list_agents() if agents.paper_profile(a) == name]
+        r = prof.retry
+        restart = f", restart after {r.restart_after}" if r.restart_after else ""
+        trainings = "retried" if r.retry_training else "not retried"
+        print(f"{name}: {prof.source}\n  retries: {r.attempts} attempts a candidate, feedback "
+              f"{r.feedback}{restart}, failed trainings {trainings}"
+              f"\n  self-verify: {prof.self_verify}; thought-align: "
+              f"{'on' if prof.thought_align else 'off'}; prompts: {prof.prompts}\n"
+              f"  `--profile paper` for: {', '.join(users) or '-'}")
+    return 0
