@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -96,6 +97,27 @@ def references(cells: Path, task: str, args, executor) -> References:
     return refs
 
 
+def record_sitting(cells: Path, args) -> None:
+    """Appends where and from which commit this sitting runs to ``sittings.jsonl``."""
+    import datetime
+    import subprocess
+
+    from numerics import machine  # benchmarks/numerics.py: platform, CPU model, cores
+
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True, cwd=Path(__file__).parent).stdout.strip()
+    cells.mkdir(parents=True, exist_ok=True)
+    with (cells / "sittings.jsonl").open("a") as f:
+        f.write(json.dumps({"commit": commit, "started": datetime.datetime.now(
+            datetime.UTC).isoformat(timespec="seconds"), "machine": machine(),
+            "workers": args.workers}) + "\n")
+
+
+def sittings(cells: Path) -> list[dict]:
+    path = cells / "sittings.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+
+
 def candidates_to(curve: list[float], threshold: float) -> int | None:
     """Candidates until the best scaled score so far reaches ``threshold`` (None: never)."""
     return next((i + 1 for i, v in enumerate(curve) if v >= threshold), None)
@@ -114,6 +136,7 @@ def summarize(cells: Path, args, refs: dict[str, References]) -> dict:
                  "seeds_complete": complete, "cells_done": len(found),
                  "cells_total": len(args.tasks) * len(args.agents) * len(args.seeds),
                  "profiles": sorted({c["profile"] for c in found.values()}),
+                 "sittings": sittings(cells),
                  "references": {}, "per_task": [], "cell_hours": round(
                      sum(c["wall_s"] for c in found.values()) / 3600, 2)}
     for task in args.tasks:
@@ -196,6 +219,8 @@ def main() -> None:
     executor = make_executor(SearchConfig(task=args.tasks[0], workers=args.workers,
                                           cache_dir=args.cells / "cache"))
     shared = KeepOpen(executor)  # one executor and cache for every cell
+    if not args.summarize:
+        record_sitting(args.cells, args)
     start, refs = time.perf_counter(), {}
     try:
         for task in args.tasks:
@@ -214,6 +239,11 @@ def main() -> None:
     finally:
         executor.close()
     result = summarize(args.cells, args, refs)
+    from numerics import machine
+
+    result["command"] = " ".join(["python", "benchmarks/search_efficiency.py",
+                                  *sys.argv[1:]])
+    result["machine"] = machine()
     print(json.dumps(result, default=float))
 
 

@@ -24,6 +24,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 DOCS = Path(__file__).resolve().parent
+sys.path.insert(0, str(DOCS))
+import search_efficiency_page  # noqa: E402  (docs/search_efficiency_page.py)
+
 RESULTS = DOCS / "results"
 
 
@@ -227,8 +230,16 @@ def seeds_page(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-PAGES: dict[str, Callable[[dict], str]] = {"numerics": numerics_page, "seeds": seeds_page}
+def search_efficiency(result: dict) -> str:
+    return search_efficiency_page.page(result, _provenance(result))
+
+
+PAGES: dict[str, Callable[[dict], str]] = {"numerics": numerics_page, "seeds": seeds_page,
+                                           "search_efficiency": search_efficiency}
 """Result name -> renderer of its page."""
+PLOTS: dict[str, Callable[[dict, Path], None]] = {
+    "search_efficiency": search_efficiency_page.plots}
+"""Result name -> writer of the plots its page shows (not rerun by ``--check``)."""
 
 
 def render_all(check: bool = False) -> int:
@@ -244,6 +255,8 @@ def render_all(check: bool = False) -> int:
                 stale.append(page.name)
         else:
             page.write_text(text)
+            if name in PLOTS:
+                PLOTS[name](json.loads(source.read_text()), DOCS)
     if stale:
         print(f"stale pages (rerun python docs/generate.py): {', '.join(stale)}")
         return 1

@@ -393,3 +393,37 @@ def test_prompts_carry_what_each_operator_needs(tree):
     assert "#1 0.400 -> #2 0.550" in prompts["path_reasoning"]
     assert "failed: line 1" in prompts["different_thought"]
     assert "$" not in "".join(prompts.values())
+
+
+def test_rf_agent_prompts_order_their_nodes_as_the_official_code():
+    """RF-Agent ``rfagent_algo.py``: crossover and different-thought list the partners
+    first and the acted-on node last; path reasoning walks from the oldest ancestor to the
+    acted-on node; every node shows idea, code and training result, numbered from 1."""
+    t = SearchTree("toy-cartpole", capacity=8)
+    t.add(Node(1, 0, "init", thought="first idea", code=fake.GOOD_CODE, score=10.0,
+               scaled_score=0.1, feedback="task score: 10"))
+    t.add(Node(2, 1, "mutation", thought="second idea", code=fake.GOOD_CODE, score=20.0,
+               scaled_score=0.2, feedback="task score: 20"))
+    t.add(Node(3, 2, "mutation", thought="third idea", code=fake.GOOD_CODE, score=30.0,
+               scaled_score=0.3, feedback="task score: 30"))
+    rf = PROFILES["rf-agent"]
+
+    def user(op, parents):
+        req = DesignRequest(op, [t[i] for i in parents], TASK, 7, profile=rf)
+        return prompting.render_messages(req, t)[-1]["content"]
+
+    def order(text):
+        return [text.index(w) for w in ("first idea", "second idea", "third idea") if w in text]
+
+    crossover = user("crossover", [3, 1, 2])  # acted on 3, partners 1 and 2
+    assert order(crossover) == sorted(order(crossover))  # 1, 2, then 3 last
+    assert crossover.index("second idea") < crossover.index("Reward function No.3") < \
+        crossover.index("third idea")
+    path = user("path_reasoning", [3, 2, 1])  # the operator gives it nearest first
+    assert order(path) == sorted(order(path))  # shown oldest first
+    different = user("different_thought", [3, 1])
+    assert different.index("first idea") < different.index("third idea")
+    assert "staged" in different or "hierarchy" in different
+    for text in (crossover, path, different):
+        assert "Design idea:" in text and "Training result:" in text
+        assert "task score: 30" in text and text.rstrip().endswith("Nothing else.")
