@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import difflib
 from typing import Any
 
 from agents.base import Agent
+from envs.registry import did_you_mean
 
 _REGISTRY: dict[str, type[Agent]] = {}
 
@@ -30,9 +30,7 @@ def agent_class(name: str) -> type[Agent]:
     try:
         return _REGISTRY[name]
     except KeyError:
-        close = difflib.get_close_matches(str(name), _REGISTRY, n=2)
-        hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
-        raise KeyError(f"unknown agent {name!r}.{hint} Registered agents: "
+        raise KeyError(f"unknown agent {name!r}.{did_you_mean(name, _REGISTRY)} Registered agents: "
                        f"{', '.join(list_agents())}") from None
 
 

@@ -101,11 +101,16 @@ def make_task(name: str | TaskSpec) -> TaskSpec:
     try:
         return _REGISTRY[name]
     except KeyError:
-        close = difflib.get_close_matches(str(name), _REGISTRY, n=3)
-        hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
         raise KeyError(
-            f"unknown task {name!r}.{hint} Registered tasks: {', '.join(list_tasks())}"
+            f"unknown task {name!r}.{did_you_mean(name, _REGISTRY, 3)} Registered tasks: "
+            f"{', '.join(list_tasks())}"
         ) from None
+
+
+def did_you_mean(word: object, choices, n: int = 2) -> str:
+    """`` Did you mean 'a', 'b'?`` for the choices close to ``word`` ("" when none is)."""
+    close = difflib.get_close_matches(str(word), list(choices), n=n)
+    return f" Did you mean {', '.join(map(repr, close))}?" if close else ""
 
 
 def list_tasks() -> list[str]:

@@ -16,7 +16,8 @@ features; the designer reads the prompt style.
 from __future__ import annotations
 
 import dataclasses
-import difflib
+
+from envs.registry import did_you_mean
 
 SELF_VERIFY_WHEN = ("off", "before", "after")
 """When self-verify rates a candidate: never, before its training (a forecast from the code)
@@ -130,10 +131,9 @@ def profile(name: str) -> Profile:
     try:
         return PROFILES[name]
     except KeyError:
-        close = difflib.get_close_matches(str(name), PROFILES, n=2)
-        hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
-        raise ValueError(f"unknown profile {name!r}.{hint} The profiles are: "
-                         f"{', '.join(PROFILES)} (or {PAPER!r}: the searcher's own)") from None
+        raise ValueError(f"unknown profile {name!r}.{did_you_mean(name, PROFILES)} The "
+                         f"profiles are: {', '.join(PROFILES)} (or {PAPER!r}: the searcher's "
+                         "own)") from None
 
 
 def describe_difference(was: dict, now: dict) -> tuple[str, str]:

@@ -3,18 +3,14 @@
 from __future__ import annotations
 
 import json
-import os
-from pathlib import Path
 
 import pytest
+from llm_fixtures import TASK, request, toy_tree
 
-from envs.spec import StateVariable, TaskSpec
 from rf_gym import MUTATION_VARIANTS, OPERATOR_NAMES
 from rf_gym.designers import (
-    Attempt,
     ChatBackend,
     ChatReply,
-    DesignRequest,
     LLMDesigner,
     LLMError,
     OpenAIBackend,
@@ -22,44 +18,17 @@ from rf_gym.designers import (
     Usage,
     backends,
     llm,
-    prompting,
 )
-from rf_gym.profiles import PROFILES
 from rf_gym.reward import compile_reward
 from rf_gym.seeding import ALIGN_STREAM, derive_seed
-from rf_gym.tree import Node, SearchTree
+from rf_gym.tree import SearchTree
 
 try:  # tests/ as a package, or on sys.path (pytest's default rootdir-less import mode)
     from tests import fake_llm_server as fake
 except ImportError:
     import fake_llm_server as fake
 
-GOLDEN = Path(__file__).parent / "golden" / "prompts"
 PRICES = {"fake-model": (1.0, 2.0)}
-
-
-def _no_simulator():
-    raise RuntimeError("the test task has no simulator")
-
-
-TASK = TaskSpec(
-    name="toy-cartpole",
-    description="Swing the pole up from hanging down and balance it upright, keeping the "
-                "cart near the centre of the rail.",
-    action_dim=1,
-    observation_dim=5,
-    state_variables={
-        "cart_position": StateVariable("cart_position", (), "cart position on the rail", "m"),
-        "pole_angle_cos": StateVariable("pole_angle_cos", (), "cosine of the pole angle, 1 "
-                                        "when upright"),
-        "pole_angular_velocity": StateVariable("pole_angular_velocity", (),
-                                               "angular velocity of the pole", "rad/s"),
-    },
-    episode_length=100,
-    score_reduction="sum",
-    score_range=(0.0, 100.0),
-    factory=_no_simulator,
-)
 
 
 @pytest.fixture(autouse=True)
@@ -82,34 +51,7 @@ def make_designer(server: fake.FakeLLMServer, **kwargs) -> LLMDesigner:
 
 @pytest.fixture
 def tree() -> SearchTree:
-    t = SearchTree("toy-cartpole", capacity=8)
-    t.add(Node(1, 0, "init", thought="Reward the pole being upright.", code=fake.GOOD_CODE,
-               score=40.0, scaled_score=0.4, seed=11,
-               feedback="upright: mean 0.31, max 0.80, min 0.01\ntask score: 40.0"))
-    t.add(Node(2, 1, "mutation", thought="Upright times centred, minus effort.",
-               code=fake.GOOD_CODE.replace("0.01", "0.02"), score=55.0, scaled_score=0.55,
-               seed=12,
-               feedback="upright: mean 0.52\neffort: flat at 0.02 (barely moves)\n\n"
-                        "Analysis tips:\n'effort' is flat: rescale or drop it.",
-               curves={"component/upright": [[1024, 0.31], [2048, 0.52]],
-                       "component/effort": [[1024, 0.02], [2048, 0.02]]}))
-    t.add(Node(3, 0, "init", thought="Reward cart velocity.", code="def compute_reward(",
-               status="failed", error="line 1: def compute_reward(  -> SyntaxError",
-               feedback="line 1: def compute_reward(  -> SyntaxError"))
-    return t
-
-
-def request(tree: SearchTree, operator: str = "init", variant: str | None = None,
-            seed: int = 7, profile=PROFILES["controlled"]) -> DesignRequest:
-    parents = {
-        "init": [0],
-        "mutation": [2],
-        "crossover": [2, 1],
-        "path_reasoning": [2, 1, 0],
-        "different_thought": [2, 3],
-    }[operator]
-    return DesignRequest(operator, [tree[i] for i in parents], TASK, seed=seed,
-                         variant=variant, node_id=len(tree), profile=profile)
+    return toy_tree()
 
 
 # ------------------------------------------------------------------ propose
@@ -334,96 +276,3 @@ def test_thought_section_and_plain_prose():
     assert llm.extract_thought(plain) == "Reward uprightness.\n\nThat's it."
 
 
-# ------------------------------------------------------------------ golden prompts
-PROMPT_SETS = {"controlled": "controlled", "rf-agent": "rf-agent", "eureka": "eureka",
-               "revolve": "revolve"}
-"""Each prompt set, by the profile that uses it."""
-
-
-def as_text(messages: list[dict]) -> str:
-    return "\n".join(f"=== {m['role']}\n{m['content']}" for m in messages)
-
-
-def rendered_prompts(tree: SearchTree, profile_name: str = "controlled") -> dict[str, str]:
-    """Every message list a profile's designer sends: each operator (each mutation variant),
-    the second attempt after a rejected reply, self-verify (before and after training) and
-    thought-align."""
-    prof = PROFILES[profile_name]
-    out = {}
-    for op in OPERATOR_NAMES:
-        for variant in (MUTATION_VARIANTS if op == "mutation" else (None,)):
-            name = f"{op}_{variant}" if variant else op
-            out[name] = as_text(prompting.render_messages(request(tree, op, variant,
-                                                                  profile=prof), tree))
-    req = request(tree, "mutation", "mechanism", profile=prof)
-    failed = [Attempt(fake.SYNTAX_ERROR_REPLY, "def compute_reward(", "line 3: x = (  -> "
-                      "SyntaxError")]
-    first = prompting.render_messages(req, tree)
-    out["retry"] = as_text(prompting.attempt_messages(req, first, failed))
-    proposal = Proposal(fake.GOOD_THOUGHT, fake.GOOD_CODE)
-    out["self_verify"] = as_text(prompting.verify_messages(proposal, request(
-        tree, "crossover", profile=prof)))
-    out["self_verify_after"] = as_text(prompting.verify_messages(proposal, request(
-        tree, "crossover", profile=prof), trained=tree[2]))
-    out["thought_align"] = as_text(prompting.align_messages(tree[2], TASK, prof.prompts))
-    return out
-
-
-@pytest.mark.parametrize("profile_name", PROMPT_SETS)
-def test_prompts_match_golden_files(tree, profile_name):
-    """Golden prompts per profile: a change of any profile's prompts fails here."""
-    update = os.environ.get("RF_GYM_UPDATE_GOLDEN") == "1"
-    for name, text in rendered_prompts(tree, profile_name).items():
-        path = GOLDEN / PROMPT_SETS[profile_name] / f"{name}.txt"
-        if update:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(text, encoding="utf-8")
-        assert path.is_file(), f"missing {path}; run with RF_GYM_UPDATE_GOLDEN=1 to write it"
-        assert text == path.read_text(encoding="utf-8"), f"{profile_name} {name} prompt " \
-            "changed; rerun with RF_GYM_UPDATE_GOLDEN=1 if intended"
-
-
-def test_prompts_carry_what_each_operator_needs(tree):
-    prompts = rendered_prompts(tree)
-    assert "Candidate" not in prompts["init"] and "toy-cartpole" in prompts["init"]
-    assert "barely moves" in prompts["mutation_mechanism"]
-    assert "mechanism" in prompts["mutation_mechanism"]
-    assert "temperatures" in prompts["mutation_parameters"]
-    assert "#2" in prompts["crossover"] and "#1" in prompts["crossover"]
-    assert "#1 0.400 -> #2 0.550" in prompts["path_reasoning"]
-    assert "failed: line 1" in prompts["different_thought"]
-    assert "$" not in "".join(prompts.values())
-
-
-def test_rf_agent_prompts_order_their_nodes_as_the_official_code():
-    """RF-Agent ``rfagent_algo.py``: crossover and different-thought list the partners
-    first and the acted-on node last; path reasoning walks from the oldest ancestor to the
-    acted-on node; every node shows idea, code and training result, numbered from 1."""
-    t = SearchTree("toy-cartpole", capacity=8)
-    t.add(Node(1, 0, "init", thought="first idea", code=fake.GOOD_CODE, score=10.0,
-               scaled_score=0.1, feedback="task score: 10"))
-    t.add(Node(2, 1, "mutation", thought="second idea", code=fake.GOOD_CODE, score=20.0,
-               scaled_score=0.2, feedback="task score: 20"))
-    t.add(Node(3, 2, "mutation", thought="third idea", code=fake.GOOD_CODE, score=30.0,
-               scaled_score=0.3, feedback="task score: 30"))
-    rf = PROFILES["rf-agent"]
-
-    def user(op, parents):
-        req = DesignRequest(op, [t[i] for i in parents], TASK, 7, profile=rf)
-        return prompting.render_messages(req, t)[-1]["content"]
-
-    def order(text):
-        return [text.index(w) for w in ("first idea", "second idea", "third idea") if w in text]
-
-    crossover = user("crossover", [3, 1, 2])  # acted on 3, partners 1 and 2
-    assert order(crossover) == sorted(order(crossover))  # 1, 2, then 3 last
-    assert crossover.index("second idea") < crossover.index("Reward function No.3") < \
-        crossover.index("third idea")
-    path = user("path_reasoning", [3, 2, 1])  # the operator gives it nearest first
-    assert order(path) == sorted(order(path))  # shown oldest first
-    different = user("different_thought", [3, 1])
-    assert different.index("first idea") < different.index("third idea")
-    assert "staged" in different or "hierarchy" in different
-    for text in (crossover, path, different):
-        assert "Design idea:" in text and "Training result:" in text
-        assert "task score: 30" in text and text.rstrip().endswith("Nothing else.")

@@ -1,0 +1,116 @@
+"""The LLM designer's prompt sets: golden messages per profile, and the node order each
+official code uses."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+from llm_fixtures import TASK, fake, request, toy_tree
+
+from rf_gym import MUTATION_VARIANTS, OPERATOR_NAMES
+from rf_gym.designers import Attempt, DesignRequest, Proposal, prompting
+from rf_gym.profiles import PROFILES
+from rf_gym.tree import Node, SearchTree
+
+GOLDEN = Path(__file__).parent / "golden" / "prompts"
+
+
+@pytest.fixture
+def tree() -> SearchTree:
+    return toy_tree()
+
+
+PROMPT_SETS = {"controlled": "controlled", "rf-agent": "rf-agent", "eureka": "eureka",
+               "revolve": "revolve"}
+"""Each prompt set, by the profile that uses it."""
+
+
+def as_text(messages: list[dict]) -> str:
+    return "\n".join(f"=== {m['role']}\n{m['content']}" for m in messages)
+
+
+def rendered_prompts(tree: SearchTree, profile_name: str = "controlled") -> dict[str, str]:
+    """Every message list a profile's designer sends: each operator (each mutation variant),
+    the second attempt after a rejected reply, self-verify (before and after training) and
+    thought-align."""
+    prof = PROFILES[profile_name]
+    out = {}
+    for op in OPERATOR_NAMES:
+        for variant in (MUTATION_VARIANTS if op == "mutation" else (None,)):
+            name = f"{op}_{variant}" if variant else op
+            out[name] = as_text(prompting.render_messages(request(tree, op, variant,
+                                                                  profile=prof), tree))
+    req = request(tree, "mutation", "mechanism", profile=prof)
+    failed = [Attempt(fake.SYNTAX_ERROR_REPLY, "def compute_reward(", "line 3: x = (  -> "
+                      "SyntaxError")]
+    first = prompting.render_messages(req, tree)
+    out["retry"] = as_text(prompting.attempt_messages(req, first, failed))
+    proposal = Proposal(fake.GOOD_THOUGHT, fake.GOOD_CODE)
+    out["self_verify"] = as_text(prompting.verify_messages(proposal, request(
+        tree, "crossover", profile=prof)))
+    out["self_verify_after"] = as_text(prompting.verify_messages(proposal, request(
+        tree, "crossover", profile=prof), trained=tree[2]))
+    out["thought_align"] = as_text(prompting.align_messages(tree[2], TASK, prof.prompts))
+    return out
+
+
+@pytest.mark.parametrize("profile_name", PROMPT_SETS)
+def test_prompts_match_golden_files(tree, profile_name):
+    """Golden prompts per profile: a change of any profile's prompts fails here."""
+    update = os.environ.get("RF_GYM_UPDATE_GOLDEN") == "1"
+    for name, text in rendered_prompts(tree, profile_name).items():
+        path = GOLDEN / PROMPT_SETS[profile_name] / f"{name}.txt"
+        if update:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(text, encoding="utf-8")
+        assert path.is_file(), f"missing {path}; run with RF_GYM_UPDATE_GOLDEN=1 to write it"
+        assert text == path.read_text(encoding="utf-8"), f"{profile_name} {name} prompt " \
+            "changed; rerun with RF_GYM_UPDATE_GOLDEN=1 if intended"
+
+
+def test_prompts_carry_what_each_operator_needs(tree):
+    prompts = rendered_prompts(tree)
+    assert "Candidate" not in prompts["init"] and "toy-cartpole" in prompts["init"]
+    assert "barely moves" in prompts["mutation_mechanism"]
+    assert "mechanism" in prompts["mutation_mechanism"]
+    assert "temperatures" in prompts["mutation_parameters"]
+    assert "#2" in prompts["crossover"] and "#1" in prompts["crossover"]
+    assert "#1 0.400 -> #2 0.550" in prompts["path_reasoning"]
+    assert "failed: line 1" in prompts["different_thought"]
+    assert "$" not in "".join(prompts.values())
+
+
+def test_rf_agent_prompts_order_their_nodes_as_the_official_code():
+    """RF-Agent ``rfagent_algo.py``: crossover and different-thought list the partners
+    first and the acted-on node last; path reasoning walks from the oldest ancestor to the
+    acted-on node; every node shows idea, code and training result, numbered from 1."""
+    t = SearchTree("toy-cartpole", capacity=8)
+    t.add(Node(1, 0, "init", thought="first idea", code=fake.GOOD_CODE, score=10.0,
+               scaled_score=0.1, feedback="task score: 10"))
+    t.add(Node(2, 1, "mutation", thought="second idea", code=fake.GOOD_CODE, score=20.0,
+               scaled_score=0.2, feedback="task score: 20"))
+    t.add(Node(3, 2, "mutation", thought="third idea", code=fake.GOOD_CODE, score=30.0,
+               scaled_score=0.3, feedback="task score: 30"))
+    rf = PROFILES["rf-agent"]
+
+    def user(op, parents):
+        req = DesignRequest(op, [t[i] for i in parents], TASK, 7, profile=rf)
+        return prompting.render_messages(req, t)[-1]["content"]
+
+    def order(text):
+        return [text.index(w) for w in ("first idea", "second idea", "third idea") if w in text]
+
+    crossover = user("crossover", [3, 1, 2])  # acted on 3, partners 1 and 2
+    assert order(crossover) == sorted(order(crossover))  # 1, 2, then 3 last
+    assert crossover.index("second idea") < crossover.index("Reward function No.3") < \
+        crossover.index("third idea")
+    path = user("path_reasoning", [3, 2, 1])  # the operator gives it nearest first
+    assert order(path) == sorted(order(path))  # shown oldest first
+    different = user("different_thought", [3, 1])
+    assert different.index("first idea") < different.index("third idea")
+    assert "staged" in different or "hierarchy" in different
+    for text in (crossover, path, different):
+        assert "Design idea:" in text and "Training result:" in text
+        assert "task score: 30" in text and text.rstrip().endswith("Nothing else.")
