@@ -48,9 +48,9 @@ class _Draft:
     usage: Usage = dataclasses.field(default_factory=Usage)
 
 
-TRAINING_RETRIED = ("reward_runtime", "training", "timeout", "memory", "worker")
-"""Failures of a training that a profile with ``retry_training`` designs again (RF-Agent
-retries whatever crashed the training)."""
+TRAINING_RETRIED = ("reward_runtime", "training", "memory", "worker")
+"""Failures of a training that a profile with ``retry_training`` designs again: whatever
+crashed it, as RF-Agent retries (a training past its time limit is not retried)."""
 
 OBJECT_OPTIONS: dict[str, type] = {"task": envs.TaskSpec, "designer": Designer,
                                    "executor": Executor}
@@ -66,10 +66,7 @@ class SearchCore:
 
     def __init__(self, config: SearchConfig, task: envs.TaskSpec, designer: Designer,
                  executor: Executor) -> None:
-        self.config = config
-        self.task = task
-        self.designer = designer
-        self.executor = executor
+        self.config, self.task, self.designer, self.executor = config, task, designer, executor
         self.budget = config.budget
         self.capacity = config.budget + 1
         self.frames_per_candidate = int(config.frames_per_candidate or task.frames_per_candidate)
@@ -263,12 +260,13 @@ class SearchCore:
 
     def _retry_training(self, draft: _Draft, result: TrainingResult) -> bool:
         """The training failed on the reward and the policy allows another attempt."""
+        used = draft.request.attempt + draft.proposal.attempts
         return (not result.ok and self.profile.retry.retry_training
-                and result.failure in TRAINING_RETRIED and draft.request.attempts_left > 1)
+                and result.failure in TRAINING_RETRIED and used < self.profile.retry.attempts)
 
     def _retry(self, draft: _Draft, result: TrainingResult) -> _Draft:
         """The draft designed again after its training failed with ``result``."""
-        failed = draft.request.failed + (
+        failed = draft.request.failed + draft.proposal.failed + (
             Attempt(draft.proposal.reply, draft.proposal.code, f"the training failed: "
                     f"{result.error}"),)
         request = dataclasses.replace(draft.request, failed=failed)
@@ -284,9 +282,9 @@ class SearchCore:
         request = DesignRequest(op.name, parents, self.task, derive_seed(self.seed, node_id, 0),
                                 variant, node_id, self.profile)
         seeds = self.seeds_for(self.config.seeds_per_candidate)
-        node = Node(node_id, action.node if op is not ops.INIT else ROOT, op.name, partners,
-                    variant=variant, seed=seeds[0], seeds=seeds)
-        return self._attempt(request, node, context, start, Usage())
+        return self._attempt(request, Node(node_id, action.node if op is not ops.INIT else ROOT,
+                                           op.name, partners, variant=variant, seed=seeds[0],
+                                           seeds=seeds), context, start, Usage())
 
     def _attempt(self, request: DesignRequest, node: Node, context: SearchTree,
                  start: float, spent: Usage) -> _Draft:

@@ -286,3 +286,32 @@ def test_eurekas_reflection_is_the_parents_whole_reply_then_its_feedback():
     assert "Values at 10 evenly spaced points" in messages[3]["content"]
     assert "If the task score stays near zero" in messages[3]["content"]
     assert "Analysis tips:" not in messages[3]["content"]  # rf_gym's own tips are not Eureka's
+
+
+class FirstTrainingCrashes:
+    """A training double whose first training of each node crashes in the reward."""
+
+    def __init__(self):
+        self.seen = set()
+
+    def __call__(self, job):
+        if job.job_id not in self.seen:
+            self.seen.add(job.job_id)
+            return TrainingResult.failed(job.task, "program", "ZeroDivisionError in the "
+                                         "reward", job.seed, failure="reward_runtime")
+        return fake_train(job)
+
+
+def test_rf_agents_tries_are_shared_by_replies_and_trainings():
+    """A rejected reply (try 1), a good one whose training crashes (try 2), then a fix
+    prompt that shows the crash (try 3): three of the node's nine tries."""
+    with fake.FakeLLMServer() as server:
+        server.push(fake.Reply(fake.SYNTAX_ERROR_REPLY), fake.Reply(fake.GOOD_REPLY),
+                    fake.Reply(fake.GOOD_REPLY))
+        env = llm_env(server, "rf-agent", executor=InlineExecutor(FirstTrainingCrashes()))
+        node = init_step(env)
+        third = user_texts(server)[2]
+    assert node["status"] == "ok"
+    assert env.unwrapped.tree[node["id"]].designer_data["attempts"] == 3
+    assert "the training failed: ZeroDivisionError in the reward" in third
+    assert "This reward function failed" in third

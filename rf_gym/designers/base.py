@@ -106,11 +106,6 @@ class DesignRequest:
         """The number of the attempt asked for (0: the first)."""
         return len(self.failed)
 
-    @property
-    def attempts_left(self) -> int:
-        """Attempts the retry policy still allows, this one included."""
-        return max(0, self.profile.retry.attempts - self.attempt)
-
 
 class Designer(abc.ABC):
     """Writes reward candidates. Subclasses implement :meth:`propose`.
