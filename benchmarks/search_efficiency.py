@@ -8,17 +8,18 @@ on the same fresh seeds and a random policy are each task's references (scores a
 random-normalized: 0 a random policy, 1 the native reward at these frames).
 
 It is resumable: each (task, searcher, seed) cell and each task's references is one JSON
-file under ``--cells``, written when the cell is done (an interrupted run resumes from its
-tree), so the table can be filled over several sittings; seeds run outer-most, so a partial
-table has every searcher on the same seeds. The statistics use the seeds every searcher
+file under ``--cells`` (``docs/results/search_efficiency_cells/``, committed), written when
+the cell is done (an interrupted cell resumes from its tree under ``--work``), so the table
+can be filled over several sittings; seeds run outer-most, so a partial table has every
+searcher on the same seeds. The statistics use the seeds every searcher
 finished on every task: rliable's IQM, mean and median with stratified-bootstrap 95% CIs,
 the probability of improvement of every pair, performance profiles, candidates to reach the
 native reward's score, tokens, and how many search seeds a 0.05 difference in scaled score
 would need at the measured spread (two-sided 5% test, 80% power).
 
 Usage:
-    python benchmarks/search_efficiency.py --cells runs/search_efficiency [--hours 2]
-    python benchmarks/search_efficiency.py --cells runs/search_efficiency --summarize
+    python benchmarks/search_efficiency.py [--hours 2]      # runs the cells not done yet
+    python benchmarks/search_efficiency.py --summarize      # the statistics of those done
     python benchmarks/search_efficiency.py --quick      # 1 task, 2 searchers, budget 8
 The last line is one JSON object.
 """
@@ -52,6 +53,8 @@ searchers, 10 seeds, budget 48) fits in about 4 hours of a 2-core machine."""
 BUDGET = 48
 SEEDS = tuple(range(10))
 REEVAL_SEEDS = 5
+CELLS = Path(__file__).resolve().parents[1] / "docs" / "results" / "search_efficiency_cells"
+"""The finished cells, kept with the repository so a later sitting goes on from them."""
 DIFFERENCE = 0.05
 """The scaled-score difference whose required number of search seeds is reported."""
 Z_ALPHA, Z_POWER = 1.959964, 0.841621  # two-sided 5% test, 80% power
@@ -63,7 +66,7 @@ def cell_path(cells: Path, task: str, agent: str, seed: int) -> Path:
 
 def run_cell(cells: Path, task: str, agent: str, seed: int, args, executor) -> dict:
     """One search, re-evaluated; its JSON is written when it is done."""
-    folder = cells / "runs" / task / f"{agent}-s{seed}"
+    folder = args.work / "runs" / task / f"{agent}-s{seed}"
     cfg = RunConfig(task=task, agent=agent, seed=seed, budget=args.budget,
                     frames_per_candidate=args.frames, profile="paper", slots=8,
                     reeval_seeds=args.reeval_seeds, run_dir=folder, report=False,
@@ -194,7 +197,10 @@ def _median_reach(reach: list[int | None], budget: int) -> float | None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cells", type=Path, default=Path("runs/search_efficiency"))
+    parser.add_argument("--cells", type=Path, default=CELLS,
+                        help="where each finished cell's JSON goes (committed)")
+    parser.add_argument("--work", type=Path, default=Path("runs/search_efficiency"),
+                        help="run folders of the cells and the training cache")
     parser.add_argument("--tasks", nargs="+", default=list(TASKS))
     parser.add_argument("--agents", nargs="+", default=list(AGENTS))
     parser.add_argument("--seeds", nargs="+", type=int, default=list(SEEDS))
@@ -213,11 +219,11 @@ def main() -> None:
     if args.quick:
         args.tasks, args.agents, args.seeds = ["cartpole-swingup"], ["mcts", "greedy"], [0, 1]
         args.budget, args.frames, args.reeval_seeds = 8, 16_384, 2
-        args.cells = args.cells.with_name(args.cells.name + "-quick")
+        args.cells = args.work = args.work.with_name(args.work.name + "-quick")
     from rf_gym.config import SearchConfig
 
     executor = make_executor(SearchConfig(task=args.tasks[0], workers=args.workers,
-                                          cache_dir=args.cells / "cache"))
+                                          cache_dir=args.work / "cache"))
     shared = KeepOpen(executor)  # one executor and cache for every cell
     if not args.summarize:
         record_sitting(args.cells, args)

@@ -23,7 +23,8 @@ from rf_gym.reward import RewardCodeError, compile_reward
 from rf_gym.reward.rotations import HELPERS
 from rf_gym.reward.sandbox import RewardProgram
 
-PROMPT = Path(__file__).parents[1] / "rf_gym/designers/prompts/system.txt"
+PROMPT = Path(__file__).parents[1] / "rf_gym/designers/prompts/contract.txt"
+"""The reward function's rules, which every prompt set's system prompt includes."""
 
 
 @pytest.mark.parametrize(("task", "code"), [p[1:] for p in PROGRAMS], ids=[p[0] for p in PROGRAMS])
@@ -217,3 +218,9 @@ def test_the_designer_prompt_documents_every_helper():
         prompt = f.read()
     assert all(name in prompt for name in HELPERS), set(HELPERS) - set(prompt.split())
     assert "(x, y, z, w)" in prompt and "torch.rand" in prompt
+    from rf_gym.designers import prompting
+    from rf_gym.profiles import PROFILES
+
+    for profile in PROFILES.values():  # every set's system prompt carries the rules
+        system = prompting.fill("system", profile.prompts, output_tips="", task="")
+        assert prompt.strip() in system, profile.name
