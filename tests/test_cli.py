@@ -135,3 +135,13 @@ def test_run_with_the_llm_designer_against_a_loopback_server(tmp_path, monkeypat
     assert all(n.ok and n.prompt_tokens > 0 for n in tree.candidates)
     assert (out / "llm_cache" / "chat_cache.jsonl").is_file()
     assert "best: node" in capsys.readouterr().out
+
+
+def test_a_bad_option_found_while_running_is_one_error_line_and_exit_2(tmp_path, capsys):
+    """A ConfigError raised by a command (not by the parser) is ``error: ...``, status 2, no
+    traceback."""
+    argv = ["compare", "--executor", "surrogate", "--budget", "2", "--seeds", "0",
+            "--agents", "random", "--run-dir", str(tmp_path / "cmp"), "--no-progress"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: invalid option references=True") and "Traceback" not in err

@@ -362,14 +362,23 @@ def main(argv: list[str] | None = None) -> int:
         args = tyro.extras.subcommand_cli_from_dict(
             {name: cls for name, (cls, _) in COMMANDS.items()}, args=argv, prog="rf-gym")
     except ConfigError as exc:
-        raise SystemExit(f"error: {exc}") from None
+        return _bad_option(exc)
     if argv is None and getattr(args, "reproducible", False) and not numerics.is_pinned():
         # pinned kernels for this process too (the designer's and agents' floats): libraries
         # read their variables when a process starts, so start this command again with them
         os.execve(sys.executable, [sys.executable, "-m", "rf_gym.lab.cli", *sys.argv[1:]],
                   numerics.pinned_environ())
     handler = next(fn for cls, fn in COMMANDS.values() if isinstance(args, cls))
-    return handler(args)
+    try:
+        return handler(args)
+    except ConfigError as exc:
+        return _bad_option(exc)
+
+
+def _bad_option(exc: ConfigError) -> int:
+    """A bad option's one line on stderr, and the usage-error exit status (2)."""
+    print(f"error: {exc}", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":
