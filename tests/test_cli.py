@@ -91,6 +91,8 @@ def test_run_resume_and_show(tmp_path, capsys):
     assert main(argv) == 0
     text = capsys.readouterr().out
     assert "best: node" in text
+    last = text.strip().splitlines()[-1]  # the run's score comes last, with its seeds
+    assert last.startswith("run score: ") and "fresh seeds [0, 1, 2, 3, 4]" in last
     summary = json.loads((out / "summary.json").read_text())
     assert summary["candidates"] == 3 and len(summary["best_scaled_score_curve"]) == 3
     for node_dir in sorted((out / "candidates").iterdir()):

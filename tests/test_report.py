@@ -60,7 +60,8 @@ def test_the_page_renders_every_node_and_shows_a_diff(run_folder, tmp_path):
     assert ids == {n.id for n in tree.candidates}
     assert f"Node {crossover.id}: crossover" in dom
     assert '<span class="add">+' in dom and f"--- node {crossover.parent}" in dom
-    assert f"Diff against partner #{crossover.partners[0]}" in dom
+    other = next(p for p in crossover.partners if p != crossover.parent)
+    assert f"Diff against partner #{other}" in dom
     assert "task score" in dom  # the feedback, in the panel
 
 
@@ -144,3 +145,18 @@ def test_the_report_and_the_comparison_name_each_runs_profile(run_folder, tmp_pa
     assert {r["arm"]: r["profile"] for r in result["per_task"]} == {"greedy": "eureka",
                                                                    "random": "controlled"}
     assert "| profile |" in (cfg.folder() / "per_task.md").read_text()
+
+
+def test_a_parent_drawn_as_a_partner_is_listed_and_diffed_once():
+    """RF-Agent draws crossover partners from the elites with replacement, the parent
+    included: the panel names the parent once and diffs against it once."""
+    from rf_gym.lab.report import _node_record
+    from rf_gym.tree import Node
+
+    tree = SearchTree("cartpole-swingup", 5)
+    for i, code in ((1, "a = 1\n"), (2, "b = 2\n")):
+        tree.add(Node(i, 0, "init", code=code, score=1.0))
+    tree.add(Node(3, 1, "crossover", partners=(1, 2, 2), code="c = 3\n", score=2.0))
+    record = _node_record(tree, 3)
+    assert record["partners"] == [2] and record["parent_drawn"] is True
+    assert list(record["partner_diffs"]) == [2] and "--- node 1" in record["diff"]

@@ -194,9 +194,14 @@ def _run(cfg: RunConfig, progress: bool) -> int:
     if best is None:
         print("no candidate trained successfully")
         return 1
-    print(f"best: node {best['id']} ({best['operator']}), score {best['score']:.2f}, "
-          f"scaled {best['scaled_score']:.3f}")
+    print(f"best: node {best['id']} ({best['operator']}), score {best['score']:.2f} in the "
+          f"search, scaled {best['scaled_score']:.3f}")
     print(f"thought: {best['thought']}")
+    reeval = summary.get("reevaluation")
+    if reeval:
+        scores = ", ".join(f"{s:.1f}" for s in reeval["scores"])
+        print(f"run score: {reeval['mean']:.2f} ± {reeval['std']:.2f}, node {best['id']} "
+              f"retrained on fresh seeds {reeval['seeds']} ({scores})")
     return 0
 
 

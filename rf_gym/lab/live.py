@@ -19,7 +19,7 @@ class LiveView:
     Args:
         title: The bar's label (searcher and task).
         budget: Candidates in all.
-        frames: Frames each candidate trains for.
+        frames: Frames each candidate trains for (whole batches: what it really trains).
         tree: The tree at the start (a resumed run has nodes already).
         executor: Whose progress callback the view takes over.
         enabled: False shows nothing (the callbacks cost nothing then).
@@ -92,3 +92,5 @@ class LiveView:
         if self.enabled:
             self.executor.progress = None
             self.live.__exit__(*exc)
+            if not self.live.console.is_terminal:
+                print(flush=True)  # rich ends its last line without a newline off a terminal

@@ -133,10 +133,12 @@ def _diff(old: str, new: str, old_name: str, new_name: str) -> str:
 def _node_record(tree: SearchTree, node_id: int) -> dict:
     n = tree[node_id]
     parent_code = tree[n.parent].code if n.parent != ROOT else ""
+    others = [p for p in dict.fromkeys(n.partners) if p != n.parent and p < len(tree)]
     partner_diffs = {p: _diff(tree[p].code, n.code, f"node {p}", f"node {n.id}")
-                     for p in dict.fromkeys(n.partners) if p < len(tree)}
+                     for p in others}
     return {"id": n.id, "parent": n.parent, "operator": n.operator, "variant": n.variant,
-            "partners": list(n.partners), "status": n.status, "failure": n.failure,
+            "partners": others, "parent_drawn": n.parent in n.partners,
+            "status": n.status, "failure": n.failure,
             "score": None if not n.ok else round(n.score, 3), "scaled": n.scaled_score,
             "depth": n.depth, "visits": tree.visits(n.id), "thought": n.thought, "code": n.code,
             "diff": _diff(parent_code, n.code, f"node {n.parent}", f"node {n.id}")

@@ -26,6 +26,7 @@ from rf_gym.lab.report import write_report
 from rf_gym.parallel_env import RewardDesignParallelEnv
 from rf_gym.parts import default_workers, make_executor
 from rf_gym.profiles import PAPER, PROFILES
+from rf_gym.training.trainer import trained_frames
 from rf_gym.tree import Node, SearchTree
 
 
@@ -155,7 +156,8 @@ def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: b
         obs, infos = env.reset(seed=cfg.seed)
         agent.reset(seed=cfg.seed)
         view = LiveView(f"{cfg.agent} on {cfg.task}", cfg.budget,
-                        env.core.frames_per_candidate, env.tree, env.core.executor, progress)
+                        trained_frames(env.core.task, env.core.frames_per_candidate, cfg.ppo),
+                        env.tree, env.core.executor, progress)
         with view:
             while env.agents:
                 first = env.agents[0]
@@ -174,6 +176,10 @@ def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: b
         best = env.tree.best()
         if cfg.reeval_seeds and best is not None:
             core = env.core
+            if progress:
+                print(f"re-evaluating the best, node {best.id}, on {cfg.reeval_seeds} fresh "
+                      f"seeds ({cfg.reeval_seeds} trainings of "
+                      f"{core.frames_per_candidate:,} frames) ...", flush=True)
             result = reevaluate(env.tree, core.task, best.id, core.frames_per_candidate,
                                 cfg.ppo, eval_seeds(cfg.reeval_seeds), core.executor)
             record(cfg.folder(), result, is_best=True)

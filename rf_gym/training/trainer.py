@@ -133,6 +133,13 @@ def resolve_seeds(seed: int, seeds: int | Sequence[int]) -> list[int]:
     return named
 
 
+def trained_frames(spec: TaskSpec, frames: int, config: PPOConfig | None = None) -> int:
+    """The frames a training asked for ``frames`` runs: whole batches, so up to one batch
+    more than asked."""
+    cfg = fit_config((config or PPOConfig()).for_task(spec.ppo_defaults), frames)
+    return math.ceil(frames / cfg.frames_per_batch) * cfg.frames_per_batch
+
+
 def fit_config(cfg: PPOConfig, frames: int) -> PPOConfig:
     """Shrinks the batch (and minibatch) for trainings shorter than one batch."""
     if frames >= cfg.frames_per_batch:

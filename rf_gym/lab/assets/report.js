@@ -40,7 +40,8 @@ function select(id){
     : n.status === 'pruned' ? `PRUNED after ${n.frames} frames, partial score ${n.score} (scaled ${n.scaled.toFixed(3)})`
     : `FAILED (${esc(n.failure)})`;
   let html = `<h2 id="node-title">Node ${n.id}: ${esc(n.operator)}${n.variant ? ' (' + esc(n.variant) + ')' : ''}</h2>` +
-    `<p>${status}; parent ${n.parent}${n.partners.length ? ', partners ' + n.partners.join(', ') : ''}; ` +
+    `<p>${status}; parent ${n.parent}${n.parent_drawn ? ' (also drawn as a partner)' : ''}` +
+    `${n.partners.length ? ', partners ' + n.partners.join(', ') : ''}; ` +
     `depth ${n.depth}, visits ${n.visits}; ${n.tokens} tokens, $${n.cost.toFixed(4)}</p>` +
     seedDots(n) + `<h3>Thought</h3><p id="thought">${esc(n.thought)}</p>` +
     `<h3>Diff against its parent (#${n.parent})</h3><div id="diff">${diffHtml(n.diff)}</div>`;

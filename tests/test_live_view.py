@@ -1,0 +1,71 @@
+"""The live view of ``rf-gym run`` as a user sees it: in a pseudo-terminal, with the
+training cache on (the default), the candidates' frames move while they train; off a
+terminal the view's last line ends before the next output starts."""
+
+from __future__ import annotations
+
+import os
+import pty
+import re
+import select
+import subprocess
+import sys
+import time
+
+from rf_gym.executors import InlineExecutor
+from rf_gym.lab.live import LiveView
+from rf_gym.tree import SearchTree
+
+ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")
+
+
+def run_in_pty(argv: list[str], timeout: float = 300.0) -> str:
+    """Runs ``argv`` with a pseudo-terminal as its stdout and stderr; returns all it wrote."""
+    leader, follower = pty.openpty()
+    env = {**os.environ, "COLUMNS": "120", "TERM": "xterm"}
+    proc = subprocess.Popen(argv, stdout=follower, stderr=follower, stdin=subprocess.DEVNULL,
+                            env=env, close_fds=True)
+    os.close(follower)
+    out, end = b"", time.monotonic() + timeout
+    while time.monotonic() < end:
+        ready, _, _ = select.select([leader], [], [], 0.5)
+        if ready:
+            try:
+                chunk = os.read(leader, 65536)
+            except OSError:  # the child closed the terminal
+                break
+            if not chunk:
+                break
+            out += chunk
+        elif proc.poll() is not None:
+            break
+    proc.wait(timeout=30)
+    os.close(leader)
+    assert proc.returncode == 0, out.decode(errors="replace")[-3000:]
+    return ANSI.sub("", out.decode(errors="replace"))
+
+
+def test_the_candidates_frames_move_in_a_terminal_with_the_cache_on(tmp_path):
+    text = run_in_pty([sys.executable, "-m", "rf_gym.lab.cli", "run", "--task",
+                       "cartpole-swingup", "--agent", "random", "--budget", "1",
+                       "--frames-per-candidate", "20000", "--workers", "1", "--reeval-seeds",
+                       "0", "--run-dir", str(tmp_path / "run"), "--cache-dir",
+                       str(tmp_path / "cache")])
+    shown = [int(done.replace(",", "")) for done, total in
+             re.findall(r"#1\s+\w+\s+([\d,]+)/([\d,]+)", text)]
+    assert shown, text[-2000:]
+    assert any(0 < f for f in shown), f"the frames never moved: {sorted(set(shown))}"
+    totals = {int(t.replace(",", "")) for t in re.findall(r"#1\s+\w+\s+[\d,]+/([\d,]+)", text)}
+    assert max(shown) <= min(totals)  # what is shown is what is trained: never past it
+    assert "best: node 1" in text
+
+
+def test_off_a_terminal_the_view_ends_its_line(capsys):
+    tree = SearchTree("cartpole-swingup", 3)
+    with LiveView("test", 2, 1024, tree, InlineExecutor(), enabled=True) as view:
+        view.planned(1, [{"operator": 1}])
+        view.on_progress(1, 512, 3.0)
+        view.update(tree)
+    print("run folder: next")
+    out = capsys.readouterr().out
+    assert "\nrun folder: next" in out
