@@ -104,7 +104,9 @@ def default_responder(body: dict[str, Any]) -> Behaviour:
     last = body["messages"][-1]["content"]
     if "Rating:" in last:
         return Reply("Looks sensible.\nRating: 0.5")
-    if "Rewrite the design thought" in last:
+    if "e.g. [0.4]" in last:  # RF-Agent's self-verify
+        return Reply("An expert swings the pole up, then balances it; this reward fits.\n[0.3]")
+    if "Rewrite the design thought" in last or "Describe the reward function anew" in last:
         return Reply("Thought: Aligned thought: upright times centred, minus effort.")
     return Reply(GOOD_REPLY)
 

@@ -60,3 +60,51 @@ def test_llm_without_usable_code_becomes_a_failed_node(tmp_path, fake_executor, 
         obs, reward, *_, info = env.step(agents.make("random").act(obs, info))
     assert info["node"]["status"] == "failed" and reward == 0.0
     assert "no usable reward code after 4 attempts" in info["node"]["error"]
+
+
+PAPER_RUNS = {"mcts": 14, "greedy": 10, "evolutionary": 17, "random": 6, "learned": 4}
+"""Budgets that reach each searcher's every operator: MCTS's 6 inits and one 8-child
+expansion, Eureka's second iteration, REvolve's second generation."""
+
+
+@pytest.mark.parametrize("agent", sorted(PAPER_RUNS))
+def test_every_searcher_runs_its_paper_profile_with_the_llm(agent, tmp_path, monkeypatch):
+    """Each searcher as its paper ran it, end to end through the lab: every request is a
+    well-formed conversation with no template field left, in the profile's prompt set."""
+    import re
+
+    from doubles import fake_train
+
+    from rf_gym import InlineExecutor
+    from rf_gym.lab.runs import RunConfig, run_search
+
+    assert set(PAPER_RUNS) == set(agents.list_agents())
+    monkeypatch.delenv("OPENAI_API_KEY", raising=False)
+    with fake.FakeLLMServer() as server:
+        designer = LLMDesigner(base_url=server.base_url, model="fake-model",
+                               backoff_base=0.001, request_timeout=5.0)
+        cfg = RunConfig(task="cartpole-swingup", agent=agent, budget=PAPER_RUNS[agent],
+                        reeval_seeds=0, report=False, run_dir=tmp_path / agent)
+        summary = run_search(cfg, progress=False, designer=designer,
+                             executor=InlineExecutor(fake_train))
+        requests = list(server.requests)
+    assert summary["failed"] == 0 and summary["profile"] == agents.paper_profile(agent)
+    for body in requests:
+        roles = [m["role"] for m in body["messages"]]
+        assert roles[0] == "system" and roles[-1] == "user"
+        assert all(a != b for a, b in zip(roles[1:], roles[2:], strict=False))
+        for m in body["messages"]:
+            assert not re.search(r"\$[a-z_]+\b", m["content"]), m["content"][:400]
+    texts = "\n".join(body["messages"][-1]["content"] for body in requests)
+    if agent == "mcts":
+        assert "Reward function No.1" in texts and "e.g. [0.4]" in texts
+        assert "evolved one from another" in texts and "entirely different" in texts
+        from rf_gym.tree import SearchTree
+
+        tree = SearchTree.load(tmp_path / agent)  # rated after training, RF-Agent's way
+        assert {n.self_verify for n in tree.candidates} == {0.3}
+        assert all(n.thought.startswith("Aligned thought") for n in tree.candidates)
+    if agent == "greedy":
+        assert any(len(b["messages"]) == 4 for b in requests)  # Eureka's reflection
+    if agent == "evolutionary":
+        assert "fitness score:" in texts
