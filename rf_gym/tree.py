@@ -29,10 +29,9 @@ from rf_gym.node import (
     best_of,
 )
 
-ELITE_SIZE = 10
 DB_NAME = "tree.sqlite"
 INCUMBENT = "incumbent"
-__all__ = ["DB_NAME", "ELITE_SIZE", "NO_PARENT", "ROOT", "STATUS_CODES", "STATUS_EMPTY",
+__all__ = ["DB_NAME", "NO_PARENT", "ROOT", "STATUS_CODES", "STATUS_EMPTY",
            "STATUS_FAILED", "STATUS_OK", "STATUS_PRUNED", "Node", "SearchTree", "UnwrittenTree",
            "best_of"]
 """The node's names are re-exported: a tree and its nodes are one import."""
@@ -240,11 +239,6 @@ class SearchTree:
     def best_scaled_score(self) -> float:
         best = self.best()
         return 0.0 if best is None else best.scaled_score
-
-    def elites(self, k: int = ELITE_SIZE) -> list[Node]:
-        """The top ``k`` ok candidates by scaled score, best first."""
-        ok = sorted(self.ok_candidates(), key=lambda n: (-n.scaled_score, n.id))
-        return ok[:k]
 
     def arrays(self, operator_index: Mapping[str, int]) -> dict[str, np.ndarray]:
         """Fixed-size arrays over the ``capacity`` node slots (the observation's tree part).

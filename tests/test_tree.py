@@ -33,8 +33,9 @@ def test_structure_and_queries():
     assert sorted(n.id for n in tree.subtree(1)) == [1, 3, 4]
     assert tree.visits(ROOT) == 5 and tree.visits(1) == 3 and tree.visits(2) == 1
     assert tree.best().id == 3
-    assert [n.id for n in tree.elites(2)] == [3, 2]
-    assert all(n.ok for n in tree.elites())
+    from rf_gym.operators import elite_set
+
+    assert elite_set(tree, 2) == [3, 2]  # RF-Agent's elites: by own score, failed at 0
 
 
 def test_add_rejects_bad_nodes():
