@@ -84,7 +84,7 @@ def _task_of(tree):
         task = envs.make_task(tree.task)
     except KeyError:
         return types.SimpleNamespace(observation_dim=0, action_dim=0), int(frames or 1)
-    return task, int(frames or task.frames_per_candidate)
+    return task, task.frames(frames)
 
 
 def load_policy(path: Path):

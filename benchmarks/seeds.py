@@ -111,7 +111,7 @@ def noise(task: envs.TaskSpec, frames: int | None, evaluations: int, workers: in
     out = {}
     with ProcessExecutor(workers=workers) as executor:
         for name, code in rewards.items():
-            jobs = [TrainJob(task, code, frames or task.frames_per_candidate, 1000 + 4 * e,
+            jobs = [TrainJob(task, code, task.frames(frames), 1000 + 4 * e,
                              reward_source="program" if code else "native",
                              seeds=tuple(range(1000 + 4 * e, 1004 + 4 * e)))
                     for e in range(evaluations)]

@@ -191,6 +191,10 @@ class TaskSpec:
         """Builds one simulator copy."""
         return self.factory()
 
+    def frames(self, requested: int | None = None) -> int:
+        """The frames a candidate trains for: ``requested``, or (None) the task's own."""
+        return int(requested if requested is not None else self.frames_per_candidate)
+
     def scale_score(self, score: float) -> float:
         """Maps an episode score to ``[0, 1]`` by the declared range (clipped)."""
         low, high = self.score_range

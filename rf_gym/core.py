@@ -69,7 +69,7 @@ class SearchCore:
         self.config, self.task, self.designer, self.executor = config, task, designer, executor
         self.budget = config.budget
         self.capacity = config.budget + 1
-        self.frames_per_candidate = int(config.frames_per_candidate or task.frames_per_candidate)
+        self.frames_per_candidate = task.frames(config.frames_per_candidate)
         self.run_dir = config.run_dir
         self.seed = 0
         self.profile = config.search_profile

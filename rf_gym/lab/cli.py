@@ -26,6 +26,7 @@ from rf_gym.lab.catalog import (
     cmd_tasks,
 )
 from rf_gym.lab.compare import CompareConfig, compare
+from rf_gym.lab.reeval import DEFAULT_SEEDS
 from rf_gym.lab.runs import RunConfig, load_config, run_search
 from rf_gym.training import numerics
 
@@ -103,7 +104,7 @@ class ReevalArgs:
     """The run folder."""
     node: int | None = None
     """The node to re-evaluate (default: the run's best)."""
-    seeds: int = 5
+    seeds: int = DEFAULT_SEEDS
     """How many fresh seeds (0 .. seeds-1)."""
     workers: int | None = None
     """Parallel trainings (default: one per core)."""

@@ -32,7 +32,7 @@ from rf_gym.config import ConfigError
 from rf_gym.executors import ExecutorWrapper
 from rf_gym.lab import stats
 from rf_gym.lab.plots import plot_curves
-from rf_gym.lab.reeval import eval_seeds
+from rf_gym.lab.reeval import DEFAULT_SEEDS, eval_seeds
 from rf_gym.lab.references import References, human_normalized, random_normalized, reference_scores
 from rf_gym.lab.runs import LabConfig, RunConfig, run_search
 from rf_gym.parts import check_surrogate_tasks, default_workers, make_executor
@@ -62,7 +62,7 @@ class CompareConfig(LabConfig):
     """Searchers to compare."""
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
     """Run seeds, the same for every searcher."""
-    reeval_seeds: int = 5
+    reeval_seeds: int = DEFAULT_SEEDS
     """Fresh seeds each run's best reward is retrained on (its score is their mean)."""
     references: bool = True
     """Train the native- and sparse-reward references and score a random policy."""
@@ -117,7 +117,7 @@ def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: boo
                     runs.append({**summary, "arm": arm.label})
             if cfg.references:
                 spec = envs.make_task(task)
-                frames = cfg.frames_per_candidate or spec.frames_per_candidate
+                frames = spec.frames(cfg.frames_per_candidate)
                 refs[task] = reference_scores(spec, frames, eval_seeds(cfg.reeval_seeds),
                                               cfg.ppo, shared)
         result = summarize(cfg, arms, runs, refs)

@@ -264,7 +264,7 @@ def reevaluate_run(run_dir: str | Path, executor: Executor, node: int | None = N
             raise ValueError(f"{run_dir}: node {node_id} is not a candidate (the tree has "
                              f"nodes 1..{len(tree) - 1})")
         task = envs.make_task(cfg.task)
-        frames = cfg.frames_per_candidate or task.frames_per_candidate
+        frames = task.frames(cfg.frames_per_candidate)
         result = reevaluate(tree, task, node_id, frames, cfg.ppo, eval_seeds(seeds), executor)
     finally:
         tree.close()

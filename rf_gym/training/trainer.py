@@ -82,7 +82,7 @@ def train(
         several seeds it stops every seed, and the error names the seed it came from.
     """
     spec = make_task(task)
-    frames = int(frames if frames is not None else spec.frames_per_candidate)
+    frames = spec.frames(frames)
     if frames < 1:
         raise ValueError(f"frames must be >= 1, got {frames}")
     seed_list = resolve_seeds(seed, seeds)
