@@ -8,21 +8,15 @@ import numpy as np
 from gymnasium import spaces
 
 from rf_gym.operators import MUTATION_VARIANTS, OPERATORS
+from rf_gym.tree import NODE_ARRAYS
 
 
 def observation_space(capacity: int, budget: int) -> spaces.Dict:
     """The observation space over ``capacity`` node slots."""
     n, n_ops = capacity, len(OPERATORS)
     return spaces.Dict({
-        "score": spaces.Box(0.0, 1.0, (n,), np.float32),
-        "parent": spaces.Box(-1, n - 1, (n,), np.int64),
-        "depth": spaces.Box(0, n, (n,), np.int64),
-        "visits": spaces.Box(0, n, (n,), np.int64),
-        "operator": spaces.Box(-1, n_ops - 1, (n,), np.int64),
-        "status": spaces.Box(0, 3, (n,), np.int8),
-        "self_verify": spaces.Box(-1.0, 1.0, (n,), np.float32),
-        "score_se": spaces.Box(0.0, 1.0, (n,), np.float32),
-        "seeds": spaces.Box(0, np.iinfo(np.int32).max, (n,), np.int64),
+        **{name: spaces.Box(a.low, a.high(n, n_ops), (n,), a.dtype)
+           for name, a in NODE_ARRAYS.items()},
         "budget_left": spaces.Box(0, budget, (1,), np.int64),
         "action_mask": spaces.Box(0, 1, (n_ops, n), np.int8),
     })

@@ -8,10 +8,11 @@ so a killed process loses at most the node in flight.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sqlite3
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +30,30 @@ from rf_gym.node import (
     best_of,
 )
 
+
+@dataclasses.dataclass(frozen=True)
+class NodeArray:
+    """One per-node array of the observation: its dtype, its value in an empty slot, and
+    its bounds (the upper one from the capacity and the number of operators)."""
+
+    dtype: type
+    empty: float
+    low: float
+    high: Callable[[int, int], float]
+
+
+NODE_ARRAYS: dict[str, NodeArray] = {
+    "score": NodeArray(np.float32, 0.0, 0.0, lambda n, ops: 1.0),
+    "parent": NodeArray(np.int64, NO_PARENT, -1, lambda n, ops: n - 1),
+    "depth": NodeArray(np.int64, 0, 0, lambda n, ops: n),
+    "visits": NodeArray(np.int64, 0, 0, lambda n, ops: n),
+    "operator": NodeArray(np.int64, -1, -1, lambda n, ops: ops - 1),
+    "status": NodeArray(np.int8, 0, 0, lambda n, ops: 3),
+    "self_verify": NodeArray(np.float32, 0.0, -1.0, lambda n, ops: 1.0),
+    "score_se": NodeArray(np.float32, 0.0, 0.0, lambda n, ops: 1.0),
+    "seeds": NodeArray(np.int64, 0, 0, lambda n, ops: np.iinfo(np.int32).max),
+}
+"""The tree's part of the observation, array by array (the spaces are built from it)."""
 DB_NAME = "tree.sqlite"
 INCUMBENT = "incumbent"
 __all__ = ["DB_NAME", "NO_PARENT", "ROOT", "STATUS_CODES", "STATUS_EMPTY",
@@ -278,18 +303,7 @@ class SearchTree:
             min(node.score_se / self.score_span, 1.0)
 
     def _empty_arrays(self) -> dict[str, np.ndarray]:
-        cap = self.capacity
-        return {
-            "score": np.zeros(cap, np.float32),
-            "parent": np.full(cap, NO_PARENT, np.int64),
-            "depth": np.zeros(cap, np.int64),
-            "visits": np.zeros(cap, np.int64),
-            "operator": np.full(cap, -1, np.int64),
-            "status": np.zeros(cap, np.int8),
-            "self_verify": np.zeros(cap, np.float32),
-            "score_se": np.zeros(cap, np.float32),
-            "seeds": np.zeros(cap, np.int64),
-        }
+        return {name: np.full(self.capacity, a.empty, a.dtype) for name, a in NODE_ARRAYS.items()}
 
     @property
     def score_span(self) -> float:
