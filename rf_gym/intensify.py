@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from rf_gym.executors import TrainJob
-from rf_gym.training.result import standard_error
+from rf_gym.training.result import rescore, standard_error
 from rf_gym.tree import Node
 
 
@@ -81,7 +81,7 @@ def add_seeds(core: Any, node: Node, seeds: Sequence[int]) -> bool:
     job = TrainJob(core.task, node.code, core.frames_per_candidate, seeds[0],
                    config=core.config.ppo, job_id=node.id, components=components,
                    seeds=tuple(seeds) if len(seeds) > 1 else ())
-    result = core.executor.run([job])[0]
+    result = rescore(core.executor.run([job])[0], core.config.score, core.task.scale_score)
     if not result.ok:
         return False
     node.seeds = list(node.seeds) + [r.seed for r in result.per_seed()]

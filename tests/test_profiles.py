@@ -315,3 +315,36 @@ def test_rf_agents_tries_are_shared_by_replies_and_trainings():
     assert env.unwrapped.tree[node["id"]].designer_data["attempts"] == 3
     assert "the training failed: ZeroDivisionError in the reward" in third
     assert "This reward function failed" in third
+
+
+def peaky_train(job):
+    """``fake_train`` whose training curve peaks 100 above its final score, seed by seed."""
+    parts = []
+    for seed in job.training_seeds:
+        one = fake_train(job.with_seeds([seed]))
+        one.curves = {**one.curves, "score": [(500, one.score + 100.0), (1000, one.score)]}
+        parts.append(one)
+    return parts[0] if len(parts) == 1 else combine_seeds(parts, lambda s: s / 1000)
+
+
+def test_racing_seeds_are_scored_by_the_runs_definition_too():
+    env = gym.make(rf_gym.ENV_ID, task="cartpole-swingup", budget=10, score="peak",
+                   intensify=True, executor=InlineExecutor(peaky_train))
+    obs, info = env.reset(seed=0)
+    agent = agents.make("greedy", samples_per_iteration=2)
+    done = False
+    while not done:
+        obs, _, done, _, info = env.step(agent.act(obs, info))
+    tree = env.unwrapped.tree
+    raced = [n for n in tree.candidates if n.ok and len(n.seeds) > 1]
+    assert raced, "no race happened: the test needs one"
+    for node in raced:
+        finals = [fake_train(one_seed_job(node, s)).score for s in node.seeds]
+        assert node.seed_scores == pytest.approx([f + 100.0 for f in finals])
+
+
+def one_seed_job(node, seed):
+    """A job like the node's, on one seed."""
+    from rf_gym import TrainJob
+
+    return TrainJob("cartpole-swingup", node.code, 1000, seed)
