@@ -339,12 +339,24 @@ def test_racing_seeds_are_scored_by_the_runs_definition_too():
     raced = [n for n in tree.candidates if n.ok and len(n.seeds) > 1]
     assert raced, "no race happened: the test needs one"
     for node in raced:
-        finals = [fake_train(one_seed_job(node, s)).score for s in node.seeds]
+        finals = [fake_train(one_seed_job(node.code, s)).score for s in node.seeds]
         assert node.seed_scores == pytest.approx([f + 100.0 for f in finals])
 
 
-def one_seed_job(node, seed):
-    """A job like the node's, on one seed."""
+def one_seed_job(code, seed):
+    """A job of ``code`` on one seed (what the double scores it by)."""
     from rf_gym import TrainJob
 
-    return TrainJob("cartpole-swingup", node.code, 1000, seed)
+    return TrainJob("cartpole-swingup", code, 1000, seed)
+
+
+def test_the_run_score_of_a_peak_search_is_the_peak_on_fresh_seeds_too(tmp_path):
+    from rf_gym.lab.runs import RunConfig, run_search
+
+    cfg = RunConfig(task="cartpole-swingup", agent="random", budget=3, score="peak",
+                    reeval_seeds=2, report=False, run_dir=tmp_path / "run")
+    summary = run_search(cfg, progress=False, executor=InlineExecutor(peaky_train))
+    reeval, best = summary["reevaluation"], summary["best"]
+    code = (tmp_path / "run" / "candidates" / f"{best['id']:04d}" / "reward.py").read_text()
+    finals = [fake_train(one_seed_job(code, s)).score for s in reeval["seeds"]]
+    assert reeval["scores"] == pytest.approx([f + 100.0 for f in finals])

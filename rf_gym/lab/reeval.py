@@ -19,7 +19,7 @@ import numpy as np
 import envs
 from rf_gym.executors import Executor, TrainJob
 from rf_gym.lab.folders import REEVAL_NAME
-from rf_gym.training import PPOConfig
+from rf_gym.training import PPOConfig, rescore
 from rf_gym.tree import SearchTree
 
 DEFAULT_SEEDS = 5
@@ -73,7 +73,8 @@ def reevaluate(tree: SearchTree, task: envs.TaskSpec, node_id: int, frames: int,
                ppo: PPOConfig, seeds: list[int], executor: Executor) -> ReEvaluation:
     """Retrains node ``node_id``'s reward on ``seeds`` through ``executor``: the seeds
     trained together, in one k-seed job per worker (each seed gives what a training on it
-    alone gives)."""
+    alone gives), each scored by the run's definition (``--score``: final or peak, as the
+    official codes score their final runs by the peak too)."""
     node = tree[node_id]
     if node_id == 0 or not node.code:
         raise ValueError(f"node {node_id} has no reward to re-evaluate (the root, or no code)")
@@ -81,8 +82,9 @@ def reevaluate(tree: SearchTree, task: envs.TaskSpec, node_id: int, frames: int,
                           for i in range(max(executor.workers, 1))) if g]
     jobs = [TrainJob(task, node.code, frames, g[0], config=ppo, job_id=node_id,
                      seeds=tuple(g) if len(g) > 1 else ()) for g in groups]
-    by_seed = {}
+    by_seed, kind = {}, tree.settings.get("score", "final")
     for group, result in zip(groups, executor.run(jobs), strict=True):
+        result = rescore(result, kind, task.scale_score)
         parts = result.per_seed() if result.ok else [result] * len(group)
         by_seed.update({s: part for s, part in zip(group, parts, strict=True)})
     results = [by_seed[s] for s in seeds]
