@@ -110,8 +110,9 @@ class SearchConfig:
     """Retries, LLM features and prompts: `controlled` (the same for every searcher) or a
     paper's own (`rf-agent`, `eureka`, `revolve`; see `rf-gym profiles`)."""
     score: str = "final"
-    """A candidate's score: `final` (the evaluation at the end of training) or `peak` (the
-    best task score of the training's own episodes, as the official codes take it)."""
+    """A candidate's score (and its re-evaluation's): `final` (the evaluation at the end of
+    training) or `peak` (the best task score of the training's own episodes, as the official
+    codes take it)."""
     self_verify: bool | None = None
     """Ask the designer to rate each candidate (default: as the profile says)."""
     thought_align: bool | None = None
