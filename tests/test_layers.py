@@ -14,7 +14,7 @@ PACKAGES = ("envs", "rf_gym", "agents")
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("tasks", ("envs",)),
     ("evaluation", ("rf_gym.version", "rf_gym.reward", "rf_gym.training", "rf_gym.executors",
-                    "rf_gym.process_executor", "rf_gym.cache")),
+                    "rf_gym.process_executor", "rf_gym.ray_executor", "rf_gym.cache")),
     ("search state", ("rf_gym.tree", "rf_gym.node", "rf_gym.operators",
                       "rf_gym.seeding", "rf_gym.profiles")),
     ("surrogate", ("rf_gym.surrogate",)),  # an executor fitted on recorded trees
