@@ -18,10 +18,20 @@ import numpy as np
 ScoreReduction = Literal["sum", "max"]
 
 
-PPO_TUNABLE: dict[str, tuple[float, float]] = {"clip_epsilon": (0.0, float("inf")),
-                                               "gamma": (0.0, 1.0)}
-"""The PPO settings a task may declare in ``TaskSpec.ppo_defaults``, each with the interval
-``(low, high]`` its value must lie in (the trainer holds the usual values)."""
+@dataclasses.dataclass(frozen=True)
+class Tunable:
+    """A PPO setting a task may declare in ``TaskSpec.ppo_defaults``: the interval
+    ``(low, high]`` its value must lie in, and the value a task that declares none trains
+    with."""
+
+    low: float
+    high: float
+    usual: float
+
+
+PPO_TUNABLE: dict[str, Tunable] = {"clip_epsilon": Tunable(0.0, float("inf"), 0.2),
+                                   "gamma": Tunable(0.0, 1.0, 0.99)}
+"""The PPO settings a task may tune, by ``PPOConfig`` field name."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -182,7 +192,7 @@ class TaskSpec:
             if key not in PPO_TUNABLE:
                 raise ValueError(f"task {self.name!r}: ppo_defaults may set only "
                                  f"{sorted(PPO_TUNABLE)}, got {key!r}")
-            low, high = PPO_TUNABLE[key]
+            low, high = PPO_TUNABLE[key].low, PPO_TUNABLE[key].high
             if not low < value <= high:
                 raise ValueError(f"task {self.name!r}: ppo_defaults[{key!r}] must be in "
                                  f"({low}, {high}], got {value!r}")

@@ -265,8 +265,8 @@ def test_bad_task_ppo_defaults_are_refused():
         with pytest.raises(ValueError, match=rf"task 'cartpole-swingup': "
                                              rf"ppo_defaults\['{name}'\] must be in"):
             dataclasses.replace(spec, ppo_defaults={name: bad})
-    assert set(PPO_TUNABLE) == set(TASK_TUNED)  # the tasks' vocabulary is the trainer's
-    with pytest.raises(ValueError, match=r"clip_epsilon must be > 0 or None"):
+    assert TASK_TUNED == {name: t.usual for name, t in PPO_TUNABLE.items()}
+    with pytest.raises(ValueError, match=r"clip_epsilon must be in \(0, inf\] or None"):
         PPOConfig(clip_epsilon=0.0)
     for gamma in (0.0, 1.5):
         with pytest.raises(ValueError, match=r"gamma must be in \(0, 1\] or None"):

@@ -20,10 +20,12 @@ from torchrl.data import Bounded
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 
+from envs.spec import PPO_TUNABLE
+
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
-TASK_TUNED: dict[str, float] = {"clip_epsilon": 0.2, "gamma": 0.99}
-"""The fields a task may set (``TaskSpec.ppo_defaults``), with the value a task that sets none
-trains with."""
+TASK_TUNED: dict[str, float] = {name: t.usual for name, t in PPO_TUNABLE.items()}
+"""The fields a task may set (``TaskSpec.ppo_defaults``, :data:`envs.spec.PPO_TUNABLE`), with
+the value a task that sets none trains with."""
 LOSS_KEYS = ("observation", "action", "action_log_prob", "advantage", "value_target")
 """What ClipPPOLoss reads once GAE has run; minibatches carry nothing else (indexing the
 whole collected TensorDict costs ~35x more per minibatch)."""
@@ -114,12 +116,11 @@ class PPOConfig:
         if self.backend not in ("auto", "batched", "instances"):
             raise ValueError(f"PPOConfig.backend must be auto, batched or instances, "
                              f"got {self.backend!r}")
-        if self.clip_epsilon is not None and not self.clip_epsilon > 0:
-            raise ValueError(f"PPOConfig.clip_epsilon must be > 0 or None (the task's own), "
-                             f"got {self.clip_epsilon}")
-        if self.gamma is not None and not 0 < self.gamma <= 1:
-            raise ValueError(f"PPOConfig.gamma must be in (0, 1] or None (the task's own), "
-                             f"got {self.gamma}")
+        for name, t in PPO_TUNABLE.items():
+            value = getattr(self, name)
+            if value is not None and not t.low < value <= t.high:
+                raise ValueError(f"PPOConfig.{name} must be in ({t.low:g}, {t.high:g}] or "
+                                 f"None (the task's own), got {value}")
         if self.frames_per_batch % self.num_envs:
             raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a multiple "
                              f"of num_envs ({self.num_envs})")
