@@ -1,4 +1,4 @@
-"""The meta-environment's observation and action spaces (DESIGN §3), shared by both front ends."""
+"""The meta-environment's observation and action spaces, shared by both front ends."""
 
 from __future__ import annotations
 

@@ -356,7 +356,7 @@ def make_globals(budget: LoopBudget) -> dict[str, Any]:
     return {
         "__builtins__": SAFE_BUILTINS,
         "__name__": "reward_candidate",
-        "torch": MODULES["torch"],  # DESIGN §5: torch and math are in scope without imports
+        "torch": MODULES["torch"],  # torch and math are in scope without imports
         "math": MODULES["math"],
         **HELPERS,  # quat_mul, quat_rotate_inverse, ... as Isaac Gym reward code calls them
         "__metaclass__": CandidateClass,

@@ -1,4 +1,4 @@
-"""The feedback text a designer reads about a trained candidate (DESIGN §6).
+"""The feedback text a designer reads about a trained candidate.
 
 For every reward component and for the task score and episode length: values at ~10 evenly
 spaced points of training, then max, mean and min; then analysis tips. A failed candidate's
