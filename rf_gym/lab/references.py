@@ -6,8 +6,9 @@ policy (F_random). The trainings go through the executor, so the training cache 
 after the first time. Two normalizations:
 
 - **human-normalized** ``(F − F_sparse) / |F_native − F_sparse|`` (Eureka's human-normalized
-  score, the native reward standing for the human one), only where the sparse reward differs from the native one: pendulum-swingup, reacher-easy and finger-spin
-  have a native reward that is already sparse (``TaskSpec.sparse_is_native``), so there it is
+  score, the native reward standing for the human one), only where the sparse reward
+  differs from the native one: pendulum-swingup, reacher-easy and finger-spin have a native
+  reward that is already sparse (``TaskSpec.sparse_is_native``), so there it is
   0/0 by construction and not reported, nor on novel tasks (no native reward);
 - **random-normalized** ``(F − F_random) / (F_ref − F_random)``, F_ref being the native
   reward's score (the sparse reward's on novel tasks), defined on every task.
