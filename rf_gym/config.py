@@ -15,19 +15,13 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 from rf_gym.profiles import PAPER, PROFILES, Profile, profile
 from rf_gym.training import SCORES, FeedbackOptions, PPOConfig
 from rf_gym.training.pruning import MedianPruner
-
-DESIGNERS = ("programmatic", "llm")
-"""Designer names a config may give (a :class:`~rf_gym.designers.Designer` instance may be
-passed to a front end instead)."""
-EXECUTORS = ("process", "inline", "ray", "surrogate")
-"""Executor names a config may give (or pass an :class:`~rf_gym.executors.Executor`)."""
 
 
 class ConfigError(ValueError):
@@ -164,9 +158,7 @@ class SearchConfig:
 
     def make_pruner(self) -> MedianPruner | None:
         """The configured pruner, or None."""
-        if self.pruner == "none":
-            return None
-        return MedianPruner(self.pruner_startup, self.pruner_checkpoints)
+        return PRUNERS[self.pruner](self)
 
     @property
     def steps_limit(self) -> int:
@@ -198,7 +190,10 @@ class SearchConfig:
 
 
 DEFAULT_STEPS_PER_CANDIDATE = 4
-PRUNERS = ("none", "median")
+PRUNERS: dict[str, Callable[[SearchConfig], MedianPruner | None]] = {
+    "none": lambda config: None,
+    "median": lambda config: MedianPruner(config.pruner_startup, config.pruner_checkpoints)}
+"""Pruner names, and how each is built from the config."""
 
 _NESTED: dict[str, type] = {"feedback": FeedbackOptions, "ppo": PPOConfig, "llm": LLMOptions}
 
@@ -232,11 +227,13 @@ def _optional_positive_int(value: Any) -> bool:
 
 _CHECKS = (
     ("task", lambda v: isinstance(v, str) and bool(v), "a task name (see `rf-gym tasks`)"),
-    ("designer", lambda v: isinstance(v, str) and bool(v), f"one of {', '.join(DESIGNERS)}"),
+    ("designer", lambda v: isinstance(v, str) and bool(v), "a designer's name (see "
+     "rf_gym.parts.DESIGNERS)"),
     ("budget", _positive_int, "an integer >= 1"),
     ("frames_per_candidate", _optional_positive_int, "an integer >= 1, or None for the "
      "task's default"),
-    ("executor", lambda v: isinstance(v, str) and bool(v), f"one of {', '.join(EXECUTORS)}"),
+    ("executor", lambda v: isinstance(v, str) and bool(v), "an executor's name (see "
+     "rf_gym.parts.EXECUTORS)"),
     ("workers", _optional_positive_int, "an integer >= 1, or None for one per core"),
     ("seeds_per_candidate", _positive_int, "an integer >= 1"),
     ("intensify_max_seeds", _positive_int, "an integer >= 1"),

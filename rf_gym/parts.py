@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import os
 import pickle
+from collections.abc import Callable
 from typing import Any
 
 import envs
 from rf_gym.cache import CachedExecutor, TrainingCache
-from rf_gym.config import DESIGNERS, EXECUTORS, ConfigError, SearchConfig
+from rf_gym.config import ConfigError, SearchConfig
 from rf_gym.designers import Designer, LLMDesigner, ProgrammaticDesigner
 from rf_gym.executors import Executor, InlineExecutor
 from rf_gym.process_executor import ProcessExecutor
@@ -30,23 +31,57 @@ def make_task(name: str) -> envs.TaskSpec:
         raise ConfigError(f"invalid option task={name!r}: {exc.args[0]}") from None
 
 
+def _llm_designer(config: SearchConfig) -> Designer:
+    llm = config.llm
+    cache = None if config.run_dir is None else config.run_dir / LLM_CACHE_DIR
+    return LLMDesigner(base_url=llm.base_url, model=llm.model, temperature=llm.temperature,
+                       request_timeout=llm.request_timeout, max_tokens=llm.max_tokens,
+                       cache_dir=cache)
+
+
+DESIGNERS: dict[str, Callable[[SearchConfig], Designer]] = {
+    "programmatic": lambda config: ProgrammaticDesigner(), "llm": _llm_designer}
+"""Designer names a config may give, and how each is built from the config (a
+:class:`~rf_gym.designers.Designer` instance may be passed to a front end instead)."""
+
+
+def _ray_executor(config: SearchConfig, workers: int) -> Executor:
+    from rf_gym.ray_executor import RayExecutor
+
+    return RayExecutor(config.ray_address)
+
+
+def _surrogate_executor(config: SearchConfig, workers: int) -> Executor:
+    from rf_gym.surrogate import SurrogateExecutor
+
+    check_surrogate_tasks([config.task])
+    return SurrogateExecutor()
+
+
+EXECUTORS: dict[str, Callable[[SearchConfig, int], Executor]] = {
+    "process": lambda config, workers: ProcessExecutor(workers=config.workers or workers,
+                                                       reproducible=config.reproducible),
+    "inline": lambda config, workers: InlineExecutor(),
+    "ray": _ray_executor,
+    "surrogate": _surrogate_executor,
+}
+"""Executor names a config may give, and how each is built from the config and the default
+number of workers (or pass an :class:`~rf_gym.executors.Executor`)."""
+
+
 def make_designer(config: SearchConfig) -> Designer:
     """The designer ``config.designer`` names, built from the config's designer options."""
-    if config.designer == "programmatic":
-        return ProgrammaticDesigner()
-    if config.designer == "llm":
-        llm = config.llm
-        cache = None if config.run_dir is None else config.run_dir / LLM_CACHE_DIR
-        return LLMDesigner(base_url=llm.base_url, model=llm.model, temperature=llm.temperature,
-                           request_timeout=llm.request_timeout,
-                           max_tokens=llm.max_tokens, cache_dir=cache)
-    raise ConfigError(f"invalid option designer={config.designer!r}: must be one of "
-                      f"{', '.join(DESIGNERS)}, or a Designer instance")
+    build = DESIGNERS.get(config.designer)
+    if build is None:
+        raise ConfigError(f"invalid option designer={config.designer!r}: must be one of "
+                          f"{', '.join(DESIGNERS)}, or a Designer instance")
+    return build(config)
 
 
 def make_executor(config: SearchConfig, default_workers: int = 1) -> Executor:
     """The executor ``config.executor`` names (``workers`` defaults to
-    ``default_workers``), behind the training cache unless ``config.cache`` is off."""
+    ``default_workers``), behind the training cache unless ``config.cache`` is off (the
+    surrogate never is: it trains nothing)."""
     in_pinned_process = config.executor == "inline" and numerics.is_pinned()
     if config.reproducible and config.executor not in ("process", "surrogate") \
             and not in_pinned_process:
@@ -54,25 +89,14 @@ def make_executor(config: SearchConfig, default_workers: int = 1) -> Executor:
                           f"{config.executor!r}: pinned float kernels need workers started "
                           "for them; use executor='process' (or run inline in a process "
                           "started with `rf-gym pinned -- ...`)")
-    if config.executor == "process":
-        executor: Executor = ProcessExecutor(workers=config.workers or default_workers,
-                                             reproducible=config.reproducible)
-    elif config.executor == "inline":
-        executor = InlineExecutor()
-    elif config.executor == "ray":
-        from rf_gym.ray_executor import RayExecutor
-
-        executor = RayExecutor(config.ray_address)
-    elif config.executor == "surrogate":
-        from rf_gym.surrogate import SurrogateExecutor
-
-        check_surrogate_tasks([config.task])
-        return SurrogateExecutor()  # never behind the training cache: it trains nothing
-    else:
+    build = EXECUTORS.get(config.executor)
+    if build is None:
         raise ConfigError(f"invalid option executor={config.executor!r}: must be one of "
                           f"{', '.join(EXECUTORS)}, or an Executor instance")
-    return CachedExecutor(executor, TrainingCache(config.cache_dir)) if config.cache \
-        else executor
+    executor = build(config, default_workers)
+    if executor.simulated or not config.cache:
+        return executor
+    return CachedExecutor(executor, TrainingCache(config.cache_dir))
 
 
 def check_surrogate_tasks(tasks: list[str]) -> None:
