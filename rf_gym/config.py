@@ -188,6 +188,12 @@ class SearchConfig:
     def _shallow(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
+    def fields_of(self, kind: type, **changes: Any) -> dict[str, Any]:
+        """This config's values of the fields ``kind`` has (a config class up or down the
+        chain SearchConfig → LabConfig → RunConfig → a subcommand's args), with ``changes``."""
+        names = {f.name for f in dataclasses.fields(kind)}
+        return {**{k: v for k, v in self._shallow().items() if k in names}, **changes}
+
 
 DEFAULT_STEPS_PER_CANDIDATE = 4
 PRUNERS: dict[str, Callable[[SearchConfig], MedianPruner | None]] = {

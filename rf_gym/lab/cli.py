@@ -315,7 +315,7 @@ def cmd_show(args: ShowArgs) -> int:
 
 def _base_config(args, cls):
     """The ``cls`` part of a subcommand's args (the subcommand adds CLI-only flags)."""
-    return cls(**{f.name: getattr(args, f.name) for f in dataclasses.fields(cls)})
+    return cls(**args.fields_of(cls))
 
 
 def _task_or_exit(name: str) -> envs.TaskSpec:

@@ -76,10 +76,8 @@ class CompareConfig(LabConfig):
 
     def run_config(self, task: str, arm: Arm, seed: int) -> RunConfig:
         """The config of one of the comparison's runs."""
-        fields = {f.name for f in dataclasses.fields(LabConfig)}
-        shared = {k: v for k, v in self._shallow().items() if k in fields}
-        shared.update(task=task, run_dir=self.folder() / task / f"{arm.label}-s{seed}",
-                      **arm.overrides)
+        shared = self.fields_of(LabConfig, task=task, run_dir=self.folder() / task /
+                                f"{arm.label}-s{seed}", **arm.overrides)
         return RunConfig(**shared, agent=arm.agent, seed=seed, reeval_seeds=self.reeval_seeds)
 
 

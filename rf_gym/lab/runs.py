@@ -70,8 +70,7 @@ class LabConfig(SearchConfig):
     def search_config(self, agent: str | None = None) -> SearchConfig:
         """The :class:`SearchConfig` part (what the meta-environment takes), its profile
         resolved for ``agent`` (``paper``: the agent's own)."""
-        fields = {f.name for f in dataclasses.fields(SearchConfig)}
-        values = {k: v for k, v in self._shallow().items() if k in fields}
+        values = self.fields_of(SearchConfig)
         agent = agent or getattr(self, "agent", None)
         if self.profile == PAPER:
             if agent is None:
