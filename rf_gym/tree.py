@@ -9,9 +9,7 @@ so a killed process loses at most the node in flight.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import sqlite3
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -29,6 +27,7 @@ from rf_gym.node import (
     Node,
     best_of,
 )
+from rf_gym.tree_store import DB_NAME, TreeStore, UnwrittenTree, read_tree, tree_file
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,17 +53,11 @@ NODE_ARRAYS: dict[str, NodeArray] = {
     "seeds": NodeArray(np.int64, 0, 0, lambda n, ops: np.iinfo(np.int32).max),
 }
 """The tree's part of the observation, array by array (the spaces are built from it)."""
-DB_NAME = "tree.sqlite"
 INCUMBENT = "incumbent"
 __all__ = ["DB_NAME", "NO_PARENT", "ROOT", "STATUS_CODES", "STATUS_EMPTY",
            "STATUS_FAILED", "STATUS_OK", "STATUS_PRUNED", "Node", "SearchTree", "UnwrittenTree",
            "best_of"]
 """The node's names are re-exported: a tree and its nodes are one import."""
-
-
-class UnwrittenTree(FileNotFoundError):
-    """A tree file that its run created but stopped before writing the root node: it holds
-    no candidate (a run killed as it started). ``--resume`` starts such a tree afresh."""
 
 
 class SearchTree:
@@ -87,9 +80,9 @@ class SearchTree:
         self.revision = 0
         """How many times a node already in the tree was rescored (:meth:`update`)."""
         self._derived()
-        self._db = None if path is None else _open_db(Path(path))
+        self._db = None if path is None else TreeStore(Path(path))
         if self._db is not None:
-            self._write_settings()
+            self._db.write_settings(self.task, self.capacity, self.settings)
         self._append(Node(ROOT, NO_PARENT, "root"))
 
     # ------------------------------------------------------------ building
@@ -111,9 +104,7 @@ class SearchTree:
         if node.parent != NO_PARENT:
             self._children[node.parent].append(node.id)
         if self._db is not None:
-            with self._db:
-                self._db.execute("INSERT OR REPLACE INTO nodes VALUES (?, ?)",
-                                 (node.id, node.to_json()))
+            self._db.write_node(node.id, node.to_json())
 
     def _derived(self) -> None:
         """Statistics kept up to date as nodes are appended (a node changes once in only
@@ -126,9 +117,7 @@ class SearchTree:
         if not 0 < node.id < len(self.nodes) or self.nodes[node.id] is not node:
             raise ValueError(f"node {node.id} is not a candidate of this tree")
         if self._db is not None:
-            with self._db:
-                self._db.execute("INSERT OR REPLACE INTO nodes VALUES (?, ?)",
-                                 (node.id, node.to_json()))
+            self._db.write_node(node.id, node.to_json())
         self.revision += 1
         self._best = (None, 1)
         if self._arrays is not None and node.id < self._arrays[2]:
@@ -144,45 +133,21 @@ class SearchTree:
         """Makes ``node_id`` the incumbent (committed with the tree's settings)."""
         self.settings[INCUMBENT] = int(node_id)
         if self._db is not None:
-            self._write_settings()
-
-    def _write_settings(self) -> None:
-        with self._db:
-            rows = [("task", json.dumps(self.task)), ("capacity", json.dumps(self.capacity))]
-            rows += [(k, json.dumps(v)) for k, v in self.settings.items()]
-            self._db.executemany("INSERT OR REPLACE INTO settings VALUES (?, ?)", rows)
+            self._db.write_settings(self.task, self.capacity, self.settings)
 
     @classmethod
     def load(cls, path: str | Path) -> SearchTree:
         """Rebuilds a tree from its SQLite file (or the run folder holding ``tree.sqlite``)."""
-        path = Path(path)
-        if path.is_dir():
-            path = path / DB_NAME
-        if not path.is_file():
-            raise FileNotFoundError(f"no search tree at {path}")
-        db = sqlite3.connect(path)
-        try:
-            # "meta": older runs; neither, or no nodes table: a run stopped as it started
-            table = next((t for t in ("settings", "meta") if _has_table(db, t)), None)
-            settings, rows = {}, []
-            if table is not None and _has_table(db, "nodes"):
-                settings = {k: json.loads(v)
-                            for k, v in db.execute(f"SELECT key, value FROM {table}")}
-                rows = db.execute("SELECT json FROM nodes ORDER BY id").fetchall()
-        finally:
-            db.close()
-        if "task" not in settings or not rows:
-            raise UnwrittenTree(f"no search tree at {path}: the file was created but its run "
-                                "stopped before writing the root node, so it holds no "
-                                "candidate")
+        path = tree_file(path)
+        task, capacity, settings, rows = read_tree(path)
         tree = cls.__new__(cls)
-        tree.task, tree.capacity = settings.pop("task"), settings.pop("capacity")
+        tree.task, tree.capacity = task, capacity
         tree.settings, tree.nodes, tree._children, tree._db = settings, [], [], None
         tree.revision = 0
         tree._derived()
-        for (text,) in rows:
+        for text in rows:
             tree._append(Node.from_json(text))
-        tree._db = _open_db(path)
+        tree._db = TreeStore(path)
         return tree
 
     def prefix(self, n: int) -> SearchTree:
@@ -326,18 +291,3 @@ class SearchTree:
     def __repr__(self) -> str:
         return f"SearchTree(task={self.task!r}, nodes={len(self.nodes)}/{self.capacity})"
 
-
-def _open_db(path: Path) -> sqlite3.Connection:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    db = sqlite3.connect(path, isolation_level="DEFERRED", check_same_thread=False)
-    db.execute("PRAGMA journal_mode=WAL")
-    db.execute("PRAGMA synchronous=NORMAL")
-    db.execute("CREATE TABLE IF NOT EXISTS nodes (id INTEGER PRIMARY KEY, json TEXT NOT NULL)")
-    db.execute("CREATE TABLE IF NOT EXISTS settings "
-               "(key TEXT PRIMARY KEY, value TEXT NOT NULL)")
-    return db
-
-
-def _has_table(db: sqlite3.Connection, name: str) -> bool:
-    query = "SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = ?"
-    return db.execute(query, (name,)).fetchone() is not None

@@ -88,18 +88,17 @@ def test_a_tree_file_killed_before_its_root_is_written_holds_no_tree(tmp_path, s
     (a FileNotFoundError, as for no file), it does not fail on a missing table."""
     import sqlite3
 
-    from rf_gym.tree import UnwrittenTree, _open_db
+    from rf_gym.tree import UnwrittenTree
+    from rf_gym.tree_store import TreeStore
 
     path = tmp_path / "tree.sqlite"
     if stage == "empty file":
         sqlite3.connect(path).close()
     else:
-        db = _open_db(path)
+        store = TreeStore(path)
         if stage == "settings":
-            with db:
-                db.execute("INSERT INTO settings VALUES ('task', '\"t\"')")
-                db.execute("INSERT INTO settings VALUES ('capacity', '5')")
-        db.close()
+            store.write_settings("t", 5, {})
+        store.close()
     with pytest.raises(UnwrittenTree, match="stopped before writing the root node"):
         SearchTree.load(path)
     assert issubclass(UnwrittenTree, FileNotFoundError)
