@@ -363,36 +363,36 @@ class SearchCore:
         return wait, True
 
     def _finish(self, draft: _Draft, result: TrainingResult | None) -> Node:
-        node, usage = draft.node, draft.usage + draft.proposal.usage
+        """The finished node: the draft's design with its training's outcome, built once
+        (then its thought aligned and its rating made, where the profile runs them)."""
+        usage = draft.usage + draft.proposal.usage
         if result is None or not result.ok:
-            node.status = "failed"
-            node.error = draft.error or (result.error if result else "no result")
-            node.failure = draft.failure or (result.failure if result else "training")
-            node.feedback = failure_feedback(node.failure, node.error)
-            if self.profile.self_verify == "after":
-                node.self_verify = -1.0  # RF-Agent's rating of a node that never trained
+            error = draft.error or (result.error if result else "no result")
+            failure = draft.failure or (result.failure if result else "training")
+            node = dataclasses.replace(
+                draft.node, status="failed", error=error, failure=failure,
+                feedback=failure_feedback(failure, error),  # RF-Agent rates it -1:
+                self_verify=-1.0 if self.profile.self_verify == "after" else draft.node.self_verify)
         else:
             result = rescore(result, self.config.score, self.task.scale_score)
-            node.status = "pruned" if result.pruned is not None else "ok"
-            node.score, node.scaled_score = result.score, result.scaled_score
-            node.seeds, node.seed_scores = list(result.seeds), result.scores_by_seed()
-            node.score_se = result.score_se
-            node.score_kind = self.config.score
-            node.frames = result.frames
-            node.curves = {k: [list(p) for p in v] for k, v in result.curves.items()}
-            node.feedback = build_feedback(result, self.config.feedback)
-            if self.executor.simulated:
-                node.feedback = f"{self.executor.simulated}\n{node.feedback}"
+            feedback = build_feedback(result, self.config.feedback)
+            node = dataclasses.replace(
+                draft.node, status="pruned" if result.pruned is not None else "ok",
+                score=result.score, scaled_score=result.scaled_score, seeds=list(result.seeds),
+                seed_scores=result.scores_by_seed(), score_se=result.score_se,
+                score_kind=self.config.score, frames=result.frames,
+                curves={k: [list(p) for p in v] for k, v in result.curves.items()},
+                feedback=f"{self.executor.simulated}\n{feedback}" if self.executor.simulated
+                else feedback)
             if self.profile.thought_align:
-                node.thought, extra = self.designer.align(node, self.task, draft.context,
-                                                           draft.request)
-                usage = usage + extra
+                thought, extra = self.designer.align(node, self.task, draft.context,
+                                                     draft.request)
+                node, usage = dataclasses.replace(node, thought=thought), usage + extra
             if self.profile.self_verify == "after":  # RF-Agent: after training and align
                 verify, extra = self.designer.verify(draft.proposal, draft.request,
                                                      draft.context, trained=node)
-                node.self_verify, usage = float(np.clip(verify, -1, 1)), usage + extra
-        node.prompt_tokens, node.completion_tokens = usage.prompt_tokens, usage.completion_tokens
-        node.cost = usage.cost
-        node.wall_time = time.perf_counter() - draft.start
-        return node
-
+                node = dataclasses.replace(node, self_verify=float(np.clip(verify, -1, 1)))
+                usage = usage + extra
+        return dataclasses.replace(node, prompt_tokens=usage.prompt_tokens,
+                                   completion_tokens=usage.completion_tokens, cost=usage.cost,
+                                   wall_time=time.perf_counter() - draft.start)
