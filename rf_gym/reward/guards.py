@@ -28,7 +28,6 @@ and the call fails even if the code caught the error.
 from __future__ import annotations
 
 import builtins
-import difflib
 import functools
 import operator
 from collections.abc import Callable, Iterator, Mapping
@@ -43,7 +42,7 @@ from RestrictedPython.Guards import (
 
 from rf_gym.reward.budget import LOOP_BUDGET, LoopBudget
 from rf_gym.reward.classes import CandidateClass, build_class, is_candidate_object
-from rf_gym.reward.errors import RewardCodeError
+from rf_gym.reward.errors import RewardCodeError, did_you_mean
 from rf_gym.reward.formatting import safe_format
 from rf_gym.reward.products import guarded_matmul
 from rf_gym.reward.rotations import HELPERS
@@ -138,8 +137,7 @@ def _type_label(obj: Any) -> str:
 def forbidden_attribute(obj: Any, name: str) -> RewardCodeError:
     """The error for reading ``obj.name`` where the whitelist does not allow it."""
     allowed = TENSOR_ATTRIBUTES if isinstance(obj, torch.Tensor) else _allowed(type(obj))
-    near = difflib.get_close_matches(name, allowed, n=3)
-    hint = f"; did you mean {', '.join(near)}?" if near else ""
+    hint = did_you_mean(name, allowed)
     what = (
         " (tensors allow math, reductions, shape ops, .item(), .tolist() and .to(); "
         "no .numpy(), storage, hooks or autograd)"

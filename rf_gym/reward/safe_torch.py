@@ -11,7 +11,6 @@ check the size of their result first.
 
 from __future__ import annotations
 
-import difflib
 import functools
 import math
 import typing
@@ -21,7 +20,7 @@ from typing import Any
 import torch
 import torch.nn.functional as torch_functional
 
-from rf_gym.reward.errors import RewardCodeError
+from rf_gym.reward.errors import RewardCodeError, did_you_mean
 from rf_gym.reward.limits import check_numel, dims_of, prod
 from rf_gym.reward.products import TENSOR_PRODUCTS, TORCH_PRODUCTS
 from rf_gym.reward.random_ops import TENSOR_RANDOM, TORCH_RANDOM
@@ -229,8 +228,7 @@ class SafeModule:
 
     def missing_message(self, attr: str) -> str:
         """Why ``<module>.attr`` is refused, with near matches."""
-        near = difflib.get_close_matches(attr, self._members, n=3)
-        hint = f"; did you mean {', '.join(self._name + '.' + n for n in near)}?" if near else ""
+        hint = did_you_mean(attr, self._members, prefix=self._name + ".")
         return (
             f"{self._name}.{attr} is not available in reward code (only elementwise math, "
             f"reductions, shape and creation ops are; no file, network or interpreter "

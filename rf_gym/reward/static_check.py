@@ -11,9 +11,8 @@ with bases, keywords or decorators, and unsafe builtins (``open``, ``globals``, 
 from __future__ import annotations
 
 import ast
-import difflib
 
-from rf_gym.reward.errors import RewardCodeError, line_text
+from rf_gym.reward.errors import RewardCodeError, did_you_mean, line_text
 from rf_gym.reward.guards import (
     ALLOWED_ATTRIBUTE_NAMES,
     FORBIDDEN_BUILTINS,
@@ -133,8 +132,7 @@ class StaticCheck(ast.NodeVisitor):
 
 
 def _attribute_refusal(attr: str) -> str:
-    near = difflib.get_close_matches(attr, ALLOWED_ATTRIBUTE_NAMES, n=3)
-    hint = f"; did you mean {', '.join(near)}?" if near else ""
+    hint = did_you_mean(attr, ALLOWED_ATTRIBUTE_NAMES)
     return (
         f"attribute '{attr}' is not allowed in reward code (tensors allow math, reductions, "
         f"shape ops, .item(), .tolist() and .to(); no .numpy(), storage, hooks, file or "
