@@ -67,7 +67,11 @@ def page(result: dict, provenance: str) -> str:
                      f"{r['normalized_mean']:.3f} | {r['reached_native']} of {r['runs']} | "
                      f"{'not reached by half' if reach is None else f'{reach:g}'} | "
                      f"{r['tokens']} |")
-    lines += ["", "Tokens are 0: the programmatic designer calls no model.", "",
+    lines += ["", "The search's own best and the candidates to the native reward's score are on "
+              "the search's own scores (one training seed a candidate, the run's common seed), the "
+              "numbers a search acts on; the gap between the search's own best and the "
+              "re-evaluated score is the selection bias of picking the best of 48 single-seed "
+              "trainings. Tokens are 0: the programmatic designer calls no model.", "",
               "## Probability of improvement (row over column)", ""]
     agents = result["agents"]
     lines += ["| | " + " | ".join(agents) + " |", "|---|" + "---|" * len(agents)]
