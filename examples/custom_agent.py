@@ -9,7 +9,8 @@ from __future__ import annotations
 import gymnasium as gym
 
 import agents
-import rf_gym  # noqa: F401  (registers the env)
+import rf_gym  # registers the env
+import rf_gym.operators
 
 
 class HillClimber(agents.Agent):
@@ -19,13 +20,13 @@ class HillClimber(agents.Agent):
 
     def plan(self, obs, info, slots):  # one action a step; agent.act(obs, info) is derived
         tree = info["tree"]
-        elites = tree.elites(2)
+        elites = rf_gym.operators.elite_set(tree, 2)  # the two best ids (RF-Agent's rule)
         if len(tree) <= 2 or not elites:
             return [agents.make_action("init", rf_gym.ROOT, tree.capacity)]
         if len(elites) == 2 and len(tree) % 3 == 0:
-            return [agents.make_action("crossover", elites[0].id, tree.capacity,
-                                       partners=(elites[1].id,))]
-        return [agents.make_action("mutation", elites[0].id, tree.capacity)]
+            return [agents.make_action("crossover", elites[0], tree.capacity,
+                                       partners=(elites[1],))]
+        return [agents.make_action("mutation", elites[0], tree.capacity)]
 
 
 agents.register("hill-climber", HillClimber, overwrite=True)
