@@ -8,7 +8,7 @@ import numpy as np
 from gymnasium import spaces
 
 from rf_gym.operators import MUTATION_VARIANTS, OPERATORS
-from rf_gym.tree import NODE_ARRAYS
+from rf_gym.tree_arrays import NODE_ARRAYS
 
 
 def observation_space(capacity: int, budget: int) -> spaces.Dict:

@@ -8,9 +8,7 @@ so a killed process loses at most the node in flight.
 
 from __future__ import annotations
 
-import dataclasses
-import math
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -27,36 +25,13 @@ from rf_gym.node import (
     Node,
     best_of,
 )
+from rf_gym.tree_arrays import NODE_ARRAYS, NodeArray, TreeArrays
 from rf_gym.tree_store import DB_NAME, TreeStore, UnwrittenTree, read_tree, tree_file
 
-
-@dataclasses.dataclass(frozen=True)
-class NodeArray:
-    """One per-node array of the observation: its dtype, its value in an empty slot, and
-    its bounds (the upper one from the capacity and the number of operators)."""
-
-    dtype: type
-    empty: float
-    low: float
-    high: Callable[[int, int], float]
-
-
-NODE_ARRAYS: dict[str, NodeArray] = {
-    "score": NodeArray(np.float32, 0.0, 0.0, lambda n, ops: 1.0),
-    "parent": NodeArray(np.int64, NO_PARENT, -1, lambda n, ops: n - 1),
-    "depth": NodeArray(np.int64, 0, 0, lambda n, ops: n),
-    "visits": NodeArray(np.int64, 0, 0, lambda n, ops: n),
-    "operator": NodeArray(np.int64, -1, -1, lambda n, ops: ops - 1),
-    "status": NodeArray(np.int8, 0, 0, lambda n, ops: 3),
-    "self_verify": NodeArray(np.float32, 0.0, -1.0, lambda n, ops: 1.0),
-    "score_se": NodeArray(np.float32, 0.0, 0.0, lambda n, ops: 1.0),
-    "seeds": NodeArray(np.int64, 0, 0, lambda n, ops: np.iinfo(np.int32).max),
-}
-"""The tree's part of the observation, array by array (the spaces are built from it)."""
 INCUMBENT = "incumbent"
-__all__ = ["DB_NAME", "NO_PARENT", "ROOT", "STATUS_CODES", "STATUS_EMPTY",
-           "STATUS_FAILED", "STATUS_OK", "STATUS_PRUNED", "Node", "SearchTree", "UnwrittenTree",
-           "best_of"]
+__all__ = ["DB_NAME", "NODE_ARRAYS", "NO_PARENT", "NodeArray", "ROOT", "STATUS_CODES",
+           "STATUS_EMPTY", "STATUS_FAILED", "STATUS_OK", "STATUS_PRUNED", "Node", "SearchTree",
+           "UnwrittenTree", "best_of"]
 """The node's names are re-exported: a tree and its nodes are one import."""
 
 
@@ -110,7 +85,7 @@ class SearchTree:
         """Statistics kept up to date as nodes are appended (a node changes once in only
         when a race gives it more seeds: :meth:`update` then refreshes its entries)."""
         self._best: tuple[Node | None, int] = (None, 1)  # best so far, nodes scanned
-        self._arrays: tuple[Mapping[str, int], dict[str, np.ndarray], int] | None = None
+        self._arrays: TreeArrays | None = None
 
     def update(self, node: Node) -> None:
         """Commits a node already in the tree whose seeds and score changed (a race)."""
@@ -120,8 +95,8 @@ class SearchTree:
             self._db.write_node(node.id, node.to_json())
         self.revision += 1
         self._best = (None, 1)
-        if self._arrays is not None and node.id < self._arrays[2]:
-            self._fill_scores(self._arrays[1], node)  # its other entries do not change
+        if self._arrays is not None:
+            self._arrays.rescore(node)  # its other entries do not change
 
     @property
     def incumbent(self) -> int | None:
@@ -231,44 +206,16 @@ class SearchTree:
         return 0.0 if best is None else best.scaled_score
 
     def arrays(self, operator_index: Mapping[str, int]) -> dict[str, np.ndarray]:
-        """Fixed-size arrays over the ``capacity`` node slots (the observation's tree part).
+        """Fixed-size arrays over the ``capacity`` node slots (the observation's tree part):
+        new arrays, from ones kept up to date as nodes are appended (:class:`TreeArrays`).
 
         Args:
             operator_index: Operator name -> its action index (unknown names, such as the
                 root's, get -1).
-
-        Returns:
-            New arrays (kept ones are updated with the nodes appended since the last call,
-            then copied).
         """
-        if self._arrays is None or self._arrays[0] is not operator_index:
-            self._arrays = operator_index, self._empty_arrays(), 0
-        _, out, filled = self._arrays
-        for node in self.nodes[filled:]:
-            i = node.id
-            out["parent"][i] = node.parent
-            out["depth"][i] = node.depth
-            out["operator"][i] = operator_index.get(node.operator, -1)
-            out["status"][i] = STATUS_CODES[node.status]
-            out["self_verify"][i] = node.self_verify
-            self._fill_scores(out, node)
-            out["visits"][i] = 1
-            while node.parent != NO_PARENT:  # one more node in each ancestor's subtree
-                out["visits"][node.parent] += 1
-                node = self.nodes[node.parent]
-        self._arrays = operator_index, out, len(self.nodes)
-        return {key: value.copy() for key, value in out.items()}
-
-    def _fill_scores(self, out: dict[str, np.ndarray], node: Node) -> None:
-        """A node's entries that a race can change: score, standard error, seeds."""
-        i = node.id
-        out["score"][i] = node.scaled_score
-        out["seeds"][i] = len(node.seeds) if node.ok else 0
-        out["score_se"][i] = 0.0 if math.isnan(node.score_se) else \
-            min(node.score_se / self.score_span, 1.0)
-
-    def _empty_arrays(self) -> dict[str, np.ndarray]:
-        return {name: np.full(self.capacity, a.empty, a.dtype) for name, a in NODE_ARRAYS.items()}
+        if self._arrays is None or self._arrays.operator_index is not operator_index:
+            self._arrays = TreeArrays(self.capacity, operator_index, self.score_span)
+        return self._arrays.refresh(self.nodes)
 
     @property
     def score_span(self) -> float:

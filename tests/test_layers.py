@@ -16,7 +16,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("evaluation", ("rf_gym.version", "rf_gym.reward", "rf_gym.training", "rf_gym.executors",
                     "rf_gym.process_executor", "rf_gym.ray_executor", "rf_gym.cache")),
     ("search state", ("rf_gym.tree", "rf_gym.node", "rf_gym.operators",
-                      "rf_gym.seeding", "rf_gym.profiles", "rf_gym.tree_store")),
+                      "rf_gym.seeding", "rf_gym.profiles", "rf_gym.tree_store",
+                      "rf_gym.tree_arrays")),
     ("surrogate", ("rf_gym.surrogate",)),  # an executor fitted on recorded trees
     ("designers", ("rf_gym.designers",)),
     ("meta-env", ("rf_gym.config", "rf_gym.parts", "rf_gym.core", "rf_gym.intensify",
