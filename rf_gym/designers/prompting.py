@@ -61,9 +61,7 @@ VARIANT_INSTRUCTIONS[None] = VARIANT_INSTRUCTIONS["open"]
 def load_prompt(name: str, prompt_set: str = CONTROLLED) -> string.Template:
     """Template ``name`` of ``prompt_set`` (the controlled set's where the set has none)."""
     folder = resources.files("rf_gym.designers").joinpath("prompts")
-    path = folder.joinpath(prompt_set, f"{name}.txt")
-    if prompt_set == CONTROLLED or not path.is_file():
-        path = folder.joinpath(f"{name}.txt")
+    path = folder.joinpath(prompt_set if has_prompt(name, prompt_set) else "", f"{name}.txt")
     return string.Template(path.read_text(encoding="utf-8"))
 
 
