@@ -132,14 +132,8 @@ class TreePolicy(MaskableActorCriticPolicy):
     Use as ``MaskablePPO(TreePolicy, env)`` on a :class:`rf_gym.rl.FlatActions` env.
 
     ``zero_value_head=True`` starts the value head's output layer at zero, so the value of
-    every tree starts at 0. A meta-step's reward is the gain in the best node's estimate:
-    after a search's first step it averages 0.0009 and varies by about 0.02 (most steps gain
-    nothing). With PyTorch's default initialisation the untrained head's outputs vary from
-    tree to tree by 0.02-0.04, so the first advantages are as much that noise as the
-    rewards, and SB3's advantage normalisation scales both alike. Trained on a zero reward
-    for 384 meta-steps, the policy then drifted by up to 0.04 in the probability it put on
-    one pair of operators; with the zero head it does not move at all (measured at commit
-    c522e5f on 2026-12-17)."""
+    every tree starts at 0: a meta-step's reward is small and mostly 0, and an untrained
+    head's varying outputs would otherwise steer the first updates as much as the rewards."""
 
     def __init__(self, observation_space: spaces.Dict, action_space: spaces.Discrete,
                  lr_schedule, zero_value_head: bool = False, **kwargs) -> None:
@@ -165,21 +159,15 @@ SHORT_TRAINING = dict(gamma=0.0, n_steps=128, batch_size=128, n_epochs=10,
                       policy_kwargs=dict(zero_value_head=True))
 """``learner`` settings for a training of a few hundred meta-steps: each step scored by its
 own gain (no discount past it), each update made on one whole rollout of 128 steps, and the
-value head started at zero (:class:`TreePolicy`). On the cartpole-swingup surrogate, after
-384 meta-steps, they moved the searcher toward the operators whose steps gain most (init,
-different thought) for each of 8 training seeds, and 7 of 8 beat random, by +0.008 on
-average; without the zero value head, by +0.004 (commit c522e5f, 2026-12-17). The shipped settings
-(rollouts of 64, minibatches of 64, the episode's return, PyTorch's initialisation) moved
-some seeds the other way."""
+value head started at zero (:class:`TreePolicy`). ``benchmarks/learned_searcher.py
+--short-training`` measures what they gain over random."""
 
 
 def learner(env, budget: int, seed: int = 0, **settings):
     """``sb3_contrib.MaskablePPO`` with :class:`TreePolicy` and the settings the packaged
     searcher was trained with, on a (vector) env of :class:`rf_gym.rl.FlatActions` at
     ``budget``: a rollout of four episodes, the undiscounted return (the best node's score
-    when the budget is spent); ``settings`` (MaskablePPO's keywords) replace any of them.
-    After 2,048 meta-steps on the cartpole-swingup surrogate, lr 3e-3 with 8 epochs beat
-    random for each of 3 training seeds, by 0.016-0.031 over 40 searches."""
+    when the budget is spent); ``settings`` (MaskablePPO's keywords) replace any of them."""
     from sb3_contrib import MaskablePPO
     from stable_baselines3.common.logger import Logger
 

@@ -12,9 +12,6 @@ rounds; the figures are the rounds' medians, and the ratios are of those medians
     python benchmarks/collection_scaling.py --tasks cartpole-swingup cheetah-run walker-walk
     python benchmarks/collection_scaling.py --quick               # ~15 s
 
-The README's table measured at commit c522e5f (2026-12-17) is the second command with
-``--copies 64 256`` (under 5 min).
-
 The last line is one JSON object.
 """
 

@@ -27,7 +27,7 @@ core, unless ``--physics-threads`` says otherwise), per task:
 
 Usage: python benchmarks/inner_loop.py [--seeds 5] [--quick] [--device cpu] [--physics-threads 1]
        [--copies 64]
-The last line is one JSON object with the ratios per task.
+The last line is one JSON object: every figure per task, its ratios and their goals.
 """
 
 from __future__ import annotations
@@ -56,6 +56,11 @@ from rf_gym.training.trainer import training_rollout  # noqa: E402
 TASKS = ("cartpole-swingup", "cheetah-run", "walker-walk")
 TARGETS = {"cartpole-swingup": 200.0, "cheetah-run": 100.0, "walker-walk": 150.0}
 GOALS_60S = {"cartpole-swingup": 700.0, "cheetah-run": 250.0, "walker-walk": 300.0}
+GOALS = {"collect_vs_physics": (">=", 0.5), "collect_vs_raw": (">=", 3.0),
+         "train_fps_vs_sb3": (">=", 1.0), "time_to_target_vs_sb3": ("<=", 0.1),
+         "candidate_seconds_100k": ("<=", 8.0)}
+"""Ratio -> (comparison, goal); ``collect_vs_raw``'s holds for cartpole-swingup and
+cheetah-run, ``native_score_60s``'s are :data:`GOALS_60S`."""
 MATCHED = PPOConfig(num_envs=8, frames_per_batch=2048, epochs=10, minibatch_size=64,
                     hidden_sizes=(64, 64), activation="tanh", critic_loss="l2", lr=3e-4,
                     anneal_lr=False, normalize_observations=False, scale_rewards=False,
@@ -300,10 +305,11 @@ def main() -> None:
     seeds = [0] if args.quick else list(range(args.seeds))
     results = {}
     for task in args.tasks:
-        r = bench(task, seeds, args.quick, args.device, args.physics_threads, args.copies)
-        results[task] = r["ratios"]
-        print(json.dumps(r, default=float), flush=True)
-    print(json.dumps(results, default=float))
+        results[task] = bench(task, seeds, args.quick, args.device, args.physics_threads,
+                              args.copies)
+        print(json.dumps(results[task]["ratios"], default=float), flush=True)
+    print(json.dumps({"benchmark": "inner_loop", "quick": args.quick, "seeds": seeds,
+                      "goals": GOALS, "tasks": results}, default=float))
 
 
 if __name__ == "__main__":

@@ -12,11 +12,9 @@ searcher.
     python benchmarks/learned_searcher.py --steps 384 --searches 400          # ~8 min
     python benchmarks/learned_searcher.py --steps 384 --n-steps 32
     python benchmarks/learned_searcher.py --short-training --searches 400      # ~8 min
-    python benchmarks/learned_searcher.py --short-training --value-head pytorch  # da687ea's
+    python benchmarks/learned_searcher.py --short-training --value-head pytorch
     python benchmarks/learned_searcher.py --quick                               # ~20 s
 
-The README's tables measured at commits b8bb766, da687ea and c522e5f (2026-12-17) are this
-benchmark at 384 and 768 meta-steps.
 Each searcher's share of each operator is printed with its gain, and so is what each
 operator's steps gain under random choice, which is what a training scored step by step
 (``--gamma 0``) learns from. The scores are surrogate estimates, not trainings. The last

@@ -4,7 +4,7 @@ Training is replaced by an instant stand-in (this measures everything else: the 
 proposal, the sandbox's compile and smoke test (in the reused smoke-test child),
 self-verify, partner choice, the SQLite commit, the mask and the observation). The mask,
 the observation arrays and a fresh smoke test are also timed on their own, and the step is
-reported against its goal (20 ms). Usage:
+reported against its goal (:data:`GOAL_MS`). Usage:
     python benchmarks/meta_env_overhead.py [--sizes 64 512] [--steps 30]
     python benchmarks/meta_env_overhead.py --quick     # 64 nodes, 10 steps
     python benchmarks/meta_env_overhead.py --seeds-per-candidate 4 [--intensify]
@@ -25,6 +25,9 @@ import agents
 import rf_gym
 from rf_gym import InlineExecutor
 from rf_gym.training import TrainingResult, combine_seeds
+
+GOAL_MS = 5.0
+"""The meta-step's goal, training excluded, at up to 512 nodes (every benchmark reads it)."""
 
 
 def instant_train(job):
@@ -106,10 +109,11 @@ def main() -> None:
             env.close()
         report[size] = {"step_ms_median": float(np.median(step_ms)),
                         "step_ms_p90": float(np.percentile(step_ms, 90)), **parts,
-                        "goal_ms": 20.0}
-        report[size]["ratio_to_goal"] = report[size]["step_ms_median"] / 20.0
+                        "ratio_to_goal": float(np.median(step_ms)) / GOAL_MS}
         print(f"{size} nodes: {json.dumps(report[size])}", flush=True)
-    print(json.dumps(report))
+    print(json.dumps({"benchmark": "meta_env_overhead", "agent": args.agent,
+                      "steps": args.steps, "seeds_per_candidate": args.seeds_per_candidate,
+                      "intensify": args.intensify, "goal_ms": GOAL_MS, "sizes": report}))
 
 
 if __name__ == "__main__":

@@ -211,10 +211,11 @@ def meta_step(nodes: int, steps: int) -> dict:
         done = subprocess.run([sys.executable, str(HERE / "meta_env_overhead.py"), "--sizes",
                                str(nodes), "--steps", str(steps), *extra], capture_output=True,
                               text=True, check=True)
-        report = json.loads(done.stdout.strip().splitlines()[-1])[str(nodes)]
+        report = json.loads(done.stdout.strip().splitlines()[-1])["sizes"][str(nodes)]
         out[name] = {"step_ms_median": round(report["step_ms_median"], 2),
                      "step_ms_p90": round(report["step_ms_p90"], 2)}
-    out["nodes"], out["goal_ms"] = nodes, 5.0
+    from meta_env_overhead import GOAL_MS  # same folder: run as a script
+    out["nodes"], out["goal_ms"] = nodes, GOAL_MS
     return out
 
 

@@ -34,7 +34,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from meta_env_overhead import grow, time_steps  # same folder: run as a script
+from meta_env_overhead import GOAL_MS, grow, time_steps  # same folder: run as a script
 from scipy.stats import kendalltau
 
 import agents
@@ -213,9 +213,9 @@ def step_ms(size: int, steps: int, agent_name: str, rounds: int = 5) -> dict:
         out[f"{label}_step_ms_p90"] = float(np.percentile(side["times"], 90) * 1e3)
         out[f"{label}_step_ms_best_round"] = float(min(side["rounds"]) * 1e3)
     out["surrogate_share_ms"] = out["surrogate_step_ms_median"] - out["instant_step_ms_median"]
-    out["goal_ms"] = 5.0
-    out["ratio_to_goal"] = out["surrogate_step_ms_median"] / 5.0
-    out["best_round_ratio_to_goal"] = out["surrogate_step_ms_best_round"] / 5.0
+    out["goal_ms"] = GOAL_MS
+    out["ratio_to_goal"] = out["surrogate_step_ms_median"] / GOAL_MS
+    out["best_round_ratio_to_goal"] = out["surrogate_step_ms_best_round"] / GOAL_MS
     print(f"{agent_name} at {size} nodes: {json.dumps(out)}", flush=True)
     return out
 

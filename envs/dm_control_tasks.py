@@ -13,21 +13,9 @@ steps. Sparse rewards (1 when the task's main tolerance is fully met, else 0):
   within about 25° of vertical (upright ≥ 0.9); walker-walk adds speed ≥ 1 m/s.
 - hopper-stand: the standing tolerance with margin 0 (torso 0.6-2 m above the foot).
 
-``frames_per_candidate``: cartpole-swingup, cheetah-run and walker-walk get about 20-30 s of
-one worker's training with the default PPO settings (300k, 300k and 200k frames), chosen from
-``benchmarks/tune_defaults.py`` (the README's table); the others keep the budget where PPO
-showed progress before the batched backend, not re-tuned.
-
-``ppo_defaults`` (each measured over 12 seeds of the task's default-length, 300k-frame
-candidate, native reward; the README's tables):
-
-- cartpole-swingup clips PPO's ratio at 0.1, every other task at PPO's usual 0.2. 0.1 scored
-  a median of 273 (mean 298) against 0.2's 220 (mean 213), higher on 8 seeds of 12, and after
-  60 s of training 741 ± 16 against 422 ± 265 over 3 seeds; on cheetah-run and walker-walk
-  0.1 learned more slowly within their default lengths.
-- cheetah-run discounts by 0.995 (MuJoCo Playground's discount for the dm-control suite),
-  every other task by PPO's usual 0.99. 0.995 scored a median of 313 (mean 326) against
-  0.99's 240 (mean 258), higher on 10 seeds of 12.
+``frames_per_candidate`` and ``ppo_defaults`` (cartpole-swingup clips PPO's ratio at 0.1,
+cheetah-run discounts by 0.995) were chosen with ``benchmarks/tune_defaults.py``; the
+measurements behind them are in ``CHANGELOG.md``.
 """
 
 from __future__ import annotations

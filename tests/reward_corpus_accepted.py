@@ -288,3 +288,10 @@ PROBES: dict[str, tuple[str, ...]] = {
     "finfo_eps": ("r = h + torch.finfo(h.dtype).eps",),
     "device_type": ("r = h if h.device.type == 'cpu' else -h",),
 }
+
+
+def probe_code(lines: tuple[str, ...]) -> str:
+    """A probe's whole program: its body lines between the toy task's inputs and ``r``."""
+    return ("import torch\nimport math\nfrom typing import List\n\n"
+            "def compute_reward(state, action):\n    h = state['height']\n    v = state['vel']\n"
+            + "".join(f"    {line}\n" for line in lines) + "    return r, {'r': r}\n")

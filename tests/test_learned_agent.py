@@ -267,7 +267,7 @@ def test_on_a_zero_reward_a_short_training_moves_the_policy_only_from_its_value_
     advantages differ from 0. ``SHORT_TRAINING`` starts that head at zero, and 384
     meta-steps leave the policy's parameters exactly as they started; with PyTorch's
     initialisation the same training moves them (by up to 0.04 in the probability of init
-    and different thought, README)."""
+    and different thought)."""
     import torch
     from stable_baselines3.common.vec_env import DummyVecEnv
 

@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 import pytest
 import torch
-from reward_corpus_accepted import PROBES, PROGRAMS
+from reward_corpus_accepted import PROBES, PROGRAMS, probe_code
 from sandbox_helpers import MEMORY_MB, TIMEOUT_S, body, compile_code, inputs
 
 import envs
@@ -38,15 +38,9 @@ def test_llm_style_programs_are_accepted(task, code):
     assert set(components) == set(program.component_names) and components
 
 
-def _probe(lines: tuple[str, ...]) -> str:
-    return ("import torch\nimport math\nfrom typing import List\n\n"
-            "def compute_reward(state, action):\n    h = state['height']\n    v = state['vel']\n"
-            + "".join(f"    {line}\n" for line in lines) + "    return r, {'r': r}\n")
-
-
 @pytest.mark.parametrize("lines", PROBES.values(), ids=PROBES.keys())
 def test_single_construct_probes_are_accepted(lines):
-    program = compile_code(_probe(lines))
+    program = compile_code(probe_code(lines))
     reward, _ = program(*inputs())
     assert reward.shape == (4,) and torch.isfinite(reward).all()
 

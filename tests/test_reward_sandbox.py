@@ -131,10 +131,10 @@ def test_skipping_the_prepare_pass_changes_no_answer(monkeypatch):
     """The compiler skips ``_Prepare`` when its one survey walk finds nothing for it; on every
     corpus program (refused and accepted, annotated or not) the answer is the one the full
     pass gives."""
-    from reward_corpus_accepted import PROBES, PROGRAMS
-    from test_reward_acceptance import _probe
+    from reward_corpus_accepted import PROBES, PROGRAMS, probe_code
 
-    codes = [c[1] for c in CORPUS] + [p[2] for p in PROGRAMS] + [_probe(p) for p in PROBES.values()]
+    codes = ([c[1] for c in CORPUS] + [p[2] for p in PROGRAMS]
+             + [probe_code(p) for p in PROBES.values()])
     fast = [_outcome(code) for code in codes]
     skipped = sum(not compiler._survey(ast.parse(code))[1]
                   for code in codes if _parses(code))

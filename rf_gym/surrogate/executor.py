@@ -39,7 +39,7 @@ class SurrogateExecutor(Executor):
 
     Args:
         records: A records file (:func:`rf_gym.surrogate.records.save`); default: the
-            packaged records of the README's comparison runs.
+            packaged records of real comparison runs.
     """
 
     name = "surrogate"

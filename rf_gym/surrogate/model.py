@@ -1,9 +1,8 @@
 """A fitted surrogate of one task's inner training: code features -> scaled score.
 
 The model is scikit-learn's ``GradientBoostingRegressor`` on :mod:`features`, fitted on
-recorded real trainings of that task. (Its histogram variant ranked worse where both were
-tried, held-out rho 0.35 against 0.41 on cartpole-balance, and its OpenMP start-up made one
-prediction cost ~7 ms instead of ~0.25 ms.) A prediction is the model's estimate plus one
+recorded real trainings of that task (its histogram variant ranked worse, and its OpenMP
+start-up made a prediction far slower). A prediction is the model's estimate plus one
 draw of its own held-out error (seeded by the training seed), so that two trainings of the same
 code differ about as much as the model is unsure, and a searcher cannot win by exploiting
 an exactly repeatable oracle. The score curve is the recorded trainings' median shape,

@@ -2,8 +2,8 @@
 
 A record is one trained candidate read from a run folder's tree (``tree.sqlite``): its task,
 code, frames, scaled score, the shape of its score curve and its reward and component
-curves. ``rf_gym/surrogate/data`` ships the records of the comparison runs the README's
-surrogate figures come from; :func:`collect` reads any run folders (``rf-gym run`` or
+curves. ``rf_gym/surrogate/data`` ships the records of real ``rf-gym compare`` runs on four
+tasks (``docs/surrogate.md``); :func:`collect` reads any run folders (``rf-gym run`` or
 ``rf-gym compare`` output) to fit on your own.
 """
 

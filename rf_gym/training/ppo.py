@@ -33,9 +33,8 @@ whole collected TensorDict costs ~35x more per minibatch)."""
 
 @dataclasses.dataclass
 class PPOConfig:
-    """PPO hyperparameters. The defaults were chosen by ``benchmarks/tune_defaults.py``: the
-    best score after 60 s of one worker's training, over cartpole-swingup, cheetah-run and
-    walker-walk (the README's table)."""
+    """PPO hyperparameters. The defaults were chosen by ``benchmarks/tune_defaults.py`` (the
+    best score after 60 s of one worker, over cartpole-swingup, cheetah-run and walker-walk)."""
 
     num_envs: int = 64
     """Task copies stepped together (the batch size B)."""
@@ -49,31 +48,15 @@ class PPOConfig:
     """Adam learning rate."""
     anneal_lr: bool = False
     """Decay the learning rate linearly to 0 over the training (its frames, or its time
-    budget when that binds first), as CleanRL's PPO does. Off by default: with 60-s
-    trainings it lowered the scores on cheetah-run and walker-walk and left cartpole-swingup
-    within the noise (3 seeds each: 624 / 449 / 246 against 641 / 604 / 429;
-    ``benchmarks/tune_defaults.py --seeds 0 1 2 --configs B64-4k-mb1024-e5-lr1e-3
-    B64-4k-mb1024-e5-lr1e-3-anneal``)."""
+    budget when that binds first), as CleanRL's PPO does."""
     gamma: float | None = None
-    """Discount factor, of GAE and of the reward scaler's returns; None: the task's own (its
-    ``ppo_defaults``), else 0.99 (:data:`TASK_TUNED`). cheetah-run discounts by 0.995, every
-    other task by 0.99. Over 12 seeds of cheetah-run's 300k-frame candidate, 0.995 scored a
-    median of 313 against 0.99's 240, higher on 10 seeds (``benchmarks/tune_defaults.py
-    --tasks cheetah-run --frames 300000 --configs B64-4k-mb1024-e5-lr1e-3
-    B64-4k-mb1024-e5-lr1e-3-g995``; the README's table); on cartpole-swingup it scored lower
-    after 60 s (433 against 641, 3 seeds)."""
+    """Discount factor of GAE and of the reward scaler's returns; None: the task's own (its
+    ``ppo_defaults``), else 0.99 (:data:`TASK_TUNED`)."""
     gae_lambda: float = 0.95
     """GAE lambda."""
     clip_epsilon: float | None = None
     """PPO ratio clipping; None: the task's own (its ``ppo_defaults``), else 0.2
-    (:data:`TASK_TUNED`). cartpole-swingup clips at 0.1; every other task at 0.2. After 60 s of
-    training 0.1 scored higher on two tasks of three (3 seeds each, side by side: 741 / 637 /
-    451 on cartpole-swingup / cheetah-run / walker-walk against 0.2's 422 / 517 / 461), but
-    within the default candidate lengths (200k frames on walker-walk, 300k on cheetah-run) 0.2
-    scored 257-381 and 201-273 where 0.1 scored 60-244 and 67-293. On cartpole-swingup 0.1 is
-    also ahead at its default length: a median of 273 against 220 over 12 seeds of 300k frames
-    (``benchmarks/tune_defaults.py --configs B64-4k-mb1024-e5-lr1e-3
-    B64-4k-mb1024-e5-lr1e-3-clip0.1``; the README's table)."""
+    (:data:`TASK_TUNED`)."""
     entropy_coeff: float = 0.0
     """Entropy bonus weight (0 disables the entropy term entirely)."""
     critic_coeff: float = 0.5

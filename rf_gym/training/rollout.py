@@ -40,9 +40,7 @@ REWARD_SOURCES = ("native", "sparse")
 def _blas():
     """numpy's BLAS libraries, found once per process. A collection holds them to one thread:
     the sampler's matrices are too small to gain from more, and OpenBLAS's idle threads spin
-    on the cores a batched simulator's own threads step on (cheetah-run, 512 copies on two
-    physics threads: 92.7k frames/s with them, 139.5k without, measured at commit c522e5f on
-    2026-12-17)."""
+    on the cores a batched simulator's own threads step on."""
     return ThreadpoolController().select(user_api="blas")
 
 

@@ -3,17 +3,13 @@
 :class:`GaussianSampler` draws what calling TorchRL's :class:`ProbabilisticActor` with random
 exploration draws (its ``torch.normal(loc, scale)`` noise is ``loc + scale * randn`` bit for
 bit, from the same torch generator) and the :class:`IndependentNormal` log-probability, at a
-fraction of the cost. With 64 copies, the TensorDict, module and distribution plumbing around
-a 64x64 MLP took 0.38 ms of a 1.8 ms collection step; the same network written as torch ops
-takes 57-64 us a call, and as numpy ops on live views of the same parameters 38-42 us (one
-core, ``benchmarks/inner_loop.py``'s ``sampler_us`` on its three tasks; collection 1.14x and
-1.18x faster on cartpole-swingup and cheetah-run in medians of 3 trials, though one later
-run measured 0.87x on cheetah-run: whole collections vary by +-15% between runs on this
-machine, the sampler's own cost does not). So on the CPU the network runs in numpy
-and only the noise is torch's; on another device it runs as torch ops where the parameters
-live. It reads the actor's parameters in place, so it follows every update;
-``ClipPPOLoss`` still computes the new log-probabilities through the actor. Networks of
-another shape than :func:`~rf_gym.training.ppo.make_actor_critic`'s are called as modules.
+fraction of the cost: the TensorDict, module and distribution plumbing around a small MLP
+costs more than the network (``benchmarks/inner_loop.py``'s ``sampler_us`` measures both).
+So on the CPU the network runs in numpy and only the noise is torch's; on another device it
+runs as torch ops where the parameters live. It reads the actor's parameters in place, so it
+follows every update; ``ClipPPOLoss`` still computes the new log-probabilities through the
+actor. Networks of another shape than :func:`~rf_gym.training.ppo.make_actor_critic`'s are
+called as modules.
 """
 
 from __future__ import annotations

@@ -1,0 +1,42 @@
+"""The page of ``benchmarks/main_job.py``: the README's first command, as a user runs it."""
+
+from __future__ import annotations
+
+from .common import header
+
+SUBJECT = "Main job"
+SOURCES = ("main_job",)
+
+
+def render(results: dict[str, dict]) -> str:
+    r = results["main_job"]
+    best = r["best"]
+    scores = ", ".join(f"{s:.1f}" for s in r["reeval_scores"])
+    curve = ", ".join(f"{v:.3f}" for v in r["best_scaled_score_curve"])
+    lines = header(
+        "The main job", results,
+        f"`{r['run']}` from the command line, with an empty training cache: the offline "
+        f"programmatic designer, the `{r['profile']}` profile, {r['seeds_per_candidate']} "
+        "seed(s) a candidate, each task's default frames, one worker per core.")
+    lines += [
+        f"- Wall time of the whole command (search, re-evaluation, report): {r['wall_s']:.0f} s.",
+        f"- Candidates: {r['candidates']}, of which {r['failed']} failed.",
+        f"- The best is node {best['id']} (a {best['operator']}), {best['score']:.2f} in its own "
+        "training in the search.",
+        f"- **The run's score**, its reward retrained on seeds "
+        f"{', '.join(map(str, r['reeval_seeds']))}: **{r['run_score']:.1f} ± "
+        f"{r['run_score_std']:.1f}** ({scores}), scaled {r['run_score_scaled']:.3f}.",
+        f"- The best scaled score after each candidate: {curve}.",
+        "",
+        "With native float kernels the same command builds the same tree on the same machine; "
+        "another CPU's kernels build another unless the run is `--reproducible` "
+        "([reproducibility](numerics.md)).",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def headline(results: dict[str, dict]) -> str:
+    r = results["main_job"]
+    return (f"run score {r['run_score']:.1f} ± {r['run_score_std']:.1f} on "
+            f"{len(r['reeval_seeds'])} fresh seeds (best node {r['best']['id']}, "
+            f"{r['best']['score']:.1f} in the search); {r['wall_s']:.0f} s")
