@@ -46,13 +46,13 @@ class Agent(abc.ABC):
 
     1. ``agent.reset(seed)`` once, before the env's first observation;
     2. each step, ``agent.plan(obs, info, slots)`` returns up to ``slots`` actions: the
-       PettingZoo front end (``rf_gym.parallel_env``) trains them together, one per slot;
+       PettingZoo front end (``rf_gym.meta.parallel_env``) trains them together, one per slot;
        the Gymnasium front end calls :meth:`act`, which is ``plan(obs, info, 1)[0]``;
     3. after the step, ``agent.observe(obs, reward, terminated, truncated, info)`` for each
        action taken (a no-op unless overridden);
     4. this repeats until the budget of candidates is spent (``terminated``).
 
-    ``info["tree"]`` is the whole :class:`~rf_gym.tree.SearchTree`. An agent keeps no state
+    ``info["tree"]`` is the whole :class:`~rf_gym.search.tree.SearchTree`. An agent keeps no state
     that the tree cannot rebuild, so a resumed run takes the same decisions, and a plan
     should not depend on ``slots`` beyond its length: the decisions are then the same
     whether actions are taken one per step or several at once.
@@ -63,7 +63,7 @@ class Agent(abc.ABC):
 
     name = "agent"
     paper_profile: str = "controlled"
-    """The profile of the searcher's paper (:data:`rf_gym.profiles.PROFILES`): its retries,
+    """The profile of the searcher's paper (:data:`rf_gym.search.profiles.PROFILES`): its retries,
     LLM features and prompts; ``controlled`` for a searcher that has no paper."""
 
     def __init__(self, seed: int | None = 0) -> None:

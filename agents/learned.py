@@ -45,7 +45,7 @@ class LearnedAgent(Agent):
         import torch
 
         from agents.learned_policy import action_logits
-        from rf_gym.rl import NodeFeatures
+        from rf_gym.meta.rl import NodeFeatures
 
         tree = info["tree"]
         mask = np.asarray(obs["action_mask"]).reshape(-1).astype(bool)

@@ -18,7 +18,7 @@ from sb3_contrib.common.maskable.policies import MaskableActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-from rf_gym.tree import STATUS_FAILED
+from rf_gym.search.tree import STATUS_FAILED
 
 OPERATORS = 5
 OPERATOR_CODES = 6  # -1 (the root) and the five operators
@@ -129,7 +129,7 @@ class _Extractor(nn.Module):
 
 class TreePolicy(MaskableActorCriticPolicy):
     """``MaskableActorCriticPolicy`` with the shared node scorer (see the module docstring).
-    Use as ``MaskablePPO(TreePolicy, env)`` on a :class:`rf_gym.rl.FlatActions` env.
+    Use as ``MaskablePPO(TreePolicy, env)`` on a :class:`rf_gym.meta.rl.FlatActions` env.
 
     ``zero_value_head=True`` starts the value head's output layer at zero, so the value of
     every tree starts at 0: a meta-step's reward is small and mostly 0, and an untrained
@@ -165,7 +165,7 @@ value head started at zero (:class:`TreePolicy`). ``benchmarks/learned_searcher.
 
 def learner(env, budget: int, seed: int = 0, **settings):
     """``sb3_contrib.MaskablePPO`` with :class:`TreePolicy` and the settings the packaged
-    searcher was trained with, on a (vector) env of :class:`rf_gym.rl.FlatActions` at
+    searcher was trained with, on a (vector) env of :class:`rf_gym.meta.rl.FlatActions` at
     ``budget``: a rollout of four episodes, the undiscounted return (the best node's score
     when the budget is spent); ``settings`` (MaskablePPO's keywords) replace any of them."""
     from sb3_contrib import MaskablePPO
@@ -182,11 +182,11 @@ def learner(env, budget: int, seed: int = 0, **settings):
 
 def train_on_surrogate(tasks, budget: int, steps: int, seed: int = 0, **settings):
     """A :func:`learner` trained for ``steps`` meta-steps on the surrogate meta-envs of
-    ``tasks`` (one env each, :func:`rf_gym.rl.surrogate_env`: the return is the best node's
+    ``tasks`` (one env each, :func:`rf_gym.meta.rl.surrogate_env`: the return is the best node's
     noise-free estimate)."""
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from rf_gym.rl import surrogate_env
+    from rf_gym.meta.rl import surrogate_env
 
     venv = DummyVecEnv([lambda t=t: surrogate_env(t, budget) for t in tasks])
     model = learner(venv, budget, seed, **settings)

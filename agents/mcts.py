@@ -16,7 +16,7 @@ import numpy as np
 
 from agents.base import Action, Agent, make_action, softmax
 from rf_gym import OPERATOR_NAMES, ROOT, SearchTree, operator
-from rf_gym.operators import own_score
+from rf_gym.search.operators import own_score
 
 INIT_CHILDREN = 6
 MAX_DEPTH = 16
@@ -205,7 +205,7 @@ class MCTSAgent(Agent):
     when the expansion began (``context``), so the Gymnasium env (one child a step) and
     ``parallel_env`` (the children together) take the same decisions.
 
-    Under its paper profile (``--profile paper``, :data:`rf_gym.profiles.PROFILES`
+    Under its paper profile (``--profile paper``, :data:`rf_gym.search.profiles.PROFILES`
     ``rf-agent``) the meta-env retries as RF-Agent does (9 tries a node, the original prompt
     at tries 1, 4 and 7 and a fix prompt with the last failed code and its error in between,
     a crashed training retried too), aligns each trained thought and then self-verifies it

@@ -41,7 +41,7 @@ def paper_profile(name: str) -> str:
 
 def resolve_profile(agent: str, profile: str) -> str:
     """``profile`` with ``paper`` replaced by the agent's own paper profile."""
-    from rf_gym.profiles import PAPER
+    from rf_gym.search.profiles import PAPER
 
     return paper_profile(agent) if profile == PAPER else profile
 

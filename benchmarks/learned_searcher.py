@@ -34,8 +34,8 @@ import torch
 
 import agents
 from agents.learned_policy import SHORT_TRAINING, train_on_surrogate
-from rf_gym.operators import OPERATORS
-from rf_gym.rl import best_estimates, surrogate_env
+from rf_gym.meta.rl import best_estimates, surrogate_env
+from rf_gym.search.operators import OPERATORS
 from rf_gym.surrogate import surrogate_tasks
 
 BUDGET = 16

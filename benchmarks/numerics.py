@@ -159,8 +159,8 @@ def vs_baseline(baseline: Path, repeats: int, frames: int | None) -> dict:
 
 
 def worker_start() -> dict:
-    from rf_gym.executors import TrainJob
-    from rf_gym.process_executor import ProcessExecutor
+    from rf_gym.executors.base import TrainJob
+    from rf_gym.executors.process_executor import ProcessExecutor
     from rf_gym.training import PPOConfig
 
     cfg = PPOConfig(num_envs=4, frames_per_batch=256, minibatch_size=128, epochs=1,

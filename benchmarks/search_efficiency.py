@@ -41,8 +41,8 @@ from rf_gym.lab.compare import KeepOpen
 from rf_gym.lab.reeval import eval_seeds
 from rf_gym.lab.references import References, random_normalized, reference_scores
 from rf_gym.lab.runs import RunConfig, run_search
-from rf_gym.parts import make_executor
-from rf_gym.tree import DB_NAME
+from rf_gym.meta.parts import make_executor
+from rf_gym.search.tree import DB_NAME
 
 TASKS = ("cartpole-swingup", "cheetah-run")
 AGENTS = ("mcts", "greedy", "evolutionary", "random", "learned")
@@ -220,7 +220,7 @@ def main() -> None:
         args.tasks, args.agents, args.seeds = ["cartpole-swingup"], ["mcts", "greedy"], [0, 1]
         args.budget, args.frames, args.reeval_seeds = 8, 16_384, 2
         args.cells = args.work = args.work.with_name(args.work.name + "-quick")
-    from rf_gym.config import SearchConfig
+    from rf_gym.meta.config import SearchConfig
 
     executor = make_executor(SearchConfig(task=args.tasks[0], workers=args.workers,
                                           cache_dir=args.work / "cache"))

@@ -58,8 +58,8 @@ SETTINGS = {"k1": dict(seeds_per_candidate=1), "k4": dict(seeds_per_candidate=4)
 def programmatic_rewards(task: envs.TaskSpec, n: int) -> list[str]:
     """The programmatic designer's first ``n`` fresh (init) designs for ``task``."""
     from rf_gym.designers import DesignRequest, ProgrammaticDesigner
-    from rf_gym.seeding import derive_seed
-    from rf_gym.tree import SearchTree
+    from rf_gym.search.seeding import derive_seed
+    from rf_gym.search.tree import SearchTree
 
     designer, tree = ProgrammaticDesigner(), SearchTree(task.name, n + 1)
     return [designer.propose(DesignRequest("init", [tree[0]], task, derive_seed(0, i + 1, 0),

@@ -41,7 +41,7 @@ import agents
 import envs
 import rf_gym
 from rf_gym.lab.compare import CompareConfig, compare, run_score
-from rf_gym.rl import best_estimates
+from rf_gym.meta.rl import best_estimates
 from rf_gym.surrogate import SurrogateExecutor, collect, fitted, records, surrogate_tasks
 from rf_gym.surrogate.model import load_records
 

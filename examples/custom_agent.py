@@ -10,7 +10,7 @@ import gymnasium as gym
 
 import agents
 import rf_gym  # registers the env
-import rf_gym.operators
+import rf_gym.search.operators
 
 
 class HillClimber(agents.Agent):
@@ -20,7 +20,7 @@ class HillClimber(agents.Agent):
 
     def plan(self, obs, info, slots):  # one action a step; agent.act(obs, info) is derived
         tree = info["tree"]
-        elites = rf_gym.operators.elite_set(tree, 2)  # the two best ids (RF-Agent's rule)
+        elites = rf_gym.search.operators.elite_set(tree, 2)  # the two best ids (RF-Agent's rule)
         if len(tree) <= 2 or not elites:
             return [agents.make_action("init", rf_gym.ROOT, tree.capacity)]
         if len(elites) == 2 and len(tree) % 3 == 0:

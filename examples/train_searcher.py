@@ -1,7 +1,7 @@
 """Train a reward-design searcher by RL on the surrogate meta-environment, and save it.
 
 The searcher is ``sb3_contrib.MaskablePPO`` with the node-sharing policy of
-``agents.learned_policy``, on ``rf_gym.rl.FlatActions`` over the surrogate executor (a
+``agents.learned_policy``, on ``rf_gym.meta.rl.FlatActions`` over the surrogate executor (a
 meta-step costs milliseconds: no policy is trained inside), one env per training task. The
 episode's return is the surrogate's noise-free estimate of the best node's score when the
 budget is spent (paid step by step, as it changes): the analogue of the re-evaluated score a
@@ -32,7 +32,7 @@ import numpy as np
 
 import agents
 from agents.learned_policy import SHORT_TRAINING, train_on_surrogate
-from rf_gym.rl import best_estimates
+from rf_gym.meta.rl import best_estimates
 from rf_gym.surrogate import surrogate_tasks
 
 TASKS = ("cartpole-swingup", "reacher-easy", "finger-spin")

@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import gymnasium as _gym
 
-from rf_gym.actions import CheckedAction, IllegalActionError
-from rf_gym.config import ConfigError, LLMOptions, SearchConfig
-from rf_gym.core import SearchCore, derive_seed
-from rf_gym.executors import Executor, InlineExecutor, TrainJob, run_job
-from rf_gym.meta_env import RewardDesignEnv
-from rf_gym.operators import (
+from rf_gym.executors.base import Executor, InlineExecutor, TrainJob, run_job
+from rf_gym.executors.process_executor import ProcessExecutor
+from rf_gym.meta.actions import CheckedAction, IllegalActionError
+from rf_gym.meta.config import ConfigError, LLMOptions, SearchConfig
+from rf_gym.meta.core import SearchCore, derive_seed
+from rf_gym.meta.meta_env import RewardDesignEnv
+from rf_gym.meta.parallel_env import RewardDesignParallelEnv, parallel_env
+from rf_gym.meta.parts import make_designer, make_executor
+from rf_gym.search.operators import (
     MUTATION_VARIANTS,
     OPERATOR_INDEX,
     OPERATOR_NAMES,
@@ -23,16 +26,13 @@ from rf_gym.operators import (
     Operator,
     operator,
 )
-from rf_gym.parallel_env import RewardDesignParallelEnv, parallel_env
-from rf_gym.parts import make_designer, make_executor
-from rf_gym.process_executor import ProcessExecutor
-from rf_gym.tree import NO_PARENT, ROOT, Node, SearchTree, best_of
+from rf_gym.search.tree import NO_PARENT, ROOT, Node, SearchTree, best_of
 from rf_gym.version import __version__
 
 ENV_ID = "rf_gym/RewardDesign-v0"
 
 if ENV_ID not in _gym.registry:
-    _gym.register(id=ENV_ID, entry_point="rf_gym.meta_env:RewardDesignEnv")
+    _gym.register(id=ENV_ID, entry_point="rf_gym.meta.meta_env:RewardDesignEnv")
 
 __all__ = [
     "ENV_ID",

@@ -50,7 +50,7 @@ def command(folder: Path, args) -> list[str]:
 
 def snapshot(folder: Path) -> dict[int, tuple]:
     """Every stored candidate: ``id -> (everything compared, wall time)``."""
-    from rf_gym.tree import DB_NAME, SearchTree
+    from rf_gym.search.tree import DB_NAME, SearchTree
 
     try:
         tree = SearchTree.load(folder / DB_NAME)

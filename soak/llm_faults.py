@@ -77,7 +77,7 @@ class FaultySchedule:
 
 def run(budget: int, seed: int, rate: float, folder: Path) -> dict:
     from rf_gym.designers import LLMDesigner
-    from rf_gym.executors import InlineExecutor
+    from rf_gym.executors.base import InlineExecutor
     from rf_gym.lab.runs import RunConfig, run_search
     from rf_gym.training import PPOConfig
 

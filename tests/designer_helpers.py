@@ -12,8 +12,8 @@ import envs
 from envs import StateVariable, TaskSpec
 from rf_gym.designers.base import DesignRequest, Proposal
 from rf_gym.designers.programmatic import ProgrammaticDesigner, Term
+from rf_gym.search.tree import Node, SearchTree
 from rf_gym.training import FeedbackOptions, TrainingResult, build_feedback
-from rf_gym.tree import Node, SearchTree
 
 TASKS = envs.list_tasks()
 OPERATIONS = [

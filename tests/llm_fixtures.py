@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from envs.spec import StateVariable, TaskSpec
 from rf_gym.designers import DesignRequest
-from rf_gym.profiles import PROFILES
-from rf_gym.tree import Node, SearchTree
+from rf_gym.search.profiles import PROFILES
+from rf_gym.search.tree import Node, SearchTree
 
 try:  # tests/ as a package, or on sys.path (pytest's default rootdir-less import mode)
     from tests import fake_llm_server as fake

@@ -8,7 +8,7 @@ import pytest
 from doubles import fake_train
 
 from rf_gym import InlineExecutor, TrainJob
-from rf_gym.cache import CachedExecutor, TrainingCache, canonical_code, job_key
+from rf_gym.executors.cache import CachedExecutor, TrainingCache, canonical_code, job_key
 from rf_gym.training import PPOConfig
 
 CODE = "def compute_reward(state, action):\n    return state['x'], {}\n"

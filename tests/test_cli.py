@@ -11,7 +11,7 @@ import pytest
 import agents
 import envs
 from rf_gym.lab.cli import main
-from rf_gym.tree import SearchTree
+from rf_gym.search.tree import SearchTree
 
 REWARD_FILE = '''
 import torch
@@ -40,7 +40,7 @@ def test_tasks_and_agents_list_everything(capsys):
 
 
 def test_profiles_list_every_profile_with_its_searchers(capsys):
-    from rf_gym.profiles import PROFILES
+    from rf_gym.search.profiles import PROFILES
 
     assert main(["profiles"]) == 0
     out = capsys.readouterr().out

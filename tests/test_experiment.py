@@ -12,7 +12,7 @@ from rf_gym import InlineExecutor
 from rf_gym.lab.compare import CompareConfig, compare, run_score
 from rf_gym.lab.references import References, human_normalized, random_normalized
 from rf_gym.lab.runs import RunConfig, load_config, reevaluate_run, run_search
-from rf_gym.tree import SearchTree
+from rf_gym.search.tree import SearchTree
 
 
 class Killed(Exception):

@@ -13,17 +13,11 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("envs", "rf_gym", "agents")
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("tasks", ("envs",)),
-    ("evaluation", ("rf_gym.version", "rf_gym.reward", "rf_gym.training", "rf_gym.executors",
-                    "rf_gym.process_executor", "rf_gym.ray_executor", "rf_gym.cache")),
-    ("search state", ("rf_gym.tree", "rf_gym.node", "rf_gym.operators",
-                      "rf_gym.seeding", "rf_gym.profiles", "rf_gym.tree_store",
-                      "rf_gym.tree_arrays")),
+    ("evaluation", ("rf_gym.version", "rf_gym.reward", "rf_gym.training", "rf_gym.executors")),
+    ("search state", ("rf_gym.search",)),
     ("surrogate", ("rf_gym.surrogate",)),  # an executor fitted on recorded trees
     ("designers", ("rf_gym.designers",)),
-    ("meta-env", ("rf_gym.config", "rf_gym.parts", "rf_gym.core", "rf_gym.intensify",
-                  "rf_gym.actions",
-                  "rf_gym.spaces",
-                  "rf_gym.meta_env", "rf_gym.parallel_env", "rf_gym")),
+    ("meta-env", ("rf_gym.meta", "rf_gym")),
     ("agents", ("agents",)),
     ("lab", ("rf_gym.lab",)),
 )
@@ -135,8 +129,16 @@ def test_the_cycle_finder_finds_cycles(graph, expected):
 def test_the_checks_see_hidden_imports():
     source = ("from typing import TYPE_CHECKING\nimport numpy\nif TYPE_CHECKING:\n"
               "    from agents import Agent\n"
-              "def f():\n    from rf_gym.lab import cli\n    import rf_gym.tree as t\n")
-    assert imports_in(source) == {"agents", "rf_gym.lab.cli", "rf_gym.tree"}
-    graph = {**GRAPH, "rf_gym.core": GRAPH["rf_gym.core"] | imports_in(source)}
+              "def f():\n    from rf_gym.lab import cli\n    import rf_gym.search.tree as t\n")
+    assert imports_in(source) == {"agents", "rf_gym.lab.cli", "rf_gym.search.tree"}
+    graph = {**GRAPH, "rf_gym.meta.core": GRAPH["rf_gym.meta.core"] | imports_in(source)}
     assert _find_cycle(graph) is not None  # rf_gym.lab.cli imports the core back
-    assert layer_of("rf_gym.lab.cli") > layer_of("rf_gym.core") > layer_of("rf_gym.tree")
+    assert (layer_of("rf_gym.lab.cli") > layer_of("rf_gym.meta.core")
+            > layer_of("rf_gym.search.tree"))
+
+
+def test_folders_show_the_layers():
+    """``rf_gym``'s modules live in one folder per layer; only the package's front door and
+    its version sit at the top."""
+    top = sorted(p.name for p in (ROOT / "rf_gym").glob("*.py"))
+    assert top == ["__init__.py", "version.py"], top

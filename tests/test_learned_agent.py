@@ -112,7 +112,7 @@ def test_a_few_hundred_meta_steps_learn_what_pays(tmp_path, seed, monkeypatch):
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from agents.learned_policy import learner
-    from rf_gym.rl import FlatActions
+    from rf_gym.meta.rl import FlatActions
     from rf_gym.surrogate import SurrogateExecutor
 
     def make():
@@ -135,7 +135,7 @@ def test_a_few_hundred_meta_steps_learn_what_pays(tmp_path, seed, monkeypatch):
 def _random_steps(searches: int):
     """Observations of uniformly random searches of budget 16 on the cartpole-swingup
     surrogate learning env, with each step's operator and gain in the best estimate."""
-    from rf_gym.rl import surrogate_env
+    from rf_gym.meta.rl import surrogate_env
 
     env = surrogate_env("cartpole-swingup", 16)
     steps = []
@@ -222,8 +222,8 @@ def test_a_few_hundred_meta_steps_on_the_surrogate_favour_what_it_pays(random_st
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from agents.learned_policy import SHORT_TRAINING, learner
-    from rf_gym.operators import OPERATORS
-    from rf_gym.rl import surrogate_env
+    from rf_gym.meta.rl import surrogate_env
+    from rf_gym.search.operators import OPERATORS
 
     t, op, gain = (np.array(column) for column in list(zip(*random_steps, strict=True))[1:])
     relative = gain - np.array([gain[t == i].mean() for i in range(16)])[t]
@@ -251,7 +251,7 @@ def test_a_few_hundred_meta_steps_on_the_surrogate_beat_random(random_steps, sho
     training seeds the margin is thinner than that: over the benchmark's 400 searches,
     seeds 0-7 gained -0.003 to +0.017, +0.008 +- 0.003 on average (commit c522e5f,
     2026-12-17)."""
-    from rf_gym.rl import best_estimates
+    from rf_gym.meta.rl import best_estimates
 
     random = np.array([s[3] for s in random_steps]).reshape(len(SEARCHES), 16).sum(1)
     diffs = np.stack([np.array(best_estimates(agents.make("learned", path=path),
@@ -272,7 +272,7 @@ def test_on_a_zero_reward_a_short_training_moves_the_policy_only_from_its_value_
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from agents.learned_policy import SHORT_TRAINING, learner
-    from rf_gym.rl import surrogate_env
+    from rf_gym.meta.rl import surrogate_env
 
     settings = {**SHORT_TRAINING, "policy_kwargs": dict(zero_value_head=zero_value_head)}
     model = learner(DummyVecEnv([lambda: ZeroReward(surrogate_env("cartpole-swingup", 16))]),
@@ -311,9 +311,9 @@ def test_a_bad_file_gets_a_clear_error(tmp_path):
 
 
 def test_an_agent_file_without_the_learned_agent_is_refused(tmp_path):
-    from rf_gym.config import ConfigError
     from rf_gym.lab.compare import CompareConfig
     from rf_gym.lab.runs import RunConfig
+    from rf_gym.meta.config import ConfigError
 
     with pytest.raises(ConfigError, match="agent_file=.*no learned agent is asked for"):
         RunConfig(agent="mcts", agent_file=tmp_path / "s.zip")
@@ -336,7 +336,7 @@ def test_the_surrogate_return_adds_up_to_the_final_best_estimate():
     """The learning env pays the change in the best node's noise-free estimate, so an
     episode's return is that estimate when the budget is spent, as ``best_estimates``
     reads it after a search by the same actions."""
-    from rf_gym.rl import best_estimates, surrogate_env
+    from rf_gym.meta.rl import best_estimates, surrogate_env
 
     env = surrogate_env("cartpole-swingup", budget=6)
     env.reset(seed=3)

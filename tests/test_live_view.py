@@ -12,9 +12,9 @@ import subprocess
 import sys
 import time
 
-from rf_gym.executors import InlineExecutor
+from rf_gym.executors.base import InlineExecutor
 from rf_gym.lab.live import LiveView
-from rf_gym.tree import SearchTree
+from rf_gym.search.tree import SearchTree
 
 ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")
 

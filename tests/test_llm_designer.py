@@ -20,8 +20,8 @@ from rf_gym.designers import (
     llm,
 )
 from rf_gym.reward import compile_reward
-from rf_gym.seeding import ALIGN_STREAM, derive_seed
-from rf_gym.tree import SearchTree
+from rf_gym.search.seeding import ALIGN_STREAM, derive_seed
+from rf_gym.search.tree import SearchTree
 
 try:  # tests/ as a package, or on sys.path (pytest's default rootdir-less import mode)
     from tests import fake_llm_server as fake

@@ -99,7 +99,7 @@ def test_every_searcher_runs_its_paper_profile_with_the_llm(agent, tmp_path, mon
     if agent == "mcts":
         assert "Reward function No.1" in texts and "e.g. [0.4]" in texts
         assert "evolved one from another" in texts and "entirely different" in texts
-        from rf_gym.tree import SearchTree
+        from rf_gym.search.tree import SearchTree
 
         tree = SearchTree.load(tmp_path / agent)  # rated after training, RF-Agent's way
         assert {n.self_verify for n in tree.candidates} == {0.3}

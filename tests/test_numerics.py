@@ -15,7 +15,7 @@ from doubles import numerics_probe
 
 import rf_gym
 from rf_gym import ConfigError, ProcessExecutor, SearchTree, TrainJob
-from rf_gym.cache import CachedExecutor, TrainingCache, job_key
+from rf_gym.executors.cache import CachedExecutor, TrainingCache, job_key
 from rf_gym.training import numerics
 
 JOB = TrainJob("cartpole-swingup", None, 256, 0, reward_source="native")

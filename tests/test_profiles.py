@@ -19,10 +19,10 @@ from doubles import fake_train
 import agents
 import rf_gym
 from rf_gym import InlineExecutor
-from rf_gym.config import ConfigError, SearchConfig
 from rf_gym.designers import LLMDesigner, ProgrammaticDesigner
 from rf_gym.lab.runs import RunConfig
-from rf_gym.profiles import PROFILES, RetryPolicy, profile
+from rf_gym.meta.config import ConfigError, SearchConfig
+from rf_gym.search.profiles import PROFILES, RetryPolicy, profile
 from rf_gym.training import TrainingResult, combine_seeds, rescore
 
 try:

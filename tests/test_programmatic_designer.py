@@ -28,8 +28,8 @@ from rf_gym.designers.programmatic import ProgrammaticDesigner, Term
 from rf_gym.designers.programmatic.codegen import generate_code
 from rf_gym.designers.programmatic.prose import component_names
 from rf_gym.designers.programmatic.terms import load_terms, pair, structure
+from rf_gym.search.tree import Node, SearchTree
 from rf_gym.training import FeedbackOptions
-from rf_gym.tree import Node, SearchTree
 
 
 # ----------------------------------------------------------------- every task, every op

@@ -20,7 +20,7 @@ from rf_gym.designers.base import Proposal
 from rf_gym.designers.programmatic import ProgrammaticDesigner, Term
 from rf_gym.designers.programmatic.codegen import generate_code
 from rf_gym.designers.programmatic.terms import pair, structure
-from rf_gym.tree import Node, SearchTree
+from rf_gym.search.tree import Node, SearchTree
 
 
 # ------------------------------------------------------------------ other operators

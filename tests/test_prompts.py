@@ -11,8 +11,8 @@ from llm_fixtures import TASK, fake, request, toy_tree
 
 from rf_gym import MUTATION_VARIANTS, OPERATOR_NAMES
 from rf_gym.designers import Attempt, DesignRequest, Proposal, prompting
-from rf_gym.profiles import PROFILES
-from rf_gym.tree import Node, SearchTree
+from rf_gym.search.profiles import PROFILES
+from rf_gym.search.tree import Node, SearchTree
 
 GOLDEN = Path(__file__).parent / "golden" / "prompts"
 

@@ -86,7 +86,7 @@ def test_search_with_the_median_pruner_stops_some_candidates_and_saves_frames():
     assert pruned and sum(n.frames for n in on.candidates) < sum(n.frames for n in off.candidates)
     assert all(n.ok and n.score == n.score and "stopped early" in n.feedback for n in pruned)
     assert on.best() is not None and not on.best().pruned
-    obs_status = on.arrays(rf_gym.operators.OPERATOR_INDEX)["status"]
+    obs_status = on.arrays(rf_gym.search.operators.OPERATOR_INDEX)["status"]
     assert {int(obs_status[n.id]) for n in pruned} == {3}
 
 

@@ -18,8 +18,8 @@ ray = pytest.importorskip("ray")
 
 import rf_gym  # noqa: E402
 from rf_gym import ProcessExecutor, TrainJob  # noqa: E402
-from rf_gym.executors import run_job  # noqa: E402
-from rf_gym.ray_executor import RayExecutor  # noqa: E402
+from rf_gym.executors.base import run_job  # noqa: E402
+from rf_gym.executors.ray_executor import RayExecutor  # noqa: E402
 from rf_gym.training import PPOConfig, TrainingLimits  # noqa: E402
 
 # the train functions below travel to Ray's workers by value (this module is not on their path)

@@ -21,8 +21,8 @@ from rf_gym.lab.compare import CompareConfig, compare
 from rf_gym.lab.live import LiveView
 from rf_gym.lab.report import ReportError, write_report
 from rf_gym.lab.runs import RunConfig, run_search
+from rf_gym.search.tree import SearchTree
 from rf_gym.training import PPOConfig
-from rf_gym.tree import SearchTree
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 needs_chromium = pytest.mark.skipif(
@@ -151,7 +151,7 @@ def test_a_parent_drawn_as_a_partner_is_listed_and_diffed_once():
     """RF-Agent draws crossover partners from the elites with replacement, the parent
     included: the panel names the parent once and diffs against it once."""
     from rf_gym.lab.report import _node_record
-    from rf_gym.tree import Node
+    from rf_gym.search.tree import Node
 
     tree = SearchTree("cartpole-swingup", 5)
     for i, code in ((1, "a = 1\n"), (2, "b = 2\n")):

@@ -213,7 +213,7 @@ def test_the_designer_prompt_documents_every_helper():
     assert all(name in prompt for name in HELPERS), set(HELPERS) - set(prompt.split())
     assert "(x, y, z, w)" in prompt and "torch.rand" in prompt
     from rf_gym.designers import prompting
-    from rf_gym.profiles import PROFILES
+    from rf_gym.search.profiles import PROFILES
 
     for profile in PROFILES.values():  # every set's system prompt carries the rules
         system = prompting.fill("system", profile.prompts, output_tips="", task="")

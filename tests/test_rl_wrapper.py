@@ -14,7 +14,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import rf_gym
-from rf_gym.rl import FlatActions
+from rf_gym.meta.rl import FlatActions
 
 
 def make(fake_executor=None, budget: int = 6, task: str = "cartpole-swingup"):

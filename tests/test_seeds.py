@@ -16,12 +16,12 @@ from doubles import seeded_train
 
 import envs
 from rf_gym import InlineExecutor, RewardDesignEnv, TrainJob
-from rf_gym.cache import CachedExecutor, TrainingCache
-from rf_gym.core import training_seeds
-from rf_gym.intensify import paired_scores, race
+from rf_gym.executors.cache import CachedExecutor, TrainingCache
+from rf_gym.meta.core import training_seeds
+from rf_gym.meta.intensify import paired_scores, race
 from rf_gym.reward import compile_reward
+from rf_gym.search.tree import Node
 from rf_gym.training import PPOConfig, TrainingResult, train
-from rf_gym.tree import Node
 
 TINY = PPOConfig(num_envs=4, frames_per_batch=128, minibatch_size=64, epochs=1,
                  eval_episodes=2)
@@ -178,7 +178,7 @@ def test_a_k_seed_node_keeps_every_seed_in_the_tree_and_the_observation(tmp_path
     """Node score = mean of its seeds' scores (on the run's common seeds), with the
     standard error; stored in SQLite and reloaded; the observation carries the scaled
     standard error and the seeds trained."""
-    from rf_gym.tree import SearchTree
+    from rf_gym.search.tree import SearchTree
 
     env = _env(tmp_path, seeds_per_candidate=3)
     obs, _ = env.reset(seed=5)

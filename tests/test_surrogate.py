@@ -14,10 +14,10 @@ import pytest
 
 import envs
 import rf_gym
-from rf_gym.cache import CachedExecutor, TrainingCache
-from rf_gym.config import ConfigError
-from rf_gym.executors import TrainJob
+from rf_gym.executors.base import TrainJob
+from rf_gym.executors.cache import CachedExecutor, TrainingCache
 from rf_gym.lab.compare import CompareConfig, compare
+from rf_gym.meta.config import ConfigError
 from rf_gym.surrogate import (
     FEEDBACK_NOTE,
     SurrogateExecutor,

@@ -182,7 +182,7 @@ def _vm_kib(field: str) -> int:
 
 def measuring_train(job: TrainJob):
     """A real training that reports its wall time and its worker's address-space growth."""
-    from rf_gym.executors import run_job
+    from rf_gym.executors.base import run_job
 
     size = _vm_kib("VmSize")
     result = run_job(job)

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from rf_gym import NO_PARENT, ROOT, Node, SearchTree, best_of
-from rf_gym.operators import OPERATOR_INDEX
-from rf_gym.tree import STATUS_FAILED, STATUS_OK
+from rf_gym.search.operators import OPERATOR_INDEX
+from rf_gym.search.tree import STATUS_FAILED, STATUS_OK
 
 
 def build(path=None, capacity=8) -> SearchTree:
@@ -33,7 +33,7 @@ def test_structure_and_queries():
     assert sorted(n.id for n in tree.subtree(1)) == [1, 3, 4]
     assert tree.visits(ROOT) == 5 and tree.visits(1) == 3 and tree.visits(2) == 1
     assert tree.best().id == 3
-    from rf_gym.operators import elite_set
+    from rf_gym.search.operators import elite_set
 
     assert elite_set(tree, 2) == [3, 2]  # RF-Agent's elites: by own score, failed at 0
 
@@ -88,8 +88,8 @@ def test_a_tree_file_killed_before_its_root_is_written_holds_no_tree(tmp_path, s
     (a FileNotFoundError, as for no file), it does not fail on a missing table."""
     import sqlite3
 
-    from rf_gym.tree import UnwrittenTree
-    from rf_gym.tree_store import TreeStore
+    from rf_gym.search.tree import UnwrittenTree
+    from rf_gym.search.tree_store import TreeStore
 
     path = tmp_path / "tree.sqlite"
     if stage == "empty file":

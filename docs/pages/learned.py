@@ -16,7 +16,7 @@ def render(results: dict[str, dict]) -> str:
         "The learned searcher: what a short training gains", results,
         "`--agent learned` is `sb3_contrib.MaskablePPO` with a policy whose one small network "
         "scores every node from the same features (`agents/learned_policy.py`), trained on "
-        "`rf_gym.rl.FlatActions` over the surrogate meta-env (`examples/train_searcher.py`; "
+        "`rf_gym.meta.rl.FlatActions` over the surrogate meta-env (`examples/train_searcher.py`; "
         "the package ships one, `agents/data/learned_searcher.zip`). Here, for each training "
         f"seed, a searcher trains for {result['steps']} meta-steps on the {result['task']} "
         f"surrogate (training budget {result['train_budget']}; settings {settings}), then it "

@@ -7,12 +7,12 @@ import dataclasses
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
-from rf_gym.operators import MUTATION_VARIANTS, OPERATOR_NAMES
-from rf_gym.profiles import PROFILES, Profile
+from rf_gym.search.operators import MUTATION_VARIANTS, OPERATOR_NAMES
+from rf_gym.search.profiles import PROFILES, Profile
 
 if TYPE_CHECKING:
     from envs import TaskSpec
-    from rf_gym.tree import Node, SearchTree
+    from rf_gym.search.tree import Node, SearchTree
 
 __all__ = ["MUTATION_VARIANTS", "OPERATOR_NAMES", "Attempt", "DesignRequest", "Designer",
            "Proposal", "Usage"]
@@ -79,7 +79,7 @@ class DesignRequest:
     """What a designer is asked to do for one new node.
 
     Attributes:
-        operator: One of :data:`~rf_gym.operators.OPERATOR_NAMES`.
+        operator: One of :data:`~rf_gym.search.operators.OPERATOR_NAMES`.
         parents: The nodes the operator acts on, the acted-on node first: ``[root]`` for init,
             ``[node]`` for mutation, ``[node, *partners]`` for crossover and different-thought,
             ``[node, parent, grandparent, ...]`` (up to 4, nearest first) for path reasoning.

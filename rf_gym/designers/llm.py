@@ -18,11 +18,11 @@ from rf_gym.designers import prompting
 from rf_gym.designers.backends import ChatBackend, ChatReply, LLMError, OpenAIBackend
 from rf_gym.designers.base import Attempt, Designer, DesignRequest, Proposal, Usage
 from rf_gym.designers.replies import extract_code, extract_thought, parse_rating
-from rf_gym.seeding import ALIGN_STREAM, RETRY_STREAM, derive_seed
+from rf_gym.search.seeding import ALIGN_STREAM, RETRY_STREAM, derive_seed
 
 if TYPE_CHECKING:
     from envs import TaskSpec
-    from rf_gym.tree import Node, SearchTree
+    from rf_gym.search.tree import Node, SearchTree
 
 MODEL_ENV = "RF_GYM_LLM_MODEL"
 MAX_REPLY_CHARS = 100_000

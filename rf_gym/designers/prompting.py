@@ -35,12 +35,12 @@ from importlib import resources
 from typing import TYPE_CHECKING, Any
 
 from rf_gym.designers.base import OPERATOR_NAMES, Attempt, DesignRequest, Proposal
-from rf_gym.node import ROOT
+from rf_gym.search.node import ROOT
 from rf_gym.training.feedback import sample_points, without_tips
 
 if TYPE_CHECKING:
     from envs import TaskSpec
-    from rf_gym.tree import Node, SearchTree
+    from rf_gym.search.tree import Node, SearchTree
 
 Messages = list[dict[str, str]]
 CONTROLLED = "controlled"

@@ -45,7 +45,7 @@ def cmd_agents(_: AgentsArgs) -> int:
 
 def cmd_profiles(_: ProfilesArgs) -> int:
     import agents
-    from rf_gym.profiles import PROFILES
+    from rf_gym.search.profiles import PROFILES
 
     for name, prof in PROFILES.items():
         users = [a for a in agents.list_agents() if agents.paper_profile(a) == name]

@@ -1,6 +1,6 @@
 """The ``rf-gym`` command line: one typed config dataclass per subcommand (tyro).
 
-``run`` and ``compare`` take every :class:`~rf_gym.config.SearchConfig` option as a flag
+``run`` and ``compare`` take every :class:`~rf_gym.meta.config.SearchConfig` option as a flag
 (nested ones as ``--ppo.num-envs``, ``--feedback.no-tips``, ``--llm.model``), so the command
 line, the Python API and a run folder's ``config.json`` share one definition of each option.
 """
@@ -16,7 +16,6 @@ from pathlib import Path
 import tyro
 
 import envs
-from rf_gym.config import ConfigError
 from rf_gym.lab.catalog import (
     AgentsArgs,
     ProfilesArgs,
@@ -28,6 +27,7 @@ from rf_gym.lab.catalog import (
 from rf_gym.lab.compare import CompareConfig, compare
 from rf_gym.lab.reeval import DEFAULT_SEEDS
 from rf_gym.lab.runs import RunConfig, load_config, run_search
+from rf_gym.meta.config import ConfigError
 from rf_gym.training import numerics
 
 
@@ -237,8 +237,8 @@ def cmd_experiment(args: ExperimentArgs) -> int:
 
 
 def cmd_reeval(args: ReevalArgs) -> int:
+    from rf_gym.executors.process_executor import ProcessExecutor
     from rf_gym.lab.runs import reevaluate_run
-    from rf_gym.process_executor import ProcessExecutor
 
     try:
         with ProcessExecutor(workers=args.workers) as executor:
@@ -289,7 +289,7 @@ def _print_comparison(cfg: CompareConfig, result: dict) -> None:
 
 
 def cmd_show(args: ShowArgs) -> int:
-    from rf_gym.tree import SearchTree
+    from rf_gym.search.tree import SearchTree
 
     try:
         tree = SearchTree.load(args.run)

@@ -28,14 +28,14 @@ import numpy as np
 
 import agents
 import envs
-from rf_gym.config import ConfigError
-from rf_gym.executors import ExecutorWrapper
+from rf_gym.executors.base import ExecutorWrapper
 from rf_gym.lab import stats
 from rf_gym.lab.plots import plot_curves
 from rf_gym.lab.reeval import DEFAULT_SEEDS, eval_seeds
 from rf_gym.lab.references import References, human_normalized, random_normalized, reference_scores
 from rf_gym.lab.runs import LabConfig, RunConfig, run_search
-from rf_gym.parts import check_surrogate_tasks, default_workers, make_executor
+from rf_gym.meta.config import ConfigError
+from rf_gym.meta.parts import check_surrogate_tasks, default_workers, make_executor
 
 DEFAULT_FOLDER = Path("runs/compare")
 

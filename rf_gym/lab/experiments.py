@@ -31,7 +31,7 @@ import numpy as np
 from rf_gym.designers import DEFAULT_PRICES
 from rf_gym.lab import stats
 from rf_gym.lab.compare import Arm, CompareConfig, compare
-from rf_gym.tree import SearchTree
+from rf_gym.search.tree import SearchTree
 
 NOVEL_TASKS = ("ant-lie-down", "ant-patrol-return", "cartpole-park")
 ABLATED_OPERATORS = ("crossover", "path_reasoning", "different_thought")

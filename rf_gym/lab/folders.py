@@ -1,4 +1,4 @@
-"""The files of a run folder (``tree.sqlite`` is the tree's, :data:`rf_gym.tree.DB_NAME`)."""
+"""The files of a run folder (``tree.sqlite`` is the tree's, :data:`rf_gym.search.tree.DB_NAME`)."""
 
 CONFIG_NAME = "config.json"
 """The run's :class:`~rf_gym.lab.runs.RunConfig`."""

@@ -7,9 +7,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from rf_gym.executors import Executor
-from rf_gym.operators import operator
-from rf_gym.tree import SearchTree
+from rf_gym.executors.base import Executor
+from rf_gym.search.operators import operator
+from rf_gym.search.tree import SearchTree
 
 
 class LiveView:

@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 
 import envs
-from rf_gym.executors import Executor, TrainJob
+from rf_gym.executors.base import Executor, TrainJob
 from rf_gym.lab.folders import REEVAL_NAME
+from rf_gym.search.tree import SearchTree
 from rf_gym.training import PPOConfig, rescore
-from rf_gym.tree import SearchTree
 
 DEFAULT_SEEDS = 5
 

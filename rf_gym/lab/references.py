@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 import envs
-from rf_gym.executors import Executor, TrainJob
+from rf_gym.executors.base import Executor, TrainJob
 from rf_gym.training import PPOConfig, random_policy_scores
 
 

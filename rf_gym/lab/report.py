@@ -22,8 +22,8 @@ from pathlib import Path
 
 from rf_gym.lab.folders import CONFIG_NAME, REPORT_NAME, SUMMARY_NAME
 from rf_gym.lab.report_page import render
-from rf_gym.operators import OPERATOR_INDEX
-from rf_gym.tree import DB_NAME, ROOT, SearchTree
+from rf_gym.search.operators import OPERATOR_INDEX
+from rf_gym.search.tree import DB_NAME, ROOT, SearchTree
 
 LIVE_SECONDS = 120
 """A run whose tree changed this recently is taken to be going on (the page reloads)."""

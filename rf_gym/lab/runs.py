@@ -17,17 +17,17 @@ from typing import Any
 
 import agents
 import envs
-from rf_gym.config import ConfigError, SearchConfig
-from rf_gym.executors import Executor
+from rf_gym.executors.base import Executor
 from rf_gym.lab.folders import CONFIG_NAME, SUMMARY_NAME
 from rf_gym.lab.live import LiveView
 from rf_gym.lab.reeval import DEFAULT_SEEDS, ReEvaluation, eval_seeds, record, reevaluate
 from rf_gym.lab.report import write_report
-from rf_gym.parallel_env import RewardDesignParallelEnv
-from rf_gym.parts import default_workers, make_executor
-from rf_gym.profiles import PAPER, PROFILES
+from rf_gym.meta.config import ConfigError, SearchConfig
+from rf_gym.meta.parallel_env import RewardDesignParallelEnv
+from rf_gym.meta.parts import default_workers, make_executor
+from rf_gym.search.profiles import PAPER, PROFILES
+from rf_gym.search.tree import Node, SearchTree
 from rf_gym.training.trainer import trained_frames
-from rf_gym.tree import Node, SearchTree
 
 
 @dataclasses.dataclass(frozen=True)

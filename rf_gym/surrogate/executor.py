@@ -14,7 +14,7 @@ import time
 from collections.abc import Iterator, Sequence
 
 import envs
-from rf_gym.executors import Executor, TrainJob, failed_result
+from rf_gym.executors.base import Executor, TrainJob, failed_result
 from rf_gym.reward import compile_reward
 from rf_gym.surrogate.model import MIN_RECORDS, Surrogate, fitted, load_records
 from rf_gym.surrogate.records import PACKAGED

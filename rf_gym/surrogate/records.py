@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 import envs
+from rf_gym.search.tree import DB_NAME, SearchTree
 from rf_gym.training.feedback import POINTS
-from rf_gym.tree import DB_NAME, SearchTree
 
 PACKAGED = Path(__file__).parent / "data" / "records.jsonl.gz"
 CURVE_POINTS = POINTS

@@ -16,9 +16,10 @@ Each of these changed a short cartpole training's floats on the machine where th
 measured. :data:`PINNED_ENV` sets every one to a path that any x86-64-v2 machine has, and
 the string-hash seed for good measure. Every library reads its variable once, when it is
 loaded (glibc's when the process starts), so the pinning applies to processes *started*
-with it: :class:`~rf_gym.process_executor.ProcessExecutor` with ``reproducible=True`` starts its
-workers that way (``spawn``), ``rf-gym ... --reproducible`` restarts itself that way, and
-``rf-gym pinned -- python script.py`` starts any command that way.
+with it: :class:`~rf_gym.executors.process_executor.ProcessExecutor` with
+``reproducible=True`` starts its workers that way (``spawn``), ``rf-gym ... --reproducible``
+restarts itself that way, and ``rf-gym pinned -- python script.py`` starts any command that
+way.
 What it costs is measured by ``benchmarks/numerics.py``.
 """
 

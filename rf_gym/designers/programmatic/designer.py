@@ -9,7 +9,7 @@ It is the default designer in tests and teaching, and a search baseline.
 
 >>> import envs
 >>> from rf_gym.designers import DesignRequest, ProgrammaticDesigner
->>> from rf_gym.tree import SearchTree
+>>> from rf_gym.search.tree import SearchTree
 >>> task, tree = envs.make_task("cartpole-swingup"), SearchTree("cartpole-swingup", 4)
 >>> proposal = ProgrammaticDesigner().propose(DesignRequest("init", [tree[0]], task, 0), tree)
 >>> proposal.code.startswith("import math")
@@ -32,12 +32,12 @@ from rf_gym.designers.programmatic.feedback_reading import Notes, node_terms
 from rf_gym.designers.programmatic.prose import describe_terms
 from rf_gym.designers.programmatic.self_verify import surrogate_score
 from rf_gym.designers.programmatic.terms import Term, check_terms, load_terms
-from rf_gym.operators import MUTATION_VARIANTS
-from rf_gym.seeding import RETRY_STREAM, derive_seed
+from rf_gym.search.operators import MUTATION_VARIANTS
+from rf_gym.search.seeding import RETRY_STREAM, derive_seed
 
 if TYPE_CHECKING:
     from envs import TaskSpec
-    from rf_gym.tree import Node, SearchTree
+    from rf_gym.search.tree import Node, SearchTree
 
 Plan = tuple[list[Term], str, Notes]
 """What an operator handler returns: terms, the thought's opening, and notes."""

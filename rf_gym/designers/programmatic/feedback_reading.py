@@ -22,7 +22,7 @@ from rf_gym.designers.programmatic.terms import Term, load_terms, round_sig
 
 if TYPE_CHECKING:
     from envs import TaskSpec
-    from rf_gym.tree import Node
+    from rf_gym.search.tree import Node
 
 Notes = list[str]
 DOMINANT_FACTOR = 0.5

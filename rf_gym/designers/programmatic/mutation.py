@@ -37,7 +37,7 @@ from rf_gym.designers.programmatic.terms import (
 
 if TYPE_CHECKING:
     from envs import TaskSpec
-    from rf_gym.tree import Node
+    from rf_gym.search.tree import Node
 
 PARAM_SIGMA = 0.3
 """Log-normal spread of a multiplicative tweak; location tweaks use a tenth of it."""

@@ -31,7 +31,7 @@ from rf_gym.designers.programmatic.terms import (
 
 if TYPE_CHECKING:
     from envs import TaskSpec
-    from rf_gym.tree import Node, SearchTree
+    from rf_gym.search.tree import Node, SearchTree
 
 TREND_EPS = 1e-3
 """Smallest scaled-score change along a path that counts as a trend."""

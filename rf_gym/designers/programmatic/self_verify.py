@@ -19,7 +19,7 @@ from rf_gym.designers.programmatic.terms import Pair, Structure, Term, pair, str
 
 if TYPE_CHECKING:
     from envs import TaskSpec
-    from rf_gym.tree import Node, SearchTree
+    from rf_gym.search.tree import Node, SearchTree
 
 SAME_PAIR = 0.7
 """Match credit for the same (variable, kind); the same full structure adds the rest to 1."""

@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from rf_gym import operators as ops
-from rf_gym.tree import ROOT, SearchTree
+from rf_gym.search import operators as ops
+from rf_gym.search.tree import ROOT, SearchTree
 
 
 class IllegalActionError(ValueError):

@@ -19,7 +19,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from rf_gym.profiles import PAPER, PROFILES, Profile, profile
+from rf_gym.search.profiles import PAPER, PROFILES, Profile, profile
 from rf_gym.training import SCORES, FeedbackOptions, PPOConfig
 from rf_gym.training.pruning import MedianPruner
 
@@ -234,12 +234,12 @@ def _optional_positive_int(value: Any) -> bool:
 _CHECKS = (
     ("task", lambda v: isinstance(v, str) and bool(v), "a task name (see `rf-gym tasks`)"),
     ("designer", lambda v: isinstance(v, str) and bool(v), "a designer's name (see "
-     "rf_gym.parts.DESIGNERS)"),
+     "rf_gym.meta.parts.DESIGNERS)"),
     ("budget", _positive_int, "an integer >= 1"),
     ("frames_per_candidate", _optional_positive_int, "an integer >= 1, or None for the "
      "task's default"),
     ("executor", lambda v: isinstance(v, str) and bool(v), "an executor's name (see "
-     "rf_gym.parts.EXECUTORS)"),
+     "rf_gym.meta.parts.EXECUTORS)"),
     ("workers", _optional_positive_int, "an integer >= 1, or None for one per core"),
     ("seeds_per_candidate", _positive_int, "an integer >= 1"),
     ("intensify_max_seeds", _positive_int, "an integer >= 1"),

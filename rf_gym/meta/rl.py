@@ -33,7 +33,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from rf_gym.operators import OPERATORS
+from rf_gym.search.operators import OPERATORS
 from rf_gym.training import FAILURE_KINDS
 from rf_gym.training.feedback import component_curves, component_shares, is_dominant, is_flat
 

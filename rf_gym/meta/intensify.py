@@ -3,7 +3,7 @@
 With ``SearchConfig.intensify``, a search keeps an *incumbent*, the candidate it currently
 believes best, and a candidate whose mean score would make it the best is a *challenger*
 before it is believed. Every candidate trains on the run's common seeds (seed ``j`` of any
-candidate is :func:`~rf_gym.core.training_seeds`'s ``j``-th), so a race compares two
+candidate is :func:`~rf_gym.meta.core.training_seeds`'s ``j``-th), so a race compares two
 candidates seed by seed:
 
 1. the incumbent gains one seed (until ``intensify_max_seeds``), so that over a search the
@@ -28,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from rf_gym.executors import TrainJob
+from rf_gym.executors.base import TrainJob
+from rf_gym.search.tree import Node
 from rf_gym.training.result import rescore, standard_error
-from rf_gym.tree import Node
 
 
 def race_challengers(core: Any, nodes: Sequence[Node]) -> None:

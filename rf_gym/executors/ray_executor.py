@@ -25,7 +25,7 @@ import time
 from collections.abc import Iterator, Sequence
 from typing import Any
 
-from rf_gym.executors import Executor, TrainFn, TrainJob, failed_result, run_job
+from rf_gym.executors.base import Executor, TrainFn, TrainJob, failed_result, run_job
 from rf_gym.training import TrainingLimits, TrainingResult, numerics
 
 POLL_S = 0.5

@@ -1,7 +1,7 @@
 """The parts of a search named by a config: its task spec, its designer, its executor.
 
-Each ``make_*`` turns a :class:`~rf_gym.config.SearchConfig` name into the object, or raises a
-:class:`~rf_gym.config.ConfigError` naming the option and what is allowed.
+Each ``make_*`` turns a :class:`~rf_gym.meta.config.SearchConfig` name into the object, or raises a
+:class:`~rf_gym.meta.config.ConfigError` naming the option and what is allowed.
 """
 
 from __future__ import annotations
@@ -12,11 +12,11 @@ from collections.abc import Callable
 from typing import Any
 
 import envs
-from rf_gym.cache import CachedExecutor, TrainingCache
-from rf_gym.config import ConfigError, SearchConfig
 from rf_gym.designers import Designer, LLMDesigner, ProgrammaticDesigner
-from rf_gym.executors import Executor, InlineExecutor
-from rf_gym.process_executor import ProcessExecutor
+from rf_gym.executors.base import Executor, InlineExecutor
+from rf_gym.executors.cache import CachedExecutor, TrainingCache
+from rf_gym.executors.process_executor import ProcessExecutor
+from rf_gym.meta.config import ConfigError, SearchConfig
 from rf_gym.training import numerics
 
 LLM_CACHE_DIR = "llm_cache"
@@ -46,7 +46,7 @@ DESIGNERS: dict[str, Callable[[SearchConfig], Designer]] = {
 
 
 def _ray_executor(config: SearchConfig, workers: int) -> Executor:
-    from rf_gym.ray_executor import RayExecutor
+    from rf_gym.executors.ray_executor import RayExecutor
 
     return RayExecutor(config.ray_address)
 
@@ -66,7 +66,7 @@ EXECUTORS: dict[str, Callable[[SearchConfig, int], Executor]] = {
     "surrogate": _surrogate_executor,
 }
 """Executor names a config may give, and how each is built from the config and the default
-number of workers (or pass an :class:`~rf_gym.executors.Executor`)."""
+number of workers (or pass an :class:`~rf_gym.executors.base.Executor`)."""
 
 
 def make_designer(config: SearchConfig) -> Designer:

@@ -9,7 +9,7 @@ from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
-from rf_gym.node import NO_PARENT, STATUS_CODES, Node
+from rf_gym.search.node import NO_PARENT, STATUS_CODES, Node
 
 
 @dataclasses.dataclass(frozen=True)

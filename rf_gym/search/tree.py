@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from rf_gym.node import (
+from rf_gym.search.node import (
     NO_PARENT,
     ROOT,
     STATUS_CODES,
@@ -25,8 +25,8 @@ from rf_gym.node import (
     Node,
     best_of,
 )
-from rf_gym.tree_arrays import NODE_ARRAYS, NodeArray, TreeArrays
-from rf_gym.tree_store import DB_NAME, TreeStore, UnwrittenTree, read_tree, tree_file
+from rf_gym.search.tree_arrays import NODE_ARRAYS, NodeArray, TreeArrays
+from rf_gym.search.tree_store import DB_NAME, TreeStore, UnwrittenTree, read_tree, tree_file
 
 INCUMBENT = "incumbent"
 __all__ = ["DB_NAME", "NODE_ARRAYS", "NO_PARENT", "NodeArray", "ROOT", "STATUS_CODES",

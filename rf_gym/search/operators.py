@@ -15,7 +15,7 @@ operator (Optuna's crossover operators with their ``n_parents`` are the model):
 Any finished candidate can be acted on, a failed one included: its code and its error are
 what the designer then works from (RF-Agent expands failed nodes the same way).
 
->>> from rf_gym.operators import operator
+>>> from rf_gym.search.operators import operator
 >>> operator("crossover").max_partners, operator(2).name
 (3, 'crossover')
 """
@@ -27,7 +27,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from rf_gym.tree import ROOT, Node, SearchTree
+from rf_gym.search.tree import ROOT, Node, SearchTree
 
 MAX_PARTNERS = 3
 """Most partners an operator takes (RF-Agent draws 1-3)."""

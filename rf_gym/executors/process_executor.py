@@ -16,8 +16,8 @@ import time
 from collections.abc import Iterator, Sequence
 from multiprocessing.connection import wait
 
-from rf_gym import executors
-from rf_gym.executors import Executor, TrainFn, TrainJob, failed_result, run_job
+from rf_gym.executors import base as executors
+from rf_gym.executors.base import Executor, TrainFn, TrainJob, failed_result, run_job
 from rf_gym.reward.smoke import address_space
 from rf_gym.training import PPOConfig, TrainingLimits, TrainingResult, numerics
 

@@ -7,11 +7,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from rf_gym.actions import CheckedAction, IllegalActionError
-from rf_gym.config import SearchConfig
-from rf_gym.core import SearchCore
-from rf_gym.spaces import action_space, observation_space
-from rf_gym.tree import SearchTree
+from rf_gym.meta.actions import CheckedAction, IllegalActionError
+from rf_gym.meta.config import SearchConfig
+from rf_gym.meta.core import SearchCore
+from rf_gym.meta.spaces import action_space, observation_space
+from rf_gym.search.tree import SearchTree
 
 
 class RewardDesignEnv(gym.Env):
@@ -48,11 +48,11 @@ class RewardDesignEnv(gym.Env):
     * v0: Initial version.
 
     Args:
-        config: The search's :class:`~rf_gym.config.SearchConfig` (default: its defaults).
+        config: The search's :class:`~rf_gym.meta.config.SearchConfig` (default: its defaults).
         render_mode: ``"ansi"`` or None.
-        **options: Any :class:`~rf_gym.config.SearchConfig` field, overriding ``config``
+        **options: Any :class:`~rf_gym.meta.config.SearchConfig` field, overriding ``config``
             (``task``, ``designer`` and ``executor`` may also be a TaskSpec, a Designer and
-            an Executor). An unknown option raises :class:`~rf_gym.config.ConfigError`.
+            an Executor). An unknown option raises :class:`~rf_gym.meta.config.ConfigError`.
 
     Example:
         >>> env = gym.make("rf_gym/RewardDesign-v0", task="cartpole-swingup", budget=16)
@@ -72,7 +72,7 @@ class RewardDesignEnv(gym.Env):
 
     @property
     def tree(self) -> SearchTree:
-        """The :class:`~rf_gym.tree.SearchTree` of this episode."""
+        """The :class:`~rf_gym.search.tree.SearchTree` of this episode."""
         return self.core.tree
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

@@ -16,20 +16,20 @@ from typing import Any
 import numpy as np
 
 import envs
-from rf_gym import operators as ops
-from rf_gym.actions import CheckedAction, check_action
-from rf_gym.config import ConfigError, SearchConfig
 from rf_gym.designers import Attempt, Designer, DesignRequest, Proposal, Usage
-from rf_gym.executors import Executor, TrainJob
-from rf_gym.intensify import race_challengers
-from rf_gym.parts import check_picklable, make_designer, make_executor, make_task, name_of
-from rf_gym.profiles import PROFILES, describe_difference
+from rf_gym.executors.base import Executor, TrainJob
+from rf_gym.meta.actions import CheckedAction, check_action
+from rf_gym.meta.config import ConfigError, SearchConfig
+from rf_gym.meta.intensify import race_challengers
+from rf_gym.meta.parts import check_picklable, make_designer, make_executor, make_task, name_of
 from rf_gym.reward import RewardCodeError, start_compile
-from rf_gym.seeding import derive_seed, training_seeds
+from rf_gym.search import operators as ops
+from rf_gym.search.profiles import PROFILES, describe_difference
+from rf_gym.search.seeding import derive_seed, training_seeds
+from rf_gym.search.tree import DB_NAME, ROOT, Node, SearchTree, UnwrittenTree
 from rf_gym.training import TrainingResult, build_feedback, failure_feedback, numerics, rescore
 from rf_gym.training.pruning import checkpoint_scores
 from rf_gym.training.trainer import fit_config
-from rf_gym.tree import DB_NAME, ROOT, Node, SearchTree, UnwrittenTree
 
 
 @dataclasses.dataclass
@@ -60,7 +60,7 @@ OBJECT_OPTIONS: dict[str, type] = {"task": envs.TaskSpec, "designer": Designer,
 class SearchCore:
     """The meta-environment's state and transition, without any front-end API.
 
-    Build it with :meth:`build`, from a :class:`~rf_gym.config.SearchConfig` and/or its
+    Build it with :meth:`build`, from a :class:`~rf_gym.meta.config.SearchConfig` and/or its
     fields as keyword arguments.
     """
 

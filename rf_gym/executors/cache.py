@@ -28,7 +28,7 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import envs
-from rf_gym.executors import Executor, ExecutorWrapper, TrainJob
+from rf_gym.executors.base import Executor, ExecutorWrapper, TrainJob
 from rf_gym.training import PPOConfig, TrainingResult, combine_seeds
 from rf_gym.version import __version__
 

@@ -7,8 +7,8 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from rf_gym.operators import MUTATION_VARIANTS, OPERATORS
-from rf_gym.tree_arrays import NODE_ARRAYS
+from rf_gym.search.operators import MUTATION_VARIANTS, OPERATORS
+from rf_gym.search.tree_arrays import NODE_ARRAYS
 
 
 def observation_space(capacity: int, budget: int) -> spaces.Dict:
@@ -52,7 +52,7 @@ def action_space(capacity: int) -> MaskedActionSpace:
     variant=Discrete(3), context=Discrete(N + 1))``.
 
     ``variant`` is the kind of a mutation (an index into
-    :data:`~rf_gym.operators.MUTATION_VARIANTS`; other operators ignore it); ``context`` is
+    :data:`~rf_gym.search.operators.MUTATION_VARIANTS`; other operators ignore it); ``context`` is
     how many nodes of the tree the designer sees (0: all of it), so the children of one
     expansion, iteration or generation are designed against the same tree however many are
     made per step. Both may be left out of an action (0: open mutation, whole tree).

@@ -2,7 +2,7 @@
 
 All slots act at once; their trainings run concurrently through the executor (RF-Agent's
 parallel expansion). The Gymnasium env is the one-slot case over the same
-:class:`~rf_gym.core.SearchCore`.
+:class:`~rf_gym.meta.core.SearchCore`.
 """
 
 from __future__ import annotations
@@ -13,12 +13,12 @@ from typing import Any
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from rf_gym.actions import CheckedAction, IllegalActionError
-from rf_gym.config import ConfigError, SearchConfig
-from rf_gym.core import SearchCore
-from rf_gym.parts import default_workers
-from rf_gym.spaces import action_space, observation_space
-from rf_gym.tree import SearchTree
+from rf_gym.meta.actions import CheckedAction, IllegalActionError
+from rf_gym.meta.config import ConfigError, SearchConfig
+from rf_gym.meta.core import SearchCore
+from rf_gym.meta.parts import default_workers
+from rf_gym.meta.spaces import action_space, observation_space
+from rf_gym.search.tree import SearchTree
 
 
 class RewardDesignParallelEnv(ParallelEnv):
@@ -33,12 +33,12 @@ class RewardDesignParallelEnv(ParallelEnv):
     after ``max_steps`` steps.
 
     Args:
-        config: The search's :class:`~rf_gym.config.SearchConfig` (default: its defaults).
+        config: The search's :class:`~rf_gym.meta.config.SearchConfig` (default: its defaults).
         slots: Expansion slots acting at once; ``workers`` defaults to ``slots`` capped at
             the number of cores.
         render_mode: ``"ansi"`` or None.
-        **options: Any :class:`~rf_gym.config.SearchConfig` field, as for
-            :class:`~rf_gym.meta_env.RewardDesignEnv`.
+        **options: Any :class:`~rf_gym.meta.config.SearchConfig` field, as for
+            :class:`~rf_gym.meta.meta_env.RewardDesignEnv`.
 
     Example:
         >>> env = rf_gym.parallel_env(task="cartpole-swingup", slots=8, budget=16)
@@ -60,7 +60,7 @@ class RewardDesignParallelEnv(ParallelEnv):
 
     @property
     def tree(self) -> SearchTree:
-        """The :class:`~rf_gym.tree.SearchTree` of this episode."""
+        """The :class:`~rf_gym.search.tree.SearchTree` of this episode."""
         return self.core.tree
 
     @functools.cache  # noqa: B019 - PettingZoo's documented pattern

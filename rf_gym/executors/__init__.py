@@ -1,0 +1,2 @@
+"""Evaluation: executors that run training jobs (inline, in worker processes, on Ray) and the
+training cache in front of them."""
