@@ -107,10 +107,11 @@ def make_task(name: str | TaskSpec) -> TaskSpec:
         ) from None
 
 
-def did_you_mean(word: object, choices, n: int = 2) -> str:
-    """`` Did you mean 'a', 'b'?`` for the choices close to ``word`` ("" when none is)."""
+def did_you_mean(word: object, choices, n: int = 2, prefix: str = "") -> str:
+    """`` Did you mean 'a', 'b'?`` for up to ``n`` choices close to ``word``, each shown
+    with ``prefix`` ("" when none is close). Every "did you mean" hint of rf_gym is this one."""
     close = difflib.get_close_matches(str(word), list(choices), n=n)
-    return f" Did you mean {', '.join(map(repr, close))}?" if close else ""
+    return f" Did you mean {', '.join(repr(prefix + c) for c in close)}?" if close else ""
 
 
 def list_tasks() -> list[str]:

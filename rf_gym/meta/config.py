@@ -14,11 +14,11 @@ generated from it by tyro (a field's docstring is its ``--help``), and a run fol
 from __future__ import annotations
 
 import dataclasses
-import difflib
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from envs.registry import did_you_mean
 from rf_gym.search.profiles import PAPER, PROFILES, Profile, profile
 from rf_gym.training import SCORES, FeedbackOptions, PPOConfig
 from rf_gym.training.pruning import MedianPruner
@@ -217,10 +217,8 @@ def _nested(kind: type, key: str, record: Mapping[str, Any]) -> Any:
 
 
 def _unknown_message(key: str, names: list[str], prefix: str = "") -> str:
-    close = difflib.get_close_matches(key, names, n=2)
-    hint = f" Did you mean {', '.join(prefix + c for c in close)}?" if close else ""
-    return (f"unknown option {prefix + key!r}.{hint} The options are: "
-            f"{', '.join(prefix + n for n in names)}")
+    return (f"unknown option {prefix + key!r}.{did_you_mean(key, names, prefix=prefix)} The "
+            f"options are: {', '.join(prefix + n for n in names)}")
 
 
 def _positive_int(value: Any) -> bool:

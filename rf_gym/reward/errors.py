@@ -8,18 +8,8 @@ to the designer unchanged.
 
 from __future__ import annotations
 
-import difflib
 import dis
 import types
-from collections.abc import Iterable
-
-
-def did_you_mean(name: str, allowed: Iterable[str], prefix: str = "") -> str:
-    """``"; did you mean a, b?"`` for up to three allowed names close to ``name`` (each
-    shown with ``prefix``), or "" when none is."""
-    near = difflib.get_close_matches(name, list(allowed), n=3)
-    return f"; did you mean {', '.join(prefix + n for n in near)}?" if near else ""
-
 
 # Filename the candidate code is compiled under; tracebacks are mapped back through it.
 FILENAME = "<reward>"

@@ -40,9 +40,10 @@ from RestrictedPython.Guards import (
     safe_builtins,
 )
 
+from envs.registry import did_you_mean
 from rf_gym.reward.budget import LOOP_BUDGET, LoopBudget
 from rf_gym.reward.classes import CandidateClass, build_class, is_candidate_object
-from rf_gym.reward.errors import RewardCodeError, did_you_mean
+from rf_gym.reward.errors import RewardCodeError
 from rf_gym.reward.formatting import safe_format
 from rf_gym.reward.products import guarded_matmul
 from rf_gym.reward.rotations import HELPERS
@@ -137,7 +138,7 @@ def _type_label(obj: Any) -> str:
 def forbidden_attribute(obj: Any, name: str) -> RewardCodeError:
     """The error for reading ``obj.name`` where the whitelist does not allow it."""
     allowed = TENSOR_ATTRIBUTES if isinstance(obj, torch.Tensor) else _allowed(type(obj))
-    hint = did_you_mean(name, allowed)
+    hint = did_you_mean(name, allowed, n=3)
     what = (
         " (tensors allow math, reductions, shape ops, .item(), .tolist() and .to(); "
         "no .numpy(), storage, hooks or autograd)"

@@ -20,7 +20,8 @@ from typing import Any
 import torch
 import torch.nn.functional as torch_functional
 
-from rf_gym.reward.errors import RewardCodeError, did_you_mean
+from envs.registry import did_you_mean
+from rf_gym.reward.errors import RewardCodeError
 from rf_gym.reward.limits import check_numel, dims_of, prod
 from rf_gym.reward.products import TENSOR_PRODUCTS, TORCH_PRODUCTS
 from rf_gym.reward.random_ops import TENSOR_RANDOM, TORCH_RANDOM
@@ -228,7 +229,7 @@ class SafeModule:
 
     def missing_message(self, attr: str) -> str:
         """Why ``<module>.attr`` is refused, with near matches."""
-        hint = did_you_mean(attr, self._members, prefix=self._name + ".")
+        hint = did_you_mean(attr, self._members, n=3, prefix=self._name + ".")
         return (
             f"{self._name}.{attr} is not available in reward code (only elementwise math, "
             f"reductions, shape and creation ops are; no file, network or interpreter "

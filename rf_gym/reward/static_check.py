@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import ast
 
-from rf_gym.reward.errors import RewardCodeError, did_you_mean, line_text
+from envs.registry import did_you_mean
+from rf_gym.reward.errors import RewardCodeError, line_text
 from rf_gym.reward.guards import (
     ALLOWED_ATTRIBUTE_NAMES,
     FORBIDDEN_BUILTINS,
@@ -132,7 +133,7 @@ class StaticCheck(ast.NodeVisitor):
 
 
 def _attribute_refusal(attr: str) -> str:
-    hint = did_you_mean(attr, ALLOWED_ATTRIBUTE_NAMES)
+    hint = did_you_mean(attr, ALLOWED_ATTRIBUTE_NAMES, n=3)
     return (
         f"attribute '{attr}' is not allowed in reward code (tensors allow math, reductions, "
         f"shape ops, .item(), .tolist() and .to(); no .numpy(), storage, hooks, file or "
