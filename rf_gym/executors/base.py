@@ -110,7 +110,8 @@ def report_progress(job_id: int, frames: int, score: float | None) -> None:
 
 
 def run_job(job: TrainJob) -> TrainingResult:
-    """Compiles the job's reward (no smoke test: the caller did it) and trains."""
+    """Compiles the job's reward with the component names its smoke test found (the search
+    ran it; a job without them is tested here) and trains."""
     import envs
     from rf_gym.reward import RewardCodeError, compile_reward
     from rf_gym.training import train
@@ -119,11 +120,9 @@ def run_job(job: TrainJob) -> TrainingResult:
     reward = job.reward_source
     if job.code is not None:
         try:
-            reward = compile_reward(job.code, task, smoke_test=not job.components)
+            reward = compile_reward(job.code, task, components=job.components)
         except RewardCodeError as exc:
             return failed_result(job, f"reward code rejected: {exc}", failure="reward_code")
-        if job.components:
-            reward.component_names = tuple(job.components)
     try:
         return train(task, reward, frames=job.frames, seeds=list(job.training_seeds),
                      config=job.config,

@@ -16,7 +16,7 @@ import marshal
 import os
 import types
 from collections import OrderedDict
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import torch
@@ -252,6 +252,7 @@ def compile_reward(
     task: Any,
     *,
     smoke_test: bool = True,
+    components: Sequence[str] | None = None,
     batch: int = 8,
     timeout_s: float = 5.0,
     memory_mb: int = 1024,
@@ -263,6 +264,9 @@ def compile_reward(
             (also ``torch.nn.functional``), math and typing, and nothing else.
         task: The :class:`~envs.spec.TaskSpec` it is written for.
         smoke_test: Run it once on ``task.sample_state(batch)`` in a limited child process.
+        components: The component names a smoke test of this code already found (a training
+            worker's case: the search tested it). Given, no test runs here and the program
+            is built with them; its module code runs at its first call.
         batch: Batch size of the smoke test.
         timeout_s: Wall-clock limit of the smoke test, seconds.
         memory_mb: Memory the smoke test may allocate, MiB.
@@ -276,8 +280,8 @@ def compile_reward(
         RewardCodeError: If the code does not parse, uses anything the sandbox forbids, has no
             proper ``compute_reward``, or fails the smoke test.
     """
-    return start_compile(code, task, smoke_test=smoke_test, batch=batch, timeout_s=timeout_s,
-                         memory_mb=memory_mb)()
+    return start_compile(code, task, smoke_test=smoke_test, components=components, batch=batch,
+                         timeout_s=timeout_s, memory_mb=memory_mb)()
 
 
 def start_compile(
@@ -285,6 +289,7 @@ def start_compile(
     task: Any,
     *,
     smoke_test: bool = True,
+    components: Sequence[str] | None = None,
     batch: int = 8,
     timeout_s: float = 5.0,
     memory_mb: int = 1024,
@@ -304,6 +309,8 @@ def start_compile(
         return RewardProgram(code, task.name, tuple(task.state_variables), task.action_dim,
                              components, instantiate)
 
+    if components:  # tested already: built with what the test found, run at its first call
+        return lambda: build(tuple(components))
     if not smoke_test:  # no child: the code runs here, now
         return lambda: build(instantiate=True)
     key = (hashlib.sha256(code.encode()).digest(), task.name, _input_fingerprint(task),
