@@ -15,7 +15,7 @@ from rf_gym.executors.process_executor import ProcessExecutor
 from rf_gym.meta.actions import CheckedAction, IllegalActionError
 from rf_gym.meta.config import ConfigError, LLMOptions, SearchConfig
 from rf_gym.meta.core import SearchCore, derive_seed
-from rf_gym.meta.meta_env import RewardDesignEnv
+from rf_gym.meta.meta_env import ENV_ID, RewardDesignEnv
 from rf_gym.meta.parallel_env import RewardDesignParallelEnv, parallel_env
 from rf_gym.meta.parts import make_designer, make_executor
 from rf_gym.search.operators import (
@@ -28,8 +28,6 @@ from rf_gym.search.operators import (
 )
 from rf_gym.search.tree import NO_PARENT, ROOT, Node, SearchTree, best_of
 from rf_gym.version import __version__
-
-ENV_ID = "rf_gym/RewardDesign-v0"
 
 if ENV_ID not in _gym.registry:
     _gym.register(id=ENV_ID, entry_point="rf_gym.meta.meta_env:RewardDesignEnv")

@@ -16,6 +16,11 @@ def header(title: str, results: dict[str, dict], intro: str = "") -> list[str]:
     return lines
 
 
+def page(lines: list[str]) -> str:
+    """A page's text from its lines."""
+    return "\n".join(lines) + "\n"
+
+
 def provenance(result: dict) -> str:
     machine = result.get("machine", {})
     return (f"Measured with `{result['command']}` at commit `{result['commit']}` on "

@@ -3,7 +3,7 @@ dm-control and Stable-Baselines3, per task."""
 
 from __future__ import annotations
 
-from .common import header, table
+from .common import header, page, table
 
 SUBJECT = "Inner loop: one candidate's training"
 SOURCES = ("inner_loop",)
@@ -105,7 +105,7 @@ def render(results: dict[str, dict]) -> str:
                   f"compiled candidate of a worker {compiled['compiled_first_s']:.1f} s, a "
                   f"second one {compiled['compiled_reused_s']:.1f} s. Compiling stays off by "
                   "default; a long search can turn it on."]
-    return "\n".join(lines) + "\n"
+    return page(lines)
 
 
 def headline(results: dict[str, dict]) -> str:

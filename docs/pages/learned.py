@@ -3,7 +3,7 @@ searcher gains over random, training seed by training seed, on the surrogate."""
 
 from __future__ import annotations
 
-from .common import header, table
+from .common import header, page, table
 
 SUBJECT = "Learned searcher"
 SOURCES = ("learned_searcher",)
@@ -41,7 +41,7 @@ def render(results: dict[str, dict]) -> str:
     paid, chance = result["random_gain_per_step_by_operator"], result["random_operators"]
     lines += table(["operator", "gain per step", "random's share"],
                    [[op, f"{paid[op]:+.4f}", f"{chance[op]:.2f}"] for op in paid])
-    return "\n".join(lines) + "\n"
+    return page(lines)
 
 
 def headline(results: dict[str, dict]) -> str:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .common import header
+from .common import header, page
 
 SUBJECT = "Main job"
 SOURCES = ("main_job",)
@@ -32,11 +32,11 @@ def render(results: dict[str, dict]) -> str:
         "another CPU's kernels build another unless the run is `--reproducible` "
         "([reproducibility](numerics.md)).",
     ]
-    return "\n".join(lines) + "\n"
+    return page(lines)
 
 
 def headline(results: dict[str, dict]) -> str:
-    r = results["main_job"]
-    return (f"run score {r['run_score']:.1f} ± {r['run_score_std']:.1f} on "
-            f"{len(r['reeval_seeds'])} fresh seeds (best node {r['best']['id']}, "
-            f"{r['best']['score']:.1f} in the search); {r['wall_s']:.0f} s")
+    job = results["main_job"]
+    best = f"best node {job['best']['id']}, {job['best']['score']:.1f} in the search"
+    score = f"{job['run_score']:.1f} ± {job['run_score_std']:.1f}"
+    return f"run score {score} on {len(job['reeval_seeds'])} fresh seeds ({best}); {job['wall_s']:.0f} s"

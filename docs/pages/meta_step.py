@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .common import header, table
+from .common import header, page, table
 
 SUBJECT = "Search overhead"
 SOURCES = ("meta_env_overhead",)
@@ -36,7 +36,7 @@ def render(results: dict[str, dict]) -> str:
               "while the designer rates the candidate, and a code seen before skips both "
               "(they are kept by code hash). The step does not grow with the tree: the mask "
               "and the observation arrays are kept up to date as nodes are added."]
-    return "\n".join(lines) + "\n"
+    return page(lines)
 
 
 def headline(results: dict[str, dict]) -> str:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .common import header, table
+from .common import header, page, table
 
 SUBJECT = "Early stopping"
 SOURCES = ("pruning",)
@@ -34,7 +34,7 @@ def render(results: dict[str, dict]) -> str:
               "for its slowest training, so a candidate stopped early frees its worker for "
               "nothing until the step ends: the pruner pays where evaluations are cheap "
               "against training and trainings do not run in lockstep."]
-    return "\n".join(lines) + "\n"
+    return page(lines)
 
 
 def headline(results: dict[str, dict]) -> str:

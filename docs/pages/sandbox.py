@@ -3,7 +3,7 @@ guarantees, and what a compile costs."""
 
 from __future__ import annotations
 
-from .common import header, table
+from .common import header, page, table
 
 SUBJECT = "Reward sandbox"
 SOURCES = ("sandbox",)
@@ -76,7 +76,7 @@ def render(results: dict[str, dict]) -> str:
     wrong = bad["wrong"] + good["wrong_programs"] + good["wrong_probes"]
     lines += ["", "Programs answered wrongly: "
               + (", ".join(f"`{w['id']}` ({w['got']})" for w in wrong) if wrong else "none.")]
-    return "\n".join(lines) + "\n"
+    return page(lines)
 
 
 def headline(results: dict[str, dict]) -> str:

@@ -3,7 +3,7 @@ again, and a search against a misbehaving LLM server."""
 
 from __future__ import annotations
 
-from .common import header, table
+from .common import header, page, table
 
 SUBJECT = "Reliability soaks"
 SOURCES = ("kill_resume", "llm_faults")
@@ -48,7 +48,7 @@ def render(results: dict[str, dict]) -> str:
                   f"{faults['candidates']} candidates: {_yes(faults['complete'])}, "
                   f"{faults['failed_candidates']} failed ({faults['failed_calls']} design calls "
                   f"ran out of HTTP attempts); {faults['wall_s']} s."]
-    return "\n".join(lines) + "\n"
+    return page(lines)
 
 
 def headline(results: dict[str, dict]) -> str:

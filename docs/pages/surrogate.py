@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .common import header, table
+from .common import header, page, table
 
 SUBJECT = "Surrogate executor"
 SOURCES = ("surrogate",)
@@ -87,7 +87,7 @@ def render(results: dict[str, dict]) -> str:
                      _f(s["surrogate_share_ms"], 2), f"{s['goal_ms']:g} ({met})"])
     lines += table(["agent", "surrogate step", "best round", "instant stand-in",
                     "surrogate's share", "goal"], rows)
-    return "\n".join(lines) + "\n"
+    return page(lines)
 
 
 def headline(results: dict[str, dict]) -> str:

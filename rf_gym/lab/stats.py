@@ -107,10 +107,11 @@ def plot_intervals(agg: dict, path: Path) -> Path:
     return _save(fig, path)
 
 
-def plot_profiles(scores: Mapping[str, np.ndarray], path: Path) -> Path:
+def plot_profiles(scores: Mapping[str, np.ndarray], path: Path, seed: int = 0) -> Path:
     """Performance profiles: the fraction of runs above each normalized score."""
     rly, _ = _rly()
     plt = _pyplot()
+    np.random.seed(seed)  # the same bands, and the same file, from the same scores
     finite = np.concatenate([v.ravel() for v in scores.values()])
     taus = np.linspace(min(0.0, float(np.nanmin(finite))), max(1.0, float(np.nanmax(finite))),
                        81)

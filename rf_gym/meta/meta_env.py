@@ -13,6 +13,9 @@ from rf_gym.meta.core import SearchCore
 from rf_gym.meta.spaces import action_space, observation_space
 from rf_gym.search.tree import SearchTree
 
+ENV_ID = "rf_gym/RewardDesign-v0"
+"""The Gymnasium id ``import rf_gym`` registers this environment under."""
+
 
 class RewardDesignEnv(gym.Env):
     """Reward-function design for one inner task, one candidate per step.

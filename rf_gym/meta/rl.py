@@ -164,7 +164,7 @@ class ReEvaluatedReturn(gym.Wrapper):
 def _surrogate_meta_env(task: str, budget: int) -> gym.Env:
     """The meta-env of ``task`` on a fresh surrogate executor, at the frames its recorded
     trainings had, with its own dict actions and meta-reward."""
-    from rf_gym import ENV_ID
+    from rf_gym.meta.meta_env import ENV_ID
     from rf_gym.surrogate import SurrogateExecutor
 
     executor = SurrogateExecutor()
