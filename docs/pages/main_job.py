@@ -39,4 +39,5 @@ def headline(results: dict[str, dict]) -> str:
     job = results["main_job"]
     best = f"best node {job['best']['id']}, {job['best']['score']:.1f} in the search"
     score = f"{job['run_score']:.1f} ± {job['run_score_std']:.1f}"
-    return f"run score {score} on {len(job['reeval_seeds'])} fresh seeds ({best}); {job['wall_s']:.0f} s"
+    seeds = len(job["reeval_seeds"])
+    return f"run score {score} on {seeds} fresh seeds ({best}); {job['wall_s']:.0f} s"
