@@ -41,9 +41,9 @@ def render(results: dict[str, dict]) -> str:
     ]
     for s in result.get("sittings", []):
         m = s.get("machine", {})
+        workers = f"{s['workers']} workers" if s.get("workers") else "one worker per core"
         lines.append(f"- a sitting started {s['started']} at commit `{s['commit']}` on "
-                     f"{m.get('cpu', '?')} ({m.get('cores', '?')} cores), "
-                     f"{s.get('workers') or 'one per core'} workers")
+                     f"{m.get('cpu', '?')} ({m.get('cores', '?')} cores), {workers}")
     lines += ["", "## References at this length", "",
               "| task | native reward | random policy | native − random |", "|---|---|---|---|"]
     for task, ref in result["references"].items():
@@ -56,6 +56,9 @@ def render(results: dict[str, dict]) -> str:
               "| searcher | IQM | mean | median |", "|---|---|---|---|"]
     for agent, m in result["aggregate"].items():
         lines.append(f"| {agent} | {_ci(m['IQM'])} | {_ci(m['Mean'])} | {_ci(m['Median'])} |")
+    if len(result["tasks"]) == 2:
+        lines += ["", "rliable's median is the median of the per-task means, so with two tasks it "
+                  "equals the mean."]
     lines += ["", f"![intervals]({INTERVALS_PNG}) ![performance profiles]({PROFILES_PNG})", "",
               "## Per task", "",
               "| task | searcher | runs | re-evaluated score | search's own best | normalized | "
