@@ -77,10 +77,10 @@ def test_train_rejects_bad_code_before_training(tmp_path, capsys):
     (["run", "--agent", "mtcs", "--budget", "1"], "unknown agent 'mtcs'"),
     (["show", "--run", "/nonexistent"], "no search tree at"),
 ])
-def test_bad_input_gets_a_clear_error(argv, message, tmp_path, monkeypatch):
+def test_bad_input_gets_a_clear_error(argv, message, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    with pytest.raises(SystemExit, match=message):
-        main(argv)
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
 
 
 def test_run_resume_and_show(tmp_path, capsys):
@@ -137,6 +137,44 @@ def test_run_with_the_llm_designer_against_a_loopback_server(tmp_path, monkeypat
     assert all(n.ok and n.prompt_tokens > 0 for n in tree.candidates)
     assert (out / "llm_cache" / "chat_cache.jsonl").is_file()
     assert "best: node" in capsys.readouterr().out
+
+
+BAD_INPUT_OF_EVERY_COMMAND = {
+    "train": ["train", "--task", "cartpol"],
+    "tasks": ["tasks", "--unknown-flag"],
+    "agents": ["agents", "--unknown-flag"],
+    "profiles": ["profiles", "--unknown-flag"],
+    "run": ["run", "--budget", "0"],
+    "resume": ["resume", "--run", "nowhere"],
+    "compare": ["compare", "--agents", "mtcs", "--budget", "1", "--seeds", "0"],
+    "experiment": ["experiment", "ablate-everything"],
+    "reeval": ["reeval", "--run", "nowhere"],
+    "report": ["report", "--run", "nowhere"],
+    "show": ["show", "--run", "nowhere"],
+}
+"""One bad value for each subcommand of ``rf-gym``."""
+
+
+def test_every_command_is_covered_by_a_bad_input_case():
+    from rf_gym.lab.cli import COMMANDS
+
+    assert set(BAD_INPUT_OF_EVERY_COMMAND) == set(COMMANDS)
+
+
+@pytest.mark.parametrize("argv", BAD_INPUT_OF_EVERY_COMMAND.values(),
+                         ids=BAD_INPUT_OF_EVERY_COMMAND.keys())
+def test_every_command_answers_bad_input_with_one_error_line_and_status_2(
+        argv, tmp_path, monkeypatch, capsys):
+    """Whether the parser or the command finds it: ``error: ...`` naming what is wrong,
+    exit status 2, no traceback, and nothing trained."""
+    monkeypatch.chdir(tmp_path)
+    try:
+        status = main(argv)
+    except SystemExit as exc:  # the parser's own usage errors
+        status = exc.code
+    err = capsys.readouterr().err
+    assert status == 2, err
+    assert "error" in err.lower() and "Traceback" not in err, err
 
 
 def test_a_bad_option_found_while_running_is_one_error_line_and_exit_2(tmp_path, capsys):

@@ -107,7 +107,8 @@ def test_a_comparison_page_links_every_run(tmp_path):
     assert "re-evaluated score" in dom and "curves" in dom
 
 
-def test_bad_folders_get_a_message_and_a_killed_run_a_partial_report(run_folder, tmp_path):
+def test_bad_folders_get_a_message_and_a_killed_run_a_partial_report(run_folder, tmp_path,
+                                                                      capsys):
     with pytest.raises(ReportError, match="neither a run folder"):
         write_report(tmp_path)
     (run_folder / "summary.json").unlink()  # as if killed before it finished
@@ -115,8 +116,8 @@ def test_bad_folders_get_a_message_and_a_killed_run_a_partial_report(run_folder,
     assert "This run is incomplete: 14 of 14 candidates finished" in text
     from rf_gym.lab.cli import main
 
-    with pytest.raises(SystemExit, match="neither a run folder"):
-        main(["report", "--run", str(tmp_path / "nothing")])
+    assert main(["report", "--run", str(tmp_path / "nothing")]) == 2
+    assert "neither a run folder" in capsys.readouterr().err
 
 
 def test_workers_report_progress_to_the_live_view():

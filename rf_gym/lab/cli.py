@@ -136,7 +136,7 @@ def _load_reward(spec: str, task: envs.TaskSpec):
         return spec
     path = Path(spec)
     if not path.is_file():
-        raise SystemExit(f"--reward: {spec!r} is neither 'native', 'sparse' nor a file")
+        raise ConfigError(f"--reward: {spec!r} is neither 'native', 'sparse' nor a file")
     return compile_reward(path.read_text(), task)
 
 
@@ -144,7 +144,7 @@ def cmd_train(args: TrainArgs) -> int:
     from rf_gym.reward import RewardCodeError
     from rf_gym.training import train
 
-    task = _task_or_exit(args.task)
+    task = _task_or_error(args.task)
     try:
         reward = _load_reward(args.reward, task)
     except RewardCodeError as exc:
@@ -154,7 +154,7 @@ def cmd_train(args: TrainArgs) -> int:
         result = train(task, reward, frames=args.frames, seed=args.seed, seeds=args.seeds,
                        device=args.device)
     except ValueError as exc:
-        raise SystemExit(f"error: {exc}") from None
+        raise ConfigError(f"{exc}") from None
     print(f"task: {task.name}  reward: {args.reward}  frames: {result.frames}  "
           f"seed: {args.seed}  wall time: {result.wall_time:.1f} s")
     if result.ok:
@@ -178,17 +178,17 @@ def cmd_resume(args: ResumeArgs) -> int:
     try:
         cfg = load_config(args.run)
     except (FileNotFoundError, ConfigError) as exc:
-        raise SystemExit(f"error: {exc}") from None
+        raise ConfigError(f"{exc}") from None
     return _run(dataclasses.replace(cfg, resume=True), args.progress)
 
 
 def _run(cfg: RunConfig, progress: bool) -> int:
-    _task_or_exit(cfg.task)
+    _task_or_error(cfg.task)
     try:
         agent = cfg.make_agent()
         summary = run_search(cfg, agent, progress=progress)
     except (KeyError, TypeError, ValueError) as exc:
-        raise SystemExit(f"error: {exc.args[0]}") from None
+        raise ConfigError(f"{exc.args[0]}") from None
     best = summary["best"]
     print(f"run folder: {cfg.folder()}")
     print(f"candidates: {summary['candidates']} ({summary['failed']} failed)")
@@ -217,20 +217,20 @@ def cmd_experiment(args: ExperimentArgs) -> int:
     from rf_gym.lab.experiments import EXPERIMENTS, run_experiment
 
     if args.name not in EXPERIMENTS:
-        raise SystemExit(f"error: unknown experiment {args.name!r}; choose one of "
+        raise ConfigError(f"unknown experiment {args.name!r}; choose one of "
                          f"{', '.join(EXPERIMENTS)}")
     prices = None
     if args.prices is not None:
         try:
             prices = {k: tuple(v) for k, v in json.loads(args.prices.read_text()).items()}
         except (OSError, ValueError, TypeError) as exc:
-            raise SystemExit(f"error: --prices {args.prices}: {exc}") from None
+            raise ConfigError(f"--prices {args.prices}: {exc}") from None
     cfg = _compare_config(args)
     try:
         result = run_experiment(args.name, cfg, args.agent, args.threshold, prices,
                                 progress=args.progress)
     except ValueError as exc:
-        raise SystemExit(f"error: {exc}") from None
+        raise ConfigError(f"{exc}") from None
     _print_comparison(cfg, result)
     print(f"{args.name}: {cfg.folder() / args.name}.md")
     return 0
@@ -244,7 +244,7 @@ def cmd_reeval(args: ReevalArgs) -> int:
         with ProcessExecutor(workers=args.workers) as executor:
             result = reevaluate_run(args.run, executor, args.node, args.seeds)
     except (FileNotFoundError, ValueError, KeyError) as exc:
-        raise SystemExit(f"error: {exc.args[0]}") from None
+        raise ConfigError(f"{exc.args[0]}") from None
     print(f"node {result.node}: {result.mean:.2f} ± {result.std:.2f} over seeds "
           f"{result.seeds} (scaled {result.scaled_mean:.3f} ± {result.scaled_std:.3f}); "
           f"its search training scored {result.search_score:.2f}")
@@ -257,7 +257,7 @@ def cmd_report(args: ReportArgs) -> int:
     try:
         path = write_report(args.run)
     except ReportError as exc:
-        raise SystemExit(f"error: {exc}") from None
+        raise ConfigError(f"{exc}") from None
     print(f"report: {path}")
     return 0
 
@@ -266,10 +266,10 @@ def _compare_config(args) -> CompareConfig:
     import agents
 
     for task in args.tasks or (args.task,):
-        _task_or_exit(task)
+        _task_or_error(task)
     unknown = [a for a in args.agents if a not in agents.list_agents()]
     if unknown:
-        raise SystemExit(f"error: unknown agents {unknown}; registered: {agents.list_agents()}")
+        raise ConfigError(f"unknown agents {unknown}; registered: {agents.list_agents()}")
     return _base_config(args, CompareConfig)
 
 
@@ -294,7 +294,7 @@ def cmd_show(args: ShowArgs) -> int:
     try:
         tree = SearchTree.load(args.run)
     except FileNotFoundError as exc:
-        raise SystemExit(f"error: {exc}") from None
+        raise ConfigError(f"{exc}") from None
     from rf_gym.lab.report import profile_line
 
     print(f"task: {tree.task}  nodes: {len(tree) - 1}/{tree.capacity - 1}  "
@@ -318,11 +318,11 @@ def _base_config(args, cls):
     return cls(**args.fields_of(cls))
 
 
-def _task_or_exit(name: str) -> envs.TaskSpec:
+def _task_or_error(name: str) -> envs.TaskSpec:
     try:
         return envs.make_task(name)
     except KeyError as exc:
-        raise SystemExit(f"error: {exc.args[0]}") from None
+        raise ConfigError(f"{exc.args[0]}") from None
 
 
 COMMANDS = {
