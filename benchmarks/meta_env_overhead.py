@@ -7,7 +7,8 @@ the observation arrays and a fresh smoke test are also timed on their own, and t
 reported against its goal (:data:`GOAL_MS`). Usage:
     python benchmarks/meta_env_overhead.py [--sizes 64 512] [--steps 30]
     python benchmarks/meta_env_overhead.py --quick     # 64 nodes, 10 steps
-    python benchmarks/meta_env_overhead.py --seeds-per-candidate 4 [--intensify]
+    python benchmarks/meta_env_overhead.py --seeds-per-candidate 4 [--intensify]  # one setting
+By default it measures one seed a candidate, 4 seeds, and 4 seeds with racing.
 The last line is one JSON object.
 """
 
@@ -84,36 +85,49 @@ def time_parts(core, steps: int) -> dict[str, float]:
     return parts
 
 
+SETTINGS = {"k1": (1, False), "k4": (4, False), "k4_intensify": (4, True)}
+"""The settings measured by default: one seed a candidate, 4 seeds, 4 seeds with racing."""
+
+
+def measure(size: int, steps: int, agent_name: str, seeds: int, intensify: bool) -> dict:
+    """The meta-step at ``size`` nodes, median and 90th percentile, with its parts."""
+    with tempfile.TemporaryDirectory() as run_dir:
+        env = rf_gym.RewardDesignEnv(task="cartpole-swingup", budget=size + steps + 1,
+                                     executor=InlineExecutor(instant_train), run_dir=run_dir,
+                                     seeds_per_candidate=seeds, intensify=intensify)
+        agent = agents.make(agent_name, seed=0)
+        obs, info = grow(env, agent, size)
+        step_ms = np.array(time_steps(env, agent, obs, info, steps)[0]) * 1e3
+        parts = time_parts(env.core, steps)
+        env.close()
+    return {"step_ms_median": float(np.median(step_ms)),
+            "step_ms_p90": float(np.percentile(step_ms, 90)), **parts,
+            "ratio_to_goal": float(np.median(step_ms)) / GOAL_MS}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", nargs="+", type=int, default=[64, 512])
     parser.add_argument("--steps", type=int, default=30)
     parser.add_argument("--agent", default="mcts")
     parser.add_argument("--quick", action="store_true", help="64 nodes, 10 steps")
-    parser.add_argument("--seeds-per-candidate", type=int, default=1)
+    parser.add_argument("--seeds-per-candidate", type=int, default=None,
+                        help="measure this one setting instead of the three of SETTINGS")
     parser.add_argument("--intensify", action="store_true")
     args = parser.parse_args()
     if args.quick:
         args.sizes, args.steps = [64], 10
+    settings = SETTINGS if args.seeds_per_candidate is None and not args.intensify else {
+        "custom": (args.seeds_per_candidate or 1, args.intensify)}
     report = {}
-    for size in args.sizes:
-        with tempfile.TemporaryDirectory() as run_dir:
-            env = rf_gym.RewardDesignEnv(task="cartpole-swingup", budget=size + args.steps + 1,
-                                         executor=InlineExecutor(instant_train), run_dir=run_dir,
-                                         seeds_per_candidate=args.seeds_per_candidate,
-                                         intensify=args.intensify)
-            agent = agents.make(args.agent, seed=0)
-            obs, info = grow(env, agent, size)
-            step_ms = np.array(time_steps(env, agent, obs, info, args.steps)[0]) * 1e3
-            parts = time_parts(env.core, args.steps)
-            env.close()
-        report[size] = {"step_ms_median": float(np.median(step_ms)),
-                        "step_ms_p90": float(np.percentile(step_ms, 90)), **parts,
-                        "ratio_to_goal": float(np.median(step_ms)) / GOAL_MS}
-        print(f"{size} nodes: {json.dumps(report[size])}", flush=True)
+    for name, (seeds, intensify) in settings.items():
+        sizes = {}
+        for size in args.sizes:
+            sizes[size] = measure(size, args.steps, args.agent, seeds, intensify)
+            print(f"{name}, {size} nodes: {json.dumps(sizes[size])}", flush=True)
+        report[name] = {"seeds_per_candidate": seeds, "intensify": intensify, "sizes": sizes}
     print(json.dumps({"benchmark": "meta_env_overhead", "agent": args.agent,
-                      "steps": args.steps, "seeds_per_candidate": args.seeds_per_candidate,
-                      "intensify": args.intensify, "goal_ms": GOAL_MS, "sizes": report}))
+                      "steps": args.steps, "goal_ms": GOAL_MS, "settings": report}))
 
 
 if __name__ == "__main__":

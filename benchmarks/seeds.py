@@ -202,20 +202,17 @@ def searches(task: str, seeds: list[int], budget: int, frames: int | None, worke
 
 
 def meta_step(nodes: int, steps: int) -> dict:
-    """``benchmarks/meta_env_overhead.py`` at ``nodes`` nodes with 4 seeds a candidate, with
-    and without racing: ms per meta-step, training excluded."""
+    """``benchmarks/meta_env_overhead.py`` at ``nodes`` nodes with one seed a candidate, 4
+    seeds, and 4 seeds racing: ms per meta-step, training excluded."""
     import subprocess
-    out = {}
-    for name, extra in (("k1", []), ("k4", ["--seeds-per-candidate", "4"]),
-                        ("k4_intensify", ["--seeds-per-candidate", "4", "--intensify"])):
-        done = subprocess.run([sys.executable, str(HERE / "meta_env_overhead.py"), "--sizes",
-                               str(nodes), "--steps", str(steps), *extra], capture_output=True,
-                              text=True, check=True)
-        report = json.loads(done.stdout.strip().splitlines()[-1])["sizes"][str(nodes)]
-        out[name] = {"step_ms_median": round(report["step_ms_median"], 2),
-                     "step_ms_p90": round(report["step_ms_p90"], 2)}
-    from meta_env_overhead import GOAL_MS  # same folder: run as a script
-    out["nodes"], out["goal_ms"] = nodes, GOAL_MS
+    done = subprocess.run([sys.executable, str(HERE / "meta_env_overhead.py"), "--sizes",
+                           str(nodes), "--steps", str(steps)], capture_output=True, text=True,
+                          check=True)
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    out = {name: {"step_ms_median": round(setting["sizes"][str(nodes)]["step_ms_median"], 2),
+                  "step_ms_p90": round(setting["sizes"][str(nodes)]["step_ms_p90"], 2)}
+           for name, setting in report["settings"].items()}
+    out["nodes"], out["goal_ms"] = nodes, report["goal_ms"]
     return out
 
 

@@ -87,6 +87,10 @@ def render(results: dict[str, dict]) -> str:
                      _f(s["surrogate_share_ms"], 2), f"{s['goal_ms']:g} ({met})"])
     lines += table(["agent", "surrogate step", "best round", "instant stand-in",
                     "surrogate's share", "goal"], rows)
+    if any(s["surrogate_share_ms"] < 0 for s in result["step"].values()):
+        lines += ["", "A negative share means the stand-in's steps took longer than the "
+                  "surrogate's in this run: the two sides differ in more than the executor "
+                  "(the stand-in's results carry no curves), and this machine's speed drifts."]
     return page(lines)
 
 
