@@ -33,8 +33,8 @@ def _goal(name: str, task: str, goals: dict, row: dict) -> tuple[str, str]:
         op, goal = goals[name]
     else:
         return "", ""
-    if value is None:
-        return f"{op} {goal:g}", "not reached"
+    if value is None:  # a side not measured (``--quick`` times SB3 on cartpole-swingup only)
+        return f"{op} {goal:g}", "not measured"
     met = value >= goal if op == ">=" else value <= goal
     return f"{op} {goal:g}", "met" if met else "**missed**"
 
