@@ -139,18 +139,18 @@ def test_run_with_the_llm_designer_against_a_loopback_server(tmp_path, monkeypat
     assert "best: node" in capsys.readouterr().out
 
 
-BAD_INPUT_OF_EVERY_COMMAND = {
-    "train": ["train", "--task", "cartpol"],
-    "tasks": ["tasks", "--unknown-flag"],
-    "agents": ["agents", "--unknown-flag"],
-    "profiles": ["profiles", "--unknown-flag"],
-    "run": ["run", "--budget", "0"],
-    "resume": ["resume", "--run", "nowhere"],
-    "compare": ["compare", "--agents", "mtcs", "--budget", "1", "--seeds", "0"],
-    "experiment": ["experiment", "ablate-everything"],
-    "reeval": ["reeval", "--run", "nowhere"],
-    "report": ["report", "--run", "nowhere"],
-    "show": ["show", "--run", "nowhere"],
+BAD_INPUT_OF_EVERY_COMMAND = {  # argv, and what the message must name
+    "train": (["train", "--task", "cartpol"], "cartpol"),
+    "tasks": (["tasks", "--unknown-flag"], "--unknown-flag"),
+    "agents": (["agents", "--unknown-flag"], "--unknown-flag"),
+    "profiles": (["profiles", "--unknown-flag"], "--unknown-flag"),
+    "run": (["run", "--budget", "0"], "budget"),
+    "resume": (["resume", "--run", "nowhere"], "nowhere"),
+    "compare": (["compare", "--agents", "mtcs", "--budget", "1", "--seeds", "0"], "mtcs"),
+    "experiment": (["experiment", "ablate-everything"], "ablate-everything"),
+    "reeval": (["reeval", "--run", "nowhere"], "nowhere"),
+    "report": (["report", "--run", "nowhere"], "nowhere"),
+    "show": (["show", "--run", "nowhere"], "nowhere"),
 }
 """One bad value for each subcommand of ``rf-gym``."""
 
@@ -161,12 +161,12 @@ def test_every_command_is_covered_by_a_bad_input_case():
     assert set(BAD_INPUT_OF_EVERY_COMMAND) == set(COMMANDS)
 
 
-@pytest.mark.parametrize("argv", BAD_INPUT_OF_EVERY_COMMAND.values(),
+@pytest.mark.parametrize(("argv", "needle"), BAD_INPUT_OF_EVERY_COMMAND.values(),
                          ids=BAD_INPUT_OF_EVERY_COMMAND.keys())
 def test_every_command_answers_bad_input_with_one_error_line_and_status_2(
-        argv, tmp_path, monkeypatch, capsys):
-    """Whether the parser or the command finds it: ``error: ...`` naming what is wrong,
-    exit status 2, no traceback, and nothing trained."""
+        argv, needle, tmp_path, monkeypatch, capsys):
+    """Whether the parser or the command finds it: a message naming what is wrong (a
+    command's own is one ``error:`` line), exit status 2, no traceback."""
     monkeypatch.chdir(tmp_path)
     try:
         status = main(argv)
@@ -174,7 +174,9 @@ def test_every_command_answers_bad_input_with_one_error_line_and_status_2(
         status = exc.code
     err = capsys.readouterr().err
     assert status == 2, err
-    assert "error" in err.lower() and "Traceback" not in err, err
+    assert needle in err and "Traceback" not in err, err
+    if "For full helptext" not in err:  # the parser's own box aside, one error line
+        assert err.startswith("error: ") and len(err.strip().splitlines()) == 1, err
 
 
 def test_a_bad_option_found_while_running_is_one_error_line_and_exit_2(tmp_path, capsys):
