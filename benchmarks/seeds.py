@@ -21,11 +21,10 @@ Per task:
    mean, over the first search seed's nodes, on the first search task.
 4. ``stacking``: one ClipPPOLoss minibatch step of 4 members, as 4 losses one after another
    against one loss over a batched-linear ensemble (``torch.baddbmm``), ms per step.
-5. ``meta_step``: the meta-environment's own step at 512 nodes (64 with ``--quick``), one
-   seed, four, and four with racing (``meta_env_overhead.py``, instant trainings).
+(The meta-environment's own step with k seeds and racing is ``meta_env_overhead.py``'s.)
 
 Usage: python benchmarks/seeds.py [--quick] [--tasks cartpole-swingup cheetah-run ...]
-       [--cells DIR] [--skip wall noise searches stacking meta_step]
+       [--cells DIR] [--skip wall noise searches stacking]
 The last line is one JSON object. ``--quick``: cartpole-swingup only, noise and searches at
 30k frames a candidate, budget 6, 2 search seeds (the wall ratio stays at default frames).
 ``--noise-frames`` / ``--search-frames`` shorten the trainings of the other parts.
@@ -201,21 +200,6 @@ def searches(task: str, seeds: list[int], budget: int, frames: int | None, worke
     return out
 
 
-def meta_step(nodes: int, steps: int) -> dict:
-    """``benchmarks/meta_env_overhead.py`` at ``nodes`` nodes with one seed a candidate, 4
-    seeds, and 4 seeds racing: ms per meta-step, training excluded."""
-    import subprocess
-    done = subprocess.run([sys.executable, str(HERE / "meta_env_overhead.py"), "--sizes",
-                           str(nodes), "--steps", str(steps)], capture_output=True, text=True,
-                          check=True)
-    report = json.loads(done.stdout.strip().splitlines()[-1])
-    out = {name: {"step_ms_median": round(setting["sizes"][str(nodes)]["step_ms_median"], 2),
-                  "step_ms_p90": round(setting["sizes"][str(nodes)]["step_ms_p90"], 2)}
-           for name, setting in report["settings"].items()}
-    out["nodes"], out["goal_ms"] = nodes, report["goal_ms"]
-    return out
-
-
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true",
@@ -237,7 +221,7 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--reeval", type=int, default=5)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--skip", nargs="*", default=[],
-                        choices=["wall", "noise", "searches", "stacking", "meta_step"])
+                        choices=["wall", "noise", "searches", "stacking"])
     parser.add_argument("--out", type=Path, default=None, help="also write the JSON here")
     parser.add_argument("--cells", type=Path, default=None,
                         help="keep each measurement here and skip those already kept")
@@ -271,10 +255,6 @@ def main(argv: list[str] | None = None) -> dict:
     entries: dict[str, dict] = {t: {} for t in dict.fromkeys([*tasks, *noise_tasks,
                                                                  *search_tasks])}
     # phase by phase, the timed ones first: the noise phase times nothing
-    if "meta_step" not in args.skip:
-        result["meta_step"] = cell(f"meta-step-{64 if quick else 512}", meta_step,
-                                   64 if quick else 512, 10 if quick else 30)
-        print(json.dumps({"meta_step": result["meta_step"]}), flush=True)
     for task in tasks if "wall" not in args.skip else []:
         entries[task].update(cell(f"wall-{task}-r{repeats}", wall, task, None, repeats))
         print(json.dumps({task: entries[task]}), flush=True)

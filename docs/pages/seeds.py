@@ -65,13 +65,8 @@ def render(results: dict[str, dict]) -> str:
                          "cache relies on to reuse seeds. The trainer keeps a loss per seed."
                          if differs else
                          "; every product agrees to the bit here (the table above).")]
-    meta = result.get("meta_step")
-    if meta:
-        lines += ["", f"The meta-environment's own step at {meta['nodes']} nodes (instant "
-                  f"trainings; goal {meta['goal_ms']:g} ms), median [90th percentile] ms:",
-                  "", "| one seed | 4 seeds | 4 seeds, racing |", "|---|---|---|",
-                  "| " + " | ".join(f"{meta[k]['step_ms_median']} [{meta[k]['step_ms_p90']}]"
-                                    for k in ("k1", "k4", "k4_intensify")) + " |"]
+    lines += ["", "The meta-environment's own step with k seeds and with racing is measured on "
+              "[the search overhead page](meta_step.md)."]
     lines += ["", "## Noise of a candidate's score", "",
               f"Frames a seed trains: {frames(result.get('noise_frames'))}. "
               "Standard deviation of the score over independent evaluations: k=4 jobs on fresh "

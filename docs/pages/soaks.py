@@ -46,8 +46,8 @@ def render(results: dict[str, dict]) -> str:
                   f"{_yes(faults['every_fault_counted'])}; the ledger in `summary.json`: "
                   f"{_yes(faults['ledger_in_summary'])}; the run completed its "
                   f"{faults['candidates']} candidates: {_yes(faults['complete'])}, "
-                  f"{faults['failed_candidates']} failed ({faults['failed_calls']} design calls "
-                  f"ran out of HTTP attempts); {faults['wall_s']} s."]
+                  f"{faults['failed_candidates']} failed (design calls that ran out of HTTP "
+                  f"attempts: {faults['failed_calls']}); {faults['wall_s']} s."]
     return page(lines)
 
 
