@@ -16,13 +16,13 @@ def render(results: dict[str, dict]) -> str:
     lines = header(
         "The main job", results,
         f"`{r['run']}` from the command line, with an empty training cache: the offline "
-        f"programmatic designer, the `{r['profile']}` profile, {r['seeds_per_candidate']} "
-        "seed(s) a candidate, each task's default frames, one worker per core.")
+        f"programmatic designer, the `{r['profile']}` profile, seeds a candidate: "
+        f"{r['seeds_per_candidate']}, each task's default frames, one worker per core.")
     lines += [
         f"- Wall time of the whole command (search, re-evaluation, report): {r['wall_s']:.0f} s.",
         f"- Candidates: {r['candidates']}, of which {r['failed']} failed.",
-        f"- The best is node {best['id']} (a {best['operator']}), {best['score']:.2f} in its own "
-        "training in the search.",
+        f"- The best is node {best['id']} (operator `{best['operator']}`), {best['score']:.2f} in "
+        "its own training in the search.",
         f"- **The run's score**, its reward retrained on seeds "
         f"{', '.join(map(str, r['reeval_seeds']))}: **{r['run_score']:.1f} ± "
         f"{r['run_score_std']:.1f}** ({scores}), scaled {r['run_score_scaled']:.3f}.",
