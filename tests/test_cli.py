@@ -182,8 +182,10 @@ def test_every_command_answers_bad_input_with_one_error_line_and_status_2(
 def test_a_bad_option_found_while_running_is_one_error_line_and_exit_2(tmp_path, capsys):
     """A ConfigError raised by a command (not by the parser) is ``error: ...``, status 2, no
     traceback."""
-    argv = ["compare", "--executor", "surrogate", "--budget", "2", "--seeds", "0",
-            "--agents", "random", "--run-dir", str(tmp_path / "cmp"), "--no-progress"]
+    argv = ["compare", "--executor", "surrogate", "--task", "walker-walk", "--budget", "2",
+            "--seeds", "0", "--agents", "random", "--run-dir", str(tmp_path / "cmp"),
+            "--no-progress"]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert err.startswith("error: invalid option references=True") and "Traceback" not in err
+    assert err.startswith("error: invalid option executor='surrogate' with task='walker-walk'")
+    assert "Traceback" not in err

@@ -170,16 +170,17 @@ def test_run_outputs_say_they_are_predictions(tmp_path):
     assert not (cache / "trainings.sqlite").exists()  # predictions never enter the cache
 
 
-def test_compare_tables_say_so_and_refuse_references(tmp_path):
+def test_compare_tables_say_so_and_train_no_references(tmp_path):
+    """The surrogate implies no references (they are real trainings): the default
+    ``references=True`` trains none, and the tables say the scores are predictions."""
     cfg = CompareConfig(tasks=("cartpole-balance",), agents=("greedy", "random"), seeds=(0,),
-                        budget=4, executor="surrogate", references=False, reeval_seeds=1,
-                        run_dir=tmp_path)
+                        budget=4, executor="surrogate", reeval_seeds=1, run_dir=tmp_path)
+    assert cfg.references
     result = compare(cfg, progress=False)
     assert result["simulated"] == FEEDBACK_NOTE
+    assert result["references"] == {}
     for name in ("per_task.md", "per_task.csv"):
         assert FEEDBACK_NOTE in (tmp_path / name).read_text().splitlines()[0]
-    with pytest.raises(ConfigError, match="--no-references"):
-        compare(cfg.replace(references=True), progress=False)
 
 
 def test_bad_input_gets_a_clear_error(tmp_path):

@@ -34,7 +34,6 @@ from rf_gym.lab.plots import plot_curves
 from rf_gym.lab.reeval import DEFAULT_SEEDS, eval_seeds
 from rf_gym.lab.references import References, human_normalized, random_normalized, reference_scores
 from rf_gym.lab.runs import LabConfig, RunConfig, run_search
-from rf_gym.meta.config import ConfigError
 from rf_gym.meta.parts import check_surrogate_tasks, default_workers, make_executor
 
 DEFAULT_FOLDER = Path("runs/compare")
@@ -65,7 +64,8 @@ class CompareConfig(LabConfig):
     reeval_seeds: int = DEFAULT_SEEDS
     """Fresh seeds each run's best reward is retrained on (its score is their mean)."""
     references: bool = True
-    """Train the native- and sparse-reward references and score a random policy."""
+    """Train the native- and sparse-reward references and score a random policy (never with
+    the surrogate executor: its references would be predictions too)."""
 
     def folder(self) -> Path:
         """The comparison folder: ``run_dir``, or ``runs/compare``."""
@@ -93,12 +93,9 @@ def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: boo
             **parts: Any) -> dict[str, Any]:
     """Runs every (task, arm, seed), the references, the statistics; writes the folder."""
     arms = list(arms or [Arm(a, a, cfg.agent_kwargs(a)) for a in cfg.agents])
-    if cfg.executor == "surrogate":
+    if cfg.executor == "surrogate":  # references are real trainings: none here
         check_surrogate_tasks(list(cfg.task_list()))
-        if cfg.references:
-            raise ConfigError("invalid option references=True with executor='surrogate': the "
-                              "references are real trainings of the native and sparse "
-                              "rewards; pass --no-references")
+        cfg = cfg.replace(references=False)
     executor = parts.pop("executor", None) or make_executor(  # the profile plays no part
         cfg.search_config(arms[0].agent), default_workers(cfg.slots))
     shared = KeepOpen(executor)
