@@ -1,3 +1,3 @@
 """rf_gym's version (a training cache key, and what ``setup.cfg`` reads)."""
 
-__version__ = "0.5.0"
+__version__ = "0.6.0"
