@@ -18,8 +18,6 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
-import os
-import platform
 import shlex
 import subprocess
 import sys
@@ -85,19 +83,6 @@ def render_all(check: bool = False) -> int:
     return 0
 
 
-def machine() -> dict:
-    """Where a result was measured: the platform, the CPU's model name and its cores."""
-    cpu = platform.processor() or "?"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"platform": platform.platform(), "cpu": cpu, "cores": os.cpu_count()}
-
-
 def record(name: str, command: list[str]) -> None:
     """Runs a benchmark, keeps its last JSON line with where and when it was measured."""
     if name not in RESULTS:
@@ -120,6 +105,9 @@ def record(name: str, command: list[str]) -> None:
     if changed.strip():  # measured on code that no commit holds: say so, as git describe does
         commit += "-dirty"
     result.setdefault("command", shlex.join(command))
+    sys.path.insert(0, str(DOCS.parent / "benchmarks"))
+    from numerics import machine  # benchmarks/numerics.py: platform, CPU model, cores
+
     result["machine"] = {**machine(), **result.get("machine", {})}
     result.update(commit=commit, date=datetime.date.today().isoformat())
     RESULTS_DIR.mkdir(exist_ok=True)
