@@ -2,14 +2,10 @@
 
 from __future__ import annotations
 
-from .common import header, page, table
+from .common import header, num, page, table
 
 SUBJECT = "Surrogate executor"
 SOURCES = ("surrogate",)
-
-
-def _f(value, digits: int = 3) -> str:
-    return "n/a" if value is None else f"{value:.{digits}f}"
 
 
 def render(results: dict[str, dict]) -> str:
@@ -29,10 +25,10 @@ def render(results: dict[str, dict]) -> str:
               "appeared). Scores are scaled to [0, 1].", ""]
     rows = []
     for task, row in result["held_out"].items():
-        rows.append([task, f"{row['records']} ({row['runs']})", _f(row["spearman"], 2),
-                     _f(row["mae"]), _f(row["mae_of_the_mean"]),
-                     _f(row["nearest_error_corr"], 2), row["repeated_codes"],
-                     _f(row["repeat_sd"]), _f(row["error_sd"])])
+        rows.append([task, f"{row['records']} ({row['runs']})", num(row["spearman"]),
+                     num(row["mae"], 3), num(row["mae_of_the_mean"], 3),
+                     num(row["nearest_error_corr"]), row["repeated_codes"],
+                     num(row["repeat_sd"], 3), num(row["error_sd"], 3)])
     lines += table(["task", "trainings (runs)", "Spearman ρ, predicted vs real",
                     "mean abs. error", "error of predicting the mean",
                     "error's correlation with its nearest training's",
@@ -51,7 +47,7 @@ def render(results: dict[str, dict]) -> str:
     for task, row in result["held_out"].items():
         flags = row["copied_curve_flags"]
         rows.append([task, f"{flags['components']} ({flags['covered']:.0%})",
-                     *(" / ".join(_f(flags[k][m], 2) for m in ("agreement", "base",
+                     *(" / ".join(num(flags[k][m]) for m in ("agreement", "base",
                                                               "real_rate"))
                        for k in ("flat", "dominant"))])
     lines += table(["task", "components (copied)", "flat", "dominant"], rows)
@@ -60,7 +56,7 @@ def render(results: dict[str, dict]) -> str:
               "real `rf-gym compare` runs) against the same comparisons rerun on the "
               "surrogate:", ""]
     rows = [[task, row["seeds"], " > ".join(row["real_order"]),
-             " > ".join(row["surrogate_order"]), _f(row["kendall_tau"], 2)]
+             " > ".join(row["surrogate_order"]), num(row["kendall_tau"])]
             for task, row in result["searchers"].items()]
     lines += table(["task", "seeds", "real order", "surrogate order", "Kendall τ"], rows)
     lines += ["", "## How much the search choices matter on it", "",
@@ -71,7 +67,7 @@ def render(results: dict[str, dict]) -> str:
               "error:", ""]
     first = next(iter(result["rules"].values()))
     names = [k for k in first if k not in ("random", "searches")]
-    rows = [[task, row["searches"], _f(row["random"]),
+    rows = [[task, row["searches"], num(row["random"], 3),
              *(f"{row[n]['gain']:+.3f} ± {row[n]['se']:.3f}" for n in names)]
             for task, row in result["rules"].items()]
     lines += table(["task", "searches", "random", *names], rows)
@@ -82,9 +78,9 @@ def render(results: dict[str, dict]) -> str:
     rows = []
     for agent, s in result["step"].items():
         met = "met" if s["surrogate_step_ms_median"] < s["goal_ms"] else "**missed**"
-        rows.append([agent, _f(s["surrogate_step_ms_median"], 2),
-                     _f(s["surrogate_step_ms_best_round"], 2), _f(s["instant_step_ms_median"], 2),
-                     _f(s["surrogate_share_ms"], 2), f"{s['goal_ms']:g} ({met})"])
+        rows.append([agent, num(s["surrogate_step_ms_median"]),
+                     num(s["surrogate_step_ms_best_round"]), num(s["instant_step_ms_median"]),
+                     num(s["surrogate_share_ms"]), f"{s['goal_ms']:g} ({met})"])
     lines += table(["agent", "surrogate step", "best round", "instant stand-in",
                     "surrogate's share", "goal"], rows)
     if any(s["surrogate_share_ms"] < 0 for s in result["step"].values()):
