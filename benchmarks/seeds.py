@@ -5,7 +5,9 @@ Per task:
 1. ``wall_k4_vs_k1``: one k=4 job over one k=1 job (native reward, the task's default frames,
    one process, one thread), the median of ``--repeats``; ``sequential`` is 4, what four
    one-seed trainings one after another cost. ``parts_s`` says where a k=1 job's time goes
-   (collection, updates, evaluation), from the training's own clocks.
+   (collection, updates, evaluation), from the training's own clocks. ``floor`` is the
+   physics and gradient work a k-seed job cannot share (``benchmarks/seed_floor.py``), and
+   ``floor_k4_vs_k1`` the least a k=4 job could cost against the measured k=1 job.
 2. ``noise_k4_vs_k1``: the standard deviation of a candidate's score over ``--evaluations``
    independent evaluations, k=4 against k=1, for the native reward and two programmatic
    rewards. The k=4 evaluations are 4-seed jobs on fresh seeds; the k=1 values are the same
@@ -98,6 +100,9 @@ def wall(task: str, frames: int | None, repeats: int) -> dict:
             out["k1_parts_s"] = parts
     out["wall_k4_vs_k1"] = round(out["k4_s"] / out["k1_s"], 3)
     out["sequential"] = 4.0
+    from seed_floor import floor  # benchmarks/seed_floor.py: the work that grows with k
+    out["floor"] = {f"k{k}": floor(task, k, frames) for k in (1, 4)}
+    out["floor_k4_vs_k1"] = round(out["floor"]["k4"]["floor_s"] / out["k1_s"], 3)
     return out
 
 

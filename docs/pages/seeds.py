@@ -2,39 +2,33 @@
 
 from __future__ import annotations
 
-from .common import frames, header, num, page, ratio
+from .common import frames, header, num, page, ratio, table
 
 SUBJECT = "Seeds per candidate and racing"
-SOURCES = ("seeds",)
+SOURCES = ("seeds", "seeds_wall")
 
 
 def render(results: dict[str, dict]) -> str:
     result = results["seeds"]
+    walls = results.get("seeds_wall", result)  # the wall part alone, when measured since
     lines = header("Seeds per candidate: cost, noise, selection bias, racing", results) + [
         "## Wall time of one k-seed job",
         "",
         "One job, native reward, the task's default frames, one process on one thread; four "
-        "one-seed trainings one after another would cost 4x.",
+        "one-seed trainings one after another would cost 4x. The floor is the work a k-seed "
+        "job cannot share, timed alone (`benchmarks/seed_floor.py`): k times the physics "
+        "(training and evaluation copies stepped with random actions) and k members' "
+        "gradients (plain MLPs of the same sizes, squared loss, Adam, every minibatch "
+        "step), with nothing around them.",
         "",
-        "| task | k=1 s | k=4 s | k=4 / k=1 | k=1: collection + updates s | k=1: evaluation "
-        "and set-up s |",
-        "|---|---|---|---|---|---|",
-    ]
-    for task, row in result["tasks"].items():
-        if "k1_s" not in row:
-            continue
-        parts = row.get("k1_parts_s", {})
-        lines.append(f"| {task} | {row['k1_s']} | {row['k4_s']} | "
-                     f"{ratio(row['wall_k4_vs_k1'])} | {parts.get('train', 'n/a')} | "
-                     f"{parts.get('evaluation_and_setup', 'n/a')} |")
-    lines += [
+        *table(["task", "k=1 s", "k=4 s", "k=4 / k=1", "k=1: collection + updates s",
+                "k=1: evaluation and set-up s", "floor k=1 s", "floor k=4 s",
+                "floor k=4 / k=1"], [_wall_row(task, row)
+                                     for task, row in walls["tasks"].items()
+                                     if "k1_s" in row]),
         "",
-        "A k-seed job shares the process, the set-up, each step's simulator call and the "
-        "evaluation batch. Each seed still steps its own copies (k times the frames of "
-        "physics) and runs its own PPO updates, a ClipPPOLoss of its own, so that it trains "
-        "exactly what a one-seed training trains; physics and updates are nearly all of a "
-        "training (the k=1 columns), so the ratio stays near k, far above 2x.",
     ]
+    lines += _wall_reading(walls["tasks"])
     stack = result.get("stacking")
     if stack:
         lines += [
@@ -118,9 +112,42 @@ def render(results: dict[str, dict]) -> str:
     return page(lines)
 
 
+def _wall_row(task: str, row: dict) -> list:
+    parts, floor = row.get("k1_parts_s", {}), row.get("floor", {})
+    floor_s = [floor[k]["floor_s"] if k in floor else "n/a" for k in ("k1", "k4")]
+    bound = row.get("floor_k4_vs_k1")
+    return [task, row["k1_s"], row["k4_s"], ratio(row["wall_k4_vs_k1"]),
+            parts.get("train", "n/a"), parts.get("evaluation_and_setup", "n/a"), *floor_s,
+            ratio(bound) if bound is not None else "n/a"]
+
+
+def _wall_reading(tasks: dict[str, dict]) -> list[str]:
+    """What the wall table says about the 2x goal, from its own numbers."""
+    rows = {t: r for t, r in tasks.items() if "floor" in r}
+    text = ("A k-seed job shares the process, the set-up, each step's simulator call and "
+            "the evaluation batch. Each seed still steps its own copies and runs its own PPO "
+            "updates, a ClipPPOLoss of its own, so that it trains exactly what a one-seed "
+            "training trains.")
+    if not rows:
+        return [text + " Physics and updates are nearly all of a training (the k=1 "
+                "columns), so the ratio stays near k, far above 2x."]
+    out = [text, ""]
+    for task, row in rows.items():
+        bound, k1 = row["floor_k4_vs_k1"], row["k1_s"]
+        rest_k1 = k1 - row["floor"]["k1"]["floor_s"]
+        left = 2.0 * k1 - row["floor"]["k4"]["floor_s"]
+        out.append(f"- {task}: no k=4 job can take less than {ratio(bound)} the one-seed job "
+                   f"here. A 2x goal leaves {left:.1f} s for all the rest of four seeds (the "
+                   f"policy's forward passes, the reward, GAE, the loss around the gradients "
+                   f"and the Python of each step), which the one-seed job spends "
+                   f"{rest_k1:.1f} s on for one seed.")
+    return out
+
+
 def headline(results: dict[str, dict]) -> str:
     tasks = results["seeds"]["tasks"]
-    wall = ", ".join(f"{t} {row['wall_k4_vs_k1']:.1f}x" for t, row in tasks.items()
+    walls = results.get("seeds_wall", results["seeds"])["tasks"]
+    wall = ", ".join(f"{t} {row['wall_k4_vs_k1']:.1f}x" for t, row in walls.items()
                      if "wall_k4_vs_k1" in row)
     noise = [n["noise_k4_vs_k1"] for row in tasks.values()
              for n in row.get("noise", {}).get("rewards", {}).values()

@@ -1,0 +1,134 @@
+"""The least a k-seed job could cost on this machine: the work that grows with k by its nature.
+
+Whatever the implementation, a job that trains k seeds for F frames each, with the task's
+copies, networks and minibatches, has to
+
+- step k times the copies of the simulator for the training's steps, and the evaluation's
+  k times ``eval_episodes`` copies for one episode, and
+- compute k members' gradients (actor and critic forward, backward and an Adam step) for
+  every minibatch of every epoch of every batch.
+
+``floor`` times just that, with nothing else around it: the simulator stepped with random
+actions (no policy, no reward, no normalizer, no tensors), and plain torch MLPs of the
+configuration's sizes under a squared loss, the k members one after another or as one
+batched-linear ensemble (``torch.baddbmm``), whichever is faster. A real k-seed job adds the
+policy's forward passes, the reward, GAE, normalization and Python around each step, so it
+cannot be faster than the floor on the same machine and threads (``benchmarks/seeds.py``'s
+wall part sets the floor beside the measured jobs).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+
+import numpy as np
+
+
+def floor(task_name: str, k: int, frames: int | None = None, repeats: int = 50) -> dict:
+    """Seconds of the physics and of the gradients a ``k``-seed job of ``task_name`` must
+    spend at ``frames`` a seed (the task's default if None), on one thread."""
+    import torch
+
+    import envs
+    from rf_gym.training.ppo import PPOConfig
+    from rf_gym.training.trainer import fit_config
+
+    torch.set_num_threads(1)
+    spec = envs.make_task(task_name)
+    frames = spec.frames(frames)
+    cfg = fit_config(PPOConfig().for_task(spec.ppo_defaults), frames)
+    batches = math.ceil(frames / cfg.frames_per_batch)
+    steps = batches * (cfg.frames_per_batch // cfg.num_envs)
+    physics = _physics(spec, k * cfg.num_envs, steps, cfg.physics_threads)
+    physics += _physics(spec, k * cfg.eval_episodes, spec.episode_length, cfg.physics_threads)
+    minibatches = batches * cfg.epochs * (cfg.frames_per_batch // cfg.minibatch_size)
+    step_s = min(_gradient_step(spec, cfg, k, stacked, repeats) for stacked in (False, True))
+    return {"physics_s": round(physics, 2), "gradients_s": round(minibatches * step_s, 2),
+            "floor_s": round(physics + minibatches * step_s, 2),
+            "minibatch_steps": minibatches, "gradient_step_ms": round(step_s * 1e3, 3)}
+
+
+def _physics(spec, copies: int, steps: int, threads: int) -> float:
+    import envs
+
+    sim = envs.make_simulator(spec, copies, threads=threads)
+    rng = np.random.default_rng(0)
+    sim.reset(np.arange(copies), list(range(copies)))
+    next_seed = copies
+    tick = time.perf_counter()
+    for _ in range(steps):
+        out = sim.step(rng.uniform(-1.0, 1.0, (copies, spec.action_dim)))
+        done = np.flatnonzero(out.done)
+        if len(done):
+            sim.reset(done, list(range(next_seed, next_seed + len(done))))
+            next_seed += len(done)
+    seconds = time.perf_counter() - tick
+    sim.close()
+    return seconds
+
+
+def _gradient_step(spec, cfg, k: int, stacked: bool, repeats: int) -> float:
+    """Seconds of one minibatch's gradients for k actor-critic pairs of plain MLPs."""
+    import torch
+    from torch import nn
+
+    from rf_gym.training.ppo import ACTIVATIONS
+
+    gen = torch.Generator().manual_seed(0)
+    widths = (spec.observation_dim, *cfg.hidden_sizes)
+    act = ACTIVATIONS[cfg.activation]
+
+    class Ensemble(nn.Module):
+        """k stacked MLPs: one ``baddbmm`` a layer for all members."""
+
+        def __init__(self, n_out: int) -> None:
+            super().__init__()
+            sizes = [*widths, n_out]
+            self.weights = nn.ParameterList(
+                nn.Parameter(torch.randn(k, a, b, generator=gen) / a ** 0.5)
+                for a, b in itertools.pairwise(sizes))
+            self.biases = nn.ParameterList(nn.Parameter(torch.zeros(k, 1, b))
+                                           for b in sizes[1:])
+            self.act = act()
+
+        def forward(self, x):
+            for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+                x = torch.baddbmm(b, x, w)
+                if i < len(self.weights) - 1:
+                    x = self.act(x)
+            return x
+
+    def mlp(n_out: int) -> nn.Module:
+        layers: list[nn.Module] = []
+        for a, b in itertools.pairwise(widths):
+            layers += [nn.Linear(a, b), act()]
+        return nn.Sequential(*layers, nn.Linear(widths[-1], n_out))
+
+    rows = cfg.minibatch_size
+    if stacked:
+        nets = [(Ensemble(spec.action_dim), Ensemble(1))]
+        shape: tuple[int, ...] = (k, rows)
+    else:
+        nets = [(mlp(spec.action_dim), mlp(1)) for _ in range(k)]
+        shape = (rows,)
+    optims = [torch.optim.Adam([*a.parameters(), *c.parameters()], lr=cfg.lr, fused=True)
+              for a, c in nets]
+    x = torch.randn(*shape, spec.observation_dim, generator=gen)
+    target_a = torch.randn(*shape, spec.action_dim, generator=gen)
+    target_v = torch.randn(*shape, 1, generator=gen)
+
+    def step() -> None:
+        for (actor, critic), optim in zip(nets, optims, strict=True):
+            loss = ((actor(x) - target_a) ** 2).mean() + ((critic(x) - target_v) ** 2).mean()
+            loss.backward()
+            optim.step()
+            optim.zero_grad(set_to_none=True)
+
+    for _ in range(5):
+        step()
+    tick = time.perf_counter()
+    for _ in range(repeats):
+        step()
+    return (time.perf_counter() - tick) / repeats
