@@ -28,8 +28,8 @@ def render(results: dict[str, dict]) -> str:
                                      if "k1_s" in row]),
         "",
     ]
-    lines += _wall_reading(walls["tasks"])
-    stack = result.get("stacking")
+    stack = walls.get("stacking") or result.get("stacking")
+    lines += _wall_reading(walls["tasks"], stack or {})
     if stack:
         lines += [
             "",
@@ -121,7 +121,7 @@ def _wall_row(task: str, row: dict) -> list:
             ratio(bound) if bound is not None else "n/a"]
 
 
-def _wall_reading(tasks: dict[str, dict]) -> list[str]:
+def _wall_reading(tasks: dict[str, dict], stack: dict) -> list[str]:
     """What the wall table says about the 2x goal, from its own numbers."""
     rows = {t: r for t, r in tasks.items() if "floor" in r}
     text = ("A k-seed job shares the process, the set-up, each step's simulator call and "
@@ -133,15 +133,34 @@ def _wall_reading(tasks: dict[str, dict]) -> list[str]:
                 "columns), so the ratio stays near k, far above 2x."]
     out = [text, ""]
     for task, row in rows.items():
-        bound, k1 = row["floor_k4_vs_k1"], row["k1_s"]
-        rest_k1 = k1 - row["floor"]["k1"]["floor_s"]
-        left = 2.0 * k1 - row["floor"]["k4"]["floor_s"]
+        bound, k1, floor4 = row["floor_k4_vs_k1"], row["k1_s"], row["floor"]["k4"]["floor_s"]
+        rest_k1, left = k1 - row["floor"]["k1"]["floor_s"], 2.0 * k1 - floor4
+        if left <= 0:
+            out.append(f"- {task}: the floor alone is {ratio(bound)} the one-seed job: four "
+                       f"seeds' physics and gradients take {floor4} s, more than twice the "
+                       f"whole one-seed job ({k1} s), so nothing that keeps the frames, the "
+                       f"copies and the networks reaches 2x here on one thread.")
+            continue
         out.append(f"- {task}: no k=4 job can take less than {ratio(bound)} the one-seed job "
                    f"here. A 2x goal leaves {left:.1f} s for all the rest of four seeds (the "
                    f"policy's forward passes, the reward, GAE, the loss around the gradients "
                    f"and the Python of each step), which the one-seed job spends "
-                   f"{rest_k1:.1f} s on for one seed.")
+                   f"{rest_k1:.1f} s on for one seed." + _loss_overhead(row, stack.get(task), left))
     return out
+
+
+def _loss_overhead(row: dict, stacked: dict | None, left: float) -> str:
+    """What TorchRL's loss over a stacked ensemble adds to the plain gradients."""
+    if not stacked:
+        return ""
+    plain = row["floor"]["k4"]["gradient_step_ms"]
+    steps = row["floor"]["k4"]["minibatch_steps"]
+    extra = (stacked["batched_linear_ms"] - plain) * steps / 1e3
+    return (f" ClipPPOLoss over a stacked ensemble of the four (the table below) takes "
+            f"{stacked['batched_linear_ms']} ms a minibatch step against the plain "
+            f"gradients' {plain} ms, so over the {steps:,} steps it alone adds {extra:.1f} s"
+            + (", more than the goal leaves: with TorchRL's loss, even stacked, a k=4 job "
+               "cannot reach 2x here." if extra > left else "."))
 
 
 def headline(results: dict[str, dict]) -> str:
@@ -152,7 +171,11 @@ def headline(results: dict[str, dict]) -> str:
     noise = [n["noise_k4_vs_k1"] for row in tasks.values()
              for n in row.get("noise", {}).get("rewards", {}).values()
              if n.get("noise_k4_vs_k1") is not None]
+    floors = ", ".join(f"{row['floor_k4_vs_k1']:.1f}x" for row in walls.values()
+                       if "floor_k4_vs_k1" in row)
     text = f"a 4-seed job costs {wall} a one-seed job"
+    if floors:
+        text += f" (the physics and gradients it cannot share alone: {floors})"
     if noise:
         text += (f"; the score's s.d. with 4 seeds is {min(noise):.2f}-{max(noise):.2f}x that "
                  "of one")
