@@ -59,8 +59,11 @@ GOALS_60S = {"cartpole-swingup": 700.0, "cheetah-run": 250.0, "walker-walk": 300
 GOALS = {"collect_vs_physics": (">=", 0.5), "collect_vs_raw": (">=", 3.0),
          "train_fps_vs_sb3": (">=", 1.0), "time_to_target_vs_sb3": ("<=", 0.1),
          "candidate_seconds_100k": ("<=", 8.0)}
-"""Ratio -> (comparison, goal); ``collect_vs_raw``'s holds for cartpole-swingup and
-cheetah-run, ``native_score_60s``'s are :data:`GOALS_60S`."""
+"""Ratio -> (comparison, goal), for the tasks :data:`GOAL_TASKS` names (every task where it
+names none); ``native_score_60s``'s are :data:`GOALS_60S`."""
+GOAL_TASKS = {"collect_vs_raw": ("cartpole-swingup", "cheetah-run")}
+"""The tasks a goal holds for, where not every task: on walker-walk the batched physics alone
+is under 3x raw dm-control (``physics_fps`` against ``raw_fps``), so no collection can be."""
 MATCHED = PPOConfig(num_envs=8, frames_per_batch=2048, epochs=10, minibatch_size=64,
                     hidden_sizes=(64, 64), activation="tanh", critic_loss="l2", lr=3e-4,
                     anneal_lr=False, normalize_observations=False, scale_rewards=False,
@@ -309,7 +312,8 @@ def main() -> None:
                               args.copies)
         print(json.dumps(results[task]["ratios"], default=float), flush=True)
     print(json.dumps({"benchmark": "inner_loop", "quick": args.quick, "seeds": seeds,
-                      "goals": GOALS, "tasks": results}, default=float))
+                      "goals": GOALS, "goal_tasks": GOAL_TASKS, "tasks": results},
+                     default=float))
 
 
 if __name__ == "__main__":

@@ -79,7 +79,7 @@ def time_parts(core, steps: int) -> dict[str, float]:
     codes = [n.code for n in tree.candidates[-steps:]]
     start = time.perf_counter()
     for code in codes:  # each a smoke test in the child: its outcome is not kept yet
-        sandbox._smoke_outcomes.clear()
+        sandbox.forget_smoke_outcomes()
         compile_reward(code, core.task)
     parts["sandbox_compile_and_smoke_ms"] = (time.perf_counter() - start) / len(codes) * 1e3
     return parts

@@ -35,7 +35,7 @@ from rf_gym.reward import RewardCodeError, compile_reward, sandbox  # noqa: E402
 
 
 def _timed(build) -> tuple[float, object]:
-    sandbox._smoke_outcomes.clear()
+    sandbox.forget_smoke_outcomes()
     start = time.perf_counter()
     try:
         outcome = build()

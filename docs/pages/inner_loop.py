@@ -24,12 +24,13 @@ RATIOS = (
 )
 
 
-def _goal(name: str, task: str, goals: dict, row: dict) -> tuple[str, str]:
+def _goal(name: str, task: str, goals: dict, goal_tasks: dict, row: dict
+          ) -> tuple[str, str]:
     """The goal's text, and whether the value meets it (empty when there is no goal)."""
     value = row["ratios"].get(name)
     if name == "native_score_60s":
         op, goal = ">=", row["native_60s"]["goal"]
-    elif name in goals and not (name == "collect_vs_raw" and task == "walker-walk"):
+    elif name in goals and task in goal_tasks.get(name, (task,)):
         op, goal = goals[name]
     else:
         return "", ""
@@ -80,7 +81,8 @@ def render(results: dict[str, dict]) -> str:
             if name not in tasks[task]["ratios"]:
                 cells.append("")
                 continue
-            goal, verdict = _goal(name, task, result["goals"], tasks[task])
+            goal, verdict = _goal(name, task, result["goals"], result.get("goal_tasks", {}),
+                                  tasks[task])
             value = _fmt(tasks[task]["ratios"][name])
             cells.append(f"{value} ({goal}: {verdict})" if goal else value)
         rows.append([f"`{name}`: {meaning}", *cells])

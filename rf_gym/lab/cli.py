@@ -177,7 +177,7 @@ def cmd_run(args: RunArgs) -> int:
 def cmd_resume(args: ResumeArgs) -> int:
     try:
         cfg = load_config(args.run)
-    except (FileNotFoundError, ConfigError) as exc:
+    except FileNotFoundError as exc:  # a ConfigError goes on to main's one error line
         raise ConfigError(f"{exc}") from None
     return _run(dataclasses.replace(cfg, resume=True), args.progress)
 

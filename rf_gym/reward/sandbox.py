@@ -348,6 +348,12 @@ _smoke_outcomes: OrderedDict[tuple, tuple[str, ...] | RewardCodeError] = Ordered
 a timeout or a memory failure is not kept, it may depend on the machine's load."""
 
 
+def forget_smoke_outcomes() -> None:
+    """Forgets every kept smoke-test outcome, so the next compile of any code runs its smoke
+    test again (what a benchmark of fresh compiles needs)."""
+    _smoke_outcomes.clear()
+
+
 def _start_smoke(code: str, compiled: bytes, task: Any, build: Callable[[], Any],
                  lines: list[str], batch: int, timeout_s: float, memory_mb: int, key: tuple
                  ) -> Callable[[], tuple[str, ...] | RewardCodeError]:
