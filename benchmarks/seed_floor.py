@@ -26,7 +26,8 @@ import time
 import numpy as np
 
 
-def floor(task_name: str, k: int, frames: int | None = None, repeats: int = 50) -> dict:
+def floor(task_name: str, k: int, frames: int | None = None, repeats: int = 30,
+          rounds: int = 5) -> dict:
     """Seconds of the physics and of the gradients a ``k``-seed job of ``task_name`` must
     spend at ``frames`` a seed (the task's default if None), on one thread."""
     import torch
@@ -44,7 +45,8 @@ def floor(task_name: str, k: int, frames: int | None = None, repeats: int = 50) 
     physics = _physics(spec, k * cfg.num_envs, steps, cfg.physics_threads)
     physics += _physics(spec, k * cfg.eval_episodes, spec.episode_length, cfg.physics_threads)
     minibatches = batches * cfg.epochs * (cfg.frames_per_batch // cfg.minibatch_size)
-    step_s = min(_gradient_step(spec, cfg, k, stacked, repeats) for stacked in (False, True))
+    step_s = min(_gradient_step(spec, cfg, k, stacked, repeats, rounds)
+                 for stacked in (False, True))
     return {"physics_s": round(physics, 2), "gradients_s": round(minibatches * step_s, 2),
             "floor_s": round(physics + minibatches * step_s, 2),
             "minibatch_steps": minibatches, "gradient_step_ms": round(step_s * 1e3, 3)}
@@ -69,8 +71,10 @@ def _physics(spec, copies: int, steps: int, threads: int) -> float:
     return seconds
 
 
-def _gradient_step(spec, cfg, k: int, stacked: bool, repeats: int) -> float:
-    """Seconds of one minibatch's gradients for k actor-critic pairs of plain MLPs."""
+def _gradient_step(spec, cfg, k: int, stacked: bool, repeats: int, rounds: int) -> float:
+    """Seconds of one minibatch's gradients for k actor-critic pairs of plain MLPs: the mean
+    over ``repeats`` steps of the fastest of ``rounds`` rounds (a floor, so the least that
+    other work on the machine left it)."""
     import torch
     from torch import nn
 
@@ -128,7 +132,10 @@ def _gradient_step(spec, cfg, k: int, stacked: bool, repeats: int) -> float:
 
     for _ in range(5):
         step()
-    tick = time.perf_counter()
-    for _ in range(repeats):
-        step()
-    return (time.perf_counter() - tick) / repeats
+    best = float("inf")
+    for _ in range(rounds):
+        tick = time.perf_counter()
+        for _ in range(repeats):
+            step()
+        best = min(best, (time.perf_counter() - tick) / repeats)
+    return best
