@@ -11,7 +11,9 @@ copies, networks and minibatches, has to
 ``floor`` times just that, with nothing else around it: the simulator stepped with random
 actions (no policy, no reward, no normalizer, no tensors), and plain torch MLPs of the
 configuration's sizes under a squared loss, the k members one after another or as one
-batched-linear ensemble (``torch.baddbmm``), whichever is faster. A real k-seed job adds the
+batched-linear ensemble (``torch.baddbmm``), whichever is faster; each part is timed in
+rounds and counted at its fastest round's rate, so load on the machine cannot raise the
+floor. A real k-seed job adds the
 policy's forward passes, the reward, GAE, normalization and Python around each step, so it
 cannot be faster than the floor on the same machine and threads (``benchmarks/seeds.py``'s
 wall part sets the floor beside the measured jobs).
@@ -52,23 +54,28 @@ def floor(task_name: str, k: int, frames: int | None = None, repeats: int = 30,
             "minibatch_steps": minibatches, "gradient_step_ms": round(step_s * 1e3, 3)}
 
 
-def _physics(spec, copies: int, steps: int, threads: int) -> float:
+def _physics(spec, copies: int, steps: int, threads: int, rounds: int = 5) -> float:
+    """Seconds of ``steps`` simulator steps of ``copies`` copies: the steps run in ``rounds``
+    rounds, and the fastest round's time a step counts for all of them (a floor, as below)."""
     import envs
 
     sim = envs.make_simulator(spec, copies, threads=threads)
     rng = np.random.default_rng(0)
     sim.reset(np.arange(copies), list(range(copies)))
-    next_seed = copies
-    tick = time.perf_counter()
-    for _ in range(steps):
-        out = sim.step(rng.uniform(-1.0, 1.0, (copies, spec.action_dim)))
-        done = np.flatnonzero(out.done)
-        if len(done):
-            sim.reset(done, list(range(next_seed, next_seed + len(done))))
-            next_seed += len(done)
-    seconds = time.perf_counter() - tick
+    next_seed, per_step = copies, float("inf")
+    chunk = math.ceil(steps / rounds)
+    for start in range(0, steps, chunk):
+        n = min(chunk, steps - start)
+        tick = time.perf_counter()
+        for _ in range(n):
+            out = sim.step(rng.uniform(-1.0, 1.0, (copies, spec.action_dim)))
+            done = np.flatnonzero(out.done)
+            if len(done):
+                sim.reset(done, list(range(next_seed, next_seed + len(done))))
+                next_seed += len(done)
+        per_step = min(per_step, (time.perf_counter() - tick) / n)
     sim.close()
-    return seconds
+    return per_step * steps
 
 
 def _gradient_step(spec, cfg, k: int, stacked: bool, repeats: int, rounds: int) -> float:
