@@ -21,7 +21,6 @@ wall part sets the floor beside the measured jobs).
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
 
@@ -83,46 +82,21 @@ def _gradient_step(spec, cfg, k: int, stacked: bool, repeats: int, rounds: int) 
     over ``repeats`` steps of the fastest of ``rounds`` rounds (a floor, so the least that
     other work on the machine left it)."""
     import torch
-    from torch import nn
+    from stacking import stacked_mlp  # benchmarks/stacking.py: the batched-linear ensemble
 
-    from rf_gym.training.ppo import ACTIVATIONS
+    from rf_gym.training.ppo import ACTIVATIONS, mlp
 
     gen = torch.Generator().manual_seed(0)
     widths = (spec.observation_dim, *cfg.hidden_sizes)
-    act = ACTIVATIONS[cfg.activation]
-
-    class Ensemble(nn.Module):
-        """k stacked MLPs: one ``baddbmm`` a layer for all members."""
-
-        def __init__(self, n_out: int) -> None:
-            super().__init__()
-            sizes = [*widths, n_out]
-            self.weights = nn.ParameterList(
-                nn.Parameter(torch.randn(k, a, b, generator=gen) / a ** 0.5)
-                for a, b in itertools.pairwise(sizes))
-            self.biases = nn.ParameterList(nn.Parameter(torch.zeros(k, 1, b))
-                                           for b in sizes[1:])
-            self.act = act()
-
-        def forward(self, x):
-            for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-                x = torch.baddbmm(b, x, w)
-                if i < len(self.weights) - 1:
-                    x = self.act(x)
-            return x
-
-    def mlp(n_out: int) -> nn.Module:
-        layers: list[nn.Module] = []
-        for a, b in itertools.pairwise(widths):
-            layers += [nn.Linear(a, b), act()]
-        return nn.Sequential(*layers, nn.Linear(widths[-1], n_out))
-
     rows = cfg.minibatch_size
     if stacked:
-        nets = [(Ensemble(spec.action_dim), Ensemble(1))]
+        act = ACTIVATIONS[cfg.activation]
+        nets = [(stacked_mlp(k, (*widths, spec.action_dim), act),
+                 stacked_mlp(k, (*widths, 1), act))]
         shape: tuple[int, ...] = (k, rows)
     else:
-        nets = [(mlp(spec.action_dim), mlp(1)) for _ in range(k)]
+        nets = [(mlp(spec.observation_dim, spec.action_dim, cfg, 0.01),
+                 mlp(spec.observation_dim, 1, cfg, 1.0)) for _ in range(k)]
         shape = (rows,)
     optims = [torch.optim.Adam([*a.parameters(), *c.parameters()], lr=cfg.lr, fused=True)
               for a, c in nets]

@@ -5,29 +5,46 @@ the one-member floats (``benchmarks/seeds.py``'s ``stacking``)."""
 from __future__ import annotations
 
 import functools
+import itertools
 import time
+
+import torch
+from torch import nn
+
+
+class StackedLinear(nn.Module):
+    """k linear layers of the same shape as one: a ``torch.baddbmm`` over inputs ``[k, rows,
+    n_in]``."""
+
+    def __init__(self, k: int, n_in: int, n_out: int) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(torch.randn(k, n_in, n_out) / n_in ** 0.5)
+        self.bias = nn.Parameter(torch.zeros(k, 1, n_out))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+def stacked_mlp(k: int, sizes: tuple[int, ...], activation: type[nn.Module] = nn.Tanh
+                ) -> nn.Sequential:
+    """k MLPs of layer widths ``sizes`` (input first) as one batched-linear ensemble."""
+    layers: list[nn.Module] = []
+    for i, (n_in, n_out) in enumerate(itertools.pairwise(sizes)):
+        if i:
+            layers.append(activation())
+        layers.append(StackedLinear(k, n_in, n_out))
+    return nn.Sequential(*layers)
 
 
 def stacking(steps: int) -> dict:
     """ms per minibatch step of 4 members: 4 ClipPPOLoss steps against one stacked step."""
-    import torch
     from tensordict import TensorDict
     from tensordict.nn import TensorDictModule
-    from torch import nn
     from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
     from torchrl.objectives import ClipPPOLoss
 
     from rf_gym.training.ppo import PPOConfig, make_actor_critic, make_loss
     torch.set_num_threads(1)
-
-    class Stacked(nn.Module):
-        def __init__(self, k, n_in, n_out):
-            super().__init__()
-            self.weight = nn.Parameter(torch.randn(k, n_in, n_out) / n_in ** 0.5)
-            self.bias = nn.Parameter(torch.zeros(k, 1, n_out))
-
-        def forward(self, x):
-            return torch.baddbmm(self.bias, x, self.weight)
 
     class Scale(nn.Module):
         def __init__(self, k, a):
@@ -38,8 +55,7 @@ def stacking(steps: int) -> dict:
             return loc, self.log_scale.exp().expand_as(loc)
 
     def mlp(k, i, o):
-        return nn.Sequential(Stacked(k, i, 64), nn.Tanh(), Stacked(k, 64, 64), nn.Tanh(),
-                             Stacked(k, 64, o))
+        return stacked_mlp(k, (i, 64, 64, o))
 
     def batch(shape, od, ad):
         return TensorDict({"observation": torch.randn(*shape, od),

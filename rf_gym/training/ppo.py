@@ -124,7 +124,9 @@ class PPOConfig:
         return [name for name in TASK_TUNED if getattr(self, name) is None]
 
 
-def _mlp(n_in: int, n_out: int, cfg: PPOConfig, out_gain: float) -> nn.Sequential:
+def mlp(n_in: int, n_out: int, cfg: PPOConfig, out_gain: float) -> nn.Sequential:
+    """The MLP of the actor and the critic: ``cfg.hidden_sizes`` and ``cfg.activation``,
+    orthogonal weights (gain sqrt(2), ``out_gain`` for the last layer) and zero biases."""
     layers: list[nn.Module] = []
     for width in cfg.hidden_sizes:
         layers += [nn.Linear(n_in, width), ACTIVATIONS[cfg.activation]()]
@@ -141,7 +143,7 @@ def _mlp(n_in: int, n_out: int, cfg: PPOConfig, out_gain: float) -> nn.Sequentia
 def make_actor_critic(obs_dim: int, act_dim: int, cfg: PPOConfig, device: torch.device):
     """Gaussian actor with a state-independent scale and a value critic."""
     body = nn.Sequential(
-        _mlp(obs_dim, act_dim, cfg, out_gain=0.01),
+        mlp(obs_dim, act_dim, cfg, out_gain=0.01),
         AddStateIndependentNormalScale(act_dim, init_value=cfg.init_log_std, scale_mapping="exp"),
     ).to(device)
     actor = ProbabilisticActor(
@@ -151,7 +153,7 @@ def make_actor_critic(obs_dim: int, act_dim: int, cfg: PPOConfig, device: torch.
         distribution_class=IndependentNormal,
         return_log_prob=True,
     )
-    critic = ValueOperator(_mlp(obs_dim, 1, cfg, out_gain=1.0).to(device), in_keys=["observation"])
+    critic = ValueOperator(mlp(obs_dim, 1, cfg, out_gain=1.0).to(device), in_keys=["observation"])
     return actor, critic
 
 
