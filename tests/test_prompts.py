@@ -4,6 +4,7 @@ official code uses."""
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -114,3 +115,62 @@ def test_rf_agent_prompts_order_their_nodes_as_the_official_code():
     for text in (crossover, path, different):
         assert "Design idea:" in text and "Training result:" in text
         assert "task score: 30" in text and text.rstrip().endswith("Nothing else.")
+
+
+# ------------------------------------------------------------------ missing templates
+@pytest.fixture
+def prompt_copy(tmp_path, monkeypatch) -> Path:
+    """The prompt sets copied to a temporary folder that the loader reads instead."""
+    copy = tmp_path / "prompts"
+    shutil.copytree(Path(prompting.__file__).parent / "prompts", copy)
+    monkeypatch.setattr(prompting, "PROMPTS", copy)
+    prompting.load_prompt.cache_clear()
+    yield copy
+    prompting.load_prompt.cache_clear()
+
+
+def every_profiles_prompts(tree: SearchTree) -> dict[tuple[str, str], str]:
+    return {(p, name): text for p in PROMPT_SETS
+            for name, text in rendered_prompts(tree, p).items()}
+
+
+def test_borrowed_templates_are_the_controlled_sets_own(prompt_copy):
+    """Every profile's set is declared, and a set borrows only what the controlled set has
+    and it has not (a file of its own would never be read)."""
+    assert {p.prompts for p in PROFILES.values()} == set(prompting.BORROWED)
+    for prompt_set, names in prompting.BORROWED.items():
+        for name in names:
+            assert (prompt_copy / f"{name}.txt").is_file(), name
+            assert not (prompt_copy / prompt_set / f"{name}.txt").exists(), (prompt_set, name)
+
+
+def test_a_missing_template_is_an_error_naming_its_file_never_a_fallback(tree, prompt_copy):
+    """Take away any one template: every profile's prompts either fail with an error naming
+    the file and its set, or do not change (the file was not read); none quietly reads
+    another set's template instead."""
+    before = every_profiles_prompts(tree)
+    read = 0
+    for path in sorted(prompt_copy.rglob("*.txt")):
+        text = path.read_text(encoding="utf-8")
+        path.unlink()
+        prompting.load_prompt.cache_clear()
+        try:
+            assert every_profiles_prompts(tree) == before, path
+        except prompting.MissingPromptError as exc:
+            read += 1
+            assert str(path) in str(exc) and f"{path.stem!r}" in str(exc), str(exc)
+        finally:
+            path.write_text(text, encoding="utf-8")
+    assert read >= len(list(prompt_copy.rglob("*/*.txt")))  # not vacuous
+
+
+def test_missing_templates_name_their_set_and_what_it_borrows(prompt_copy):
+    (prompt_copy / "thought_align.txt").unlink()
+    with pytest.raises(prompting.MissingPromptError, match="'eureka' prompt set, which "
+                       "borrows it from the controlled set"):
+        prompting.load_prompt("thought_align", "eureka")
+    with pytest.raises(prompting.MissingPromptError,
+                       match="which borrows only self_verify, thought_align"):
+        prompting.load_prompt("crossover", "eureka")  # neither its own nor borrowed
+    with pytest.raises(ValueError, match="unknown prompt set 'eurkea'"):
+        prompting.load_prompt("system", "eurkea")

@@ -1,9 +1,8 @@
 """The LLM designer's prompts: one prompt set per profile, rendered into chat messages.
 
 Each set lives in ``prompts/`` (``controlled``: the top folder; ``rf-agent``, ``eureka``,
-``revolve``: a folder each, whose files override the top folder's) as ``string.Template``
-files. A set follows its paper's official prompts in structure and content, in its own
-words:
+``revolve``: a folder each) as ``string.Template`` files. A set follows its paper's
+official prompts in structure and content, in its own words:
 
 - ``controlled``: one system prompt, one user prompt per operator with each node as a
   "Candidate #id" block (result, thought, code, feedback), the acted-on node first; a
@@ -22,7 +21,9 @@ words:
   parents' strongest components.
 
 Operators a paper does not have (Eureka and REvolve know init, mutation and, for REvolve,
-crossover) use the ``controlled`` prompts.
+crossover) use the ``controlled`` prompts. The templates a paper set takes from the
+controlled set are declared in :data:`BORROWED`; every other template it is asked for is its
+own, and a missing file is an error that names it, never a quiet fallback.
 """
 
 from __future__ import annotations
@@ -39,6 +40,8 @@ from rf_gym.search.node import ROOT
 from rf_gym.training.feedback import sample_points, without_tips
 
 if TYPE_CHECKING:
+    from importlib.resources.abc import Traversable
+
     from envs import TaskSpec
     from rf_gym.search.tree import Node, SearchTree
 
@@ -57,18 +60,56 @@ VARIANT_INSTRUCTIONS[None] = VARIANT_INSTRUCTIONS["open"]
 
 
 # ------------------------------------------------------------------ templates
+PROMPTS = resources.files("rf_gym.designers").joinpath("prompts")
+"""The prompt sets' folder: the controlled set's templates at its top, a folder per paper set."""
+BORROWED: dict[str, tuple[str, ...]] = {
+    CONTROLLED: (),
+    "rf-agent": (),
+    "eureka": ("self_verify", "thought_align"),
+    "revolve": ("self_verify", "thought_align"),
+}
+"""Every prompt set, with the templates it takes from the controlled set: Eureka and REvolve
+have no self-verify or thought-align, so those features, switched on, speak the controlled
+set's prompts."""
+
+
+class MissingPromptError(FileNotFoundError):
+    """A template's file is not where its prompt set keeps it."""
+
+
+def uses_controlled(name: str, prompt_set: str) -> bool:
+    """Template ``name`` of ``prompt_set`` is the controlled set's: the set is the controlled
+    one or borrows it (:data:`BORROWED`)."""
+    if prompt_set not in BORROWED:
+        raise ValueError(f"unknown prompt set {prompt_set!r}; the sets are "
+                         f"{', '.join(BORROWED)}")
+    return prompt_set == CONTROLLED or name in BORROWED[prompt_set]
+
+
 @functools.cache
 def load_prompt(name: str, prompt_set: str = CONTROLLED) -> string.Template:
-    """Template ``name`` of ``prompt_set`` (the controlled set's where the set has none)."""
-    folder = resources.files("rf_gym.designers").joinpath("prompts")
-    path = folder.joinpath(prompt_set if has_prompt(name, prompt_set) else "", f"{name}.txt")
+    """Template ``name`` of ``prompt_set``, from the controlled set where it borrows it.
+
+    Raises:
+        MissingPromptError: the file is not there (its message names the file and the set).
+    """
+    controlled = uses_controlled(name, prompt_set)
+    path = (PROMPTS if controlled else PROMPTS.joinpath(prompt_set)).joinpath(f"{name}.txt")
+    if not path.is_file():
+        raise MissingPromptError(_missing(name, prompt_set, controlled, path))
     return string.Template(path.read_text(encoding="utf-8"))
 
 
-def has_prompt(name: str, prompt_set: str) -> bool:
-    """The set has a template of its own called ``name``."""
-    folder = resources.files("rf_gym.designers").joinpath("prompts", prompt_set)
-    return prompt_set != CONTROLLED and folder.joinpath(f"{name}.txt").is_file()
+def _missing(name: str, prompt_set: str, controlled: bool, path: Traversable) -> str:
+    """Which template is missing, of which set, and where its file should be."""
+    if prompt_set == CONTROLLED:
+        whose = ""
+    elif controlled:
+        whose = ", which borrows it from the controlled set"
+    else:
+        borrowed = ", ".join(BORROWED[prompt_set]) or "nothing"
+        whose = f", which borrows only {borrowed} from the controlled set"
+    return f"no prompt {name!r} in the {prompt_set!r} prompt set{whose}: {path} is missing"
 
 
 def fill(name: str, prompt_set: str = CONTROLLED, **fields: Any) -> str:
@@ -272,31 +313,34 @@ def attempt_messages(request: DesignRequest, first: Messages,
     return messages
 
 
-def render_verify(proposal: Proposal, request: DesignRequest) -> str:
-    """The controlled set's self-verify prompt (a forecast before training)."""
+def render_verify(proposal: Proposal, request: DesignRequest, *,
+                  prompt_set: str = CONTROLLED) -> str:
+    """The controlled self-verify prompt (a forecast before training), from ``prompt_set``'s
+    ``self_verify`` template: the controlled set's, or the one a paper set borrows."""
     nodes = [p for p in request.parents if p.id != ROOT]
     context = ""
     if nodes:
         lines = [f"- #{n.id}: {result_text(n, request.task)}" for n in nodes]
         context = (f"It was made by {request.operator} from these trained candidates:\n"
                    + "\n".join(lines) + "\n")
-    return fill("self_verify", task=render_task(request.task),
+    return fill("self_verify", prompt_set, task=render_task(request.task),
                 thought=proposal.thought.strip() or "(none given)",
                 code=proposal.code.strip(), context=context)
 
 
 def verify_messages(proposal: Proposal, request: DesignRequest,
                     trained: Node | None = None) -> Messages:
-    """The self-verify messages: RF-Agent's judgement against an imagined expert after
-    training, or the controlled forecast."""
+    """The self-verify messages: the set's own (RF-Agent's judgement against an imagined
+    expert after training), or the controlled forecast where the set borrows it."""
     s = request.profile.prompts
-    if has_prompt("verify", s):
+    if not uses_controlled("self_verify", s):
         node_thought = trained.thought if trained is not None else proposal.thought
         return [msg("system", fill("verify_system", s)),
                 msg("user", fill("verify", s, task=render_task(request.task),
                                  thought=node_thought.strip() or "(none given)",
                                  code=proposal.code.strip()))]
-    return [msg("system", fill("system")), msg("user", render_verify(proposal, request))]
+    return [msg("system", fill("system")),
+            msg("user", render_verify(proposal, request, prompt_set=s))]
 
 
 def render_align(node: Node, task: TaskSpec, *, max_feedback_chars: int = 4000,
@@ -311,8 +355,8 @@ def render_align(node: Node, task: TaskSpec, *, max_feedback_chars: int = 4000,
 def align_messages(node: Node, task: TaskSpec, prompt_set: str, *,
                    max_feedback_chars: int = 4000) -> Messages:
     """The thought-align messages, in ``prompt_set``'s templates."""
-    system = fill("align_system", prompt_set) if has_prompt("align_system", prompt_set) \
-        else fill("system")
+    system = fill("system") if uses_controlled("thought_align", prompt_set) \
+        else fill("align_system", prompt_set)
     return [msg("system", system),
             msg("user", render_align(node, task, max_feedback_chars=max_feedback_chars,
                                      prompt_set=prompt_set))]
