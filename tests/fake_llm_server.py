@@ -1,8 +1,8 @@
 """A real loopback HTTP server that speaks OpenAI chat completions, with scripted replies.
 
-Tests queue behaviours (:class:`Reply`, :class:`Status`, :class:`Slow`); each request takes
-the next one, or the default responder's reply when the queue is empty. Every request body is
-recorded, so tests can count what reached the server::
+Tests queue behaviours (:class:`Reply`, :class:`Status`, :class:`Slow`, :class:`Broken`,
+:class:`Raw`); each request takes the next one, or the default responder's reply when the
+queue is empty. Every request body is recorded, so tests can count what reached the server::
 
     with FakeLLMServer() as server:
         server.push(Status(429, {"Retry-After": "0"}), Reply(GOOD_REPLY))
@@ -95,7 +95,15 @@ class Broken:
             raise ValueError(f"unknown Broken kind {self.kind!r}")
 
 
-Behaviour = Reply | Status | Slow | Broken
+@dataclasses.dataclass
+class Raw:
+    """A 200 response with ``body`` as it stands: ``bytes`` are sent unchanged, anything else
+    as JSON. :func:`completion_body` gives a well-formed body to spoil field by field."""
+
+    body: Any
+
+
+Behaviour = Reply | Status | Slow | Broken | Raw
 Responder = Callable[[dict[str, Any]], Behaviour]
 
 
@@ -196,6 +204,9 @@ def _handler_for(server: FakeLLMServer) -> type[BaseHTTPRequestHandler]:
             if isinstance(behaviour, Broken):
                 self._send_broken(body, behaviour)
                 return
+            if isinstance(behaviour, Raw):
+                self._send(200, behaviour.body)
+                return
             self._send(200, _completion(server, body, behaviour))
 
         def _send_broken(self, body: dict[str, Any], broken: Broken) -> None:
@@ -220,9 +231,9 @@ def _handler_for(server: FakeLLMServer) -> type[BaseHTTPRequestHandler]:
             except (BrokenPipeError, ConnectionResetError):
                 pass
 
-        def _send(self, status: int, payload: dict[str, Any],
+        def _send(self, status: int, payload: Any,
                   headers: dict[str, str] | None = None) -> None:
-            data = json.dumps(payload).encode()
+            data = payload if isinstance(payload, bytes) else json.dumps(payload).encode()
             try:
                 self.send_response(status)
                 self.send_header("Content-Type", "application/json")
@@ -248,13 +259,22 @@ def _completion(server: FakeLLMServer, body: dict[str, Any], reply: Reply) -> di
     with server._lock:
         server.responses.append((reply.text, prompt, completion))
         number = len(server.responses)
+    return completion_body(reply.text, prompt, completion, body.get("model", "fake-model"),
+                           number)
+
+
+def completion_body(text: Any, prompt_tokens: Any = 10, completion_tokens: Any = 10,
+                    model: str = "fake-model", number: int = 0) -> dict[str, Any]:
+    """A chat-completions response body with one choice whose message content is ``text``."""
+    counts = (prompt_tokens, completion_tokens)
+    total = sum(counts) if all(isinstance(n, int) for n in counts) else 0
     return {
         "id": f"chatcmpl-fake-{number}",
         "object": "chat.completion",
         "created": 0,
-        "model": body.get("model", "fake-model"),
+        "model": model,
         "choices": [{"index": 0, "finish_reason": "stop",
-                     "message": {"role": "assistant", "content": reply.text}}],
-        "usage": {"prompt_tokens": prompt, "completion_tokens": completion,
-                  "total_tokens": prompt + completion},
+                     "message": {"role": "assistant", "content": text}}],
+        "usage": {"prompt_tokens": prompt_tokens, "completion_tokens": completion_tokens,
+                  "total_tokens": total},
     }

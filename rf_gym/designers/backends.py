@@ -4,7 +4,9 @@
 **params) -> ChatReply``. :class:`OpenAIBackend` speaks to any OpenAI-compatible
 chat-completions endpoint (OpenAI, vLLM, Ollama, llama.cpp, ...) with its own retry loop, a
 response cache for exact replays, and token and cost accounting. The ``openai`` package is
-imported when a backend is built, not when this module is.
+imported when a backend is built, not when this module is. A response body is read as plain
+JSON by :func:`~rf_gym.designers.replies.read_completion`, so a server's wrongly typed field
+is a counted failure rather than whatever the SDK's models would make of it.
 """
 
 from __future__ import annotations
@@ -21,10 +23,11 @@ import threading
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 from urllib.parse import urlparse
 
 from rf_gym.designers.base import Usage
+from rf_gym.designers.replies import MalformedReply, is_token_count, read_completion
 
 Message = Mapping[str, str]
 """One chat message: ``{"role": "system" | "user" | "assistant", "content": "..."}``."""
@@ -73,12 +76,16 @@ class LLMError(RuntimeError):
     Attributes:
         status: HTTP status of the last failure, or None (timeout, connection error).
         attempts: Requests made.
+        kind: The last failure's entry in the backend's ledger (``http_500``, ``malformed``,
+            ...), or None.
     """
 
-    def __init__(self, message: str, status: int | None = None, attempts: int = 1) -> None:
+    def __init__(self, message: str, status: int | None = None, attempts: int = 1,
+                 kind: str | None = None) -> None:
         super().__init__(message)
         self.status = status
         self.attempts = attempts
+        self.kind = kind
 
     @property
     def fatal(self) -> bool:
@@ -176,9 +183,10 @@ class ResponseCache:
             for line in lines:
                 try:
                     record = json.loads(line)
-                    self._records[record["key"]] = record
-                except (json.JSONDecodeError, KeyError, TypeError):
+                except (ValueError, RecursionError):
                     continue
+                if _replayable(record):
+                    self._records[record["key"]] = record
 
     def get(self, key: str) -> dict[str, Any] | None:
         with self._lock:
@@ -198,14 +206,27 @@ class ResponseCache:
         return len(self._records)
 
 
+def _replayable(record: Any) -> bool:
+    """True for a cache record that :meth:`OpenAIBackend._replay` can read."""
+    if not isinstance(record, dict) or not isinstance(record.get("key"), str):
+        return False
+    texts = record.get("texts")
+    return (isinstance(texts, list) and all(isinstance(text, str) for text in texts)
+            and is_token_count(record.get("prompt_tokens"))
+            and is_token_count(record.get("completion_tokens")))
+
+
 # ------------------------------------------------------------------ OpenAI backend
 class OpenAIBackend(ChatBackend):
     """An OpenAI-compatible chat-completions endpoint, with retries, a cache and accounting.
 
-    Timeouts, connection errors, 408, 409, 429 and 5xx are retried up to ``max_attempts``
-    requests in all, waiting ``backoff_base * 2**i`` seconds (capped at ``backoff_max``, plus
-    up to ``jitter`` of it at random), or the server's ``Retry-After`` when it sends one
-    (capped at ``retry_after_max``). Other errors raise at once.
+    Timeouts, connection errors, 408, 409, 429, 5xx and malformed replies (a 200 whose body
+    :func:`~rf_gym.designers.replies.read_completion` refuses: not JSON, no choice, a wrongly
+    typed field) are retried up to ``max_attempts`` requests in all, waiting ``backoff_base *
+    2**i`` seconds (capped at ``backoff_max``, plus up to ``jitter`` of it at random), or the
+    server's ``Retry-After`` when it sends one (capped at ``retry_after_max``). Other errors
+    raise at once. Whatever the server sends, :meth:`complete` fails only with
+    :class:`LLMError`.
 
     Args:
         base_url: Endpoint, e.g. ``http://localhost:8000/v1`` (default ``OPENAI_BASE_URL``,
@@ -224,8 +245,8 @@ class OpenAIBackend(ChatBackend):
 
     Attributes:
         ledger: Every failure seen, by kind: ``timeout``, ``connection`` (refused, reset, a
-            body cut short), ``http_<status>`` and ``empty_choices`` (a 200 without a
-            choice), retried or not.
+            body cut short), ``http_<status>``, ``empty_choices`` (a 200 without a choice)
+            and ``malformed`` (any other 200 that is not a chat completion), retried or not.
 
     Raises:
         ValueError: If neither a key nor a base URL is given (see :func:`resolve_endpoint`).
@@ -258,14 +279,11 @@ class OpenAIBackend(ChatBackend):
         record = None if self.cache is None else self.cache.get(key)
         if record is not None:
             return self._replay(record)
-        response = self._send(request)
-        choices = getattr(response, "choices", None) or []
-        if not choices:
-            self.ledger["empty_choices"] += 1
-        texts = tuple((c.message.content or "") if c.message else "" for c in choices) or ("",)
-        usage = self._usage(request["model"], response)
+        texts, prompt, completion = self._send(request)
+        usage = Usage(prompt, completion,
+                      cost_of(request["model"], prompt, completion, self.prices), calls=1)
         if self.cache is not None:
-            self.cache.put(key, request, texts, usage.prompt_tokens, usage.completion_tokens)
+            self.cache.put(key, request, texts, prompt, completion)
         return ChatReply(texts[0], usage, cached=False, texts=texts)
 
     def _request(self, messages: Sequence[Message], params: Mapping[str, Any]) -> dict[str, Any]:
@@ -282,26 +300,34 @@ class OpenAIBackend(ChatBackend):
                       calls=1, cached_calls=1)
         return ChatReply(texts[0], usage, cached=True, texts=texts)
 
-    def _usage(self, model: str, response: Any) -> Usage:
-        raw = getattr(response, "usage", None)
-        prompt = int(getattr(raw, "prompt_tokens", 0) or 0)
-        completion = int(getattr(raw, "completion_tokens", 0) or 0)
-        return Usage(prompt, completion, cost_of(model, prompt, completion, self.prices),
-                     calls=1)
-
     # -------------------------------------------------------------- retry loop
-    def _send(self, request: Mapping[str, Any]) -> Any:
+    def _send(self, request: Mapping[str, Any]) -> tuple[tuple[str, ...], int, int]:
+        """The texts and token counts of the first well-formed reply."""
         for attempt in range(self.max_attempts):
             try:
-                return self._client.chat.completions.create(**request)
-            except self._openai.OpenAIError as exc:
-                status, retry_after = _status(exc), _retry_after(exc)
-                self.ledger[_failure_kind(exc, status, self._openai)] += 1
-                retryable = _retryable(exc, status, self._openai)
-                if not retryable or attempt + 1 == self.max_attempts:
-                    raise self._failure(exc, status, attempt + 1, retryable) from exc
-                time.sleep(self._wait(attempt, retry_after))
+                return read_completion(self._post(request))
+            except (self._openai.OpenAIError, MalformedReply) as exc:
+                fault = self._fault(exc)
+                self.ledger[fault.kind] += 1
+                if not fault.retryable or attempt + 1 == self.max_attempts:
+                    raise self._failure(exc, fault, attempt + 1) from exc
+                time.sleep(self._wait(attempt, fault.retry_after))
         raise AssertionError("unreachable")  # pragma: no cover
+
+    def _post(self, request: Mapping[str, Any]) -> Any:
+        """The decoded JSON body of one request's 200 response."""
+        raw = self._client.chat.completions.with_raw_response.create(**request)
+        try:
+            return json.loads(raw.http_response.content)
+        except (ValueError, RecursionError) as exc:  # UnicodeDecodeError is a ValueError
+            raise MalformedReply(f"the body is not JSON ({exc})") from exc
+
+    def _fault(self, exc: Exception) -> _Fault:
+        if isinstance(exc, MalformedReply):
+            return _Fault(exc.kind, 200, True, None)
+        status = _status(exc)
+        return _Fault(_failure_kind(exc, status, self._openai), status,
+                      _retryable(exc, status, self._openai), _retry_after(exc))
 
     def _wait(self, attempt: int, retry_after: float | None) -> float:
         if retry_after is not None:
@@ -309,15 +335,27 @@ class OpenAIBackend(ChatBackend):
         wait = min(self.backoff_base * 2**attempt, self.backoff_max)
         return wait * (1.0 + self.jitter * self._rng.random())
 
-    def _failure(self, exc: Exception, status: int | None, attempts: int,
-                 retryable: bool) -> LLMError:
-        what = f"HTTP {status}" if status is not None else type(exc).__name__
-        tail = f" after {attempts} attempts" if retryable else ""
+    def _failure(self, exc: Exception, fault: _Fault, attempts: int) -> LLMError:
+        if isinstance(exc, MalformedReply):
+            what = "malformed reply"
+        else:
+            what = f"HTTP {fault.status}" if fault.status is not None else type(exc).__name__
+        tail = f" after {attempts} attempts" if fault.retryable else ""
         return LLMError(f"chat request to {self.base_url or 'OpenAI'} failed{tail}: {what}: "
-                        f"{exc}", status=status, attempts=attempts)
+                        f"{exc}", status=fault.status, attempts=attempts, kind=fault.kind)
 
     def __repr__(self) -> str:
         return f"OpenAIBackend(base_url={self.base_url!r}, model={self.model!r})"
+
+
+class _Fault(NamedTuple):
+    """How one failed request counts: its ledger kind, its HTTP status, whether it is
+    retried, and the wait the server asked for."""
+
+    kind: str
+    status: int | None
+    retryable: bool
+    retry_after: float | None
 
 
 def _status(exc: Exception) -> int | None:

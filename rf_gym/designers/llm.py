@@ -171,9 +171,9 @@ class LLMDesigner(Designer):
     @property
     def ledger(self) -> collections.Counter[str]:
         """Every failure of this designer's calls, by kind: the backend's transport
-        failures (``timeout``, ``http_429``, ...) and replies without usable code
-        (``empty_reply``, ``oversized_reply``, ``unusable_reply``), and calls that failed
-        for good (``failed_call``)."""
+        failures and malformed responses (``timeout``, ``http_429``, ``malformed``, ...),
+        replies without usable code (``empty_reply``, ``oversized_reply``,
+        ``unusable_reply``), and calls that failed for good (``failed_call``)."""
         return self._ledger + getattr(self.backend, "ledger", collections.Counter())
 
     def _read(self, text: str, task: TaskSpec) -> tuple[str, str, str | None]:
