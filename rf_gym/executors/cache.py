@@ -29,7 +29,7 @@ from pathlib import Path
 
 import envs
 from rf_gym.executors.base import Executor, ExecutorWrapper, TrainJob
-from rf_gym.training import PPOConfig, TrainingResult, combine_seeds
+from rf_gym.training import PPOConfig, TrainingResult, combine_seeds, jsonio
 from rf_gym.version import __version__
 
 DB_NAME = "trainings.sqlite"
@@ -121,7 +121,7 @@ class TrainingCache:
             return
         with self._lock, self._db:
             self._db.execute("INSERT OR REPLACE INTO trainings VALUES (?, ?, ?)",
-                             (job_key(job, numerics), json.dumps(result.to_dict()),
+                             (job_key(job, numerics), jsonio.dumps(result.to_dict()),
                               time.time()))
 
     def __len__(self) -> int:

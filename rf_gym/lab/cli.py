@@ -27,8 +27,9 @@ from rf_gym.lab.catalog import (
 from rf_gym.lab.compare import CompareConfig, compare
 from rf_gym.lab.reeval import DEFAULT_SEEDS
 from rf_gym.lab.runs import RunConfig, load_config, run_search
+from rf_gym.lab.terminal import printable
 from rf_gym.meta.config import ConfigError
-from rf_gym.training import numerics
+from rf_gym.training import jsonio, numerics
 
 
 @dataclasses.dataclass
@@ -148,7 +149,8 @@ def cmd_train(args: TrainArgs) -> int:
     try:
         reward = _load_reward(args.reward, task)
     except RewardCodeError as exc:
-        print(f"The reward code was rejected; no training was started.\n{exc}", file=sys.stderr)
+        print(f"The reward code was rejected; no training was started.\n{printable(exc)}",
+              file=sys.stderr)
         return 2
     try:
         result = train(task, reward, frames=args.frames, seed=args.seed, seeds=args.seeds,
@@ -163,10 +165,10 @@ def cmd_train(args: TrainArgs) -> int:
                   if len(result.seeds) > 1 else "")
         print(f"score ({task.score_name}): {result.score:.2f}{spread}  "
               f"scaled: {result.scaled_score:.3f}")
-    print(result.feedback)
+    print(printable(result.feedback))
     if args.json_out:
         args.json_out.parent.mkdir(parents=True, exist_ok=True)
-        args.json_out.write_text(json.dumps({**result.to_dict(), "feedback": result.feedback}))
+        args.json_out.write_text(jsonio.dumps({**result.to_dict(), "feedback": result.feedback}))
     return 0 if result.ok else 1
 
 
@@ -197,11 +199,12 @@ def _run(cfg: RunConfig, progress: bool) -> int:
         return 1
     print(f"best: node {best['id']} ({best['operator']}), score {best['score']:.2f} in the "
           f"search, scaled {best['scaled_score']:.3f}")
-    print(f"thought: {best['thought']}")
+    print(f"thought: {printable(best['thought'])}")
     reeval = summary.get("reevaluation")
     if reeval:
-        scores = ", ".join(f"{s:.1f}" for s in reeval["scores"])
-        print(f"run score: {reeval['mean']:.2f} ± {reeval['std']:.2f}, node {best['id']} "
+        scores = ", ".join(f"{jsonio.number(s):.1f}" for s in reeval["scores"])
+        print(f"run score: {jsonio.number(reeval['mean']):.2f} ± "
+              f"{jsonio.number(reeval['std']):.2f}, node {best['id']} "
               f"retrained on fresh seeds {reeval['seeds']} ({scores})")
     return 0
 
@@ -297,19 +300,19 @@ def cmd_show(args: ShowArgs) -> int:
         raise ConfigError(f"{exc}") from None
     from rf_gym.lab.report import profile_line
 
-    print(f"task: {tree.task}  nodes: {len(tree) - 1}/{tree.capacity - 1}  "
-          f"settings: {tree.settings}")
-    print(profile_line(tree.settings))
-    print(tree.render())
+    print(printable(f"task: {tree.task}  nodes: {len(tree) - 1}/{tree.capacity - 1}  "
+                    f"settings: {tree.settings}"))
+    print(printable(profile_line(tree.settings)))
+    print(printable(tree.render()))
     best = tree.best()
     if best is not None:
         spread = (f" ± {best.score_se:.2f} (standard error) over seeds "
                   f"{', '.join(f'{s:.1f}' for s in best.seed_scores)}"
                   if len(best.seed_scores) > 1 else "")
         print(f"\nbest: node {best.id}, score {best.score:.2f}{spread} "
-              f"(scaled {best.scaled_score:.3f})\nthought: {best.thought}")
+              f"(scaled {best.scaled_score:.3f})\nthought: {printable(best.thought)}")
         if args.code:
-            print(best.code)
+            print(printable(best.code))
     return 0
 
 
@@ -383,7 +386,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _bad_option(exc: ConfigError) -> int:
     """A bad option's one line on stderr, and the usage-error exit status (2)."""
-    print(f"error: {exc}", file=sys.stderr)
+    print(f"error: {printable(exc)}", file=sys.stderr)
     return 2
 
 

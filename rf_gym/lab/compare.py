@@ -18,7 +18,6 @@ the same frames and seeds, through the same cached executor. The comparison fold
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -35,6 +34,7 @@ from rf_gym.lab.reeval import DEFAULT_SEEDS, eval_seeds
 from rf_gym.lab.references import References, human_normalized, random_normalized, reference_scores
 from rf_gym.lab.runs import LabConfig, RunConfig, run_search
 from rf_gym.meta.parts import check_surrogate_tasks, default_workers, make_executor
+from rf_gym.training import jsonio
 
 DEFAULT_FOLDER = Path("runs/compare")
 
@@ -130,7 +130,7 @@ def run_score(summary: Mapping[str, Any]) -> float:
     """A run's score: its re-evaluated mean, else (re-evaluation off) the search's best."""
     reeval = summary.get("reevaluation")
     if reeval:
-        return float(reeval["mean"])
+        return jsonio.number(reeval["mean"])
     best = summary.get("best")
     return float(best["score"]) if best else math.nan
 
@@ -200,4 +200,4 @@ def write(folder: Path, result: dict[str, Any]) -> None:
         matrix = {k: np.array(v) for k, v in result["normalized"].items()}
         stats.plot_profiles(matrix, folder / "profiles.png")
     plot_curves(result["runs"], folder / "curves.png")
-    (folder / "results.json").write_text(json.dumps(result, indent=2, default=str))
+    (folder / "results.json").write_text(jsonio.dumps(result, indent=2, default=str))

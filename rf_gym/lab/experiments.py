@@ -21,7 +21,6 @@ its folder, plus its own table (``<name>.{md,csv}``) and plot (``<name>.png``):
 from __future__ import annotations
 
 import dataclasses
-import json
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -32,6 +31,7 @@ from rf_gym.designers import DEFAULT_PRICES
 from rf_gym.lab import stats
 from rf_gym.lab.compare import Arm, CompareConfig, compare
 from rf_gym.search.tree import SearchTree
+from rf_gym.training import jsonio
 
 NOVEL_TASKS = ("ant-lie-down", "ant-patrol-return", "cartpole-park")
 ABLATED_OPERATORS = ("crossover", "path_reasoning", "different_thought")
@@ -86,7 +86,7 @@ def run_experiment(name: str, cfg: CompareConfig, agent: str = "mcts", threshold
                                  "random-normalized", "failed candidates"], folder / name)
         _bar([{"task": r["task"], "arm": r["arm"], "score": _mean(r["re-evaluated score"])}
               for r in rows], "score", folder / f"{name}.png")
-    (folder / f"{name}.json").write_text(json.dumps(
+    (folder / f"{name}.json").write_text(jsonio.dumps(
         {"experiment": name, "rows": rows, "aggregate": result.get("aggregate")},
         indent=2, default=str))
     return result

@@ -8,6 +8,7 @@ from __future__ import annotations
 from typing import Any
 
 from rf_gym.executors.base import Executor
+from rf_gym.lab.terminal import printable
 from rf_gym.search.operators import operator
 from rf_gym.search.tree import SearchTree
 
@@ -37,13 +38,14 @@ class LiveView:
             return self
         from rich.console import Group
         from rich.live import Live
+        from rich.markup import escape
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
         self.bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(),
                             TextColumn("{task.completed}/{task.total} candidates"),
                             TextColumn("best {task.fields[best]:.3f}"), TimeElapsedColumn())
-        self.task = self.bar.add_task(self.title, total=self.budget, completed=self.done,
-                                      best=0.0)
+        self.task = self.bar.add_task(escape(printable(self.title)), total=self.budget,
+                                      completed=self.done, best=0.0)
         self.live = Live(Group(self.bar, self._table()), refresh_per_second=4)
         self.live.__enter__()
         self.executor.progress = self.on_progress
@@ -71,15 +73,17 @@ class LiveView:
         self._refresh()
 
     def _table(self):
+        """The candidates being trained; each cell plain text (rich ``Text``: no markup)."""
         from rich.table import Table
+        from rich.text import Text
 
         table = Table(box=None, pad_edge=False, show_header=bool(self.running))
         for name in ("node", "operator", "frames", "score so far"):
             table.add_column(name, justify="right" if name != "operator" else "left")
         for node, row in sorted(self.running.items()):
             score = "-" if row["score"] is None else f"{row['score']:.1f}"
-            table.add_row(f"#{node}", row["operator"], f"{row['frames']:,}/{self.frames:,}",
-                          score)
+            cells = (f"#{node}", row["operator"], f"{row['frames']:,}/{self.frames:,}", score)
+            table.add_row(*(Text(printable(cell)) for cell in cells))
         return table
 
     def _refresh(self) -> None:

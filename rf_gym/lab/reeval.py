@@ -20,7 +20,7 @@ import envs
 from rf_gym.executors.base import Executor, TrainJob
 from rf_gym.lab.folders import REEVAL_NAME
 from rf_gym.search.tree import SearchTree
-from rf_gym.training import PPOConfig, rescore
+from rf_gym.training import PPOConfig, jsonio, rescore
 
 DEFAULT_SEEDS = 5
 
@@ -97,4 +97,4 @@ def record(run_dir: Path, result: ReEvaluation, is_best: bool) -> None:
     path = run_dir / REEVAL_NAME
     stored = json.loads(path.read_text()) if path.is_file() else {}
     stored[f"{result.node}|{len(result.seeds)}"] = {**result.to_dict(), "best": is_best}
-    path.write_text(json.dumps(stored, indent=2))
+    path.write_text(jsonio.dumps(stored, indent=2))

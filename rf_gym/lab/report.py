@@ -16,7 +16,6 @@ import base64
 import difflib
 import html
 import json
-import math
 import time
 from pathlib import Path
 
@@ -24,6 +23,7 @@ from rf_gym.lab.folders import CONFIG_NAME, REPORT_NAME, SUMMARY_NAME
 from rf_gym.lab.report_page import render
 from rf_gym.search.operators import OPERATOR_INDEX
 from rf_gym.search.tree import DB_NAME, ROOT, SearchTree
+from rf_gym.training import jsonio
 
 LIVE_SECONDS = 120
 """A run whose tree changed this recently is taken to be going on (the page reloads)."""
@@ -72,7 +72,7 @@ def _json(path: Path) -> dict | None:
 
 
 def _run_body(folder: Path, tree: SearchTree, config: dict | None,
-              summary: dict | None) -> tuple[str, str, bool]:
+              summary: dict | None) -> tuple[str, dict, bool]:
     done, budget = len(tree) - 1, tree.capacity - 1
     live = summary is None and time.time() - (folder / DB_NAME).stat().st_mtime < LIVE_SECONDS
     agent = (config or {}).get("agent", "?")
@@ -95,7 +95,7 @@ def _run_body(folder: Path, tree: SearchTree, config: dict | None,
             '<div id="panel"><p class="muted">Select a node.</p></div></main>')
     data = {"nodes": [_node_record(tree, n.id) for n in tree.candidates],
             "best": best.id if best else None}
-    return body, json.dumps(data).replace("</", "<\\/"), live
+    return body, data, live
 
 
 def profile_line(settings: dict) -> str:
@@ -120,8 +120,9 @@ def _best_line(best, summary: dict | None) -> str:
         line += f" ± {best.score_se:.2f} over {len(best.seed_scores)} seeds"
     reeval = (summary or {}).get("reevaluation")
     if reeval:
-        line += (f"; re-evaluated on seeds {reeval['seeds']}: {reeval['mean']:.2f} ± "
-                 f"{reeval['std']:.2f} (the run's score)")
+        line += (f"; re-evaluated on seeds {reeval['seeds']}: "
+                 f"{jsonio.number(reeval['mean']):.2f} ± {jsonio.number(reeval['std']):.2f} "
+                 "(the run's score)")
     return html.escape(line)
 
 
@@ -145,7 +146,7 @@ def _node_record(tree: SearchTree, node_id: int) -> dict:
             if parent_code else "", "partner_diffs": partner_diffs,
             "feedback": n.feedback, "curves": n.curves, "tokens": n.tokens, "cost": n.cost,
             "frames": n.frames, "seeds": list(n.seeds), "seed_scores": list(n.seed_scores),
-            "score_se": None if math.isnan(n.score_se) else n.score_se}
+            "score_se": n.score_se}
 
 
 def tree_svg(tree: SearchTree) -> str:
@@ -232,7 +233,7 @@ def _comparison_report(folder: Path) -> Path:
                          "</a></li>")
     parts.append("</ul></section>")
     path = folder / REPORT_NAME
-    path.write_text(render(f"rf_gym comparison: {folder.name}", "".join(parts), "{}",
+    path.write_text(render(f"rf_gym comparison: {folder.name}", "".join(parts), {},
                            script=False))
     return path
 

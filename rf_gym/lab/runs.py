@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -27,6 +26,7 @@ from rf_gym.meta.parallel_env import RewardDesignParallelEnv
 from rf_gym.meta.parts import default_workers, make_executor
 from rf_gym.search.profiles import PAPER, PROFILES
 from rf_gym.search.tree import Node, SearchTree
+from rf_gym.training import jsonio
 from rf_gym.training.trainer import trained_frames
 
 
@@ -116,7 +116,7 @@ class RunConfig(LabConfig):
 def save_config(cfg: RunConfig) -> None:
     path = cfg.folder()
     path.mkdir(parents=True, exist_ok=True)
-    (path / CONFIG_NAME).write_text(json.dumps(cfg.to_dict(), indent=2))
+    (path / CONFIG_NAME).write_text(jsonio.dumps(cfg.to_dict(), indent=2))
 
 
 def load_config(run_dir: str | Path) -> RunConfig:
@@ -183,7 +183,7 @@ def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: b
                                 cfg.ppo, eval_seeds(cfg.reeval_seeds), core.executor)
             record(cfg.folder(), result, is_best=True)
             summary["reevaluation"] = result.to_dict()
-            (cfg.folder() / SUMMARY_NAME).write_text(json.dumps(summary, indent=2))
+            (cfg.folder() / SUMMARY_NAME).write_text(jsonio.dumps(summary, indent=2))
     finally:
         env.close()
     if cfg.report:
@@ -213,7 +213,7 @@ def write_outputs(cfg: RunConfig, tree: SearchTree, wall_time: float,
         "best": None if best is None else {
             "id": best.id, "score": best.score, "scaled_score": best.scaled_score,
             "seed_scores": best.seed_scores,
-            "score_se": None if math.isnan(best.score_se) else best.score_se,
+            "score_se": best.score_se,
             "operator": best.operator, "thought": best.thought},
         "best_scaled_score_curve": best_so_far(tree),
         "tokens": sum(n.tokens for n in tree.candidates),
@@ -224,7 +224,7 @@ def write_outputs(cfg: RunConfig, tree: SearchTree, wall_time: float,
                    "status": n.status, "score": None if not n.ok else n.score,
                    "scaled_score": n.scaled_score} for n in tree.candidates],
     }
-    (root / SUMMARY_NAME).write_text(json.dumps(summary, indent=2))
+    (root / SUMMARY_NAME).write_text(jsonio.dumps(summary, indent=2))
     return summary
 
 
@@ -243,7 +243,7 @@ def _write_candidate(folder: Path, node: Node) -> None:
     (folder / "reward.py").write_text(node.code)
     (folder / "thought.txt").write_text(node.thought)
     (folder / "feedback.txt").write_text(node.feedback)
-    (folder / "curves.json").write_text(json.dumps(node.curves))
+    (folder / "curves.json").write_text(jsonio.dumps(node.curves))
 
 
 def reevaluate_run(run_dir: str | Path, executor: Executor, node: int | None = None,
@@ -272,5 +272,5 @@ def reevaluate_run(run_dir: str | Path, executor: Executor, node: int | None = N
     if summary_path.is_file() and best is not None and node_id == best.id:
         summary = json.loads(summary_path.read_text())
         summary["reevaluation"] = result.to_dict()
-        summary_path.write_text(json.dumps(summary, indent=2))
+        summary_path.write_text(jsonio.dumps(summary, indent=2))
     return result

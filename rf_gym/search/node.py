@@ -8,6 +8,8 @@ import math
 from collections.abc import Iterable
 from typing import Any
 
+from rf_gym.training import jsonio
+
 ROOT = 0
 NO_PARENT = -1
 
@@ -93,10 +95,8 @@ class Node:
         return self.prompt_tokens + self.completion_tokens
 
     def to_json(self) -> str:
-        record = dataclasses.asdict(self)
-        for key in ("score", "score_se"):
-            record[key] = None if math.isnan(record[key]) else record[key]
-        return json.dumps(record)
+        """The node's record as JSON (a NaN score or standard error is ``null``)."""
+        return jsonio.dumps(dataclasses.asdict(self))
 
     @classmethod
     def from_json(cls, text: str) -> Node:

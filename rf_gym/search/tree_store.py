@@ -8,6 +8,8 @@ import sqlite3
 from pathlib import Path
 from typing import Any
 
+from rf_gym.training import jsonio
+
 DB_NAME = "tree.sqlite"
 
 
@@ -41,8 +43,8 @@ class TreeStore:
     def write_settings(self, task: str, capacity: int, settings: dict[str, Any]) -> None:
         """Commits the tree's task, capacity and run settings."""
         with self._db:
-            rows = [("task", json.dumps(task)), ("capacity", json.dumps(capacity))]
-            rows += [(k, json.dumps(v)) for k, v in settings.items()]
+            rows = [("task", jsonio.dumps(task)), ("capacity", jsonio.dumps(capacity))]
+            rows += [(k, jsonio.dumps(v)) for k, v in settings.items()]
             self._db.executemany("INSERT OR REPLACE INTO settings VALUES (?, ?)", rows)
 
     def close(self) -> None:

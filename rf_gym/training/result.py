@@ -12,7 +12,10 @@ import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
+import torch
 
+from rf_gym.reward import RewardCodeError
+from rf_gym.training import jsonio
 from rf_gym.training.feedback import FAILURE_KINDS, build_feedback
 
 Curve = list[tuple[int, float]]
@@ -115,14 +118,43 @@ class TrainingResult:
 
     @classmethod
     def from_dict(cls, record: dict) -> TrainingResult:
-        """The inverse of :meth:`to_dict` (JSON lists back to tuples)."""
+        """The inverse of :meth:`to_dict` (JSON lists back to tuples, ``null`` scores back to
+        NaN)."""
         record = dict(record)
+        for key in ("score", "score_se"):
+            record[key] = jsonio.number(record.get(key))
         record["curves"] = {k: [tuple(p) for p in v] for k, v in record["curves"].items()}
         record["checkpoints"] = [tuple(c) for c in record.get("checkpoints", [])]
         if record.get("pruned") is not None:
             record["pruned"] = tuple(record["pruned"])
         record["seed_results"] = [cls.from_dict(r) for r in record.get("seed_results", [])]
         return cls(**record)
+
+
+def curve_mean(name: str, values: torch.Tensor | Sequence[float]) -> float:
+    """The mean of one batch's ``values`` for the training curve ``name``, summed in
+    float64: float32 values that are each finite (the sandbox checks every output) cannot
+    overflow it, as a float32 sum of a few 1e38 does.
+
+    Raises:
+        RewardCodeError: kind ``nonfinite``, if the mean is not finite all the same.
+    """
+    mean = torch.as_tensor(values, dtype=torch.float64).mean().item()
+    return finite_statistic(f"the mean of the {name!r} curve over a batch", mean)
+
+
+def finite_statistic(what: str, value: float) -> float:
+    """``value``, a statistic of a training, if it is finite.
+
+    Raises:
+        RewardCodeError: kind ``nonfinite`` naming ``what``: the training fails there (as
+            the reward's own NaN does), so no NaN or inf reaches its curves, its feedback or
+            the files it is stored in.
+    """
+    value = float(value)
+    if not math.isfinite(value):
+        raise RewardCodeError("nonfinite", f"{what} is {value}, not a finite number")
+    return value
 
 
 def standard_error(values: Sequence[float]) -> float:

@@ -19,7 +19,13 @@ from rf_gym.training.limits import DEFAULT_LIMITS, TrainingLimits, TrainingTimeL
 from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler
 from rf_gym.training.ppo import PPOConfig, build_learner
 from rf_gym.training.pruning import CHECKPOINT_CURVE
-from rf_gym.training.result import Curve, TrainingResult, combine_seeds
+from rf_gym.training.result import (
+    Curve,
+    TrainingResult,
+    combine_seeds,
+    curve_mean,
+    finite_statistic,
+)
 from rf_gym.training.rollout import Episodes, Rollout
 from rf_gym.training.sampler import GaussianSampler
 
@@ -349,6 +355,8 @@ def _run(spec: TaskSpec, reward, frames: int, seeds: list[int], cfg: PPOConfig,
         for member, scores in zip(members, evaluate_members(spec, members, rollout.normalizers,
                                                             cfg, device), strict=True):
             member.run.scores = scores
+    for member in members:
+        finite_statistic("the final evaluation's mean task score", np.mean(member.run.scores))
     return members, job
 
 
@@ -358,11 +366,11 @@ def _of_seeds(k: int) -> str:
 
 def _record(curves: dict[str, Curve], data: TensorDictBase, episodes: Episodes, frames: int,
             components: tuple[str, ...]) -> None:
+    """One batch's point on each training curve (means summed in float64: :func:`curve_mean`)."""
     nxt = data["next"]
-    curves.setdefault("reward", []).append((frames, float(nxt["reward"].mean())))
-    comps = nxt["components"]
-    for i, name in enumerate(components):
-        curves.setdefault(f"component/{name}", []).append((frames, float(comps[..., i].mean())))
+    batch = {"reward": nxt["reward"]}
+    batch |= {f"component/{name}": nxt["components"][..., i] for i, name in enumerate(components)}
     if episodes.score:
-        curves.setdefault("score", []).append((frames, float(np.mean(episodes.score))))
-        curves.setdefault("episode_length", []).append((frames, float(np.mean(episodes.length))))
+        batch |= {"score": episodes.score, "episode_length": episodes.length}
+    for name, values in batch.items():
+        curves.setdefault(name, []).append((frames, curve_mean(name, values)))
