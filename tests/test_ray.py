@@ -86,8 +86,9 @@ def test_ray_gives_the_same_tree_as_the_process_executor(executor):
 
 def _dies_on_crash(job: TrainJob):
     if job.code and "CRASH" in job.code:
-        time.sleep(0.5)  # mid-training
-        os.kill(os.getpid(), signal.SIGKILL)
+        time.sleep(0.5)  # mid-training: the Ray worker (the training child's parent) dies
+        os.kill(os.getppid(), signal.SIGKILL)
+        os._exit(1)
     return run_job(job)
 
 
@@ -115,7 +116,7 @@ def test_a_training_past_its_time_limit_is_cancelled(head):
         (result,) = ex.run([TrainJob("cartpole-balance", None, 512, seed=0,
                                      reward_source="native", config=SMALL)])
     assert not result.ok and result.failure == "timeout"
-    assert "the Ray task was cancelled" in result.error
+    assert "timed out: no result" in result.error  # the training child killed in its worker
     assert time.perf_counter() - start < 30
 
 

@@ -146,7 +146,7 @@ def test_absurdly_nested_code_is_a_reward_code_error(code):
 def test_compiling_runs_no_candidate_code_in_this_process():
     """Module code that burns a second of CPU: the smoke-test child pays it, this process
     only when it calls the program."""
-    burn = program(module="_total = 0\nfor _i in range(900_000):\n    _total += _i * _i\n")
+    burn = program(module="_t = 0\nfor _i in range(900_000):\n    _t += math.sin(_i) * _i % 7\n")
     task = envs.make_task(CARTPOLE)
 
     def cpu() -> float:

@@ -90,7 +90,7 @@ def test_one_slow_call_is_interrupted_at_its_line():
                    limits=TrainingLimits(call_s=0.01))
     assert not result.ok and result.failure == "reward_runtime"
     assert "one call of compute_reward ran past its limit of 0.01 s" in result.error
-    assert "line 7: total = total + upright * 0.0" in result.error
+    assert "line 6: for j in range(20000):" in result.error  # the loop's next count stops it
 
 
 def test_a_construct_the_loop_budget_does_not_count_is_interrupted_too():

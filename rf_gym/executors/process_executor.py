@@ -4,6 +4,16 @@ A worker receives jobs over a pipe, runs each with its memory limit (``RLIMIT_AS
 progress messages while it trains and its result when done; a job past its time limit is
 killed with its worker, which is replaced. With ``reproducible=True`` the workers start
 with pinned float kernels (:mod:`rf_gym.training.numerics`).
+
+A worker serves another job only while it is known to be healthy. Candidate code can
+damage the process it runs in only by making something fail (filling the address space so
+that a library's lazy import stops half-way, say), so:
+
+* before a worker's first training of candidate code on a task it trains that task once
+  with the task's own reward, so that every module and lazy initialization a training needs
+  is in place while no candidate code is loaded;
+* a worker whose training failed, for whatever reason, or during whose training of
+  candidate code a module was imported, is replaced by a fresh process before the next job.
 """
 
 from __future__ import annotations
@@ -12,6 +22,7 @@ import contextlib
 import dataclasses
 import multiprocessing as mp
 import os
+import sys
 import time
 from collections.abc import Iterator, Sequence
 from multiprocessing.connection import wait
@@ -24,6 +35,9 @@ from rf_gym.training import PPOConfig, TrainingLimits, TrainingResult, numerics
 STARTUP_LIMIT_S = 300.0
 READY = "ready"
 PROGRESS = "progress"
+RESULT = "result"
+WARM_UP_STEPS = 4
+"""Collection steps of a worker's warm-up training (per task, before candidate code)."""
 
 
 def _limit_memory(memory_mb: int | None) -> None:
@@ -57,6 +71,7 @@ def _worker_main(conn, train_fn: TrainFn, pinned: bool = False) -> None:
             conn.send(str(exc))
             return
     conn.send(READY)
+    warmed: set[str] = set()
     while True:
         try:
             job = conn.recv()
@@ -64,19 +79,50 @@ def _worker_main(conn, train_fn: TrainFn, pinned: bool = False) -> None:
             return
         if job is None:  # asked to leave (a forked sibling may hold our pipe open: no EOF)
             return
-        start = time.perf_counter()
-        try:
-            _limit_memory(job.memory_limit_mb)
-            result = train_fn(job)
-        except MemoryError:
-            result = failed_result(job, f"out of memory (limit {job.memory_limit_mb} MiB for "
-                                   f"a batch of {(job.config or PPOConfig()).frames_per_batch:,}"
-                                   " frames)", time.perf_counter() - start, failure="memory")
-        except Exception as exc:  # noqa: BLE001 - reported to the parent as a failed result
-            result = failed_result(job, f"training crashed: {exc!r}", time.perf_counter() - start)
-        finally:
-            _limit_memory(None)
-        conn.send(result)
+        if job.code is not None and job.task_name not in warmed:
+            _warm_up(job, train_fn)
+            warmed.add(job.task_name)
+        modules = len(sys.modules)
+        result = _run_limited(job, train_fn)
+        healthy = result.ok and (job.code is None or len(sys.modules) == modules)
+        conn.send((RESULT, result, healthy))
+
+
+def _run_limited(job, train_fn: TrainFn) -> TrainingResult:
+    """``train_fn(job)`` under the job's memory limit; a failure is a failed result."""
+    start = time.perf_counter()
+    try:
+        _limit_memory(job.memory_limit_mb)
+        return train_fn(job)
+    except MemoryError:
+        return failed_result(job, f"out of memory (limit {job.memory_limit_mb} MiB for a batch "
+                             f"of {(job.config or PPOConfig()).frames_per_batch:,} frames)",
+                             time.perf_counter() - start, failure="memory")
+    except Exception as exc:  # noqa: BLE001 - reported to the parent as a failed result
+        return failed_result(job, f"training crashed: {exc!r}", time.perf_counter() - start)
+    finally:
+        _limit_memory(None)
+
+
+def _warm_up(job, train_fn: TrainFn) -> None:
+    """A few steps of ``job``'s task with its own reward (no candidate code loaded), so the
+    modules and lazy set-up a training of that task needs are in place before any candidate
+    code runs in this process. Its result and progress are not reported."""
+    import envs
+
+    task = envs.make_task(job.task)
+    cfg = (job.config or PPOConfig()).for_task(task.ppo_defaults)
+    warm = dataclasses.replace(
+        job, code=None, reward_source="native" if task.has_native_reward else "sparse",
+        frames=cfg.num_envs * WARM_UP_STEPS, seeds=(), components=(), checkpoint_frames=(),
+        prune_below=())
+    report, executors._progress = executors._progress, None
+    try:  # no memory limit: an import must not stop half-way here
+        train_fn(warm)
+    except Exception:  # noqa: BLE001, S110 - the job itself then meets whatever this did
+        pass
+    finally:
+        executors._progress = report
 
 
 @dataclasses.dataclass
@@ -182,8 +228,11 @@ class ProcessExecutor(Executor):
                     continue
                 if message is None:
                     continue
-                results[worker.index] = message
+                _, result, healthy = message
+                results[worker.index] = result
                 worker.index = -1
+                if not healthy:  # what it ran may have left it damaged: a fresh one
+                    self._replace(worker)
             elif elapsed > job.time_limit_s + job.limits.grace_s:
                 results[worker.index] = failed_result(
                     job, f"timed out: no result {elapsed:.0f} s after the start (the limit for "

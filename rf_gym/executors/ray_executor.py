@@ -9,8 +9,13 @@ finish; the core commits them in its own order, so the tree is the same as with 
 executor for the same seed. A task whose worker dies (a node lost, a process killed) is not
 retried: its candidate fails with the reason and the search goes on. A training past its
 time limit (:class:`~rf_gym.training.TrainingLimits`, plus its grace) is cancelled and fails
-as a timeout. Memory is left to Ray's own memory monitor, which kills the tasks of a node
-short of memory; the job's address-space limit is not applied in Ray's shared workers.
+as a timeout.
+
+Ray reuses its worker processes, so a Ray task never trains in its own process: it hands the
+job to a one-worker :class:`~rf_gym.executors.process_executor.ProcessExecutor` that lives in
+the Ray worker, and the training runs in that child under the same rules as with the process
+executor: the job's address-space limit, the kill past its time limit, and a fresh child
+after any training that may have damaged it.
 
 Ray is an optional dependency (``pip install rf_gym[ray]``); this module imports it only
 when an executor is built.
@@ -44,10 +49,19 @@ def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
                               "Ray on this machine)") from None
 
 
+_local: dict[tuple[int, TrainFn], Executor] = {}
+"""The Ray worker's own process executor, by process and training function."""
+
+
 def _train_remote(train_fn: TrainFn, job: TrainJob) -> TrainingResult:
-    """What runs in the Ray worker: a training with one torch thread."""
+    """What runs in the Ray worker: the job, in a child process of its own (see above)."""
     os.environ.setdefault("MUJOCO_GL", "disable")
-    return train_fn(job)
+    from rf_gym.executors.process_executor import ProcessExecutor
+
+    key = (os.getpid(), train_fn)
+    if key not in _local:
+        _local[key] = ProcessExecutor(workers=1, train_fn=train_fn)
+    return _local[key].run([job])[0]
 
 
 class RayExecutor(Executor):
@@ -59,7 +73,7 @@ class RayExecutor(Executor):
         cpus_per_training: CPUs each training asks Ray for.
         num_cpus: CPUs of the instance started when ``address`` is None (default: all).
         limits: Replace every job's :class:`~rf_gym.training.TrainingLimits` (None: each
-            job's own); only the time limit applies here.
+            job's own).
         train_fn: What runs a job (importable by Ray's workers).
     """
 
@@ -119,7 +133,8 @@ class RayExecutor(Executor):
             now = time.perf_counter()
             for ref, (index, submitted) in list(running.items()):
                 job = jobs[index]
-                if now - submitted > job.time_limit_s + job.limits.grace_s:
+                # the child's own kill comes first; this is for a Ray worker that hangs
+                if now - submitted > job.time_limit_s + 2 * job.limits.grace_s:
                     ray.cancel(ref, force=True)
                     del running[ref]
                     yield index, failed_result(

@@ -6,6 +6,12 @@ compiler puts a ``_tick_()`` call at the top of every ``while`` body; both count
 ``reversed`` of reward code (Python-level stand-ins: nesting a million of them ends in a
 ``RecursionError``, not in a C stack overflow). A set is iterated in sorted order, so the
 order never depends on the process's string-hash seed.
+
+The compiler also puts a ``_check_()`` call at the top of every function and lambda body,
+every ``except`` handler and every ``finally`` block. It counts nothing; once the budget has
+been tripped (by the loop count, or by the call's deadline from the watchdog thread of
+``isolation.py``) it raises, so after the deadline candidate code can neither start a
+function, nor handle an error, nor run a ``finally`` block: the call unwinds.
 """
 
 from __future__ import annotations
@@ -42,15 +48,23 @@ class LoopBudget:
         self.tripped = None
 
     def trip(self, error: RewardCodeError | None = None) -> None:
-        """Ends the budget now: loops stop at their next count and the call fails."""
-        self.left = -1
+        """Ends the budget now: loops stop at their next count, functions, handlers and
+        ``finally`` blocks at their start, and the call fails. Safe to call from another
+        thread (the watchdog): ``tripped`` is set before the count."""
         self.tripped = self.tripped or error or self._exhausted()
+        self.left = -1
 
     def tick(self) -> None:
         """Counts one pass of a ``while`` loop."""
         self.left -= 1
         if self.left < 0:
             self.trip()
+            raise LoopBudgetExceeded
+
+    def check(self) -> None:
+        """Raises once the budget has been tripped (the top of every function, handler and
+        ``finally`` block of candidate code calls it)."""
+        if self.tripped is not None:
             raise LoopBudgetExceeded
 
     def iterate(self, iterable: Iterable[Any]) -> Iterator[Any]:

@@ -246,7 +246,9 @@ _PRIVATE_NAME = re.compile(r"_[A-Za-z0-9](\w*[A-Za-z0-9])?")
 
 
 class _Transformer(RestrictingNodeTransformer):
-    """RestrictedPython's policy, plus a ``_tick_()`` call at the top of each ``while`` body.
+    """RestrictedPython's policy, plus a ``_tick_()`` call at the top of each ``while`` body
+    and a ``_check_()`` call at the top of each function, lambda, ``except`` handler and
+    ``finally`` block (see :mod:`rf_gym.reward.budget`).
 
     It also allows variable and function names with one leading underscore (``_helper``),
     which LLM replies use often; the guard names all end in ``_`` and stay refused.
@@ -270,6 +272,40 @@ class _Transformer(RestrictingNodeTransformer):
 
     def visit_While(self, node: ast.While) -> ast.AST:
         node = super().visit_While(node)
-        tick = ast.Expr(ast.Call(ast.Name("_tick_", ast.Load()), [], []))
-        node.body.insert(0, ast.fix_missing_locations(ast.copy_location(tick, node)))
+        node.body.insert(0, _guard_call("_tick_", node))
         return node
+
+    def visit_FunctionDef(self, node: ast.FunctionDef) -> ast.AST:
+        node = super().visit_FunctionDef(node)
+        node.body.insert(0, _guard_call("_check_", node.body[0]))
+        return node
+
+    def visit_Lambda(self, node: ast.Lambda) -> ast.AST:
+        """``lambda: body`` as ``lambda: _check_() or body``."""
+        node = super().visit_Lambda(node)
+        check = _guard_call("_check_", node.body).value
+        node.body = ast.copy_location(ast.BoolOp(ast.Or(), [check, node.body]), node.body)
+        return node
+
+    def visit_ExceptHandler(self, node: ast.ExceptHandler) -> ast.AST:
+        node = super().visit_ExceptHandler(node)
+        node.body.insert(0, _guard_call("_check_", node.body[0]))
+        return node
+
+    def visit_Try(self, node: ast.Try) -> ast.AST:
+        node = super().visit_Try(node)
+        if node.finalbody:
+            node.finalbody.insert(0, _guard_call("_check_", node.finalbody[0]))
+        return node
+
+    def visit_TryStar(self, node: ast.AST) -> ast.AST:
+        node = super().visit_TryStar(node)
+        if getattr(node, "finalbody", None):
+            node.finalbody.insert(0, _guard_call("_check_", node.finalbody[0]))
+        return node
+
+
+def _guard_call(name: str, where: ast.AST) -> ast.Expr:
+    """The statement ``name()`` (one of the budget's hooks) at ``where``'s location."""
+    call = ast.Expr(ast.Call(ast.Name(name, ast.Load()), [], []))
+    return ast.fix_missing_locations(ast.copy_location(call, where))

@@ -19,10 +19,12 @@ write into ``_write_(obj)[key] = value``, every ``for`` and comprehension into
   attribute assignment on instances of the plain classes reward code defines.
 
 The loop budget names the line of a runaway loop quickly; the bound that no construct
-bypasses (``sorted(key=...)``, recursion, a handler that catches the budget's error) is time:
-the per-call deadline (``isolation.call_deadline``) in a training, the alarm and CPU-time
-limit in the smoke test. Once the budget has run out it stays out for the rest of the call,
-and the call fails even if the code caught the error.
+bypasses (``sorted(key=...)``, recursion, a handler that catches the budget's error, a
+``finally`` block) is time: the per-call deadline (``isolation.call_deadline``: a watchdog
+thread trips the budget, and ``_check_()`` at the top of every function, handler and
+``finally`` block then raises) in a training, the alarm, CPU-time limit and kill in the
+smoke test. Once the budget has run out it stays out for the rest of the call, and the call
+fails even if the code caught the error.
 """
 
 from __future__ import annotations
@@ -365,6 +367,7 @@ def make_globals(budget: LoopBudget) -> dict[str, Any]:
         **budget.builtins(),
         "_getiter_": budget.iterate,
         "_tick_": budget.tick,
+        "_check_": budget.check,
         "_write_": guarded_write,
         "_inplacevar_": guarded_inplacevar,
         "_iter_unpack_sequence_": guarded_iter_unpack_sequence,

@@ -5,28 +5,17 @@
   training and every smoke test, and refuses to go on where the state cannot be put back.
 * :class:`TorchState` is taken before each call of candidate code and checked after it:
   a call that leaves grad mode changed fails, and the mode is put back.
-* :func:`call_deadline` interrupts a call that runs past its wall-clock limit (``SIGALRM``
-  in the main thread), whatever construct it is stuck in, as long as it is Python code: a
-  single long torch op is bounded by the element cap and by the whole training's limit.
+* The per-call deadline lives in :mod:`rf_gym.reward.watchdog`: it is enforced from a
+  thread of its own, outside the candidate's frames.
 """
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import signal
-import threading
-import time
-from collections.abc import Callable, Iterator
 
 import torch
 
 from rf_gym.reward.errors import RewardCodeError
-
-
-class CallTimeout(BaseException):
-    """Raised by :func:`call_deadline`'s alarm; a BaseException so ``except Exception``
-    cannot swallow it."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,30 +64,3 @@ def changed_state_error(changed: list[str]) -> RewardCodeError:
     return RewardCodeError("forbidden", "compute_reward left " + " and ".join(
         what[name] for name in changed) + " changed after it returned; reward code must "
         "leave torch's global state as it found it (use `with torch.no_grad():` blocks)")
-
-
-@contextlib.contextmanager
-def call_deadline(seconds: float | None, on_timeout: Callable[[], None] = lambda: None
-                  ) -> Iterator[None]:
-    """Raises :class:`CallTimeout` in the body once ``seconds`` of wall time have passed
-    (calling ``on_timeout`` first). A no-op for None, or outside the main thread. An alarm
-    that was already set (a smoke test's) is put back, less the time the body took."""
-    if seconds is None or threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def on_alarm(signum: int, frame: object) -> None:
-        on_timeout()
-        raise CallTimeout
-
-    start = time.monotonic()
-    previous = signal.signal(signal.SIGALRM, on_alarm)
-    outer = signal.getitimer(signal.ITIMER_REAL)[0]
-    signal.setitimer(signal.ITIMER_REAL, min(seconds, outer) if outer else seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
-        if outer:
-            signal.setitimer(signal.ITIMER_REAL, max(outer - (time.monotonic() - start), 1e-3))

@@ -3,17 +3,18 @@
 ``compile_reward`` checks the code (``compiler.py``), smoke-tests it in a time- and
 memory-limited child process (``smoke.py``; one reused child, ``smoke_server.py``) and
 returns a :class:`RewardProgram`. A smoke test's outcome is kept by code hash, so the same
-code for the same task is tested once per process. Calling a program
-runs the candidate on copies of the caller's tensors, under the guards of ``guards.py``, and
-checks what it returns (``outputs.py``); any problem is a :class:`RewardCodeError`.
+code for the same task is tested once per process. Calling a program runs the candidate on
+copies of the caller's tensors, under the guards of ``guards.py`` and the deadline of
+``watchdog.py``, and checks what it returns (``outputs.py``); any problem is a
+:class:`RewardCodeError`.
 """
 
 from __future__ import annotations
 
 import hashlib
-import inspect
 import marshal
 import os
+import time
 import types
 from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
@@ -23,15 +24,15 @@ import torch
 
 from rf_gym.reward.budget import LoopBudget, LoopBudgetExceeded
 from rf_gym.reward.compiler import compile_candidate
-from rf_gym.reward.errors import FILENAME, RewardCodeError, from_exception
+from rf_gym.reward.errors import RewardCodeError, from_exception
 from rf_gym.reward.guards import StateView, make_globals
-from rf_gym.reward.isolation import CallTimeout, TorchState, call_deadline, changed_state_error
+from rf_gym.reward.isolation import TorchState, changed_state_error
 from rf_gym.reward.outputs import coerce_outputs
 from rf_gym.reward.random_ops import RandomSource, drawing_from
+from rf_gym.reward.signature import ENTRY_POINT, check_signature
 from rf_gym.reward.smoke import run_smoke_test, sample_inputs
 from rf_gym.reward.smoke_server import shared_server
-
-ENTRY_POINT = "compute_reward"
+from rf_gym.reward.watchdog import call_deadline
 
 COMPILED_CACHE_SIZE = 256
 _compiled: OrderedDict[str, types.CodeType] = OrderedDict()
@@ -83,6 +84,9 @@ class RewardProgram:
         component_names: Component names seen in the smoke test (empty if none was run).
         source_lines: ``code`` split into lines (for error messages).
         call_limit_s: Wall-time limit of one call (None: none; a training sets its own).
+        stop_at: ``time.monotonic()`` by which every call must have returned, whatever
+            :attr:`call_limit_s` leaves (None: none): a training's own time limit, so that
+            slow reward code cannot keep an in-process training past it.
     """
 
     def __init__(
@@ -101,6 +105,7 @@ class RewardProgram:
         self.component_names = tuple(component_names)
         self.source_lines = code.splitlines()
         self.call_limit_s: float | None = None
+        self.stop_at: float | None = None
         self._budget = LoopBudget()
         self._random = RandomSource()
         self._namespace: dict[str, Any] = {}
@@ -159,12 +164,13 @@ class RewardProgram:
         budget = self._budget
         budget.reset()
         before = TorchState.now()
+        seconds, late = self._deadline()
         try:
-            with drawing_from(self._random), call_deadline(self.call_limit_s, self._late):
+            with drawing_from(self._random), call_deadline(seconds, late):
                 out = thunk()
             if budget.tripped is not None:  # it caught the budget's error, and went on
                 raise LoopBudgetExceeded
-        except (Exception, LoopBudgetExceeded, CallTimeout) as exc:
+        except (Exception, LoopBudgetExceeded) as exc:
             before.restore()
             raise self._translate(exc) from None
         changed = before.restore()
@@ -172,10 +178,22 @@ class RewardProgram:
             raise changed_state_error(changed)
         return out
 
-    def _late(self) -> None:
-        self._budget.trip(RewardCodeError(
-            "timeout", f"one call of compute_reward ran past its limit of "
-            f"{self.call_limit_s:g} s"))
+    def _deadline(self) -> tuple[float | None, Callable[[], None]]:
+        """Seconds this call may take, and what trips its budget when they are up (in the
+        watchdog's thread)."""
+        seconds, left = self.call_limit_s, None
+        if self.stop_at is not None:
+            left = max(self.stop_at - time.monotonic(), 0.0)
+        ends_training = left is not None and (seconds is None or left < seconds)
+        seconds = left if ends_training else seconds
+
+        def late() -> None:
+            what = ("the end of its training's time limit" if ends_training
+                    else f"its limit of {self.call_limit_s:g} s")
+            self._budget.trip(RewardCodeError(
+                "timeout", f"one call of compute_reward ran past {what}"))
+
+        return seconds, late
 
     def close(self) -> None:
         """Drops the candidate's namespace (its functions and module-level objects) now,
@@ -185,7 +203,7 @@ class RewardProgram:
         namespace.clear()
 
     def _translate(self, exc: BaseException) -> RewardCodeError:
-        if isinstance(exc, (LoopBudgetExceeded, CallTimeout)):
+        if isinstance(exc, LoopBudgetExceeded):
             error = self._budget.error()
             error.__traceback__ = exc.__traceback__
             exc = error
@@ -197,7 +215,7 @@ class RewardProgram:
         one, so a candidate's state never crosses seeds)."""
         fresh = RewardProgram(self.code, self.task_name, self.variable_names,
                               self.action_dim, self.component_names, instantiate=False)
-        fresh.call_limit_s = self.call_limit_s
+        fresh.call_limit_s, fresh.stop_at = self.call_limit_s, self.stop_at
         return fresh
 
     def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
@@ -212,39 +230,6 @@ class RewardProgram:
             f"RewardProgram(task={self.task_name!r}, lines={len(self.source_lines)}, "
             f"components={list(self.component_names)})"
         )
-
-
-def check_signature(fn: Any, source_lines: list[str]) -> types.FunctionType:
-    """Checks that ``fn`` is a function callable as ``fn(state, action)``.
-
-    Extra parameters are allowed only with defaults.
-
-    Raises:
-        RewardCodeError: kind ``missing`` if ``fn`` is None, ``signature`` otherwise.
-    """
-    if fn is None:
-        raise RewardCodeError("missing", f"the code defines no function named {ENTRY_POINT}")
-    if not isinstance(fn, types.FunctionType):
-        raise RewardCodeError(
-            "signature", f"{ENTRY_POINT} must be a function, got a {type(fn).__name__}"
-        )
-    params = list(inspect.signature(fn).parameters.values())
-    positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
-    required = [p for p in positional if p.default is p.empty]
-    takes_varargs = any(p.kind is p.VAR_POSITIONAL for p in params)
-    keyword_required = [p for p in params if p.kind is p.KEYWORD_ONLY and p.default is p.empty]
-    if len(required) > 2 or (len(positional) < 2 and not takes_varargs) or keyword_required:
-        names = ", ".join(p.name for p in params)
-        raise RewardCodeError(
-            "signature",
-            f"{ENTRY_POINT}({names}) must take exactly two positional arguments (state, action)",
-        ).at_line(_def_line(fn), source_lines)
-    return fn
-
-
-def _def_line(fn: types.FunctionType) -> int | None:
-    code = inspect.unwrap(fn).__code__
-    return code.co_firstlineno if code.co_filename == FILENAME else None
 
 
 def compile_reward(

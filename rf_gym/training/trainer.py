@@ -282,6 +282,9 @@ def _run(spec: TaskSpec, reward, frames: int, seeds: list[int], cfg: PPOConfig,
     start, time_limit = time.perf_counter(), limits.time_s(frames * k)
     reset_torch_state()  # whatever ran before in this process (another candidate's code)
     members = _build_members(spec, reward, seeds, cfg, device, limits)
+    for member in members:  # no call of the reward code may outlast the training's limit
+        if hasattr(member.reward, "stop_at"):
+            member.reward.stop_at = time.monotonic() + time_limit
     rewards = members[0].reward if isinstance(reward, str) else [m.reward for m in members]
     rollout = training_rollout(spec, rewards, cfg, seeds if k > 1 else seeds[0], device,
                                limits)
