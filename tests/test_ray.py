@@ -141,3 +141,32 @@ def test_unreachable_cluster_is_a_clear_error():
     with pytest.raises(ConnectionError, match="could not reach the Ray cluster at "
                                               "'127.0.0.1:1'"):
         RayExecutor("127.0.0.1:1")
+
+
+FINALLY_LATER = ("calls = [0]\n"
+                 "def f(n):\n    try:\n        return f(n + 1)\n    finally:\n        f(n + 1)\n"
+                 "def compute_reward(state, action):\n    calls[0] += 1\n"
+                 "    if calls[0] > 20:\n        f(0)\n"
+                 "    r = state['pole_angle_cos']\n    return r, {}\n")
+HUNGRY_LATER = ("import torch\ncalls = [0]\n"
+                "def compute_reward(state, action):\n    calls[0] += 1\n"
+                "    r = state['pole_angle_cos']\n"
+                "    if calls[0] > 20:\n"
+                "        r = r + torch.ones(2 ** 24).sum() * torch.ones(2 ** 24).sum() * 0.0\n"
+                "        hold = [torch.ones(2 ** 24) for _ in range(40)]\n"
+                "    return r, {}\n")
+GOOD = "def compute_reward(state, action):\n    r = state['pole_angle_cos']\n    return r, {}\n"
+
+
+def test_a_ray_training_keeps_the_call_deadline_and_the_memory_limit(executor):
+    """Ray trains in a child of its worker: the call deadline holds there, the job's memory
+    limit applies, and the next job on the same worker trains."""
+    limits = TrainingLimits(call_s=1.0, base_memory_mb=256)
+    jobs = [TrainJob("cartpole-balance", code, 1024, seed=0, config=SMALL, limits=limits)
+            for code in (FINALLY_LATER, HUNGRY_LATER, GOOD)]
+    start = time.perf_counter()
+    slow, hungry, good = [executor.run([job])[0] for job in jobs]
+    assert not slow.ok and "ran past its limit of 1 s" in slow.error, slow.error
+    assert not hungry.ok and hungry.failure == "memory", hungry.error
+    assert good.ok, good.error
+    assert time.perf_counter() - start < 120

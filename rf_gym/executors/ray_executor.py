@@ -15,7 +15,8 @@ Ray reuses its worker processes, so a Ray task never trains in its own process: 
 job to a one-worker :class:`~rf_gym.executors.process_executor.ProcessExecutor` that lives in
 the Ray worker, and the training runs in that child under the same rules as with the process
 executor: the job's address-space limit, the kill past its time limit, and a fresh child
-after any training that may have damaged it.
+after any training that may have damaged it. The child is spawned, not forked, so it holds
+none of the Ray worker's connections, and Ray sees a lost worker at once.
 
 Ray is an optional dependency (``pip install rf_gym[ray]``); this module imports it only
 when an executor is built.
@@ -59,9 +60,32 @@ def _train_remote(train_fn: TrainFn, job: TrainJob) -> TrainingResult:
     from rf_gym.executors.process_executor import ProcessExecutor
 
     key = (os.getpid(), train_fn)
-    if key not in _local:
-        _local[key] = ProcessExecutor(workers=1, train_fn=train_fn)
+    if key not in _local:  # spawned, so that it holds none of the Ray worker's sockets
+        _local[key] = ProcessExecutor(workers=1, train_fn=_ByValue(train_fn),
+                                      start_method="spawn")
     return _local[key].run([job])[0]
+
+
+class _ByValue:
+    """A training function that travels to a spawned child by value (Ray's cloudpickle), as
+    it reached the Ray worker: a function defined in a driver's script pickles."""
+
+    def __init__(self, fn: TrainFn) -> None:
+        self.fn = fn
+
+    def __call__(self, job: TrainJob) -> TrainingResult:
+        return self.fn(job)
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        from ray import cloudpickle
+
+        return _unpickle_fn, (cloudpickle.dumps(self.fn),)
+
+
+def _unpickle_fn(data: bytes) -> _ByValue:
+    from ray import cloudpickle
+
+    return _ByValue(cloudpickle.loads(data))
 
 
 class RayExecutor(Executor):
