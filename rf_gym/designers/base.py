@@ -7,6 +7,7 @@ import dataclasses
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
+from rf_gym.reward.text_limits import MAX_ERROR_CHARS, MAX_THOUGHT_CHARS, clip
 from rf_gym.search.operators import MUTATION_VARIANTS, OPERATOR_NAMES
 from rf_gym.search.profiles import PROFILES, Profile
 
@@ -42,13 +43,15 @@ class Proposal:
     """A designer's answer: a design thought and the reward code that implements it.
 
     Attributes:
-        thought: The design idea in prose.
+        thought: The design idea in prose (clipped at
+            :data:`~rf_gym.reward.text_limits.MAX_THOUGHT_CHARS`).
         code: Python source defining ``compute_reward(state, action)``.
         usage: Tokens and cost spent producing it.
         designer_data: Designer-specific data stored with the node (JSON-serializable), e.g.
             the programmatic designer's term list, so later operators can work on it.
         error: Set when the designer gave up (no usable code after its retries); the node
-            then fails with this as its feedback.
+            then fails with this as its feedback (clipped at
+            :data:`~rf_gym.reward.text_limits.MAX_ERROR_CHARS`).
         reply: The model's whole reply the code came from ("" for designers without one).
         attempts: Attempts this proposal took (replies asked for), its own retries included.
         failed: The attempts that failed on the way to it, in order.
@@ -63,15 +66,25 @@ class Proposal:
     attempts: int = 1
     failed: tuple[Attempt, ...] = ()
 
+    def __post_init__(self) -> None:
+        self.thought = clip(self.thought, MAX_THOUGHT_CHARS)
+        if self.error is not None:
+            self.error = clip(self.error, MAX_ERROR_CHARS)
+
 
 @dataclasses.dataclass(frozen=True)
 class Attempt:
     """A failed attempt at a candidate: the reply (or, without one, the code) and why it
-    failed (a rejected reply, a failed smoke test or a failed training)."""
+    failed (a rejected reply, a failed smoke test or a failed training); the error is
+    clipped at :data:`~rf_gym.reward.text_limits.MAX_ERROR_CHARS` (the LLM designer's
+    replies are at most :data:`~rf_gym.designers.llm.MAX_REPLY_CHARS`)."""
 
     reply: str
     code: str
     error: str
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "error", clip(self.error, MAX_ERROR_CHARS))
 
 
 @dataclasses.dataclass(frozen=True)

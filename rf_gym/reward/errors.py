@@ -3,13 +3,18 @@
 Every problem with a candidate reward program, found at compile time, in the smoke test or
 during training, is a :class:`RewardCodeError`. Its ``kind`` says what went wrong in one word
 and its message names the candidate's line where one is known, so the message can be handed
-to the designer unchanged.
+to the designer unchanged. Its detail and line are clipped when it is made
+(:data:`~rf_gym.reward.text_limits.MAX_DETAIL_CHARS`,
+:data:`~rf_gym.reward.text_limits.MAX_LINE_CHARS`), whatever text the code built: no way of
+making one gives a long message.
 """
 
 from __future__ import annotations
 
 import dis
 import types
+
+from rf_gym.reward.text_limits import MAX_DETAIL_CHARS, MAX_LINE_CHARS, clip
 
 # Filename the candidate code is compiled under; tracebacks are mapped back through it.
 FILENAME = "<reward>"
@@ -36,9 +41,11 @@ class RewardCodeError(Exception):
 
     Attributes:
         kind: One of :data:`KINDS`, e.g. ``"syntax"``, ``"forbidden"``, ``"runtime"``.
-        detail: What went wrong, without the line prefix.
+        detail: What went wrong, without the line prefix (clipped at
+            :data:`~rf_gym.reward.text_limits.MAX_DETAIL_CHARS`).
         lineno: Line in the candidate code (1-based), or None where no line is involved.
-        line: That line's text, stripped, or None.
+        line: That line's text, stripped, or None (clipped at
+            :data:`~rf_gym.reward.text_limits.MAX_LINE_CHARS`).
     """
 
     def __init__(
@@ -47,9 +54,9 @@ class RewardCodeError(Exception):
         if kind not in KINDS:
             raise ValueError(f"unknown RewardCodeError kind {kind!r}")
         self.kind = kind
-        self.detail = detail
+        self.detail = clip(detail, MAX_DETAIL_CHARS)
         self.lineno = lineno
-        self.line = line
+        self.line = None if line is None else clip(line, MAX_LINE_CHARS)
         super().__init__(self._format())
 
     def _format(self) -> str:
@@ -127,8 +134,4 @@ def from_exception(exc: BaseException, source_lines: list[str]) -> RewardCodeErr
     else:
         name = getattr(type(exc), "reported_name", type(exc).__name__)
         kind, detail = "runtime", f"{name}: {exc}"
-    return RewardCodeError(kind, _shorten(detail), lineno, line_text(source_lines, lineno))
-
-
-def _shorten(text: str, limit: int = 600) -> str:
-    return text if len(text) <= limit else text[: limit - 3] + "..."
+    return RewardCodeError(kind, detail, lineno, line_text(source_lines, lineno))

@@ -12,13 +12,15 @@ import string
 from typing import Any
 
 from rf_gym.reward.errors import RewardCodeError
+from rf_gym.reward.text_limits import MAX_SHOWN_NAME_CHARS, clip
 
 
 class _PlainFormatter(string.Formatter):
     def get_field(self, field_name: str, args: Any, kwargs: Any) -> tuple[Any, str]:
         if "." in field_name or "[" in field_name:
+            shown = clip(field_name, MAX_SHOWN_NAME_CHARS)
             raise RewardCodeError(
-                "forbidden", f"format field {{{field_name}}} reads an attribute or item; in "
+                "forbidden", f"format field {{{shown}}} reads an attribute or item; in "
                 "reward code a field names an argument only ('{}', '{0}', '{name}')")
         return super().get_field(field_name, args, kwargs)
 

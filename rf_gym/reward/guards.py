@@ -55,6 +55,7 @@ from rf_gym.reward.safe_torch import (
     TENSOR_CHECKED_METHODS,
     SafeModule,
 )
+from rf_gym.reward.text_limits import MAX_SHOWN_NAME_CHARS, clip
 
 
 class UnknownStateVariable(KeyError):
@@ -140,6 +141,7 @@ def _type_label(obj: Any) -> str:
 def forbidden_attribute(obj: Any, name: str) -> RewardCodeError:
     """The error for reading ``obj.name`` where the whitelist does not allow it."""
     allowed = TENSOR_ATTRIBUTES if isinstance(obj, torch.Tensor) else _allowed(type(obj))
+    name = clip(name, MAX_SHOWN_NAME_CHARS)
     hint = did_you_mean(name, allowed, n=3)
     what = (
         " (tensors allow math, reductions, shape ops, .item(), .tolist() and .to(); "
@@ -166,7 +168,8 @@ def _allowed(cls: type) -> frozenset[str]:
 def guarded_getattr(obj: Any, name: str, *default: Any) -> Any:
     """``_getattr_``: ``obj.name`` if the whitelist for ``obj``'s type allows ``name``."""
     if not isinstance(name, str) or name.startswith("_"):
-        raise RewardCodeError("forbidden", f"attribute {name!r} is not allowed in reward code")
+        shown = clip(repr(name), MAX_SHOWN_NAME_CHARS)
+        raise RewardCodeError("forbidden", f"attribute {shown} is not allowed in reward code")
     if isinstance(obj, torch.Tensor):
         if name not in TENSOR_ATTRIBUTES:
             raise forbidden_attribute(obj, name)

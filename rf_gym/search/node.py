@@ -8,6 +8,7 @@ import math
 from collections.abc import Iterable
 from typing import Any
 
+from rf_gym.reward.text_limits import MAX_ERROR_CHARS, MAX_FEEDBACK_CHARS, MAX_THOUGHT_CHARS, clip
 from rf_gym.training import jsonio
 
 ROOT = 0
@@ -27,17 +28,20 @@ class Node:
         operator: Operator that made it (``"root"`` for the root).
         partners: Extra nodes the operator used (crossover parents, avoided subtrees).
         depth: Distance from the root.
-        thought: The design thought in prose.
+        thought: The design thought in prose (clipped at
+            :data:`~rf_gym.reward.text_limits.MAX_THOUGHT_CHARS`).
         code: The reward code.
         score: Task score of the trained policy (NaN if failed or root).
         scaled_score: ``score`` scaled to ``[0, 1]`` by the task's range (0 if failed).
         status: ``"ok"``, ``"failed"`` or ``"pruned"`` (stopped early by a pruner: it has the
             score of the checkpoint where it stopped); the root is ``"ok"``.
-        error: Why it failed, or None.
+        error: Why it failed, or None (clipped at
+            :data:`~rf_gym.reward.text_limits.MAX_ERROR_CHARS`).
         failure: What failed, for a failed node (a key of
             :data:`rf_gym.training.FAILURE_KINDS`), else None.
         variant: For a mutation, its kind (``"mechanism"`` or ``"parameters"``), else None.
-        feedback: The training feedback text (or the error) a designer reads.
+        feedback: The training feedback text (or the error) a designer reads (clipped at
+            :data:`~rf_gym.reward.text_limits.MAX_FEEDBACK_CHARS`).
         self_verify: The designer's rating in ``[-1, 1]`` before training.
         prompt_tokens, completion_tokens, cost: LLM usage spent on this node.
         wall_time: Seconds spent on design and training.
@@ -80,6 +84,13 @@ class Node:
     seed_scores: list[float] = dataclasses.field(default_factory=list)
     score_se: float = math.nan
     score_kind: str = "final"
+
+    def __post_init__(self) -> None:
+        """Clips the text a candidate or a model controls, whatever made the node."""
+        self.thought = clip(self.thought, MAX_THOUGHT_CHARS)
+        self.feedback = clip(self.feedback, MAX_FEEDBACK_CHARS)
+        if self.error is not None:
+            self.error = clip(self.error, MAX_ERROR_CHARS)
 
     @property
     def ok(self) -> bool:

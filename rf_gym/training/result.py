@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from rf_gym.reward import RewardCodeError
+from rf_gym.reward.text_limits import MAX_ERROR_CHARS, clip
 from rf_gym.training import jsonio
 from rf_gym.training.feedback import FAILURE_KINDS, build_feedback
 
@@ -44,7 +45,8 @@ class TrainingResult:
         frames: Environment frames each seed trained on.
         wall_time: Seconds, training and evaluation.
         seed: The training seed (the first, with several).
-        error: The failure, as text, or None.
+        error: The failure, as text, or None (clipped at
+            :data:`~rf_gym.reward.text_limits.MAX_ERROR_CHARS`).
         score_name: What the score is.
         train_time: Seconds spent collecting and updating (no evaluation).
         checkpoints: ``(frames, train_time, score)`` of the evaluations run during training
@@ -87,6 +89,8 @@ class TrainingResult:
     def __post_init__(self) -> None:
         if not self.seeds:
             self.seeds = [self.seed]
+        if self.error is not None:  # whatever the failure's text held (an exception's repr)
+            self.error = clip(self.error, MAX_ERROR_CHARS)
 
     @classmethod
     def failed(cls, task: str, reward: str, error: str, seed: int, wall_time: float = 0.0,

@@ -14,6 +14,7 @@ from tensordict import TensorDictBase
 
 from envs import TaskSpec, make_task
 from rf_gym.reward import RewardCodeError, reset_torch_state
+from rf_gym.reward.text_limits import MAX_DETAIL_CHARS, clip
 from rf_gym.training.evaluation import evaluate_members
 from rf_gym.training.limits import DEFAULT_LIMITS, TrainingLimits, TrainingTimeLimit
 from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler
@@ -346,9 +347,9 @@ def _run(spec: TaskSpec, reward, frames: int, seeds: list[int], cfg: PPOConfig,
             raise
         where = f"seed {seeds[exc.block]}, " if k > 1 and getattr(exc, "block", None) \
             is not None else ""
-        raise RewardCodeError(exc.kind, f"{exc.detail} (in training, {where}after "
-                              f"{rollout.frames_done // k:,} frames)", exc.lineno,
-                              exc.line) from None
+        suffix = f" (in training, {where}after {rollout.frames_done // k:,} frames)"
+        detail = clip(exc.detail, MAX_DETAIL_CHARS - len(suffix))  # the suffix is kept whole
+        raise RewardCodeError(exc.kind, detail + suffix, exc.lineno, exc.line) from None
     finally:
         rollout.close()
         for member in members[1:]:
