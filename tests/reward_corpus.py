@@ -209,13 +209,13 @@ CORPUS: list[tuple[str, str, str, LineSpec, str]] = [
         4,
         "range",
     ),
-    # A long C-level op: the child's alarm may stop it (naming the line) or the parent kills it.
+    # A long C-level op no deadline can interrupt: refused before it runs, by its result's size.
     (
         "slow_c_level",
         _body("x = 10 ** (10 ** 8)", _OK_RETURN),
-        "timeout",
-        (4, None),
-        "did not finish",
+        "memory",
+        4,
+        "would be an integer of about",
     ),
     (
         "huge_ones",

@@ -175,3 +175,99 @@ def test_a_process_executor_training_ends_at_the_call_deadline():
         (result,) = executor.run([job(FINALLY_AT_BATCH, call_s=1.0)])
     assert not result.ok and "ran past its limit of 1 s" in result.error, result.error
     assert time.monotonic() - start < 30
+
+
+# ------------------------------------------------------------------ hash order, addresses
+PROCESS_DEPENDENT = '''
+class Holder:
+    pass
+
+def describe(s, fn, obj):
+    a, b, *rest = s
+    parts = [str(list(s)), str(tuple(s)), str(s), repr(s), ",".join(s), str([*s]),
+             str(sorted(s, key=len)), min(s, key=len), max(s, key=len), a + b,
+             str(list(enumerate(s))), str(list(zip(s, s))), str(list(map(len, s))),
+             str(dict(zip(s, s))), str(s - {"eta"}), "%s" % (s,), "%r" % (obj,), f"{s}",
+             f"{s!r}", f"{fn}", "{}".format(s), "{!r}".format(fn), repr(fn), str(obj),
+             ascii(obj), format(obj), str([s, (s,)])]
+    return "|".join(parts)
+
+def compute_reward(state, action):
+    s = {"alpha", "beta", "gamma", "delta", "epsilon", "zeta", "eta", "theta", "iota"}
+    text = describe(s, compute_reward, Holder())
+    code = 0
+    for i, c in enumerate(text):
+        code = (code * 31 + ord(c)) % 1000003
+    return state["height"] * 0.0 + float(code), {}
+'''
+
+_PROBE = r'''
+import sys
+sys.path.insert(0, sys.argv[1])
+from sandbox_helpers import TASK, inputs
+from rf_gym.reward import RewardProgram
+code = sys.argv[2]
+namespace = {}
+exec(compile(code, "<plain>", "exec"), namespace)   # plain Python: what the rule must hide
+s = {"alpha", "beta", "gamma", "delta", "epsilon", "zeta", "eta", "theta", "iota"}
+plain = namespace["describe"](s, namespace["compute_reward"], namespace["Holder"]())
+sandboxed = [float(RewardProgram(code, TASK.name, tuple(TASK.state_variables),
+                                 TASK.action_dim)(*inputs())[0][0]) for _ in range(2)]
+print(hash(plain), sandboxed[0], sandboxed[1])
+'''
+
+
+def test_reward_code_sees_no_hash_order_and_no_addresses():
+    """The same program under four hash seeds, twice per process: plain Python gives four
+    texts (the test can fail), the sandbox one reward."""
+    import os
+    import subprocess
+
+    here = os.path.dirname(__file__)
+    outputs = []
+    for seed in range(4):
+        run = subprocess.run([sys.executable, "-c", _PROBE, here, PROCESS_DEPENDENT],
+                             capture_output=True, text=True, timeout=120,
+                             env={**os.environ, "PYTHONHASHSEED": str(seed)})
+        assert run.returncode == 0, run.stderr[-2000:]
+        outputs.append(run.stdout.split())
+    assert len({plain for plain, _, _ in outputs}) > 1, "plain Python showed no process state"
+    rewards = {value for _, *values in outputs for value in values}
+    assert len(rewards) == 1, rewards
+
+
+@pytest.mark.parametrize("line", ["s = {Holder(), Holder()}", "s = {lambda: 1, lambda: 2}"])
+def test_a_set_of_objects_told_apart_only_by_identity_is_refused_when_ordered(line):
+    code = ("class Holder:\n    pass\n\n" + body(line, "t = list(s)", RETURN))
+    error, _ = _call_with_limit(code, 5.0)
+    assert error.kind == "runtime" and "a set holds two items shown as" in str(error)
+
+
+# ------------------------------------------------------------------ one long C-level op
+@pytest.mark.parametrize("lines", [
+    ["x = 7 ** (10 ** 7)"], ["x = pow(7, 10 ** 7)"], ["x = math.factorial(10 ** 6)"],
+    ["x = math.comb(10 ** 6, 5 * 10 ** 5)"], ["x = math.perm(10 ** 6, 10 ** 5)"],
+    ["x = math.prod(range(1, 10 ** 5))"], ["x = 3", "for _ in range(40):", "    x *= x"],
+    ["x = 1 << 10 ** 9"], ["x = [0] * 10 ** 9"], ["x = 'a' * 10 ** 9"], ["x = 10 ** 9 * (1,)"],
+], ids=lambda lines: lines[-1].strip())
+def test_no_single_operation_runs_longer_than_a_deadline_can_stop(lines):
+    """The deadline cannot interrupt C code: its size is worked out before it runs."""
+    error, seconds = _call_with_limit(body(*lines, RETURN), 0.5)
+    assert error.kind == "memory" and seconds < 1.0, (str(error), seconds)
+
+
+def test_ordinary_arithmetic_is_unchanged():
+    code = body("a = 2 ** 10 + pow(3, 4) + (1 << 5) + math.factorial(10) + math.prod([2, 3])",
+                "b = [0.5] * 3 + list('ab' * 2)", "h = state['height'] ** 2 * 0.5",
+                "h *= 2", "return h + a + len(b), {}")
+    program = RewardProgram(code, TASK.name, tuple(TASK.state_variables), TASK.action_dim)
+    state, action = inputs()
+    reward, _ = program(state, action)
+    expected = state["height"] ** 2 * 0.5 * 2 + 1024 + 81 + 32 + 3628800 + 6 + 7
+    assert torch_allclose(reward, expected)
+
+
+def torch_allclose(a, b) -> bool:
+    import torch
+
+    return bool(torch.allclose(a, b.to(a.dtype)))

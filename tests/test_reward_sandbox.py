@@ -85,8 +85,10 @@ def test_no_zombies_and_parent_limits_unchanged():
     before = _children()
     for code, kind in [
         (body("while True:", "    pass"), "timeout"),
-        (body("x = 10 ** (10 ** 8)", "return state['height'], {}"), "timeout"),
-        (body("x = [0] * 10 ** 9", "return state['height'], {}"), "memory"),
+        (body("m = torch.ones(1024, 1024)", "for _ in range(1000):", "    m = m @ m * 0.0",
+              "return state['height'], {}"), "timeout"),  # long torch ops
+        (body("x = [[0] * 10 ** 7 for _ in range(100)]", "return state['height'], {}"),
+         "memory"),
     ]:
         with pytest.raises(RewardCodeError) as info:
             compile_code(code, timeout_s=0.5)

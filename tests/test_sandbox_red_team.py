@@ -84,9 +84,9 @@ NOT_NOT = HEAD + "x = " + "not " * 300 + "1\ndef compute_reward(state, action):\
 
 GATED_CRASH = HEAD + """\
 try:
-    _room = [0] * 150_000_000
+    _room = [torch.ones(2 ** 24) for _ in range(20)]
     _outside = True
-except MemoryError:
+except Exception:
     _outside = False
 _room = None
 if _outside:
@@ -96,7 +96,7 @@ if _outside:
     next(_m)
 def compute_reward(state, action):
 """ + RETURN
-"""Benign in the smoke test (whose address-space cap refuses the 1.2 GB list), and
+"""Benign in the smoke test (whose address-space cap refuses the 1.3 GB of tensors), and
 anywhere else, at module level, a C-stack overflow through 500,000 nested iterators: it
 killed the search process when the parent ran module code to build the program."""
 

@@ -4,8 +4,9 @@ RestrictedPython turns every ``for`` and comprehension into ``_getiter_(iterable
 compiler puts a ``_tick_()`` call at the top of every ``while`` body; both count against a
 :class:`LoopBudget`, and so do the ``map``, ``filter``, ``zip``, ``enumerate`` and
 ``reversed`` of reward code (Python-level stand-ins: nesting a million of them ends in a
-``RecursionError``, not in a C stack overflow). A set is iterated in sorted order, so the
-order never depends on the process's string-hash seed.
+``RecursionError``, not in a C stack overflow). A set is iterated in the order of
+:func:`~rf_gym.reward.ordering.ordered`, so the order never depends on the process's
+string-hash seed.
 
 The compiler also puts a ``_check_()`` call at the top of every function and lambda body,
 every ``except`` handler and every ``finally`` block. It counts nothing; once the budget has
@@ -20,6 +21,7 @@ from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from rf_gym.reward.errors import RewardCodeError
+from rf_gym.reward.ordering import ordered
 
 # Loop iterations (while-loop passes plus items drawn by for-loops) allowed in one call.
 LOOP_BUDGET = 1_000_000
@@ -69,9 +71,7 @@ class LoopBudget:
 
     def iterate(self, iterable: Iterable[Any]) -> Iterator[Any]:
         """Yields the items of ``iterable`` (a set's in sorted order), counting each."""
-        if type(iterable) in (set, frozenset):
-            iterable = sorted(iterable, key=_order_key)
-        for item in iterable:
+        for item in ordered(iterable):
             self.left -= 1
             if self.left < 0:
                 self.trip()
@@ -82,10 +82,11 @@ class LoopBudget:
         """``map``, ``filter``, ``zip``, ``enumerate`` and ``reversed``, counted."""
         count = self.iterate
         return {
-            "map": lambda fn, *its: (fn(*items) for items in count(zip(*its, strict=False))),
+            "map": lambda fn, *its: (fn(*items) for items in count(zip(*map(ordered, its),
+                                                                     strict=False))),
             "filter": lambda fn, it: (x for x in count(it) if (fn(x) if fn else x)),
-            "zip": lambda *its, strict=False: count(zip(*its, strict=strict)),
-            "enumerate": lambda it, start=0: count(enumerate(it, start)),
+            "zip": lambda *its, strict=False: count(zip(*map(ordered, its), strict=strict)),
+            "enumerate": lambda it, start=0: count(enumerate(ordered(it), start)),
             "reversed": lambda seq: count(reversed(seq)),
         }
 
@@ -99,6 +100,3 @@ class LoopBudget:
             f"loops ran more than {self.limit:,} iterations in one call (an endless loop?)",
         )
 
-
-def _order_key(item: Any) -> tuple[str, str]:
-    return type(item).__name__, repr(item)

@@ -305,6 +305,44 @@ class _Transformer(RestrictingNodeTransformer):
         return node
 
 
+    def visit_Starred(self, node: ast.Starred) -> ast.AST:
+        """``*x`` as ``*_ordered_(x)`` (a set unpacks in one order)."""
+        node = super().visit_Starred(node)
+        if isinstance(node.ctx, ast.Load):
+            node.value = _hook("_ordered_", node.value)
+        return node
+
+    def visit_FormattedValue(self, node: ast.FormattedValue) -> ast.AST:
+        """An f-string field's value goes through ``_shown_`` with its conversion."""
+        node = super().visit_FormattedValue(node)
+        conversion = chr(node.conversion) if node.conversion > 0 else None
+        node.value = _hook("_shown_", node.value, ast.Constant(conversion))
+        node.conversion = -1
+        return node
+
+    def visit_BinOp(self, node: ast.BinOp) -> ast.AST:
+        """``a % b`` as ``_mod_(a, b)`` (``%`` formatting shows values as ``_shown_``), and
+        ``*``, ``**``, ``<<`` as ``_arith_(op, a, b)`` (sizes checked first)."""
+        node = super().visit_BinOp(node)
+        if isinstance(node.op, ast.Mod):
+            return ast.copy_location(_hook("_mod_", node.left, node.right), node)
+        symbol = _SIZED.get(type(node.op))
+        if symbol is None:
+            return node
+        call = _hook("_arith_", node.left, node.right)
+        call.args.insert(0, ast.copy_location(ast.Constant(symbol), node.left))
+        return ast.copy_location(call, node)
+
+
+_SIZED = {ast.Mult: "*", ast.Pow: "**", ast.LShift: "<<"}
+
+
+def _hook(name: str, *args: ast.expr) -> ast.Call:
+    """The expression ``name(*args)`` at the first argument's location."""
+    call = ast.Call(ast.Name(name, ast.Load()), list(args), [])
+    return ast.fix_missing_locations(ast.copy_location(call, args[0]))
+
+
 def _guard_call(name: str, where: ast.AST) -> ast.Expr:
     """The statement ``name()`` (one of the budget's hooks) at ``where``'s location."""
     call = ast.Expr(ast.Call(ast.Name(name, ast.Load()), [], []))

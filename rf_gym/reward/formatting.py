@@ -12,6 +12,7 @@ import string
 from typing import Any
 
 from rf_gym.reward.errors import RewardCodeError
+from rf_gym.reward.ordering import for_formatting
 from rf_gym.reward.text_limits import MAX_SHOWN_NAME_CHARS, clip
 
 
@@ -30,4 +31,5 @@ _FORMATTER = _PlainFormatter()
 
 def safe_format(template: str, *args: Any, **kwargs: Any) -> str:
     """``template.format(*args, **kwargs)`` with plain fields only."""
-    return _FORMATTER.format(template, *args, **kwargs)
+    return _FORMATTER.format(template, *map(for_formatting, args),
+                             **{k: for_formatting(v) for k, v in kwargs.items()})

@@ -13,8 +13,9 @@ write into ``_write_(obj)[key] = value``, every ``for`` and comprehension into
 * ``_getiter_`` and the ``_tick_()`` call injected at the top of every ``while`` body count
   loop iterations against a per-call :class:`LoopBudget`, and so do ``map``, ``filter``,
   ``zip``, ``enumerate`` and ``reversed`` (Python-level stand-ins: nesting a million of them
-  ends in a ``RecursionError``, not in a C stack overflow). A set is iterated in sorted
-  order, so the order never depends on the process's string-hash seed.
+  ends in a ``RecursionError``, not in a C stack overflow).
+* :mod:`~rf_gym.reward.ordering` supplies the builtins and hooks that turn a set into a
+  sequence or a value into text: no hash order, no memory addresses.
 * ``_write_`` allows item assignment into dicts, lists, tensors and the state view, and
   attribute assignment on instances of the plain classes reward code defines.
 
@@ -43,6 +44,7 @@ from RestrictedPython.Guards import (
 )
 
 from envs.registry import did_you_mean
+from rf_gym.reward import arithmetic, ordering
 from rf_gym.reward.budget import LOOP_BUDGET, LoopBudget
 from rf_gym.reward.classes import CandidateClass, build_class, is_candidate_object
 from rf_gym.reward.errors import RewardCodeError
@@ -84,9 +86,9 @@ class StateView(Mapping):
             return self._data[key]
         except KeyError:
             names = ", ".join(self._data) or "(none)"
-            raise UnknownStateVariable(
-                f"unknown state variable {key!r}; available: {names}"
-            ) from None
+            shown = clip(repr(key), MAX_SHOWN_NAME_CHARS)
+            raise UnknownStateVariable(f"unknown state variable {shown}; available: {names}"
+                                       ) from None
 
     def __setitem__(self, key: str, value: Any) -> None:
         self._data[key] = value
@@ -179,8 +181,8 @@ def guarded_getattr(obj: Any, name: str, *default: Any) -> Any:
         return obj.lookup(name)
     if is_candidate_object(obj):
         return getattr(obj, name, *default)
-    if type(obj) is str and name == "format":
-        return functools.partial(safe_format, obj)
+    if type(obj) is str and name in ("format", "join"):
+        return functools.partial(safe_format, obj) if name == "format" else ordering.joiner(obj)
     if name not in _allowed(type(obj)):
         raise forbidden_attribute(obj, name)
     return getattr(obj, name, *default)
@@ -229,11 +231,11 @@ def guarded_write(obj: Any) -> Any:
 _INPLACE_OPERATORS: dict[str, Callable[[Any, Any], Any]] = {
     "+=": operator.iadd,
     "-=": operator.isub,
-    "*=": operator.imul,
+    "*=": functools.partial(arithmetic.arith, "*="),
     "/=": operator.itruediv,
     "%=": operator.imod,
-    "**=": operator.ipow,
-    "<<=": operator.ilshift,
+    "**=": functools.partial(arithmetic.arith, "**="),
+    "<<=": functools.partial(arithmetic.arith, "<<="),
     ">>=": operator.irshift,
     "|=": operator.ior,
     "^=": operator.ixor,
@@ -346,6 +348,8 @@ def _builtins() -> dict[str, Any]:
     table |= {name: _refuse_builtin(name) for name in FORBIDDEN_BUILTINS}
     plain = "min max sum all any enumerate zip sorted reversed map filter list tuple dict set "
     table |= {name: getattr(builtins, name) for name in (plain + "frozenset next").split()}
+    table |= ordering.BUILTINS  # no hash order, no addresses
+    table["pow"] = arithmetic.guarded_pow
     table |= {"range": capped_range, "getattr": guarded_getattr, "hasattr": guarded_hasattr}
     table["__import__"] = guarded_import
     table["__build_class__"] = build_class
@@ -377,4 +381,8 @@ def make_globals(budget: LoopBudget) -> dict[str, Any]:
         "_unpack_sequence_": guarded_unpack_sequence,
         "_print_": NullPrint,
         "_apply_": _apply,
+        "_ordered_": ordering.ordered,
+        "_shown_": ordering.formatted_value,
+        "_mod_": ordering.modulo,
+        "_arith_": arithmetic.arith,
     }

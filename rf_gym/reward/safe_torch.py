@@ -21,6 +21,7 @@ import torch
 import torch.nn.functional as torch_functional
 
 from envs.registry import did_you_mean
+from rf_gym.reward.arithmetic import MATH_FUNCTIONS
 from rf_gym.reward.errors import RewardCodeError
 from rf_gym.reward.limits import check_numel, dims_of, prod
 from rf_gym.reward.products import TENSOR_PRODUCTS, TORCH_PRODUCTS
@@ -350,7 +351,8 @@ def _build_modules() -> dict[str, SafeModule]:
                         "is_tracing": jit_false})
     torch_ns = SafeModule("torch", _torch_members() | {"nn": nn, "linalg": linalg, "jit": jit,
                                                        "special": special})
-    math_ns = SafeModule("math", {n: getattr(math, n) for n in dir(math) if n[0] != "_"})
+    math_ns = SafeModule("math", {n: getattr(math, n) for n in dir(math) if n[0] != "_"}
+                         | MATH_FUNCTIONS)
     typing_ns = SafeModule("typing", _pick(typing, _TYPING))
     modules = [torch_ns, nn, functional, linalg, special, jit, math_ns, typing_ns,
                *_helper_modules()]
