@@ -325,13 +325,13 @@ class _Transformer(RestrictingNodeTransformer):
         ``*``, ``**``, ``<<`` as ``_arith_(op, a, b)`` (sizes checked first)."""
         node = super().visit_BinOp(node)
         if isinstance(node.op, ast.Mod):
-            return ast.copy_location(_hook("_mod_", node.left, node.right), node)
+            return _located(ast.Call(ast.Name("_mod_", ast.Load()), [node.left, node.right],
+                                     []), node)
         symbol = _SIZED.get(type(node.op))
         if symbol is None:
             return node
-        call = _hook("_arith_", node.left, node.right)
-        call.args.insert(0, ast.copy_location(ast.Constant(symbol), node.left))
-        return ast.copy_location(call, node)
+        return _located(ast.Call(ast.Name("_arith_", ast.Load()),
+                                 [ast.Constant(symbol), node.left, node.right], []), node)
 
 
 _SIZED = {ast.Mult: "*", ast.Pow: "**", ast.LShift: "<<"}
@@ -339,11 +339,22 @@ _SIZED = {ast.Mult: "*", ast.Pow: "**", ast.LShift: "<<"}
 
 def _hook(name: str, *args: ast.expr) -> ast.Call:
     """The expression ``name(*args)`` at the first argument's location."""
-    call = ast.Call(ast.Name(name, ast.Load()), list(args), [])
-    return ast.fix_missing_locations(ast.copy_location(call, args[0]))
+    return _located(ast.Call(ast.Name(name, ast.Load()), list(args), []), args[0])
+
+
+def _located(new: ast.AST, where: ast.AST) -> ast.AST:
+    """``new`` and the nodes this module made for it (not the candidate's own, which have
+    their locations) at ``where``'s location: ``fix_missing_locations`` would walk the
+    candidate's subtrees again at every hook."""
+    stack = [new]
+    while stack:
+        node = stack.pop()
+        if getattr(node, "lineno", None) is None and "lineno" in node._attributes:
+            ast.copy_location(node, where)
+            stack.extend(ast.iter_child_nodes(node))
+    return new
 
 
 def _guard_call(name: str, where: ast.AST) -> ast.Expr:
     """The statement ``name()`` (one of the budget's hooks) at ``where``'s location."""
-    call = ast.Expr(ast.Call(ast.Name(name, ast.Load()), [], []))
-    return ast.fix_missing_locations(ast.copy_location(call, where))
+    return _located(ast.Expr(ast.Call(ast.Name(name, ast.Load()), [], [])), where)

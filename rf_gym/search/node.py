@@ -107,7 +107,11 @@ class Node:
 
     def to_json(self) -> str:
         """The node's record as JSON (a NaN score or standard error is ``null``)."""
-        return jsonio.dumps(dataclasses.asdict(self))
+        record = dataclasses.asdict(self)
+        for key in ("score", "score_se"):  # NaN here is common: saves dumps a second pass
+            if not math.isfinite(record[key]):
+                record[key] = None
+        return jsonio.dumps(record)
 
     @classmethod
     def from_json(cls, text: str) -> Node:

@@ -24,8 +24,13 @@ import numpy as np
 
 def dumps(obj: Any, **kwargs: Any) -> str:
     """``json.dumps(obj, **kwargs)`` with every non-finite float written as ``null``; it
-    never writes ``NaN`` or ``Infinity`` (a ``default`` that returns one fails)."""
-    return json.dumps(finite_tree(obj), allow_nan=False, **kwargs)
+    never writes ``NaN`` or ``Infinity`` (a ``default`` that returns one fails). Most
+    records hold none, so they are written in one pass; the others (and numpy floats) are
+    converted first."""
+    try:
+        return json.dumps(obj, allow_nan=False, **kwargs)
+    except (ValueError, TypeError):
+        return json.dumps(finite_tree(obj), allow_nan=False, **kwargs)
 
 
 def finite_tree(obj: Any) -> Any:
