@@ -67,7 +67,10 @@ class Watchdog:
             while self._pid == pid:
                 now = time.monotonic()
                 for key in [k for k, (at, _) in self._armed.items() if at <= now]:
-                    self._armed.pop(key)[1]()
+                    try:
+                        self._armed.pop(key)[1]()
+                    except BaseException:  # noqa: BLE001, S110 - the thread must live on
+                        pass
                 self._wakes_at = min((at for at, _ in self._armed.values()), default=None)
                 self._cond.wait(None if self._wakes_at is None else self._wakes_at - now)
 
