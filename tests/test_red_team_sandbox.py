@@ -271,3 +271,13 @@ def torch_allclose(a, b) -> bool:
     import torch
 
     return bool(torch.allclose(a, b.to(a.dtype)))
+
+
+@pytest.mark.parametrize("lines", [
+    ["l = [0] * 1000", "for _ in range(30):", "    l = l + l"],
+    ["s = 'ab' * 1000", "for _ in range(30):", "    s += s"],
+], ids=["list_doubling", "str_doubling"])
+def test_a_sequence_doubled_past_the_cap_is_refused_before_it_is_made(lines):
+    error, seconds = _call_with_limit(body(*lines, RETURN), 0.5)
+    assert error.kind == "memory" and "joining sequences" in str(error), str(error)
+    assert seconds < 1.0

@@ -2,12 +2,13 @@
 
 The call deadline cannot interrupt one C-level operation, and Python's integers and
 sequence repetition make single operations as long as one likes: ``7 ** 10 ** 8``, a
-``math.comb`` of millions, ``[0] * 10 ** 9``. So the compiler turns every ``*``, ``**`` and
-``<<`` of reward code into ``_arith_(op, a, b)`` (and ``*=``, ``**=``, ``<<=`` go through
-``_inplacevar_``), and the integer functions of ``math`` and the ``pow`` builtin are
-wrapped: an integer result may hold at most :data:`MAX_INT_BITS` bits and a repeated
-sequence at most :data:`~rf_gym.reward.limits.MAX_ELEMENTS` items, worked out before the
-operation. Tensors and floats go straight through.
+``math.comb`` of millions, ``[0] * 10 ** 9``, a list doubled by ``l + l`` thirty times. So
+the compiler turns every ``+``, ``*``, ``**`` and ``<<`` of reward code into
+``_arith_(op, a, b)`` (and ``+=``, ``*=``, ``**=``, ``<<=`` go through ``_inplacevar_``),
+and the integer functions of ``math`` and the ``pow`` builtin are wrapped: an integer
+result may hold at most :data:`MAX_INT_BITS` bits and a repeated or joined sequence at most
+:data:`~rf_gym.reward.limits.MAX_ELEMENTS` items, worked out before the operation. Tensors
+and floats go straight through.
 """
 
 from __future__ import annotations
@@ -26,9 +27,10 @@ MAX_INT_BITS = 1 << 16
 """The largest integer reward code may make, in bits (about 19,700 decimal digits)."""
 
 OPERATORS: dict[str, Callable[[Any, Any], Any]] = {
-    "*": operator.mul, "**": operator.pow, "<<": operator.lshift,
-    "*=": operator.imul, "**=": operator.ipow, "<<=": operator.ilshift,
+    "*": operator.mul, "**": operator.pow, "<<": operator.lshift, "+": operator.add,
+    "*=": operator.imul, "**=": operator.ipow, "<<=": operator.ilshift, "+=": operator.iadd,
 }
+_SEQUENCES = (str, list, tuple)
 
 
 def _bits(n: int) -> int:
@@ -58,12 +60,18 @@ def check_int_bits(what: str, bits: float) -> None:
 def arith(symbol: str, a: Any, b: Any) -> Any:
     """``_arith_``: ``a symbol b`` (``*``, ``**``, ``<<`` or their in-place forms), after
     checking the size of an integer result or of a repeated sequence."""
-    if isinstance(a, int) and isinstance(b, int):
+    if symbol in ("+", "+="):
+        if isinstance(a, _SEQUENCES) and isinstance(b, _SEQUENCES) \
+                and len(a) + len(b) > MAX_ELEMENTS:
+            raise RewardCodeError("memory", f"joining sequences of {len(a):,} and {len(b):,} "
+                                  f"items is more than the {MAX_ELEMENTS:,} items reward code "
+                                  "may make")
+    elif isinstance(a, int) and isinstance(b, int):
         check_int_bits(f"{symbol.rstrip('=')} of a {_bits(a):,}-bit and a {_bits(b):,}-bit "
                        "integer", _int_result_bits(symbol, a, b))
     elif symbol in ("*", "*=") and isinstance(a, int) != isinstance(b, int):
         sequence, count = (b, a) if isinstance(a, int) else (a, b)
-        if isinstance(sequence, (str, list, tuple)) and len(sequence) * count > MAX_ELEMENTS:
+        if isinstance(sequence, _SEQUENCES) and len(sequence) * count > MAX_ELEMENTS:
             raise RewardCodeError("memory", f"repeating a {type(sequence).__name__} of "
                                   f"{len(sequence):,} items {count:,} times is more than the "
                                   f"{MAX_ELEMENTS:,} items reward code may make")

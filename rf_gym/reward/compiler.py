@@ -322,7 +322,7 @@ class _Transformer(RestrictingNodeTransformer):
 
     def visit_BinOp(self, node: ast.BinOp) -> ast.AST:
         """``a % b`` as ``_mod_(a, b)`` (``%`` formatting shows values as ``_shown_``), and
-        ``*``, ``**``, ``<<`` as ``_arith_(op, a, b)`` (sizes checked first)."""
+        ``+``, ``*``, ``**``, ``<<`` as ``_arith_(op, a, b)`` (sizes checked first)."""
         node = super().visit_BinOp(node)
         if isinstance(node.op, ast.Mod):
             return _located(ast.Call(ast.Name("_mod_", ast.Load()), [node.left, node.right],
@@ -334,7 +334,7 @@ class _Transformer(RestrictingNodeTransformer):
                                  [ast.Constant(symbol), node.left, node.right], []), node)
 
 
-_SIZED = {ast.Mult: "*", ast.Pow: "**", ast.LShift: "<<"}
+_SIZED = {ast.Add: "+", ast.Mult: "*", ast.Pow: "**", ast.LShift: "<<"}
 
 
 def _hook(name: str, *args: ast.expr) -> ast.Call:

@@ -229,7 +229,7 @@ def guarded_write(obj: Any) -> Any:
 
 
 _INPLACE_OPERATORS: dict[str, Callable[[Any, Any], Any]] = {
-    "+=": operator.iadd,
+    "+=": functools.partial(arithmetic.arith, "+="),
     "-=": operator.isub,
     "*=": functools.partial(arithmetic.arith, "*="),
     "/=": operator.itruediv,
