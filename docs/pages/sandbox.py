@@ -38,7 +38,7 @@ What the sandbox guarantees, each rule with the tests that try to break it
 - **No single operation runs longer than a deadline can stop.** One C-level operation
   cannot be interrupted, so its size is worked out before it runs: an integer of more than
   2^16 bits (`**`, `*`, `<<`, `pow`, `math.factorial`, `comb`, `perm`, `prod`, `lcm`), a
-  repeated sequence or a single tensor of more than 2^24 items (creation, repeat and expand
+  repeated or joined sequence or a single tensor of more than 2^24 items (creation, repeat and expand
   ops, `@`, `matmul`, `mm`, `bmm`, `einsum`, `tensordot`, `diag`, `outer`, `kron`, `cdist`)
   is refused; elementwise broadcasting is bounded by the training's address-space limit
   (`test_no_single_operation_runs_longer_than_a_deadline_can_stop`).
