@@ -38,10 +38,10 @@ What the sandbox guarantees, each rule with the tests that try to break it
 - **No single operation runs longer than a deadline can stop.** One C-level operation
   cannot be interrupted, so its size is worked out before it runs: an integer of more than
   2^16 bits (`**`, `*`, `<<`, `pow`, `math.factorial`, `comb`, `perm`, `prod`, `lcm`), a
-  repeated or joined sequence or a single tensor of more than 2^24 items (creation, repeat and expand
-  ops, `@`, `matmul`, `mm`, `bmm`, `einsum`, `tensordot`, `diag`, `outer`, `kron`, `cdist`)
-  is refused; elementwise broadcasting is bounded by the training's address-space limit
-  (`test_no_single_operation_runs_longer_than_a_deadline_can_stop`).
+  repeated or joined sequence or a single tensor of more than 2^24 items (creation, repeat
+  and expand ops, `@`, `matmul`, `mm`, `bmm`, `einsum`, `tensordot`, `diag`, `outer`,
+  `kron`, `cdist`) is refused; elementwise broadcasting is bounded by the training's
+  address-space limit (`test_no_single_operation_runs_longer_than_a_deadline_can_stop`).
 - **A worker serves only while it is known to be healthy.** Before its first training of
   candidate code on a task, a worker trains that task once with the task's own reward, so
   every lazy import and set-up happens with no candidate code loaded; after any failed
