@@ -6,7 +6,7 @@ from __future__ import annotations
 from .common import header, page, table
 
 SUBJECT = "Inner loop: one candidate's training"
-SOURCES = ("inner_loop",)
+SOURCES = ("inner_loop", "plateau", "candidate_parts")
 
 RATIOS = (
     ("collect_vs_physics", "collection as a training runs it, over the batched physics alone"),
@@ -62,6 +62,8 @@ def render(results: dict[str, dict]) -> str:
         "`mujoco.batch.Batch` (MuJoCo's batched stepping), computes observations, state "
         "variables, rewards and scores in numpy over the batch and writes a preallocated "
         "TensorDict; TorchRL supplies the policy modules, GAE and `ClipPPOLoss`.")
+    if "plateau" in results:
+        lines += _plateau(results["plateau"])
     lines += ["## Rates, frames per second", ""]
     lines += table(["", *names], [
         ["raw dm-control `env.step`, random actions", *(_fmt(tasks[t]["raw_fps"]) for t in names)],
@@ -107,12 +109,70 @@ def render(results: dict[str, dict]) -> str:
                   f"compiled candidate of a worker {compiled['compiled_first_s']:.1f} s, a "
                   f"second one {compiled['compiled_reused_s']:.1f} s. Compiling stays off by "
                   "default; a long search can turn it on."]
+    if "candidate_parts" in results:
+        lines += _parts(results["candidate_parts"])
     return page(lines)
+
+
+def _plateau(result: dict) -> list[str]:
+    """Time to the plateau, per task (``benchmarks/plateau.py``)."""
+    tasks = result["tasks"]
+    rows = []
+    for task, row in tasks.items():
+        seconds = ", ".join("-" if t is None else f"{t:.1f}" for t in row["plateau_seconds"])
+        rows.append([task, f"{row['plateau_target']:g}",
+                     f"{row['plateau_reached']} of {row['plateau_seeds']}",
+                     _fmt(row["plateau_seconds_median"]) if row["plateau_seconds_median"]
+                     is not None else f"not reached by half in {row['cap_s']:g} s",
+                     seconds, ", ".join(f"{v:.0f}" for v in row["score_at_cap"]),
+                     f"{row['default_frames']:,}",
+                     f"{row['native_std_default_frames']:.1f}"])
+    return (["## Time to the plateau", "",
+             f"Seconds of training (one worker, the defaults, the native reward; evaluated "
+             f"every {result['eval_every']:,} frames, evaluation not counted) until the score "
+             f"first reaches the target, seeds {', '.join(map(str, result['seeds']))}, each "
+             "capped; a seed that never got there counts as infinitely late in the median "
+             "(`benchmarks/plateau.py`). The last column is the spread a search sees: the "
+             "native reward's standard deviation over those seeds at the task's default "
+             "frames per candidate.", ""]
+            + table(["task", "target", "seeds reaching it", "median s", "s, seed by seed",
+                     "score at the cap", "default frames", "native s.d. at default frames"],
+                    rows) + [""])
+
+
+PART_ORDER = ("physics", "gradients", "loss", "gae", "minibatches", "policy", "reward",
+              "normalizers", "buffer", "bookkeeping", "evaluation", "other")
+"""The parts of ``benchmarks/candidate_parts.py``, the floor's two first."""
+
+
+def _parts(result: dict) -> list[str]:
+    """Where a default candidate's wall time goes, part by part (``candidate_parts``)."""
+    tasks = result["tasks"]
+    names = list(tasks)
+    rows = [[part, *(f"{tasks[t]['parts_s'].get(part, 0.0):.2f} "
+                     f"({100 * tasks[t]['share'].get(part, 0.0):.0f}%)" for t in names)]
+            for part in PART_ORDER]
+    rows.append(["**wall**", *(f"{tasks[t]['wall_s']:.2f}" for t in names)])
+    rows.append(["wall over the floor (physics + gradients)",
+                 *(f"{tasks[t]['wall_vs_floor']:.2f}x" for t in names)])
+    frames = ", ".join(f"{tasks[t]['frames']:,}" for t in names)
+    return (["", "## Where a candidate's time goes", "",
+             f"One one-seed candidate per task ({frames} frames, the defaults, reward: "
+             f"{result.get('reward', 'program')}), every part of the loop timed on its own "
+             "(`benchmarks/candidate_parts.py`): seconds, and the share of the wall time. "
+             "`loss` is ClipPPOLoss's forward around the gradients; `other` is the Python of "
+             "each step and the set-up.", ""]
+            + table(["part", *names], rows))
 
 
 def headline(results: dict[str, dict]) -> str:
     tasks = results["inner_loop"]["tasks"]
     parts = []
+    for task, row in results.get("plateau", {}).get("tasks", {}).items():
+        median = row["plateau_seconds_median"]
+        parts.append(f"{task} to {row['plateau_target']:g}: "
+                     + (f"{median:.0f} s" if median is not None else "not reached")
+                     + f" ({row['plateau_reached']}/{row['plateau_seeds']} seeds)")
     for task, row in tasks.items():
         r = row["ratios"]
         ttt = r.get("time_to_target_vs_sb3")
