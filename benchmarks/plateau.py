@@ -5,8 +5,9 @@ defaults (one worker, one core, the native reward):
 
 * ``plateau_seconds``: per seed, the training time (collection and updates; evaluation is
   a candidate's once, at its end) until an evaluation first scores at least the task's
-  :data:`TARGETS` value, evaluating every :data:`EVAL_EVERY` frames, up to ``--cap``
-  seconds of training; None for a seed that did not get there. ``plateau_seconds_median``
+  :data:`TARGETS` value, evaluating every :data:`EVAL_EVERY` frames, up to a cap of twice
+  the task's :data:`GOAL_SECONDS` (1.5 times with ``--quick``); None for a seed that did
+  not get there. ``plateau_seconds_median``
   is their median when at least half the seeds got there, ``plateau_reached`` how many did;
 * ``native_scores_default_frames``: the native reward's score at the task's default frames
   per candidate, one training per seed, and ``native_std_default_frames`` their standard
@@ -14,8 +15,8 @@ defaults (one worker, one core, the native reward):
 
 Seeds run two at a time (one process each, one thread each): the machine's two cores.
 
-    python benchmarks/plateau.py                 # 5 seeds, 120 s cap
-    python benchmarks/plateau.py --quick         # 3 seeds, 60 s cap
+    python benchmarks/plateau.py                 # 5 seeds
+    python benchmarks/plateau.py --quick         # 3 seeds, shorter caps
 
 The last line is one JSON object.
 """
@@ -39,6 +40,9 @@ from numerics import machine  # noqa: E402
 TASKS = ("cartpole-swingup", "cheetah-run", "walker-walk")
 TARGETS = {"cartpole-swingup": 800.0, "cheetah-run": 500.0, "walker-walk": 500.0}
 """Plateau targets: a converged policy's score is about 830, 600-800 and 900."""
+GOAL_SECONDS = {"cartpole-swingup": 20.0, "cheetah-run": 30.0, "walker-walk": 60.0}
+"""How soon the median seed should reach its target; each seed is capped at twice that
+(1.5 times with ``--quick``)."""
 EVAL_EVERY = 20_480
 """Frames between the evaluations that look for the plateau."""
 
@@ -75,13 +79,15 @@ def _censored_median(times: list[float | None]) -> float | None:
 
 
 def measure(task: str, seeds: list[int], cap: float, pool) -> dict:
+    """Both figures of ``task`` over ``seeds``, two seeds at a time."""
     import envs
 
     runs = pool.map(_to_plateau, [(task, s, cap) for s in seeds])
     times = [r["seconds"] for r in runs]
     reached = [t for t in times if t is not None]
     scores = pool.map(_at_default, [(task, s) for s in seeds])
-    return {"plateau_target": TARGETS[task], "plateau_seeds": len(seeds),
+    return {"plateau_target": TARGETS[task], "plateau_goal_s": GOAL_SECONDS[task],
+            "plateau_seeds": len(seeds),
             "plateau_reached": len(reached), "plateau_seconds": times,
             "plateau_seconds_median": _censored_median(times),
             "score_at_cap": [r["final"] for r in runs], "cap_s": cap,
@@ -94,16 +100,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--tasks", nargs="+", default=list(TASKS))
     parser.add_argument("--seeds", type=int, default=None, help="default: 5 (3 --quick)")
-    parser.add_argument("--cap", type=float, default=None,
-                        help="seconds of training a seed (default: 120; 60 --quick)")
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args()
     seeds = list(range(args.seeds or (3 if args.quick else 5)))
-    cap = args.cap or (60.0 if args.quick else 120.0)
+    stretch = 1.5 if args.quick else 2.0
     out = {}
     with mp.get_context("spawn").Pool(2) as pool:
         for task in args.tasks:
-            out[task] = measure(task, seeds, cap, pool)
+            out[task] = measure(task, seeds, stretch * GOAL_SECONDS[task], pool)
             row = out[task]
             print(f"{task}: {row['plateau_reached']}/{len(seeds)} seeds reach "
                   f"{row['plateau_target']:g} (median {row['plateau_seconds_median']} s); "

@@ -120,7 +120,7 @@ def _plateau(result: dict) -> list[str]:
     rows = []
     for task, row in tasks.items():
         seconds = ", ".join("-" if t is None else f"{t:.1f}" for t in row["plateau_seconds"])
-        rows.append([task, f"{row['plateau_target']:g}",
+        rows.append([task, f"{row['plateau_target']:g} in {row['plateau_goal_s']:g} s",
                      f"{row['plateau_reached']} of {row['plateau_seeds']}",
                      _fmt(row["plateau_seconds_median"]) if row["plateau_seconds_median"]
                      is not None else f"not reached by half in {row['cap_s']:g} s",
@@ -135,8 +135,9 @@ def _plateau(result: dict) -> list[str]:
              "(`benchmarks/plateau.py`). The last column is the spread a search sees: the "
              "native reward's standard deviation over those seeds at the task's default "
              "frames per candidate.", ""]
-            + table(["task", "target", "seeds reaching it", "median s", "s, seed by seed",
-                     "score at the cap", "default frames", "native s.d. at default frames"],
+            + table(["task", "target (goal)", "seeds reaching it", "median s",
+                     "s, seed by seed", "score at the cap", "default frames",
+                     "native s.d. at default frames"],
                     rows) + [""])
 
 
