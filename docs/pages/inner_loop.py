@@ -120,7 +120,8 @@ def _plateau(result: dict) -> list[str]:
     rows = []
     for task, row in tasks.items():
         seconds = ", ".join("-" if t is None else f"{t:.1f}" for t in row["plateau_seconds"])
-        rows.append([task, f"{row['plateau_target']:g} in {row['plateau_goal_s']:g} s",
+        rows.append([task, f"{row['plateau_target']:g} in {row['plateau_goal_s']:g} s "
+                     f"(cap {row['cap_s']:g} s)",
                      f"{row['plateau_reached']} of {row['plateau_seeds']}",
                      _fmt(row["plateau_seconds_median"]) if row["plateau_seconds_median"]
                      is not None else f"not reached by half in {row['cap_s']:g} s",
