@@ -328,13 +328,25 @@ class _Transformer(RestrictingNodeTransformer):
             return _located(ast.Call(ast.Name("_mod_", ast.Load()), [node.left, node.right],
                                      []), node)
         symbol = _SIZED.get(type(node.op))
-        if symbol is None:
+        if symbol is None or _sized_anyway(symbol, node):
             return node
         return _located(ast.Call(ast.Name("_arith_", ast.Load()),
                                  [ast.Constant(symbol), node.left, node.right], []), node)
 
 
 _SIZED = {ast.Add: "+", ast.Mult: "*", ast.Pow: "**", ast.LShift: "<<"}
+
+
+def _sized_anyway(symbol: str, node: ast.BinOp) -> bool:
+    """Whether an operand that is a literal number already bounds the result: a float (or
+    complex) literal makes ``*``, ``**`` and ``+`` float arithmetic or an error, and any
+    number literal makes ``+`` no join of sequences (``0.5 * x``, ``x ** 2.0``, ``x + 1``
+    are most of reward code's arithmetic, and need no hook)."""
+    literals = [type(side.value) for side in (node.left, node.right)
+                if isinstance(side, ast.Constant)]
+    if symbol == "+":
+        return any(kind in (int, float, complex) for kind in literals)
+    return symbol != "<<" and any(kind in (float, complex) for kind in literals)
 
 
 def _hook(name: str, *args: ast.expr) -> ast.Call:
