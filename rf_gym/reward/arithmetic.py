@@ -4,7 +4,8 @@ The call deadline cannot interrupt one C-level operation, and Python's integers 
 sequence repetition make single operations as long as one likes: ``7 ** 10 ** 8``, a
 ``math.comb`` of millions, ``[0] * 10 ** 9``, a list doubled by ``l + l`` thirty times. So
 the compiler turns every ``+``, ``*``, ``**`` and ``<<`` of reward code into
-``_arith_(op, a, b)`` (and ``+=``, ``*=``, ``**=``, ``<<=`` go through ``_inplacevar_``),
+``_arith_(op, a, b)``, except where a number literal already bounds the result (``0.5 * x``,
+``x + 1``), and ``+=``, ``*=``, ``**=``, ``<<=`` go through ``_inplacevar_``;
 and the integer functions of ``math`` and the ``pow`` builtin are wrapped: an integer
 result may hold at most :data:`MAX_INT_BITS` bits and a repeated or joined sequence at most
 :data:`~rf_gym.reward.limits.MAX_ELEMENTS` items, worked out before the operation. Tensors
