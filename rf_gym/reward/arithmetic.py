@@ -59,8 +59,8 @@ def check_int_bits(what: str, bits: float) -> None:
 
 
 def arith(symbol: str, a: Any, b: Any) -> Any:
-    """``_arith_``: ``a symbol b`` (``*``, ``**``, ``<<`` or their in-place forms), after
-    checking the size of an integer result or of a repeated sequence."""
+    """``_arith_``: ``a symbol b`` (``+``, ``*``, ``**``, ``<<`` or their in-place forms),
+    after checking the size of an integer result or of a joined or repeated sequence."""
     if symbol in ("+", "+="):
         if isinstance(a, _SEQUENCES) and isinstance(b, _SEQUENCES) \
                 and len(a) + len(b) > MAX_ELEMENTS:

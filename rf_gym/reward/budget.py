@@ -11,7 +11,7 @@ string-hash seed.
 The compiler also puts a ``_check_()`` call at the top of every function and lambda body,
 every ``except`` handler and every ``finally`` block. It counts nothing; once the budget has
 been tripped (by the loop count, or by the call's deadline from the watchdog thread of
-``isolation.py``) it raises, so after the deadline candidate code can neither start a
+``watchdog.py``) it raises, so after the deadline candidate code can neither start a
 function, nor handle an error, nor run a ``finally`` block: the call unwinds.
 """
 

@@ -293,17 +293,10 @@ class _Transformer(RestrictingNodeTransformer):
         return node
 
     def visit_Try(self, node: ast.Try) -> ast.AST:
-        node = super().visit_Try(node)
-        if node.finalbody:
-            node.finalbody.insert(0, _guard_call("_check_", node.finalbody[0]))
-        return node
+        return _check_finally(super().visit_Try(node))
 
     def visit_TryStar(self, node: ast.AST) -> ast.AST:
-        node = super().visit_TryStar(node)
-        if getattr(node, "finalbody", None):
-            node.finalbody.insert(0, _guard_call("_check_", node.finalbody[0]))
-        return node
-
+        return _check_finally(super().visit_TryStar(node))
 
     def visit_Starred(self, node: ast.Starred) -> ast.AST:
         """``*x`` as ``*_ordered_(x)`` (a set unpacks in one order)."""
@@ -347,6 +340,13 @@ def _sized_anyway(symbol: str, node: ast.BinOp) -> bool:
     if symbol == "+":
         return any(kind in (int, float, complex) for kind in literals)
     return symbol != "<<" and any(kind in (float, complex) for kind in literals)
+
+
+def _check_finally(node: ast.AST) -> ast.AST:
+    """A ``try`` statement with ``_check_()`` at the top of its ``finally`` block, if any."""
+    if getattr(node, "finalbody", None):
+        node.finalbody.insert(0, _guard_call("_check_", node.finalbody[0]))
+    return node
 
 
 def _hook(name: str, *args: ast.expr) -> ast.Call:

@@ -21,7 +21,7 @@ write into ``_write_(obj)[key] = value``, every ``for`` and comprehension into
 
 The loop budget names the line of a runaway loop quickly; the bound that no construct
 bypasses (``sorted(key=...)``, recursion, a handler that catches the budget's error, a
-``finally`` block) is time: the per-call deadline (``isolation.call_deadline``: a watchdog
+``finally`` block) is time: the per-call deadline (``watchdog.call_deadline``: a watchdog
 thread trips the budget, and ``_check_()`` at the top of every function, handler and
 ``finally`` block then raises) in a training, the alarm, CPU-time limit and kill in the
 smoke test. Once the budget has run out it stays out for the rest of the call, and the call
@@ -346,9 +346,9 @@ def forbidden_builtin_message(name: str) -> str:
 def _builtins() -> dict[str, Any]:
     table = {k: v for k, v in safe_builtins.items() if k not in _UNSAFE_EXCEPTIONS}
     table |= {name: _refuse_builtin(name) for name in FORBIDDEN_BUILTINS}
-    plain = "min max sum all any enumerate zip sorted reversed map filter list tuple dict set "
-    table |= {name: getattr(builtins, name) for name in (plain + "frozenset next").split()}
-    table |= ordering.BUILTINS  # no hash order, no addresses
+    table |= {name: getattr(builtins, name)
+              for name in "enumerate zip reversed map filter set frozenset next".split()}
+    table |= ordering.BUILTINS  # no hash order, no addresses: list, tuple, dict, sorted, ...
     table["pow"] = arithmetic.guarded_pow
     table |= {"range": capped_range, "getattr": guarded_getattr, "hasattr": guarded_hasattr}
     table["__import__"] = guarded_import

@@ -45,13 +45,18 @@ def ordered(iterable: Any) -> Any:
     """
     if not isinstance(iterable, (set, frozenset)):
         return iterable
-    keyed = sorted((((type(x).__name__, shown_repr(x)), x) for x in iterable), key=_sort_key)
+    return [x for _, x in _keyed(iterable)]
+
+
+def _keyed(items: set | frozenset) -> list[tuple[tuple[str, str], Any]]:
+    """A set's items with their keys (type name, shown form), in key order."""
+    keyed = sorted((((type(x).__name__, shown_repr(x)), x) for x in items), key=_sort_key)
     for (a, _), (b, _) in zip(keyed, keyed[1:], strict=False):
         if a == b:
             raise RewardCodeError("runtime", f"a set holds two items shown as {a[1]}; reward "
                                   "code may use sets only of values with an order-free form "
                                   "(numbers, strings, tuples of them)")
-    return [x for _, x in keyed]
+    return keyed
 
 
 def _sort_key(pair: tuple[tuple[str, str], Any]) -> tuple[str, str]:
@@ -66,7 +71,7 @@ def shown_repr(obj: Any, _seen: frozenset[int] = frozenset()) -> str:
         return "..."
     seen = _seen | {id(obj)}
     if isinstance(obj, (set, frozenset)):
-        inner = ", ".join(shown_repr(x, seen) for x in ordered(obj))
+        inner = ", ".join(shown for (_, shown), _ in _keyed(obj))  # hashable: no cycles
         name = type(obj).__name__
         if not inner:
             return f"{name}()"
@@ -170,6 +175,7 @@ def _first_ordered(fn: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def joiner(separator: str) -> Callable[[Iterable[str]], str]:
+    """``separator.join`` of reward code (a set joins in :func:`ordered` order)."""
     return lambda items: separator.join(ordered(items))
 
 

@@ -117,7 +117,7 @@ class Node:
     def from_json(cls, text: str) -> Node:
         record = json.loads(text)
         for key in ("score", "score_se"):
-            record[key] = math.nan if record.get(key) is None else record[key]
+            record[key] = jsonio.number(record.get(key))
         record["partners"] = tuple(record["partners"])
         if "meta" in record:  # written before designer_data had its own name
             record["designer_data"] = record.pop("meta")

@@ -260,15 +260,17 @@ def _member_rewards(reward, k: int) -> list:
 
 
 def _build_members(spec: TaskSpec, reward, seeds: list[int], cfg: PPOConfig,
-                   device: torch.device, limits: TrainingLimits) -> list[_Member]:
+                   device: torch.device, limits: TrainingLimits, stop_at: float
+                   ) -> list[_Member]:
     members = []
     for slot, (seed, program) in enumerate(zip(seeds, _member_rewards(reward, len(seeds)),
                                                strict=True)):
         torch.manual_seed(seed)
         if hasattr(program, "reseed"):  # the reward's own random ops draw from its seed
             program.reseed(seed)
-        if hasattr(program, "call_limit_s"):  # a program interrupts a call past its limit
-            program.call_limit_s = limits.call_s
+        if hasattr(program, "call_limit_s"):  # a program interrupts a call past its limit,
+            program.call_limit_s = limits.call_s  # and one that would outlast the training
+            program.stop_at = stop_at
         actor, critic, updater = build_learner(spec.observation_dim, spec.action_dim, cfg,
                                                device, seed, slot)
         noise = torch.Generator()  # the stream torch's global generator goes on with
@@ -282,10 +284,8 @@ def _run(spec: TaskSpec, reward, frames: int, seeds: list[int], cfg: PPOConfig,
     limits, max_train_seconds, k = plan.limits, plan.max_train_seconds, len(seeds)
     start, time_limit = time.perf_counter(), limits.time_s(frames * k)
     reset_torch_state()  # whatever ran before in this process (another candidate's code)
-    members = _build_members(spec, reward, seeds, cfg, device, limits)
-    for member in members:  # no call of the reward code may outlast the training's limit
-        if hasattr(member.reward, "stop_at"):
-            member.reward.stop_at = time.monotonic() + time_limit
+    members = _build_members(spec, reward, seeds, cfg, device, limits,
+                             time.monotonic() + time_limit)
     rewards = members[0].reward if isinstance(reward, str) else [m.reward for m in members]
     rollout = training_rollout(spec, rewards, cfg, seeds if k > 1 else seeds[0], device,
                                limits)
