@@ -28,7 +28,7 @@ import numpy as np
 import agents
 import envs
 from rf_gym.executors.base import ExecutorWrapper
-from rf_gym.lab import stats
+from rf_gym.lab import folders, stats
 from rf_gym.lab.plots import plot_curves
 from rf_gym.lab.reeval import DEFAULT_SEEDS, eval_seeds
 from rf_gym.lab.references import References, human_normalized, random_normalized, reference_scores
@@ -55,8 +55,11 @@ class CompareConfig(LabConfig):
     """Several searchers on several tasks, with equal budgets, designer and seeds; the search
     options apply to every run, and ``run_dir`` is the comparison's folder."""
 
+    run_dir: Path | None = None
+    """The comparison folder (default: runs/compare); each run goes to
+    <task>/<agent>-s<seed> in it, and a run already there is refused unless --overwrite."""
     tasks: tuple[str, ...] = ()
-    """Tasks to compare on (default: ``task`` alone)."""
+    """Tasks to compare on (default: --task alone)."""
     agents: tuple[str, ...] = ("mcts", "greedy", "evolutionary", "random")
     """Searchers to compare."""
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
@@ -93,6 +96,11 @@ def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: boo
             **parts: Any) -> dict[str, Any]:
     """Runs every (task, arm, seed), the references, the statistics; writes the folder."""
     arms = list(arms or [Arm(a, a, cfg.agent_kwargs(a)) for a in cfg.agents])
+    if not cfg.overwrite:  # refused before any run starts, not half-way through
+        for task in cfg.task_list():
+            for arm in arms:
+                for seed in cfg.seeds:
+                    folders.claim(cfg.run_config(task, arm, seed).folder(), False, False)
     if cfg.executor == "surrogate":  # references are real trainings: none here
         check_surrogate_tasks(list(cfg.task_list()))
         cfg = cfg.replace(references=False)

@@ -17,6 +17,7 @@ from typing import Any
 import agents
 import envs
 from rf_gym.executors.base import Executor
+from rf_gym.lab import folders
 from rf_gym.lab.folders import CONFIG_NAME, SUMMARY_NAME
 from rf_gym.lab.live import LiveView
 from rf_gym.lab.reeval import DEFAULT_SEEDS, ReEvaluation, eval_seeds, record, reevaluate
@@ -44,6 +45,9 @@ class LabConfig(SearchConfig):
     """Expansion slots acting at once (MCTS sends its 8-child expansion together)."""
     agent_file: Path | None = None
     """The saved policy the `learned` agent acts with (see examples/train_searcher.py)."""
+    overwrite: bool = False
+    """Delete a run already in the folder (its tree and candidates/) and start anew; without
+    it such a folder is refused (`rf-gym resume` continues it)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -84,6 +88,9 @@ class LabConfig(SearchConfig):
 class RunConfig(LabConfig):
     """One search run: an agent, a seed and a run folder, on top of the search options."""
 
+    run_dir: Path | None = None
+    """The run folder (default: runs/<task>-<agent>-s<seed>); one that already holds a run
+    is refused unless --overwrite or --resume is given."""
     agent: str = "mcts"
     """Searcher name (see `rf-gym agents`)."""
     seed: int = 0
@@ -126,6 +133,7 @@ def load_config(run_dir: str | Path) -> RunConfig:
         raise FileNotFoundError(f"{run_dir} is not an rf_gym run folder (no {CONFIG_NAME})")
     record = json.loads(path.read_text())
     record["run_dir"] = str(run_dir)
+    record["overwrite"] = False  # a resumed run continues its folder
     record["operators"] = tuple(record.get("operators", ()))
     record.setdefault("profile", "controlled")  # written before profiles: their rules
     if "llm" in record:
@@ -146,6 +154,8 @@ def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: b
     the best reward (``cfg.reeval_seeds``), writes the run folder and returns its summary.
     ``cfg.resume`` continues the folder's tree."""
     agent = agent or cfg.make_agent()
+    if not cfg.resume:
+        folders.claim(cfg.folder(), cfg.overwrite)
     save_config(cfg)
     if parts.get("executor") is None:
         parts["executor"] = make_executor(cfg.search_config(), default_workers(cfg.slots))
