@@ -9,19 +9,23 @@ from agents.learned import LearnedAgent
 from agents.mcts import MCTSAgent
 from agents.random_agent import RandomAgent
 from agents.registry import (
+    ENTRY_POINT_GROUP,
     agent_class,
     describe,
+    label,
     list_agents,
     make,
     paper_profile,
     register,
     resolve_profile,
+    spec_of,
 )
 
 for _cls in (MCTSAgent, GreedyAgent, EvolutionaryAgent, RandomAgent, LearnedAgent):
     register(_cls.name, _cls)
 
 __all__ = [
+    "ENTRY_POINT_GROUP",
     "Action",
     "Agent",
     "EvolutionaryAgent",
@@ -31,10 +35,12 @@ __all__ = [
     "RandomAgent",
     "agent_class",
     "describe",
+    "label",
     "list_agents",
     "make",
     "make_action",
     "paper_profile",
     "register",
     "resolve_profile",
+    "spec_of",
 ]

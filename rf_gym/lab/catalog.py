@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import envs
+from rf_gym.lab.terminal import plain, printable
 
 
 @dataclasses.dataclass
@@ -39,7 +40,11 @@ def cmd_agents(_: AgentsArgs) -> int:
     import agents
 
     for name in agents.list_agents():
-        print(f"{name:<14} {agents.paper_profile(name):<11} {agents.describe(name)}")
+        try:
+            profile, about = agents.paper_profile(name), plain(agents.describe(name))
+        except KeyError as exc:  # an installed plugin that does not load
+            profile, about = "-", f"(cannot be loaded: {exc.args[0]})"
+        print(printable(f"{name:<14} {profile:<11} {about}"))
     return 0
 
 

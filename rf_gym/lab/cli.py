@@ -25,6 +25,7 @@ from rf_gym.lab.catalog import (
     cmd_tasks,
 )
 from rf_gym.lab.compare import CompareConfig, compare
+from rf_gym.lab.illegal import all_illegal, report_lines
 from rf_gym.lab.reeval import DEFAULT_SEEDS
 from rf_gym.lab.runs import RunConfig, load_config, run_search
 from rf_gym.lab.terminal import printable
@@ -67,6 +68,10 @@ class ResumeArgs:
 
     run: Path
     """The run folder."""
+    agent: str | None = None
+    """The searcher, when this process cannot find it by the name the run recorded (one
+    that only the script which ran it had registered): package.module:ClassName or
+    file.py:ClassName."""
     progress: bool = True
     """Show the progress bar."""
 
@@ -177,10 +182,23 @@ def cmd_run(args: RunArgs) -> int:
 
 
 def cmd_resume(args: ResumeArgs) -> int:
+    import agents
+
+    if args.agent is not None:
+        _agent_or_error(args.agent)
     try:
         cfg = load_config(args.run)
-    except FileNotFoundError as exc:  # a ConfigError goes on to main's one error line
-        raise ConfigError(f"{exc}") from None
+    except (FileNotFoundError, KeyError) as exc:  # a ConfigError goes on to main's one line
+        raise ConfigError(f"{args.run}: {exc.args[0]}") from None
+    if args.agent is not None:
+        agents.register(cfg.agent, agents.agent_class(args.agent), overwrite=True)
+    try:
+        agents.agent_class(cfg.agent)
+    except KeyError:
+        raise ConfigError(f"{args.run} was run with the agent {cfg.agent!r}, which this "
+                          "process does not know (the script that ran it registered it); "
+                          "name its class with --agent package.module:ClassName or "
+                          "file.py:ClassName") from None
     return _run(dataclasses.replace(cfg, resume=True), args.progress)
 
 
@@ -191,11 +209,15 @@ def _run(cfg: RunConfig, progress: bool) -> int:
         summary = run_search(cfg, agent, progress=progress)
     except (KeyError, TypeError, ValueError) as exc:
         raise ConfigError(f"{exc.args[0]}") from None
-    best = summary["best"]
+    best, illegal = summary["best"], summary["illegal_actions_this_session"]
     print(f"run folder: {cfg.folder()}")
     print(f"candidates: {summary['candidates']} ({summary['failed']} failed)")
+    for line in report_lines(illegal):
+        print(printable(line))
     if best is None:
-        print("no candidate trained successfully")
+        print(f"every action the agent took was illegal ({illegal['count']} of "
+              f"{illegal['actions']}): nothing was trained" if all_illegal(illegal) and
+              not summary["candidates"] else "no candidate trained successfully")
         return 1
     print(f"best: node {best['id']} ({best['operator']}), score {best['score']:.2f} in the "
           f"search, scaled {best['scaled_score']:.3f}")
@@ -266,14 +288,23 @@ def cmd_report(args: ReportArgs) -> int:
 
 
 def _compare_config(args) -> CompareConfig:
-    import agents
 
     for task in args.tasks or (args.task,):
         _task_or_error(task)
-    unknown = [a for a in args.agents if a not in agents.list_agents()]
-    if unknown:
-        raise ConfigError(f"unknown agents {unknown}; registered: {agents.list_agents()}")
+    for agent in args.agents:
+        _agent_or_error(agent, "--agents")
+    if getattr(args, "agent", None):
+        _agent_or_error(args.agent)
     return _base_config(args, CompareConfig)
+
+
+def _agent_or_error(name: str, flag: str = "--agent") -> None:
+    import agents
+
+    try:
+        agents.agent_class(name)
+    except KeyError as exc:
+        raise ConfigError(f"{flag}: {exc.args[0]}") from None
 
 
 def _print_comparison(cfg: CompareConfig, result: dict) -> None:

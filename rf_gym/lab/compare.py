@@ -95,7 +95,7 @@ class KeepOpen(ExecutorWrapper):
 def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: bool = True,
             **parts: Any) -> dict[str, Any]:
     """Runs every (task, arm, seed), the references, the statistics; writes the folder."""
-    arms = list(arms or [Arm(a, a, cfg.agent_kwargs(a)) for a in cfg.agents])
+    arms = list(arms or [Arm(agents.label(a), a, cfg.agent_kwargs(a)) for a in cfg.agents])
     if not cfg.overwrite:  # refused before any run starts, not half-way through
         for task in cfg.task_list():
             for arm in arms:

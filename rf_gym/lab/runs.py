@@ -19,6 +19,7 @@ import envs
 from rf_gym.executors.base import Executor
 from rf_gym.lab import folders
 from rf_gym.lab.folders import CONFIG_NAME, SUMMARY_NAME
+from rf_gym.lab.illegal import IllegalTally, legal_actions
 from rf_gym.lab.live import LiveView
 from rf_gym.lab.reeval import DEFAULT_SEEDS, ReEvaluation, eval_seeds, record, reevaluate
 from rf_gym.lab.report import write_report
@@ -92,7 +93,8 @@ class RunConfig(LabConfig):
     """The run folder (default: runs/<task>-<agent>-s<seed>); one that already holds a run
     is refused unless --overwrite or --resume is given."""
     agent: str = "mcts"
-    """Searcher name (see `rf-gym agents`)."""
+    """Searcher: a name (see `rf-gym agents`: built-in or an installed plugin's), or an
+    import path, package.module:ClassName or file.py:ClassName."""
     seed: int = 0
     """Run seed: the tree, every candidate's training seed and the agent's choices follow."""
     operators: tuple[str, ...] = ()
@@ -105,7 +107,8 @@ class RunConfig(LabConfig):
 
     def folder(self) -> Path:
         """The run folder: ``run_dir``, or ``runs/<task>-<agent>-s<seed>``."""
-        return self.run_dir or Path("runs") / f"{self.task}-{self.agent}-s{self.seed}"
+        return self.run_dir or Path("runs") / \
+            f"{self.task}-{agents.label(self.agent)}-s{self.seed}"
 
     def agent_kwargs(self, agent: str | None = None) -> dict[str, Any]:
         """Agent arguments this config sets (the MCTS operator subset, the learned agent's
@@ -120,10 +123,17 @@ class RunConfig(LabConfig):
         return agents.make(self.agent, seed=self.seed, **self.agent_kwargs())
 
 
-def save_config(cfg: RunConfig) -> None:
+AGENT_CLASS_KEY = "agent_class"
+"""``config.json``'s import path of the agent's class, so a resumed run finds an agent that
+only the process that ran it had registered."""
+
+
+def save_config(cfg: RunConfig, agent: agents.Agent | None = None) -> None:
     path = cfg.folder()
     path.mkdir(parents=True, exist_ok=True)
-    (path / CONFIG_NAME).write_text(jsonio.dumps(cfg.to_dict(), indent=2))
+    cls = type(agent) if agent is not None else agents.agent_class(cfg.agent)
+    record = {**cfg.to_dict(), AGENT_CLASS_KEY: agents.spec_of(cls)}
+    (path / CONFIG_NAME).write_text(jsonio.dumps(record, indent=2))
 
 
 def load_config(run_dir: str | Path) -> RunConfig:
@@ -132,6 +142,7 @@ def load_config(run_dir: str | Path) -> RunConfig:
     if not path.is_file():
         raise FileNotFoundError(f"{run_dir} is not an rf_gym run folder (no {CONFIG_NAME})")
     record = json.loads(path.read_text())
+    _find_agent(record["agent"], record.pop(AGENT_CLASS_KEY, None))
     record["run_dir"] = str(run_dir)
     record["overwrite"] = False  # a resumed run continues its folder
     record["operators"] = tuple(record.get("operators", ()))
@@ -139,6 +150,15 @@ def load_config(run_dir: str | Path) -> RunConfig:
     if "llm" in record:
         record["llm"] = {k: v for k, v in record["llm"].items() if k != "max_retries"}
     return RunConfig.from_dict(record)
+
+
+def _find_agent(name: str, spec: str | None) -> None:
+    """Registers ``name`` from its recorded class when this process does not know it."""
+    try:
+        agents.agent_class(name)
+    except KeyError:
+        if spec is not None:
+            agents.register(name, agents.agent_class(spec))
 
 
 def make_env(cfg: RunConfig, **parts: Any) -> RewardDesignParallelEnv:
@@ -156,11 +176,11 @@ def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: b
     agent = agent or cfg.make_agent()
     if not cfg.resume:
         folders.claim(cfg.folder(), cfg.overwrite)
-    save_config(cfg)
+    save_config(cfg, agent)
     if parts.get("executor") is None:
         parts["executor"] = make_executor(cfg.search_config(), default_workers(cfg.slots))
     env = make_env(cfg, **parts)
-    start = time.perf_counter()
+    start, tally = time.perf_counter(), IllegalTally()
     try:
         obs, infos = env.reset(seed=cfg.seed)
         agent.reset(seed=cfg.seed)
@@ -172,8 +192,9 @@ def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: b
                 first = env.agents[0]
                 plan = agent.plan(obs[first], infos[first], len(env.agents))
                 actions = dict(zip(env.agents, plan, strict=False))
-                view.planned(len(env.tree), list(actions.values()))
+                view.planned(len(env.tree), legal_actions(env, actions))
                 obs, rewards, terms, truncs, infos = env.step(actions)
+                tally.add(infos, actions)
                 for name in actions:
                     agent.observe(obs[name], rewards[name], terms[name], truncs[name],
                                   infos[name])
@@ -181,7 +202,7 @@ def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: b
                 if cfg.report:
                     write_report(cfg.folder())
         summary = write_outputs(cfg, env.tree, time.perf_counter() - start,
-                                getattr(env.core.designer, "ledger", None))
+                                getattr(env.core.designer, "ledger", None), tally)
         best = env.tree.best()
         if cfg.reeval_seeds and best is not None:
             core = env.core
@@ -202,9 +223,10 @@ def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: b
 
 
 def write_outputs(cfg: RunConfig, tree: SearchTree, wall_time: float,
-                  llm_failures: Mapping[str, int] | None = None) -> dict[str, Any]:
-    """Per-candidate files and ``summary.json`` (with the designer's failure ledger for this
-    run's process, when it keeps one)."""
+                  llm_failures: Mapping[str, int] | None = None,
+                  illegal: IllegalTally | None = None) -> dict[str, Any]:
+    """Per-candidate files and ``summary.json`` (with this session's designer failure
+    ledger, when it keeps one, and its illegal actions)."""
     root = cfg.folder()
     for node in tree.candidates:
         _write_candidate(root / "candidates" / f"{node.id:04d}", node)
@@ -230,6 +252,7 @@ def write_outputs(cfg: RunConfig, tree: SearchTree, wall_time: float,
         "cost": sum(n.cost for n in tree.candidates),
         "wall_time_this_session": wall_time,
         "llm_failures_this_session": dict(llm_failures or {}),
+        "illegal_actions_this_session": (illegal or IllegalTally()).to_dict(),
         "nodes": [{"id": n.id, "parent": n.parent, "operator": n.operator,
                    "status": n.status, "score": None if not n.ok else n.score,
                    "scaled_score": n.scaled_score} for n in tree.candidates],

@@ -25,3 +25,17 @@ def printable(text: object) -> str:
     """``text`` (made a string) without control characters but ``\\n`` and ``\\t``, and
     without bidirectional overrides."""
     return _UNPRINTABLE.sub("", str(text))
+
+
+_ROLE = re.compile(r":[a-z]+:`~?(?:[\w.]*\.)?([^`]+)`")
+_LITERAL = re.compile(r"``([^`]+)``")
+
+
+def plain(text: str) -> str:
+    """A docstring's text as a terminal shows it: reStructuredText roles (``:data:`X```,
+    ``:class:`~a.b.C```) as their name in backquotes, double backquotes as single ones.
+
+    >>> plain("its ``ppo_defaults``, else 0.99 (:data:`TASK_TUNED`)")
+    'its `ppo_defaults`, else 0.99 (`TASK_TUNED`)'
+    """
+    return _LITERAL.sub(r"`\1`", _ROLE.sub(r"`\1`", text))
