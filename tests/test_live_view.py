@@ -14,7 +14,6 @@ import time
 
 from rf_gym.executors.base import InlineExecutor
 from rf_gym.lab.live import LiveView
-from rf_gym.search.tree import SearchTree
 
 ANSI = re.compile(r"\x1b\[[0-9;?]*[A-Za-z]")
 
@@ -61,11 +60,32 @@ def test_the_candidates_frames_move_in_a_terminal_with_the_cache_on(tmp_path):
 
 
 def test_off_a_terminal_the_view_ends_its_line(capsys):
-    tree = SearchTree("cartpole-swingup", 3)
-    with LiveView("test", 2, 1024, tree, InlineExecutor(), enabled=True) as view:
-        view.planned(1, [{"operator": 1}])
+    with LiveView("test", 2, 1024, enabled=True) as view:
+        view.watch(InlineExecutor())
+        view.planned({1: ("#1", "mutation")})
         view.on_progress(1, 512, 3.0)
-        view.update(tree)
+        view.settle(1, 3.0)
     print("run folder: next")
     out = capsys.readouterr().out
     assert "\nrun folder: next" in out
+
+
+def test_the_count_moves_as_each_training_finishes_with_the_best_and_time_left():
+    """A training's end is counted before its step ends, its score shown in its row."""
+    from rf_gym.executors.base import TrainJob
+    from rf_gym.training import TrainingResult
+
+    view = LiveView("test", 4, 1024, enabled=False)
+    view.planned({1: ("#1", "init"), 2: ("#2", "init")})
+    job = TrainJob("cartpole-swingup", None, 1024, 0, job_id=2, reward_source="native")
+    done = TrainingResult("cartpole-swingup", "native", True, 42.0, 0.042, [42.0], {}, 1024,
+                          1.0, 0)
+    view.finished(job, done)
+    assert view.done == 1 and view.best == 42.0
+    assert view.eta().startswith("about ") and view.eta().endswith(" left")
+    assert view._cells(view.running[2])[-1] == "done: 42.0"
+    assert view._cells(view.running[1])[2:] == ("starting", "no episode ended yet")
+    view.finished(job, done)  # the same training told twice is counted once
+    assert view.done == 1
+    view.settle(2, 42.0)
+    assert view.done == 2 and not view.running

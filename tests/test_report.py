@@ -129,11 +129,11 @@ def test_workers_report_progress_to_the_live_view():
                                            reward_source="native", config=cfg, job_id=7)])
     assert result.ok and [f for _, f in seen] == [256, 512, 768, 1024]
     assert {j for j, _ in seen} == {7}
-    tree = SearchTree("pendulum-swingup", 5)
-    view = LiveView("test", 4, 1024, tree, executor, enabled=False)
-    view.planned(1, [{"operator": 1}, {"operator": 2}])
+    view = LiveView("test", 4, 1024, enabled=False)
+    view.planned({1: ("#1", "mutation"), 2: ("#2", "crossover")})
     view.on_progress(2, 512, 10.0)
-    assert view.running[2] == {"operator": "crossover", "frames": 512, "score": 10.0}
+    assert view.running[2] == {"cells": ("#2", "crossover"), "frames": 512, "score": 10.0,
+                               "result": None}
 
 
 def test_the_report_and_the_comparison_name_each_runs_profile(run_folder, tmp_path):

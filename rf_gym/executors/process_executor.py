@@ -22,6 +22,7 @@ import contextlib
 import dataclasses
 import multiprocessing as mp
 import os
+import signal
 import sys
 import time
 from collections.abc import Iterator, Sequence
@@ -55,7 +56,9 @@ def _limit_memory(memory_mb: int | None) -> None:
 
 def _worker_main(conn, train_fn: TrainFn, pinned: bool = False) -> None:
     """Worker loop: receive a job, run it under its memory limit (sending progress
-    messages), send the result; exits when the pipe closes."""
+    messages), send the result; exits when the pipe closes. Ctrl-C is the parent's to
+    handle (it reaches the whole process group): the parent stops its workers."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     executors._progress = lambda job_id, frames, score: conn.send(  # noqa: E731
         (PROGRESS, job_id, frames, score))
     os.environ.setdefault("MUJOCO_GL", "disable")
@@ -206,8 +209,24 @@ class ProcessExecutor(Executor):
                     worker.index, worker.started = pending.pop(), time.perf_counter()
                     worker.conn.send(jobs[worker.index])
             done: dict[int, TrainingResult] = {}
-            self._collect(jobs, done)
+            try:
+                self._collect(jobs, done)
+            except KeyboardInterrupt:  # the results already sent are kept, then it goes on
+                self._drain(jobs, done)
+                yield from sorted(done.items())
+                raise
             yield from sorted(done.items())
+
+    def _drain(self, jobs: Sequence[TrainJob], results: dict[int, TrainingResult]) -> None:
+        """The results the busy workers have sent, without waiting for any other."""
+        for worker in self._pool:
+            if not (worker.ready and worker.busy):
+                continue
+            with contextlib.suppress(EOFError, OSError):
+                message = self._receive(worker)
+                if message is not None:
+                    results[worker.index] = message[1]
+                    worker.index = -1
 
     def _collect(self, jobs: Sequence[TrainJob], results: dict[int, TrainingResult]) -> None:
         live = [w for w in self._pool if w.busy or not w.ready]

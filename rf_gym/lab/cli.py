@@ -27,7 +27,7 @@ from rf_gym.lab.catalog import (
 from rf_gym.lab.compare import CompareConfig, compare
 from rf_gym.lab.illegal import all_illegal, report_lines
 from rf_gym.lab.reeval import DEFAULT_SEEDS
-from rf_gym.lab.runs import RunConfig, load_config, run_search
+from rf_gym.lab.runs import Interrupted, RunConfig, load_config, run_search
 from rf_gym.lab.terminal import printable
 from rf_gym.meta.config import ConfigError
 from rf_gym.training import jsonio, numerics
@@ -413,6 +413,16 @@ def main(argv: list[str] | None = None) -> int:
         return handler(args)
     except ConfigError as exc:
         return _bad_option(exc)
+    except Interrupted as exc:  # Ctrl-C in a run: what had finished is in its folder
+        print(printable(exc), file=sys.stderr)
+        return INTERRUPTED
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return INTERRUPTED
+
+
+INTERRUPTED = 130
+"""The exit status after Ctrl-C (128 + SIGINT, as a shell reports it)."""
 
 
 def _bad_option(exc: ConfigError) -> int:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -70,18 +71,23 @@ class ReEvaluation:
 
 
 def reevaluate(tree: SearchTree, task: envs.TaskSpec, node_id: int, frames: int,
-               ppo: PPOConfig, seeds: list[int], executor: Executor) -> ReEvaluation:
+               ppo: PPOConfig, seeds: list[int], executor: Executor,
+               planned: Callable[[dict[int, tuple[str, str]]], None] | None = None
+               ) -> ReEvaluation:
     """Retrains node ``node_id``'s reward on ``seeds`` through ``executor``: the seeds
     trained together, in one k-seed job per worker (each seed gives what a training on it
     alone gives), each scored by the run's definition (``--score``: final or peak, as the
-    official codes score their final runs by the peak too)."""
+    official codes score their final runs by the peak too). ``planned`` is told the jobs
+    (job id -> its number and seeds) before they start, as a live view takes them."""
     node = tree[node_id]
     if node_id == 0 or not node.code:
         raise ValueError(f"node {node_id} has no reward to re-evaluate (the root, or no code)")
     groups = [g for g in (list(seeds)[i::max(executor.workers, 1)]
                           for i in range(max(executor.workers, 1))) if g]
-    jobs = [TrainJob(task, node.code, frames, g[0], config=ppo, job_id=node_id,
-                     seeds=tuple(g) if len(g) > 1 else ()) for g in groups]
+    jobs = [TrainJob(task, node.code, frames, g[0], config=ppo, job_id=i,
+                     seeds=tuple(g) if len(g) > 1 else ()) for i, g in enumerate(groups)]
+    if planned is not None:
+        planned({i: (f"{i + 1}", ", ".join(map(str, g))) for i, g in enumerate(groups)})
     by_seed, kind = {}, tree.settings.get("score", "final")
     for group, result in zip(groups, executor.run(jobs), strict=True):
         result = rescore(result, kind, task.scale_score)
