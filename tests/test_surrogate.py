@@ -102,7 +102,8 @@ def test_a_prediction_repeats_for_a_seed_and_varies_across_seeds():
 
 def test_curves_are_copied_from_the_nearest_recorded_trainings():
     """Each component's curve is a recorded training's curve of that component, nearest
-    first; the reward is their sum; a name no training recorded gets no curve (nor a sum)."""
+    first; the reward's is a recorded training's too (scaled as PPO learned from it, as a
+    training logs it); a name no training recorded gets no curve (nor a reward curve)."""
     task = envs.make_task("cartpole-swingup")
     model = fitted(task)
     record = next(r for r in records.load() if r.task == task.name and len(r.curves) > 2)
@@ -111,13 +112,9 @@ def test_curves_are_copied_from_the_nearest_recorded_trainings():
                                                components=names)])[0]
     assert sorted(result.curves) == sorted(["reward", *(f"component/{n}" for n in names)])
     recorded = {r.curves.get(k) for r in model.nearest.records for k in r.curves}
-    for key, points in result.curves.items():
+    for points in result.curves.values():
         assert len(points) == 10 and points[-1][0] == 61_440
-        values = tuple(v for _, v in points)
-        if key != "reward":
-            assert values in recorded
-    total = np.sum([[v for _, v in result.curves[f"component/{n}"]] for n in names], axis=0)
-    np.testing.assert_allclose([v for _, v in result.curves["reward"]], total)
+        assert tuple(v for _, v in points) in recorded
     assert all(f"{n} (mean per step)" in rf_gym.training.build_feedback(result) for n in names)
     odd = SurrogateExecutor().run([TrainJob(task, record.code, 61_440, 3,
                                             components=(*names, "never_recorded"))])[0]

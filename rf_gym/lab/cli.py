@@ -211,6 +211,8 @@ def _run(cfg: RunConfig, progress: bool) -> int:
         raise ConfigError(f"{exc.args[0]}") from None
     best, illegal = summary["best"], summary["illegal_actions_this_session"]
     print(f"run folder: {cfg.folder()}")
+    if summary.get("simulated"):
+        print(SURROGATE_LINE)
     print(f"candidates: {summary['candidates']} ({summary['failed']} failed)")
     for line in report_lines(illegal):
         print(printable(line))
@@ -225,9 +227,10 @@ def _run(cfg: RunConfig, progress: bool) -> int:
     reeval = summary.get("reevaluation")
     if reeval:
         scores = ", ".join(f"{jsonio.number(s):.1f}" for s in reeval["scores"])
+        how = "predicted by the surrogate for" if summary.get("simulated") else "retrained on"
         print(f"run score: {jsonio.number(reeval['mean']):.2f} ± "
               f"{jsonio.number(reeval['std']):.2f}, node {best['id']} "
-              f"retrained on fresh seeds {reeval['seeds']} ({scores})")
+              f"{how} fresh seeds {reeval['seeds']} ({scores})")
     return 0
 
 
@@ -307,9 +310,16 @@ def _agent_or_error(name: str, flag: str = "--agent") -> None:
         raise ConfigError(f"{flag}: {exc.args[0]}") from None
 
 
+SURROGATE_LINE = ("executor: surrogate: every score below is predicted from the reward code; "
+                  "no policy was trained")
+"""The console's line for a run or a comparison made with the surrogate executor."""
+
+
 def _print_comparison(cfg: CompareConfig, result: dict) -> None:
     from rf_gym.lab import stats
 
+    if result.get("simulated"):
+        print(SURROGATE_LINE)
     print(stats.markdown(result["per_task"], stats.PER_TASK_COLUMNS))
     if "aggregate" in result:
         print("\nrandom-normalized score, 95% stratified-bootstrap CIs:")

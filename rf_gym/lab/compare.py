@@ -207,5 +207,5 @@ def write(folder: Path, result: dict[str, Any]) -> None:
         stats.plot_intervals(result["aggregate"], folder / "intervals.png")
         matrix = {k: np.array(v) for k, v in result["normalized"].items()}
         stats.plot_profiles(matrix, folder / "profiles.png")
-    plot_curves(result["runs"], folder / "curves.png")
+    plot_curves(result["runs"], folder / "curves.png", result.get("simulated", ""))
     (folder / "results.json").write_text(jsonio.dumps(result, indent=2, default=str))

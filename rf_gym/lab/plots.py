@@ -9,9 +9,10 @@ from typing import Any
 import numpy as np
 
 
-def plot_curves(runs: Sequence[dict[str, Any]], path: Path) -> Path:
+def plot_curves(runs: Sequence[dict[str, Any]], path: Path, simulated: str = "") -> Path:
     """One panel per task; per arm (or agent), the mean ± std over runs of the best scaled
-    score after each candidate (the searches' own, single-seed scores)."""
+    score after each candidate (the searches' own, single-seed scores). ``simulated`` (the
+    surrogate's note) puts "surrogate, not trained" in every title."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -33,7 +34,8 @@ def plot_curves(runs: Sequence[dict[str, Any]], path: Path) -> Path:
             mean, std = values.mean(0), values.std(0)
             ax.plot(x, mean, label=label)
             ax.fill_between(x, mean - std, mean + std, alpha=0.2)
-        ax.set_title(task)
+        ax.set_title(f"{task} (surrogate: predicted, not trained)" if simulated else task,
+                     fontsize=9 if simulated else None)
         ax.set_xlabel("candidates trained")
         ax.set_ylabel("best scaled score (search's own)")
         ax.grid(alpha=0.3)

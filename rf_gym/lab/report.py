@@ -208,8 +208,10 @@ def _comparison_report(folder: Path) -> Path:
         raise ReportError(f"{folder / 'results.json'} cannot be read")
     from rf_gym.lab import stats
 
+    banner = (f'<div class="banner">Not trained: {html.escape(result["simulated"])}</div>'
+              if result.get("simulated") else "")
     parts = [f"<header><h1>rf_gym comparison: {html.escape(folder.name)}</h1><p>"
-             f"{len(result.get('runs', []))} runs</p></header><section>",
+             f"{len(result.get('runs', []))} runs</p></header>{banner}<section>",
              "<h2>Per task</h2>", _html_table(result.get("per_task", []), stats.PER_TASK_COLUMNS)]
     if "aggregate" in result:
         parts += ["<h2>Random-normalized score, 95% stratified-bootstrap CIs</h2>",

@@ -1,16 +1,17 @@
 """Coarse training curves for surrogate results: those of the nearest recorded trainings.
 
-A real training's feedback shows the reward and each component's curve, and a designer
-reads them (a component that stays flat, one that dominates the others). A surrogate result
-gets them from the recorded trainings, not from a model: each component's curve is the one
-of the recorded training nearest in code features among those with a component of that name
-(a scikit-learn ``KDTree`` on standardized features: its queries run in one thread, where
+A real training's feedback shows the reward and each component's curve, and a designer reads
+them (a component that stays flat, one that dominates the others). A surrogate result gets
+them from the recorded trainings, not from a model: each component's curve is the one of the
+recorded training nearest in code features among those with a component of that name (a
+scikit-learn ``KDTree`` on standardized features: its queries run in one thread, where
 ``NearestNeighbors``' brute search starts OpenMP threads that cost milliseconds when called
-now and then). The reward curve is their sum (the reward of generated code is the sum of its
-components), given only when every component got a curve; a component that no recorded
-training has gets none. The copied curves keep the recorded term's weight, not the new
-code's. :func:`flag_agreement` measures, run by run held out, how often the copied curves
-raise the same flat and dominant flags as the real ones.
+now and then). The reward curve is the nearest recorded training's own, the reward as PPO
+learned from it (scaled by the running return scale, as a training logs it), given only when
+every component got a curve; a component that no recorded training has gets none. The copied
+curves keep the recorded term's weight, not the new code's. :func:`flag_agreement` measures,
+run by run held out, how often the copied curves raise the same flat and dominant flags as
+the real ones.
 """
 
 from __future__ import annotations
@@ -67,8 +68,10 @@ class NearestCurves:
                 source = self._first_with(key, order)
             if source is not None:
                 out[key] = source.curves[key]
-        if names and len(out) == len(names):  # the reward is their sum, as in generated code
-            out["reward"] = tuple(float(v) for v in np.sum(list(out.values()), axis=0))
+        source = self._first_with("reward", order) if names and len(out) == len(names) \
+            else None
+        if source is not None:  # as a training logs it: scaled as PPO learned from it
+            out["reward"] = source.curves["reward"]
         return out
 
     def _first_with(self, key: str, order: Sequence[int]) -> Record | None:

@@ -2,18 +2,19 @@
 
 The model is scikit-learn's ``GradientBoostingRegressor`` on :mod:`features`, fitted on
 recorded real trainings of that task (its histogram variant ranked worse, and its OpenMP
-start-up made a prediction far slower). A prediction is the model's estimate plus one
-draw of its own held-out error (seeded by the training seed), so that two trainings of the same
-code differ about as much as the model is unsure, and a searcher cannot win by exploiting
-an exactly repeatable oracle. The score curve is the recorded trainings' median shape,
-scaled to the predicted score (coarse: enough for the feedback's trend, no more), and there
-is none where the recorded trainings logged none. The reward and component curves are
-copied from the nearest recorded trainings (:mod:`curves`).
+start-up made a prediction far slower). A prediction is the model's estimate plus one draw
+of its own held-out residual (seeded by the training seed and the code), so that two
+trainings of the same code on other seeds differ about as much as the model is unsure, and a
+searcher cannot win by exploiting an exactly repeatable oracle. The score curve is the
+recorded trainings' median shape, scaled to the predicted score (coarse: enough for the
+feedback's trend, no more), and there is none where the recorded trainings logged none. The
+reward and component curves are copied from the nearest recorded trainings (:mod:`curves`).
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
 from collections import OrderedDict
 from collections.abc import Sequence
 
@@ -23,6 +24,7 @@ from sklearn.ensemble import GradientBoostingRegressor
 from sklearn.model_selection import GroupKFold
 
 from envs import TaskSpec
+from rf_gym.executors.cache import canonical_code
 from rf_gym.surrogate import records as stored
 from rf_gym.surrogate.curves import NearestCurves, flag_agreement
 from rf_gym.surrogate.features import GENERAL, code_features
@@ -122,10 +124,15 @@ class Surrogate:
         return float(np.clip(self.model.predict(x)[0], 0.0, 1.0))
 
     def sample(self, code: str, components: int, seed: int) -> float:
-        """One simulated training's scaled score: the estimate plus a held-out error draw."""
-        rng = np.random.default_rng(seed)
-        error = float(self.errors[rng.integers(len(self.errors))])
-        return float(np.clip(self.predict(code, components) + error, 0.0, 1.0))
+        """One simulated training's scaled score: the estimate plus one held-out residual
+        (real minus predicted), drawn by the training seed *and the code*: the same code on
+        the same seed gives the same score, as a training does, while candidates that share
+        their seed (every candidate of a run does) draw independently, as their trainings'
+        luck differs. Drawn by the seed alone, all candidates of a run would share one draw,
+        and the search's scores would sit that draw away from a re-evaluation's."""
+        rng = np.random.default_rng([seed, code_stream(code, components)])
+        residual = -float(self.errors[rng.integers(len(self.errors))])
+        return float(np.clip(self.predict(code, components) + residual, 0.0, 1.0))
 
     def curve(self, scaled: float, frames: int) -> list[tuple[int, float]]:
         """A coarse score curve (task units) ending at ``scaled``; empty when the recorded
@@ -156,6 +163,13 @@ class Surrogate:
         training of one code in one group)."""
         real, predicted = self.held_out
         return float(spearmanr(real, predicted).statistic)
+
+
+def code_stream(code: str, components: int) -> int:
+    """A number for a reward program (its canonical form: formatting and comments do not
+    count), that seeds its draws together with the training seed."""
+    digest = hashlib.sha256(f"{components}|{canonical_code(code)}".encode()).digest()
+    return int.from_bytes(digest[:8], "little")
 
 
 def held_out_predictions(x: np.ndarray, y: np.ndarray, groups: np.ndarray, seed: int = 0
