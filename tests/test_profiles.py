@@ -283,7 +283,7 @@ def test_eurekas_reflection_is_the_parents_whole_reply_then_its_feedback():
         messages = server.requests[1]["messages"]
     assert [m["role"] for m in messages] == ["system", "user", "assistant", "user"]
     assert messages[2]["content"] == reply
-    assert "Values at 10 evenly spaced points" in messages[3]["content"]
+    assert "Values at 2 evenly spaced points" in messages[3]["content"]  # the double's two
     assert "If the task score stays near zero" in messages[3]["content"]
     assert "Analysis tips:" not in messages[3]["content"]  # rf_gym's own tips are not Eureka's
 

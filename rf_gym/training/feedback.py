@@ -57,10 +57,32 @@ def _fmt(x: float) -> str:
     return f"{x:.3g}" if abs(x) < 1e4 else f"{x:.3e}"
 
 
-def _line(label: str, values: list[float], opts: FeedbackOptions) -> str:
+def _header(result, seeds: list, points: int, opts: FeedbackOptions, scaled: bool,
+            components: bool) -> str:
+    trained = (f"We trained {len(seeds)} PPO policies (independent seeds) for "
+               f"{result.frames} frames each with this reward." if len(seeds) > 1 else
+               f"We trained a PPO policy for {result.frames} frames with this reward.")
+    mean = " (mean over the seeds)" if len(seeds) > 1 else ""
+    shown = f" Values{mean} at {points} evenly spaced points of training" \
+        if opts.trajectories and points else f" Values{mean}" if opts.statistics else ""
+    if shown and opts.statistics:
+        shown += ", then their max, mean and min"
+    scale = "" if not (shown and scaled) else (
+        " The components are the reward code's own values, unscaled; the total is the reward "
+        "as PPO learned from it, divided by a running scale of its return." if components
+        else " The total is the reward as PPO learned from it, divided by a running scale of "
+        "its return.")
+    return f"{trained}{scale}{shown + ':' if shown else ''}"
+
+
+def _line(label: str, values: list[float], opts: FeedbackOptions, points: int = POINTS
+          ) -> str:
+    shown = sample_points(values)
     parts = [f"{label}:"]
+    if opts.trajectories and len(shown) < points:
+        parts.append(f"({len(shown)} points logged)")
     if opts.trajectories:
-        parts.append("[" + ", ".join(_fmt(v) for v in sample_points(values)) + "]")
+        parts.append("[" + ", ".join(_fmt(v) for v in shown) + "]")
     if opts.statistics:
         parts.append(f"Max: {_fmt(max(values))}, Mean: {_fmt(float(np.mean(values)))}, "
                      f"Min: {_fmt(min(values))}")
@@ -113,33 +135,32 @@ def component_tips(components: dict[str, list[float]]) -> list[str]:
     return tips
 
 
+TOTAL_LABEL = "total reward as PPO learned from it (mean per step, scaled)"
+"""The label of the reward curve: the reward after PPO's reward scaling (divided by a
+running scale of the discounted return), where the components are the reward code's own."""
+
+
 def build_feedback(result, options: FeedbackOptions | None = None) -> str:
-    """Feedback text for a :class:`~rf_gym.training.TrainingResult`."""
+    """Feedback text for a :class:`~rf_gym.training.TrainingResult`. Each line of values
+    says how many points it shows when it shows fewer than the header's count (a curve with
+    fewer logged points: the task score of long episodes)."""
     opts = options or FeedbackOptions()
     if not result.ok:
         return failure_feedback(result.failure or "training", result.error or "unknown error")
     curves = result.curves
     seeds = getattr(result, "seed_results", None) or []
-    if len(seeds) > 1:
-        lines = [f"We trained {len(seeds)} PPO policies (independent seeds) for "
-                 f"{result.frames} frames each with this reward. Values (mean over the seeds) "
-                 f"at {POINTS} evenly spaced points of training:"]
-    else:
-        lines = [f"We trained a PPO policy for {result.frames} frames with this reward. "
-                 f"Values at {POINTS} evenly spaced points of training:"]
     components = component_curves(curves)
-    for name, values in components.items():
-        lines.append(_line(f"{name} (mean per step)", values, opts))
+    rows = [(f"{name} (mean per step)", values) for name, values in components.items()]
     if "reward" in curves:
-        lines.append(_line("total reward (mean per step)", [v for _, v in curves["reward"]], opts))
-    for key, label in (("score", f"task score ({result.score_name})"),
-                       ("episode_length", "episode length")):
-        if key in curves:
-            lines.append(_line(label, [v for _, v in curves[key]], opts))
-    if len(seeds) > 1:
-        spread = _spread(seeds, "score")
-        if spread:
-            lines.append(_line("task score spread across seeds (std)", spread, opts))
+        rows.append((TOTAL_LABEL, [v for _, v in curves["reward"]]))
+    rows += [(label, [v for _, v in curves[key]])
+             for key, label in (("score", f"task score ({result.score_name})"),
+                                ("episode_length", "episode length")) if key in curves]
+    if len(seeds) > 1 and (spread := _spread(seeds, "score")):
+        rows.append(("task score spread across seeds (std)", spread))
+    points = max((len(sample_points(v)) for _, v in rows), default=0)
+    lines = [_header(result, seeds, points, opts, "reward" in curves, bool(components))]
+    lines += [_line(label, values, opts, points) for label, values in rows]
     pruned = getattr(result, "pruned", None)
     if pruned is not None:
         lines.append(f"Training was stopped early, after {pruned[0]} frames: its task score "
@@ -196,7 +217,15 @@ def _tips(result, components: dict[str, list[float]]) -> list[str]:
         tips.append("The task score is near zero: the policy did not learn the task. "
                     "Rethink the whole reward function rather than tuning it.")
     tips += component_tips(components)
-    if len(tips) == 2:
+    if len(tips) > 2:
+        return tips
+    if not components:
+        tips.append("The reward reports no components, so none can be judged flat or "
+                    "dominant; name its terms as components to see each one's share.")
+    elif len(components) == 1:
+        tips.append("The reward has one component, which does not barely change; refine "
+                    "it, or add terms that relate directly to the task score.")
+    else:
         tips.append("No component is flat or dominant; refine the terms that relate most "
                     "directly to the task score.")
     return tips
