@@ -201,7 +201,7 @@ def test_align_keeps_the_thought_of_a_failed_node(server, tree):
 def test_construction_needs_a_model_and_an_endpoint(monkeypatch):
     with pytest.raises(ValueError, match=llm.MODEL_ENV):
         LLMDesigner(base_url="http://127.0.0.1:1/v1")
-    with pytest.raises(ValueError, match="OPENAI_API_KEY.*--llm-base-url"):
+    with pytest.raises(ValueError, match="OPENAI_API_KEY.*--llm.base-url"):
         LLMDesigner(model="m")
     with pytest.raises(ValueError, match="OPENAI_API_KEY"):
         LLMDesigner("https://api.openai.com/v1", model="m")

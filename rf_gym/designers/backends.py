@@ -147,7 +147,7 @@ def resolve_endpoint(base_url: str | None, api_key: str | None) -> tuple[str | N
         return base_url, api_key
     if base_url is None:
         raise ValueError("LLM designer: no API key and no base URL; set OPENAI_API_KEY for "
-                         "OpenAI, or point --llm-base-url (OPENAI_BASE_URL) at a local server")
+                         "OpenAI, or point --llm.base-url (OPENAI_BASE_URL) at a local server")
     if (urlparse(base_url).hostname or "").endswith(OPENAI_HOST):
         raise ValueError(f"LLM designer: {base_url} needs an API key; set OPENAI_API_KEY")
     return base_url, NO_KEY

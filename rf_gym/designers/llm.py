@@ -84,7 +84,7 @@ class LLMDesigner(Designer):
                  send_seed: bool = True, max_feedback_chars: int = 4000) -> None:
         self.model = model or os.environ.get(MODEL_ENV) or getattr(backend, "model", None)
         if not self.model:
-            raise ValueError(f"LLM designer: no model; pass model= (--llm-model) or set "
+            raise ValueError(f"LLM designer: no model; pass model= (--llm.model) or set "
                              f"{MODEL_ENV}")
         self.backend = backend or OpenAIBackend(
             base_url, api_key, model=self.model, timeout=request_timeout,
