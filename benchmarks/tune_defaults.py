@@ -92,6 +92,26 @@ CONFIGS.update({
 })
 CONFIGS = {name: cfg.for_task({}) for name, cfg in CONFIGS.items()}  # as they were measured
 CONFIGS["shipped"] = PPOConfig()
+SHIPPED = CONFIGS["shipped"]
+CONFIGS.update({
+    "shipped-anneal": dataclasses.replace(SHIPPED, anneal_lr=True),
+    "shipped-anneal-e3": dataclasses.replace(SHIPPED, anneal_lr=True, epochs=3),
+    "shipped-anneal-lr2e-3": dataclasses.replace(SHIPPED, anneal_lr=True, lr=2e-3),
+    "shipped-anneal-8k-mb2048": dataclasses.replace(SHIPPED, anneal_lr=True,
+                                                     frames_per_batch=8192, minibatch_size=2048),
+    "shipped-anneal-B128-8k-mb2048-e4": dataclasses.replace(
+        SHIPPED, anneal_lr=True, num_envs=128, frames_per_batch=8192, minibatch_size=2048,
+        epochs=4),
+    "shipped-ent1e-2": dataclasses.replace(SHIPPED, entropy_coeff=1e-2),
+    "shipped-logstd0.5": dataclasses.replace(SHIPPED, init_log_std=0.5),
+    "shipped-B32": dataclasses.replace(SHIPPED, num_envs=32),
+    "shipped-h128": dataclasses.replace(SHIPPED, hidden_sizes=(128, 128)),
+    "shipped-relu": dataclasses.replace(SHIPPED, activation="relu"),
+    "shipped-logstd1": dataclasses.replace(SHIPPED, init_log_std=1.0),
+    "shipped-logstd0.5-B32": dataclasses.replace(SHIPPED, init_log_std=0.5, num_envs=32),
+})
+"""``shipped-*``: the shipped configuration (each task's own clip and discount) with the
+learning rate decayed to 0 over the candidate's frames, and the changes each name gives."""
 
 
 def one(job: tuple[str, str, int, float, int, int | None]) -> dict:
@@ -137,6 +157,8 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=None,
                         help="train this many frames instead of --seconds (a candidate's "
                              "length: 300000 on cartpole-swingup)")
+    parser.add_argument("--task-frames", nargs="+", default=[], metavar="TASK=FRAMES",
+                        help="per-task --frames, e.g. cartpole-swingup=600000")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
     parser.add_argument("--tasks", nargs="+", default=list(TASKS))
     parser.add_argument("--configs", nargs="+", default=list(CONFIGS))
@@ -150,7 +172,14 @@ def main() -> None:
         args.configs = ["B16-4k-mb256-e10-raw", "B64-4k-mb1024-e5"]
     if args.frames is not None and args.frames < 1:
         parser.error(f"--frames must be >= 1, got {args.frames}")
-    jobs = [(c, t, s, args.seconds, args.eval_every, args.frames)
+    per_task = {}
+    for item in args.task_frames:
+        task, _, frames = item.partition("=")
+        if task not in args.tasks or not frames.isdigit() or int(frames) < 1:
+            parser.error(f"--task-frames takes TASK=FRAMES with TASK one of {args.tasks} and "
+                         f"FRAMES >= 1, got {item!r}")
+        per_task[task] = int(frames)
+    jobs = [(c, t, s, args.seconds, args.eval_every, per_task.get(t, args.frames))
             for c in args.configs for t in args.tasks for s in args.seeds]
     import envs.mujoco_batch.dm_tasks  # noqa: F401  (imported before the workers fork)
 

@@ -67,6 +67,16 @@ def test_same_seed_same_result_and_seeds_differ():
     assert a.curves != c.curves
 
 
+@pytest.mark.parametrize("task", ["cartpole-swingup", "cheetah-run", "walker-walk"])
+def test_the_default_settings_train_the_same_floats_twice(task):
+    """The shipped PPO settings (each task's own, three updates long) are deterministic on
+    one machine: the same seed gives the same curves, evaluation and score, bit for bit."""
+    frames = 3 * PPOConfig().frames_per_batch
+    a, b = (train(task, "native", frames=frames, seed=5) for _ in range(2))
+    assert a.ok and a.frames == frames
+    assert a.curves == b.curves and a.eval_scores == b.eval_scores and a.score == b.score
+
+
 def test_crash_inside_training_is_a_failed_result():
     task = envs.make_task("cartpole-swingup")
     program = compile_reward(FAILS_AT_TRAINING_BATCH, task)  # the smoke test uses B=8
@@ -128,6 +138,17 @@ def test_native_cartpole_swingup_beats_a_random_policy():
     trained = train("cartpole-swingup", "native", seed=0)
     random_score = random_policy_score("cartpole-swingup")
     assert trained.score > 3 * random_score, (trained.score, random_score)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", envs.list_tasks())
+def test_the_native_reward_beats_the_sparse_one_at_the_default_frames(task):
+    """Every built-in task's default frames per candidate are long enough for shaping to
+    matter: its own reward trains a better policy than the sparse one (the score is the
+    task's own either way), so a search at the defaults can tell rewards apart."""
+    native, sparse = (train(task, reward, seed=0) for reward in ("native", "sparse"))
+    assert native.ok and sparse.ok, (native.error, sparse.error)
+    assert native.score > sparse.score, (native.score, sparse.score)
 
 
 @pytest.mark.parametrize("task", ["cartpole-swingup", "hopper-stand", "ant-run"])
