@@ -54,8 +54,8 @@ def test_train_a_reward_file(tmp_path, capsys):
     path = tmp_path / "reward.py"
     path.write_text(REWARD_FILE)
     out_json = tmp_path / "result.json"
-    code = main(["train", "--task", "cartpole-swingup", "--reward", str(path), "--frames",
-                 "2048", "--json-out", str(out_json)])
+    code = main(["train", "--task", "cartpole-swingup", "--reward", str(path),
+                 "--frames-per-candidate", "2048", "--json-out", str(out_json)])
     out = capsys.readouterr().out
     assert code == 0
     assert "score (episode return):" in out and "upright (mean per step)" in out
@@ -111,8 +111,11 @@ def test_console_script_help():
     result = subprocess.run([sys.executable, "-m", "rf_gym.lab.cli", "--help"],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0
-    for sub in ("train", "run", "resume", "compare", "show", "tasks", "agents", "profiles"):
-        assert sub in result.stdout
+    from rf_gym.lab.cli import COMMANDS
+
+    for sub in COMMANDS:
+        assert f"• {sub} " in result.stdout, sub
+    assert "``" not in result.stdout and ":data:" not in result.stdout
 
 
 @pytest.mark.parametrize(("profile", "calls"), [("paper", 1), ("controlled", 3)])
@@ -151,6 +154,7 @@ BAD_INPUT_OF_EVERY_COMMAND = {  # argv, and what the message must name
     "reeval": (["reeval", "--run", "nowhere"], "nowhere"),
     "report": (["report", "--run", "nowhere"], "nowhere"),
     "show": (["show", "--run", "nowhere"], "nowhere"),
+    "pinned": (["pinned"], "needs a command"),
 }
 """One bad value for each subcommand of ``rf-gym``."""
 
@@ -165,8 +169,8 @@ def test_every_command_is_covered_by_a_bad_input_case():
                          ids=BAD_INPUT_OF_EVERY_COMMAND.keys())
 def test_every_command_answers_bad_input_with_one_error_line_and_status_2(
         argv, needle, tmp_path, monkeypatch, capsys):
-    """Whether the parser or the command finds it: a message naming what is wrong (a
-    command's own is one ``error:`` line), exit status 2, no traceback."""
+    """Whether the parser or the command finds it: one ``error:`` line naming what is
+    wrong, exit status 2, no traceback."""
     monkeypatch.chdir(tmp_path)
     try:
         status = main(argv)
@@ -175,8 +179,7 @@ def test_every_command_answers_bad_input_with_one_error_line_and_status_2(
     err = capsys.readouterr().err
     assert status == 2, err
     assert needle in err and "Traceback" not in err, err
-    if "For full helptext" not in err:  # the parser's own box aside, one error line
-        assert err.startswith("error: ") and len(err.strip().splitlines()) == 1, err
+    assert err.startswith("error: ") and len(err.strip().splitlines()) == 1, err
 
 
 def test_a_bad_option_found_while_running_is_one_error_line_and_exit_2(tmp_path, capsys):

@@ -1,9 +1,6 @@
-"""The ``rf-gym`` command line: one typed config dataclass per subcommand (tyro).
-
-``run`` and ``compare`` take every :class:`~rf_gym.meta.config.SearchConfig` option as a flag
-(nested ones as ``--ppo.num-envs``, ``--feedback.no-tips``, ``--llm.model``), so the command
-line, the Python API and a run folder's ``config.json`` share one definition of each option.
-"""
+"""The ``rf-gym`` command line: each command's handler, and :func:`main`, which parses one
+of the argument dataclasses of :mod:`rf_gym.lab.cli_args` (tyro) and answers any bad input
+with one ``error:`` line and exit status 2."""
 
 from __future__ import annotations
 
@@ -24,115 +21,24 @@ from rf_gym.lab.catalog import (
     cmd_profiles,
     cmd_tasks,
 )
+from rf_gym.lab.cli_args import (
+    CompareArgs,
+    ExperimentArgs,
+    PinnedArgs,
+    ReevalArgs,
+    ReportArgs,
+    ResumeArgs,
+    RunArgs,
+    ShowArgs,
+    TrainArgs,
+)
+from rf_gym.lab.cli_tyro import one_line_errors
 from rf_gym.lab.compare import CompareConfig, compare
 from rf_gym.lab.illegal import all_illegal, report_lines
-from rf_gym.lab.reeval import DEFAULT_SEEDS
 from rf_gym.lab.runs import Interrupted, RunConfig, load_config, run_search
 from rf_gym.lab.terminal import printable
 from rf_gym.meta.config import ConfigError
 from rf_gym.training import jsonio, numerics
-
-
-@dataclasses.dataclass
-class TrainArgs:
-    """Train one PPO policy on a task with one reward and print its score and feedback."""
-
-    task: str = "cartpole-swingup"
-    """Registered task name (see `rf-gym tasks`)."""
-    reward: str = "native"
-    """`native`, `sparse`, or the path of a Python file defining compute_reward(state, action)."""
-    frames: int | None = None
-    """Training frames (default: the task's frames per candidate)."""
-    seed: int = 0
-    """Training seed (the first, with several)."""
-    seeds: int = 1
-    """Seeds to train together (seed, seed + 1, ...); the score is their mean."""
-    device: str = "cpu"
-    """Device for the networks (physics stays on the CPU)."""
-    json_out: Path | None = None
-    """Also write the full result (score, curves, feedback) to this JSON file."""
-
-
-@dataclasses.dataclass(frozen=True)
-class RunArgs(RunConfig):
-    """Run a reward-design search: an agent, a task, a budget of trained candidates."""
-
-    progress: bool = True
-    """Show the progress bar."""
-
-
-@dataclasses.dataclass
-class ResumeArgs:
-    """Continue a killed run from its folder: its stored settings are used, and finished
-    candidates are not redone."""
-
-    run: Path
-    """The run folder."""
-    agent: str | None = None
-    """The searcher, when this process cannot find it by the name the run recorded (one
-    that only the script which ran it had registered): package.module:ClassName or
-    file.py:ClassName."""
-    progress: bool = True
-    """Show the progress bar."""
-
-
-@dataclasses.dataclass(frozen=True)
-class CompareArgs(CompareConfig):
-    """Compare searchers on one task: equal budget, designer and seeds; table and plot."""
-
-    progress: bool = True
-    """Show the progress bars."""
-
-
-@dataclasses.dataclass(frozen=True)
-class ExperimentArgs(CompareConfig):
-    """Run one of the reviewers' experiments: an ablation, the cost table, samples to a
-    threshold, or the novel tasks (see `rf_gym.lab.experiments`)."""
-
-    name: tyro.conf.Positional[str] = "feedback"
-    """feedback, operators, self-verify, thought-align, costs, samples-to-threshold or novel."""
-    agent: str = "mcts"
-    """The searcher of the ablations."""
-    threshold: float = 0.5
-    """samples-to-threshold: the scaled score to reach."""
-    prices: Path | None = None
-    """costs: a JSON file, model -> [USD per 1M prompt tokens, per 1M completion tokens]."""
-    progress: bool = True
-    """Show the progress bars."""
-
-
-@dataclasses.dataclass
-class ReevalArgs:
-    """Retrain a run's best reward (or any node's) on fresh seeds; its mean ± std becomes the
-    run's score."""
-
-    run: Path
-    """The run folder."""
-    node: int | None = None
-    """The node to re-evaluate (default: the run's best)."""
-    seeds: int = DEFAULT_SEEDS
-    """How many fresh seeds (0 .. seeds-1)."""
-    workers: int | None = None
-    """Parallel trainings (default: one per core)."""
-
-
-@dataclasses.dataclass
-class ReportArgs:
-    """Write a run's (or a comparison's) self-contained HTML report: the tree, and each
-    node's thought, code diff, feedback, curves, tokens and cost."""
-
-    run: Path
-    """A run folder or a comparison folder."""
-
-
-@dataclasses.dataclass
-class ShowArgs:
-    """Show a run folder: its settings, its tree and its best candidate."""
-
-    run: Path
-    """The run folder."""
-    code: bool = True
-    """Print the best candidate's code."""
 
 
 def _load_reward(spec: str, task: envs.TaskSpec):
@@ -158,8 +64,8 @@ def cmd_train(args: TrainArgs) -> int:
               file=sys.stderr)
         return 2
     try:
-        result = train(task, reward, frames=args.frames, seed=args.seed, seeds=args.seeds,
-                       device=args.device)
+        result = train(task, reward, frames=args.frames_per_candidate, seed=args.seed,
+                       seeds=args.seeds, device=args.device)
     except ValueError as exc:
         raise ConfigError(f"{exc}") from None
     print(f"task: {task.name}  reward: {args.reward}  frames: {result.frames}  "
@@ -381,6 +287,7 @@ COMMANDS = {
     "reeval": (ReevalArgs, cmd_reeval),
     "report": (ReportArgs, cmd_report),
     "show": (ShowArgs, cmd_show),
+    "pinned": (PinnedArgs, None),  # taken before the parser: its arguments are a command's
 }
 
 
@@ -393,9 +300,12 @@ Runs COMMAND with pinned float kernels (the same floats on any x86-64 machine), 
 def cmd_pinned(command: list[str]) -> int:
     """``rf-gym pinned -- COMMAND``: COMMAND, started with the pinned environment."""
     command = command[1:] if command[:1] == ["--"] else command
-    if not command or command[0] in ("-h", "--help"):
-        print(PINNED_USAGE, file=sys.stdout if command else sys.stderr)
-        return 0 if command else 2
+    if command[:1] in (["-h"], ["--help"]):
+        print(PINNED_USAGE)
+        return 0
+    if not command:
+        return _bad_option(ConfigError("rf-gym pinned needs a command to run: rf-gym pinned "
+                                       "-- COMMAND [ARGS ...]"))
     try:
         os.execvpe(command[0], command, numerics.pinned_environ())
     except OSError as exc:
@@ -403,14 +313,23 @@ def cmd_pinned(command: list[str]) -> int:
         return 2
 
 
+ALIASES = {"train": {"--frames": "--frames-per-candidate"}}
+"""Flags a command also takes under an older name (not shown in its help)."""
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``rf-gym`` console script."""
-    words = sys.argv[1:] if argv is None else argv
+    words = list(sys.argv[1:] if argv is None else argv)
     if words[:1] == ["pinned"]:
         return cmd_pinned(words[1:])
+    command = words[0] if words and not words[0].startswith("-") else None
+    old = ALIASES.get(command, {})
+    words = [old.get(w.split("=")[0], w.split("=")[0]) + w[len(w.split("=")[0]):]
+             if w.startswith("--") else w for w in words]
+    commands = {name: cls for name, (cls, _) in COMMANDS.items()}
     try:
-        args = tyro.extras.subcommand_cli_from_dict(
-            {name: cls for name, (cls, _) in COMMANDS.items()}, args=argv, prog="rf-gym")
+        with one_line_errors(command, commands):
+            args = tyro.extras.subcommand_cli_from_dict(commands, args=words, prog="rf-gym")
     except ConfigError as exc:
         return _bad_option(exc)
     if argv is None and getattr(args, "reproducible", False) and not numerics.is_pinned():

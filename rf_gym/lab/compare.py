@@ -32,8 +32,9 @@ from rf_gym.lab import folders, stats
 from rf_gym.lab.plots import plot_curves
 from rf_gym.lab.reeval import DEFAULT_SEEDS, eval_seeds
 from rf_gym.lab.references import References, human_normalized, random_normalized, reference_scores
-from rf_gym.lab.runs import LabConfig, RunConfig, run_search
-from rf_gym.meta.parts import check_surrogate_tasks, default_workers, make_executor
+from rf_gym.lab.runs import LabConfig, RunConfig, check_designer, executor_or_error, run_search
+from rf_gym.meta.config import ConfigError
+from rf_gym.meta.parts import check_surrogate_tasks, default_workers
 from rf_gym.training import jsonio
 
 DEFAULT_FOLDER = Path("runs/compare")
@@ -70,6 +71,11 @@ class CompareConfig(LabConfig):
     """Train the native- and sparse-reward references and score a random policy (never with
     the surrogate executor: its references would be predictions too)."""
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if any(not isinstance(s, int) or s < 0 for s in self.seeds) or not self.seeds:
+            raise ConfigError(f"invalid option seeds={self.seeds!r}: must be integers >= 0")
+
     def folder(self) -> Path:
         """The comparison folder: ``run_dir``, or ``runs/compare``."""
         return self.run_dir or DEFAULT_FOLDER
@@ -96,6 +102,9 @@ def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: boo
             **parts: Any) -> dict[str, Any]:
     """Runs every (task, arm, seed), the references, the statistics; writes the folder."""
     arms = list(arms or [Arm(agents.label(a), a, cfg.agent_kwargs(a)) for a in cfg.agents])
+    if cfg.folder().exists() and not cfg.folder().is_dir():
+        raise ConfigError(f"invalid option run_dir={str(cfg.folder())!r}: not a folder")
+    check_designer(cfg.search_config(arms[0].agent))
     if not cfg.overwrite:  # refused before any run starts, not half-way through
         for task in cfg.task_list():
             for arm in arms:
@@ -104,7 +113,7 @@ def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: boo
     if cfg.executor == "surrogate":  # references are real trainings: none here
         check_surrogate_tasks(list(cfg.task_list()))
         cfg = cfg.replace(references=False)
-    executor = parts.pop("executor", None) or make_executor(  # the profile plays no part
+    executor = parts.pop("executor", None) or executor_or_error(  # the profile plays no part
         cfg.search_config(arms[0].agent), default_workers(cfg.slots))
     shared = KeepOpen(executor)
     runs: list[dict[str, Any]] = []

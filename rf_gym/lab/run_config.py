@@ -48,6 +48,9 @@ class LabConfig(SearchConfig):
             raise ConfigError(f"invalid option reeval_seeds={self.reeval_seeds!r}: must be an "
                               "integer >= 0")
         searchers = getattr(self, "agents", None) or (getattr(self, "agent", None),)
+        if self.agent_file is not None and not Path(self.agent_file).is_file():
+            raise ConfigError(f"invalid option agent_file={str(self.agent_file)!r}: no such "
+                              "file (examples/train_searcher.py saves one)")
         if self.agent_file is not None and "learned" not in searchers:
             raise ConfigError(f"invalid option agent_file={str(self.agent_file)!r}: it is the "
                               "learned agent's policy, and no learned agent is asked for "
@@ -93,6 +96,11 @@ class RunConfig(LabConfig):
     ± std is the run's score."""
     report: bool = True
     """Keep the run folder's report.html (the tree, diffs, feedback, curves) up to date."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"invalid option seed={self.seed!r}: must be an integer >= 0")
 
     def folder(self) -> Path:
         """The run folder: ``run_dir``, or ``runs/<task>-<agent>-s<seed>``."""

@@ -27,15 +27,17 @@ from rf_gym.lab.live import LiveView
 from rf_gym.lab.reeval import DEFAULT_SEEDS, ReEvaluation, eval_seeds, record, reevaluate
 from rf_gym.lab.report import write_report
 from rf_gym.lab.run_config import LabConfig, RunConfig, load_config, save_config
+from rf_gym.meta.config import ConfigError, SearchConfig
 from rf_gym.meta.parallel_env import RewardDesignParallelEnv
-from rf_gym.meta.parts import default_workers, make_executor
+from rf_gym.meta.parts import default_workers, make_designer, make_executor
 from rf_gym.search.operators import operator
 from rf_gym.search.tree import Node, SearchTree
 from rf_gym.training import jsonio
 from rf_gym.training.trainer import trained_frames
 
-__all__ = ["Interrupted", "LabConfig", "RunConfig", "load_config", "make_env",
-           "reevaluate_run", "run_search", "save_config", "write_outputs"]
+__all__ = ["Interrupted", "LabConfig", "RunConfig", "check_designer", "executor_or_error",
+           "load_config", "make_env", "reevaluate_run", "run_search", "save_config",
+           "write_outputs"]
 
 
 def make_env(cfg: RunConfig, **parts: Any) -> RewardDesignParallelEnv:
@@ -64,11 +66,17 @@ def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: b
         Interrupted: Ctrl-C; the run folder holds what had finished, for ``rf-gym resume``.
     """
     agent = agent or cfg.make_agent()
-    if not cfg.resume:
-        folders.claim(cfg.folder(), cfg.overwrite)
-    save_config(cfg, agent)
-    inner = parts.pop("executor", None) or make_executor(cfg.search_config(),
-                                                         default_workers(cfg.slots))
+    search = cfg.search_config()
+    if parts.get("designer") is None:  # a bad designer option fails before the folder is used
+        check_designer(search)
+    inner = parts.pop("executor", None) or executor_or_error(search, default_workers(cfg.slots))
+    try:
+        if not cfg.resume:
+            folders.claim(cfg.folder(), cfg.overwrite)
+        save_config(cfg, agent)
+    except BaseException:
+        inner.close()
+        raise
     executor = keep_finished(inner, cfg.folder(), cfg.resume)
     env, tally, start = None, IllegalTally(), time.perf_counter()
     try:
@@ -90,6 +98,27 @@ def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: b
         raise
     _close(env, executor, cfg)
     return summary
+
+
+def check_designer(search: SearchConfig) -> None:
+    """Builds the configured designer once, away from any folder, so that a bad designer
+    option (an LLM without a model) is refused before a run starts."""
+    try:
+        make_designer(search.replace(run_dir=None))
+    except ConfigError:
+        raise
+    except ValueError as exc:
+        raise ConfigError(f"invalid option designer={search.designer!r}: {exc}") from None
+
+
+def executor_or_error(search: SearchConfig, workers: int) -> Executor:
+    """The configured executor; a training cache folder that cannot be made is a bad
+    option."""
+    try:
+        return make_executor(search, workers)
+    except OSError as exc:
+        raise ConfigError(f"invalid option cache_dir={str(search.cache_dir)!r}: the training "
+                          f"cache cannot be kept there ({exc.strerror or exc})") from None
 
 
 def _close(env: RewardDesignParallelEnv | None, executor: Executor, cfg: RunConfig) -> None:

@@ -43,6 +43,17 @@ class LLMOptions:
     max_tokens: int | None = None
     """Completion token limit per call (default: the server's)."""
 
+    def __post_init__(self) -> None:
+        if self.base_url is not None and not str(self.base_url).startswith(("http://",
+                                                                            "https://")):
+            raise ValueError(f"base_url={self.base_url!r}: must start with http:// or https://")
+        if not 0 <= self.temperature <= 2:
+            raise ValueError(f"temperature={self.temperature!r}: must be in [0, 2]")
+        if not self.request_timeout > 0:
+            raise ValueError(f"request_timeout={self.request_timeout!r}: must be > 0 seconds")
+        if self.max_tokens is not None and self.max_tokens < 1:
+            raise ValueError(f"max_tokens={self.max_tokens!r}: must be >= 1, or None")
+
 
 @dataclasses.dataclass(frozen=True)
 class SearchConfig:
