@@ -239,28 +239,9 @@ def _print_comparison(cfg: CompareConfig, result: dict) -> None:
 
 
 def cmd_show(args: ShowArgs) -> int:
-    from rf_gym.search.tree import SearchTree
+    from rf_gym.lab.show import show
 
-    try:
-        tree = SearchTree.load(args.run)
-    except FileNotFoundError as exc:
-        raise ConfigError(f"{exc}") from None
-    from rf_gym.lab.report import profile_line
-
-    print(printable(f"task: {tree.task}  nodes: {len(tree) - 1}/{tree.capacity - 1}  "
-                    f"settings: {tree.settings}"))
-    print(printable(profile_line(tree.settings)))
-    print(printable(tree.render()))
-    best = tree.best()
-    if best is not None:
-        spread = (f" ± {best.score_se:.2f} (standard error) over seeds "
-                  f"{', '.join(f'{s:.1f}' for s in best.seed_scores)}"
-                  if len(best.seed_scores) > 1 else "")
-        print(f"\nbest: node {best.id}, score {best.score:.2f}{spread} "
-              f"(scaled {best.scaled_score:.3f})\nthought: {printable(best.thought)}")
-        if args.code:
-            print(printable(best.code))
-    return 0
+    return show(args.run, args.code)
 
 
 def _base_config(args, cls):
@@ -348,6 +329,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return INTERRUPTED
+    except BrokenPipeError:  # `rf-gym tasks | head`: the reader has gone
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
 
 
 INTERRUPTED = 130
