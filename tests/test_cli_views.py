@@ -32,3 +32,24 @@ def test_show_prints_the_settings_as_a_table_and_the_runs_score(tmp_path, capsys
     assert "{" not in "\n".join(settings[:8])  # a table, not a dict
     assert lines[-1].startswith("run score: ") and "fresh seeds [0, 1]" in lines[-1]
     assert "predicted by the surrogate" in lines[-1]
+
+
+def test_a_budget_that_cannot_pass_the_first_step_is_warned_of(tmp_path, capsys):
+    argv = ["compare", "--agents", "random", "greedy", "--seeds", "0", "--executor",
+            "surrogate", "--reeval-seeds", "0", "--no-progress"]
+    assert main([*argv, "--budget", "4", "--run-dir", str(tmp_path / "a")]) == 0
+    err = capsys.readouterr().err
+    assert err.startswith("warning: --budget 4 is not above --slots 8") and "same tree" in err
+    assert main([*argv, "--budget", "4", "--slots", "2", "--run-dir", str(tmp_path / "b")]) == 0
+    assert "warning" not in capsys.readouterr().err
+
+
+def test_every_normalized_score_is_defined_where_it_is_written(tmp_path):
+    from rf_gym.lab.compare import write
+    from rf_gym.lab.references import HUMAN_NORMALIZED, RANDOM_NORMALIZED
+
+    row = {"task": "cartpole-swingup", "arm": "random", "random-normalized": "0.5 ± 0.1",
+           "human-normalized": "-1.2 ± 0.3"}
+    write(tmp_path, {"per_task": [row], "runs": [], "references": {"cartpole-swingup": {}}})
+    table = (tmp_path / "per_task.md").read_text()
+    assert RANDOM_NORMALIZED in table and HUMAN_NORMALIZED in table and "-1.2" in table

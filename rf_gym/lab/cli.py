@@ -35,6 +35,7 @@ from rf_gym.lab.cli_args import (
 from rf_gym.lab.cli_tyro import one_line_errors
 from rf_gym.lab.compare import CompareConfig, compare
 from rf_gym.lab.illegal import all_illegal, report_lines
+from rf_gym.lab.references import HUMAN_NORMALIZED, RANDOM_NORMALIZED
 from rf_gym.lab.runs import Interrupted, RunConfig, load_config, run_search
 from rf_gym.lab.terminal import printable
 from rf_gym.meta.config import ConfigError
@@ -108,8 +109,16 @@ def cmd_resume(args: ResumeArgs) -> int:
     return _run(dataclasses.replace(cfg, resume=True), args.progress)
 
 
+def _warn(cfg) -> None:
+    """The config's warnings, on stderr, before the work starts."""
+    warning = cfg.budget_warning()
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr, flush=True)
+
+
 def _run(cfg: RunConfig, progress: bool) -> int:
     _task_or_error(cfg.task)
+    _warn(cfg)
     try:
         agent = cfg.make_agent()
         summary = run_search(cfg, agent, progress=progress)
@@ -142,6 +151,7 @@ def _run(cfg: RunConfig, progress: bool) -> int:
 
 def cmd_compare(args: CompareArgs) -> int:
     cfg = _compare_config(args)
+    _warn(cfg)
     result = compare(cfg, progress=args.progress)
     _print_comparison(cfg, result)
     return 0
@@ -160,6 +170,7 @@ def cmd_experiment(args: ExperimentArgs) -> int:
         except (OSError, ValueError, TypeError) as exc:
             raise ConfigError(f"--prices {args.prices}: {exc}") from None
     cfg = _compare_config(args)
+    _warn(cfg)
     try:
         result = run_experiment(args.name, cfg, args.agent, args.threshold, prices,
                                 progress=args.progress)
@@ -227,6 +238,8 @@ def _print_comparison(cfg: CompareConfig, result: dict) -> None:
     if result.get("simulated"):
         print(SURROGATE_LINE)
     print(stats.markdown(result["per_task"], stats.PER_TASK_COLUMNS))
+    if result.get("references"):
+        print(f"\n{RANDOM_NORMALIZED}\n{HUMAN_NORMALIZED}")
     if "aggregate" in result:
         print("\nrandom-normalized score, 95% stratified-bootstrap CIs:")
         print(stats.markdown(stats.aggregate_rows(result["aggregate"]),

@@ -31,7 +31,14 @@ from rf_gym.executors.base import ExecutorWrapper
 from rf_gym.lab import folders, stats
 from rf_gym.lab.plots import plot_curves
 from rf_gym.lab.reeval import DEFAULT_SEEDS, eval_seeds
-from rf_gym.lab.references import References, human_normalized, random_normalized, reference_scores
+from rf_gym.lab.references import (
+    HUMAN_NORMALIZED,
+    RANDOM_NORMALIZED,
+    References,
+    human_normalized,
+    random_normalized,
+    reference_scores,
+)
 from rf_gym.lab.runs import LabConfig, RunConfig, check_designer, executor_or_error, run_search
 from rf_gym.meta.config import ConfigError
 from rf_gym.meta.parts import check_surrogate_tasks, default_workers
@@ -206,10 +213,13 @@ def write(folder: Path, result: dict[str, Any]) -> None:
     """The comparison folder's files (see the module docstring)."""
     folder.mkdir(parents=True, exist_ok=True)
     note = f"NOT TRAINED: {result['simulated']}" if result.get("simulated") else ""
-    stats.write_table(result["per_task"], stats.PER_TASK_COLUMNS, folder / "per_task", note)
+    defined = "\n\n".join(filter(None, (note, RANDOM_NORMALIZED, HUMAN_NORMALIZED)))
+    stats.write_table(result["per_task"], stats.PER_TASK_COLUMNS, folder / "per_task",
+                      defined if result.get("references") else note)
     if "aggregate" in result:
         stats.write_table(stats.aggregate_rows(result["aggregate"]),
-                          ["arm", "IQM", "Mean", "Median"], folder / "aggregate", note)
+                          ["arm", "IQM", "Mean", "Median"], folder / "aggregate",
+                          "\n\n".join(filter(None, (note, RANDOM_NORMALIZED))))
         poi = {tuple(k.split(" > ")): v for k, v in result["improvement"].items()}
         stats.write_table(stats.improvement_rows(poi), ["arm", "over", "P(improvement)"],
                           folder / "improvement", note)

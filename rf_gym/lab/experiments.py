@@ -30,6 +30,7 @@ import numpy as np
 from rf_gym.designers import DEFAULT_PRICES
 from rf_gym.lab import stats
 from rf_gym.lab.compare import Arm, CompareConfig, compare
+from rf_gym.lab.references import RANDOM_NORMALIZED
 from rf_gym.search.tree import SearchTree
 from rf_gym.training import jsonio
 
@@ -83,7 +84,8 @@ def run_experiment(name: str, cfg: CompareConfig, agent: str = "mcts", threshold
     else:
         rows = [{**r, "experiment": name} for r in result["per_task"]]
         stats.write_table(rows, ["experiment", "task", "arm", "re-evaluated score",
-                                 "random-normalized", "failed candidates"], folder / name)
+                                 "random-normalized", "failed candidates"], folder / name,
+                          RANDOM_NORMALIZED)
         _bar([{"task": r["task"], "arm": r["arm"], "score": _mean(r["re-evaluated score"])}
               for r in rows], "score", folder / f"{name}.png")
     (folder / f"{name}.json").write_text(jsonio.dumps(

@@ -70,6 +70,16 @@ def reference_scores(task: str | envs.TaskSpec, frames: int, seeds: list[int],
                       spec.sparse_is_native)
 
 
+RANDOM_NORMALIZED = ("random-normalized score: (score - a random policy's) / (the native "
+                     "reward's training's - a random policy's), the sparse reward's where a "
+                     "task has no native one: 0 is a random policy, 1 the native reward")
+"""What a random-normalized score is, printed wherever one is."""
+HUMAN_NORMALIZED = ("human-normalized score: (score - the sparse reward's training's) / |the "
+                    "native reward's - the sparse reward's|: 0 is the sparse reward, 1 the "
+                    "native (human-written) one, below 0 worse than the sparse reward")
+"""What a human-normalized score is, printed wherever one is."""
+
+
 def human_normalized(score: float, refs: References) -> float | None:
     """``(F − F_sparse) / |F_native − F_sparse|``; None where it is not defined."""
     native, sparse = refs.mean("native"), refs.mean("sparse")

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from rf_gym.lab.folders import CONFIG_NAME, REPORT_NAME, SUMMARY_NAME
+from rf_gym.lab.references import HUMAN_NORMALIZED, RANDOM_NORMALIZED
 from rf_gym.lab.report_page import render
 from rf_gym.search.operators import OPERATOR_INDEX
 from rf_gym.search.tree import DB_NAME, ROOT, SearchTree
@@ -213,6 +214,9 @@ def _comparison_report(folder: Path) -> Path:
     parts = [f"<header><h1>rf_gym comparison: {html.escape(folder.name)}</h1><p>"
              f"{len(result.get('runs', []))} runs</p></header>{banner}<section>",
              "<h2>Per task</h2>", _html_table(result.get("per_task", []), stats.PER_TASK_COLUMNS)]
+    if result.get("references"):
+        parts += [f'<p class="muted">{html.escape(text)}.</p>'
+                  for text in (RANDOM_NORMALIZED, HUMAN_NORMALIZED)]
     if "aggregate" in result:
         parts += ["<h2>Random-normalized score, 95% stratified-bootstrap CIs</h2>",
                   _html_table(stats.aggregate_rows(result["aggregate"]),

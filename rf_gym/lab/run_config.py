@@ -56,6 +56,17 @@ class LabConfig(SearchConfig):
                               "learned agent's policy, and no learned agent is asked for "
                               f"(agents: {', '.join(map(str, searchers))})")
 
+    def budget_warning(self) -> str | None:
+        """Why the searcher plays no part, when the budget cannot reach past the first
+        step: on a tree of the root alone only init is legal, and the slots of that step
+        spend the whole budget, so every searcher builds the same tree."""
+        if self.budget > self.slots:
+            return None
+        return (f"--budget {self.budget} is not above --slots {self.slots}: the first step "
+                f"spends the whole budget on init candidates of the root (the only legal "
+                "operator there), so every searcher builds the same tree; give a budget "
+                "above the slots, or fewer --slots, for the searcher to matter")
+
     def agent_kwargs(self, agent: str) -> dict[str, Any]:
         """Arguments this config gives the agent ``agent`` (the learned agent's file)."""
         return {"path": self.agent_file} if agent == "learned" and self.agent_file else {}
