@@ -109,19 +109,16 @@ def cmd_resume(args: ResumeArgs) -> int:
     return _run(dataclasses.replace(cfg, resume=True), args.progress)
 
 
-def _warn(cfg) -> None:
-    """The config's warnings, on stderr, before the work starts."""
-    warning = cfg.budget_warning()
-    if warning:
-        print(f"warning: {warning}", file=sys.stderr, flush=True)
+def _warn(text: str) -> None:
+    """A warning, on stderr, before the work starts."""
+    print(f"warning: {printable(text)}", file=sys.stderr, flush=True)
 
 
 def _run(cfg: RunConfig, progress: bool) -> int:
     _task_or_error(cfg.task)
-    _warn(cfg)
     try:
         agent = cfg.make_agent()
-        summary = run_search(cfg, agent, progress=progress)
+        summary = run_search(cfg, agent, progress=progress, on_warning=_warn)
     except (KeyError, TypeError, ValueError) as exc:
         raise ConfigError(f"{exc.args[0]}") from None
     best, illegal = summary["best"], summary["illegal_actions_this_session"]
@@ -151,8 +148,7 @@ def _run(cfg: RunConfig, progress: bool) -> int:
 
 def cmd_compare(args: CompareArgs) -> int:
     cfg = _compare_config(args)
-    _warn(cfg)
-    result = compare(cfg, progress=args.progress)
+    result = compare(cfg, progress=args.progress, on_warning=_warn)
     _print_comparison(cfg, result)
     return 0
 
@@ -170,10 +166,9 @@ def cmd_experiment(args: ExperimentArgs) -> int:
         except (OSError, ValueError, TypeError) as exc:
             raise ConfigError(f"--prices {args.prices}: {exc}") from None
     cfg = _compare_config(args)
-    _warn(cfg)
     try:
         result = run_experiment(args.name, cfg, args.agent, args.threshold, prices,
-                                progress=args.progress)
+                                progress=args.progress, on_warning=_warn)
     except ValueError as exc:
         raise ConfigError(f"{exc}") from None
     _print_comparison(cfg, result)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -106,8 +106,10 @@ class KeepOpen(ExecutorWrapper):
 
 
 def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: bool = True,
-            **parts: Any) -> dict[str, Any]:
-    """Runs every (task, arm, seed), the references, the statistics; writes the folder."""
+            on_warning: Callable[[str], None] | None = None, **parts: Any) -> dict[str, Any]:
+    """Runs every (task, arm, seed), the references, the statistics; writes the folder.
+    ``on_warning`` is told, once the options are checked, of a budget that leaves the
+    searchers no part (:meth:`LabConfig.budget_warning`)."""
     arms = list(arms or [Arm(agents.label(a), a, cfg.agent_kwargs(a)) for a in cfg.agents])
     if cfg.folder().exists() and not cfg.folder().is_dir():
         raise ConfigError(f"invalid option run_dir={str(cfg.folder())!r}: not a folder")
@@ -120,6 +122,8 @@ def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: boo
     if cfg.executor == "surrogate":  # references are real trainings: none here
         check_surrogate_tasks(list(cfg.task_list()))
         cfg = cfg.replace(references=False)
+    if on_warning is not None and cfg.budget_warning():
+        on_warning(cfg.budget_warning())
     executor = parts.pop("executor", None) or executor_or_error(  # the profile plays no part
         cfg.search_config(arms[0].agent), default_workers(cfg.slots))
     shared = KeepOpen(executor)

@@ -12,7 +12,7 @@ import json
 import signal
 import threading
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -57,10 +57,12 @@ class Interrupted(Exception):
 
 
 def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: bool = True,
-               **parts: Any) -> dict[str, Any]:
+               on_warning: Callable[[str], None] | None = None, **parts: Any
+               ) -> dict[str, Any]:
     """Runs ``agent`` (default: the configured one) until the budget is spent, re-evaluates
     the best reward (``cfg.reeval_seeds``), writes the run folder and returns its summary.
-    ``cfg.resume`` continues the folder's tree.
+    ``cfg.resume`` continues the folder's tree. ``on_warning`` is told, once the options are
+    checked, of a budget that leaves the searcher no part.
 
     Raises:
         Interrupted: Ctrl-C; the run folder holds what had finished, for ``rf-gym resume``.
@@ -77,6 +79,8 @@ def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: b
     except BaseException:
         inner.close()
         raise
+    if on_warning is not None and cfg.budget_warning():
+        on_warning(cfg.budget_warning())
     executor = keep_finished(inner, cfg.folder(), cfg.resume)
     env, tally, start = None, IllegalTally(), time.perf_counter()
     try:
