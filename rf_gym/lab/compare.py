@@ -122,10 +122,10 @@ def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: boo
     if cfg.executor == "surrogate":  # references are real trainings: none here
         check_surrogate_tasks(list(cfg.task_list()))
         cfg = cfg.replace(references=False)
-    if on_warning is not None and cfg.budget_warning():
-        on_warning(cfg.budget_warning())
     executor = parts.pop("executor", None) or executor_or_error(  # the profile plays no part
         cfg.search_config(arms[0].agent), default_workers(cfg.slots))
+    if on_warning is not None and cfg.budget_warning():
+        on_warning(cfg.budget_warning())
     shared = KeepOpen(executor)
     runs: list[dict[str, Any]] = []
     refs: dict[str, References] = {}
