@@ -33,7 +33,7 @@ def kept(folder: Path) -> dict[str, float]:
 
 def test_ctrl_c_mid_batch_keeps_what_finished_and_resume_does_not_train_it_again(tmp_path):
     folder = tmp_path / "run"
-    argv = ["run", "--budget", "3", "--slots", "3", "--workers", "2",
+    argv = ["run", "--budget", "4", "--slots", "3", "--workers", "2",
             "--frames-per-candidate", "32768", "--no-cache", "--reeval-seeds", "0",
             "--no-progress", "--run-dir", str(folder)]
     proc = subprocess.Popen([sys.executable, "-m", "rf_gym.lab.cli", *argv],
@@ -51,6 +51,6 @@ def test_ctrl_c_mid_batch_keeps_what_finished_and_resume_does_not_train_it_again
     before, nodes = kept(folder), len(SearchTree.load(folder)) - 1
     assert before and nodes < 3
     assert main(["resume", "--run", str(folder), "--no-progress"]) == 0
-    assert len(SearchTree.load(folder)) - 1 == 3
+    assert len(SearchTree.load(folder)) - 1 == 4
     after = kept(folder)
-    assert len(after) == 3 and all(after[key] == stored for key, stored in before.items())
+    assert len(after) == 4 and all(after[key] == stored for key, stored in before.items())
