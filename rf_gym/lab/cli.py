@@ -34,6 +34,7 @@ from rf_gym.lab.cli_args import (
 )
 from rf_gym.lab.cli_tyro import one_line_errors
 from rf_gym.lab.compare import CompareConfig, compare
+from rf_gym.lab.folders import REPORT_NAME
 from rf_gym.lab.illegal import all_illegal, report_lines
 from rf_gym.lab.references import HUMAN_NORMALIZED, RANDOM_NORMALIZED
 from rf_gym.lab.runs import Interrupted, RunConfig, load_config, run_search
@@ -123,6 +124,8 @@ def _run(cfg: RunConfig, progress: bool) -> int:
         raise ConfigError(f"{exc.args[0]}") from None
     best, illegal = summary["best"], summary["illegal_actions_this_session"]
     print(f"run folder: {cfg.folder()}")
+    if cfg.report:
+        print(f"report: {cfg.folder() / REPORT_NAME}")
     if summary.get("simulated"):
         print(SURROGATE_LINE)
     print(f"candidates: {summary['candidates']} ({summary['failed']} failed)")
@@ -134,7 +137,7 @@ def _run(cfg: RunConfig, progress: bool) -> int:
               not summary["candidates"] else "no candidate trained successfully")
         return 1
     print(f"best: node {best['id']} ({best['operator']}), score {best['score']:.2f} in the "
-          f"search, scaled {best['scaled_score']:.3f}")
+          f"search, scaled {best['scaled_score']:.3f} (within the task's score range: 0 to 1)")
     print(f"thought: {printable(best['thought'])}")
     reeval = summary.get("reevaluation")
     if reeval:
