@@ -32,7 +32,7 @@ NEAR_ZERO_SCORE = 0.05
 
 @dataclasses.dataclass(frozen=True)
 class FeedbackOptions:
-    """What the feedback shows (the ablation switches of the searchers issue).
+    """What the feedback shows (the switches of the feedback ablation).
 
     Attributes:
         trajectories: Show the values at evenly spaced points of training.
