@@ -14,7 +14,11 @@ core, unless ``--physics-threads`` says otherwise), per task:
    for all the seeds as a worker would, the compiling counted in the first seed's time;
 3. ``time_to_target_vs_sb3``: training seconds to a target score, rf_gym's defaults against
    SB3's defaults (one env), median over seeds, with every seed's time shown;
-4. ``native_score_60s``: the native reward's score after 60 s of training;
+4. the plateau (``benchmarks/plateau.py``, on the machine's two cores as a search's two
+   workers): ``plateau_target``, ``plateau_seconds_median``, ``plateau_reached`` of
+   ``plateau_seeds`` (a candidate-length native training per seed, evaluated along the way),
+   ``native_std_default_frames`` at ``default_frames``, and ``candidate_vs_floor`` (one
+   candidate's wall time over the physics and gradients it cannot avoid);
    ``candidate_seconds_100k``: wall time of a whole 100k-frame candidate (evaluation
    included) with the defaults;
 5. the compiled update: a default-length candidate with ``compile=True``, the first one
@@ -44,6 +48,7 @@ import torch
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
+import plateau  # noqa: E402
 import sb3_reference as sb3  # noqa: E402
 from physics_backends import dm_control_rate  # noqa: E402
 
@@ -55,12 +60,11 @@ from rf_gym.training.trainer import training_rollout  # noqa: E402
 
 TASKS = ("cartpole-swingup", "cheetah-run", "walker-walk")
 TARGETS = {"cartpole-swingup": 200.0, "cheetah-run": 100.0, "walker-walk": 150.0}
-GOALS_60S = {"cartpole-swingup": 700.0, "cheetah-run": 250.0, "walker-walk": 300.0}
 GOALS = {"collect_vs_physics": (">=", 0.5), "collect_vs_raw": (">=", 3.0),
          "train_fps_vs_sb3": (">=", 1.0), "time_to_target_vs_sb3": ("<=", 0.1),
-         "candidate_seconds_100k": ("<=", 8.0)}
+         "candidate_seconds_100k": ("<=", 8.0), "candidate_vs_floor": ("<=", plateau.FLOOR_GOAL)}
 """Ratio -> (comparison, goal), for the tasks :data:`GOAL_TASKS` names (every task where it
-names none); ``native_score_60s``'s are :data:`GOALS_60S`."""
+names none); the plateau's goals are ``plateau.py``'s, carried in each task's figures."""
 GOAL_TASKS = {"collect_vs_raw": ("cartpole-swingup", "cheetah-run")}
 """The tasks a goal holds for, where not every task: on walker-walk the batched physics alone
 is under 3x raw dm-control (``physics_fps`` against ``raw_fps``), so no collection can be."""
@@ -113,7 +117,8 @@ def collect_fps(task: str, cfg: PPOConfig, device: str, frames: int = 65536,
     runs the sampler's network as torch ops instead of its CPU default."""
     spec = envs.make_task(task)
     rollout = training_rollout(spec, "native", cfg, seed=0, device=device)
-    actor, _ = make_actor_critic(spec.observation_dim, spec.action_dim, cfg, torch.device(device))
+    actor, _ = make_actor_critic(spec.observation_dim, spec.action_dim,
+                                 cfg.for_task(spec.ppo_defaults), torch.device(device))
     sampler = GaussianSampler(actor, numpy=numpy)  # numpy=None: what the trainer collects with
     steps = cfg.frames_per_batch // cfg.num_envs
     rollout.collect(sampler, steps)
@@ -130,7 +135,8 @@ def sampler_us(task: str, cfg: PPOConfig, calls: int = 2000) -> dict[str, float]
     numpy ops (the CPU default) and as torch ops (other devices), alternated five times;
     medians."""
     spec = envs.make_task(task)
-    actor, _ = make_actor_critic(spec.observation_dim, spec.action_dim, cfg, torch.device("cpu"))
+    actor, _ = make_actor_critic(spec.observation_dim, spec.action_dim,
+                                 cfg.for_task(spec.ppo_defaults), torch.device("cpu"))
     obs = torch.randn(cfg.num_envs, spec.observation_dim)
     times: dict[str, list[float]] = {"numpy": [], "torch": []}
     with torch.no_grad():
@@ -150,7 +156,8 @@ def collector_fps(task: str, cfg: PPOConfig, frames: int = 32768) -> float:
 
     spec = envs.make_task(task)
     env = BatchedTaskEnv(spec, cfg.num_envs, threads=cfg.physics_threads)
-    actor, _ = make_actor_critic(spec.observation_dim, spec.action_dim, cfg, torch.device("cpu"))
+    actor, _ = make_actor_critic(spec.observation_dim, spec.action_dim,
+                                 cfg.for_task(spec.ppo_defaults), torch.device("cpu"))
     collector = Collector(env, actor, frames_per_batch=cfg.frames_per_batch,
                           total_frames=frames + cfg.frames_per_batch,
                           auto_register_policy_transforms=False)
@@ -208,7 +215,12 @@ def compile_costs(task: str, cfg: PPOConfig, device: str) -> dict[str, float]:
     return {"eager_s": eager, "compiled_first_s": first, "compiled_reused_s": second}
 
 
-def bench(task: str, seeds: list[int], quick: bool, device: str, threads: int = 1,
+PLATEAU_KEYS = ("plateau_target", "plateau_seconds_median", "plateau_reached", "plateau_seeds",
+                "candidate_vs_floor", "native_std_default_frames", "default_frames")
+"""The plateau's figures each task's result carries at its top level."""
+
+
+def bench(task: str, seeds: list[int], quick: bool, device: str, workers, threads: int = 1,
           copies: int | None = None) -> dict:
     cfg = PPOConfig(physics_threads=threads)
     cc = cfg if copies is None else at_copies(copies, threads)  # the collection figures
@@ -245,10 +257,8 @@ def bench(task: str, seeds: list[int], quick: bool, device: str, threads: int = 
         "rf_gym": [time_to_target(task, s, cfg, device, cap) for s in seeds],
         "sb3": [sb3.train(task, cap, s, eval_every=16384, target=TARGETS[task])
                 ["seconds_to_target"] for s in sb3_seeds]}
-    runs = [train(task, "native", frames=10**9, seed=s, config=cfg, device=device,
-                  max_train_seconds=60.0) for s in seeds[:1 if quick else 3]]
-    out["native_60s"] = {"scores": [r.score for r in runs], "frames": [r.frames for r in runs],
-                         "goal": GOALS_60S[task]}
+    out["plateau"] = plateau.measure(task, list(range(3 if quick else 10)), workers)
+    out |= {key: out["plateau"][key] for key in PLATEAU_KEYS}
     if task == "cartpole-swingup":
         out["candidate_seconds_100k"] = train(task, "native", frames=100_000, seed=0,
                                               config=cfg, device=device).wall_time
@@ -277,7 +287,7 @@ def ratios(r: dict) -> dict:
                                            / np.mean(m["sb3_fps"])),
         "score_vs_sb3": float(np.mean(m["rf_scores"]) / max(np.mean(m["sb3_scores"]), 1e-9)),
         "time_to_target_vs_sb3": rf_t / sb_t if rf_t is not None and sb_t else None,
-        "native_score_60s": float(np.median(r["native_60s"]["scores"])),
+        "candidate_vs_floor": r["candidate_vs_floor"],
     }
     if "candidate_seconds_100k" in r:
         out["candidate_seconds_100k"] = r["candidate_seconds_100k"]
@@ -297,8 +307,9 @@ def main() -> None:
                              "TorchRL's Collector; default: the PPO default's 64); the "
                              "trainings keep the default")
     parser.add_argument("--quick", action="store_true",
-                        help="one seed, shorter runs, SB3's time to target on cartpole-swingup "
-                             "only, no compile study (under 10 minutes)")
+                        help="one seed (three for the plateau), shorter runs, SB3's time to "
+                             "target on cartpole-swingup only, no compile study (under 10 "
+                             "minutes)")
     args = parser.parse_args()
     if args.physics_threads < 1:
         parser.error(f"--physics-threads must be >= 1, got {args.physics_threads}")
@@ -307,10 +318,12 @@ def main() -> None:
     torch.set_num_threads(1)
     seeds = [0] if args.quick else list(range(args.seeds))
     results = {}
-    for task in args.tasks:
-        results[task] = bench(task, seeds, args.quick, args.device, args.physics_threads,
-                              args.copies)
-        print(json.dumps(results[task]["ratios"], default=float), flush=True)
+    with plateau.pool() as workers:
+        for task in args.tasks:
+            results[task] = bench(task, seeds, args.quick, args.device, workers,
+                                  args.physics_threads, args.copies)
+            print(plateau.summary(task, results[task]["plateau"]), flush=True)
+            print(json.dumps(results[task]["ratios"], default=float), flush=True)
     print(json.dumps({"benchmark": "inner_loop", "quick": args.quick, "seeds": seeds,
                       "goals": GOALS, "goal_tasks": GOAL_TASKS, "tasks": results},
                      default=float))

@@ -27,6 +27,29 @@ MAIN_JOB = ["--task", "cartpole-swingup", "--agent", "mcts", "--budget", "16", "
 QUICK = ["--budget", "4", "--frames-per-candidate", "50000"]
 
 
+INNER_LOOP = Path(__file__).resolve().parents[1] / "docs" / "results" / "inner_loop.json"
+"""Where the batched physics' rate on this machine is recorded (``benchmarks/inner_loop.py``)."""
+
+
+def throughput(summary: dict, settings: dict) -> dict:
+    """Candidates an hour of the search (its own wall time, re-evaluation and report left
+    out) against the physics bound: every frame the search trained, stepped at the batched
+    physics' rate alone (``docs/inner_loop.md``, one core a worker) on the run's workers."""
+    from rf_gym.meta.parts import default_workers
+
+    workers = settings.get("workers") or default_workers(settings["slots"])
+    physics_fps = json.loads(INNER_LOOP.read_text())["tasks"][summary["task"]]["physics_fps"]
+    search_s = summary["wall_time_this_session"]
+    bound_s = summary["frames"] / physics_fps / workers
+    per_hour = 3600 * summary["candidates"] / search_s
+    bound = 3600 * summary["candidates"] / bound_s
+    return {"search_s": round(search_s, 1), "frames_trained": summary["frames"],
+            "workers": workers, "physics_fps": physics_fps,
+            "candidates_per_hour": round(per_hour, 1),
+            "physics_bound_per_hour": round(bound, 1),
+            "vs_physics_bound": round(per_hour / bound, 3)}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="budget 4, 50,000 frames")
@@ -44,11 +67,13 @@ def main() -> int:
             print(done.stdout[-2000:], done.stderr[-3000:], file=sys.stderr)
             return done.returncode
         summary = json.loads((folder / "run" / "summary.json").read_text())
+        settings = json.loads((folder / "run" / "config.json").read_text())
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     reeval = summary.get("reevaluation") or {}
     best = summary["best"] or {}
     print(json.dumps({
+        **throughput(summary, settings),
         "benchmark": "main_job", "quick": args.quick,
         "run": "rf-gym run " + " ".join(MAIN_JOB + (QUICK if args.quick else [])),
         "wall_s": round(wall, 1), "candidates": summary["candidates"],

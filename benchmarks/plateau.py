@@ -1,22 +1,28 @@
-"""Time to the plateau: how long one worker trains before the native reward's score is there.
+"""Time to the plateau: whether a candidate's training gets to the native reward's plateau,
+and how soon.
 
-A candidate is measured near its plateau only if its training gets there. Per task, with the
-defaults (one worker, one core, the native reward):
+Per task, with the defaults (one worker, one core, the native reward), one training per seed
+at the task's default frames per candidate, evaluated every :data:`EVAL_EVERY` frames besides
+its final evaluation (the evaluations run their own simulator copies and change nothing in
+the training):
 
-* ``plateau_seconds``: per seed, the training time (collection and updates; evaluation is
-  a candidate's once, at its end) until an evaluation first scores at least the task's
-  :data:`TARGETS` value, evaluating every :data:`EVAL_EVERY` frames, up to a cap of twice
-  the task's :data:`GOAL_SECONDS` (1.5 times with ``--quick``); None for a seed that did
-  not get there. ``plateau_seconds_median``
-  is their median when at least half the seeds got there, ``plateau_reached`` how many did;
-* ``native_scores_default_frames``: the native reward's score at the task's default frames
-  per candidate, one training per seed, and ``native_std_default_frames`` their standard
-  deviation.
+* ``plateau_seconds``: per seed, the training seconds (collection and updates) until an
+  evaluation first scores at least the task's :data:`TARGETS` value; None for a seed that
+  did not get there within its candidate's frames. ``plateau_seconds_median`` is their
+  median when at least half the seeds got there (a seed that did not counts as infinitely
+  late), ``plateau_reached`` how many did, out of ``plateau_seeds``;
+* ``native_scores_default_frames``: each seed's final score, the score a search would give
+  the native reward as a candidate, and ``native_std_default_frames`` their standard
+  deviation, the spread a search sees;
+* ``candidate_s``: the wall time of one candidate as a search trains it (seed 0, no
+  evaluations along the way), ``floor_s`` the physics and gradients it cannot avoid
+  (``benchmarks/seed_floor.py``), and ``candidate_vs_floor`` their ratio.
 
-Seeds run two at a time (one process each, one thread each): the machine's two cores.
+Jobs run two at a time (one process each, one thread each): the machine's two cores, as a
+search's two workers. ``benchmarks/inner_loop.py`` reports these figures with its own.
 
-    python benchmarks/plateau.py                 # 5 seeds
-    python benchmarks/plateau.py --quick         # 3 seeds, shorter caps
+    python benchmarks/plateau.py                 # 10 seeds
+    python benchmarks/plateau.py --quick         # 3 seeds
 
 The last line is one JSON object.
 """
@@ -41,34 +47,50 @@ TASKS = ("cartpole-swingup", "cheetah-run", "walker-walk")
 TARGETS = {"cartpole-swingup": 800.0, "cheetah-run": 500.0, "walker-walk": 500.0}
 """Plateau targets: a converged policy's score is about 830, 600-800 and 900."""
 GOAL_SECONDS = {"cartpole-swingup": 20.0, "cheetah-run": 30.0, "walker-walk": 60.0}
-"""How soon the median seed should reach its target; each seed is capped at twice that
-(1.5 times with ``--quick``)."""
-EVAL_EVERY = 20_480
+"""How soon the median seed should reach its target."""
+STD_GOAL = {"cartpole-swingup": 50.0, "cheetah-run": 50.0}
+"""The most the native reward's standard deviation over seeds at the default frames may be
+(5% of the 0-1000 score range), on the tasks it is a goal for."""
+FLOOR_GOAL = 1.3
+"""The most a one-seed candidate's wall time may be over its floor."""
+EVAL_EVERY = 32_768
 """Frames between the evaluations that look for the plateau."""
 
 
-def _to_plateau(args: tuple[str, int, float]) -> dict:
-    """One seed's training until its cap, evaluated every :data:`EVAL_EVERY` frames."""
-    import torch
-
-    from rf_gym.training import train
-
-    task, seed, cap = args
-    torch.set_num_threads(1)
-    result = train(task, "native", frames=10**9, seed=seed, eval_every=EVAL_EVERY,
-                   max_train_seconds=cap)
-    reached = next((t for _, t, score in result.checkpoints if score >= TARGETS[task]), None)
-    return {"seconds": reached, "checkpoints": result.checkpoints, "final": result.score}
-
-
-def _at_default(args: tuple[str, int]) -> float:
+def _seed(args: tuple[str, int]) -> dict:
+    """One seed's candidate-length training, evaluated every :data:`EVAL_EVERY` frames."""
     import torch
 
     from rf_gym.training import train
 
     task, seed = args
     torch.set_num_threads(1)
-    return train(task, "native", seed=seed).score
+    result = train(task, "native", seed=seed, eval_every=EVAL_EVERY)
+    reached = next((t for _, t, score in result.checkpoints if score >= TARGETS[task]), None)
+    return {"seconds": reached, "score": result.score, "checkpoints": result.checkpoints,
+            "train_s": result.train_time}
+
+
+def _candidate(task: str) -> float:
+    """Wall seconds of one candidate as a search trains it (seed 0, final evaluation only)."""
+    import torch
+
+    from rf_gym.training import train
+
+    torch.set_num_threads(1)
+    return train(task, "native", seed=0).wall_time
+
+
+def _floor(task: str) -> float:
+    from seed_floor import floor
+
+    return floor(task, 1)["floor_s"]
+
+
+def _job(args: tuple) -> object:
+    kind, *rest = args
+    return {"seed": _seed, "candidate": _candidate, "floor": _floor}[kind](
+        tuple(rest) if kind == "seed" else rest[0])
 
 
 def _censored_median(times: list[float | None]) -> float | None:
@@ -78,41 +100,52 @@ def _censored_median(times: list[float | None]) -> float | None:
     return median if math.isfinite(median) else None
 
 
-def measure(task: str, seeds: list[int], cap: float, pool) -> dict:
-    """Both figures of ``task`` over ``seeds``, two seeds at a time."""
+def measure(task: str, seeds: list[int], pool) -> dict:
+    """Every figure of ``task`` over ``seeds``, two jobs at a time on ``pool``."""
     import envs
 
-    runs = pool.map(_to_plateau, [(task, s, cap) for s in seeds])
+    jobs = [("seed", task, s) for s in seeds] + [("candidate", task), ("floor", task)]
+    *runs, candidate, floor_s = pool.map(_job, jobs, chunksize=1)
     times = [r["seconds"] for r in runs]
-    reached = [t for t in times if t is not None]
-    scores = pool.map(_at_default, [(task, s) for s in seeds])
+    scores = [r["score"] for r in runs]
     return {"plateau_target": TARGETS[task], "plateau_goal_s": GOAL_SECONDS[task],
-            "plateau_seeds": len(seeds),
-            "plateau_reached": len(reached), "plateau_seconds": times,
-            "plateau_seconds_median": _censored_median(times),
-            "score_at_cap": [r["final"] for r in runs], "cap_s": cap,
+            "plateau_seeds": len(seeds), "plateau_reached": sum(t is not None for t in times),
+            "plateau_seconds": times, "plateau_seconds_median": _censored_median(times),
+            "eval_every": EVAL_EVERY, "checkpoints": [r["checkpoints"] for r in runs],
             "default_frames": envs.make_task(task).frames(None),
             "native_scores_default_frames": scores,
-            "native_std_default_frames": float(np.std(scores, ddof=1))}
+            "native_std_default_frames": float(np.std(scores, ddof=1)),
+            "std_goal": STD_GOAL.get(task), "candidate_s": candidate, "floor_s": floor_s,
+            "candidate_vs_floor": candidate / floor_s, "floor_goal": FLOOR_GOAL}
+
+
+def summary(task: str, row: dict) -> str:
+    """One line of ``row``, the figures :func:`measure` gave for ``task``."""
+    return (f"{task}: {row['plateau_reached']}/{row['plateau_seeds']} seeds reach "
+            f"{row['plateau_target']:g} (median {row['plateau_seconds_median']} s); native at "
+            f"{row['default_frames']:,} frames: s.d. {row['native_std_default_frames']:.1f}; "
+            f"candidate {row['candidate_s']:.1f} s = {row['candidate_vs_floor']:.2f}x its floor")
+
+
+def pool():
+    """The two worker processes the jobs run on (spawned: no state inherited)."""
+    return mp.get_context("spawn").Pool(2)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--tasks", nargs="+", default=list(TASKS))
-    parser.add_argument("--seeds", type=int, default=None, help="default: 5 (3 --quick)")
+    parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=TASKS)
+    parser.add_argument("--seeds", type=int, default=None, help="default: 10 (3 --quick)")
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args()
-    seeds = list(range(args.seeds or (3 if args.quick else 5)))
-    stretch = 1.5 if args.quick else 2.0
+    if args.seeds is not None and args.seeds < 2:
+        parser.error(f"--seeds must be >= 2 (a standard deviation needs two), got {args.seeds}")
+    seeds = list(range(args.seeds or (3 if args.quick else 10)))
     out = {}
-    with mp.get_context("spawn").Pool(2) as pool:
+    with pool() as workers:
         for task in args.tasks:
-            out[task] = measure(task, seeds, stretch * GOAL_SECONDS[task], pool)
-            row = out[task]
-            print(f"{task}: {row['plateau_reached']}/{len(seeds)} seeds reach "
-                  f"{row['plateau_target']:g} (median {row['plateau_seconds_median']} s); "
-                  f"native at {row['default_frames']:,} frames: s.d. "
-                  f"{row['native_std_default_frames']:.1f}", flush=True)
+            out[task] = measure(task, seeds, workers)
+            print(summary(task, out[task]), flush=True)
     print(json.dumps({"benchmark": "plateau", "quick": args.quick, "seeds": seeds,
                       "eval_every": EVAL_EVERY, "machine": machine(), "tasks": out}))
 

@@ -73,7 +73,7 @@ def stacking(steps: int) -> dict:
         return (time.perf_counter() - tick) / steps * 1e3
 
     out = {}
-    cfg = PPOConfig(clip_epsilon=0.2, gamma=0.99)
+    cfg = PPOConfig(clip_epsilon=0.2, gamma=0.99, init_log_std=0.0)
     for od, ad, name in ((5, 1, "cartpole-swingup"), (17, 6, "cheetah-run")):
         nets = [make_actor_critic(od, ad, cfg, torch.device("cpu")) for _ in range(4)]
         losses = [make_loss(a, c, cfg) for a, c in nets]

@@ -108,6 +108,9 @@ CONFIGS.update({
     "shipped-h128": dataclasses.replace(SHIPPED, hidden_sizes=(128, 128)),
     "shipped-relu": dataclasses.replace(SHIPPED, activation="relu"),
     "shipped-logstd1": dataclasses.replace(SHIPPED, init_log_std=1.0),
+    "shipped-logstd0.5-anneal": dataclasses.replace(SHIPPED, init_log_std=0.5, anneal_lr=True),
+    "shipped-logstd0.5-anneal-from0.5": dataclasses.replace(
+        SHIPPED, init_log_std=0.5, anneal_lr=True, anneal_from=0.5),
     "shipped-logstd0.5-B32": dataclasses.replace(SHIPPED, init_log_std=0.5, num_envs=32),
 })
 """``shipped-*``: the shipped configuration (each task's own clip and discount) with the

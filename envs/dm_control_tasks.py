@@ -13,7 +13,8 @@ steps. Sparse rewards (1 when the task's main tolerance is fully met, else 0):
   within about 25° of vertical (upright ≥ 0.9); walker-walk adds speed ≥ 1 m/s.
 - hopper-stand: the standing tolerance with margin 0 (torso 0.6-2 m above the foot).
 
-``frames_per_candidate`` and ``ppo_defaults`` (cartpole-swingup clips PPO's ratio at 0.1,
+``frames_per_candidate`` and ``ppo_defaults`` (cartpole-swingup clips PPO's ratio at 0.1 and
+starts its policy's log standard deviation at 0.5,
 cheetah-run discounts by 0.995) were chosen with ``benchmarks/tune_defaults.py``; the
 measurements behind them are in ``CHANGELOG.md``.
 """
@@ -106,9 +107,9 @@ SPECS: tuple[TaskSpec, ...] = (
         "steadily and with little force, for as much of the episode as possible.",
         (1, 5),
         CARTPOLE_VARIABLES,
-        300_000,
+        600_000,
         ("classic",),
-        {"clip_epsilon": 0.1},
+        {"clip_epsilon": 0.1, "init_log_std": 0.5},
     ),
     _suite_spec(
         "pendulum-swingup",
@@ -181,7 +182,7 @@ SPECS: tuple[TaskSpec, ...] = (
             ),
             ("joint_velocities", (6,), "Angular velocities of the same six joints.", "rad/s"),
         ),
-        300_000,
+        700_000,
         ("locomotion",),
         {"gamma": 0.995},
     ),
@@ -206,7 +207,7 @@ SPECS: tuple[TaskSpec, ...] = (
         "least 1.2 m high, for as much of the episode as possible.",
         (6, 24),
         WALKER_VARIABLES,
-        200_000,
+        600_000,
         ("locomotion",),
     ),
     _suite_spec(

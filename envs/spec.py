@@ -30,7 +30,8 @@ class Tunable:
 
 
 PPO_TUNABLE: dict[str, Tunable] = {"clip_epsilon": Tunable(0.0, float("inf"), 0.2),
-                                   "gamma": Tunable(0.0, 1.0, 0.99)}
+                                   "gamma": Tunable(0.0, 1.0, 0.99),
+                                   "init_log_std": Tunable(-5.0, 2.0, 0.0)}
 """The PPO settings a task may tune, by ``PPOConfig`` field name."""
 
 

@@ -56,14 +56,7 @@ CONTEXT = {"run": QUICK, "compare": [*QUICK, "--seeds", "0", "--agents", "random
 
 NEEDS_A_RUN = ("resume", "reeval", "report", "show")
 
-UNCHECKED = {"--ppo.lr", "--ppo.gae-lambda", "--ppo.critic-coeff", "--ppo.critic-loss",
-             "--ppo.max-grad-norm", "--ppo.hidden-sizes"}
-"""Options whose range ``PPOConfig`` does not check yet: their bad value reaches the
-trainings (strict xfail: each case fails loudly once the check exists)."""
-
-GAP = pytest.mark.xfail(strict=True, reason="PPOConfig does not check this range")
-CASES = [pytest.param(command, option, id=f"{command} {option}",
-                      marks=[GAP] if option in UNCHECKED else [])
+CASES = [pytest.param(command, option, id=f"{command} {option}")
          for command, (cls, _) in COMMANDS.items() for option in flags_of(cls)]
 
 

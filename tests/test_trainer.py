@@ -180,7 +180,8 @@ def test_a_collection_holds_numpy_blas_to_one_thread_and_gives_it_back():
     assert before, "numpy's BLAS was not found"
     spec = envs.make_task("cartpole-swingup")
     rollout = training_rollout(spec, "native", SMALL, seed=0)
-    actor, _ = make_actor_critic(spec.observation_dim, spec.action_dim, SMALL,
+    actor, _ = make_actor_critic(spec.observation_dim, spec.action_dim,
+                                 SMALL.for_task(spec.ppo_defaults),
                                  torch.device("cpu"))
     sampler, seen = GaussianSampler(actor), []
 
@@ -239,17 +240,20 @@ def test_collection_sampler_draws_what_the_actor_draws(activation, numpy):
     check()
 
 
-TASK_OWN = {("cartpole-swingup", "clip_epsilon"): 0.1, ("cheetah-run", "gamma"): 0.995}
+TASK_OWN = {("cartpole-swingup", "clip_epsilon"): 0.1, ("cartpole-swingup", "init_log_std"): 0.5,
+            ("cheetah-run", "gamma"): 0.995}
 """The measured ppo_defaults of the built-in tasks (every other task and field: the usual)."""
 
 
 @pytest.mark.parametrize("task", envs.list_tasks())
 def test_every_task_fills_what_the_ppo_config_leaves_to_it(task):
-    """cartpole-swingup clips at 0.1 and cheetah-run discounts by 0.995 (their measured
-    ppo_defaults), every other task clips at the usual 0.2 and discounts by 0.99; a value the
-    configuration names wins on every task."""
+    """cartpole-swingup clips at 0.1 and starts its policy's log std at 0.5, cheetah-run
+    discounts by 0.995 (their measured ppo_defaults), every other task clips at the usual
+    0.2, starts at 0 and discounts by 0.99; a value the configuration names wins on every
+    task."""
     spec = envs.make_task(task)
-    for name, usual in (("clip_epsilon", 0.2), ("gamma", 0.99)):
+    assert TASK_TUNED == {"clip_epsilon": 0.2, "gamma": 0.99, "init_log_std": 0.0}
+    for name, usual in TASK_TUNED.items():
         assert getattr(PPOConfig(), name) is None
         filled = PPOConfig().for_task(spec.ppo_defaults)
         assert getattr(filled, name) == TASK_OWN.get((task, name), usual), name
@@ -258,6 +262,7 @@ def test_every_task_fills_what_the_ppo_config_leaves_to_it(task):
 
 
 @pytest.mark.parametrize(("task", "name", "usual"), [("cartpole-swingup", "clip_epsilon", 0.2),
+                                                     ("cartpole-swingup", "init_log_std", 0.0),
                                                      ("cheetah-run", "gamma", 0.99)])
 def test_a_training_uses_the_task_value_unless_the_config_names_one(task, name, usual):
     """The same seed with the field left to the task, named as the task's own value, and
@@ -273,13 +278,14 @@ def test_a_training_uses_the_task_value_unless_the_config_names_one(task, name, 
 def test_bad_task_ppo_defaults_are_refused():
     spec = envs.make_task("cartpole-swingup")
     with pytest.raises(ValueError, match=r"ppo_defaults may set only \['clip_epsilon', "
-                                         r"'gamma'\], got \['lr'\]"):
+                                         r"'gamma', 'init_log_std'\], got \['lr'\]"):
         PPOConfig().for_task({"lr": 1e-3})
     with pytest.raises(ValueError, match="ppo_defaults maps PPO field names to numbers"):
         dataclasses.replace(spec, ppo_defaults={"clip_epsilon": "small"})
     # a task's spec refuses what no training could use, naming the task, when it is made
     with pytest.raises(ValueError, match=r"task 'cartpole-swingup': ppo_defaults may set only "
-                                         r"\['clip_epsilon', 'gamma'\], got 'lr'"):
+                                         r"\['clip_epsilon', 'gamma', 'init_log_std'\], "
+                                         r"got 'lr'"):
         dataclasses.replace(spec, ppo_defaults={"lr": 1e-3})
     for name, bad in (("gamma", 1.5), ("gamma", 0.0), ("clip_epsilon", -0.1),
                       ("clip_epsilon", float("nan"))):
@@ -295,14 +301,18 @@ def test_bad_task_ppo_defaults_are_refused():
 
 
 def test_the_loss_refuses_a_config_that_leaves_fields_to_its_task():
-    """The loss cannot know the task, so it must not guess its clip or discount: a config
-    left to the task is refused with what to do, one resolved for it is accepted."""
+    """The networks and the loss cannot know the task, so they must not guess its log std,
+    clip or discount: a config left to the task is refused with what to do, one resolved for
+    it is accepted."""
     from rf_gym.training.ppo import make_actor_critic, make_loss
 
-    actor, critic = make_actor_critic(5, 3, PPOConfig(), torch.device("cpu"))
+    with pytest.raises(ValueError, match=r"leaves \['init_log_std'\] to the task \(None\); "
+                                         r"pass cfg.for_task\(spec.ppo_defaults\)"):
+        make_actor_critic(5, 3, PPOConfig(), torch.device("cpu"))
+    actor, critic = make_actor_critic(5, 3, PPOConfig(init_log_std=0.0), torch.device("cpu"))
     with pytest.raises(ValueError, match=r"leaves \['clip_epsilon', 'gamma'\] to the task "
                                          r"\(None\); pass cfg.for_task\(spec.ppo_defaults\)"):
-        make_loss(actor, critic, PPOConfig())
+        make_loss(actor, critic, PPOConfig(init_log_std=0.0))
     resolved = PPOConfig(clip_epsilon=0.1).for_task(envs.make_task("cheetah-run").ppo_defaults)
     loss = make_loss(actor, critic, resolved)
     assert loss.clip_epsilon.item() == pytest.approx(0.1)

@@ -3,10 +3,12 @@ dm-control and Stable-Baselines3, per task."""
 
 from __future__ import annotations
 
+import math
+
 from .common import header, page, table
 
 SUBJECT = "Inner loop: one candidate's training"
-SOURCES = ("inner_loop", "plateau", "candidate_parts")
+SOURCES = ("inner_loop", "candidate_parts")
 
 RATIOS = (
     ("collect_vs_physics", "collection as a training runs it, over the batched physics alone"),
@@ -19,7 +21,8 @@ RATIOS = (
     ("train_fps_vs_sb3_compiled", "the same with the update compiled once, compiling counted"),
     ("score_vs_sb3", "final score at SB3's settings over SB3's"),
     ("time_to_target_vs_sb3", "seconds to the target score, defaults over SB3's defaults"),
-    ("native_score_60s", "the native reward's score after 60 s of one worker (median)"),
+    ("candidate_vs_floor", "a one-seed candidate's wall time over its floor (physics and "
+                           "gradients, `benchmarks/seed_floor.py`)"),
     ("candidate_seconds_100k", "seconds of one 100k-frame candidate, evaluation included"),
 )
 
@@ -28,9 +31,7 @@ def _goal(name: str, task: str, goals: dict, goal_tasks: dict, row: dict
           ) -> tuple[str, str]:
     """The goal's text, and whether the value meets it (empty when there is no goal)."""
     value = row["ratios"].get(name)
-    if name == "native_score_60s":
-        op, goal = ">=", row["native_60s"]["goal"]
-    elif name in goals and task in goal_tasks.get(name, (task,)):
+    if name in goals and task in goal_tasks.get(name, (task,)):
         op, goal = goals[name]
     else:
         return "", ""
@@ -62,8 +63,7 @@ def render(results: dict[str, dict]) -> str:
         "`mujoco.batch.Batch` (MuJoCo's batched stepping), computes observations, state "
         "variables, rewards and scores in numpy over the batch and writes a preallocated "
         "TensorDict; TorchRL supplies the policy modules, GAE and `ClipPPOLoss`.")
-    if "plateau" in results:
-        lines += _plateau(results["plateau"])
+    lines += _plateau(result)
     lines += ["## Rates, frames per second", ""]
     lines += table(["", *names], [
         ["raw dm-control `env.step`, random actions", *(_fmt(tasks[t]["raw_fps"]) for t in names)],
@@ -97,11 +97,10 @@ def render(results: dict[str, dict]) -> str:
                      ", ".join(_fmt(v) for v in ttt["rf_gym"]),
                      ", ".join(_fmt(v) for v in ttt["sb3"]) or "not run (`--quick`)",
                      ", ".join(_fmt(v) for v in m["rf_scores"]),
-                     ", ".join(_fmt(v) for v in m["sb3_scores"]),
-                     ", ".join(_fmt(v) for v in tasks[task]["native_60s"]["scores"])])
+                     ", ".join(_fmt(v) for v in m["sb3_scores"])])
     lines += table(["task", "target", "s to target, rf_gym defaults",
                     "s to target, SB3 defaults", "score at SB3's settings, rf_gym",
-                    "same, SB3", "native score after 60 s"], rows)
+                    "same, SB3"], rows)
     compiled = next((tasks[t]["compile"] for t in names if "compile" in tasks[t]), None)
     if compiled:
         lines += ["", "A default-length cartpole-swingup candidate with the update compiled "
@@ -114,32 +113,51 @@ def render(results: dict[str, dict]) -> str:
     return page(lines)
 
 
+def _met(value: float | None, op: str, goal: float | None) -> str:
+    if goal is None:
+        return ""
+    if value is None:
+        return f" ({op} {goal:g}: **missed**)"
+    met = value <= goal if op == "<=" else value >= goal
+    return f" ({op} {goal:g}: {'met' if met else '**missed**'})"
+
+
 def _plateau(result: dict) -> list[str]:
-    """Time to the plateau, per task (``benchmarks/plateau.py``)."""
-    tasks = result["tasks"]
-    rows = []
-    for task, row in tasks.items():
-        seconds = ", ".join("-" if t is None else f"{t:.1f}" for t in row["plateau_seconds"])
-        rows.append([task, f"{row['plateau_target']:g} in {row['plateau_goal_s']:g} s "
-                     f"(cap {row['cap_s']:g} s)",
-                     f"{row['plateau_reached']} of {row['plateau_seeds']}",
-                     _fmt(row["plateau_seconds_median"]) if row["plateau_seconds_median"]
-                     is not None else f"not reached by half in {row['cap_s']:g} s",
-                     seconds, ", ".join(f"{v:.0f}" for v in row["score_at_cap"]),
-                     f"{row['default_frames']:,}",
-                     f"{row['native_std_default_frames']:.1f}"])
+    """Time to the plateau and the spread at the default frames, per task."""
+    rows, seeds = [], None
+    for task, full in result["tasks"].items():
+        row = full["plateau"]
+        seeds = row["plateau_seeds"]
+        times = ", ".join("-" if t is None else f"{t:.1f}" for t in row["plateau_seconds"])
+        median = row["plateau_seconds_median"]
+        enough = row["plateau_reached"] >= math.ceil(0.8 * seeds)
+        rows.append([
+            task, f"{row['plateau_target']:g}",
+            f"{row['plateau_reached']} of {seeds}" + ("" if enough else " (**missed**)"),
+            (_fmt(median) if median is not None else "not reached by half")
+            + _met(median, "<=", row["plateau_goal_s"]), times,
+            f"{row['default_frames']:,}",
+            ", ".join(f"{v:.0f}" for v in row["native_scores_default_frames"]),
+            f"{row['native_std_default_frames']:.1f}"
+            + _met(row["native_std_default_frames"], "<=", row.get("std_goal")),
+            f"{row['candidate_s']:.2f} / {row['floor_s']:.2f} = "
+            f"{row['candidate_vs_floor']:.2f}x" + _met(row["candidate_vs_floor"], "<=",
+                                                       row["floor_goal"])])
+    every = next(iter(result["tasks"].values()))["plateau"]["eval_every"]
     return (["## Time to the plateau", "",
-             f"Seconds of training (one worker, the defaults, the native reward; evaluated "
-             f"every {result['eval_every']:,} frames, evaluation not counted) until the score "
-             f"first reaches the target, seeds {', '.join(map(str, result['seeds']))}, each "
-             "capped; a seed that never got there counts as infinitely late in the median "
-             "(`benchmarks/plateau.py`). The last column is the spread a search sees: the "
-             "native reward's standard deviation over those seeds at the task's default "
-             "frames per candidate.", ""]
-            + table(["task", "target (goal)", "seeds reaching it", "median s",
-                     "s, seed by seed", "score at the cap", "default frames",
-                     "native s.d. at default frames"],
-                    rows) + [""])
+             f"Per task, {seeds} seeds, each one candidate's training with the defaults (one "
+             "worker on one core, the native reward, the task's default frames per "
+             f"candidate), evaluated every {every:,} frames along the way: the training "
+             "seconds (collection and updates) until an evaluation first reaches the target "
+             "(a seed that never did counts as infinitely late in the median; goal: at least "
+             "4 of 5 seeds), the final scores (the native reward's score as a search's "
+             "candidate) and their standard deviation, the spread a search sees. The last "
+             "column is one candidate as a search trains it (no evaluations along the way) "
+             "over its floor, the physics and gradients it cannot avoid "
+             "(`benchmarks/seed_floor.py`).", ""]
+            + table(["task", "target", "seeds reaching it", "median s", "s, seed by seed",
+                     "default frames", "native scores at default frames",
+                     "native s.d.", "candidate / floor, s"], rows) + [""])
 
 
 PART_ORDER = ("physics", "gradients", "loss", "gae", "minibatches", "policy", "reward",
@@ -170,11 +188,12 @@ def _parts(result: dict) -> list[str]:
 def headline(results: dict[str, dict]) -> str:
     tasks = results["inner_loop"]["tasks"]
     parts = []
-    for task, row in results.get("plateau", {}).get("tasks", {}).items():
+    for task, row in tasks.items():
         median = row["plateau_seconds_median"]
-        parts.append(f"{task} to {row['plateau_target']:g}: "
+        parts.append(f"{task} to {row['plateau_target']:g} within a candidate: "
                      + (f"{median:.0f} s" if median is not None else "not reached")
-                     + f" ({row['plateau_reached']}/{row['plateau_seeds']} seeds)")
+                     + f" ({row['plateau_reached']}/{row['plateau_seeds']} seeds), native "
+                     f"s.d. {row['native_std_default_frames']:.0f}")
     for task, row in tasks.items():
         r = row["ratios"]
         ttt = r.get("time_to_target_vs_sb3")

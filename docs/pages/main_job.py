@@ -21,6 +21,7 @@ def render(results: dict[str, dict]) -> str:
     lines += [
         f"- Wall time of the whole command (search, re-evaluation, report): {r['wall_s']:.0f} s.",
         f"- Candidates: {r['candidates']}, of which {r['failed']} failed.",
+        *_throughput(r),
         f"- The best is node {best['id']} (operator `{best['operator']}`), {best['score']:.2f} in "
         "its own training in the search.",
         f"- **The run's score**, its reward retrained on seeds "
@@ -33,6 +34,16 @@ def render(results: dict[str, dict]) -> str:
         "([reproducibility](numerics.md)).",
     ]
     return page(lines)
+
+
+def _throughput(r: dict) -> list[str]:
+    if "candidates_per_hour" not in r:
+        return []
+    return [f"- The search alone ({r['search_s']:.0f} s, {r['workers']} workers, "
+            f"{r['frames_trained']:,} frames): **{r['candidates_per_hour']:.0f} candidates an "
+            f"hour**, against a physics bound of {r['physics_bound_per_hour']:.0f} (every "
+            f"frame at the batched physics' rate alone, {r['physics_fps']:,.0f} frames/s a "
+            f"core, [inner loop](inner_loop.md)): {r['vs_physics_bound']:.2f} of the bound."]
 
 
 def headline(results: dict[str, dict]) -> str:

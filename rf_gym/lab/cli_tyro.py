@@ -139,8 +139,18 @@ _PYTHON_VALUE_ERRORS = (
     (r"could not convert string to float: (.*)", r"\1 is not a number"))
 
 
+_KINDS = {"FLOAT": "a number", "INT": "an integer", "None": "None", "STR": "a string",
+          "True,False": "True or False"}
+"""tyro's names of the kinds an optional field takes, in the words of the command line."""
+
+
 def _plain_value_error(text: str) -> str:
-    """Python's conversion errors in the words of the command line."""
+    """Python's conversion errors in the words of the command line (one line even where tyro
+    tried several kinds, as for a field that also takes None)."""
+    union = re.match(r"no type matching (\S+) could be instantiated from \[(.*?)\]", text)
+    if union:
+        kinds = [_KINDS.get(kind.strip("{}"), kind) for kind in union[1].split("|")]
+        return f"{union[2]} is not {' or '.join(kinds)}"
     for pattern, words in _PYTHON_VALUE_ERRORS:
         if re.fullmatch(pattern, text):
             return re.sub(pattern, words, text)

@@ -23,6 +23,8 @@ from torchrl.objectives import ClipPPOLoss
 from envs.spec import PPO_TUNABLE
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
+CRITIC_LOSSES = ("smooth_l1", "l2", "l1")
+"""The value losses ClipPPOLoss takes (``loss_critic_type``)."""
 TASK_TUNED: dict[str, float] = {name: t.usual for name, t in PPO_TUNABLE.items()}
 """The fields a task may set (``TaskSpec.ppo_defaults``, :data:`envs.spec.PPO_TUNABLE`), with
 the value a task that sets none trains with."""
@@ -48,7 +50,10 @@ class PPOConfig:
     """Adam learning rate."""
     anneal_lr: bool = False
     """Decay the learning rate linearly to 0 over the training (its frames, or its time
-    budget when that binds first), as CleanRL's PPO does."""
+    budget when that binds first), as CleanRL's PPO does; from ``anneal_from`` on."""
+    anneal_from: float = 0.0
+    """With ``anneal_lr``, the fraction of the training the learning rate stays constant
+    for before its linear decay to 0 begins (0: from the start, as CleanRL's PPO)."""
     gamma: float | None = None
     """Discount factor of GAE and of the reward scaler's returns; None: the task's own (its
     ``ppo_defaults``), else 0.99 (:data:`TASK_TUNED`)."""
@@ -69,14 +74,16 @@ class PPOConfig:
     """Hidden layer widths of the actor and the critic MLPs."""
     activation: str = "tanh"
     """Hidden activation: tanh, relu or elu."""
-    init_log_std: float = 0.0
-    """Initial log standard deviation of the Gaussian policy."""
+    init_log_std: float | None = None
+    """Initial log standard deviation of the Gaussian policy; None: the task's own (its
+    ``ppo_defaults``), else 0 (:data:`TASK_TUNED`)."""
     normalize_observations: bool = True
     """Normalize observations by their running mean and std (Gymnasium's
     NormalizeObservation)."""
     scale_rewards: bool = True
     """Divide rewards by the running std of the discounted return (Gymnasium's
-    NormalizeReward), so any reward scale trains alike; feedback reports unscaled values."""
+    NormalizeReward), so any reward scale trains alike; the feedback reports the reward's
+    components unscaled and says that its total is the scaled reward PPO learned from."""
     backend: str = "auto"
     """Simulator backend: `auto` (the task's batched MuJoCo backend if it has one), `batched`
     or `instances` (per-copy reference implementations)."""
@@ -104,6 +111,23 @@ class PPOConfig:
             if value is not None and not t.low < value <= t.high:
                 raise ValueError(f"PPOConfig.{name} must be in ({t.low:g}, {t.high:g}] or "
                                  f"None (the task's own), got {value}")
+        for name, high in (("lr", 1.0), ("max_grad_norm", float("inf"))):
+            value = getattr(self, name)
+            if not 0.0 < value <= high:  # NaN fails too
+                raise ValueError(f"PPOConfig.{name} must be in (0, {high:g}], got {value}")
+        if not 0.0 <= self.gae_lambda <= 1.0:
+            raise ValueError(f"PPOConfig.gae_lambda must be in [0, 1], got {self.gae_lambda}")
+        for name in ("critic_coeff", "entropy_coeff"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"PPOConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if self.critic_loss not in CRITIC_LOSSES:
+            raise ValueError(f"PPOConfig.critic_loss must be one of {', '.join(CRITIC_LOSSES)}, "
+                             f"got {self.critic_loss!r}")
+        if not self.hidden_sizes or any(int(w) != w or w < 1 for w in self.hidden_sizes):
+            raise ValueError(f"PPOConfig.hidden_sizes must be one or more widths >= 1, "
+                             f"got {self.hidden_sizes}")
+        if not 0.0 <= self.anneal_from < 1.0:
+            raise ValueError(f"PPOConfig.anneal_from must be in [0, 1), got {self.anneal_from}")
         if self.frames_per_batch % self.num_envs:
             raise ValueError(f"frames_per_batch ({self.frames_per_batch}) must be a multiple "
                              f"of num_envs ({self.num_envs})")
@@ -141,7 +165,13 @@ def mlp(n_in: int, n_out: int, cfg: PPOConfig, out_gain: float) -> nn.Sequential
 
 
 def make_actor_critic(obs_dim: int, act_dim: int, cfg: PPOConfig, device: torch.device):
-    """Gaussian actor with a state-independent scale and a value critic."""
+    """Gaussian actor with a state-independent scale and a value critic, from a configuration
+    resolved for its task (``cfg.for_task(spec.ppo_defaults)``: the task may set the initial
+    log standard deviation)."""
+    if cfg.init_log_std is None:
+        raise ValueError("make_actor_critic needs a PPOConfig resolved for its task, but it "
+                         "leaves ['init_log_std'] to the task (None); pass "
+                         "cfg.for_task(spec.ppo_defaults)")
     body = nn.Sequential(
         mlp(obs_dim, act_dim, cfg, out_gain=0.01),
         AddStateIndependentNormalScale(act_dim, init_value=cfg.init_log_std, scale_mapping="exp"),
@@ -238,7 +268,8 @@ class PPOUpdater:
     def set_progress(self, fraction: float) -> None:
         """With ``anneal_lr``, the learning rate for training ``fraction`` done."""
         if self.cfg.anneal_lr:
-            lr = self.cfg.lr * max(1.0 - fraction, 0.0)
+            start = self.cfg.anneal_from
+            lr = self.cfg.lr * min(max((1.0 - fraction) / (1.0 - start), 0.0), 1.0)
             for group in self.optim.param_groups:
                 group["lr"] = lr
 
@@ -257,7 +288,7 @@ class PPOUpdater:
 _REUSABLE: dict[str, tuple[ProbabilisticActor, ValueOperator, PPOUpdater]] = {}
 _PER_TRAINING = ("num_envs", "frames_per_batch", "epochs", "eval_episodes", "backend",
                  "physics_threads", "init_log_std", "normalize_observations", "scale_rewards",
-                 "lr", "anneal_lr", "max_grad_norm")
+                 "lr", "anneal_lr", "anneal_from", "max_grad_norm")
 """PPOConfig fields that do not change the compiled update."""
 
 
