@@ -16,10 +16,11 @@ the training):
   deviation, the spread a search sees;
 * ``candidate_s``: the wall time of one candidate as a search trains it (seed 0, no
   evaluations along the way), ``floor_s`` the physics and gradients it cannot avoid
-  (``benchmarks/seed_floor.py``), and ``candidate_vs_floor`` their ratio.
+  (``benchmarks/seed_floor.py``), and ``candidate_vs_floor`` their ratio, both timed alone
+  on one core (two trainings side by side on this machine's two cores each run slower).
 
-Jobs run two at a time (one process each, one thread each): the machine's two cores, as a
-search's two workers. ``benchmarks/inner_loop.py`` reports these figures with its own.
+The seeds' trainings run two at a time (one process each, one thread each): the machine's two
+cores, as a search's two workers. ``benchmarks/inner_loop.py`` reports these figures with its own.
 
     python benchmarks/plateau.py                 # 10 seeds
     python benchmarks/plateau.py --quick         # 3 seeds
@@ -53,6 +54,8 @@ STD_GOAL = {"cartpole-swingup": 50.0, "cheetah-run": 50.0}
 (5% of the 0-1000 score range), on the tasks it is a goal for."""
 FLOOR_GOAL = 1.3
 """The most a one-seed candidate's wall time may be over its floor."""
+FLOOR_PHYSICS_STEPS = 1000
+"""Simulator steps the floor's physics is timed on (its rate holds for every step)."""
 EVAL_EVERY = 32_768
 """Frames between the evaluations that look for the plateau."""
 
@@ -84,13 +87,7 @@ def _candidate(task: str) -> float:
 def _floor(task: str) -> float:
     from seed_floor import floor
 
-    return floor(task, 1)["floor_s"]
-
-
-def _job(args: tuple) -> object:
-    kind, *rest = args
-    return {"seed": _seed, "candidate": _candidate, "floor": _floor}[kind](
-        tuple(rest) if kind == "seed" else rest[0])
+    return floor(task, 1, physics_steps=FLOOR_PHYSICS_STEPS)["floor_s"]
 
 
 def _censored_median(times: list[float | None]) -> float | None:
@@ -101,11 +98,18 @@ def _censored_median(times: list[float | None]) -> float | None:
 
 
 def measure(task: str, seeds: list[int], pool) -> dict:
-    """Every figure of ``task`` over ``seeds``, two jobs at a time on ``pool``."""
+    """Every figure of ``task`` over ``seeds``: the seeds two at a time on ``pool``, then the
+    candidate and its floor alone, in this process (one thread), the pool idle."""
+    import torch
+
     import envs
 
-    jobs = [("seed", task, s) for s in seeds] + [("candidate", task), ("floor", task)]
-    *runs, candidate, floor_s = pool.map(_job, jobs, chunksize=1)
+    runs = pool.map(_seed, [(task, s) for s in seeds], chunksize=1)
+    threads = torch.get_num_threads()
+    try:
+        floor_s, candidate = _floor(task), _candidate(task)
+    finally:
+        torch.set_num_threads(threads)
     times = [r["seconds"] for r in runs]
     scores = [r["score"] for r in runs]
     return {"plateau_target": TARGETS[task], "plateau_goal_s": GOAL_SECONDS[task],

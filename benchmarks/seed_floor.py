@@ -28,9 +28,11 @@ import numpy as np
 
 
 def floor(task_name: str, k: int, frames: int | None = None, repeats: int = 30,
-          rounds: int = 5) -> dict:
+          rounds: int = 5, physics_steps: int | None = None) -> dict:
     """Seconds of the physics and of the gradients a ``k``-seed job of ``task_name`` must
-    spend at ``frames`` a seed (the task's default if None), on one thread."""
+    spend at ``frames`` a seed (the task's default if None), on one thread; with
+    ``physics_steps``, the training's physics is timed on at most that many steps and
+    counted at their fastest round's rate for all of them."""
     import torch
 
     import envs
@@ -43,7 +45,8 @@ def floor(task_name: str, k: int, frames: int | None = None, repeats: int = 30,
     cfg = fit_config(PPOConfig().for_task(spec.ppo_defaults), frames)
     batches = math.ceil(frames / cfg.frames_per_batch)
     steps = batches * (cfg.frames_per_batch // cfg.num_envs)
-    physics = _physics(spec, k * cfg.num_envs, steps, cfg.physics_threads)
+    timed = steps if physics_steps is None else min(steps, physics_steps)
+    physics = _physics(spec, k * cfg.num_envs, timed, cfg.physics_threads) * steps / timed
     physics += _physics(spec, k * cfg.eval_episodes, spec.episode_length, cfg.physics_threads)
     minibatches = batches * cfg.epochs * (cfg.frames_per_batch // cfg.minibatch_size)
     step_s = min(_gradient_step(spec, cfg, k, stacked, repeats, rounds)

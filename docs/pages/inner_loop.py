@@ -154,7 +154,7 @@ def _plateau(result: dict) -> list[str]:
              "candidate) and their standard deviation, the spread a search sees. The last "
              "column is one candidate as a search trains it (no evaluations along the way) "
              "over its floor, the physics and gradients it cannot avoid "
-             "(`benchmarks/seed_floor.py`).", ""]
+             "(`benchmarks/seed_floor.py`), both timed alone on one core.", ""]
             + table(["task", "target", "seeds reaching it", "median s", "s, seed by seed",
                      "default frames", "native scores at default frames",
                      "native s.d.", "candidate / floor, s"], rows) + [""])
