@@ -11,9 +11,11 @@ core, unless ``--physics-threads`` says otherwise), per task:
 2. ``train_fps_vs_sb3``, ``score_vs_sb3``: PPO at SB3's settings (8 envs, 2048 frames per
    batch, 10 epochs, minibatch 64, 64x64 tanh, MSE value loss), frames/s and final score;
    ``train_fps_vs_sb3_compiled``: the same with the update compiled (``compile=True``), once
-   for all the seeds as a worker would, the compiling counted in the first seed's time;
+   for all the seeds as a worker would, the compiling counted in the first seed's time (not
+   with ``--quick``);
 3. ``time_to_target_vs_sb3``: training seconds to a target score, rf_gym's defaults against
-   SB3's defaults (one env), median over seeds, with every seed's time shown;
+   SB3's defaults (one env), median over seeds, with every seed's time shown (with
+   ``--quick``, on cartpole-swingup only);
 4. the plateau (``benchmarks/plateau.py``, on the machine's two cores as a search's two
    workers): ``plateau_target``, ``plateau_seconds_median``, ``plateau_reached`` of
    ``plateau_seeds`` (a candidate-length native training per seed, evaluated along the way),
@@ -241,9 +243,9 @@ def bench(task: str, seeds: list[int], quick: bool, device: str, workers, thread
     for s in seeds:  # seed by seed, so that the machine's drift hits the three alike
         rf.append(train(task, "native", frames=matched_frames, seed=s, config=MATCHED,
                         device=device))
-        # compiled once in this process (the first training's time includes compiling)
-        rf_compiled.append(train(task, "native", frames=matched_frames, seed=s,
-                                 config=compiled, device=device))
+        if not quick:  # compiled once in this process (its first training's time includes
+            rf_compiled.append(train(task, "native", frames=matched_frames,  # compiling)
+                                     seed=s, config=compiled, device=device))
         sb.append(sb3.train(task, matched_frames, s, n_envs=8, matched=True))
     out["matched"] = {"rf_fps": [r.frames / r.train_time for r in rf],
                       "rf_compiled_fps": [r.frames / r.train_time for r in rf_compiled],
@@ -254,7 +256,7 @@ def bench(task: str, seeds: list[int], quick: bool, device: str, workers, thread
     sb3_seeds = seeds if not quick or task == "cartpole-swingup" else []  # SB3 is slow
     out["time_to_target"] = {
         "target": TARGETS[task],
-        "rf_gym": [time_to_target(task, s, cfg, device, cap) for s in seeds],
+        "rf_gym": [time_to_target(task, s, cfg, device, cap) for s in sb3_seeds],
         "sb3": [sb3.train(task, cap, s, eval_every=16384, target=TARGETS[task])
                 ["seconds_to_target"] for s in sb3_seeds]}
     out["plateau"] = plateau.measure(task, list(range(3 if quick else 10)), workers)
@@ -284,7 +286,8 @@ def ratios(r: dict) -> dict:
         "collect_vs_torch_sampler": r["collect_fps"] / r["collect_fps_torch_sampler"],
         "train_fps_vs_sb3": float(np.mean(m["rf_fps"]) / np.mean(m["sb3_fps"])),
         "train_fps_vs_sb3_compiled": float(np.mean(m["rf_compiled_fps"])
-                                           / np.mean(m["sb3_fps"])),
+                                           / np.mean(m["sb3_fps"])) if m["rf_compiled_fps"]
+        else None,
         "score_vs_sb3": float(np.mean(m["rf_scores"]) / max(np.mean(m["sb3_scores"]), 1e-9)),
         "time_to_target_vs_sb3": rf_t / sb_t if rf_t is not None and sb_t else None,
         "candidate_vs_floor": r["candidate_vs_floor"],
@@ -308,7 +311,7 @@ def main() -> None:
                              "trainings keep the default")
     parser.add_argument("--quick", action="store_true",
                         help="one seed (three for the plateau), shorter runs, SB3's time to "
-                             "target on cartpole-swingup only, no compile study (under 10 "
+                             "target on cartpole-swingup only, no compiled update (under 10 "
                              "minutes)")
     args = parser.parse_args()
     if args.physics_threads < 1:

@@ -56,7 +56,7 @@ FLOOR_GOAL = 1.3
 """The most a one-seed candidate's wall time may be over its floor."""
 FLOOR_PHYSICS_STEPS = 1000
 """Simulator steps the floor's physics is timed on (its rate holds for every step)."""
-EVAL_EVERY = 32_768
+EVAL_EVERY = 65_536
 """Frames between the evaluations that look for the plateau."""
 
 

@@ -94,7 +94,7 @@ def render(results: dict[str, dict]) -> str:
     for task in names:
         ttt, m = tasks[task]["time_to_target"], tasks[task]["matched"]
         rows.append([task, f"{ttt['target']:g}",
-                     ", ".join(_fmt(v) for v in ttt["rf_gym"]),
+                     ", ".join(_fmt(v) for v in ttt["rf_gym"]) or "not run (`--quick`)",
                      ", ".join(_fmt(v) for v in ttt["sb3"]) or "not run (`--quick`)",
                      ", ".join(_fmt(v) for v in m["rf_scores"]),
                      ", ".join(_fmt(v) for v in m["sb3_scores"])])
