@@ -1,5 +1,5 @@
 """The README's main job, as a user runs it: ``rf-gym run --task cartpole-swingup --agent mcts
---budget 16 --seed 0`` from the command line, with an empty training cache.
+--budget 12 --seed 0`` from the command line, with an empty training cache.
 
 Reported: the wall time of the whole command (search, re-evaluation and report), the
 candidates and failures, the best node with its search score, its re-evaluation on fresh
@@ -22,7 +22,7 @@ import tempfile
 import time
 from pathlib import Path
 
-MAIN_JOB = ["--task", "cartpole-swingup", "--agent", "mcts", "--budget", "16", "--seed", "0"]
+MAIN_JOB = ["--task", "cartpole-swingup", "--agent", "mcts", "--budget", "12", "--seed", "0"]
 """The README's first command's options (its ``--run-dir`` is this benchmark's own)."""
 QUICK = ["--budget", "4", "--frames-per-candidate", "50000"]
 

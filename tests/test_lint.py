@@ -43,7 +43,7 @@ def test_the_readme_is_a_short_guide_whose_test_command_ci_runs():
     readme = (ROOT / "README.md").read_text()
     assert len(readme.splitlines()) <= README_MAX_LINES
     commands = re.findall(r"```bash\n(.+?)\n```", readme)
-    assert commands[0].endswith("rf-gym run --task cartpole-swingup --agent mcts --budget 16 "
+    assert commands[0].endswith("rf-gym run --task cartpole-swingup --agent mcts --budget 12 "
                                 "--seed 0 --run-dir runs/demo")
     assert commands[1].endswith("python -m pytest -q")
     assert commands[1] in (ROOT / ".ci" / "run").read_text().splitlines()
