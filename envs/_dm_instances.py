@@ -97,6 +97,14 @@ class DmControlInstance(TaskInstance):
         """Releases the environment."""
         self._env.close()
 
+    def render(self, width: int, height: int) -> np.ndarray:
+        """The frame of the task's first camera, drawn by MuJoCo's renderer."""
+        return self._physics.render(height=height, width=width, camera_id=0)
+
+    @property
+    def control_timestep(self) -> float:
+        return float(self._env.control_timestep())
+
     def _on_reset(self) -> None:
         """Hook: clears per-episode task counters (no-op by default)."""
 

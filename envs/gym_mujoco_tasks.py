@@ -73,6 +73,19 @@ class GymMujocoInstance(TaskInstance):
         """Releases the env."""
         self._env.close()
 
+    def render(self, width: int, height: int) -> np.ndarray:
+        """The frame the env's own ``render_mode="rgb_array"`` draws (its tracking camera),
+        at ``width`` x ``height`` (set before the first frame)."""
+        renderer = self._env.mujoco_renderer
+        if self._env.render_mode != "rgb_array":
+            self._env.render_mode = "rgb_array"
+            renderer.width, renderer.height = width, height
+        return self._env.render()
+
+    @property
+    def control_timestep(self) -> float:
+        return self._dt
+
     def _on_reset(self) -> None:
         """Hook: clears per-episode task counters (no-op by default)."""
 

@@ -115,6 +115,20 @@ class TaskInstance(abc.ABC):
     def close(self) -> None:
         """Releases simulator resources (no-op by default)."""
 
+    def render(self, width: int, height: int) -> np.ndarray:
+        """The current frame, ``[height, width, 3]`` uint8, drawn offscreen (MuJoCo's
+        renderer needs ``MUJOCO_GL`` set to ``egl`` or ``osmesa`` before MuJoCo is imported).
+
+        Raises:
+            NotImplementedError: the task draws no frames (the default).
+        """
+        raise NotImplementedError(f"{type(self).__name__} does not render frames")
+
+    @property
+    def control_timestep(self) -> float | None:
+        """Simulated seconds per step, if the instance knows them (a video's frame rate)."""
+        return None
+
 
 @dataclasses.dataclass(frozen=True)
 class TaskSpec:

@@ -154,6 +154,7 @@ BAD_INPUT_OF_EVERY_COMMAND = {  # argv, and what the message must name
     "reeval": (["reeval", "--run", "nowhere"], "nowhere"),
     "report": (["report", "--run", "nowhere"], "nowhere"),
     "show": (["show", "--run", "nowhere"], "nowhere"),
+    "video": (["video", "--run", "nowhere"], "nowhere"),
     "pinned": (["pinned"], "needs a command"),
 }
 """One bad value for each subcommand of ``rf-gym``."""

@@ -41,7 +41,8 @@ BAD: dict[str, list[str]] = {
     "--report": ["maybe"], "--progress": ["maybe"], "--run": ["nowhere"], "--tasks": ["cartpol"],
     "--agents": ["mtcs"], "--references": ["maybe"], "--name": ["ablate-everything"],
     "--threshold": ["2"], "--prices": ["nowhere.json", "costs"], "--node": ["99"],
-    "--code": ["maybe"],
+    "--code": ["maybe"], "--video": ["swingup.avi"], "--out": ["swingup.avi"],
+    "--beside": ["human"], "--width": ["8"], "--height": ["8"], "--steps": ["0"],
 }
 """A bad value for each option (and the other options it needs to be read at all)."""
 
@@ -54,7 +55,7 @@ CONTEXT = {"run": QUICK, "compare": [*QUICK, "--seeds", "0", "--agents", "random
            "experiment": [*QUICK, "--seeds", "0"]}
 """What would make a command quick, should a bad value be let through."""
 
-NEEDS_A_RUN = ("resume", "reeval", "report", "show")
+NEEDS_A_RUN = ("resume", "reeval", "report", "show", "video")
 
 CASES = [pytest.param(command, option, id=f"{command} {option}")
          for command, (cls, _) in COMMANDS.items() for option in flags_of(cls)]

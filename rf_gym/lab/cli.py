@@ -39,6 +39,7 @@ from rf_gym.lab.illegal import all_illegal, report_lines
 from rf_gym.lab.references import HUMAN_NORMALIZED, RANDOM_NORMALIZED
 from rf_gym.lab.runs import Interrupted, RunConfig, load_config, run_search
 from rf_gym.lab.terminal import printable
+from rf_gym.lab.watch import VideoArgs, cmd_video
 from rf_gym.meta.config import ConfigError
 from rf_gym.training import jsonio, numerics
 
@@ -79,10 +80,24 @@ def cmd_train(args: TrainArgs) -> int:
         print(f"score ({task.score_name}): {result.score:.2f}{spread}  "
               f"scaled: {result.scaled_score:.3f}")
     print(printable(result.feedback))
+    if args.video is not None and result.ok:
+        _film(task, result, args)
     if args.json_out:
         args.json_out.parent.mkdir(parents=True, exist_ok=True)
         args.json_out.write_text(jsonio.dumps({**result.to_dict(), "feedback": result.feedback}))
     return 0 if result.ok else 1
+
+
+def _film(task: envs.TaskSpec, result, args: TrainArgs) -> None:
+    from rf_gym.lab.video import Panel, VideoError, record
+
+    code = None if args.reward in ("native", "sparse") else Path(args.reward).read_text()
+    label = f"{Path(args.reward).name} reward, {task.score_name} {result.score:.1f}"
+    try:
+        info = record([Panel(task.name, result.policy, label, code)], args.video)
+    except VideoError as exc:
+        raise ConfigError(f"{exc}") from None
+    print(f"video: {info.path} ({info.frames} frames, {info.fps:.0f} fps)")
 
 
 def cmd_run(args: RunArgs) -> int:
@@ -279,6 +294,7 @@ COMMANDS = {
     "reeval": (ReevalArgs, cmd_reeval),
     "report": (ReportArgs, cmd_report),
     "show": (ShowArgs, cmd_show),
+    "video": (VideoArgs, cmd_video),
     "pinned": (PinnedArgs, None),  # taken before the parser: its arguments are a command's
 }
 

@@ -38,9 +38,18 @@ class TrainArgs:
     """Device for the networks (physics stays on the CPU)."""
     json_out: Path | None = None
     """Also write the full result (score, curves, feedback) to this JSON file."""
+    video: Path | None = None
+    """Also film the trained policy (the first seed's) into this .mp4 or .webp file."""
 
     def __post_init__(self) -> None:
         at_least("frames_per_candidate", self.frames_per_candidate, 1, none="the task's own")
+        if self.video is not None:
+            from rf_gym.lab.video import VideoError, check_output
+
+            try:
+                check_output(self.video)
+            except VideoError as exc:
+                raise ConfigError(f"invalid option video: {exc}") from None
         at_least("seed", self.seed, 0)
         at_least("seeds", self.seeds, 1)
         try:

@@ -62,6 +62,9 @@ class TrainingResult:
             empty, its score is ``score``; :meth:`scores_by_seed` gives both alike).
         score_se: Standard error of ``score`` over the seeds (NaN with one seed).
         seed_results: With several seeds, each seed's own result; else empty.
+        policy: The final policy (the first seed's, with several), as
+            :meth:`~rf_gym.training.policy_io.Policy.to_dict` stores it; None when the
+            training failed or trained nothing (a surrogate's prediction).
     """
 
     task: str
@@ -85,6 +88,7 @@ class TrainingResult:
     seed_scores: list[float] = dataclasses.field(default_factory=list)
     score_se: float = math.nan
     seed_results: list[TrainingResult] = dataclasses.field(default_factory=list)
+    policy: dict | None = dataclasses.field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if not self.seeds:
@@ -202,7 +206,7 @@ def combine_seeds(results: Sequence[TrainingResult], scale: Callable[[float], fl
         wall, first.seed, None, first.score_name, train_time, _mean_checkpoints(results),
         diverged_episodes=sum(r.diverged_episodes for r in results), pruned=pruned,
         seeds=seeds, seed_scores=scores, score_se=standard_error(scores),
-        seed_results=results)
+        seed_results=results, policy=first.policy)
 
 
 def _mean_curves(results: Sequence[TrainingResult]) -> dict[str, Curve]:

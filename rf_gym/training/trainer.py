@@ -18,6 +18,7 @@ from rf_gym.reward.text_limits import MAX_DETAIL_CHARS, clip
 from rf_gym.training.evaluation import evaluate_members
 from rf_gym.training.limits import DEFAULT_LIMITS, TrainingLimits, TrainingTimeLimit
 from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler
+from rf_gym.training.policy_io import Policy
 from rf_gym.training.ppo import PPOConfig, build_learner
 from rf_gym.training.pruning import CHECKPOINT_CURVE
 from rf_gym.training.result import (
@@ -118,7 +119,8 @@ def train(
         results.append(TrainingResult(
             spec.name, source, True, score, spec.scale_score(score), run.scores, run.curves,
             run.frames, wall / k, member.seed, None, spec.score_name, job.train_time / k,
-            run.checkpoints, diverged_episodes=run.diverged, pruned=run.pruned))
+            run.checkpoints, diverged_episodes=run.diverged, pruned=run.pruned,
+            policy=run.policy))
     return combine_seeds(results, spec.scale_score, wall, job.train_time)
 
 
@@ -194,6 +196,7 @@ class _Run:
     checkpoints: list[tuple[int, float, float]] = dataclasses.field(default_factory=list)
     diverged: int = 0
     pruned: tuple[int, float] | None = None
+    policy: dict | None = None
 
 
 @dataclasses.dataclass
@@ -359,8 +362,9 @@ def _run(spec: TaskSpec, reward, frames: int, seeds: list[int], cfg: PPOConfig,
         for member, scores in zip(members, evaluate_members(spec, members, rollout.normalizers,
                                                             cfg, device), strict=True):
             member.run.scores = scores
-    for member in members:
+    for member, normalizer in zip(members, rollout.normalizers, strict=True):
         finite_statistic("the final evaluation's mean task score", np.mean(member.run.scores))
+        member.run.policy = Policy.from_training(member.actor, normalizer, cfg).to_dict()
     return members, job
 
 
