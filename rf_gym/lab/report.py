@@ -19,16 +19,18 @@ import json
 import time
 from pathlib import Path
 
+import envs
 from rf_gym.lab.folders import CONFIG_NAME, REPORT_NAME, SUMMARY_NAME
 from rf_gym.lab.references import HUMAN_NORMALIZED, RANDOM_NORMALIZED
 from rf_gym.lab.report_page import render
+from rf_gym.lab.watch import node_video_path
 from rf_gym.search.operators import OPERATOR_INDEX
 from rf_gym.search.tree import DB_NAME, ROOT, SearchTree
 from rf_gym.training import jsonio
 
 LIVE_SECONDS = 120
 """A run whose tree changed this recently is taken to be going on (the page reloads)."""
-GAP_X, GAP_Y, RADIUS = 26, 54, 9
+GAP_X, GAP_Y, RADIUS = 28, 54, 9
 ABBREVIATIONS = {"init": "I", "mutation": "M", "crossover": "X", "path_reasoning": "P",
                  "different_thought": "D", "root": "R"}
 
@@ -88,14 +90,18 @@ def _run_body(folder: Path, tree: SearchTree, config: dict | None,
         state = "still going on (this page reloads)" if live else "stopped before it finished"
         head += (f'<div class="banner">This run is incomplete: {done} of {budget} candidates '
                  f"finished and it has no summary yet; it looks {state}.</div>")
-    legend = ('<div class="legend">Colour: scaled score (dark 0 → yellow 1); hollow red: '
-              "failed; dashed brown: pruned (stopped early). Labels: id, operator (I init, "
-              "M mutation, X crossover, P path reasoning, D different thought), visits. Click "
-              "a node.</div>")
+    legend = (f'<div class="legend">{colour_legend(tree)}<span>Colour: score, from the '
+              "run's lowest (dark) to its highest (yellow); hollow red: failed; dashed brown: "
+              "pruned (stopped early). In each circle its operator (I init, M mutation, "
+              "X crossover, P path reasoning, D different thought), under it its id. Click a "
+              "node; scroll to zoom, drag to pan.</span></div>"
+              '<div class="zoom"><button data-zoom="in">+</button><button data-zoom="out">'
+              '−</button><button data-zoom="fit">fit</button></div>')
+    head += _best_video(folder, best)
     body = (head + f'<main><div id="tree">{legend}{tree_svg(tree)}</div>'
             '<div id="panel"><p class="muted">Select a node.</p></div></main>')
-    data = {"nodes": [_node_record(tree, n.id) for n in tree.candidates],
-            "best": best.id if best else None}
+    data = {"nodes": [_node_record(tree, n.id, folder) for n in tree.candidates],
+            "best": best.id if best else None, "score_name": _score_name(tree.task)}
     return body, data, live
 
 
@@ -132,7 +138,32 @@ def _diff(old: str, new: str, old_name: str, new_name: str) -> str:
                                         new.splitlines(keepends=True), old_name, new_name))
 
 
-def _node_record(tree: SearchTree, node_id: int) -> dict:
+def _best_video(folder: Path, best) -> str:
+    """The best node's video, playing, under the header (nothing if it has none)."""
+    uri = None if best is None else video_uri(folder, best.id)
+    if uri is None:
+        return ""
+    return (f'<section class="film"><h2>What the best reward (node {best.id}) made the robot '
+            f'do</h2>{video_tag(uri)}</section>')
+
+
+def video_uri(folder: Path, node_id: int) -> str | None:
+    """Node ``node_id``'s video as a data URI (None if it has none)."""
+    path = node_video_path(folder, node_id)
+    if path is None:
+        return None
+    kind = "video/mp4" if path.suffix == ".mp4" else "image/webp"
+    return f"data:{kind};base64,{base64.b64encode(path.read_bytes()).decode()}"
+
+
+def video_tag(uri: str) -> str:
+    """An element that plays ``uri`` on a loop (a ``<video>`` for MP4, an image for WebP)."""
+    if uri.startswith("data:video/"):
+        return f'<video class="film" src="{uri}" autoplay loop muted playsinline controls></video>'
+    return f'<img class="film" alt="video" src="{uri}">'
+
+
+def _node_record(tree: SearchTree, node_id: int, folder: Path | None = None) -> dict:
     n = tree[node_id]
     parent_code = tree[n.parent].code if n.parent != ROOT else ""
     others = [p for p in dict.fromkeys(n.partners) if p != n.parent and p < len(tree)]
@@ -147,11 +178,14 @@ def _node_record(tree: SearchTree, node_id: int) -> dict:
             if parent_code else "", "partner_diffs": partner_diffs,
             "feedback": n.feedback, "curves": n.curves, "tokens": n.tokens, "cost": n.cost,
             "frames": n.frames, "seeds": list(n.seeds), "seed_scores": list(n.seed_scores),
-            "score_se": n.score_se}
+            "score_se": n.score_se,
+            "video": None if folder is None else video_uri(folder, n.id)}
 
 
 def tree_svg(tree: SearchTree) -> str:
-    """The tree as SVG: leaves side by side, each parent above the middle of its children."""
+    """The tree as SVG: leaves side by side, each parent above the middle of its children;
+    each node's operator inside its circle, its id under it, its colour its score on the
+    run's own range (:func:`score_range`)."""
     x: dict[int, float] = {}
     leaves = 0
 
@@ -169,7 +203,10 @@ def tree_svg(tree: SearchTree) -> str:
     width = GAP_X * max(leaves, 1) + 2 * GAP_X
     height = GAP_Y * (max(n.depth for n in tree) + 1) + GAP_Y
     pos = {i: (GAP_X + GAP_X * v, GAP_Y / 2 + GAP_Y * tree[i].depth) for i, v in x.items()}
-    parts = [f'<svg id="tree-svg" width="{width:.0f}" height="{height:.0f}">']
+    low, high = score_range(tree)
+    parts = [f'<svg id="tree-svg" viewBox="0 0 {width:.0f} {height:.0f}" '
+             f'data-width="{width:.0f}" data-height="{height:.0f}" '
+             f'width="{width:.0f}" height="{height:.0f}">']
     for n in tree.candidates:
         (x1, y1), (x2, y2) = pos[n.parent], pos[n.id]
         parts.append(f'<line class="edge" x1="{x1:.1f}" y1="{y1:.1f}" x2="{x2:.1f}" '
@@ -181,15 +218,48 @@ def tree_svg(tree: SearchTree) -> str:
                          'fill="#23304a"/>')
             continue
         cls = "node pruned" if n.pruned else "node" if n.ok else "node failed"
-        label = f"{n.id}{ABBREVIATIONS.get(n.operator, '?')}·{tree.visits(n.id)}"
         op = OPERATOR_INDEX.get(n.operator, -1)
+        fill = _colour((n.score - low) / (high - low) if n.ok and high > low else 1.0)
         parts.append(f'<circle class="{cls}" data-id="{n.id}" data-op="{op}" cx="{cx:.1f}" '
-                     f'cy="{cy:.1f}" r="{RADIUS}" fill="{_colour(n.scaled_score)}">'
-                     f"<title>{html.escape(n.summary())}</title></circle>")
-        parts.append(f'<text x="{cx:.1f}" y="{cy + RADIUS + 10:.1f}" text-anchor="middle">'
-                     f"{label}</text>")
+                     f'cy="{cy:.1f}" r="{RADIUS}" fill="{fill}">'
+                     f"<title>{html.escape(n.summary())}; visits {tree.visits(n.id)}</title>"
+                     "</circle>")
+        letter = ABBREVIATIONS.get(n.operator, "?")
+        ink = "#1d2330" if n.ok and high > low and (n.score - low) / (high - low) > 0.6 \
+            or not n.ok else "#ffffff"
+        parts.append(f'<text class="op" x="{cx:.1f}" y="{cy + 3:.1f}" text-anchor="middle" '
+                     f'style="fill:{ink}">{letter}</text>')
+        parts.append(f'<text class="id" x="{cx:.1f}" y="{cy + RADIUS + 10:.1f}" '
+                     f'text-anchor="middle">{n.id}</text>')
     parts.append("</svg>")
     return "".join(parts)
+
+
+def score_range(tree: SearchTree) -> tuple[float, float]:
+    """The lowest and highest score of the run's trained nodes (the colours' scale)."""
+    scores = [n.score for n in tree.candidates if n.ok]
+    return (min(scores), max(scores)) if scores else (0.0, 1.0)
+
+
+def _score_name(task: str) -> str:
+    try:
+        return envs.make_task(task).score_name
+    except KeyError:  # a task its script registered, not this process
+        return "score"
+
+
+def colour_legend(tree: SearchTree) -> str:
+    """The colour scale as a bar from the run's lowest to its highest score, in the task's
+    own units."""
+    low, high = score_range(tree)
+    stops = "".join(f'<stop offset="{i / 4:.2f}" stop-color="{_colour(i / 4)}"/>'
+                    for i in range(5))
+    name = html.escape(_score_name(tree.task))
+    return (f'<svg class="scale" width="220" height="30"><defs><linearGradient id="scale">'
+            f'{stops}</linearGradient></defs><rect x="10" y="2" width="200" height="12" '
+            f'fill="url(#scale)"/><text x="10" y="26">{low:.1f}</text>'
+            f'<text x="210" y="26" text-anchor="end">{high:.1f}</text>'
+            f'<text x="110" y="26" text-anchor="middle">{name}</text></svg>')
 
 
 def _colour(value: float) -> str:

@@ -52,7 +52,9 @@ class RewardDesignEnv(gym.Env):
 
     Args:
         config: The search's :class:`~rf_gym.meta.config.SearchConfig` (default: its defaults).
-        render_mode: ``"ansi"`` or None.
+        render_mode: ``"ansi"`` (the tree as text), ``"rgb_array"`` (the tree drawn: nodes
+            coloured by score on the run's own range, an ``[400, 640, 3]`` uint8 image) or
+            None.
         **options: Any :class:`~rf_gym.meta.config.SearchConfig` field, overriding ``config``
             (``task``, ``designer`` and ``executor`` may also be a TaskSpec, a Designer and
             an Executor). An unknown option raises :class:`~rf_gym.meta.config.ConfigError`.
@@ -61,10 +63,13 @@ class RewardDesignEnv(gym.Env):
         >>> env = gym.make("rf_gym/RewardDesign-v0", task="cartpole-swingup", budget=16)
     """
 
-    metadata = {"render_modes": ["ansi"]}
+    metadata = {"render_modes": ["ansi", "rgb_array"]}
 
     def __init__(self, config: SearchConfig | None = None, *, render_mode: str | None = None,
                  **options: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
+                             f"None, got {render_mode!r}")
         self.core = SearchCore.build(config, **options)
         self.max_steps = self.core.config.steps_limit
         self.strict = self.core.config.strict
@@ -114,7 +119,11 @@ class RewardDesignEnv(gym.Env):
     def _info(self, **extra: Any) -> dict[str, Any]:
         return {**self.core.info(self._steps), **extra}
 
-    def render(self) -> str | None:
+    def render(self) -> str | np.ndarray | None:
+        if self.render_mode == "rgb_array":
+            from rf_gym.meta.tree_image import draw_tree
+
+            return draw_tree(self.tree)
         return self.core.render() if self.render_mode == "ansi" else None
 
     def close(self) -> None:

@@ -9,16 +9,39 @@ function diffHtml(text){
       : l.startsWith('-') && !l.startsWith('---') ? 'del' : '';
     return cls ? `<span class="${cls}">${esc(l)}</span>` : esc(l);}).join('\n') + '</pre>';
 }
+function unit(name){
+  // what a curve's values are measured in
+  if(name === 'score' || name === 'checkpoint_score') return DATA.score_name || 'score';
+  if(name === 'episode_length') return 'steps';
+  return 'mean per step';
+}
+function tick(v){ const a = Math.abs(v); return a >= 1e6 ? (v / 1e6).toPrecision(3) + 'M'
+  : a >= 1e3 ? (v / 1e3).toPrecision(3) + 'k' : v.toPrecision(3); }
 function chart(name, points){
+  // a sparkline with its axes: frames across, the curve's value (and unit) up
   if(!points || points.length < 1) return '';
-  const w = 320, h = 90, xs = points.map(p => p[0]), ys = points.map(p => p[1]);
+  const w = 340, h = 110, L = 46, B = 28, xs = points.map(p => p[0]), ys = points.map(p => p[1]);
   const x0 = Math.min(...xs), x1 = Math.max(...xs), y0 = Math.min(...ys), y1 = Math.max(...ys);
-  const sx = x => 30 + (x1 > x0 ? (x - x0) / (x1 - x0) : 0.5) * (w - 40);
-  const sy = y => h - 15 - (y1 > y0 ? (y - y0) / (y1 - y0) : 0.5) * (h - 25);
+  const sx = x => L + (x1 > x0 ? (x - x0) / (x1 - x0) : 0.5) * (w - L - 8);
+  const sy = y => h - B - (y1 > y0 ? (y - y0) / (y1 - y0) : 0.5) * (h - B - 8);
   const path = points.map((p, i) => (i ? 'L' : 'M') + sx(p[0]).toFixed(1) + ',' + sy(p[1]).toFixed(1)).join(' ');
-  return `<div class="chart"><b>${esc(name)}</b> <span class="muted">${y0.toPrecision(3)} … ${y1.toPrecision(3)}</span><br>` +
-    `<svg width="${w}" height="${h}"><rect width="${w}" height="${h}" fill="#fafbfc"/>` +
+  const axes = `<line class="axis" x1="${L}" y1="${h - B}" x2="${w - 8}" y2="${h - B}"/>` +
+    `<line class="axis" x1="${L}" y1="8" x2="${L}" y2="${h - B}"/>` +
+    `<text class="tick" x="${L - 3}" y="${sy(y1) + 3}" text-anchor="end">${tick(y1)}</text>` +
+    `<text class="tick" x="${L - 3}" y="${sy(y0) + 3}" text-anchor="end">${tick(y0)}</text>` +
+    `<text class="tick" x="${sx(x0)}" y="${h - B + 12}" text-anchor="middle">${tick(x0)}</text>` +
+    `<text class="tick" x="${sx(x1)}" y="${h - B + 12}" text-anchor="end">${tick(x1)}</text>` +
+    `<text class="tick" x="${(L + w) / 2}" y="${h - 3}" text-anchor="middle">frames</text>`;
+  return `<div class="chart"><b>${esc(name)}</b> <span class="muted">(${esc(unit(name))})</span><br>` +
+    `<svg width="${w}" height="${h}"><rect width="${w}" height="${h}" fill="#fafbfc"/>${axes}` +
     `<path d="${path}" fill="none" stroke="#2f6fd6" stroke-width="1.5"/></svg></div>`;
+}
+function film(n){
+  if(!n.video) return '';
+  const tag = n.video.startsWith('data:video/')
+    ? `<video class="film" src="${n.video}" autoplay loop muted playsinline controls></video>`
+    : `<img class="film" alt="video of node ${n.id}" src="${n.video}">`;
+  return `<h3>What this reward made the robot do</h3>${tag}`;
 }
 function seedDots(n){
   // each seed's score as a dot, the mean as a bar, the standard error as a band
@@ -43,7 +66,7 @@ function select(id){
     `<p>${status}; parent ${n.parent}${n.parent_drawn ? ' (also drawn as a partner)' : ''}` +
     `${n.partners.length ? ', partners ' + n.partners.join(', ') : ''}; ` +
     `depth ${n.depth}, visits ${n.visits}; ${n.tokens} tokens, $${n.cost.toFixed(4)}</p>` +
-    seedDots(n) + `<h3>Thought</h3><p id="thought">${esc(n.thought)}</p>` +
+    film(n) + seedDots(n) + `<h3>Thought</h3><p id="thought">${esc(n.thought)}</p>` +
     `<h3>Diff against its parent (#${n.parent})</h3><div id="diff">${diffHtml(n.diff)}</div>`;
   for(const [pid, d] of Object.entries(n.partner_diffs || {}))
     html += `<h3>Diff against partner #${pid}</h3>${diffHtml(d)}`;
@@ -55,3 +78,28 @@ function select(id){
 document.querySelectorAll('circle.node').forEach(c => c.addEventListener('click', () => select(+c.dataset.id)));
 const m = location.hash.match(/node=(\d+)/);
 if(m) select(+m[1]); else if(DATA.best !== null) select(DATA.best);
+// zoom (wheel, buttons) and pan (drag) of the tree, by its viewBox
+const svg = document.getElementById('tree-svg');
+if(svg){
+  const W = +svg.dataset.width, H = +svg.dataset.height, vb = svg.viewBox.baseVal;
+  const box = document.getElementById('tree');
+  const show = (x, y, w) => { const h = w * H / W; Object.assign(vb, {x, y, width: w, height: h});
+    svg.setAttribute('width', Math.min(W, box.clientWidth - 4)); svg.setAttribute('height', Math.min(W, box.clientWidth - 4) * H / W); };
+  const zoom = (k, cx, cy) => { const w = Math.min(Math.max(vb.width * k, 40), W);
+    show(cx - (cx - vb.x) * w / vb.width, cy - (cy - vb.y) * w / vb.width, w); };
+  const fit = () => show(0, 0, W);
+  fit();
+  // a wide tree opens at its natural size at the left (labels readable), not shrunk to fit
+  if(W > box.clientWidth * 1.5) show(0, 0, Math.min(W, box.clientWidth - 4));
+  svg.addEventListener('wheel', e => { e.preventDefault(); const r = svg.getBoundingClientRect();
+    zoom(e.deltaY > 0 ? 1.25 : 0.8, vb.x + (e.clientX - r.left) / r.width * vb.width,
+         vb.y + (e.clientY - r.top) / r.height * vb.height); }, {passive: false});
+  let drag = null;
+  svg.addEventListener('pointerdown', e => { if(e.target.tagName !== 'circle') drag = [e.clientX, e.clientY, vb.x, vb.y]; });
+  window.addEventListener('pointerup', () => { drag = null; });
+  window.addEventListener('pointermove', e => { if(!drag) return; const k = vb.width / svg.getBoundingClientRect().width;
+    show(drag[2] - (e.clientX - drag[0]) * k, drag[3] - (e.clientY - drag[1]) * k, vb.width); });
+  document.querySelectorAll('button[data-zoom]').forEach(b => b.addEventListener('click', () => {
+    const z = b.dataset.zoom; if(z === 'fit') return fit();
+    zoom(z === 'in' ? 0.8 : 1.25, vb.x + vb.width / 2, vb.y + vb.height / 2); }));
+}
