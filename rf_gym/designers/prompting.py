@@ -20,10 +20,14 @@ official prompts in structure and content, in its own words:
   its components' values; mutation changes one single component, crossover combines two
   parents' strongest components.
 
+A paper set's task section shows the state variables as the environment's code (a class
+that builds the ``state`` dict, :mod:`~rf_gym.designers.environment_code`), as the papers'
+prompts show the task's observation source; the controlled set lists them as a table.
 Operators a paper does not have (Eureka and REvolve know init, mutation and, for REvolve,
-crossover) use the ``controlled`` prompts. The templates a paper set takes from the
-controlled set are declared in :data:`BORROWED`; every other template it is asked for is its
-own, and a missing file is an error that names it, never a quiet fallback.
+crossover) use the ``controlled`` prompts, with the set's own task section. The templates
+a paper set takes from the controlled set are declared in :data:`BORROWED`; every other
+template it is asked for is its own, and a missing file is an error that names it, never a
+quiet fallback.
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ from importlib import resources
 from typing import TYPE_CHECKING, Any
 
 from rf_gym.designers.base import OPERATOR_NAMES, Attempt, DesignRequest, Proposal
+from rf_gym.designers.environment_code import observation_code
 from rf_gym.search.node import ROOT
 from rf_gym.training.feedback import sample_points, without_tips
 
@@ -124,11 +129,15 @@ def msg(role: str, content: str) -> dict[str, str]:
 
 
 # ------------------------------------------------------------------ node text
-def render_task(task: TaskSpec) -> str:
-    """The task section shared by every prompt."""
-    return fill("task", task_name=task.name, task_description=task.description.strip(),
-                variable_table=task.variable_table(), action_dim=task.action_dim,
-                score_name=task.score_name).strip()
+def render_task(task: TaskSpec, prompt_set: str = CONTROLLED) -> str:
+    """The task section of every prompt of ``prompt_set``: the controlled set's lists the
+    state variables as a table; a paper set's shows them as the environment's code, as the
+    papers' prompts show the task's observation source (:mod:`environment_code`)."""
+    fields = {"task_name": task.name, "task_description": task.description.strip(),
+              "action_dim": task.action_dim, "score_name": task.score_name}
+    if uses_controlled("task", prompt_set):
+        return fill("task", variable_table=task.variable_table(), **fields).strip()
+    return fill("task", prompt_set, observation_code=observation_code(task), **fields).strip()
 
 
 def result_text(node: Node, task: TaskSpec) -> str:
@@ -185,7 +194,7 @@ def render_prompt(request: DesignRequest, tree: SearchTree | None = None, *,
     op, task = request.operator, request.task
     if op not in OPERATOR_NAMES:
         raise ValueError(f"unknown operator {op!r}; expected one of {OPERATOR_NAMES}")
-    fields: dict[str, Any] = {"task": render_task(task)}
+    fields: dict[str, Any] = {"task": render_task(task, request.profile.prompts)}
     if op == "init":
         return fill("init", **fields)
 
@@ -236,7 +245,7 @@ def _rfagent_user(request: DesignRequest, limit: int) -> str:
             "mutation_parameters" if request.variant == "parameters" else "mutation_mechanism")
         block = fill(name, s, nodes=blocks, count=len(nodes), tracked=fill("tracked", s),
                      analysis_tips=fill("analysis_tips", s))
-    return fill("user", s, task=render_task(request.task), block=block,
+    return fill("user", s, task=render_task(request.task, s), block=block,
                 output=fill("output", s))
 
 
@@ -244,7 +253,7 @@ def _rfagent_user(request: DesignRequest, limit: int) -> str:
 def _eureka_messages(request: DesignRequest, limit: int) -> Messages:
     s, tips = "eureka", fill("output_tips", "eureka")
     messages = [msg("system", fill("system", s, output_tips=tips)),
-                msg("user", fill("user", s, task=render_task(request.task)))]
+                msg("user", fill("user", s, task=render_task(request.task, s)))]
     if request.operator == "init":
         return messages
     parent = _candidates(request.parents)[0]
@@ -286,7 +295,7 @@ def render_messages(request: DesignRequest, tree: SearchTree | None = None, *,
     if s == "eureka" and op in ("init", "mutation"):
         return _eureka_messages(request, max_feedback_chars)
     if s == "revolve" and op in ("init", "mutation", "crossover"):
-        return [msg("system", fill("system", s, task=render_task(request.task))),
+        return [msg("system", fill("system", s, task=render_task(request.task, s))),
                 msg("user", _revolve_user(request))]
     return [msg("system", fill("system")),
             msg("user", render_prompt(request, tree, max_feedback_chars=max_feedback_chars))]
@@ -302,8 +311,9 @@ def attempt_messages(request: DesignRequest, first: Messages,
         return list(first)
     if retry.feedback == "fix":
         last = failed[-1]
-        return [first[0], msg("user", fill("fix", request.profile.prompts,
-                                           task=render_task(request.task), code=last.code.strip()
+        s = request.profile.prompts
+        return [first[0], msg("user", fill("fix", s, task=render_task(request.task, s),
+                                           code=last.code.strip()
                                            or "(no code)", error=last.error,
                                            output=fill("output", request.profile.prompts)))]
     messages = list(first)
@@ -323,7 +333,7 @@ def render_verify(proposal: Proposal, request: DesignRequest, *,
         lines = [f"- #{n.id}: {result_text(n, request.task)}" for n in nodes]
         context = (f"It was made by {request.operator} from these trained candidates:\n"
                    + "\n".join(lines) + "\n")
-    return fill("self_verify", prompt_set, task=render_task(request.task),
+    return fill("self_verify", prompt_set, task=render_task(request.task, prompt_set),
                 thought=proposal.thought.strip() or "(none given)",
                 code=proposal.code.strip(), context=context)
 
@@ -336,7 +346,7 @@ def verify_messages(proposal: Proposal, request: DesignRequest,
     if not uses_controlled("self_verify", s):
         node_thought = trained.thought if trained is not None else proposal.thought
         return [msg("system", fill("verify_system", s)),
-                msg("user", fill("verify", s, task=render_task(request.task),
+                msg("user", fill("verify", s, task=render_task(request.task, s),
                                  thought=node_thought.strip() or "(none given)",
                                  code=proposal.code.strip()))]
     return [msg("system", fill("system")),
@@ -347,7 +357,7 @@ def render_align(node: Node, task: TaskSpec, *, max_feedback_chars: int = 4000,
                  prompt_set: str = CONTROLLED) -> str:
     """The thought-align prompt for a trained node."""
     feedback = node.feedback.strip()[:max_feedback_chars] or "(no feedback)"
-    return fill("thought_align", prompt_set, task=render_task(task),
+    return fill("thought_align", prompt_set, task=render_task(task, prompt_set),
                 thought=node.thought.strip() or "(none given)", code=node.code.strip(),
                 result=result_text(node, task), feedback=feedback)
 
