@@ -13,6 +13,25 @@ MIGRANT_TEMPERATURE = 1.0
 """REvolve draws the migrant with softmax(fitness) at temperature 1, whatever the run's."""
 
 
+def fitness(tree: SearchTree, node_id: int) -> float:
+    """A member's fitness: its task score on the task's own scale, as the search scored it
+    (REvolve's softmaxes read its fitness as measured, never rescaled to [0, 1])."""
+    return float(tree[node_id].score)
+
+
+def draw_distinct(rng: np.random.Generator, p: np.ndarray, k: int) -> np.ndarray:
+    """``k`` distinct indices drawn with weights ``p``, one after another (numpy's draw
+    without replacement); where fewer than ``k`` weights are above zero (a softmax over a
+    spread of hundreds underflows), the rest come from the zero-weight indices uniformly,
+    where the official draw would raise."""
+    if np.count_nonzero(p) >= k:
+        return rng.choice(len(p), size=k, replace=False, p=p)
+    live = np.flatnonzero(p)
+    first = rng.choice(live, size=len(live), replace=False, p=p[live] / p[live].sum())
+    rest = rng.permutation(np.flatnonzero(p == 0))[:k - len(live)]
+    return np.concatenate([first, rest]).astype(int)
+
+
 @dataclasses.dataclass
 class Islands:
     """Island membership rebuilt from the tree: node ids per island in the order they joined,
@@ -22,7 +41,7 @@ class Islands:
     island_of: dict[int, int]
 
     def fitness(self, tree: SearchTree, island: int) -> np.ndarray:
-        return np.array([tree[i].scaled_score for i in self.members[island]])
+        return np.array([fitness(tree, i) for i in self.members[island]])
 
     def mean(self, tree: SearchTree, island: int) -> float:
         f = self.fitness(tree, island)
@@ -75,19 +94,23 @@ class EvolutionaryAgent(Agent):
     (crossover); the programmatic designer's mutation changes exactly one component
     (rescaled, rewritten or, when flat, dropped).
 
-    Fitness is the scaled task score in [0, 1] (REvolve uses T = 1 on its raw fitness, a
-    velocity of a few m/s). Remaining differences from the official code: where it would
-    loop forever (no island has two members for a crossover) the child is a mutation, and
-    where it would crash (an empty island to reset; a training that fails, which aborts
-    REvolve's run; ten failed regenerations) the step is skipped or the child fails; ties in
-    trimming follow join order, where REvolve reads members in filesystem order; a migrant
-    keeps its history (REvolve loses its reward-history file, a bug); the component values
-    are means per step at 10 points of training, where REvolve sums each component per
-    episode; the fitness is, by default, the final evaluation (``--score peak``: the
-    training curve's maximum, where REvolve averages the velocity over 2,000 steps around its
-    peak); the final best is re-evaluated by the lab (REvolve has no re-evaluation); the
-    first generation's user prompt is one line asking for the function (REvolve sends the
-    system prompt alone).
+    Fitness is the candidate's task score on the task's own scale, as the search scored it
+    (under the paper profile, the mean of the training curve around its peak, as REvolve's
+    ``calculate_average_around_max``), and the softmaxes read it unscaled, as REvolve's
+    ``normalized`` reads its velocities in m/s. On a task scored 0 to 1000 a spread of tens
+    makes the draw at T = 1 all but greedy, as REvolve's rule is on numbers that far apart;
+    ``temperature`` rescales it. Remaining differences from the official code: where it
+    would loop forever (no island has two members for a crossover) the child is a mutation,
+    and where it would crash (an empty island to reset; a training that fails, which aborts
+    REvolve's run; ten failed regenerations; fewer parents with a weight above zero than a
+    crossover needs) the step is skipped, the child fails or the missing parent is drawn
+    uniformly; ties in trimming follow join order, where REvolve reads members in filesystem
+    order; a migrant keeps its history (REvolve loses its reward-history file, a bug); the
+    component values are means per step at 10 points of training, where REvolve sums each
+    component per episode; the final best is re-evaluated by the lab on fresh seeds at the
+    task's frames (REvolve has no final evaluation; RF-Agent's re-run of REvolve trains its
+    best for ``test_max_iterations``); the first generation's user prompt is one line asking
+    for the function (REvolve sends the system prompt alone).
 
     Args:
         seed: Seeds every random choice.
@@ -148,7 +171,7 @@ class EvolutionaryAgent(Agent):
     def accept(self, tree: SearchTree, isl: Islands, home: int, node_id: int) -> bool:
         """Adds the node to island ``home`` if its fitness ≥ the island's mean; trims."""
         node = tree[node_id]
-        if not node.ok or (isl.members[home] and node.scaled_score < isl.mean(tree, home)):
+        if not node.ok or (isl.members[home] and fitness(tree, node_id) < isl.mean(tree, home)):
             return False
         isl.members[home].append(node_id)
         while len(isl.members[home]) > self.island_size:
@@ -172,7 +195,7 @@ class EvolutionaryAgent(Agent):
             donor = donors[int(rng.integers(len(donors)))]
             champion = isl.best(tree, donor)
             others = [m for m in isl.members[donor] if m != champion]
-            p = softmax([tree[m].scaled_score for m in others], MIGRANT_TEMPERATURE)
+            p = softmax([fitness(tree, m) for m in others], MIGRANT_TEMPERATURE)
             migrant = others[int(rng.choice(len(others), p=p))]
             isl.members[donor].remove(migrant)
             isl.members[i].append(migrant)
@@ -194,7 +217,7 @@ class EvolutionaryAgent(Agent):
         island = eligible[int(rng.choice(len(eligible), p=weights))]
         members = isl.members[island]
         p = softmax(isl.fitness(tree, island), self.temperature)
-        picked = rng.choice(len(members), size=need, replace=False, p=p)
+        picked = draw_distinct(rng, p, need)
         return Decision(operator, tuple(members[int(j)] for j in picked), island)
 
     def plan(self, obs, info, slots: int) -> list[Action]:

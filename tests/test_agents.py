@@ -129,10 +129,10 @@ def test_mcts_ablation_subset_of_operators():
 def test_evolutionary_acceptance_and_trim():
     agent = EvolutionaryAgent(islands=2, island_size=3)
     tree = SearchTree("cartpole-swingup", 40)
-    for i, s in enumerate([0.2, 0.5, 0.4, 0.1, 0.25, 0.9, 0.95], start=1):
-        tree.add(Node(i, ROOT, "init", scaled_score=s))
+    for i, s in enumerate([200, 500, 400, 100, 250, 900, 950], start=1):
+        tree.add(Node(i, ROOT, "init", score=s, scaled_score=s / 1000))
     isl = Islands([[1, 3], [2, 4]], {})
-    assert not agent.accept(tree, isl, 0, 5)  # 0.25 is below island 0's mean 0.3
+    assert not agent.accept(tree, isl, 0, 5)  # 250 is below island 0's mean 300
     assert agent.accept(tree, isl, 0, 6) and isl.members[0] == [1, 3, 6]
     assert agent.accept(tree, isl, 0, 7)
     assert isl.members[0] == [3, 6, 7]  # trimmed: its lowest member (node 1) went

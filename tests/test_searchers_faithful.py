@@ -252,3 +252,32 @@ def test_r10_island_and_parent_softmax_numbers():
     assert all(sorted(d.parents) in ([1, 2], [3, 4]) for d in pairs)
     first_is_4 = np.mean([d.parents[0] == 4 for d in pairs if d.island == 1])
     assert first_is_4 == pytest.approx(1 - 0.450166, abs=0.03)
+
+
+def test_r11_the_softmaxes_read_fitness_on_its_own_scale():
+    """REvolve ``rewards_database.normalized`` takes exp(fitness / T) of the fitness as
+    measured (a velocity in m/s), never rescaled. Islands of raw means 1.2 and 2.2 are drawn
+    with e^1.2 / (e^1.2 + e^2.2) = 1 / (1 + e) = 0.268941 and 0.731059; read in [0, 1] (a
+    task range of 0 to 10, means 0.12 and 0.22) they would be near even, 0.475021."""
+    tree = SearchTree("cartpole-swingup", 20000)
+    for i, raw in enumerate((1.0, 1.4, 2.0, 2.4), start=1):
+        tree.add(Node(i, 0, "init", score=raw, scaled_score=raw / 10))
+    isl = Islands([[1, 2], [3, 4], [], []], {1: 0, 2: 0, 3: 1, 4: 1})
+    decisions = [EvolutionaryAgent(crossover_prob=0.0).decide(tree, isl, i)
+                 for i in range(16, 16016)]
+    assert np.mean([d.island == 0 for d in decisions]) == pytest.approx(0.268941, abs=0.015)
+    assert isl.mean(tree, 0) == pytest.approx(1.2)
+
+
+def test_r12_a_crossover_on_scores_far_apart_still_draws_two_parents():
+    """On a task scored 0 to 1000, softmax(fitness) at T = 1 underflows to zero for all but
+    the best member: numpy's draw of two without replacement would raise (as REvolve's
+    ``np.random.choice`` would); the best comes first and the second is drawn uniformly."""
+    tree = SearchTree("cartpole-swingup", 200)
+    for i, raw in enumerate((900.0, 100.0, 50.0), start=1):
+        tree.add(Node(i, 0, "init", score=raw, scaled_score=raw / 1000))
+    isl = Islands([[1, 2, 3], [], [], []], {1: 0, 2: 0, 3: 0})
+    pairs = [EvolutionaryAgent(crossover_prob=1.0).decide(tree, isl, i).parents
+             for i in range(16, 216)]
+    assert all(p[0] == 1 and p[1] in (2, 3) for p in pairs)
+    assert {p[1] for p in pairs} == {2, 3}
