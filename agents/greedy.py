@@ -29,7 +29,10 @@ class GreedyAgent(Agent):
     retry (a reply without usable code, or a crashed training, is a failed sample, as in
     Eureka), no self-verify and no thought-align run, and the LLM designer holds Eureka's
     conversation: the system prompt, the task, the reflected sample's whole reply and its
-    training statistics with Eureka's fixed advice (or its error).
+    training statistics with Eureka's fixed advice (or its error). A candidate is scored by
+    the highest point of its training curve (``peak``, Eureka's ``max(consecutive_successes)``)
+    and the final best is re-evaluated for the task's default frames (Eureka's final runs
+    drop the search's ``max_iterations`` and train for the task's own length).
 
     Remaining differences from the official code: a sample whose code cannot be parsed
     still costs a candidate and shows as a failed node (Eureka skips it before training, so
@@ -37,10 +40,8 @@ class GreedyAgent(Agent):
     completions; the statistics are rf_gym's training feedback (the total reward, each
     component and the task score of the training episodes at 10 points of training, with
     max, mean and min, and the final evaluation's score), where Eureka lists every logged
-    metric per epoch; the score is, by default, the final
-    evaluation (``--score peak`` takes the training curve's maximum, as Eureka does); the run's
-    final best (the best overall, which Eureka re-trains on 5 seeds) is re-evaluated by the
-    lab, not by the agent.
+    metric per epoch; the run's final best (the best overall, which Eureka re-trains on 5
+    seeds) is re-evaluated by the lab, not by the agent.
 
     Args:
         seed: Unused by the decisions (they are deterministic); kept for the common API.

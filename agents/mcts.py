@@ -211,7 +211,8 @@ class MCTSAgent(Agent):
     a crashed training retried too), aligns each trained thought and then self-verifies it
     after training against an imagined expert, and the LLM designer uses RF-Agent's prompt
     structure (numbered idea/code/result blocks, partners first and the acted-on node last,
-    the path oldest first, the different-thought advice).
+    the path oldest first, the different-thought advice); a candidate is scored by the
+    highest point of its training curve (``peak``).
 
     Remaining differences from the official code, all deliberate:
 
@@ -221,11 +222,11 @@ class MCTSAgent(Agent):
       loop finishes the batch (86 trainings for ``simulations: 80``);
     - self-verify rates the candidate's own code and aligned thought; the official call
       (a bug) reads the node before they are set, so a first success is rated on no code;
-    - the score is, by default, the evaluation of the trained policy at the end of training
-      (``--score final``); ``--score peak`` takes the highest point of the training curve,
-      as the official ``max(consecutive_successes)`` does; either is in the task's scaled
-      range, and a run's final best is re-evaluated by the lab on fresh seeds, as RF-Agent's
-      ``num_eval``;
+    - the score (the paper profile's ``peak``, as the official ``max(consecutive_successes)``)
+      is read in the task's scaled range; a
+      run's final best is re-evaluated by the lab on fresh seeds, as RF-Agent's ``num_eval``,
+      at the task's default frames, as its ``test_max_iterations`` (the benchmark's length,
+      whatever ``--frames-per-candidate`` the search used);
     - a training that hangs is stopped by the executor's time limit and not retried (the
       official code waits about 1000 s for a training to start, then gives the node up);
     - a reply without any code fails that attempt (the official code crashes the run);

@@ -87,7 +87,7 @@ def test_run_resume_and_show(tmp_path, capsys):
     out = tmp_path / "demo"
     argv = ["run", "--task", "cartpole-swingup", "--agent", "mcts", "--budget", "3",
             "--seed", "0", "--frames-per-candidate", "1024", "--workers", "2", "--run-dir",
-            str(out), "--no-progress"]
+            str(out), "--no-progress", "--reeval-frames", "1024"]  # rf-agent's: the task's
     assert main(argv) == 0
     text = capsys.readouterr().out
     assert "best: node" in text
@@ -104,7 +104,8 @@ def test_run_resume_and_show(tmp_path, capsys):
     assert main(["show", "--run", str(out)]) == 0
     shown = capsys.readouterr().out
     assert "best: node" in shown and "profile: rf-agent; 9 attempts a candidate" in shown
-    assert summary["profile"] == "rf-agent" and "score: final" in shown
+    assert summary["profile"] == "rf-agent" and "score: peak" in shown
+    assert summary["reevaluation"]["frames"] == 1024
 
 
 def test_console_script_help():
@@ -131,7 +132,7 @@ def test_run_with_the_llm_designer_against_a_loopback_server(tmp_path, monkeypat
         argv = ["run", "--task", "cartpole-swingup", "--agent", "greedy", "--budget", "2",
                 "--frames-per-candidate", "1024", "--workers", "1", "--designer", "llm",
                 "--llm.base-url", server.base_url, "--llm.model", "fake-model", "--run-dir",
-                str(out), "--no-progress", "--profile", profile]
+                str(out), "--no-progress", "--profile", profile, "--reeval-frames", "1024"]
         assert main(argv) == 0
         assert server.request_count == calls * 2
     tree = SearchTree.load(out)

@@ -98,5 +98,7 @@ def cmd_profiles(_: ProfilesArgs) -> int:
               f"{r.feedback}{restart}, failed trainings {trainings}"
               f"\n  self-verify: {prof.self_verify}; thought-align: "
               f"{'on' if prof.thought_align else 'off'}; prompts: {prof.prompts}\n"
+              f"  score: {prof.score}; final re-evaluation: the {prof.reeval_frames}'s "
+              "frames\n"
               f"  `--profile paper` for: {', '.join(users) or '-'}")
     return 0

@@ -1,11 +1,14 @@
 """Comparing searchers (or variants of one): the same tasks, designer, budget and seeds.
 
 Every (task, arm, seed) is one run; each run's best reward is re-evaluated on fresh seeds,
-and that mean is the run's score. References (native, sparse, random policy) are trained at
-the same frames and seeds, through the same cached executor. The comparison folder gets:
+and that mean is the run's score. Every re-evaluation of a task trains for the same frames
+(:func:`reeval_frames`: the task's default where any arm's profile re-evaluates at it, as a
+paper profile does, else the searches'), and the references (native, sparse, random policy)
+are trained at those frames and seeds, through the same cached executor. The comparison
+folder gets:
 
-- ``results.json``: every run's summary, the references, the tables, the training cache's
-  hit rate and the seconds it saved;
+- ``results.json``: every run's summary, the references, the frames of each task's
+  re-evaluations, the tables, the training cache's hit rate and the seconds it saved;
 - ``per_task.{md,csv}``: per task and arm, the re-evaluated score (mean ± std over seeds),
   the searches' own (single-seed, biased) best, random- and human-normalized scores;
 - ``aggregate.{md,csv}`` and ``improvement.{md,csv}``: rliable's IQM, mean and median of the
@@ -30,7 +33,7 @@ import envs
 from rf_gym.executors.base import ExecutorWrapper
 from rf_gym.lab import folders, stats
 from rf_gym.lab.plots import plot_curves
-from rf_gym.lab.reeval import DEFAULT_SEEDS, eval_seeds
+from rf_gym.lab.reeval import DEFAULT_SEEDS, eval_seeds, profile_frames
 from rf_gym.lab.references import (
     HUMAN_NORMALIZED,
     RANDOM_NORMALIZED,
@@ -90,11 +93,29 @@ class CompareConfig(LabConfig):
     def task_list(self) -> tuple[str, ...]:
         return self.tasks or (self.task,)
 
-    def run_config(self, task: str, arm: Arm, seed: int) -> RunConfig:
-        """The config of one of the comparison's runs."""
+    def run_config(self, task: str, arm: Arm, seed: int, reeval_frames: int | None = None
+                   ) -> RunConfig:
+        """The config of one of the comparison's runs (its re-evaluation trains for
+        ``reeval_frames``; None: as its profile says)."""
         shared = self.fields_of(LabConfig, task=task, run_dir=self.folder() / task /
                                 f"{arm.label}-s{seed}", **arm.overrides)
-        return RunConfig(**shared, agent=arm.agent, seed=seed, reeval_seeds=self.reeval_seeds)
+        return RunConfig(**shared, agent=arm.agent, seed=seed, reeval_seeds=self.reeval_seeds,
+                         reeval_frames=reeval_frames)
+
+
+def reeval_frames(cfg: CompareConfig, arms: Sequence[Arm], task: str) -> int:
+    """The frames every run's re-evaluation on ``task`` and its references train for: the
+    longest any arm's own would be (:func:`~rf_gym.lab.reeval.profile_frames` of its
+    profile and frames: under ``--profile paper`` the task's default for mcts, greedy and
+    evolutionary, the search's for the others), one length for all so that their scores
+    compare; with re-evaluation off, the searches' own frames (a run's score is then its
+    search's best)."""
+    spec, lengths = envs.make_task(task), []
+    for arm in arms:
+        run = cfg.run_config(task, arm, cfg.seeds[0])
+        rule = run.search_config().search_profile.reeval_frames if cfg.reeval_seeds else "search"
+        lengths.append(profile_frames(rule, spec, spec.frames(run.frames_per_candidate)))
+    return max(lengths)
 
 
 class KeepOpen(ExecutorWrapper):
@@ -129,21 +150,20 @@ def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: boo
     shared = KeepOpen(executor)
     runs: list[dict[str, Any]] = []
     refs: dict[str, References] = {}
+    frames = {task: reeval_frames(cfg, arms, task) for task in cfg.task_list()}
     try:
         for task in cfg.task_list():
             for arm in arms:
                 for seed in cfg.seeds:
-                    run_cfg = cfg.run_config(task, arm, seed)
+                    run_cfg = cfg.run_config(task, arm, seed, frames[task])
                     agent = agents.make(arm.agent, seed=seed, **arm.agent_kwargs)
                     summary = run_search(run_cfg, agent, progress=progress, executor=shared,
                                          **parts)
                     runs.append({**summary, "arm": arm.label})
             if cfg.references:
-                spec = envs.make_task(task)
-                frames = spec.frames(cfg.frames_per_candidate)
-                refs[task] = reference_scores(spec, frames, eval_seeds(cfg.reeval_seeds),
+                refs[task] = reference_scores(task, frames[task], eval_seeds(cfg.reeval_seeds),
                                               cfg.ppo, shared)
-        result = summarize(cfg, arms, runs, refs)
+        result = {**summarize(cfg, arms, runs, refs), "reeval_frames": frames}
         cache = getattr(executor, "cache", None)
         if cache is not None:
             result["training_cache"] = {**dataclasses.asdict(cache.stats),
@@ -213,13 +233,23 @@ def task_row(task: str, label: str, runs: list[dict], refs: References | None) -
     return row
 
 
+def frames_note(result: Mapping[str, Any]) -> str:
+    """What the re-evaluations and the references of each task trained for."""
+    trained = [w for w, on in (("every run's re-evaluation", result["config"]["reeval_seeds"]),
+                               ("the references", result.get("references"))) if on]
+    if not trained or not result.get("reeval_frames"):
+        return ""
+    each = "; ".join(f"{task} {n:,}" for task, n in result["reeval_frames"].items())
+    return f"frames of {' and '.join(trained)}, the same for every arm: {each}"
+
+
 def write(folder: Path, result: dict[str, Any]) -> None:
     """The comparison folder's files (see the module docstring)."""
     folder.mkdir(parents=True, exist_ok=True)
     note = f"NOT TRAINED: {result['simulated']}" if result.get("simulated") else ""
-    defined = "\n\n".join(filter(None, (note, RANDOM_NORMALIZED, HUMAN_NORMALIZED)))
+    normalized = (RANDOM_NORMALIZED, HUMAN_NORMALIZED) if result.get("references") else ()
     stats.write_table(result["per_task"], stats.PER_TASK_COLUMNS, folder / "per_task",
-                      defined if result.get("references") else note)
+                      "\n\n".join(filter(None, (note, frames_note(result), *normalized))))
     if "aggregate" in result:
         stats.write_table(stats.aggregate_rows(result["aggregate"]),
                           ["arm", "IQM", "Mean", "Median"], folder / "aggregate",

@@ -4,8 +4,11 @@ luckiest of many single-seed trainings.
 The best candidate of a search is the maximum of many noisy single-seed trainings, which
 biases it upward. Re-evaluating retrains its reward on ``k`` seeds (default 5, RF-Agent's
 ``num_eval``; seeds ``0 .. k-1`` as RF-Agent's and Eureka's final evaluations use) with the
-run's frames and PPO settings, and that mean ± std is the run's score wherever it is
-reported. ``rf-gym reeval --run DIR [--node N] [--seeds K]`` does it for any node.
+run's PPO settings, for as many frames as the run's profile says (:func:`final_frames`: the
+search's own, or under a paper profile the task's default, as the papers' final runs train
+for the benchmark's length), scored by the run's definition, and that mean ± std is the
+run's score wherever it is reported. ``rf-gym reeval --run DIR [--node N] [--seeds K]``
+does it for any node.
 """
 
 from __future__ import annotations
@@ -20,8 +23,10 @@ import numpy as np
 import envs
 from rf_gym.executors.base import Executor, TrainJob
 from rf_gym.lab.folders import REEVAL_NAME
+from rf_gym.search.profiles import stored_profile
+from rf_gym.search.scoring import rescore
 from rf_gym.search.tree import SearchTree
-from rf_gym.training import PPOConfig, jsonio, rescore
+from rf_gym.training import PPOConfig, jsonio
 
 DEFAULT_SEEDS = 5
 
@@ -31,6 +36,25 @@ def eval_seeds(k: int) -> list[int]:
     return list(range(k))
 
 
+def final_frames(tree: SearchTree, task: envs.TaskSpec, search_frames: int,
+                 fixed: int | None = None) -> int:
+    """The frames a re-evaluation of ``tree``'s nodes trains for: ``fixed`` where the run
+    sets them (a comparison sets one length for all its runs and references); else
+    ``search_frames`` (the candidates' own), or the task's default where the run's profile
+    re-evaluates at the task's length (:attr:`~rf_gym.search.profiles.Profile.reeval_frames`).
+    """
+    if fixed is not None:
+        return int(fixed)
+    rule = stored_profile(tree.settings.get("profile"))["reeval_frames"]
+    return profile_frames(rule, task, search_frames)
+
+
+def profile_frames(rule: str, task: envs.TaskSpec, search_frames: int) -> int:
+    """The frames a profile's re-evaluation rule (:data:`~rf_gym.search.profiles.REEVAL_FRAMES`)
+    gives: the task's default for ``task``, ``search_frames`` for ``search``."""
+    return task.frames() if rule == "task" else int(search_frames)
+
+
 @dataclasses.dataclass
 class ReEvaluation:
     """One node's reward retrained on fresh seeds.
@@ -38,6 +62,7 @@ class ReEvaluation:
     Attributes:
         node: The node id.
         seeds: The training seeds.
+        frames: The frames each training was asked for (:func:`final_frames`).
         scores: The task score of each training (NaN where it failed).
         scaled: The same, scaled to [0, 1] by the task's range (0 where it failed).
         search_score: The score of the node's own training in the search.
@@ -48,6 +73,7 @@ class ReEvaluation:
     scores: list[float]
     scaled: list[float]
     search_score: float
+    frames: int = 0
 
     @property
     def mean(self) -> float:
@@ -72,16 +98,18 @@ class ReEvaluation:
 
 def reevaluate(tree: SearchTree, task: envs.TaskSpec, node_id: int, frames: int,
                ppo: PPOConfig, seeds: list[int], executor: Executor,
-               planned: Callable[[dict[int, tuple[str, str]]], None] | None = None
-               ) -> ReEvaluation:
+               planned: Callable[[dict[int, tuple[str, str]]], None] | None = None,
+               fixed_frames: int | None = None) -> ReEvaluation:
     """Retrains node ``node_id``'s reward on ``seeds`` through ``executor``: the seeds
     trained together, in one k-seed job per worker (each seed gives what a training on it
-    alone gives), each scored by the run's definition (``--score``: final or peak, as the
-    official codes score their final runs by the peak too). ``planned`` is told the jobs
-    (job id -> its number and seeds) before they start, as a live view takes them."""
+    alone gives), for :func:`final_frames` of ``frames`` (the search's) and ``fixed_frames``
+    (the run's ``reeval_frames``), each scored by the run's definition (its ``score``: the
+    official codes score their final runs as they scored the search's). ``planned`` is told
+    the jobs (job id -> its number and seeds) before they start, as a live view takes them."""
     node = tree[node_id]
     if node_id == 0 or not node.code:
         raise ValueError(f"node {node_id} has no reward to re-evaluate (the root, or no code)")
+    frames = final_frames(tree, task, frames, fixed_frames)
     groups = [g for g in (list(seeds)[i::max(executor.workers, 1)]
                           for i in range(max(executor.workers, 1))) if g]
     jobs = [TrainJob(task, node.code, frames, g[0], config=ppo, job_id=i,
@@ -95,7 +123,7 @@ def reevaluate(tree: SearchTree, task: envs.TaskSpec, node_id: int, frames: int,
         by_seed.update({s: part for s, part in zip(group, parts, strict=True)})
     results = [by_seed[s] for s in seeds]
     return ReEvaluation(node_id, list(seeds), [r.score for r in results],
-                        [r.scaled_score for r in results], node.score)
+                        [r.scaled_score for r in results], node.score, frames)
 
 
 def record(run_dir: Path, result: ReEvaluation, is_best: bool) -> None:

@@ -105,6 +105,9 @@ class RunConfig(LabConfig):
     reeval_seeds: int = DEFAULT_SEEDS
     """At the end, retrain the best reward on this many fresh seeds (0: don't); their mean
     ± std is the run's score."""
+    reeval_frames: int | None = None
+    """Frames of each re-evaluation training (default: as the profile says, the search's or,
+    under a paper profile, the task's default; `rf-gym compare` sets one for all its runs)."""
     report: bool = True
     """Keep the run folder's report.html (the tree, diffs, feedback, curves) up to date."""
 
@@ -112,6 +115,10 @@ class RunConfig(LabConfig):
         super().__post_init__()
         if not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError(f"invalid option seed={self.seed!r}: must be an integer >= 0")
+        if self.reeval_frames is not None and (not isinstance(self.reeval_frames, int)
+                                               or self.reeval_frames < 1):
+            raise ConfigError(f"invalid option reeval_frames={self.reeval_frames!r}: must be "
+                              "an integer >= 1, or None (as the profile says)")
 
     def folder(self) -> Path:
         """The run folder: ``run_dir``, or ``runs/<task>-<agent>-s<seed>``."""

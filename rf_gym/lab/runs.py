@@ -24,7 +24,15 @@ from rf_gym.lab.finished import keep_finished
 from rf_gym.lab.folders import REPORT_NAME, SUMMARY_NAME
 from rf_gym.lab.illegal import IllegalTally, legal_actions
 from rf_gym.lab.live import LiveView
-from rf_gym.lab.reeval import DEFAULT_SEEDS, ReEvaluation, eval_seeds, record, reevaluate
+from rf_gym.lab.policies import keep_policies
+from rf_gym.lab.reeval import (
+    DEFAULT_SEEDS,
+    ReEvaluation,
+    eval_seeds,
+    final_frames,
+    record,
+    reevaluate,
+)
 from rf_gym.lab.report import write_report
 from rf_gym.lab.run_config import LabConfig, RunConfig, load_config, save_config
 from rf_gym.meta.config import ConfigError, SearchConfig
@@ -81,7 +89,7 @@ def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: b
         raise
     if on_warning is not None and cfg.budget_warning():
         on_warning(cfg.budget_warning())
-    executor = keep_finished(inner, cfg.folder(), cfg.resume)
+    executor = keep_finished(keep_policies(inner, cfg.folder()), cfg.folder(), cfg.resume)
     env, tally, start = None, IllegalTally(), time.perf_counter()
     try:
         env = make_env(cfg, executor=executor, **parts)
@@ -204,7 +212,8 @@ def _reevaluate_best(cfg: RunConfig, env: RewardDesignParallelEnv, summary: dict
     best, core = env.tree.best(), env.core
     if not cfg.reeval_seeds or best is None:
         return
-    frames = trained_frames(core.task, core.frames_per_candidate, cfg.ppo)
+    frames = trained_frames(core.task, final_frames(
+        env.tree, core.task, core.frames_per_candidate, cfg.reeval_frames), cfg.ppo)
     if progress:
         print(announce_reevaluation(best.id, cfg.reeval_seeds, frames, core.executor),
               flush=True)
@@ -213,7 +222,8 @@ def _reevaluate_best(cfg: RunConfig, env: RewardDesignParallelEnv, summary: dict
     with view:
         view.watch(core.executor)
         result = reevaluate(env.tree, core.task, best.id, core.frames_per_candidate, cfg.ppo,
-                            eval_seeds(cfg.reeval_seeds), core.executor, view.planned)
+                            eval_seeds(cfg.reeval_seeds), core.executor, view.planned,
+                            cfg.reeval_frames)
     record(cfg.folder(), result, is_best=True)
     summary["reevaluation"] = result.to_dict()
     (cfg.folder() / SUMMARY_NAME).write_text(jsonio.dumps(summary, indent=2))
@@ -296,7 +306,8 @@ def reevaluate_run(run_dir: str | Path, executor: Executor, node: int | None = N
                              f"nodes 1..{len(tree) - 1})")
         task = envs.make_task(cfg.task)
         frames = task.frames(cfg.frames_per_candidate)
-        result = reevaluate(tree, task, node_id, frames, cfg.ppo, eval_seeds(seeds), executor)
+        result = reevaluate(tree, task, node_id, frames, cfg.ppo, eval_seeds(seeds), executor,
+                            fixed_frames=cfg.reeval_frames)
     finally:
         tree.close()
     record(run_dir, result, is_best=best is not None and node_id == best.id)

@@ -20,7 +20,8 @@ from typing import Any
 
 from envs.registry import did_you_mean
 from rf_gym.search.profiles import PAPER, PROFILES, Profile, profile
-from rf_gym.training import SCORES, FeedbackOptions, PPOConfig
+from rf_gym.search.scoring import SCORES
+from rf_gym.training import FeedbackOptions, PPOConfig
 from rf_gym.training.pruning import MedianPruner
 
 
@@ -114,10 +115,11 @@ class SearchConfig:
     profile: str = "controlled"
     """Retries, LLM features and prompts: `controlled` (the same for every searcher) or a
     paper's own (`rf-agent`, `eureka`, `revolve`; see `rf-gym profiles`)."""
-    score: str = "final"
+    score: str | None = None
     """A candidate's score (and its re-evaluation's): `final` (the evaluation at the end of
-    training) or `peak` (the best task score of the training's own episodes, as the official
-    codes take it)."""
+    training), `peak` (the best point of the training's score curve, as RF-Agent and Eureka
+    score) or `window` (the curve's mean around that point, as REvolve does); default: the
+    profile's (`controlled`: final)."""
     self_verify: bool | None = None
     """Ask the designer to rate each candidate (default: as the profile says)."""
     thought_align: bool | None = None
@@ -166,6 +168,11 @@ class SearchConfig:
     def search_profile(self) -> Profile:
         """The profile this search runs, with the feature switches applied."""
         return profile(self.profile).with_features(self.self_verify, self.thought_align)
+
+    @property
+    def score_kind(self) -> str:
+        """The score definition this search uses: ``score``, or its profile's."""
+        return self.score or self.search_profile.score
 
     def make_pruner(self) -> MedianPruner | None:
         """The configured pruner, or None."""
@@ -253,7 +260,8 @@ _CHECKS = (
     ("seeds_per_candidate", _positive_int, "an integer >= 1"),
     ("intensify_max_seeds", _positive_int, "an integer >= 1"),
     ("pruner", lambda v: v in PRUNERS, f"one of {', '.join(PRUNERS)}"),
-    ("score", lambda v: v in SCORES, f"one of {', '.join(SCORES)}"),
+    ("score", lambda v: v is None or v in SCORES, f"one of {', '.join(SCORES)}, or None "
+     "(the profile's)"),
     *((flag, lambda v: v is None or isinstance(v, bool), "True, False or None (the "
        "profile's)") for flag in ("self_verify", "thought_align")),
     ("pruner_startup", _positive_int, "an integer >= 1"),

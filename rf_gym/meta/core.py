@@ -24,10 +24,11 @@ from rf_gym.meta.intensify import race_challengers
 from rf_gym.meta.parts import check_picklable, make_designer, make_executor, make_task, name_of
 from rf_gym.reward import RewardCodeError, start_compile
 from rf_gym.search import operators as ops
-from rf_gym.search.profiles import PROFILES, describe_difference
+from rf_gym.search.profiles import describe_difference, stored_profile
+from rf_gym.search.scoring import rescore
 from rf_gym.search.seeding import derive_seed, training_seeds
 from rf_gym.search.tree import DB_NAME, ROOT, Node, SearchTree, UnwrittenTree
-from rf_gym.training import TrainingResult, build_feedback, failure_feedback, numerics, rescore
+from rf_gym.training import TrainingResult, build_feedback, failure_feedback, numerics
 from rf_gym.training.pruning import checkpoint_scores
 from rf_gym.training.trainer import fit_config
 
@@ -126,7 +127,7 @@ class SearchCore:
                     "frames_per_candidate": self.frames_per_candidate,
                     "seeds_per_candidate": self.config.seeds_per_candidate,
                     "intensify": self.config.intensify,
-                    "profile": self.profile.to_dict(), "score": self.config.score,
+                    "profile": self.profile.to_dict(), "score": self.config.score_kind,
                     "score_range": list(self.task.score_range),
                     "designer": repr(self.designer), "numerics": self.numerics}
         if self.executor.simulated:
@@ -150,11 +151,11 @@ class SearchCore:
         stored.setdefault("seeds_per_candidate", 1)  # trees written before seeds were kept
         stored.setdefault("intensify", False)
         stored.setdefault("score", "final")  # trees written before scores had a kind
-        stored.setdefault("profile", PROFILES["controlled"].to_dict())  # and before profiles
+        stored["profile"] = stored_profile(stored.get("profile"))  # and before profiles
         for key, mine in (("seed", self.seed), ("budget", self.budget),
                           ("frames_per_candidate", self.frames_per_candidate),
                           ("seeds_per_candidate", self.config.seeds_per_candidate),
-                          ("intensify", self.config.intensify), ("score", self.config.score),
+                          ("intensify", self.config.intensify), ("score", self.config.score_kind),
                           ("profile", self.profile.to_dict())):
             if stored.get(key) != mine:
                 if key == "profile":
@@ -374,13 +375,13 @@ class SearchCore:
                 feedback=failure_feedback(failure, error),  # RF-Agent rates it -1:
                 self_verify=-1.0 if self.profile.self_verify == "after" else draft.node.self_verify)
         else:
-            result = rescore(result, self.config.score, self.task.scale_score)
+            result = rescore(result, self.config.score_kind, self.task.scale_score)
             feedback = build_feedback(result, self.config.feedback)
             node = dataclasses.replace(
                 draft.node, status="pruned" if result.pruned is not None else "ok",
                 score=result.score, scaled_score=result.scaled_score, seeds=list(result.seeds),
                 seed_scores=result.scores_by_seed(), score_se=result.score_se,
-                score_kind=self.config.score, frames=result.frames,
+                score_kind=self.config.score_kind, frames=result.frames,
                 curves={k: [list(p) for p in v] for k, v in result.curves.items()},
                 feedback=f"{self.executor.simulated}\n{feedback}" if self.executor.simulated
                 else feedback)

@@ -29,8 +29,9 @@ from typing import Any
 import numpy as np
 
 from rf_gym.executors.base import TrainJob
+from rf_gym.search.scoring import rescore
 from rf_gym.search.tree import Node
-from rf_gym.training.result import rescore, standard_error
+from rf_gym.training.result import standard_error
 
 
 def race_challengers(core: Any, nodes: Sequence[Node]) -> None:
@@ -81,7 +82,7 @@ def add_seeds(core: Any, node: Node, seeds: Sequence[int]) -> bool:
     job = TrainJob(core.task, node.code, core.frames_per_candidate, seeds[0],
                    config=core.config.ppo, job_id=node.id, components=components,
                    seeds=tuple(seeds) if len(seeds) > 1 else ())
-    result = rescore(core.executor.run([job])[0], core.config.score, core.task.scale_score)
+    result = rescore(core.executor.run([job])[0], core.config.score_kind, core.task.scale_score)
     if not result.ok:
         return False
     node.seeds = list(node.seeds) + [r.seed for r in result.per_seed()]

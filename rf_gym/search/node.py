@@ -50,8 +50,8 @@ class Node:
         seeds: Every seed the candidate was trained on (its search score's seeds).
         seed_scores: The task score of each of ``seeds``; ``score`` is their mean.
         score_se: Standard error of ``score`` over the seeds (NaN with fewer than two).
-        score_kind: How ``score`` was measured (``final`` or ``peak``, see
-            :data:`rf_gym.training.SCORES`).
+        score_kind: How ``score`` was measured (``final``, ``peak`` or ``window``, see
+            :data:`rf_gym.search.scoring.SCORES`).
         designer_data: What the designer stored with the node (e.g. the programmatic
             designer's terms), JSON-serializable.
         curves: Training curves, ``name -> [[frames, value], ...]``.

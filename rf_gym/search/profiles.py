@@ -1,16 +1,20 @@
 """Search profiles: everything around a searcher's decision rule that its paper fixed.
 
 A searcher's paper ran its rule with its own retry policy, its own LLM features (thought
-alignment, self-verify) and its own prompts. A *paper* profile reproduces those, so that
+alignment, self-verify), its own prompts, its own definition of a candidate's score and its
+own length of the final evaluation's trainings. A *paper* profile reproduces those, so that
 ``mcts``, ``greedy`` and ``evolutionary`` run as RF-Agent, Eureka and REvolve ran; the
 ``controlled`` profile gives every searcher the same retries, features and prompts, so that
-a comparison isolates the search rule. The meta-environment reads the retry policy and the
-features; the designer reads the prompt style.
+a comparison isolates the search rule. The meta-environment reads the retry policy, the
+features and the score; the designer reads the prompt style; the lab's re-evaluation reads
+the final frames.
 
 >>> PROFILES["eureka"].retry.attempts, PROFILES["eureka"].self_verify
 (1, 'off')
 >>> profile("controlled").prompts
 'controlled'
+>>> PROFILES["revolve"].score, PROFILES["rf-agent"].reeval_frames
+('window', 'task')
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 
 from envs.registry import did_you_mean
+from rf_gym.search.scoring import SCORES
 
 SELF_VERIFY_WHEN = ("off", "before", "after")
 """When self-verify rates a candidate: never, before its training (a forecast from the code)
@@ -26,6 +31,8 @@ RETRY_FEEDBACK = ("conversation", "fix", "none")
 """How a failed attempt is fed back (:attr:`RetryPolicy.feedback`)."""
 PAPER = "paper"
 """The profile name that means "the profile of the searcher's own paper"."""
+REEVAL_FRAMES = ("search", "task")
+"""How long the final re-evaluation trains (:attr:`Profile.reeval_frames`)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,11 +93,23 @@ class Profile:
     """The designer rewrites each trained candidate's thought to match its code."""
     prompts: str
     """The LLM designer's prompt set (and the programmatic designer's reading of it)."""
+    score: str = "final"
+    """How a candidate's training is scored (:data:`rf_gym.search.scoring.SCORES`), unless
+    the search's ``score`` option says otherwise."""
+    reeval_frames: str = "search"
+    """The frames of the final re-evaluation's trainings (:data:`REEVAL_FRAMES`): ``search``
+    (the candidates' own) or ``task`` (the task's default, its benchmark length, however
+    short the search's trainings were)."""
 
     def __post_init__(self) -> None:
         if self.self_verify not in SELF_VERIFY_WHEN:
             raise ValueError(f"self_verify must be one of {', '.join(SELF_VERIFY_WHEN)}, "
                              f"got {self.self_verify!r}")
+        if self.score not in SCORES:
+            raise ValueError(f"score must be one of {', '.join(SCORES)}, got {self.score!r}")
+        if self.reeval_frames not in REEVAL_FRAMES:
+            raise ValueError(f"reeval_frames must be one of {', '.join(REEVAL_FRAMES)}, "
+                             f"got {self.reeval_frames!r}")
 
     def with_features(self, self_verify: bool | None = None,
                       thought_align: bool | None = None) -> Profile:
@@ -115,15 +134,37 @@ PROFILES: dict[str, Profile] = {
     "rf-agent": Profile(
         "rf-agent", "RF-Agent (deng-ai-lab/RF-Agent, rfagent_algo.py)",
         RetryPolicy(attempts=9, feedback="fix", restart_after=3, retry_training=True),
-        "after", True, "rf-agent"),
+        "after", True, "rf-agent", score="peak", reeval_frames="task"),
     "eureka": Profile(
         "eureka", "Eureka (eureka-research/Eureka, eureka.py)",
-        RetryPolicy(attempts=1, feedback="none"), "off", False, "eureka"),
+        RetryPolicy(attempts=1, feedback="none"), "off", False, "eureka", score="peak",
+        reeval_frames="task"),
     "revolve": Profile(
         "revolve", "REvolve (RishiHazra/Revolve, main.py)",
-        RetryPolicy(attempts=10, feedback="none"), "off", False, "revolve"),
+        RetryPolicy(attempts=10, feedback="none"), "off", False, "revolve", score="window",
+        reeval_frames="task"),
 }
-"""Every profile by name: ``controlled`` and one per paper."""
+"""Every profile by name: ``controlled`` and one per paper. The papers' scores: RF-Agent
+(``simulation_parallel``) and Eureka (``eureka.py``) take the maximum of the training's
+success curve, in the search and in the final evaluation; REvolve (``rl_agent/evaluate.py``,
+``calculate_average_around_max``) averages its logged measure over a window around the
+maximum. Their final trainings: RF-Agent's ``test_max_iterations`` is the benchmark's own
+length (the search's ``max_iterations`` often half of it), Eureka's final runs drop the
+search's ``max_iterations`` and train for the task's default; REvolve's code has no final
+evaluation, and RF-Agent's re-run of it trains its best for ``test_max_iterations`` too."""
+
+LEGACY_PROFILE = {"score": "final", "reeval_frames": "search"}
+"""What a profile stored before it held these settings did: the run's ``score`` option
+alone decided the score, and the re-evaluation trained for the search's frames."""
+
+
+def stored_profile(record: dict | None) -> dict:
+    """A profile as a run folder stored it (:meth:`Profile.to_dict`), with what a record
+    written before a setting existed implied (:data:`LEGACY_PROFILE`); none stored: the
+    ``controlled`` profile (runs written before profiles)."""
+    if record is None:
+        return PROFILES["controlled"].to_dict()
+    return {**LEGACY_PROFILE, **record}
 
 
 def profile(name: str) -> Profile:
