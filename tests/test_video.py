@@ -4,6 +4,7 @@ built-in task drawn, and the run folder's policies filmed by ``rf-gym video``.""
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import subprocess
@@ -82,9 +83,14 @@ def test_two_rewards_side_by_side_in_an_animated_webp(trained, tmp_path):
               Panel("cartpole-swingup", trained.policy, "native")]
     info = record(panels, tmp_path / "both.webp", width=64, height=48, steps=12)
     image = Image.open(info.path)
-    assert image.n_frames == info.frames == 4 and image.size == (128, 48)
-    first, last = np.asarray(image.convert("RGB")), None
-    image.seek(image.n_frames - 1)
+    assert info.frames == 4 and image.size == (128, 48) and image.n_frames >= 2
+    first = np.asarray(image.convert("RGB"))
+    played = 0
+    for i in range(image.n_frames):  # libwebp merges a frame that barely differs into the last
+        image.seek(i)
+        image.load()
+        played += image.info["duration"]
+    assert played == info.frames * 40  # 25 fps
     last = np.asarray(image.convert("RGB"))
     assert np.abs(first.astype(int) - last.astype(int)).mean() > 1
 
@@ -96,12 +102,16 @@ def test_no_gl_is_one_clear_error(trained, tmp_path, monkeypatch):
                width=32, height=32, steps=2)
 
 
-def test_train_films_its_policy(tmp_path, capsys):
+def test_train_films_its_policy(tmp_path, capsys, monkeypatch):
+    from rf_gym.lab import video
+
+    small = functools.partial(video.record, width=48, height=32, steps=40)
+    monkeypatch.setattr(video, "record", small)  # a whole episode at 320x240 takes 20 s
     out = tmp_path / "native.mp4"
     assert main(["train", "--task", "cartpole-swingup", "--frames-per-candidate", "2048",
                  "--video", str(out)]) == 0
     assert f"video: {out}" in capsys.readouterr().out
-    assert len(read_mp4(out)) > 10
+    assert len(read_mp4(out)) == 11
 
 
 def test_a_run_keeps_its_policies_and_rf_gym_video_films_its_best(tmp_path, capsys):

@@ -4,13 +4,17 @@ label, the task's score so far and the reward's value and components at that ste
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
 import envs
-from rf_gym.lab.video import Panel
+from rf_gym.lab.video import NO_GL_HINT, Panel, write_video
 from rf_gym.training.policy_io import Policy
 
 CAPTION_ALPHA = 160
@@ -72,7 +76,7 @@ class _Rollout:
         try:
             image = self.instance.render(self.width, self.height)
         except Exception as exc:  # noqa: BLE001 - every GL failure reads the same to a user
-            raise NoGL(f"{type(exc).__name__}: {exc}".splitlines()[0]) from None
+            raise NoGL(_first_line(exc)) from None
         return caption(np.ascontiguousarray(image), self.lines())
 
     def lines(self) -> list[str]:
@@ -83,6 +87,23 @@ class _Rollout:
 
     def close(self) -> None:
         self.instance.close()
+
+
+def check_gl() -> None:
+    """Raises :class:`NoGL` unless MuJoCo can make an offscreen OpenGL context (dm-control
+    would fail at its import, with a traceback, where this fails)."""
+    try:
+        import mujoco
+
+        context = mujoco.GLContext(16, 16)
+        context.make_current()
+        context.free()
+    except Exception as exc:  # noqa: BLE001 - every GL failure reads the same to a user
+        raise NoGL(_first_line(exc)) from None
+
+
+def _first_line(exc: Exception) -> str:
+    return f"{type(exc).__name__}: {exc}".splitlines()[0]
 
 
 def caption(image: np.ndarray, lines: Sequence[str]) -> np.ndarray:
@@ -106,6 +127,7 @@ def render(panels: Sequence[Panel], width: int, height: int, steps: int | None,
            fps: int) -> tuple[list[np.ndarray], float, list[float]]:
     """The frames of every panel side by side, the frame rate they play at (the first
     task's speed) and each panel's score over the steps drawn."""
+    check_gl()
     rollouts = [_Rollout(p, width, height) for p in panels]
     try:
         dt = rollouts[0].dt
@@ -122,3 +144,26 @@ def render(panels: Sequence[Panel], width: int, height: int, steps: int | None,
     finally:
         for r in rollouts:
             r.close()
+
+
+def _main(job_path: str) -> int:
+    job = json.loads(Path(job_path).read_text())
+    panels = [Panel(**p) for p in job["panels"]]
+    try:
+        frames, fps, scores = render(panels, job["width"], job["height"], job["steps"],
+                                     job["fps"])
+    except NoGL as exc:
+        print(f"error: MuJoCo could not draw offscreen with MUJOCO_GL="
+              f"{os.environ.get('MUJOCO_GL')} ({exc}); {NO_GL_HINT}", file=sys.stderr)
+        return 3
+    out = Path(job["out"])
+    write_video(frames, out, fps)
+    h, w = frames[0].shape[:2]
+    even = out.suffix.lower() == ".mp4"  # H.264's yuv420p drops an odd last row or column
+    print(json.dumps({"path": str(out), "frames": len(frames), "width": w - w % 2 * even,
+                      "height": h - h % 2 * even, "fps": fps, "scores": scores}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_main(sys.argv[1]))

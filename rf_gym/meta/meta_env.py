@@ -63,7 +63,7 @@ class RewardDesignEnv(gym.Env):
         >>> env = gym.make("rf_gym/RewardDesign-v0", task="cartpole-swingup", budget=16)
     """
 
-    metadata = {"render_modes": ["ansi", "rgb_array"]}
+    metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 1}
 
     def __init__(self, config: SearchConfig | None = None, *, render_mode: str | None = None,
                  **options: Any) -> None:
