@@ -43,6 +43,7 @@ BAD: dict[str, list[str]] = {
     "--threshold": ["2"], "--prices": ["nowhere.json", "costs"], "--node": ["99"],
     "--code": ["maybe"], "--video": ["swingup.avi"], "--out": ["swingup.avi"],
     "--beside": ["human"], "--width": ["8"], "--height": ["8"], "--steps": ["0"],
+    "--reeval-frames": ["0"],
 }
 """A bad value for each option (and the other options it needs to be read at all)."""
 

@@ -139,7 +139,7 @@ def test_workers_report_progress_to_the_live_view():
 def test_the_report_and_the_comparison_name_each_runs_profile(run_folder, tmp_path):
     text = write_report(run_folder).read_text()
     assert "profile: rf-agent; 9 attempts a candidate (feedback: fix, trainings retried)" \
-        in text and "score: final" in text
+        in text and "score: peak" in text  # the rf-agent profile scores a curve's peak
     cfg = CompareConfig(agents=("greedy", "random"), budget=4, seeds=(0,), reeval_seeds=0,
                         references=False, run_dir=tmp_path / "cmp")
     result = compare(cfg, progress=False, executor=InlineExecutor(train_fn=fake_train))
