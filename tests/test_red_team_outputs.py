@@ -255,9 +255,8 @@ def test_the_live_views_cells_show_markup_literally():
 
     from rf_gym.lab.live import LiveView
 
-    view = LiveView("t", 2, 1024, SearchTree(TASK, 3), rf_gym.InlineExecutor(),
-                    enabled=False)
-    view.running[1] = {"operator": MARKUP + "\x1b[2J", "frames": 0, "score": None}
+    view = LiveView("t", 2, 1024, enabled=False)
+    view.planned({1: ("#1", MARKUP + "\x1b[2J")})
     console = Console(record=True, width=80, force_terminal=False)
     console.print(view._table())
     text = console.export_text()

@@ -235,9 +235,11 @@ def task_row(task: str, label: str, runs: list[dict], refs: References | None) -
 
 def frames_note(result: Mapping[str, Any]) -> str:
     """What the re-evaluations and the references of each task trained for."""
+    if not result.get("reeval_frames"):
+        return ""
     trained = [w for w, on in (("every run's re-evaluation", result["config"]["reeval_seeds"]),
                                ("the references", result.get("references"))) if on]
-    if not trained or not result.get("reeval_frames"):
+    if not trained:
         return ""
     each = "; ".join(f"{task} {n:,}" for task, n in result["reeval_frames"].items())
     return f"frames of {' and '.join(trained)}, the same for every arm: {each}"

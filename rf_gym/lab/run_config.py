@@ -48,13 +48,13 @@ class LabConfig(SearchConfig):
             raise ConfigError(f"invalid option reeval_seeds={self.reeval_seeds!r}: must be an "
                               "integer >= 0")
         searchers = getattr(self, "agents", None) or (getattr(self, "agent", None),)
-        if self.agent_file is not None and not Path(self.agent_file).is_file():
-            raise ConfigError(f"invalid option agent_file={str(self.agent_file)!r}: no such "
-                              "file (examples/train_searcher.py saves one)")
         if self.agent_file is not None and "learned" not in searchers:
             raise ConfigError(f"invalid option agent_file={str(self.agent_file)!r}: it is the "
                               "learned agent's policy, and no learned agent is asked for "
                               f"(agents: {', '.join(map(str, searchers))})")
+        if self.agent_file is not None and not Path(self.agent_file).is_file():
+            raise ConfigError(f"invalid option agent_file={str(self.agent_file)!r}: no such "
+                              "file (examples/train_searcher.py saves one)")
 
     def budget_warning(self) -> str | None:
         """Why the searcher plays no part, when the budget cannot reach past the first
