@@ -32,6 +32,7 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "train_searcher.py"
 ENV = {**os.environ, "PYTHONWARNINGS": "ignore"}
 
 
+@pytest.mark.slow
 def test_a_short_training_beats_random_on_the_surrogate(tmp_path):
     path = tmp_path / "searcher.zip"
     out = subprocess.run([sys.executable, str(EXAMPLE), "--tasks", "cartpole-swingup",

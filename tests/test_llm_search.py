@@ -78,7 +78,9 @@ def test_every_searcher_runs_its_paper_profile_with_the_llm(agent, tmp_path, mon
     from rf_gym import InlineExecutor
     from rf_gym.lab.runs import RunConfig, run_search
 
-    assert set(PAPER_RUNS) == set(agents.list_agents())
+    builtin = {name for name in agents.list_agents()  # other tests register agents of theirs
+               if agents.agent_class(name).__module__.startswith("agents.")}
+    assert set(PAPER_RUNS) == builtin
     monkeypatch.delenv("OPENAI_API_KEY", raising=False)
     with fake.FakeLLMServer() as server:
         designer = LLMDesigner(base_url=server.base_url, model="fake-model",

@@ -23,7 +23,8 @@ from rf_gym.designers import LLMDesigner  # noqa: E402
 
 
 @pytest.mark.skipif(not Path("/proc").exists(), reason="reads /proc")
-@pytest.mark.parametrize("seeds", [1, 2], ids=["k1", "k2"])
+@pytest.mark.parametrize("seeds", [1, pytest.param(2, marks=pytest.mark.slow)],
+                         ids=["k1", "k2"])
 def test_killed_and_resumed_run_builds_the_uninterrupted_tree(seeds):
     """Killed at random moments (with two seeds a candidate, often in the middle of a
     two-seed job) and resumed, the run builds the tree of an uninterrupted run."""

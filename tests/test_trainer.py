@@ -67,7 +67,9 @@ def test_same_seed_same_result_and_seeds_differ():
     assert a.curves != c.curves
 
 
-@pytest.mark.parametrize("task", ["cartpole-swingup", "cheetah-run", "walker-walk"])
+@pytest.mark.parametrize("task", ["cartpole-swingup",
+                                  *(pytest.param(t, marks=pytest.mark.slow)
+                                    for t in ("cheetah-run", "walker-walk"))])
 def test_the_default_settings_train_the_same_floats_twice(task):
     """The shipped PPO settings (each task's own, three updates long) are deterministic on
     one machine: the same seed gives the same curves, evaluation and score, bit for bit."""

@@ -16,6 +16,7 @@ import pytest
 from PIL import Image
 
 import envs
+from envs.builtin import BUILTIN_SPECS
 from rf_gym.lab.cli import main
 from rf_gym.lab.video import Panel, VideoError, gl_environment, record
 from rf_gym.training import TrainingResult, train
@@ -62,7 +63,7 @@ def test_every_builtin_task_draws_frames_that_change_as_it_steps():
     out = subprocess.run([sys.executable, "-c", script], env=gl_environment(),
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert len(out.stdout.splitlines()) == len(envs.list_tasks())
+    assert len(out.stdout.splitlines()) == len(BUILTIN_SPECS)  # a fresh process: built-ins
 
 
 def test_a_video_is_an_mp4_of_the_frames_drawn(trained, tmp_path):
@@ -130,6 +131,7 @@ def test_a_run_keeps_its_policies_and_rf_gym_video_films_its_best(tmp_path, caps
     assert page.count("data:video/mp4;base64,") >= 2  # under the header and in its node
 
 
+@pytest.mark.slow
 def test_a_node_without_a_policy_is_trained_again_to_film_it(tmp_path, capsys):
     run = tmp_path / "run"
     assert main(["run", "--task", "cartpole-swingup", "--agent", "random", "--budget", "1",
