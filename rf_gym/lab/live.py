@@ -129,7 +129,8 @@ class LiveView:
         return "mean" if self.unit == "seeds" else "best"
 
     def eta(self) -> str:
-        """Time left at the pace of this session's finished work."""
+        """Time left at the pace of the work this process has finished (a resumed run's
+        earlier work is not timed here)."""
         if not self.done_here or self.done >= self.total:
             return ""
         pace = (time.perf_counter() - self.start) / self.done_here

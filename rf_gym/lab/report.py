@@ -24,6 +24,7 @@ from rf_gym.lab.folders import CONFIG_NAME, REPORT_NAME, SUMMARY_NAME
 from rf_gym.lab.references import HUMAN_NORMALIZED, RANDOM_NORMALIZED
 from rf_gym.lab.report_page import render
 from rf_gym.lab.watch import node_video_path
+from rf_gym.meta.tree_image import layout
 from rf_gym.search.operators import OPERATOR_INDEX
 from rf_gym.search.tree import DB_NAME, ROOT, SearchTree
 from rf_gym.training import jsonio
@@ -186,23 +187,11 @@ def tree_svg(tree: SearchTree) -> str:
     """The tree as SVG: leaves side by side, each parent above the middle of its children;
     each node's operator inside its circle, its id under it, its colour its score on the
     run's own range (:func:`score_range`)."""
-    x: dict[int, float] = {}
-    leaves = 0
-
-    def place(node: int) -> float:
-        nonlocal leaves
-        kids = tree.children(node)
-        if not kids:
-            x[node] = leaves
-            leaves += 1
-        else:
-            x[node] = sum(place(k.id) for k in kids) / len(kids)
-        return x[node]
-
-    place(ROOT)
+    placed = layout(tree)
+    leaves = 1 + max(int(v) for v, _ in placed.values())  # the last leaf stands rightmost
     width = GAP_X * max(leaves, 1) + 2 * GAP_X
     height = GAP_Y * (max(n.depth for n in tree) + 1) + GAP_Y
-    pos = {i: (GAP_X + GAP_X * v, GAP_Y / 2 + GAP_Y * tree[i].depth) for i, v in x.items()}
+    pos = {i: (GAP_X + GAP_X * v, GAP_Y / 2 + GAP_Y * depth) for i, (v, depth) in placed.items()}
     low, high = score_range(tree)
     parts = [f'<svg id="tree-svg" viewBox="0 0 {width:.0f} {height:.0f}" '
              f'data-width="{width:.0f}" data-height="{height:.0f}" '

@@ -233,8 +233,9 @@ def write_outputs(cfg: RunConfig, tree: SearchTree, wall_time: float,
                   llm_failures: Mapping[str, int] | None = None,
                   illegal: IllegalTally | None = None, interrupted: bool = False
                   ) -> dict[str, Any]:
-    """Per-candidate files and ``summary.json`` (with this session's designer failure
-    ledger, when it keeps one, its illegal actions, and whether Ctrl-C stopped it)."""
+    """Per-candidate files and ``summary.json`` (with the designer failure ledger of this
+    process's part of the run, when it keeps one, its illegal actions, and whether Ctrl-C
+    stopped it)."""
     root = cfg.folder()
     for node in tree.candidates:
         _write_candidate(root / "candidates" / f"{node.id:04d}", node)
