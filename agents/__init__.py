@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from agents.base import Action, Agent, make_action
+from agents.calibration import BestFirstAgent, InitOnlyAgent, WorstFirstAgent
 from agents.evolutionary import EvolutionaryAgent
 from agents.greedy import GreedyAgent
 from agents.learned import LearnedAgent
@@ -21,18 +22,22 @@ from agents.registry import (
     spec_of,
 )
 
-for _cls in (MCTSAgent, GreedyAgent, EvolutionaryAgent, RandomAgent, LearnedAgent):
+for _cls in (MCTSAgent, GreedyAgent, EvolutionaryAgent, RandomAgent, LearnedAgent,
+             BestFirstAgent, WorstFirstAgent, InitOnlyAgent):
     register(_cls.name, _cls)
 
 __all__ = [
     "ENTRY_POINT_GROUP",
     "Action",
     "Agent",
+    "BestFirstAgent",
     "EvolutionaryAgent",
     "GreedyAgent",
+    "InitOnlyAgent",
     "LearnedAgent",
     "MCTSAgent",
     "RandomAgent",
+    "WorstFirstAgent",
     "agent_class",
     "describe",
     "label",

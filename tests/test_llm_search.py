@@ -62,9 +62,11 @@ def test_llm_without_usable_code_becomes_a_failed_node(tmp_path, fake_executor, 
     assert "no usable reward code after 4 attempts" in info["node"]["error"]
 
 
-PAPER_RUNS = {"mcts": 14, "greedy": 10, "evolutionary": 17, "random": 6, "learned": 4}
+PAPER_RUNS = {"mcts": 14, "greedy": 10, "evolutionary": 17, "random": 6, "learned": 4,
+              "best-first": 6, "worst-first": 6, "init-only": 2}
 """Budgets that reach each searcher's every operator: MCTS's 6 inits and one 8-child
-expansion, Eureka's second iteration, REvolve's second generation."""
+expansion, Eureka's second iteration, REvolve's second generation, a climber's 2 inits and
+its 4 refinements."""
 
 
 @pytest.mark.parametrize("agent", sorted(PAPER_RUNS))

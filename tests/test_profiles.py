@@ -31,7 +31,8 @@ except ImportError:
     import fake_llm_server as fake
 
 PAPER = {"mcts": "rf-agent", "greedy": "eureka", "evolutionary": "revolve",
-         "random": "controlled", "learned": "controlled"}
+         "random": "controlled", "learned": "controlled", "best-first": "controlled",
+         "worst-first": "controlled", "init-only": "controlled"}
 
 
 @pytest.fixture(autouse=True)
