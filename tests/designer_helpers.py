@@ -43,9 +43,11 @@ def _run(program, task: TaskSpec, seed: int = 0) -> torch.Tensor:
 
 
 def _request(
-    op: str, parents: list[Node], task: TaskSpec, seed: int, variant: str | None = None
+    op: str, parents: list[Node], task: TaskSpec, seed: int, variant: str | None = None,
+    feedback: FeedbackOptions | None = None,
 ) -> DesignRequest:
-    return DesignRequest(op, parents, task, seed=seed, variant=variant, node_id=seed)
+    return DesignRequest(op, parents, task, seed=seed, variant=variant, node_id=seed,
+                         feedback=feedback or FeedbackOptions())
 
 
 def _add(
@@ -58,7 +60,8 @@ def _add(
     feedback: FeedbackOptions | None = None,
 ) -> Node:
     """Adds a trained node; its feedback text is built from ``curves`` as the core builds it
-    (the programmatic designer reads the text, not the curves)."""
+    (the programmatic designer reads the curves, as much of them as a request's ``feedback``
+    options show)."""
     result = TrainingResult(task=tree.task, reward="program", ok=True, score=score * 1000,
                             scaled_score=score, eval_scores=[score * 1000],
                             curves={k: [tuple(p) for p in v] for k, v in (curves or {}).items()},

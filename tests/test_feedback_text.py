@@ -7,9 +7,11 @@ from __future__ import annotations
 
 import re
 
+import pytest
+
 from rf_gym.lab.cli import main
 from rf_gym.training import TrainingResult, build_feedback
-from rf_gym.training.feedback import read_feedback_text
+from rf_gym.training.feedback_view import feedback_view
 
 
 def result(curves: dict) -> TrainingResult:
@@ -33,7 +35,9 @@ def test_the_stated_point_count_is_the_one_shown_and_fewer_are_said():
     score = next(line for line in lines if line.startswith("task score"))
     assert points(up) == 10 and "points logged" not in up
     assert points(score) == 5 and "(5 points logged)" in score
-    assert read_feedback_text(text).components["up"].points is not None
+    view = feedback_view(result({"component/up": per_batch}).curves, 0.3)
+    shown = [float(x) for x in up.split("[")[1].split("]")[0].split(",")]
+    assert [v for _, v in view.components["up"].points] == pytest.approx(shown, rel=1e-2)
 
 
 def test_which_values_are_scaled_is_said():

@@ -169,8 +169,8 @@ def test_feedback_rescales_flat_and_dominant_components() -> None:
     p = ProgrammaticDesigner().propose(_request("mutation", [parent], task, 0, "parameters"), tree)
     upright, forward, action = terms_of(p)
     assert forward.weight == 0.5  # dominant: halved
-    assert upright.temperature > 0.3 and upright.weight == 1.0  # flat and low: widened
-    assert "dominated" in p.thought and "stayed flat" in p.thought
+    assert upright.temperature > 0.3 and upright.weight == 1.0  # a stalled goal: widened
+    assert "dominated" in p.thought and "'torso_upright_near_1' stayed low" in p.thought
     off = ProgrammaticDesigner(use_feedback=False).propose(
         _request("mutation", [parent], task, 0, "parameters"), tree
     )
@@ -188,14 +188,22 @@ def test_feedback_rescales_flat_and_dominant_components() -> None:
 def test_the_feedback_switches_change_what_the_designer_reads(shown, signals) -> None:
     task = envs.make_task("walker-walk")
     tree, parent = _feedback_parent(task, FeedbackOptions(**shown))
-    p = ProgrammaticDesigner().propose(_request("mutation", [parent], task, 0, "parameters"), tree)
+    request = _request("mutation", [parent], task, 0, "parameters", FeedbackOptions(**shown))
+    p = ProgrammaticDesigner().propose(request, tree)
     assert ("dominated" in p.thought) is signals
-    assert ("stayed flat" in p.thought) is signals
+    assert ("stayed flat" in p.thought or "stayed low" in p.thought) is signals
 
 
-def test_mechanism_mutation_drops_or_rescales_flat_component() -> None:
+def test_mechanism_mutation_widens_a_stalled_goal_and_drops_or_rescales_a_flat_shaping_term(
+) -> None:
     task = envs.make_task("walker-walk")
     tree, parent = _feedback_parent(task)
+    lean = Term("minimize", "torso_height", "shaping", 0.3, "value", transform="tanh", scale=1.0)
+    frames = [1000 * i for i in range(10)]
+    terms = [*terms_of(parent), lean]
+    curves = {**parent.curves, "component/torso_height_min": [[f, -0.1] for f in frames]}
+    proposal = Proposal("hand-made", generate_code(terms, task), designer_data=stored(terms))
+    parent = _add(tree, proposal, 0, "init", score=0.3, curves=curves)
     dropped = 0
     for seed in range(12):
         p = ProgrammaticDesigner().propose(
@@ -203,11 +211,13 @@ def test_mechanism_mutation_drops_or_rescales_flat_component() -> None:
         )
         assert "'forward_velocity_max' made up" in p.thought
         upright = [t for t in terms_of(p) if pair(t) == ("torso_upright", "near")]
-        dropped += not upright
-        if "'torso_upright_near_1' stayed flat during training, so it was dropped" in p.thought:
-            assert not upright
+        assert upright and upright[0].temperature == 0.75  # the stalled goal: widened, kept
+        height = [t for t in terms_of(p) if pair(t) == ("torso_height", "minimize")]
+        dropped += not height
+        if "'torso_height_min' stayed flat during training, so it was dropped" in p.thought:
+            assert not height
         else:
-            assert "raised its temperature" in p.thought
+            assert "'torso_height_min' stayed flat during training, so I" in p.thought
     assert dropped > 0
 
 

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 from rf_gym.reward.text_limits import MAX_ERROR_CHARS, MAX_THOUGHT_CHARS, clip
 from rf_gym.search.operators import MUTATION_VARIANTS, OPERATOR_NAMES
 from rf_gym.search.profiles import PROFILES, Profile
+from rf_gym.training.feedback import FeedbackOptions
 
 if TYPE_CHECKING:
     from envs import TaskSpec
@@ -103,6 +104,8 @@ class DesignRequest:
         profile: The search's profile: its retry policy and its prompt set.
         failed: The candidate's attempts that failed so far (the next is attempt
             ``len(failed)``, counted from 0).
+        feedback: What the search shows of a trained node's feedback (the parents'):
+            a designer reads no more of it than this.
     """
 
     operator: str
@@ -113,6 +116,7 @@ class DesignRequest:
     node_id: int = -1
     profile: Profile = PROFILES["controlled"]
     failed: tuple[Attempt, ...] = ()
+    feedback: FeedbackOptions = FeedbackOptions()
 
     @property
     def attempt(self) -> int:

@@ -281,7 +281,7 @@ class SearchCore:
         partners = self.choose_partners(action, node_id, context)
         parents = op.design_parents(self.tree, action.node, partners)
         request = DesignRequest(op.name, parents, self.task, derive_seed(self.seed, node_id, 0),
-                                variant, node_id, self.profile)
+                                variant, node_id, self.profile, feedback=self.config.feedback)
         seeds = self.seeds_for(self.config.seeds_per_candidate)
         return self._attempt(request, Node(node_id, action.node if op is not ops.INIT else ROOT,
                                            op.name, partners, variant=variant, seed=seeds[0],

@@ -8,7 +8,6 @@ feedback is its error.
 from __future__ import annotations
 
 import dataclasses
-import re
 
 import numpy as np
 
@@ -229,62 +228,3 @@ def _tips(result, components: dict[str, list[float]]) -> list[str]:
         tips.append("No component is flat or dominant; refine the terms that relate most "
                     "directly to the task score.")
     return tips
-
-
-# ----------------------------------------------------------------------------- reading
-_COMPONENT = re.compile(r"^(?P<name>.+) \(mean per step\):(?P<rest>.*)$")
-_POINTS = re.compile(r"\[(?P<points>[^\]]*)\]")
-_STATS = re.compile(r"Max: (?P<max>\S+), Mean: (?P<mean>\S+), Min: (?P<min>\S+)")
-_FLAT_TIP = re.compile(r"^Component '(?P<name>.+)' barely changes during training")
-_DOMINANT_TIP = re.compile(r"^Component '(?P<name>.+)' is (?P<share>\d+)% of the total reward")
-
-
-@dataclasses.dataclass(frozen=True)
-class ComponentReport:
-    """What a feedback text shows of one reward component (None: not shown)."""
-
-    points: tuple[float, ...] | None = None
-    max: float | None = None
-    mean: float | None = None
-    min: float | None = None
-
-
-@dataclasses.dataclass(frozen=True)
-class FeedbackReport:
-    """A feedback text read back: its components' numbers and the components its tips flag.
-
-    Attributes:
-        components: Component name -> what is shown of it (the total reward excluded).
-        has_tips: Whether the text has the analysis tips.
-        flat: Components the tips call flat.
-        dominant: Components the tips call dominant, with their share of the reward.
-    """
-
-    components: dict[str, ComponentReport]
-    has_tips: bool
-    flat: frozenset[str]
-    dominant: dict[str, float]
-
-
-def read_feedback_text(text: str) -> FeedbackReport:
-    """What a designer reading ``text`` (as :func:`build_feedback` wrote it) can know."""
-    components: dict[str, ComponentReport] = {}
-    flat, dominant = set(), {}
-    for line in text.splitlines():
-        if m := _COMPONENT.match(line):
-            if m["name"] != "total reward":
-                components[m["name"]] = _component(m["rest"])
-        elif m := _FLAT_TIP.match(line):
-            flat.add(m["name"])
-        elif m := _DOMINANT_TIP.match(line):
-            dominant[m["name"]] = int(m["share"]) / 100
-    return FeedbackReport(components, TIPS_HEADER in text, frozenset(flat), dominant)
-
-
-def _component(rest: str) -> ComponentReport:
-    points = stats = None
-    if m := _POINTS.search(rest):
-        points = tuple(float(x) for x in m["points"].split(",") if x.strip())
-    if m := _STATS.search(rest):
-        stats = (float(m["max"]), float(m["mean"]), float(m["min"]))
-    return ComponentReport(points, *(stats or (None, None, None)))

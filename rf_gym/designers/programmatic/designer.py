@@ -38,6 +38,7 @@ from rf_gym.search.seeding import RETRY_STREAM, derive_seed
 if TYPE_CHECKING:
     from envs import TaskSpec
     from rf_gym.search.tree import Node, SearchTree
+    from rf_gym.training import FeedbackOptions
 
 Plan = tuple[list[Term], str, Notes]
 """What an operator handler returns: terms, the thought's opening, and notes."""
@@ -54,8 +55,9 @@ class ProgrammaticDesigner(Designer):
         max_terms: Most terms a candidate may have (fresh ones have at most
             ``min(4, max_terms)``).
         min_init_terms: Fewest terms of a fresh candidate.
-        use_feedback: Let mutation read the parent's component curves (drop or rescale flat
-            components, scale down dominant ones); False for an ablation.
+        use_feedback: Let the refinements read their parents' feedback (what the search
+            shows of it, the request's ``feedback``): mutations address the failures it
+            shows, crossover takes the terms that tracked the score; False for an ablation.
     """
 
     name = "programmatic"
@@ -147,6 +149,11 @@ class ProgrammaticDesigner(Designer):
     def _init(self, request: DesignRequest, tree: SearchTree, rng: np.random.Generator) -> Plan:
         return self._fresh(request.task, rng), "A fresh design from the task's variables", []
 
+    def _shown(self, request: DesignRequest) -> FeedbackOptions | None:
+        """What the designer reads of a parent's feedback: what the search shows (the
+        request's options), or nothing when it is built not to read feedback."""
+        return request.feedback if self.use_feedback else None
+
     def _variant(self, request: DesignRequest) -> str:
         """The mutation to make: ``mechanism`` or ``parameters``. An open request (or none)
         leaves the choice to the designer: a seeded coin, drawn apart from the request's
@@ -171,21 +178,22 @@ class ProgrammaticDesigner(Designer):
         if terms is None:
             return self._fallback(request, rng, _no_terms(parent))
         if variant == "parameters":
-            new, notes = mut.mutate_parameters(terms, parent, rng, self.use_feedback)
+            new, notes = mut.mutate_parameters(terms, parent, rng, self._shown(request))
             return new, f"Tuned the parameters of node {parent.id}", notes
         if variant == "component":
             new, notes = mut.mutate_component(terms, parent, request.task, rng,
-                                              self.use_feedback)
+                                              self._shown(request))
             return new, f"Changed one component of node {parent.id}", notes
         new, notes = mut.mutate_mechanism(
-            terms, parent, request.task, rng, self.max_terms, self.use_feedback
+            terms, parent, request.task, rng, self.max_terms, self._shown(request)
         )
         return new, f"Mutated the mechanism of node {parent.id}", notes
 
     def _crossover(
         self, request: DesignRequest, tree: SearchTree, rng: np.random.Generator
     ) -> Plan:
-        terms, notes = rec.crossover(request.parents, request.task, rng, self.max_terms)
+        terms, notes = rec.crossover(request.parents, request.task, rng, self.max_terms,
+                                     self._shown(request))
         if terms is None:
             return self._fallback(request, rng, "None of the parents has terms to combine")
         ids = ", ".join(str(n.id) for n in request.parents[1:]) or "no partner"
@@ -202,7 +210,7 @@ class ProgrammaticDesigner(Designer):
         base = node_terms(node, request.task)
         if base is None:
             return self._fallback(request, rng, _no_terms(node))
-        new, tuned = mut.mutate_parameters(base, node, rng, self.use_feedback)
+        new, tuned = mut.mutate_parameters(base, node, rng, self._shown(request))
         opening = f"Reasoned along the path {ids}, found no clear trend, so tuned node {node.id}"
         return new, opening, notes + tuned
 

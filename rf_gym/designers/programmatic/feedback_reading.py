@@ -1,11 +1,12 @@
-"""Reading a node: its terms, and what its feedback text says about each of them.
+"""Reading a node: its terms, and what its feedback shows about each of them.
 
-The designer reads the node's feedback as an LLM would, so it knows only what the feedback
-shows (the ablation switches of :class:`~rf_gym.training.FeedbackOptions` change what it
-sees): a component's values at points of training and/or its max, mean and min, and the
-components the tips call flat or dominant. Where the tips are shown they decide; where only
-numbers are, the designer applies the tips' own thresholds (those of
-:mod:`rf_gym.training.feedback`) to them; where neither is, it has no signal.
+The designer reads a node's feedback as data, the :class:`~rf_gym.training.feedback_view.
+FeedbackView` the feedback text is written from, so it knows only what an LLM reading the
+text would (the ablation switches of :class:`~rf_gym.training.FeedbackOptions` hide the same
+parts from both): a component's values at points of training and/or its max, mean and min,
+the components the tips call flat or dominant, and the task score's curve. Where the tips
+are shown they decide; where only numbers are, the designer applies the tips' own thresholds
+(those of :mod:`rf_gym.training.feedback`) to them; where neither is, it has no signal.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from rf_gym.designers.programmatic.terms import Term, load_terms, round_sig
 if TYPE_CHECKING:
     from envs import TaskSpec
     from rf_gym.search.tree import Node
+    from rf_gym.training import FeedbackOptions
 
 Notes = list[str]
 DOMINANT_FACTOR = 0.5
@@ -52,7 +54,7 @@ _READ_MAX = 16_384
 
 @dataclasses.dataclass(frozen=True)
 class Signal:
-    """What a term's training curve says.
+    """What a term's training curve says (as the feedback view shows it).
 
     Attributes:
         name: The component's name.
@@ -60,6 +62,13 @@ class Signal:
         dominant: It made up most of the total reward magnitude.
         share: Its share of the total reward magnitude.
         level: Its mean per-step value divided by the term's weight.
+        progress: Where its last shown value sits in the range the term can take, from 0
+            (its worst) to 1 (its best); None where the range is open (a linear term) or the
+            points are hidden.
+        rise: How far it moved, last third of training against the first, in the units
+            of ``progress`` (an open range: of its largest magnitude); None: points hidden.
+        alignment: Spearman correlation of the component with the task score over training
+            (None: fewer than three shared points, or either curve constant).
     """
 
     name: str
@@ -67,39 +76,52 @@ class Signal:
     dominant: bool
     share: float
     level: float
+    progress: float | None = None
+    rise: float | None = None
+    alignment: float | None = None
 
 
-def read_feedback(node: Node, terms: list[Term]) -> dict[int, Signal]:
-    """Per-term signals from ``node.feedback`` (the feedback of ``terms``' own training)."""
+MIN_ALIGNED_POINTS = 3
+"""Fewest (component, score) pairs a correlation is read from."""
+
+
+def read_feedback(node: Node, terms: list[Term],
+                  options: FeedbackOptions | None = None) -> dict[int, Signal]:
+    """Per-term signals from what ``node``'s feedback shows under ``options`` (the feedback
+    of ``terms``' own training), read from the node's curves as data."""
     from rf_gym.training import feedback as fb
+    from rf_gym.training.feedback_view import feedback_view
 
-    report = fb.read_feedback_text(node.feedback or "")
+    view = feedback_view(node.curves or {}, node.scaled_score, options)
     names = component_names(terms)
-    shown = {i: report.components[name] for i, name in enumerate(names)
-             if name in report.components}
+    shown = {i: view.components[name] for i, name in enumerate(names)
+             if name in view.components}
     means = {i: abs(m) for i, c in shown.items() if (m := _mean(c)) is not None}
     total = sum(means.values()) or 1.0
     signals = {}
     for i, c in shown.items():
-        if report.has_tips:
-            flat, dominant = names[i] in report.flat, names[i] in report.dominant
-            share = report.dominant.get(names[i], means.get(i, 0.0) / total)
+        if view.has_tips:
+            flat, dominant = bool(c.flat), bool(c.dominant)
+            share = c.share if c.share is not None else means.get(i, 0.0) / total
         else:
             flat = _looks_flat(c)
             share = means.get(i, 0.0) / total
             dominant = len(means) > 1 and i in means and share > fb.DOMINANT_SHARE
-        if i not in means and not report.has_tips:
+        if i not in means and not view.has_tips:
             continue
-        level = means[i] / max(abs(terms[i].weight), 1e-8) if i in means else 0.5
-        signals[i] = Signal(names[i], flat, dominant, share, level)
+        weight = max(abs(terms[i].weight), 1e-8)
+        level = means[i] / weight if i in means else 0.5
+        progress, rise = _progress(terms[i], c.points, weight)
+        signals[i] = Signal(names[i], flat, dominant, share, level, progress, rise,
+                            _alignment(c.points, view.score))
     return signals
 
 
 def _mean(c) -> float | None:
     if c.mean is not None and math.isfinite(c.mean):
         return c.mean
-    if c.points and all(math.isfinite(x) for x in c.points):
-        return float(np.mean(c.points))
+    if c.points and all(math.isfinite(v) for _, v in c.points):
+        return float(np.mean([v for _, v in c.points]))
     return None
 
 
@@ -108,15 +130,59 @@ def _looks_flat(c) -> bool:
     from rf_gym.training import feedback as fb
 
     if c.points is not None:
-        return fb.is_flat(list(c.points))
+        return fb.is_flat([v for _, v in c.points])
     if c.max is None or c.min is None:
         return False
     scale = max(abs(c.max), abs(c.min), 1e-8)
     return (c.max - c.min) / scale < fb.FLAT_RELATIVE_RANGE
 
 
+def unit_value(term: Term, value: float, weight: float) -> float | None:
+    """A component's per-step ``value`` placed in the term's own range: 0 its worst, 1 its
+    best; None where that range is open (linear terms, the action penalty)."""
+    x = value / weight
+    if term.kind in ("near", "band"):
+        return float(np.clip(x, 0.0, 1.0))
+    if term.transform == "tanh" and term.kind == "maximize":
+        return float(np.clip((x + 1.0) / 2.0, 0.0, 1.0))
+    if term.transform == "tanh" and term.kind == "minimize":
+        return float(np.clip(1.0 + x, 0.0, 1.0))
+    return None
+
+
+def _progress(term: Term, points, weight: float) -> tuple[float | None, float | None]:
+    if not points or not all(math.isfinite(v) for _, v in points):
+        return None, None
+    units = [unit_value(term, v, weight) for _, v in points]
+    progress = units[-1]
+    if progress is None:  # an open range: the rise is relative to the largest magnitude
+        units = [v / max(max(abs(u) for _, u in points), 1e-8) for _, v in points]
+    third = max(1, len(units) // 3)
+    return progress, float(np.mean(units[-third:]) - np.mean(units[:third]))
+
+
+def _alignment(points, score) -> float | None:
+    """Spearman correlation of a component with the score, at the score's frames (the
+    component's nearest shown point at or before each)."""
+    if not points or not score:
+        return None
+    frames = np.array([f for f, _ in points])
+    values = np.array([v for _, v in points])
+    pairs = [(values[max(0, int(np.searchsorted(frames, f, side="right")) - 1)], s)
+             for f, s in score if math.isfinite(s)]
+    if len(pairs) < MIN_ALIGNED_POINTS:
+        return None
+    a, b = np.array(pairs).T
+    if np.ptp(a) == 0 or np.ptp(b) == 0 or not np.isfinite(a).all():
+        return None
+    from scipy.stats import spearmanr
+
+    return float(spearmanr(a, b).statistic)
+
+
 def near_zero_score(node: Node) -> bool:
-    """True when ``node`` trained but its policy did not learn the task (feedback's rule)."""
+    """True when ``node`` trained but its policy did not learn the task (the tips' rule, on
+    the final scaled score every feedback shows)."""
     from rf_gym.training.feedback import NEAR_ZERO_SCORE
 
     return bool(node.ok and math.isfinite(node.score) and node.scaled_score < NEAR_ZERO_SCORE)

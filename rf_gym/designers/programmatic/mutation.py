@@ -16,8 +16,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rf_gym.designers.programmatic import sampling as sp
+from rf_gym.designers.programmatic.diagnosis import ALIGNED, address, credit, diagnose
 from rf_gym.designers.programmatic.feedback_reading import (
     Notes,
+    Signal,
     apply_feedback,
     near_zero_score,
     read_feedback,
@@ -38,6 +40,7 @@ from rf_gym.designers.programmatic.terms import (
 if TYPE_CHECKING:
     from envs import TaskSpec
     from rf_gym.search.tree import Node
+    from rf_gym.training import FeedbackOptions
 
 PARAM_SIGMA = 0.3
 """Log-normal spread of a multiplicative tweak; location tweaks use a tenth of it."""
@@ -88,15 +91,32 @@ def _changes(old: Term, new: Term) -> str:
     return ", ".join(parts)
 
 
+def signals_of(parent: Node, terms: list[Term], shown: FeedbackOptions | None
+               ) -> dict[int, Signal]:
+    """What the parent's feedback shows about each term; nothing when ``shown`` is None (the
+    designer reads no feedback)."""
+    return read_feedback(parent, terms, shown) if shown is not None else {}
+
+
 def mutate_parameters(
-    terms: list[Term], parent: Node, rng: np.random.Generator, use_feedback: bool = True
+    terms: list[Term], parent: Node, rng: np.random.Generator,
+    shown: FeedbackOptions | None = None,
 ) -> tuple[list[Term], Notes]:
     """Parameter mutation: same kinds, variables and gates; new weights, temperatures,
-    targets, bounds and scales (feedback-driven where the curves say so, random elsewhere)."""
-    signals = read_feedback(parent, terms) if use_feedback else {}
-    out, notes, touched = apply_feedback(terms, signals, rng, allow_drop=False)
-    out, tuned = tune_parameters(out, rng, skip=touched)
-    return out, notes + tuned
+    targets, bounds and scales. Where the feedback shows a failure (:mod:`.diagnosis`, or a
+    flat or dominant component) the numbers behind it change and nothing else does; where it
+    shows none, one term is retuned: the one that tracked the score least (any one, when the
+    feedback does not tell)."""
+    signals = signals_of(parent, terms, shown)
+    out = [t.copy() for t in terms]
+    notes, touched = address(out, diagnose(terms, signals, parent), signals)
+    rest = {i: s for i, s in signals.items() if i not in touched}
+    out, more, fixed = apply_feedback(out, rest, rng, allow_drop=False)
+    if touched or fixed:
+        return out, notes + more
+    order = sorted(range(len(out)), key=lambda i: (credit(signals.get(i)), rng.random()))
+    out, tuned = tune_parameters(out, rng, skip=set(order[1:]))
+    return out, tuned
 
 
 # ----------------------------------------------------------------------- mechanism
@@ -104,14 +124,8 @@ def _profile(profiles: Mapping[str, VarProfile], task: TaskSpec, var: str) -> Va
     if var in profiles:
         return profiles[var]
     shape = tuple(task.state_variables[var].shape)
-    return VarProfile(
-        var,
-        shape,
-        "shaping",
-        0.5,
-        {"maximize": 1.0, "minimize": 1.0},
-        ("norm", "mean", "index") if shape else ("value",),
-    )
+    reduces = ("norm", "mean", "index") if shape else ("value",)
+    return VarProfile(var, shape, "shaping", 0.5, {"maximize": 1.0, "minimize": 1.0}, reduces)
 
 
 def _weighted_index(weights: list[float], rng: np.random.Generator) -> int:
@@ -130,14 +144,21 @@ class _Ctx:
     """Variables feedback just dropped: not to be brought back in the same mutation."""
     added: list[Term] = dataclasses.field(default_factory=list)
     """Terms this mutation added: not to be removed again by its second change."""
+    protected: list[Term] = dataclasses.field(default_factory=list)
+    """Terms whose curve tracked the score: changed only when nothing else can be."""
 
     def var_terms(self) -> list[int]:
-        return [i for i, t in enumerate(self.terms) if t.kind != "action"]
+        return self.free([i for i, t in enumerate(self.terms) if t.kind != "action"])
+
+    def free(self, slots: list[int]) -> list[int]:
+        """``slots`` without the protected terms'."""
+        return [i for i in slots if not any(self.terms[i] is t for t in self.protected)]
 
 
 def _swap_kind(c: _Ctx, at: int | None = None) -> str | None:
     """Gives a term (the one at ``at``, else a random one) another kind on its variable."""
-    slots = c.var_terms()
+    slots = c.var_terms() if at is None else [
+        i for i, t in enumerate(c.terms) if t.kind != "action"]
     if not slots or (at is not None and at not in slots):
         return None
     i = int(c.rng.choice(slots)) if at is None else at
@@ -178,7 +199,8 @@ def _add_term(c: _Ctx) -> str | None:
 
 
 def _remove_term(c: _Ctx) -> str | None:
-    slots = [i for i in range(1, len(c.terms)) if all(c.terms[i] is not t for t in c.added)]
+    slots = c.free([i for i in range(1, len(c.terms))
+                    if all(c.terms[i] is not t for t in c.added)])
     if not slots:
         return None
     i = slots[_weighted_index([1.0 / (1e-3 + c.terms[j].weight) for j in slots], c.rng)]
@@ -217,7 +239,7 @@ def _remove_gate(c: _Ctx) -> str | None:
 
 
 def _toggle_transform(c: _Ctx) -> str | None:
-    slots = [i for i, t in enumerate(c.terms) if t.kind in ("maximize", "minimize")]
+    slots = c.free([i for i, t in enumerate(c.terms) if t.kind in ("maximize", "minimize")])
     if not slots:
         return None
     t = c.terms[int(c.rng.choice(slots))]
@@ -274,18 +296,38 @@ def mutate_mechanism(
     task: TaskSpec,
     rng: np.random.Generator,
     max_terms: int,
-    use_feedback: bool = True,
+    shown: FeedbackOptions | None = None,
 ) -> tuple[list[Term], Notes]:
     """Mechanism mutation: change how the reward works (kinds, variables, terms, gates).
 
-    Flat components may be dropped and dominant ones are scaled down first; a parent whose
-    score is near zero gets its main term rethought as well.
+    The failures the feedback shows are addressed first (:mod:`.diagnosis`; a term that is
+    exploited is removed, flat components may be dropped and dominant ones are scaled
+    down); a parent whose score is near zero gets its main term rethought. Then one
+    structural change (sometimes two), which leaves the terms that tracked the score alone.
     """
     before = [structure(t) for t in terms]
-    signals = read_feedback(parent, terms) if use_feedback else {}
-    out, notes, _ = apply_feedback([t.copy() for t in terms], signals, rng, allow_drop=True)
+    signals = signals_of(parent, terms, shown)
+    findings = diagnose(terms, signals, parent)
+    working = {structure(terms[i]) for i, sig in signals.items() if credit(sig) > ALIGNED}
+    exploited = {i for f in findings if f.kind == "exploited" for i in f.terms}
+    out = [t.copy() for t in terms]
+    notes, touched = address(out, [f for f in findings if f.kind != "exploited"], signals,
+                             skip=exploited)
+    if exploited and len(exploited) < len(out):
+        names = component_names(terms)
+        notes.append(f"{', '.join(repr(names[i]) for i in sorted(exploited))} kept rising "
+                     "while the task score fell, so it was removed")
+        keep = [i for i in range(len(out)) if i not in exploited]
+        out, signals = [out[i] for i in keep], {
+            k: signals[i] for k, i in enumerate(keep) if i in signals}
+        touched = {keep.index(i) for i in touched if i in keep}
+    rest = {i: s for i, s in signals.items() if i not in touched}
+    fixed = [out[i] for i in touched]
+    out, more, _ = apply_feedback(out, rest, rng, allow_drop=True)
+    notes += more
     dropped = {t.var or sp.ACTION for t in terms} - {t.var or sp.ACTION for t in out}
-    c = _Ctx(out, profile_task(task), task, rng, max_terms, frozenset(dropped))
+    kept = [t for t in out if structure(t) in working or any(t is f for f in fixed)]
+    c = _Ctx(out, profile_task(task), task, rng, max_terms, frozenset(dropped), protected=kept)
     if near_zero_score(parent) and (note := _change_variable(c) or _swap_kind(c)):
         notes.append(f"the score was near zero, so I rethought the main idea: {note}")
     note = _one_mechanism(c)
@@ -301,7 +343,8 @@ def mutate_mechanism(
 def _replace_term(c: _Ctx, at: int | None = None) -> str | None:
     """Last resort: swaps one term (the one at ``at``, else a random one) for a new one on
     another (variable, kind) pair."""
-    i = int(c.rng.integers(len(c.terms))) if at is None else at
+    free = c.free(list(range(len(c.terms)))) or list(range(len(c.terms)))
+    i = int(c.rng.choice(free)) if at is None else at
     old = c.terms[i]
     pool = [
         o
@@ -320,13 +363,19 @@ def mutate_component(
     parent: Node,
     task: TaskSpec,
     rng: np.random.Generator,
-    use_feedback: bool = True,
+    shown: FeedbackOptions | None = None,
 ) -> tuple[list[Term], Notes]:
-    """REvolve's mutation: exactly one component changes. The component is one whose curve
-    stayed flat (the feedback's reading) if there is one, else any; it is rescaled (its
-    temperature, margin, scale or weight), rewritten (another form, or another variable) or,
-    when flat and not the only one, dropped."""
-    signals = read_feedback(parent, terms) if use_feedback else {}
+    """REvolve's mutation: exactly one component changes. Where the feedback shows a
+    failure (:mod:`.diagnosis`) it is the component behind the most serious one, changed as
+    the failure calls for; else one whose curve stayed flat if there is one, else any: it is
+    rescaled (its temperature, margin, scale or weight), rewritten (another form, or another
+    variable) or, when flat and not the only one, dropped."""
+    signals = signals_of(parent, terms, shown)
+    findings = diagnose(terms, signals, parent)
+    if findings:
+        first = dataclasses.replace(findings[0], terms=findings[0].terms[:1])
+        out = [t.copy() for t in terms]
+        return out, address(out, [first], signals)[0]
     flat = [i for i in sorted(signals) if signals[i].flat]
     i = int(rng.choice(flat)) if flat else int(rng.integers(len(terms)))
     name = component_names(terms)[i]

@@ -14,7 +14,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rf_gym.designers.programmatic import sampling as sp
-from rf_gym.designers.programmatic.feedback_reading import Notes, node_terms
+from rf_gym.designers.programmatic.diagnosis import credit
+from rf_gym.designers.programmatic.feedback_reading import (
+    Notes,
+    Signal,
+    node_terms,
+    read_feedback,
+)
 from rf_gym.designers.programmatic.mutation import tune_parameters
 from rf_gym.designers.programmatic.prose import component_name
 from rf_gym.designers.programmatic.terms import (
@@ -32,6 +38,7 @@ from rf_gym.designers.programmatic.terms import (
 if TYPE_CHECKING:
     from envs import TaskSpec
     from rf_gym.search.tree import Node, SearchTree
+    from rf_gym.training import FeedbackOptions
 
 TREND_EPS = 1e-3
 """Smallest scaled-score change along a path that counts as a trend."""
@@ -57,23 +64,35 @@ def _blend(a: Term, b: Term) -> Term:
     return out
 
 
-def _trim(result: list[tuple[Term, int]], max_terms: int) -> None:
-    """Drops the lowest-weight terms past ``max_terms``, keeping every parent represented."""
+def _trim(result: list[tuple[Term, int]], max_terms: int, credits: dict[int, float]) -> None:
+    """Drops the terms that helped least (then the lowest-weight ones) past ``max_terms``,
+    keeping every parent represented."""
     while len(result) > max_terms:
         count = Counter(origin for _, origin in result)
         removable = [i for i in range(1, len(result)) if count[result[i][1]] > 1] or list(
             range(1, len(result))
         )
-        del result[min(removable, key=lambda i: (result[i][0].weight, i))]
+        del result[min(removable, key=lambda i: (credits.get(id(result[i][0]), 0.0),
+                                                  result[i][0].weight, i))]
+
+
+def _signals(node: Node, terms: list[Term], shown: FeedbackOptions | None
+             ) -> list[tuple[Term, Signal | None]]:
+    signals = read_feedback(node, terms, shown) if shown is not None else {}
+    return [(t, signals.get(i)) for i, t in enumerate(terms)]
 
 
 def crossover(
-    parents: Sequence[Node], task: TaskSpec, rng: np.random.Generator, max_terms: int
+    parents: Sequence[Node], task: TaskSpec, rng: np.random.Generator, max_terms: int,
+    shown: FeedbackOptions | None = None,
 ) -> tuple[list[Term] | None, Notes]:
     """Keeps the main parent's terms and brings in 1-2 terms from each partner.
 
     A partner's term on a (variable, kind) pair the main parent already has is blended with
-    it (numbers averaged); a better-scoring partner contributes two terms, others one.
+    it (numbers averaged); a better-scoring partner contributes two terms, others one. The
+    partner gives the terms whose curves tracked its score best where its feedback shows
+    them (``shown``; None: it is not read), and the main parent's terms that tracked its
+    score worst are the first to go when there are too many.
     """
     pool = _with_terms(parents, task)
     if not pool:
@@ -89,11 +108,13 @@ def crossover(
         terms, tuned = tune_parameters(main_terms, rng)
         notes += [f"no partner has terms to take, so I {note}" for note in tuned]
         return terms, notes
+    credits = {id(t): credit(s) for node, terms in pool
+               for t, s in _signals(node, terms, shown)}
     result = [(t, main.id) for t in main_terms]
     blended: list[Term] = []  # held, not their ids: a freed term's id can be reused
     for partner, terms in pool[1:]:
-        _take_from(partner, terms, main, result, blended, rng)
-    _trim(result, max_terms)
+        _take_from(partner, terms, main, result, blended, rng, credits)
+    _trim(result, max_terms, credits)
     for node, _ in pool:
         names = [
             component_name(t) + (" (blended with the main parent's)" if _among(t, blended) else "")
@@ -113,18 +134,23 @@ def _take_from(
     result: list[tuple[Term, int]],
     blended: list[Term],
     rng: np.random.Generator,
+    credits: dict[int, float],
 ) -> None:
     have = [pair(t) for t, _ in result]
     fresh = [t for t in terms if pair(t) not in have] or terms
     k = min(len(fresh), 2 if partner.scaled_score > main.scaled_score else 1)
-    for i in sorted(rng.choice(len(fresh), size=k, replace=False)):
+    ties = rng.random(len(fresh))
+    best = sorted(range(len(fresh)), key=lambda i: (-credits.get(id(fresh[i]), 0.0), ties[i]))
+    for i in sorted(best[:k]):
         term = fresh[int(i)]
         if pair(term) in have:
             j = have.index(pair(term))
             result[j] = (_blend(result[j][0], term), partner.id)
             blended.append(result[j][0])
         else:
-            result.append((term.copy(), partner.id))
+            taken = term.copy()
+            credits[id(taken)] = credits.get(id(term), 0.0)
+            result.append((taken, partner.id))
 
 
 def _among(term: Term, terms: list[Term]) -> bool:

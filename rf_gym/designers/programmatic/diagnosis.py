@@ -1,0 +1,191 @@
+"""What went wrong in a node's training, and the change that addresses it.
+
+General rules of reward engineering applied to the feedback's data (the
+:class:`~.feedback_reading.Signal` of each term and the task score's curve), the way a
+designer reading the feedback reasons about it. Nothing here knows a task: the rules read
+the terms' roles (from the variable table, :mod:`.profiles`), their curves and the score.
+
+Findings, most serious first:
+
+- ``penalties_dominate``: the penalty terms together outweigh the rest while the goal is
+  far from reached, so the policy learns to stand still; they are scaled down.
+- ``goal_stalled``: a goal term stays low and does not rise: its signal is too sparse (a
+  ``near`` or ``band`` term is widened) or too weak against the others (its weight grows).
+- ``exploited``: a shaping term keeps rising while the task score falls: the policy earns
+  it without doing the task; its weight is halved (a mechanism change removes it).
+- ``plateaued``: the score stopped rising early while the goal terms are mostly met: the
+  reward no longer tells good from better, so the goal is sharpened (narrower temperature
+  or margin, or more weight).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from rf_gym.designers.programmatic.feedback_reading import Notes, Signal, near_zero_score
+from rf_gym.designers.programmatic.terms import Term, round_sig
+
+if TYPE_CHECKING:
+    from rf_gym.search.tree import Node
+
+PENALTY_SHARE = 0.5
+"""Penalties together above this share of the reward's magnitude dominate it."""
+PENALTY_TARGET = 0.25
+"""The penalties' share a scaled-down reward aims at."""
+STALLED_PROGRESS, STALLED_RISE = 0.5, 0.1
+"""A goal term below this progress that rose less than this over training has stalled."""
+EXPLOITED_ALIGNMENT, EXPLOITED_RISE = -0.3, 0.1
+"""A term rising by this much while correlating with the score below this is exploited."""
+ALIGNED = 0.5
+"""A term correlating with the score above this is working: refinements leave it be."""
+PLATEAU_AT, PLATEAU_NEAR = 0.6, 0.97
+"""The score plateaued: it came within this factor of its best before this fraction of
+training, and ended there."""
+MET_PROGRESS = 0.6
+"""Goal terms at or above this progress are mostly met."""
+WIDEN, SHARPEN, STRENGTHEN = 2.5, 0.6, 2.0
+"""Factors for a stalled goal's temperature or margin, a plateaued goal's, and a weight."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Finding:
+    """One thing the feedback shows went wrong.
+
+    Attributes:
+        kind: ``penalties_dominate``, ``goal_stalled``, ``exploited`` or ``plateaued``.
+        terms: Indices of the terms it concerns.
+        why: What the feedback showed, in prose (for the design thought).
+        factor: For ``penalties_dominate``, the factor that brings the penalties' share to
+            :data:`PENALTY_TARGET`.
+    """
+
+    kind: str
+    terms: tuple[int, ...]
+    why: str
+    factor: float = 1.0
+
+
+def is_penalty(term: Term) -> bool:
+    return term.role == "penalty" or term.kind == "action"
+
+
+def is_goal(term: Term) -> bool:
+    return term.role == "goal"
+
+
+def credit(signal: Signal | None) -> float:
+    """How much a term helped, as far as the feedback tells: its correlation with the score
+    where shown, else 0 (unknown)."""
+    if signal is None or signal.alignment is None:
+        return 0.0
+    return signal.alignment
+
+
+def diagnose(terms: list[Term], signals: Mapping[int, Signal], node: Node) -> list[Finding]:
+    """The findings the feedback of ``node`` (the training of ``terms``) supports."""
+    found = []
+    goals = [i for i, t in enumerate(terms) if is_goal(t) and i in signals]
+    penalties = [i for i, t in enumerate(terms) if is_penalty(t) and i in signals]
+    unmet = [i for i in goals if (signals[i].progress or 0.0) < MET_PROGRESS]
+    shares = {i: s.share for i, s in signals.items()}
+    penalty_share = sum(shares[i] for i in penalties)
+    if penalties and penalty_share > PENALTY_SHARE and (unmet or near_zero_score(node)):
+        rest = max(1.0 - penalty_share, 1e-3)
+        factor = PENALTY_TARGET / (1 - PENALTY_TARGET) * rest / penalty_share
+        found.append(Finding("penalties_dominate", tuple(penalties),
+                             f"the penalties made up {penalty_share:.0%} of the reward while "
+                             "the goal was not reached", float(np.clip(factor, 0.1, 0.7))))
+    stalled = tuple(i for i in goals if signals[i].progress is not None
+                    and signals[i].progress < STALLED_PROGRESS
+                    and (signals[i].rise is None or signals[i].rise < STALLED_RISE))
+    if stalled:
+        names = ", ".join(f"'{signals[i].name}'" for i in stalled)
+        found.append(Finding("goal_stalled", stalled,
+                             f"the goal {names} stayed low and did not rise"))
+    exploited = tuple(i for i, s in signals.items() if terms[i].role == "shaping"
+                      and s.alignment is not None and s.alignment < EXPLOITED_ALIGNMENT
+                      and s.rise is not None and s.rise > EXPLOITED_RISE)
+    if exploited:
+        names = ", ".join(f"'{signals[i].name}'" for i in exploited)
+        found.append(Finding("exploited", exploited,
+                             f"{names} kept rising while the task score fell"))
+    met = [i for i in goals if (signals[i].progress or 0.0) >= MET_PROGRESS]
+    if met and not unmet and plateaued(node, signals):
+        names = ", ".join(f"'{signals[i].name}'" for i in met)
+        found.append(Finding("plateaued", tuple(met),
+                             f"the score stopped rising early while {names} was mostly met"))
+    return found
+
+
+def plateaued(node: Node, signals: Mapping[int, Signal]) -> bool:
+    """The score's shown curve peaked early and stayed there (needs four points or more)."""
+    from rf_gym.training.feedback_view import feedback_view
+
+    if not any(s.alignment is not None or s.rise is not None for s in signals.values()):
+        return False  # the points are hidden: no curve to read
+    score = feedback_view({"score": (node.curves or {}).get("score", [])}, 0.0).score
+    values = [v for _, v in score or ()]
+    if len(values) < 4 or max(values) <= 0:
+        return False
+    near = next(i for i, v in enumerate(values) if v >= PLATEAU_NEAR * max(values))
+    return near < PLATEAU_AT * (len(values) - 1) and values[-1] >= PLATEAU_NEAR * max(values)
+
+
+def address(terms: list[Term], findings: list[Finding], signals: Mapping[int, Signal],
+            skip: set[int] = frozenset()) -> tuple[Notes, set[int]]:
+    """Changes ``terms`` (in place) as each finding calls for, each term at most once and
+    none in ``skip``. Returns notes and the indices it changed."""
+    notes, touched = [], set()
+    for finding in findings:
+        changed = [i for i in finding.terms if i not in touched and i not in skip]
+        if not changed:
+            continue
+        what = [_FIXES[finding.kind](terms, i, finding) for i in changed]
+        touched.update(changed)
+        notes.append(f"{finding.why}, so I {'; '.join(what)}")
+    return notes, touched
+
+
+def _scale_penalty(terms: list[Term], i: int, finding: Finding) -> str:
+    term = terms[i]
+    term.weight = round_sig(term.weight * finding.factor)
+    return f"scaled '{_name(terms, i)}' down to {term.weight:g}"
+
+
+def _loosen_goal(terms: list[Term], i: int, finding: Finding) -> str:
+    term = terms[i]
+    if term.kind in ("near", "band"):
+        key = "temperature" if term.kind == "near" else "margin"
+        term.set_param(key, round_sig(term.param(key) * WIDEN))
+        return f"widened the {key} of '{_name(terms, i)}' to {term.param(key):g}"
+    term.weight = round_sig(term.weight * STRENGTHEN)
+    return f"raised the weight of '{_name(terms, i)}' to {term.weight:g}"
+
+
+def _damp(terms: list[Term], i: int, finding: Finding) -> str:
+    terms[i].weight = round_sig(terms[i].weight * 0.5)
+    return f"halved the weight of '{_name(terms, i)}' to {terms[i].weight:g}"
+
+
+def _sharpen(terms: list[Term], i: int, finding: Finding) -> str:
+    term = terms[i]
+    if term.kind in ("near", "band"):
+        key = "temperature" if term.kind == "near" else "margin"
+        term.set_param(key, round_sig(term.param(key) * SHARPEN))
+        return f"narrowed the {key} of '{_name(terms, i)}' to {term.param(key):g}"
+    term.weight = round_sig(term.weight / SHARPEN)
+    return f"raised the weight of '{_name(terms, i)}' to {term.weight:g}"
+
+
+def _name(terms: list[Term], i: int) -> str:
+    from rf_gym.designers.programmatic.prose import component_names
+
+    return component_names(terms)[i]
+
+
+_FIXES = {"penalties_dominate": _scale_penalty, "goal_stalled": _loosen_goal,
+          "exploited": _damp, "plateaued": _sharpen}
