@@ -8,6 +8,7 @@ from types import ModuleType
 
 from . import (
     inner_loop,
+    landscape,
     learned,
     main_job,
     meta_step,
@@ -27,6 +28,7 @@ PAGES: dict[str, ModuleType] = {
         inner_loop,
         meta_step,
         search_efficiency,
+        landscape,
         seeds,
         surrogate,
         learned,
