@@ -7,8 +7,10 @@ variables look like, turned into readable reward code. Modules, bottom up:
 - ``prose``: component names and the prose that describes terms in design thoughts;
 - ``profiles``: what each state variable is for, guessed from its name and description;
 - ``sampling``: seeded draws of new terms and fresh candidates from those profiles;
-- ``feedback_reading``: a node's terms, and what its component curves say about them;
-- ``mutation``: parameter tuning and mechanism changes of one node's terms;
+- ``feedback_reading``: a node's terms, and what its feedback (as data) says about each;
+- ``diagnosis``: what went wrong in a node's training, and the change that addresses it;
+- ``tuning``: seeded tweaks of a term's numbers;
+- ``mutation``: parameter and mechanism mutations of one node's terms;
 - ``recombination``: crossover, path reasoning and different thought over several nodes;
 - ``codegen``: the Python source of ``compute_reward`` for a list of terms;
 - ``self_verify``: the surrogate score that rates a candidate before training;

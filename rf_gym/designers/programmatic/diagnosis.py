@@ -11,6 +11,10 @@ Findings, most serious first:
   far from reached, so the policy learns to stand still; they are scaled down.
 - ``goal_stalled``: a goal term stays low and does not rise: its signal is too sparse (a
   ``near`` or ``band`` term is widened) or too weak against the others (its weight grows).
+- ``goal_outweighed``: the goal terms, not yet met, make up a small share of the reward:
+  the shaping decides what is learned; the goals' weights grow.
+- ``opposes_goal``: a penalty grows as the task score improves and is a large share of the
+  reward while the goal is not reached: it taxes what the task needs; its weight is halved.
 - ``exploited``: a shaping term keeps rising while the task score falls: the policy earns
   it without doing the task; its weight is halved (a mechanism change removes it).
 - ``plateaued``: the score stopped rising early while the goal terms are mostly met: the
@@ -36,6 +40,12 @@ PENALTY_SHARE = 0.5
 """Penalties together above this share of the reward's magnitude dominate it."""
 PENALTY_TARGET = 0.25
 """The penalties' share a scaled-down reward aims at."""
+GOAL_SHARE, GOAL_TARGET = 0.4, 0.6
+"""Unmet goals below the first share of the reward are outweighed; their weights grow
+toward the second share."""
+OPPOSING_ALIGNMENT, OPPOSING_SHARE = -0.5, 0.2
+"""A penalty of at least this share that grows as the score rises, correlating below this,
+fights the goal."""
 STALLED_PROGRESS, STALLED_RISE = 0.5, 0.1
 """A goal term below this progress that rose less than this over training has stalled."""
 EXPLOITED_ALIGNMENT, EXPLOITED_RISE = -0.3, 0.1
@@ -51,16 +61,21 @@ WIDEN, SHARPEN, STRENGTHEN = 2.5, 0.6, 2.0
 """Factors for a stalled goal's temperature or margin, a plateaued goal's, and a weight."""
 
 
+ORDER = ("penalties_dominate", "goal_stalled", "goal_outweighed", "opposes_goal",
+         "exploited", "plateaued")
+"""The findings, most serious first: a term is changed for the first that concerns it."""
+
+
 @dataclasses.dataclass(frozen=True)
 class Finding:
     """One thing the feedback shows went wrong.
 
     Attributes:
-        kind: ``penalties_dominate``, ``goal_stalled``, ``exploited`` or ``plateaued``.
+        kind: One of the findings of the module's docstring.
         terms: Indices of the terms it concerns.
         why: What the feedback showed, in prose (for the design thought).
-        factor: For ``penalties_dominate``, the factor that brings the penalties' share to
-            :data:`PENALTY_TARGET`.
+        factor: The factor that brings the penalties' share to :data:`PENALTY_TARGET`, or
+            the goals' to :data:`GOAL_TARGET`.
     """
 
     kind: str
@@ -75,6 +90,13 @@ def is_penalty(term: Term) -> bool:
 
 def is_goal(term: Term) -> bool:
     return term.role == "goal"
+
+
+def goal_unmet(terms: list[Term], signals: Mapping[int, Signal], node: Node) -> bool:
+    """The feedback shows a goal term short of mostly met, or a score near zero."""
+    return near_zero_score(node) or any(
+        is_goal(t) and i in signals and (signals[i].progress or 0.0) < MET_PROGRESS
+        for i, t in enumerate(terms))
 
 
 def credit(signal: Signal | None) -> float:
@@ -99,6 +121,13 @@ def diagnose(terms: list[Term], signals: Mapping[int, Signal], node: Node) -> li
         found.append(Finding("penalties_dominate", tuple(penalties),
                              f"the penalties made up {penalty_share:.0%} of the reward while "
                              "the goal was not reached", float(np.clip(factor, 0.1, 0.7))))
+    goal_share = sum(shares[i] for i in goals)
+    if unmet and goal_share < GOAL_SHARE:
+        rest = max(1.0 - goal_share, 1e-3)
+        factor = GOAL_TARGET / (1 - GOAL_TARGET) * rest / max(goal_share, 1e-3)
+        found.append(Finding("goal_outweighed", tuple(unmet),
+                             f"the goal made up only {goal_share:.0%} of the reward and was "
+                             "not reached", float(np.clip(factor, 1.5, 4.0))))
     stalled = tuple(i for i in goals if signals[i].progress is not None
                     and signals[i].progress < STALLED_PROGRESS
                     and (signals[i].rise is None or signals[i].rise < STALLED_RISE))
@@ -106,6 +135,15 @@ def diagnose(terms: list[Term], signals: Mapping[int, Signal], node: Node) -> li
         names = ", ".join(f"'{signals[i].name}'" for i in stalled)
         found.append(Finding("goal_stalled", stalled,
                              f"the goal {names} stayed low and did not rise"))
+    opposing = tuple(i for i, s in signals.items() if is_penalty(terms[i])
+                     and s.alignment is not None and s.alignment < OPPOSING_ALIGNMENT
+                     and s.rise is not None and s.rise < -EXPLOITED_RISE
+                     and s.share > OPPOSING_SHARE and (unmet or near_zero_score(node)))
+    if opposing:
+        names = ", ".join(f"'{signals[i].name}'" for i in opposing)
+        found.append(Finding("opposes_goal", opposing,
+                             f"{names} grew as the task score rose: it taxes what the "
+                             "task needs"))
     exploited = tuple(i for i, s in signals.items() if terms[i].role == "shaping"
                       and s.alignment is not None and s.alignment < EXPLOITED_ALIGNMENT
                       and s.rise is not None and s.rise > EXPLOITED_RISE)
@@ -118,7 +156,7 @@ def diagnose(terms: list[Term], signals: Mapping[int, Signal], node: Node) -> li
         names = ", ".join(f"'{signals[i].name}'" for i in met)
         found.append(Finding("plateaued", tuple(met),
                              f"the score stopped rising early while {names} was mostly met"))
-    return found
+    return sorted(found, key=lambda f: ORDER.index(f.kind))
 
 
 def plateaued(node: Node, signals: Mapping[int, Signal]) -> bool:
@@ -187,5 +225,11 @@ def _name(terms: list[Term], i: int) -> str:
     return component_names(terms)[i]
 
 
+def _strengthen(terms: list[Term], i: int, finding: Finding) -> str:
+    terms[i].weight = round_sig(terms[i].weight * finding.factor)
+    return f"raised the weight of '{_name(terms, i)}' to {terms[i].weight:g}"
+
+
 _FIXES = {"penalties_dominate": _scale_penalty, "goal_stalled": _loosen_goal,
-          "exploited": _damp, "plateaued": _sharpen}
+          "goal_outweighed": _strengthen, "opposes_goal": _damp, "exploited": _damp,
+          "plateaued": _sharpen}

@@ -16,7 +16,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rf_gym.designers.programmatic import sampling as sp
-from rf_gym.designers.programmatic.diagnosis import ALIGNED, address, credit, diagnose
+from rf_gym.designers.programmatic.diagnosis import (
+    ALIGNED,
+    address,
+    credit,
+    diagnose,
+    goal_unmet,
+)
 from rf_gym.designers.programmatic.feedback_reading import (
     Notes,
     Signal,
@@ -28,68 +34,17 @@ from rf_gym.designers.programmatic.feedback_reading import (
 from rf_gym.designers.programmatic.profiles import VarProfile, profile_task
 from rf_gym.designers.programmatic.prose import component_names, describe_term
 from rf_gym.designers.programmatic.terms import (
-    LOCATION_PARAMS,
-    POSITIVE_PARAMS,
     Term,
     pair,
-    params,
     round_sig,
     structure,
 )
+from rf_gym.designers.programmatic.tuning import changes, perturb_term, tune_parameters
 
 if TYPE_CHECKING:
     from envs import TaskSpec
     from rf_gym.search.tree import Node
     from rf_gym.training import FeedbackOptions
-
-PARAM_SIGMA = 0.3
-"""Log-normal spread of a multiplicative tweak; location tweaks use a tenth of it."""
-
-
-# ---------------------------------------------------------------------- parameters
-def perturb_term(term: Term, rng: np.random.Generator, sigma: float = PARAM_SIGMA) -> Term:
-    """A copy of ``term`` (gate included) with every number tweaked, structure kept."""
-    term = term.copy()
-    for t in (term, term.gate):
-        if not t:
-            continue
-        for key in params(t):
-            value = t.param(key)
-            if key in POSITIVE_PARAMS:
-                t.set_param(key, round_sig(value * math.exp(rng.normal(0.0, sigma))))
-            elif key in LOCATION_PARAMS:
-                step = rng.normal(0.0, sigma / 3) * max(abs(value), 0.5)
-                t.set_param(key, round_sig(value + step))
-        if t.kind == "band" and t.lo is not None and t.hi is not None and t.lo >= t.hi:
-            t.lo, t.hi = min(t.lo, t.hi), max(t.lo, t.hi) + 0.1
-            t.hi = round_sig(t.hi)
-    return term
-
-
-def tune_parameters(
-    terms: list[Term], rng: np.random.Generator, skip: set[int] = frozenset()
-) -> tuple[list[Term], Notes]:
-    """Tweaks the numbers of a random subset of terms (at least one) not in ``skip``."""
-    free = [i for i in range(len(terms)) if i not in skip]
-    chosen = [i for i in free if rng.random() < 0.7] or ([int(rng.choice(free))] if free else [])
-    out = [perturb_term(t, rng) if i in chosen else t for i, t in enumerate(terms)]
-    for i in chosen:
-        if out[i] == terms[i]:
-            out[i].weight = round_sig(out[i].weight * 1.25)
-    names = component_names(terms)
-    notes = [f"retuned {names[i]} ({_changes(terms[i], out[i])})" for i in chosen]
-    return out, notes
-
-
-def _changes(old: Term, new: Term) -> str:
-    """``"weight 1 -> 1.2, temperature 0.3 -> 0.25"`` for the numbers that changed."""
-    parts = []
-    for label, a, b in (("", old, new), ("gate ", old.gate, new.gate)):
-        for key in params(a) if a and b else ():
-            if a.param(key) != b.param(key):
-                parts.append(f"{label}{key} {a.param(key):g} -> {b.param(key):g}")
-    return ", ".join(parts)
-
 
 def signals_of(parent: Node, terms: list[Term], shown: FeedbackOptions | None
                ) -> dict[int, Signal]:
@@ -145,7 +100,10 @@ class _Ctx:
     added: list[Term] = dataclasses.field(default_factory=list)
     """Terms this mutation added: not to be removed again by its second change."""
     protected: list[Term] = dataclasses.field(default_factory=list)
-    """Terms whose curve tracked the score: changed only when nothing else can be."""
+    """Terms whose curve tracked the score, or that a finding just fixed: left alone."""
+    no_penalties: bool = False
+    """The goal is not reached yet: no penalty is added (it would tax the exploration the
+    goal needs)."""
 
     def var_terms(self) -> list[int]:
         return self.free([i for i, t in enumerate(self.terms) if t.kind != "action"])
@@ -188,7 +146,8 @@ def _role(term: Term) -> str:
 
 def _add_term(c: _Ctx) -> str | None:
     used = {t.var or sp.ACTION for t in c.terms} | c.banned
-    pool = [o for o in sp.options(c.profiles) if o[0] not in used]
+    pool = [o for o in sp.options(c.profiles) if o[0] not in used
+            and not (c.no_penalties and _penalty_option(c, o[0]))]
     if len(c.terms) >= c.max_terms or not pool:
         return None
     var, kind = sp.pick(pool, c.rng)
@@ -196,6 +155,10 @@ def _add_term(c: _Ctx) -> str | None:
     c.terms.append(term)
     c.added.append(term)
     return f"added a term that {describe_term(term)}"
+
+
+def _penalty_option(c: _Ctx, var: str) -> bool:
+    return var == sp.ACTION or _profile(c.profiles, c.task, var).role == "penalty"
 
 
 def _remove_term(c: _Ctx) -> str | None:
@@ -303,11 +266,13 @@ def mutate_mechanism(
     The failures the feedback shows are addressed first (:mod:`.diagnosis`; a term that is
     exploited is removed, flat components may be dropped and dominant ones are scaled
     down); a parent whose score is near zero gets its main term rethought. Then one
-    structural change (sometimes two), which leaves the terms that tracked the score alone.
+    structural change, which leaves the terms that tracked the score alone and adds no
+    penalty while the goal is not reached.
     """
     before = [structure(t) for t in terms]
     signals = signals_of(parent, terms, shown)
     findings = diagnose(terms, signals, parent)
+    unmet = goal_unmet(terms, signals, parent)
     working = {structure(terms[i]) for i, sig in signals.items() if credit(sig) > ALIGNED}
     exploited = {i for f in findings if f.kind == "exploited" for i in f.terms}
     out = [t.copy() for t in terms]
@@ -327,13 +292,12 @@ def mutate_mechanism(
     notes += more
     dropped = {t.var or sp.ACTION for t in terms} - {t.var or sp.ACTION for t in out}
     kept = [t for t in out if structure(t) in working or any(t is f for f in fixed)]
-    c = _Ctx(out, profile_task(task), task, rng, max_terms, frozenset(dropped), protected=kept)
+    c = _Ctx(out, profile_task(task), task, rng, max_terms, frozenset(dropped), protected=kept,
+             no_penalties=unmet)
     if near_zero_score(parent) and (note := _change_variable(c) or _swap_kind(c)):
         notes.append(f"the score was near zero, so I rethought the main idea: {note}")
     note = _one_mechanism(c)
     notes += [note] if note else []
-    if rng.random() < 0.3 and (note := _one_mechanism(c)):
-        notes.append(note)
     if [structure(t) for t in c.terms] == before:
         note = _add_term(c) or _swap_kind(c) or _replace_term(c)
         notes += [note] if note else []
@@ -391,7 +355,7 @@ def mutate_component(
         out[i] = perturb_term(out[i], rng)
         if out[i] == terms[i]:
             out[i].weight = round_sig(out[i].weight * 1.25)
-        return out, [f"rescaled '{name}' ({_changes(terms[i], out[i])})"]
+        return out, [f"rescaled '{name}' ({changes(terms[i], out[i])})"]
     c = _Ctx(out, profile_task(task), task, rng, len(out))
     note = _swap_kind(c, at=i) or _replace_term(c, at=i)
     return c.terms, [f"rewrote '{name}': {note}"] if note else []

@@ -21,7 +21,6 @@ from rf_gym.designers.programmatic.feedback_reading import (
     node_terms,
     read_feedback,
 )
-from rf_gym.designers.programmatic.mutation import tune_parameters
 from rf_gym.designers.programmatic.prose import component_name
 from rf_gym.designers.programmatic.terms import (
     LOCATION_PARAMS,
@@ -34,6 +33,7 @@ from rf_gym.designers.programmatic.terms import (
     round_sig,
     structure,
 )
+from rf_gym.designers.programmatic.tuning import tune_parameters
 
 if TYPE_CHECKING:
     from envs import TaskSpec
