@@ -180,3 +180,12 @@ def test_every_operator_works_on_a_task_without_native_reward_or_score_function(
                    "crossover": [b, a], "different_thought": [b, a]}.get(op, [a])
         p = ProgrammaticDesigner().propose(_request(op, parents, task, 3, variant), tree)
         assert p.designer_data["terms"] and "def compute_reward" in p.code
+
+
+def test_a_mechanism_change_adds_no_cost_while_the_goal_is_unmet(walker):
+    tree, node = trained(walker, [upright()], [ramp(0.1, 0.3)], ramp(20, 60), 0.06)
+    kinds = []
+    for seed in range(16):
+        got = terms_of(refine(tree, node, "mechanism", seed))
+        kinds += [t.kind for t in got[1:] if t.var != "torso_upright"]
+    assert kinds and not {"minimize", "action"} & set(kinds)

@@ -102,8 +102,8 @@ class _Ctx:
     protected: list[Term] = dataclasses.field(default_factory=list)
     """Terms whose curve tracked the score, or that a finding just fixed: left alone."""
     no_penalties: bool = False
-    """The goal is not reached yet: no penalty is added (it would tax the exploration the
-    goal needs)."""
+    """The goal is not reached yet: no cost (a penalty or a minimize term) is added; it would
+    tax the exploration the goal needs."""
 
     def var_terms(self) -> list[int]:
         return self.free([i for i, t in enumerate(self.terms) if t.kind != "action"])
@@ -147,7 +147,7 @@ def _role(term: Term) -> str:
 def _add_term(c: _Ctx) -> str | None:
     used = {t.var or sp.ACTION for t in c.terms} | c.banned
     pool = [o for o in sp.options(c.profiles) if o[0] not in used
-            and not (c.no_penalties and _penalty_option(c, o[0]))]
+            and not (c.no_penalties and _cost(c, o[0], o[1]))]
     if len(c.terms) >= c.max_terms or not pool:
         return None
     var, kind = sp.pick(pool, c.rng)
@@ -157,8 +157,10 @@ def _add_term(c: _Ctx) -> str | None:
     return f"added a term that {describe_term(term)}"
 
 
-def _penalty_option(c: _Ctx, var: str) -> bool:
-    return var == sp.ACTION or _profile(c.profiles, c.task, var).role == "penalty"
+def _cost(c: _Ctx, var: str, kind: str) -> bool:
+    """Whether a new (variable, kind) term would be a cost: a penalty, or a minimize term."""
+    return var == sp.ACTION or kind == "minimize" or \
+        _profile(c.profiles, c.task, var).role == "penalty"
 
 
 def _remove_term(c: _Ctx) -> str | None:
@@ -266,8 +268,8 @@ def mutate_mechanism(
     The failures the feedback shows are addressed first (:mod:`.diagnosis`; a term that is
     exploited is removed, flat components may be dropped and dominant ones are scaled
     down); a parent whose score is near zero gets its main term rethought. Then one
-    structural change, which leaves the terms that tracked the score alone and adds no
-    penalty while the goal is not reached.
+    structural change, which leaves the terms that tracked the score alone and adds no cost
+    (a penalty or a minimize term) while the goal is not reached.
     """
     before = [structure(t) for t in terms]
     signals = signals_of(parent, terms, shown)
