@@ -30,7 +30,7 @@
 #     --run-dir runs/tutorials/first-search
 # ```
 #
-# At its full size it takes two to three minutes on 2 CPU cores.
+# At its full size it takes two to four minutes on 2 CPU cores.
 
 # %% tags=["parameters"]
 import os
