@@ -222,7 +222,7 @@ def _tips(result, components: dict[str, list[float]]) -> list[str]:
         tips.append("The reward reports no components, so none can be judged flat or "
                     "dominant; name its terms as components to see each one's share.")
     elif len(components) == 1:
-        tips.append("The reward has one component, which does not barely change; refine "
+        tips.append("The reward has one component, and it changes during training; refine "
                     "it, or add terms that relate directly to the task score.")
     else:
         tips.append("No component is flat or dominant; refine the terms that relate most "
