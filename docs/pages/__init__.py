@@ -7,6 +7,7 @@ from __future__ import annotations
 from types import ModuleType
 
 from . import (
+    designer,
     inner_loop,
     landscape,
     learned,
@@ -29,6 +30,7 @@ PAGES: dict[str, ModuleType] = {
         meta_step,
         search_efficiency,
         landscape,
+        designer,
         seeds,
         surrogate,
         learned,
@@ -40,7 +42,8 @@ PAGES: dict[str, ModuleType] = {
 }
 """Page name (``docs/<name>.md``) -> its module, in the order the README lists them."""
 
-RESULTS: dict[str, str] = {
-    source: page for page, module in PAGES.items() for source in module.SOURCES
-}
-"""Result name -> the page that shows it."""
+RESULTS: dict[str, str] = {}
+"""Result name -> the first page that shows it (a result may feed several pages)."""
+for _page, _module in PAGES.items():
+    for _source in _module.SOURCES:
+        RESULTS.setdefault(_source, _page)
