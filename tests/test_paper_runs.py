@@ -193,3 +193,22 @@ def test_a_comparison_reevaluates_every_arm_and_its_references_at_one_length(tmp
     assert result["reeval_frames"] == {"cartpole-swingup": want}
     assert set(seen.frames) == {2048, want}  # the searches' candidates and the rest
     assert f"cartpole-swingup {want:,}" in (tmp_path / "per_task.md").read_text()
+
+
+@pytest.mark.parametrize("arms, want, searched", [
+    (("mcts", "greedy"), "peak", {"peak"}),
+    (("mcts", "evolutionary"), "final", {"peak", "window"})])
+def test_a_comparison_scores_every_arm_and_its_references_by_one_definition(
+        tmp_path, arms, want, searched):
+    """RF-Agent and Eureka both score the best point of a training curve, REvolve a window
+    around it: arms that share a definition are re-evaluated by it, arms that do not by the
+    final evaluation, and the references with them, so that one table compares like with
+    like. Each run's search still scores as its paper did."""
+    cfg = CompareConfig(tasks=("cartpole-swingup",), agents=arms, seeds=(0,), budget=2,
+                        slots=2, frames_per_candidate=2048, reeval_seeds=2, profile="paper",
+                        run_dir=tmp_path)
+    result = compare(cfg, progress=False, executor=InlineExecutor(FramesSeen()))
+    assert [run["reevaluation"]["score"] for run in result["runs"]] == [want, want]
+    assert {run["score_kind"] for run in result["runs"]} == searched
+    assert result["reeval_score"] == {"cartpole-swingup": want}
+    assert f"scored {want}" in (tmp_path / "per_task.md").read_text()

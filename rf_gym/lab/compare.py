@@ -3,9 +3,10 @@
 Every (task, arm, seed) is one run; each run's best reward is re-evaluated on fresh seeds,
 and that mean is the run's score. Every re-evaluation of a task trains for the same frames
 (:func:`reeval_frames`: the task's default where any arm's profile re-evaluates at it, as a
-paper profile does, else the searches'), and the references (native, sparse, random policy)
-are trained at those frames and seeds, through the same cached executor. The comparison
-folder gets:
+paper profile does, else the searches') and is scored by one definition (:func:`reeval_score`:
+the arms' own where they share one, else ``final``); the references (native, sparse, random
+policy) are trained at those frames and seeds and scored so, through the same cached
+executor. The comparison folder gets:
 
 - ``results.json``: every run's summary, the references, the frames of each task's
   re-evaluations, the tables, the training cache's hit rate and the seconds it saved;
@@ -93,14 +94,14 @@ class CompareConfig(LabConfig):
     def task_list(self) -> tuple[str, ...]:
         return self.tasks or (self.task,)
 
-    def run_config(self, task: str, arm: Arm, seed: int, reeval_frames: int | None = None
-                   ) -> RunConfig:
+    def run_config(self, task: str, arm: Arm, seed: int, reeval_frames: int | None = None,
+                   reeval_score: str | None = None) -> RunConfig:
         """The config of one of the comparison's runs (its re-evaluation trains for
-        ``reeval_frames``; None: as its profile says)."""
+        ``reeval_frames`` and is scored by ``reeval_score``; None: as its profile says)."""
         shared = self.fields_of(LabConfig, task=task, run_dir=self.folder() / task /
                                 f"{arm.label}-s{seed}", **arm.overrides)
         return RunConfig(**shared, agent=arm.agent, seed=seed, reeval_seeds=self.reeval_seeds,
-                         reeval_frames=reeval_frames)
+                         reeval_frames=reeval_frames, reeval_score=reeval_score)
 
 
 def reeval_frames(cfg: CompareConfig, arms: Sequence[Arm], task: str) -> int:
@@ -116,6 +117,15 @@ def reeval_frames(cfg: CompareConfig, arms: Sequence[Arm], task: str) -> int:
         rule = run.search_config().search_profile.reeval_frames if cfg.reeval_seeds else "search"
         lengths.append(profile_frames(rule, spec, spec.frames(run.frames_per_candidate)))
     return max(lengths)
+
+
+def reeval_score(cfg: CompareConfig, arms: Sequence[Arm], task: str) -> str:
+    """How every run's re-evaluation on ``task`` and its references are scored: the arms'
+    own definition where they share one (every arm under one paper's profile), else
+    ``final``, so that arms searched under different papers' scores are compared on one."""
+    kinds = {cfg.run_config(task, arm, cfg.seeds[0]).search_config().score_kind
+             for arm in arms}
+    return kinds.pop() if len(kinds) == 1 else "final"
 
 
 class KeepOpen(ExecutorWrapper):
@@ -151,19 +161,21 @@ def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: boo
     runs: list[dict[str, Any]] = []
     refs: dict[str, References] = {}
     frames = {task: reeval_frames(cfg, arms, task) for task in cfg.task_list()}
+    scored = {task: reeval_score(cfg, arms, task) for task in cfg.task_list()}
     try:
         for task in cfg.task_list():
             for arm in arms:
                 for seed in cfg.seeds:
-                    run_cfg = cfg.run_config(task, arm, seed, frames[task])
+                    run_cfg = cfg.run_config(task, arm, seed, frames[task], scored[task])
                     agent = agents.make(arm.agent, seed=seed, **arm.agent_kwargs)
                     summary = run_search(run_cfg, agent, progress=progress, executor=shared,
                                          **parts)
                     runs.append({**summary, "arm": arm.label})
             if cfg.references:
                 refs[task] = reference_scores(task, frames[task], eval_seeds(cfg.reeval_seeds),
-                                              cfg.ppo, shared)
-        result = {**summarize(cfg, arms, runs, refs), "reeval_frames": frames}
+                                              cfg.ppo, shared, scored[task])
+        result = {**summarize(cfg, arms, runs, refs), "reeval_frames": frames,
+                  "reeval_score": scored}
         cache = getattr(executor, "cache", None)
         if cache is not None:
             result["training_cache"] = {**dataclasses.asdict(cache.stats),
@@ -241,7 +253,9 @@ def frames_note(result: Mapping[str, Any]) -> str:
                                ("the references", result.get("references"))) if on]
     if not trained:
         return ""
-    each = "; ".join(f"{task} {n:,}" for task, n in result["reeval_frames"].items())
+    scored = result.get("reeval_score", {})
+    each = "; ".join(f"{task} {n:,}" + (f", scored {scored[task]}" if task in scored else "")
+                     for task, n in result["reeval_frames"].items())
     return f"frames of {' and '.join(trained)}, the same for every arm: {each}"
 
 

@@ -66,6 +66,8 @@ class ReEvaluation:
         scores: The task score of each training (NaN where it failed).
         scaled: The same, scaled to [0, 1] by the task's range (0 where it failed).
         search_score: The score of the node's own training in the search.
+        score: How each training was scored (a :data:`~rf_gym.search.scoring.SCORES`
+            definition).
     """
 
     node: int
@@ -74,6 +76,7 @@ class ReEvaluation:
     scaled: list[float]
     search_score: float
     frames: int = 0
+    score: str = "final"
 
     @property
     def mean(self) -> float:
@@ -99,12 +102,13 @@ class ReEvaluation:
 def reevaluate(tree: SearchTree, task: envs.TaskSpec, node_id: int, frames: int,
                ppo: PPOConfig, seeds: list[int], executor: Executor,
                planned: Callable[[dict[int, tuple[str, str]]], None] | None = None,
-               fixed_frames: int | None = None) -> ReEvaluation:
+               fixed_frames: int | None = None, kind: str | None = None) -> ReEvaluation:
     """Retrains node ``node_id``'s reward on ``seeds`` through ``executor``: the seeds
     trained together, in one k-seed job per worker (each seed gives what a training on it
     alone gives), for :func:`final_frames` of ``frames`` (the search's) and ``fixed_frames``
-    (the run's ``reeval_frames``), each scored by the run's definition (its ``score``: the
-    official codes score their final runs as they scored the search's). ``planned`` is told
+    (the run's ``reeval_frames``), each scored by ``kind`` (a :data:`~rf_gym.search.scoring.
+    SCORES` definition; None: the run's own ``score``, as the official codes score their
+    final runs as they scored the search's). ``planned`` is told
     the jobs (job id -> its number and seeds) before they start, as a live view takes them."""
     node = tree[node_id]
     if node_id == 0 or not node.code:
@@ -116,14 +120,14 @@ def reevaluate(tree: SearchTree, task: envs.TaskSpec, node_id: int, frames: int,
                      seeds=tuple(g) if len(g) > 1 else ()) for i, g in enumerate(groups)]
     if planned is not None:
         planned({i: (f"{i + 1}", ", ".join(map(str, g))) for i, g in enumerate(groups)})
-    by_seed, kind = {}, tree.settings.get("score", "final")
+    by_seed, kind = {}, kind or tree.settings.get("score", "final")
     for group, result in zip(groups, executor.run(jobs), strict=True):
         result = rescore(result, kind, task.scale_score)
         parts = result.per_seed() if result.ok else [result] * len(group)
         by_seed.update({s: part for s, part in zip(group, parts, strict=True)})
     results = [by_seed[s] for s in seeds]
     return ReEvaluation(node_id, list(seeds), [r.score for r in results],
-                        [r.scaled_score for r in results], node.score, frames)
+                        [r.scaled_score for r in results], node.score, frames, kind)
 
 
 def record(run_dir: Path, result: ReEvaluation, is_best: bool) -> None:

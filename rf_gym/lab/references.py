@@ -23,6 +23,7 @@ import numpy as np
 
 import envs
 from rf_gym.executors.base import Executor, TrainJob
+from rf_gym.search.scoring import rescore
 from rf_gym.training import PPOConfig, random_policy_scores
 
 
@@ -56,13 +57,15 @@ class References:
 
 
 def reference_scores(task: str | envs.TaskSpec, frames: int, seeds: list[int],
-                     ppo: PPOConfig, executor: Executor) -> References:
-    """Trains the native and sparse references and scores a random policy, on ``seeds``."""
+                     ppo: PPOConfig, executor: Executor, kind: str = "final") -> References:
+    """Trains the native and sparse references and scores a random policy, on ``seeds``;
+    each training is scored by ``kind`` (a :data:`~rf_gym.search.scoring.SCORES`
+    definition), as the runs' re-evaluations it is compared with are."""
     spec = envs.make_task(task)
     sources = ["sparse"] + (["native"] if spec.has_native_reward else [])
     jobs = [TrainJob(spec, None, frames, s, reward_source=src, config=ppo)
             for src in sources for s in seeds]
-    results = executor.run(jobs)
+    results = [rescore(r, kind, spec.scale_score) for r in executor.run(jobs)]
     by_source = {src: [r.score for r in results[i * len(seeds):(i + 1) * len(seeds)]]
                  for i, src in enumerate(sources)}
     return References(spec.name, frames, list(seeds), by_source.get("native"),

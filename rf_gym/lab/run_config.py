@@ -18,6 +18,7 @@ from rf_gym.lab.folders import CONFIG_NAME
 from rf_gym.lab.reeval import DEFAULT_SEEDS
 from rf_gym.meta.config import ConfigError, SearchConfig
 from rf_gym.search.profiles import PAPER, PROFILES
+from rf_gym.search.scoring import SCORES
 from rf_gym.training import jsonio
 
 
@@ -108,6 +109,9 @@ class RunConfig(LabConfig):
     reeval_frames: int | None = None
     """Frames of each re-evaluation training (default: as the profile says, the search's or,
     under a paper profile, the task's default; `rf-gym compare` sets one for all its runs)."""
+    reeval_score: str | None = None
+    """How each re-evaluation training is scored: final, peak or window (default: as the
+    search scores; `rf-gym compare` sets one for all its runs)."""
     report: bool = True
     """Keep the run folder's report.html (the tree, diffs, feedback, curves) up to date."""
 
@@ -119,6 +123,9 @@ class RunConfig(LabConfig):
                                                or self.reeval_frames < 1):
             raise ConfigError(f"invalid option reeval_frames={self.reeval_frames!r}: must be "
                               "an integer >= 1, or None (as the profile says)")
+        if self.reeval_score is not None and self.reeval_score not in SCORES:
+            raise ConfigError(f"invalid option reeval_score={self.reeval_score!r}: must be "
+                              f"one of {', '.join(SCORES)}, or None (as the search scores)")
 
     def folder(self) -> Path:
         """The run folder: ``run_dir``, or ``runs/<task>-<agent>-s<seed>``."""

@@ -223,7 +223,7 @@ def _reevaluate_best(cfg: RunConfig, env: RewardDesignParallelEnv, summary: dict
         view.watch(core.executor)
         result = reevaluate(env.tree, core.task, best.id, core.frames_per_candidate, cfg.ppo,
                             eval_seeds(cfg.reeval_seeds), core.executor, view.planned,
-                            cfg.reeval_frames)
+                            cfg.reeval_frames, cfg.reeval_score)
     record(cfg.folder(), result, is_best=True)
     summary["reevaluation"] = result.to_dict()
     (cfg.folder() / SUMMARY_NAME).write_text(jsonio.dumps(summary, indent=2))
@@ -308,7 +308,7 @@ def reevaluate_run(run_dir: str | Path, executor: Executor, node: int | None = N
         task = envs.make_task(cfg.task)
         frames = task.frames(cfg.frames_per_candidate)
         result = reevaluate(tree, task, node_id, frames, cfg.ppo, eval_seeds(seeds), executor,
-                            fixed_frames=cfg.reeval_frames)
+                            fixed_frames=cfg.reeval_frames, kind=cfg.reeval_score)
     finally:
         tree.close()
     record(run_dir, result, is_best=best is not None and node_id == best.id)
