@@ -39,7 +39,7 @@ def throughput(summary: dict, settings: dict) -> dict:
 
     workers = settings.get("workers") or default_workers(settings["slots"])
     physics_fps = json.loads(INNER_LOOP.read_text())["tasks"][summary["task"]]["physics_fps"]
-    search_s = summary["wall_time_this_session"]
+    search_s = summary["wall_time_this_process"]
     bound_s = summary["frames"] / physics_fps / workers
     per_hour = 3600 * summary["candidates"] / search_s
     bound = 3600 * summary["candidates"] / bound_s

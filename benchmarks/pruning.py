@@ -39,7 +39,7 @@ def one_run(task: str, agent: str, seed: int, budget: int, frames: int, pruner: 
     wall = time.perf_counter() - start
     best = summary.get("reevaluation") or {}
     return {"frames": summary["frames"], "pruned": summary["pruned"],
-            "search_wall_s": summary["wall_time_this_session"], "wall_s": wall,
+            "search_wall_s": summary["wall_time_this_process"], "wall_s": wall,
             "best_scaled": best.get("scaled_mean", float("nan"))}
 
 

@@ -98,7 +98,7 @@ def run(budget: int, seed: int, rate: float, folder: Path) -> dict:
     counted = {kind: ledger.get(kind, 0) for kind in schedule.injected}
     return {"budget": budget, "requests": requests, "injected": dict(schedule.injected),
             "ledger": ledger, "every_fault_counted": counted == dict(schedule.injected),
-            "ledger_in_summary": summary["llm_failures_this_session"] == ledger,
+            "ledger_in_summary": summary["llm_failures_this_process"] == ledger,
             "complete": summary["candidates"] == budget, "candidates": summary["candidates"],
             "failed_candidates": summary["failed"], "failed_calls": ledger.get("failed_call", 0),
             "wall_s": round(time.perf_counter() - start, 1)}

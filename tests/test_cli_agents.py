@@ -53,7 +53,7 @@ def test_every_action_illegal_says_so_in_the_last_line_and_the_summary(tmp_path,
     assert main(["run", "--agent", "cli_agents:AlwaysIllegal", "--budget", "2",
                  "--run-dir", str(folder), *FAST]) == 1
     lines = capsys.readouterr().out.strip().splitlines()
-    illegal = json.loads((folder / "summary.json").read_text())["illegal_actions_this_session"]
+    illegal = json.loads((folder / "summary.json").read_text())["illegal_actions_this_process"]
     assert illegal["count"] == illegal["actions"] == 2 * 4 * 8  # max_steps x slots
     assert lines[-1] == f"every action the agent took was illegal ({illegal['count']} of " \
                         f"{illegal['count']}): nothing was trained"
@@ -66,7 +66,7 @@ def test_some_actions_illegal_are_counted_by_kind(tmp_path, capsys):
     assert main(["run", "--agent", "cli_agents:InitThenIllegal", "--budget", "2",
                  "--slots", "3", "--run-dir", str(folder), *FAST]) == 0
     out = capsys.readouterr().out
-    illegal = json.loads((folder / "summary.json").read_text())["illegal_actions_this_session"]
+    illegal = json.loads((folder / "summary.json").read_text())["illegal_actions_this_process"]
     assert illegal == {"count": 4, "actions": 6, "kinds": {
         "crossover on node N is illegal: crossover needs a candidate node, not the root": 4}}
     assert "illegal actions: 4 of the 6 actions taken trained nothing" in out

@@ -137,7 +137,7 @@ def _run(cfg: RunConfig, progress: bool) -> int:
         summary = run_search(cfg, agent, progress=progress, on_warning=_warn)
     except (KeyError, TypeError, ValueError) as exc:
         raise ConfigError(f"{exc.args[0]}") from None
-    best, illegal = summary["best"], summary["illegal_actions_this_session"]
+    best, illegal = summary["best"], summary["illegal_actions_this_process"]
     print(f"run folder: {cfg.folder()}")
     if cfg.report:
         print(f"report: {cfg.folder() / REPORT_NAME}")
