@@ -102,9 +102,29 @@ def _measured(result: dict) -> list[str]:
     lines += table(["task", "heritability (Spearman ρ)", "gain over a fresh init",
                     "P(feedback > hidden)", "P(best-first > init-only)",
                     "best-first / init-only / native"], rows)
-    lines += ["", "The landscape page has every figure and the goals they are held to: "
-              "[landscape.md](landscape.md)."]
+    lines += ["", *_verdict(result), "", "The landscape page has every figure and the goals "
+              "they are held to: [landscape.md](landscape.md)."]
     return lines
+
+
+def _verdict(result: dict) -> list[str]:
+    """Which of the papers' directions this measurement reproduces, read off its goals."""
+    goals, p = result.get("goals", {}), result.get("aggregate", {}).get("p_improvement", {})
+    gains = {op: goals.get(f"{op}_gains_over_init_on_2_tasks", {}).get("tasks_above_0", [])
+             for op in OPERATORS[:3]}
+    beat = [f"{op.replace('_', ' ')} on {', '.join(tasks)}" for op, tasks in gains.items()
+            if tasks]
+    lines = [("Reproduced: children better than a fresh init drawn at the same step, with the "
+              f"interval above 0, for {'; '.join(beat)}." if beat else
+              "Not reproduced: no refinement beats a fresh init with its interval above 0.")]
+    for pair, words in (("feedback>no_feedback", "reading the feedback beats hiding it"),
+                        ("best_first>init_only", "refining the best beats sampling afresh"),
+                        ("best_first>worst_first", "refining the best beats refining the worst")):
+        if pair in p:
+            held = p[pair]["lo"] > 0.5
+            lines.append(f"{'Reproduced' if held else 'Not reproduced'}: {words} "
+                         f"(probability of improvement {_ci(p[pair], '.2f')} over all tasks).")
+    return [" ".join(lines)]
 
 
 def _num(x, fmt: str = ".2f") -> str:
