@@ -44,6 +44,7 @@ BAD: dict[str, list[str]] = {
     "--code": ["maybe"], "--video": ["swingup.avi"], "--out": ["swingup.avi"],
     "--beside": ["human"], "--width": ["8"], "--height": ["8"], "--steps": ["0"],
     "--reeval-frames": ["0"],
+    "--reeval-score": ["best"],
 }
 """A bad value for each option (and the other options it needs to be read at all)."""
 

@@ -195,13 +195,7 @@ def _scale_penalty(terms: list[Term], i: int, finding: Finding) -> str:
 
 
 def _loosen_goal(terms: list[Term], i: int, finding: Finding) -> str:
-    term = terms[i]
-    if term.kind in ("near", "band"):
-        key = "temperature" if term.kind == "near" else "margin"
-        term.set_param(key, round_sig(term.param(key) * WIDEN))
-        return f"widened the {key} of '{_name(terms, i)}' to {term.param(key):g}"
-    term.weight = round_sig(term.weight * STRENGTHEN)
-    return f"raised the weight of '{_name(terms, i)}' to {term.weight:g}"
+    return _reshape(terms, i, WIDEN, STRENGTHEN, "widened")
 
 
 def _damp(terms: list[Term], i: int, finding: Finding) -> str:
@@ -210,12 +204,18 @@ def _damp(terms: list[Term], i: int, finding: Finding) -> str:
 
 
 def _sharpen(terms: list[Term], i: int, finding: Finding) -> str:
+    return _reshape(terms, i, SHARPEN, 1 / SHARPEN, "narrowed")
+
+
+def _reshape(terms: list[Term], i: int, width: float, weight: float, verb: str) -> str:
+    """Scales a ``near`` or ``band`` term's temperature or margin by ``width``, any other
+    term's weight by ``weight``; says what it did."""
     term = terms[i]
     if term.kind in ("near", "band"):
         key = "temperature" if term.kind == "near" else "margin"
-        term.set_param(key, round_sig(term.param(key) * SHARPEN))
-        return f"narrowed the {key} of '{_name(terms, i)}' to {term.param(key):g}"
-    term.weight = round_sig(term.weight / SHARPEN)
+        term.set_param(key, round_sig(term.param(key) * width))
+        return f"{verb} the {key} of '{_name(terms, i)}' to {term.param(key):g}"
+    term.weight = round_sig(term.weight * weight)
     return f"raised the weight of '{_name(terms, i)}' to {term.weight:g}"
 
 
