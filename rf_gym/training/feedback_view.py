@@ -1,11 +1,12 @@
-"""What a trained candidate's feedback shows, as data: the one source of the feedback text.
+"""What a trained candidate's feedback shows, as data.
 
 :func:`feedback_view` selects from a training's curves what the feedback shows under
 :class:`~rf_gym.training.feedback.FeedbackOptions` (the points of each curve, its statistics,
 the tips' flags); :func:`~rf_gym.training.feedback.build_feedback` writes the text a model or
-a person reads from the same curves with the same rules, and an offline designer reads this
-view. A switch that hides a part of the text hides the same part here, so an ablation takes
-the same information from both readers.
+a person reads from the same curves with the same functions (``sample_points``, ``is_flat``,
+``component_shares``, ``is_dominant``), and an offline designer reads this view. A switch
+that hides a part of the text hides the same part here, so an ablation takes the same
+information from both readers.
 """
 
 from __future__ import annotations
@@ -73,11 +74,6 @@ class FeedbackView:
     scaled_score: float
     near_zero: bool | None
     has_tips: bool
-
-    @property
-    def empty(self) -> bool:
-        """Nothing about the components is shown."""
-        return all(c == ComponentView(c.name) for c in self.components.values())
 
 
 def feedback_view(curves: Mapping[str, Sequence], scaled_score: float,

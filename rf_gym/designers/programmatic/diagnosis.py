@@ -188,10 +188,13 @@ def address(terms: list[Term], findings: list[Finding], signals: Mapping[int, Si
     return notes, touched
 
 
-def _scale_penalty(terms: list[Term], i: int, finding: Finding) -> str:
-    term = terms[i]
-    term.weight = round_sig(term.weight * finding.factor)
-    return f"scaled '{_name(terms, i)}' down to {term.weight:g}"
+def _scale(terms: list[Term], i: int, finding: Finding) -> str:
+    """Scales the term's weight by the finding's factor (below 1 for penalties, above 1
+    for goals)."""
+    terms[i].weight = round_sig(terms[i].weight * finding.factor)
+    if finding.factor < 1:
+        return f"scaled '{_name(terms, i)}' down to {terms[i].weight:g}"
+    return f"raised the weight of '{_name(terms, i)}' to {terms[i].weight:g}"
 
 
 def _loosen_goal(terms: list[Term], i: int, finding: Finding) -> str:
@@ -225,11 +228,6 @@ def _name(terms: list[Term], i: int) -> str:
     return component_names(terms)[i]
 
 
-def _strengthen(terms: list[Term], i: int, finding: Finding) -> str:
-    terms[i].weight = round_sig(terms[i].weight * finding.factor)
-    return f"raised the weight of '{_name(terms, i)}' to {terms[i].weight:g}"
-
-
-_FIXES = {"penalties_dominate": _scale_penalty, "goal_stalled": _loosen_goal,
-          "goal_outweighed": _strengthen, "opposes_goal": _damp, "exploited": _damp,
+_FIXES = {"penalties_dominate": _scale, "goal_stalled": _loosen_goal,
+          "goal_outweighed": _scale, "opposes_goal": _damp, "exploited": _damp,
           "plateaued": _sharpen}

@@ -117,6 +117,13 @@ def read_feedback(node: Node, terms: list[Term],
     return signals
 
 
+def signals_of(node: Node, terms: list[Term], shown: FeedbackOptions | None
+               ) -> dict[int, Signal]:
+    """:func:`read_feedback` under ``shown``; nothing when ``shown`` is None (the designer
+    reads no feedback)."""
+    return read_feedback(node, terms, shown) if shown is not None else {}
+
+
 def _mean(c) -> float | None:
     if c.mean is not None and math.isfinite(c.mean):
         return c.mean

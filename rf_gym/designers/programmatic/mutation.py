@@ -25,11 +25,10 @@ from rf_gym.designers.programmatic.diagnosis import (
 )
 from rf_gym.designers.programmatic.feedback_reading import (
     Notes,
-    Signal,
     apply_feedback,
     near_zero_score,
-    read_feedback,
     rescale_flat,
+    signals_of,
 )
 from rf_gym.designers.programmatic.profiles import VarProfile, profile_task
 from rf_gym.designers.programmatic.prose import component_names, describe_term
@@ -45,13 +44,6 @@ if TYPE_CHECKING:
     from envs import TaskSpec
     from rf_gym.search.tree import Node
     from rf_gym.training import FeedbackOptions
-
-def signals_of(parent: Node, terms: list[Term], shown: FeedbackOptions | None
-               ) -> dict[int, Signal]:
-    """What the parent's feedback shows about each term; nothing when ``shown`` is None (the
-    designer reads no feedback)."""
-    return read_feedback(parent, terms, shown) if shown is not None else {}
-
 
 def mutate_parameters(
     terms: list[Term], parent: Node, rng: np.random.Generator,
@@ -105,8 +97,13 @@ class _Ctx:
     """The goal is not reached yet: no cost (a penalty or a minimize term) is added; it would
     tax the exploration the goal needs."""
 
+    def var_slots(self) -> list[int]:
+        """The terms on a variable (all but the action penalty)."""
+        return [i for i, t in enumerate(self.terms) if t.kind != "action"]
+
     def var_terms(self) -> list[int]:
-        return self.free([i for i, t in enumerate(self.terms) if t.kind != "action"])
+        """The terms on a variable that are not protected."""
+        return self.free(self.var_slots())
 
     def free(self, slots: list[int]) -> list[int]:
         """``slots`` without the protected terms'."""
@@ -115,8 +112,7 @@ class _Ctx:
 
 def _swap_kind(c: _Ctx, at: int | None = None) -> str | None:
     """Gives a term (the one at ``at``, else a random one) another kind on its variable."""
-    slots = c.var_terms() if at is None else [
-        i for i, t in enumerate(c.terms) if t.kind != "action"]
+    slots = c.var_terms() if at is None else c.var_slots()
     if not slots or (at is not None and at not in slots):
         return None
     i = int(c.rng.choice(slots)) if at is None else at

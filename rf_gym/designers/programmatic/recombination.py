@@ -19,7 +19,7 @@ from rf_gym.designers.programmatic.feedback_reading import (
     Notes,
     Signal,
     node_terms,
-    read_feedback,
+    signals_of,
 )
 from rf_gym.designers.programmatic.prose import component_name
 from rf_gym.designers.programmatic.terms import (
@@ -78,7 +78,7 @@ def _trim(result: list[tuple[Term, int]], max_terms: int, credits: dict[int, flo
 
 def _signals(node: Node, terms: list[Term], shown: FeedbackOptions | None
              ) -> list[tuple[Term, Signal | None]]:
-    signals = read_feedback(node, terms, shown) if shown is not None else {}
+    signals = signals_of(node, terms, shown)
     return [(t, signals.get(i)) for i, t in enumerate(terms)]
 
 
