@@ -55,7 +55,7 @@ from reward_corpus_accepted import PROGRAMS  # noqa: E402
 import envs  # noqa: E402
 from envs.simulator import BatchedSimulator  # noqa: E402
 from rf_gym.reward import compile_reward  # noqa: E402
-from rf_gym.training import evaluation, ppo, rollout, sampler, train  # noqa: E402
+from rf_gym.training import TrainingPlan, evaluation, ppo, rollout, sampler, train  # noqa: E402
 from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler  # noqa: E402
 
 TASKS = ("cartpole-swingup", "cheetah-run", "walker-walk")
@@ -159,12 +159,12 @@ def measure(task: str, frames: int | None, kind: str = "program") -> dict:
     """One default training of ``task`` with ``kind``'s reward, its time by part."""
     spec = envs.make_task(task)
     reward = _reward(spec, kind)
-    train(spec, reward, frames=2048, seed=1)  # imports and lazy set-up, not timed
+    train(spec, reward, TrainingPlan(frames=2048, seeds=(1,)))  # imports and lazy set-up, not timed
     timers = Timers()
     undo = instrument(timers)
     try:
         start = time.perf_counter()
-        result = train(spec, reward, frames=frames, seed=0)
+        result = train(spec, reward, TrainingPlan(frames=frames, seeds=(0,)))
         wall = time.perf_counter() - start
     finally:
         restore(undo)

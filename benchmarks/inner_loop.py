@@ -55,7 +55,7 @@ import sb3_reference as sb3  # noqa: E402
 from physics_backends import dm_control_rate  # noqa: E402
 
 import envs  # noqa: E402
-from rf_gym.training import BatchedTaskEnv, PPOConfig, train  # noqa: E402
+from rf_gym.training import BatchedTaskEnv, PPOConfig, TrainingPlan, train  # noqa: E402
 from rf_gym.training.ppo import make_actor_critic  # noqa: E402
 from rf_gym.training.sampler import GaussianSampler  # noqa: E402
 from rf_gym.training.trainer import training_rollout  # noqa: E402
@@ -203,17 +203,18 @@ def memory_per_copy(task: str, copies: int = 256) -> float:
 
 
 def time_to_target(task: str, seed: int, cfg: PPOConfig, device: str, cap: int) -> float | None:
-    result = train(task, "native", frames=cap, seed=seed, config=cfg, device=device,
-                   eval_every=16384, stop_score=TARGETS[task])
+    result = train(task, "native", TrainingPlan(frames=cap, seeds=(seed,), ppo=cfg,
+                                                eval_every=16384, stop_score=TARGETS[task],
+                                                device=device))
     return next((t for _, t, score in result.checkpoints if score >= TARGETS[task]), None)
 
 
 def compile_costs(task: str, cfg: PPOConfig, device: str) -> dict[str, float]:
     """Wall seconds of a default-length candidate: eager, first compiled, second compiled."""
     compiled = dataclasses.replace(cfg, compile=True)
-    eager = train(task, "native", seed=0, config=cfg, device=device).wall_time
-    first = train(task, "native", seed=0, config=compiled, device=device).wall_time
-    second = train(task, "native", seed=1, config=compiled, device=device).wall_time
+    eager = train(task, "native", TrainingPlan(seeds=(0,), ppo=cfg, device=device)).wall_time
+    first = train(task, "native", TrainingPlan(seeds=(0,), ppo=compiled, device=device)).wall_time
+    second = train(task, "native", TrainingPlan(seeds=(1,), ppo=compiled, device=device)).wall_time
     return {"eager_s": eager, "compiled_first_s": first, "compiled_reused_s": second}
 
 
@@ -241,11 +242,11 @@ def bench(task: str, seeds: list[int], quick: bool, device: str, workers, thread
     compiled = dataclasses.replace(MATCHED, compile=True)
     rf, rf_compiled, sb = [], [], []
     for s in seeds:  # seed by seed, so that the machine's drift hits the three alike
-        rf.append(train(task, "native", frames=matched_frames, seed=s, config=MATCHED,
-                        device=device))
+        plan = TrainingPlan(frames=matched_frames, seeds=(s,), ppo=MATCHED, device=device)
+        rf.append(train(task, "native", plan))
         if not quick:  # compiled once in this process (its first training's time includes
-            rf_compiled.append(train(task, "native", frames=matched_frames,  # compiling)
-                                     seed=s, config=compiled, device=device))
+            # compiling)
+            rf_compiled.append(train(task, "native", dataclasses.replace(plan, ppo=compiled)))
         sb.append(sb3.train(task, matched_frames, s, n_envs=8, matched=True))
     out["matched"] = {"rf_fps": [r.frames / r.train_time for r in rf],
                       "rf_compiled_fps": [r.frames / r.train_time for r in rf_compiled],
@@ -262,8 +263,9 @@ def bench(task: str, seeds: list[int], quick: bool, device: str, workers, thread
     out["plateau"] = plateau.measure(task, list(range(3 if quick else 10)), workers)
     out |= {key: out["plateau"][key] for key in PLATEAU_KEYS}
     if task == "cartpole-swingup":
-        out["candidate_seconds_100k"] = train(task, "native", frames=100_000, seed=0,
-                                              config=cfg, device=device).wall_time
+        out["candidate_seconds_100k"] = train(task, "native",
+                                              TrainingPlan(frames=100_000, seeds=(0,), ppo=cfg,
+                                                           device=device)).wall_time
         if not quick:
             out["compile"] = compile_costs(task, cfg, device)
     out["ratios"] = ratios(out)

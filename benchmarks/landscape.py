@@ -290,15 +290,15 @@ def run_native(job: dict) -> dict:
     from rf_gym.lab.reeval import eval_seeds
     from rf_gym.meta.config import SearchConfig
     from rf_gym.meta.parts import make_executor
+    from rf_gym.training import TrainingPlan
 
     torch.set_num_threads(1)
     spec, seeds = envs.make_task(job["task"]), eval_seeds(job["reeval_seeds"])
     config = SearchConfig(task=spec.name, workers=1, cache_dir=Path(job["work"]) / "cache")
     start, executor = time.perf_counter(), make_executor(config, 1)
     try:
-        result = executor.run([TrainJob(spec, None, spec.frames(job["frames"]), seeds[0],
-                                        reward_source="native", config=config.ppo,
-                                        seeds=tuple(seeds) if len(seeds) > 1 else ())])[0]
+        plan = TrainingPlan(spec.frames(job["frames"]), seeds=tuple(seeds), ppo=config.ppo)
+        result = executor.run([TrainJob(spec, None, plan, reward_source="native")])[0]
     finally:
         executor.close()
     scores = result.seed_scores or [result.score]

@@ -60,7 +60,7 @@ def one_training(task: str, frames: int | None, seed: int, reward: str = "native
     os.environ.setdefault("MUJOCO_GL", "disable")
     import envs
     from rf_gym.reward import compile_reward
-    from rf_gym.training import train
+    from rf_gym.training import TrainingPlan, train
 
     try:
         from rf_gym.training.numerics import mode
@@ -70,7 +70,7 @@ def one_training(task: str, frames: int | None, seed: int, reward: str = "native
 
     if reward == "program":
         reward = compile_reward(EXAMPLE_REWARD, envs.make_task(task))
-    result = train(task, reward, frames=frames, seed=seed)
+    result = train(task, reward, TrainingPlan(frames=frames, seeds=(seed,)))
     digest = hashlib.sha256(json.dumps(result.curves, sort_keys=True).encode()).hexdigest()
     assert result.ok, result.error
     return {"wall_s": result.wall_time, "score": result.score, "curves": digest[:16],
@@ -161,11 +161,11 @@ def vs_baseline(baseline: Path, repeats: int, frames: int | None) -> dict:
 def worker_start() -> dict:
     from rf_gym.executors.base import TrainJob
     from rf_gym.executors.process_executor import ProcessExecutor
-    from rf_gym.training import PPOConfig
+    from rf_gym.training import PPOConfig, TrainingPlan
 
     cfg = PPOConfig(num_envs=4, frames_per_batch=256, minibatch_size=128, epochs=1,
                     eval_episodes=1)
-    job = TrainJob("cartpole-swingup", None, 256, 0, reward_source="native", config=cfg)
+    job = TrainJob("cartpole-swingup", None, TrainingPlan(256, ppo=cfg), reward_source="native")
     out = {}
     for mode, reproducible in (("native", False), ("pinned", True)):
         start = time.perf_counter()

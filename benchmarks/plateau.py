@@ -64,11 +64,11 @@ def _seed(args: tuple[str, int]) -> dict:
     """One seed's candidate-length training, evaluated every :data:`EVAL_EVERY` frames."""
     import torch
 
-    from rf_gym.training import train
+    from rf_gym.training import TrainingPlan, train
 
     task, seed = args
     torch.set_num_threads(1)
-    result = train(task, "native", seed=seed, eval_every=EVAL_EVERY)
+    result = train(task, "native", TrainingPlan(seeds=(seed,), eval_every=EVAL_EVERY))
     reached = next((t for _, t, score in result.checkpoints if score >= TARGETS[task]), None)
     return {"seconds": reached, "score": result.score, "checkpoints": result.checkpoints,
             "train_s": result.train_time}
@@ -78,10 +78,10 @@ def _candidate(task: str) -> float:
     """Wall seconds of one candidate as a search trains it (seed 0, final evaluation only)."""
     import torch
 
-    from rf_gym.training import train
+    from rf_gym.training import TrainingPlan, train
 
     torch.set_num_threads(1)
-    return train(task, "native", seed=0).wall_time
+    return train(task, "native", TrainingPlan(seeds=(0,))).wall_time
 
 
 def _floor(task: str) -> float:

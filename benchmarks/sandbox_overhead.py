@@ -39,12 +39,12 @@ sys.path.insert(0, "tests")
 import envs
 from reward_corpus_accepted import PROGRAMS
 from rf_gym.reward import compile_reward
-from rf_gym.training import train
+from rf_gym.training import TrainingPlan, train
 code = dict((name, code) for name, _, code in PROGRAMS)["torchscript_number_forms"]
 task = envs.make_task("cartpole-swingup")
 program = compile_reward(code, task)
 start = time.perf_counter()
-result = train(task, program, frames=int(sys.argv[1]), seed=0)
+result = train(task, program, TrainingPlan(frames=int(sys.argv[1])))
 print(json.dumps({"seconds": time.perf_counter() - start, "ok": result.ok}))
 """
 """A training with an LLM-style program of the accepted corpus (TorchScript forms, hints)."""

@@ -36,8 +36,8 @@ def floor(task_name: str, k: int, frames: int | None = None, repeats: int = 30,
     import torch
 
     import envs
+    from rf_gym.training.plan import fit_config
     from rf_gym.training.ppo import PPOConfig
-    from rf_gym.training.trainer import fit_config
 
     torch.set_num_threads(1)
     spec = envs.make_task(task_name)

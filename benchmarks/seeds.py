@@ -49,7 +49,7 @@ sys.path.insert(0, str(HERE.parent))
 import envs  # noqa: E402
 from rf_gym import ProcessExecutor, RewardDesignEnv, TrainJob  # noqa: E402
 from rf_gym.lab.reeval import eval_seeds, reevaluate  # noqa: E402
-from rf_gym.training import train  # noqa: E402
+from rf_gym.training import TrainingPlan, train  # noqa: E402
 
 TASKS = ("cartpole-swingup", "cheetah-run", "walker-walk")
 SETTINGS = {"k1": dict(seeds_per_candidate=1), "k4": dict(seeds_per_candidate=4),
@@ -90,7 +90,8 @@ def wall(task: str, frames: int | None, repeats: int) -> dict:
         times, parts = [], None
         for r in range(repeats):
             tick = time.perf_counter()
-            result = train(task, "native", frames=frames, seed=100 * r, seeds=k)
+            result = train(task, "native",
+                           TrainingPlan(frames=frames, seeds=tuple(range(100 * r, 100 * r + k))))
             times.append(time.perf_counter() - tick)
             if k == 1 and parts is None:
                 parts = {"train": round(result.train_time, 2),
@@ -115,9 +116,9 @@ def noise(task: envs.TaskSpec, frames: int | None, evaluations: int, workers: in
     out = {}
     with ProcessExecutor(workers=workers) as executor:
         for name, code in rewards.items():
-            jobs = [TrainJob(task, code, task.frames(frames), 1000 + 4 * e,
-                             reward_source="program" if code else "native",
-                             seeds=tuple(range(1000 + 4 * e, 1004 + 4 * e)))
+            jobs = [TrainJob(task, code, TrainingPlan(task.frames(frames),
+                                                      tuple(range(1000 + 4 * e, 1004 + 4 * e))),
+                             reward_source="program" if code else "native")
                     for e in range(evaluations)]
             results = executor.run(jobs)
             ok = [r for r in results if r.ok]

@@ -28,7 +28,7 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "disable")
 
-from rf_gym.training import PPOConfig, train  # noqa: E402
+from rf_gym.training import PPOConfig, TrainingPlan, train  # noqa: E402
 
 TASKS = ("cartpole-swingup", "cheetah-run", "walker-walk")
 TARGETS = {"cartpole-swingup": 700.0, "cheetah-run": 250.0, "walker-walk": 300.0}
@@ -122,8 +122,9 @@ def one(job: tuple[str, str, int, float, int, int | None]) -> dict:
     import torch
 
     torch.set_num_threads(1)
-    result = train(task, "native", frames=frames or 10**9, seed=seed, config=CONFIGS[name],
-                   eval_every=eval_every, max_train_seconds=None if frames else seconds)
+    result = train(task, "native", TrainingPlan(frames=frames or 10**9, seeds=(seed,),
+                                                ppo=CONFIGS[name], eval_every=eval_every,
+                                                max_train_seconds=None if frames else seconds))
     target = TARGETS[task]
     reached = next((t for _, t, s in result.checkpoints if s >= target), None)
     return {"config": name, "task": task, "seed": seed, "score": result.score,

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import pytest
 from doubles import fake_train
 
 from rf_gym import InlineExecutor, TrainJob
 from rf_gym.executors.cache import CachedExecutor, TrainingCache, canonical_code, job_key
-from rf_gym.training import PPOConfig
+from rf_gym.training import PPOConfig, TrainingPlan
 
 CODE = "def compute_reward(state, action):\n    return state['x'], {}\n"
 
@@ -26,9 +24,10 @@ class Counting(InlineExecutor):
         yield from super().run_iter(jobs)
 
 
-def job(**change) -> TrainJob:
-    base = TrainJob("cartpole-swingup", CODE, 1000, 3, config=PPOConfig())
-    return dataclasses.replace(base, **change)
+def job(task: str = "cartpole-swingup", code: str | None = CODE, reward_source="program",
+        seed: int = 3, frames: int = 1000, config: PPOConfig | None = None) -> TrainJob:
+    plan = TrainingPlan(frames, (seed,), ppo=config or PPOConfig())
+    return TrainJob(task, code, plan, reward_source=reward_source)
 
 
 def test_the_key_is_the_reward_not_its_formatting():

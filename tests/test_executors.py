@@ -6,11 +6,12 @@ import pytest
 from doubles import code_score, fake_train, scripted_train
 
 from rf_gym import InlineExecutor, ProcessExecutor, TrainJob
-from rf_gym.training import TrainingLimits
+from rf_gym.training import TrainingLimits, TrainingPlan
 
 
 def jobs(n):
-    return [TrainJob("cartpole-swingup", f"code {i}", 100, seed=i, job_id=i) for i in range(n)]
+    return [TrainJob("cartpole-swingup", f"code {i}", TrainingPlan(100, seeds=(i,)), job_id=i)
+            for i in range(n)]
 
 
 def test_inline_executor_runs_in_order():
@@ -28,14 +29,15 @@ def test_process_executor_parallel_results_in_job_order():
 
 def test_failures_become_failed_results_and_the_others_go_on():
     codes = ["good 0", "HANG", "good 1", "CRASH", "RAISE", "good 2"]
-    batch = [TrainJob("cartpole-swingup", c, 100, seed=i, job_id=i) for i, c in enumerate(codes)]
+    batch = [TrainJob("cartpole-swingup", c, TrainingPlan(100, seeds=(i,)), job_id=i)
+             for i, c in enumerate(codes)]  # trained as 128 frames: 2 steps of 64 copies
     limits = TrainingLimits(base_s=3.0, seconds_per_frame=0.01, grace_s=0.5,
-                            base_memory_mb=None)  # 100 frames: 4 s
+                            base_memory_mb=None)  # 128 frames: 4.28 s
     with ProcessExecutor(workers=2, limits=limits, train_fn=scripted_train) as ex:
         results = ex.run(batch)
         after = ex.run(jobs(2))
     assert [r.ok for r in results] == [True, False, True, False, False, True]
-    assert "the limit for 100 frames is 4 s" in results[1].error
+    assert "the limit for 128 frames is 4.28 s" in results[1].error
     assert 4.5 <= results[1].wall_time < 7.0
     assert "killed by signal 9" in results[3].error
     assert "injected error" in results[4].error
@@ -44,7 +46,7 @@ def test_failures_become_failed_results_and_the_others_go_on():
 
 
 def test_memory_limit_stops_a_hungry_training():
-    job = TrainJob("cartpole-swingup", "EAT_MEMORY", 100, seed=0)
+    job = TrainJob("cartpole-swingup", "EAT_MEMORY", TrainingPlan(100))
     limits = TrainingLimits(base_memory_mb=1024, memory_kib_per_batch_frame=0)
     with ProcessExecutor(workers=1, limits=limits, train_fn=scripted_train) as ex:
         (result,) = ex.run([job])

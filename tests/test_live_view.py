@@ -73,11 +73,11 @@ def test_off_a_terminal_the_view_ends_its_line(capsys):
 def test_the_count_moves_as_each_training_finishes_with_the_best_and_time_left():
     """A training's end is counted before its step ends, its score shown in its row."""
     from rf_gym.executors.base import TrainJob
-    from rf_gym.training import TrainingResult
+    from rf_gym.training import TrainingPlan, TrainingResult
 
     view = LiveView("test", 4, 1024, enabled=False)
     view.planned({1: ("#1", "init"), 2: ("#2", "init")})
-    job = TrainJob("cartpole-swingup", None, 1024, 0, job_id=2, reward_source="native")
+    job = TrainJob("cartpole-swingup", None, TrainingPlan(1024), job_id=2, reward_source="native")
     done = TrainingResult("cartpole-swingup", "native", True, 42.0, 0.042, [42.0], {}, 1024,
                           1.0, 0)
     view.finished(job, done)

@@ -16,9 +16,9 @@ from doubles import numerics_probe
 import rf_gym
 from rf_gym import ConfigError, ProcessExecutor, SearchTree, TrainJob
 from rf_gym.executors.cache import CachedExecutor, TrainingCache, job_key
-from rf_gym.training import numerics
+from rf_gym.training import TrainingPlan, numerics
 
-JOB = TrainJob("cartpole-swingup", None, 256, 0, reward_source="native")
+JOB = TrainJob("cartpole-swingup", None, TrainingPlan(256), reward_source="native")
 
 
 def test_the_pinned_environment_names_every_kernel_choice_it_pins():

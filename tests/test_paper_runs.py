@@ -27,9 +27,10 @@ from rf_gym.designers.environment_code import observation_code
 from rf_gym.lab.compare import CompareConfig, compare
 from rf_gym.lab.runs import RunConfig, run_search
 from rf_gym.meta.config import ConfigError, SearchConfig
-from rf_gym.search.profiles import LEGACY_PROFILE, PROFILES, stored_profile
+from rf_gym.search.profiles import PROFILES
+from rf_gym.search.schema import LEGACY_PROFILE, stored_profile
 from rf_gym.search.scoring import rescore, window_mean
-from rf_gym.training import TrainingResult, combine_seeds
+from rf_gym.training import TrainingPlan, TrainingResult, combine_seeds
 
 
 def result(seed, points, final):
@@ -119,7 +120,12 @@ def test_the_final_reevaluation_trains_as_long_as_the_papers_did(tmp_path, agent
     summary = run_search(cfg, progress=False, executor=InlineExecutor(seen))
     want = envs.make_task("cartpole-swingup").frames() if final == "task" else 2048
     assert seen.frames[:2] == [2048, 2048]  # the search's candidates
-    assert set(seen.frames[2:]) == {want} and summary["reevaluation"]["frames"] == want
+    assert set(seen.frames[2:]) == {trained(want)} and summary["reevaluation"]["frames"] == want
+
+
+def trained(frames: int) -> int:
+    """The frames a cartpole-swingup training asked for ``frames`` runs: whole batches."""
+    return TrainingPlan(frames).for_task("cartpole-swingup").frames
 
 
 def test_a_run_stored_before_profiles_held_scores_resumes_as_it_ran():
@@ -191,7 +197,7 @@ def test_a_comparison_reevaluates_every_arm_and_its_references_at_one_length(tmp
     assert [run["reevaluation"]["frames"] for run in result["runs"]] == [want, want]
     assert result["references"]["cartpole-swingup"]["frames"] == want
     assert result["reeval_frames"] == {"cartpole-swingup": want}
-    assert set(seen.frames) == {2048, want}  # the searches' candidates and the rest
+    assert set(seen.frames) == {2048, trained(want)}  # the searches' candidates and the rest
     assert f"cartpole-swingup {want:,}" in (tmp_path / "per_task.md").read_text()
 
 

@@ -23,7 +23,7 @@ from rf_gym.designers import LLMDesigner, ProgrammaticDesigner
 from rf_gym.lab.runs import RunConfig
 from rf_gym.meta.config import ConfigError, SearchConfig
 from rf_gym.search.profiles import PROFILES, RetryPolicy, profile
-from rf_gym.training import TrainingResult, combine_seeds, rescore
+from rf_gym.training import TrainingPlan, TrainingResult, combine_seeds, rescore
 
 try:
     from tests import fake_llm_server as fake
@@ -348,7 +348,7 @@ def one_seed_job(code, seed):
     """A job of ``code`` on one seed (what the double scores it by)."""
     from rf_gym import TrainJob
 
-    return TrainJob("cartpole-swingup", code, 1000, seed)
+    return TrainJob("cartpole-swingup", code, TrainingPlan(1000, seeds=(seed,)))
 
 
 def test_the_run_score_of_a_peak_search_is_the_peak_on_fresh_seeds_too(tmp_path):

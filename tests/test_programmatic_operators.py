@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 
 from designer_helpers import (
@@ -109,8 +110,7 @@ def test_align_rewrites_thought_from_terms() -> None:
     task = envs.make_task("walker-walk")
     designer = ProgrammaticDesigner()
     tree = _tree(task, designer)
-    node = tree.nodes[-1]
-    node.thought = "stale"
+    node = dataclasses.replace(tree.nodes[-1], thought="stale")
     thought, usage = designer.align(node, task, tree)
     assert thought != "stale" and usage.total_tokens == 0
     for term in node.designer_data["terms"]:

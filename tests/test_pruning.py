@@ -10,7 +10,7 @@ import pytest
 import agents
 import rf_gym
 from rf_gym import InlineExecutor, ProcessExecutor
-from rf_gym.training import PPOConfig, train
+from rf_gym.training import PPOConfig, TrainingPlan, train
 from rf_gym.training.pruning import CHECKPOINT_CURVE, MedianPruner
 
 SMALL = PPOConfig(num_envs=8, frames_per_batch=512, minibatch_size=256, epochs=1,
@@ -45,13 +45,13 @@ def test_bad_pruner_options_say_what_is_allowed():
 
 
 def test_training_below_the_threshold_stops_there_and_keeps_its_checkpoint_score():
-    full = train(TASK, "native", frames=4096, seed=0, config=SMALL,
-                 checkpoint_frames=(1024, 2048))
+    full = train(TASK, "native",
+                 TrainingPlan(frames=4096, seeds=(0,), ppo=SMALL, checkpoint_frames=(1024, 2048)))
     at_1024 = dict(full.curves[CHECKPOINT_CURVE])[1024]
-    kept = train(TASK, "native", frames=4096, seed=0, config=SMALL,
-                 prune_below=((1024, at_1024 - 1.0),))
-    stopped = train(TASK, "native", frames=4096, seed=0, config=SMALL,
-                    prune_below=((1024, at_1024 + 1.0),))
+    kept = train(TASK, "native", TrainingPlan(frames=4096, seeds=(0,), ppo=SMALL,
+                                              prune_below=((1024, at_1024 - 1.0),)))
+    stopped = train(TASK, "native", TrainingPlan(frames=4096, seeds=(0,), ppo=SMALL,
+                                                 prune_below=((1024, at_1024 + 1.0),)))
     assert full.pruned is None and kept.pruned is None and kept.score == full.score
     assert stopped.ok and stopped.pruned == (1024, at_1024 + 1.0)
     assert stopped.frames == 1024 and stopped.score == at_1024

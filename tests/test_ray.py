@@ -20,7 +20,7 @@ import rf_gym  # noqa: E402
 from rf_gym import ProcessExecutor, TrainJob  # noqa: E402
 from rf_gym.executors.base import run_job  # noqa: E402
 from rf_gym.executors.ray_executor import RayExecutor  # noqa: E402
-from rf_gym.training import PPOConfig, TrainingLimits  # noqa: E402
+from rf_gym.training import PPOConfig, TrainingLimits, TrainingPlan  # noqa: E402
 
 # the train functions below travel to Ray's workers by value (this module is not on their path)
 ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
@@ -95,9 +95,10 @@ def _dies_on_crash(job: TrainJob):
 def test_a_lost_worker_fails_its_node_and_the_others_go_on(head):
     code = ("def compute_reward(state, action):\n"
             "    r = state['pole_angle_cos']\n    return r, {}\n")
-    jobs = [TrainJob("cartpole-balance", code, 512, seed=i, config=SMALL, job_id=i)
+    jobs = [TrainJob("cartpole-balance", code, TrainingPlan(512, seeds=(i,), ppo=SMALL), job_id=i)
             for i in range(3)]
-    jobs[1] = TrainJob("cartpole-balance", code + "# CRASH\n", 512, seed=1, config=SMALL)
+    jobs[1] = TrainJob("cartpole-balance", code + "# CRASH\n",
+                       TrainingPlan(512, seeds=(1,), ppo=SMALL))
     with RayExecutor(head, train_fn=_dies_on_crash) as ex:
         results = ex.run(jobs)
     assert [r.ok for r in results] == [True, False, True], [r.error for r in results]
@@ -113,8 +114,8 @@ def test_a_training_past_its_time_limit_is_cancelled(head):
     limits = TrainingLimits(base_s=1.0, seconds_per_frame=0.0, grace_s=0.5)
     start = time.perf_counter()
     with RayExecutor(head, train_fn=_sleeps, limits=limits) as ex:
-        (result,) = ex.run([TrainJob("cartpole-balance", None, 512, seed=0,
-                                     reward_source="native", config=SMALL)])
+        (result,) = ex.run([TrainJob("cartpole-balance", None, TrainingPlan(512, ppo=SMALL),
+                                     reward_source="native")])
     assert not result.ok and result.failure == "timeout"
     assert "timed out: no result" in result.error  # the training child killed in its worker
     assert time.perf_counter() - start < 30
@@ -162,7 +163,7 @@ def test_a_ray_training_keeps_the_call_deadline_and_the_memory_limit(executor):
     """Ray trains in a child of its worker: the call deadline holds there, the job's memory
     limit applies, and the next job on the same worker trains."""
     limits = TrainingLimits(call_s=1.0, base_memory_mb=256)
-    jobs = [TrainJob("cartpole-balance", code, 1024, seed=0, config=SMALL, limits=limits)
+    jobs = [TrainJob("cartpole-balance", code, TrainingPlan(1024, ppo=SMALL, limits=limits))
             for code in (FINALLY_LATER, HUNGRY_LATER, GOOD)]
     start = time.perf_counter()
     slow, hungry, good = [executor.run([job])[0] for job in jobs]

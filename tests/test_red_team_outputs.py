@@ -216,10 +216,10 @@ def test_huge_finite_components_give_finite_statistics_and_strict_json_everywher
 def test_a_trained_result_with_one_seed_goes_through_the_cache_as_nan_again(tmp_path):
     """One seed has no standard error (NaN): stored as null, read back as NaN."""
     from rf_gym import TrainJob
-    from rf_gym.training import train
+    from rf_gym.training import TrainingPlan, train
 
-    job = TrainJob(TASK, None, 256, 0, reward_source="native", config=SMALL)
-    result = train(TASK, "native", frames=256, seed=0, config=SMALL)
+    job = TrainJob(TASK, None, TrainingPlan(256, ppo=SMALL), reward_source="native")
+    result = train(TASK, "native", TrainingPlan(frames=256, seeds=(0,), ppo=SMALL))
     cache = TrainingCache(tmp_path)
     cache.put(job, result)
     (text,) = [t for (t,) in cache._db.execute("SELECT result FROM trainings")]

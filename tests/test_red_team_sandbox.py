@@ -18,7 +18,7 @@ import envs
 from rf_gym import ProcessExecutor, TrainJob
 from rf_gym.executors.base import run_job
 from rf_gym.reward import RewardCodeError, RewardProgram, compile_reward
-from rf_gym.training import PPOConfig, TrainingLimits, train
+from rf_gym.training import PPOConfig, TrainingLimits, TrainingPlan, train
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from sandbox_helpers import TASK, body, inputs  # noqa: E402
@@ -52,8 +52,8 @@ RAISES_LATER = cartpole_reward("calls[0] += 1", "if calls[0] > 20:",
 
 def job(code: str, seed: int = 0, **limits) -> TrainJob:
     components = compile_reward(code, envs.make_task(CARTPOLE)).component_names
-    return TrainJob(CARTPOLE, code, 1024, seed=seed, config=SMALL, components=components,
-                    limits=TrainingLimits(**limits) if limits else TrainingLimits())
+    plan = TrainingPlan(1024, seeds=(seed,), ppo=SMALL, limits=TrainingLimits(**limits))
+    return TrainJob(CARTPOLE, code, plan, components=components)
 
 
 def worker_pid(executor: ProcessExecutor) -> int:
@@ -153,8 +153,8 @@ FINALLY_AT_BATCH = cartpole_reward(
 def test_an_in_process_training_ends_at_the_call_deadline():
     program = compile_reward(FINALLY_AT_BATCH, envs.make_task(CARTPOLE))
     start = time.monotonic()
-    result = train(CARTPOLE, program, frames=1024, config=SMALL,
-                   limits=TrainingLimits(call_s=1.0))
+    result = train(CARTPOLE, program,
+                   TrainingPlan(frames=1024, ppo=SMALL, limits=TrainingLimits(call_s=1.0)))
     assert not result.ok and "ran past its limit of 1 s" in result.error, result.error
     assert time.monotonic() - start < 15
 
@@ -164,7 +164,7 @@ def test_an_in_process_training_ends_at_its_own_time_limit_inside_a_call():
     program = compile_reward(FINALLY_AT_BATCH, envs.make_task(CARTPOLE))
     limits = TrainingLimits(base_s=3.0, seconds_per_frame=0.0, call_s=600.0)
     start = time.monotonic()
-    result = train(CARTPOLE, program, frames=1024, config=SMALL, limits=limits)
+    result = train(CARTPOLE, program, TrainingPlan(frames=1024, ppo=SMALL, limits=limits))
     assert not result.ok and "the end of its training's time limit" in result.error
     assert time.monotonic() - start < 15
 

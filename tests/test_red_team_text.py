@@ -35,7 +35,7 @@ from rf_gym.reward.text_limits import (
 )
 from rf_gym.search.node import Node
 from rf_gym.search.tree_store import read_tree, tree_file
-from rf_gym.training import PPOConfig, TrainingResult, train
+from rf_gym.training import PPOConfig, TrainingPlan, TrainingResult, train
 
 try:  # tests/ as a package, or on sys.path (pytest's default rootdir-less import mode)
     from tests import fake_llm_server as fake
@@ -150,7 +150,7 @@ def test_a_state_key_error_keeps_the_names_available():
 # ------------------------------------------------------------------ training
 def test_a_huge_exception_raised_only_in_training_is_clipped_in_the_result():
     program = compile_reward(LATE_REPR, envs.make_task(TASK))  # the smoke test passes
-    result = train(TASK, program, frames=1024, seed=0, config=SMALL)
+    result = train(TASK, program, TrainingPlan(frames=1024, seeds=(0,), ppo=SMALL))
     assert not result.ok and result.failure == "reward_runtime"
     assert len(result.error) <= MAX_ERROR_CHARS and len(result.feedback) <= MAX_ERROR_CHARS + 200
     assert "characters cut" in result.error
@@ -162,7 +162,7 @@ def test_a_training_crash_with_a_huge_repr_is_clipped_in_the_result():
     def crash(job):
         raise RuntimeError("z" * 10**7)
 
-    job = TrainJob(TASK, None, 1024, 0, reward_source="native")
+    job = TrainJob(TASK, None, TrainingPlan(1024), reward_source="native")
     [(_, result)] = InlineExecutor(train_fn=crash).run_iter([job])
     assert result.error.startswith("training crashed: RuntimeError('zzz")
     assert len(result.error) <= MAX_ERROR_CHARS and len(result.feedback) <= MAX_ERROR_CHARS + 200

@@ -22,7 +22,7 @@ from rf_gym.lab.live import LiveView
 from rf_gym.lab.report import ReportError, write_report
 from rf_gym.lab.runs import RunConfig, run_search
 from rf_gym.search.tree import SearchTree
-from rf_gym.training import PPOConfig
+from rf_gym.training import PPOConfig, TrainingPlan
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 needs_chromium = pytest.mark.skipif(
@@ -125,8 +125,8 @@ def test_workers_report_progress_to_the_live_view():
     with ProcessExecutor(workers=1) as executor:
         executor.progress = lambda job, frames, score: seen.append((job, frames))
         cfg = PPOConfig(num_envs=4, frames_per_batch=256, epochs=1, eval_episodes=1)
-        (result,) = executor.run([TrainJob("pendulum-swingup", None, 1024, 0,
-                                           reward_source="native", config=cfg, job_id=7)])
+        (result,) = executor.run([TrainJob("pendulum-swingup", None, TrainingPlan(1024, ppo=cfg),
+                                           reward_source="native", job_id=7)])
     assert result.ok and [f for _, f in seen] == [256, 512, 768, 1024]
     assert {j for j, _ in seen} == {7}
     view = LiveView("test", 4, 1024, enabled=False)

@@ -88,14 +88,14 @@ def test_manual_seed_in_reward_code_reseeds_only_the_program():
 
 
 def test_trainings_with_random_rewards_are_reproducible_and_seeded():
-    from rf_gym.training import PPOConfig, train
+    from rf_gym.training import PPOConfig, TrainingPlan, train
 
     code = ("def compute_reward(state, action):\n"
             "    bonus = 0.1 * torch.rand_like(state['pole_angle_cos'])\n"
             "    return state['pole_angle_cos'] + bonus, {'bonus': bonus}\n")
     spec = envs.make_task("cartpole-balance")
     cfg = PPOConfig(num_envs=8, frames_per_batch=256, minibatch_size=128, epochs=1)
-    runs = [train(spec, compile_reward(code, spec), frames=512, seed=s, config=cfg)
+    runs = [train(spec, compile_reward(code, spec), TrainingPlan(frames=512, seeds=(s,), ppo=cfg))
             for s in (0, 0, 1)]
     assert all(r.ok for r in runs), [r.error for r in runs]
     bonus = [r.curves["component/bonus"] for r in runs]

@@ -1,12 +1,20 @@
 """A run folder is never overwritten unasked: a second run into it is refused with one line
 that names ``rf-gym resume`` and ``--overwrite``; ``--overwrite`` starts it anew, with no
-candidate of the old run left. Surrogate runs: the folder is the point, not the training."""
+candidate of the old run left. A folder written by an older rf_gym reads and resumes through
+the schema's one migration step; one of a later schema is refused. Surrogate runs: the folder
+is the point, not the training."""
 
 from __future__ import annotations
 
 import json
+import sqlite3
+
+import pytest
 
 from rf_gym.lab.cli import main
+from rf_gym.lab.run_config import load_config
+from rf_gym.search.schema import LEGACY_PROFILE, SCHEMA_KEY, SCHEMA_VERSION, SchemaError
+from rf_gym.search.tree import SearchTree
 
 FAST = ["--executor", "surrogate", "--reeval-seeds", "0", "--no-progress"]
 
@@ -57,3 +65,71 @@ def test_a_comparison_is_refused_before_any_of_its_runs_starts(tmp_path, capsys)
     assert "--overwrite" in capsys.readouterr().err
     assert (tmp_path / "cmp" / "cartpole-swingup" / "random-s0" / "tree.sqlite").stat() == stamp
     assert main([*argv, "--overwrite"]) == 0
+
+
+# ------------------------------------------------------------------ the schema of a folder
+def _as_version_1(folder) -> None:
+    """Rewrites a run folder's records as rf_gym wrote them before the schema had a number
+    (version 1, :mod:`rf_gym.search.schema`): every change that version made, undone."""
+    db = sqlite3.connect(folder / "tree.sqlite")
+    with db:
+        settings = {k: json.loads(v) for k, v in db.execute("SELECT key, value FROM settings")}
+        for key in (SCHEMA_KEY, "seeds_per_candidate", "intensify", "score"):
+            db.execute("DELETE FROM settings WHERE key = ?", (key,))
+        db.execute("DELETE FROM settings WHERE key = 'frames_per_candidate'")
+        db.execute("INSERT INTO settings VALUES ('frames', ?)",
+                   (json.dumps(settings["frames_per_candidate"]),))
+        profile = {k: v for k, v in settings["profile"].items() if k not in LEGACY_PROFILE}
+        db.execute("UPDATE settings SET value = ? WHERE key = 'profile'", (json.dumps(profile),))
+        for node_id, text in list(db.execute("SELECT id, json FROM nodes")):
+            record = json.loads(text)
+            record["meta"] = {**record.pop("designer_data"), "variant": record.pop("variant")}
+            db.execute("UPDATE nodes SET json = ? WHERE id = ?", (json.dumps(record), node_id))
+    db.close()
+    config = json.loads((folder / "config.json").read_text())
+    del config[SCHEMA_KEY], config["profile"]
+    (folder / "config.json").write_text(json.dumps(config))
+
+
+def test_a_folder_of_schema_version_1_reads_and_resumes_as_it_was_written(tmp_path):
+    """One migration step brings a version-1 folder to the current schema: its tree reads
+    back node for node, its settings as they are written now, and it resumes."""
+    folder = tmp_path / "run"
+    assert run(folder, 4, "--profile", "controlled", "--slots", "1", "--agent", "random",
+               "--seed", "1") == 0  # a mutation among its nodes; a profile as version 1 had
+    now = SearchTree.load(folder)
+    nodes, settings = list(now), dict(now.settings)
+    now.close()
+    _as_version_1(folder)
+    old = SearchTree.load(folder)
+    assert old.settings == settings and settings[SCHEMA_KEY] == SCHEMA_VERSION
+    assert list(old) == nodes and any(n.variant for n in nodes[1:])
+    old.close()
+    assert load_config(folder).profile == "controlled"
+    db = sqlite3.connect(folder / "tree.sqlite")
+    with db:  # killed before its last node: the resume designs and adds it again
+        db.execute("DELETE FROM nodes WHERE id = ?", (len(nodes) - 1,))
+    db.close()
+    assert main(["resume", "--run", str(folder), "--no-progress"]) == 0
+    resumed = SearchTree.load(folder)
+    assert list(resumed) == nodes and resumed.settings == settings
+    assert not resumed.upgraded  # the resume wrote the folder in the current schema
+    resumed.close()
+    assert json.loads((folder / "config.json").read_text())[SCHEMA_KEY] == SCHEMA_VERSION
+
+
+def test_a_folder_of_a_later_schema_is_refused_with_the_versions_this_one_reads(tmp_path,
+                                                                                capsys):
+    folder = tmp_path / "run"
+    assert run(folder, 2) == 0
+    db = sqlite3.connect(folder / "tree.sqlite")
+    with db:
+        db.execute("UPDATE settings SET value = ? WHERE key = ?", (SCHEMA_VERSION + 1,
+                                                                    SCHEMA_KEY))
+    db.close()
+    with pytest.raises(SchemaError, match=f"versions 1 to {SCHEMA_VERSION}"):
+        SearchTree.load(folder)
+    capsys.readouterr()
+    assert main(["show", "--run", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and f"schema is {SCHEMA_VERSION + 1}" in err, err

@@ -28,7 +28,7 @@ from rf_gym.reward import RewardCodeError, compile_reward, sandbox
 from rf_gym.reward.compiler import MAX_NESTING
 from rf_gym.reward.outputs import MAX_COMPONENTS, MAX_NAME_CHARS
 from rf_gym.reward.smoke_server import SmokeServer
-from rf_gym.training import PPOConfig, train
+from rf_gym.training import PPOConfig, TrainingPlan, train
 
 CARTPOLE = "cartpole-swingup"
 RETURN = "    return state['pole_angle_cos'], {}\n"
@@ -164,10 +164,10 @@ def test_compiling_runs_no_candidate_code_in_this_process():
 def test_a_training_starts_from_clean_torch_state_whatever_ran_before():
     cfg = PPOConfig(num_envs=4, frames_per_batch=512, minibatch_size=256, epochs=1,
                     eval_episodes=1)
-    clean = train(CARTPOLE, "native", frames=1024, seed=0, config=cfg)
+    clean = train(CARTPOLE, "native", TrainingPlan(frames=1024, seeds=(0,), ppo=cfg))
     torch.set_grad_enabled(False)
     try:
-        dirty = train(CARTPOLE, "native", frames=1024, seed=0, config=cfg)
+        dirty = train(CARTPOLE, "native", TrainingPlan(frames=1024, seeds=(0,), ppo=cfg))
     finally:
         torch.set_grad_enabled(True)
     assert clean.ok and dirty.ok, dirty.error

@@ -7,6 +7,7 @@ The trainings here are real (short) PPO runs; the search tests use the seed-awar
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -21,7 +22,7 @@ from rf_gym.meta.core import training_seeds
 from rf_gym.meta.intensify import paired_scores, race
 from rf_gym.reward import compile_reward
 from rf_gym.search.tree import Node
-from rf_gym.training import PPOConfig, TrainingResult, train
+from rf_gym.training import PPOConfig, TrainingPlan, TrainingResult, train
 
 TINY = PPOConfig(num_envs=4, frames_per_batch=128, minibatch_size=64, epochs=1,
                  eval_episodes=2)
@@ -52,11 +53,11 @@ def test_seed_i_of_a_k_seed_job_is_the_one_seed_training_with_that_seed(task):
     """Every seed of a k-seed job trains exactly (bit for bit) what a training on that seed
     alone trains: same curves, same evaluation episodes, same score."""
     reward = "native" if envs.make_task(task).has_native_reward else "sparse"
-    together = train(task, reward, frames=FRAMES, seeds=[11, 5], config=TINY)
+    together = train(task, reward, TrainingPlan(frames=FRAMES, seeds=(11, 5), ppo=TINY))
     assert together.ok, together.error
     assert together.seeds == [11, 5] and len(together.seed_results) == 2
     for part in together.seed_results:
-        _same(part, train(task, reward, frames=FRAMES, seed=part.seed, config=TINY))
+        _same(part, train(task, reward, TrainingPlan(frames=FRAMES, seeds=(part.seed,), ppo=TINY)))
     assert together.seed_scores == [r.score for r in together.seed_results]
     assert together.score == pytest.approx(np.mean(together.seed_scores))
     assert together.score_se == pytest.approx(np.std(together.seed_scores, ddof=1) / 2**0.5)
@@ -73,10 +74,10 @@ def test_a_reward_program_gets_its_own_instance_and_random_stream_per_seed():
         compiled.component_names = ("upright", "jitter")  # as a worker sets them
         return compiled
 
-    together = train(spec, program(), frames=FRAMES, seeds=[3, 4, 9], config=TINY)
+    together = train(spec, program(), TrainingPlan(frames=FRAMES, seeds=(3, 4, 9), ppo=TINY))
     assert together.ok, together.error
     for part in together.seed_results:
-        _same(part, train(spec, program(), frames=FRAMES, seed=part.seed, config=TINY))
+        _same(part, train(spec, program(), TrainingPlan(FRAMES, (part.seed,), ppo=TINY)))
     assert "component/upright" in together.curves
 
 
@@ -89,14 +90,14 @@ def test_a_reward_failing_on_one_seed_fails_the_job_and_names_that_seed():
             "    if float(torch.rand(())) < 0.01:\n"
             "        raise ValueError('unlucky draw')\n"
             "    return state['pole_angle_cos'], {}\n")
-    result = train(spec, compile_reward(code, spec, smoke_test=False), frames=FRAMES * 4,
-                   seeds=[1, 2], config=TINY)
+    result = train(spec, compile_reward(code, spec, smoke_test=False),
+                   TrainingPlan(frames=FRAMES * 4, seeds=(1, 2), ppo=TINY))
     assert not result.ok and result.failure == "reward_runtime"
     assert result.seeds == [1, 2]
     named = [s for s in (1, 2) if f"seed {s}," in result.error]
     assert len(named) == 1, result.error
-    alone = train(spec, compile_reward(code, spec, smoke_test=False), frames=FRAMES * 4,
-                  seed=named[0], config=TINY)
+    alone = train(spec, compile_reward(code, spec, smoke_test=False),
+                  TrainingPlan(frames=FRAMES * 4, seeds=(named[0],), ppo=TINY))
     assert not alone.ok and "unlucky draw" in alone.error
 
 
@@ -133,13 +134,12 @@ def test_a_nan_in_one_seeds_batch_never_reaches_another_seeds_parameters():
 
 
 def test_bad_seed_arguments_are_refused_with_what_is_allowed():
-    for seeds, words in ((0, ">= 1"), ([], "non-empty"), ([3, 3], "must differ")):
+    """A plan's seeds are one tuple: a count, no seed, or a repeated seed is refused."""
+    for seeds, words in ((2, "sequence of seeds"), ((), "at least one"), ((3, 3), "differ")):
         with pytest.raises(ValueError, match=words):
-            train("cartpole-swingup", frames=FRAMES, seeds=seeds, config=TINY)
-    with pytest.raises(ValueError, match="disagree"):
-        train("cartpole-swingup", frames=FRAMES, seed=2, seeds=[5, 6], config=TINY)
-    with pytest.raises(ValueError, match="first of seeds"):
-        TrainJob("cartpole-swingup", None, FRAMES, 1, reward_source="native", seeds=(2, 3))
+            TrainingPlan(frames=FRAMES, seeds=seeds, ppo=TINY)
+    with pytest.raises(ValueError, match="resolved for 'cartpole-swingup'"):
+        train("pendulum-swingup", "native", TrainingPlan(FRAMES).for_task("cartpole-swingup"))
 
 
 class _Counting(InlineExecutor):
@@ -156,14 +156,14 @@ def test_the_cache_stores_seeds_one_by_one_and_a_k_seed_job_trains_only_the_new_
     inner = _Counting()
     executor = CachedExecutor(inner, TrainingCache(tmp_path))
     code = "def compute_reward(state, action):\n    return state['pole_angle_cos'], {}\n"
-    one = TrainJob("cartpole-swingup", code, FRAMES, 7)
+    one = TrainJob("cartpole-swingup", code, TrainingPlan(FRAMES, seeds=(7,)))
     (alone,) = executor.run([one])
-    pair = TrainJob("cartpole-swingup", code, FRAMES, 7, seeds=(7, 8))
+    pair = TrainJob("cartpole-swingup", code, TrainingPlan(FRAMES, seeds=(7, 8)))
     (both,) = executor.run([pair])
     assert [j.training_seeds for j in inner.jobs] == [(7,), (8,)]  # seed 7 came from the cache
     assert both.seed_scores[0] == alone.score
     assert both.seed_scores == seeded_train(pair).seed_scores
-    (again,) = executor.run([TrainJob("cartpole-swingup", code, FRAMES, 8)])
+    (again,) = executor.run([TrainJob("cartpole-swingup", code, TrainingPlan(FRAMES, seeds=(8,)))])
     assert len(inner.jobs) == 2 and again.score == both.seed_scores[1]
     executor.close()
 
@@ -224,20 +224,26 @@ def _racing_core(max_seeds: int = 4):
 
 def _add(core, code: str) -> Node:
     seed = core.seeds_for(1)
-    result = _table_train(TrainJob(core.task, code, FRAMES, seed[0]))
+    result = _table_train(TrainJob(core.task, code, TrainingPlan(FRAMES, seeds=(seed[0],))))
     node = Node(len(core.tree), 0, "init", code=code, score=result.score,
                 scaled_score=result.scaled_score, seeds=list(result.seeds),
                 seed_scores=result.scores_by_seed(), seed=seed[0])
     return core.tree.add(node)
 
 
+def _race(core, node: Node) -> bool:
+    return race(core.tree, node, core.lifecycle, core.seeds_for)
+
+
 def test_a_challenger_ahead_on_one_seed_is_raced_and_rejected_on_the_next():
     env, core = _racing_core()
+    tree = core.tree
     a = _add(core, "A")
-    assert race(core, a) and core.tree.best() is a  # the first becomes the incumbent
+    assert _race(core, a) and tree.best().id == a.id  # the first becomes the incumbent
     b = _add(core, "B")
-    assert not race(core, b)
-    assert core.tree.best() is a and core.tree.incumbent == a.id
+    assert not _race(core, b)
+    assert tree.best().id == a.id and tree.incumbent == a.id
+    a, b = tree[a.id], tree[b.id]  # a race puts the nodes it rescored in the tree
     assert a.seed_scores == [10, 10] and b.seed_scores == [20, 0]  # the incumbent gained one
     assert paired_scores(b, a) == ([20, 0], [10, 10])
     env.close()
@@ -245,27 +251,43 @@ def test_a_challenger_ahead_on_one_seed_is_raced_and_rejected_on_the_next():
 
 def test_a_better_challenger_gets_every_incumbent_seed_in_doubling_chunks_and_wins():
     env, core = _racing_core()
+    tree = core.tree
     a = _add(core, "A")
-    race(core, a)
-    assert race(core, _add(core, "B")) is False  # a has 2 seeds now
+    _race(core, a)
+    assert _race(core, _add(core, "B")) is False  # a has 2 seeds now
     c = _add(core, "C")
-    assert race(core, c)
+    assert _race(core, c)
+    a, c = tree[a.id], tree[c.id]
     assert len(a.seeds) == 3 and c.seeds == a.seeds  # 1 seed, then +1, then +1 (capped)
-    assert core.tree.best() is c and c.score == 30
+    assert tree.best().id == c.id and c.score == 30
     d = _add(core, "D")  # ahead on its first seed, behind on its second: rejected at once
-    assert not race(core, d) and d.seed_scores == [40, 5] and len(c.seeds) == 4
-    assert core.tree.best() is c
+    assert not _race(core, d)
+    assert tree[d.id].seed_scores == [40, 5] and len(tree[c.id].seeds) == 4
+    assert tree.best().id == c.id
     env.close()
 
 
 def test_racing_stops_at_the_seed_cap():
     env, core = _racing_core(max_seeds=2)
+    tree = core.tree
     a = _add(core, "A")
-    race(core, a)
+    _race(core, a)
     c = _add(core, "C")
-    assert race(core, c) and len(a.seeds) == 2 and len(c.seeds) == 2
+    assert _race(core, c) and len(tree[a.id].seeds) == 2 and len(tree[c.id].seeds) == 2
     d = _add(core, "D")
-    assert not race(core, d) and len(c.seeds) == 2  # at the cap, the incumbent stays put
+    assert not _race(core, d) and len(tree[c.id].seeds) == 2  # at the cap, the incumbent stays
+    env.close()
+
+
+def test_a_node_rescored_by_a_race_is_a_new_node_in_its_place():
+    """Nodes are immutable: the race leaves the node it was given as it was."""
+    env, core = _racing_core()
+    a = _add(core, "A")
+    _race(core, a), _race(core, _add(core, "B"))
+    assert a.seed_scores == [10] and core.tree[a.id].seed_scores == [10, 10]
+    assert core.tree[a.id].depth == a.depth == 1
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        a.score = 0.0
     env.close()
 
 
@@ -308,8 +330,9 @@ def test_with_racing_the_meta_reward_is_the_change_in_the_incumbents_mean():
     assert total == pytest.approx(best.scaled_score)
     for node in core.tree.candidates:  # every score is the mean of the seeds it has
         assert node.score == pytest.approx(np.mean(node.seed_scores))
-        assert node.seed_scores == [seeded_train(TrainJob(core.task, node.code, 1, s)).score
-                                    for s in node.seeds]
+        assert node.seed_scores == [
+            seeded_train(TrainJob(core.task, node.code, TrainingPlan(1, seeds=(s,)))).score
+            for s in node.seeds]
     env.close()
 
 

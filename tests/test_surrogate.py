@@ -27,6 +27,7 @@ from rf_gym.surrogate import (
     surrogate_tasks,
 )
 from rf_gym.surrogate.features import code_features, feature_names
+from rf_gym.training import TrainingPlan
 
 TASKS = surrogate_tasks()
 CODE = '''import torch
@@ -90,7 +91,8 @@ def test_a_signal_in_the_code_is_learned_held_out():
 def test_a_prediction_repeats_for_a_seed_and_varies_across_seeds():
     task = envs.make_task("cartpole-swingup")
     run = SurrogateExecutor().run
-    jobs = [TrainJob(task, CODE, 61_440, seed, components=("up", "still")) for seed in range(6)]
+    jobs = [TrainJob(task, CODE, TrainingPlan(61_440, seeds=(seed,)), components=("up", "still"))
+            for seed in range(6)]
     first, again = run(jobs), run(jobs)
     assert [r.scaled_score for r in first] == [r.scaled_score for r in again]
     assert len({r.scaled_score for r in first}) > 1
@@ -108,15 +110,15 @@ def test_curves_are_copied_from_the_nearest_recorded_trainings():
     model = fitted(task)
     record = next(r for r in records.load() if r.task == task.name and len(r.curves) > 2)
     names = tuple(k.split("/", 1)[1] for k in record.curves if k.startswith("component/"))
-    result = SurrogateExecutor().run([TrainJob(task, record.code, 61_440, 3,
-                                               components=names)])[0]
+    plan = TrainingPlan(61_440, seeds=(3,))
+    result = SurrogateExecutor().run([TrainJob(task, record.code, plan, components=names)])[0]
     assert sorted(result.curves) == sorted(["reward", *(f"component/{n}" for n in names)])
     recorded = {r.curves.get(k) for r in model.nearest.records for k in r.curves}
     for points in result.curves.values():
         assert len(points) == 10 and points[-1][0] == 61_440
         assert tuple(v for _, v in points) in recorded
     assert all(f"{n} (mean per step)" in rf_gym.training.build_feedback(result) for n in names)
-    odd = SurrogateExecutor().run([TrainJob(task, record.code, 61_440, 3,
+    odd = SurrogateExecutor().run([TrainJob(task, record.code, plan,
                                             components=(*names, "never_recorded"))])[0]
     assert "component/never_recorded" not in odd.curves and "reward" not in odd.curves
 
@@ -186,7 +188,7 @@ def test_bad_input_gets_a_clear_error(tmp_path):
         rf_gym.RewardDesignEnv(task=missing, executor="surrogate")
     with pytest.raises(ValueError, match="must not enter the training cache"):
         CachedExecutor(SurrogateExecutor(), TrainingCache(tmp_path))
-    job = TrainJob("cartpole-swingup", None, 1000, 0, reward_source="native")
+    job = TrainJob("cartpole-swingup", None, TrainingPlan(1000), reward_source="native")
     result = SurrogateExecutor().run([job])[0]
     assert not result.ok and "reward programs only" in result.error
 

@@ -13,7 +13,14 @@ from torchrl.envs.utils import check_env_specs
 import envs
 from envs.spec import PPO_TUNABLE
 from rf_gym.reward import compile_reward
-from rf_gym.training import BatchedTaskEnv, FeedbackOptions, PPOConfig, build_feedback, train
+from rf_gym.training import (
+    BatchedTaskEnv,
+    FeedbackOptions,
+    PPOConfig,
+    TrainingPlan,
+    build_feedback,
+    train,
+)
 from rf_gym.training.ppo import TASK_TUNED
 
 UPRIGHT = '''
@@ -50,7 +57,7 @@ def test_batched_env_specs_hold_on_every_task(task):
 def test_program_reward_trains_and_logs_components():
     task = envs.make_task("cartpole-swingup")
     program = compile_reward(UPRIGHT, task)
-    result = train(task, program, frames=2048, seed=0, config=SMALL)
+    result = train(task, program, TrainingPlan(frames=2048, seeds=(0,), ppo=SMALL))
     assert result.ok and result.frames == 2048 and result.reward == "program"
     assert set(result.curves) >= {"reward", "component/upright", "component/effort"}
     assert all(0.0 < v <= 1.0 for _, v in result.curves["component/upright"])
@@ -60,9 +67,9 @@ def test_program_reward_trains_and_logs_components():
 
 
 def test_same_seed_same_result_and_seeds_differ():
-    a = train("pendulum-swingup", "native", frames=2048, seed=3, config=SMALL)
-    b = train("pendulum-swingup", "native", frames=2048, seed=3, config=SMALL)
-    c = train("pendulum-swingup", "native", frames=2048, seed=4, config=SMALL)
+    a = train("pendulum-swingup", "native", TrainingPlan(frames=2048, seeds=(3,), ppo=SMALL))
+    b = train("pendulum-swingup", "native", TrainingPlan(frames=2048, seeds=(3,), ppo=SMALL))
+    c = train("pendulum-swingup", "native", TrainingPlan(frames=2048, seeds=(4,), ppo=SMALL))
     assert a.score == b.score and a.curves == b.curves
     assert a.curves != c.curves
 
@@ -74,7 +81,7 @@ def test_the_default_settings_train_the_same_floats_twice(task):
     """The shipped PPO settings (each task's own, three updates long) are deterministic on
     one machine: the same seed gives the same curves, evaluation and score, bit for bit."""
     frames = 3 * PPOConfig().frames_per_batch
-    a, b = (train(task, "native", frames=frames, seed=5) for _ in range(2))
+    a, b = (train(task, "native", TrainingPlan(frames=frames, seeds=(5,))) for _ in range(2))
     assert a.ok and a.frames == frames
     assert a.curves == b.curves and a.eval_scores == b.eval_scores and a.score == b.score
 
@@ -82,7 +89,8 @@ def test_the_default_settings_train_the_same_floats_twice(task):
 def test_crash_inside_training_is_a_failed_result():
     task = envs.make_task("cartpole-swingup")
     program = compile_reward(FAILS_AT_TRAINING_BATCH, task)  # the smoke test uses B=8
-    result = train(task, program, frames=2048, seed=0, config=PPOConfig(eval_episodes=2))
+    result = train(task, program,
+                   TrainingPlan(frames=2048, seeds=(0,), ppo=PPOConfig(eval_episodes=2)))
     assert not result.ok and math.isnan(result.score) and result.scaled_score == 0.0
     assert "reward code failed during training" in result.error and "line 5" in result.error
     assert "Error:" in result.feedback
@@ -95,7 +103,7 @@ def test_crash_inside_training_is_a_failed_result():
 ])
 def test_bad_reward_arguments_are_refused(reward, task, message):
     with pytest.raises((ValueError, TypeError), match=message):
-        train(task, reward, frames=1024)
+        train(task, reward, TrainingPlan(frames=1024))
 
 
 def test_bad_config_is_refused():
@@ -107,7 +115,8 @@ def test_bad_config_is_refused():
 
 def test_feedback_tips_and_switches():
     task = envs.make_task("cartpole-swingup")
-    result = train(task, compile_reward(UPRIGHT, task), frames=2048, seed=0, config=SMALL)
+    result = train(task, compile_reward(UPRIGHT, task),
+                   TrainingPlan(frames=2048, seeds=(0,), ppo=SMALL))
     result.curves["component/effort"] = [(i, 0.001) for i in range(12)]
     result.curves["component/upright"] = [(i, float(i)) for i in range(12)]
     text = build_feedback(result)
@@ -137,7 +146,7 @@ def random_policy_score(task_name: str, episodes: int = 8) -> float:
 @pytest.mark.slow
 def test_native_cartpole_swingup_beats_a_random_policy():
     """The issue's bar: default frames on native reward end clearly above random."""
-    trained = train("cartpole-swingup", "native", seed=0)
+    trained = train("cartpole-swingup", "native", TrainingPlan(seeds=(0,)))
     random_score = random_policy_score("cartpole-swingup")
     assert trained.score > 3 * random_score, (trained.score, random_score)
 
@@ -162,7 +171,8 @@ def test_the_native_reward_beats_the_sparse_one_at_the_default_frames(task):
     spec = envs.make_task(task)
     if not spec.has_native_reward:
         pytest.skip(f"{task} is a novel task: it has no native reward")
-    native, sparse = (train(task, reward, seed=0) for reward in ("native", "sparse"))
+    native, sparse = (train(task, reward,
+                            TrainingPlan(seeds=(0,))) for reward in ("native", "sparse"))
     assert native.ok and sparse.ok, (native.error, sparse.error)
     if spec.sparse_is_native:
         assert native.score == sparse.score and native.curves == sparse.curves
@@ -174,8 +184,9 @@ def test_the_native_reward_beats_the_sparse_one_at_the_default_frames(task):
 def test_training_on_either_simulator_backend_is_the_same(task):
     """The MuJoCo backend is exact, so a whole training (collection, updates, evaluation) on
     it equals one on the per-copy reference implementation."""
-    runs = [train(task, "sparse" if task == "hopper-stand" else "native", frames=1024, seed=1,
-                  config=dataclasses.replace(SMALL, backend=backend))
+    runs = [train(task, "sparse" if task == "hopper-stand" else "native",
+                  TrainingPlan(frames=1024, seeds=(1,),
+                               ppo=dataclasses.replace(SMALL, backend=backend)))
             for backend in ("instances", "batched")]
     assert runs[0].ok and runs[1].ok, (runs[0].error, runs[1].error)
     assert runs[0].eval_scores == runs[1].eval_scores
@@ -287,8 +298,8 @@ def test_a_training_uses_the_task_value_unless_the_config_names_one(task, name, 
     """The same seed with the field left to the task, named as the task's own value, and
     named as the usual one: the first two train identically, the third does not."""
     own = TASK_OWN[task, name]
-    runs = [train(task, "native", frames=3072, seed=1,
-                  config=dataclasses.replace(SMALL, **{name: value}))
+    runs = [train(task, "native", TrainingPlan(frames=3072, seeds=(1,),
+                                               ppo=dataclasses.replace(SMALL, **{name: value})))
             for value in (None, own, usual)]
     assert runs[0].score == runs[1].score and runs[0].curves == runs[1].curves
     assert runs[0].curves != runs[2].curves

@@ -18,7 +18,7 @@ import rf_gym
 from rf_gym import ProcessExecutor, TrainJob
 from rf_gym.designers import ProgrammaticDesigner
 from rf_gym.reward import compile_reward
-from rf_gym.training import DEFAULT_LIMITS, PPOConfig, TrainingLimits, train
+from rf_gym.training import DEFAULT_LIMITS, PPOConfig, TrainingLimits, TrainingPlan, train
 
 SMALL = PPOConfig(num_envs=8, frames_per_batch=256, minibatch_size=128, epochs=1,
                   eval_episodes=2)
@@ -55,7 +55,7 @@ HOSTILE = {
 def test_reward_that_breaks_later_fails_its_training_with_the_reason(name):
     code, failure, text = HOSTILE[name]
     program = compile_reward(code, envs.make_task(TASK))  # the smoke test passes
-    result = train(TASK, program, frames=4096, seed=0, config=SMALL)
+    result = train(TASK, program, TrainingPlan(frames=4096, seeds=(0,), ppo=SMALL))
     assert not result.ok and result.failure == failure
     assert text in result.error and "in training, after 8" in result.error  # call 101: 808
     assert result.feedback.startswith("The reward function failed during training")
@@ -74,7 +74,7 @@ def test_reward_slow_only_at_training_batch_size_is_stopped_by_its_time_share():
     limits = TrainingLimits(reward_floor_s=1.0)
     cfg = PPOConfig(num_envs=16, frames_per_batch=512, minibatch_size=256, epochs=1)
     start = time.perf_counter()
-    result = train(TASK, program, frames=100_000, seed=0, config=cfg, limits=limits)
+    result = train(TASK, program, TrainingPlan(frames=100_000, seeds=(0,), ppo=cfg, limits=limits))
     assert not result.ok and result.failure == "reward_runtime"
     assert "too slow at the training's batch size" in result.error
     assert time.perf_counter() - start < 30  # 100k frames of it would take many minutes
@@ -86,8 +86,8 @@ def test_one_slow_call_is_interrupted_at_its_line():
                   "    total = total + upright * 0.0",
                   "return upright + total, {}")
     program = compile_reward(slow, envs.make_task(TASK))
-    result = train(TASK, program, frames=4096, seed=0, config=SMALL,
-                   limits=TrainingLimits(call_s=0.01))
+    result = train(TASK, program, TrainingPlan(frames=4096, seeds=(0,), ppo=SMALL,
+                                               limits=TrainingLimits(call_s=0.01)))
     assert not result.ok and result.failure == "reward_runtime"
     assert "one call of compute_reward ran past its limit of 0.01 s" in result.error
     assert "line 6: for j in range(20000):" in result.error  # the loop's next count stops it
@@ -102,8 +102,8 @@ def test_a_construct_the_loop_budget_does_not_count_is_interrupted_too():
     program = compile_reward(slow, envs.make_task(TASK))
     cfg = PPOConfig(num_envs=16, frames_per_batch=512, minibatch_size=256, epochs=1)
     start = time.perf_counter()
-    result = train(TASK, program, frames=4096, seed=0, config=cfg,
-                   limits=TrainingLimits(call_s=0.05))
+    result = train(TASK, program, TrainingPlan(frames=4096, seeds=(0,), ppo=cfg,
+                                               limits=TrainingLimits(call_s=0.05)))
     assert not result.ok and "ran past its limit of 0.05 s" in result.error, result.error
     assert time.perf_counter() - start < 10
 
@@ -111,9 +111,10 @@ def test_a_construct_the_loop_budget_does_not_count_is_interrupted_too():
 def test_training_past_its_time_limit_stops_itself():
     limits = TrainingLimits(base_s=1.0, seconds_per_frame=1e-5)  # 1.5 s for 50k frames
     start = time.perf_counter()
-    result = train(TASK, "native", frames=50_000, seed=0, config=SMALL, limits=limits)
+    result = train(TASK, "native",  # 196 batches of 256 frames: 50,176 frames trained
+                   TrainingPlan(frames=50_000, seeds=(0,), ppo=SMALL, limits=limits))
     assert not result.ok and result.failure == "timeout"
-    assert "of 50,000 frames" in result.error and "is 1.5 s" in result.error
+    assert "of 50,176 frames" in result.error and "is 1.50176 s" in result.error
     assert time.perf_counter() - start < 6
     assert result.feedback.startswith("The training ran past its time limit")
 
@@ -128,11 +129,11 @@ def test_reward_that_allocates_at_training_batch_size_fails_on_memory():
     program = compile_reward(hungry, spec)
     cfg = PPOConfig(num_envs=16, frames_per_batch=512, minibatch_size=256, epochs=1)
     limits = TrainingLimits(base_memory_mb=512, memory_kib_per_batch_frame=0)
-    job = TrainJob(TASK, hungry, 2048, seed=0, config=cfg, components=program.component_names)
+    job = TrainJob(TASK, hungry, TrainingPlan(2048, ppo=cfg), components=program.component_names)
     with ProcessExecutor(workers=1, limits=limits) as executor:
         (result,) = executor.run([job])
-        (after,) = executor.run([TrainJob(TASK, None, 512, seed=0, reward_source="native",
-                                          config=cfg)])
+        (after,) = executor.run([TrainJob(TASK, None, TrainingPlan(512, ppo=cfg),
+                                          reward_source="native")])
     assert not result.ok and result.failure == "memory", result.error
     assert "out of memory" in result.error and "line 6" in result.error
     assert after.ok  # the worker lives on, its memory limit lifted
@@ -197,7 +198,7 @@ def test_default_limits_leave_wide_room_for_every_builtin_task():
     sit well inside the default limits."""
     cfg = PPOConfig(eval_episodes=2)
     specs = [envs.make_task(name) for name in envs.list_tasks()]
-    jobs = [TrainJob(spec.name, None, cfg.frames_per_batch, seed=0, config=cfg,
+    jobs = [TrainJob(spec.name, None, TrainingPlan(cfg.frames_per_batch, ppo=cfg),
                      reward_source="native" if spec.has_native_reward else "sparse")
             for spec in specs]
     with ProcessExecutor(workers=2, train_fn=measuring_train) as executor:

@@ -12,6 +12,7 @@ import pytest
 
 from rf_gym import NO_PARENT, ROOT, Node, SearchTree, best_of
 from rf_gym.search.operators import OPERATOR_INDEX
+from rf_gym.search.schema import SCHEMA_KEY, SCHEMA_VERSION
 from rf_gym.search.tree import STATUS_FAILED, STATUS_OK
 
 
@@ -67,7 +68,7 @@ def test_sqlite_round_trip(tmp_path):
     tree = build(tmp_path / "tree.sqlite")
     tree.close()
     loaded = SearchTree.load(tmp_path)
-    assert len(loaded) == 5 and loaded.settings == {"seed": 3}
+    assert len(loaded) == 5 and loaded.settings == {"seed": 3, SCHEMA_KEY: SCHEMA_VERSION}
     for a, b in zip(build().nodes, loaded.nodes, strict=True):
         assert (a.id, a.parent, a.code, a.status, a.partners) == (
             b.id, b.parent, b.code, b.status, b.partners)

@@ -19,7 +19,7 @@ import envs
 from envs.builtin import BUILTIN_SPECS
 from rf_gym.lab.cli import main
 from rf_gym.lab.video import Panel, VideoError, gl_environment, record
-from rf_gym.training import TrainingResult, train
+from rf_gym.training import TrainingPlan, TrainingResult, train
 from rf_gym.training.policy_io import Policy
 
 FRAMES = 8192
@@ -27,7 +27,7 @@ FRAMES = 8192
 
 @pytest.fixture(scope="module")
 def trained():
-    return train("cartpole-swingup", "native", frames=FRAMES, seed=0)
+    return train("cartpole-swingup", "native", TrainingPlan(frames=FRAMES, seeds=(0,)))
 
 
 def read_mp4(path):

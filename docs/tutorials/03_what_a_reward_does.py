@@ -74,11 +74,11 @@ print(height_only.component_names)
 # distribution. `"native"` and `"sparse"` name the task's own rewards.
 
 # %%
-from rf_gym.training import train
+from rf_gym.training import TrainingPlan, train
 
 results = {}
 for name, reward in {"native": "native", "height only": height_only}.items():
-    results[name] = train(task, reward, frames=FRAMES, seed=0, seeds=SEEDS)
+    results[name] = train(task, reward, TrainingPlan(frames=FRAMES, seeds=tuple(range(SEEDS))))
     r = results[name]
     print(f"{name:12} score {r.score:6.1f} (seeds {r.seeds}: "
           f"{', '.join(f'{s:.1f}' for s in r.scores_by_seed())}), {r.wall_time:.0f} s")

@@ -123,6 +123,12 @@ class DesignRequest:
         """The number of the attempt asked for (0: the first)."""
         return len(self.failed)
 
+    def after_failure(self, proposal: Proposal, error: str) -> DesignRequest:
+        """The request for the next attempt, once ``proposal`` failed with ``error``: its own
+        failed attempts and itself added to :attr:`failed`."""
+        return dataclasses.replace(self, failed=self.failed + proposal.failed + (
+            Attempt(proposal.reply, proposal.code, error),))
+
 
 class Designer(abc.ABC):
     """Writes reward candidates. Subclasses implement :meth:`propose`.

@@ -18,7 +18,8 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING
 
-from rf_gym.training import DEFAULT_LIMITS, PPOConfig, TrainingLimits, TrainingResult, numerics
+from rf_gym.training import TrainingLimits, TrainingResult, numerics
+from rf_gym.training.plan import TrainingPlan
 
 if TYPE_CHECKING:
     from envs import TaskSpec
@@ -33,50 +34,47 @@ class TrainJob:
         task: The task, or a registered task's name. A spec travels to the worker with the
             job, so a task need not be registered to be trained (it must pickle).
         code: Reward code; None trains on ``reward_source`` instead.
-        frames: Training frames.
-        seed: Training seed (the first seed, with several).
+        plan: Frames, seeds, PPO settings, limits and pruning
+            (:class:`~rf_gym.training.plan.TrainingPlan`, resolved for ``task`` here): what
+            the worker trains, what the cache keys on and what a live view counts.
         reward_source: ``"program"`` when ``code`` is given, else ``"native"`` or ``"sparse"``.
-        config: PPO hyperparameters (None: defaults).
-        device: Device for the networks.
         job_id: Caller's id (the node id), echoed in error messages.
         components: Reward component names found by the caller's smoke test (logged as
             curves); empty: found by a smoke test in the worker.
-        limits: How long and in how much memory the training may run.
-        checkpoint_frames: Extra evaluations, for a pruner (see
-            :mod:`rf_gym.training.pruning`).
-        prune_below: ``(frames, threshold)``: stop at that checkpoint below the threshold.
-        seeds: Every seed to train, together in one job (empty: ``seed`` alone); the result
-            is their mean with each seed's own result.
     """
 
     task: str | TaskSpec
     code: str | None
-    frames: int
-    seed: int
+    plan: TrainingPlan = dataclasses.field(default_factory=TrainingPlan)
     reward_source: str = "program"
-    config: PPOConfig | None = None
-    device: str = "cpu"
     job_id: int = -1
     components: tuple[str, ...] = ()
-    limits: TrainingLimits = DEFAULT_LIMITS
-    checkpoint_frames: tuple[int, ...] = ()
-    prune_below: tuple[tuple[int, float], ...] = ()
-    seeds: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
-        if self.seeds and self.seeds[0] != self.seed:
-            raise ValueError(f"TrainJob: seed={self.seed} must be the first of seeds="
-                             f"{list(self.seeds)}")
+        object.__setattr__(self, "plan", self.plan.for_task(self.task))
+
+    @property
+    def frames(self) -> int:
+        """The frames each seed trains (the plan's)."""
+        return self.plan.frames
+
+    @property
+    def seed(self) -> int:
+        """The first seed."""
+        return self.plan.seeds[0]
 
     @property
     def training_seeds(self) -> tuple[int, ...]:
-        """The seeds this job trains, in order."""
-        return self.seeds or (self.seed,)
+        """The seeds this job trains, in order (the plan's)."""
+        return self.plan.seeds
 
     def with_seeds(self, seeds) -> TrainJob:
-        """This job for ``seeds`` instead (one seed: a one-seed job)."""
-        seeds = tuple(int(s) for s in seeds)
-        return dataclasses.replace(self, seed=seeds[0], seeds=seeds if len(seeds) > 1 else ())
+        """This job for ``seeds`` instead."""
+        return dataclasses.replace(self, plan=self.plan.with_seeds(seeds))
+
+    def with_limits(self, limits: TrainingLimits) -> TrainJob:
+        """This job under ``limits`` instead (an executor's own)."""
+        return dataclasses.replace(self, plan=dataclasses.replace(self.plan, limits=limits))
 
     @property
     def task_name(self) -> str:
@@ -85,13 +83,12 @@ class TrainJob:
     @property
     def time_limit_s(self) -> float:
         """Wall-time limit of this training (all its seeds)."""
-        return self.limits.time_s(self.frames * len(self.training_seeds))
+        return self.plan.limits.time_s(self.frames * len(self.training_seeds))
 
     @property
     def memory_limit_mb(self) -> int | None:
         """Memory this training may allocate beyond its worker's size at the start (MiB)."""
-        return self.limits.memory_mb((self.config or PPOConfig()).frames_per_batch
-                                     * len(self.training_seeds))
+        return self.plan.limits.memory_mb(self.plan.frames_per_batch * len(self.training_seeds))
 
 
 TrainFn = Callable[[TrainJob], TrainingResult]
@@ -124,10 +121,7 @@ def run_job(job: TrainJob) -> TrainingResult:
         except RewardCodeError as exc:
             return failed_result(job, f"reward code rejected: {exc}", failure="reward_code")
     try:
-        return train(task, reward, frames=job.frames, seeds=list(job.training_seeds),
-                     config=job.config,
-                     device=job.device, limits=job.limits,
-                     checkpoint_frames=job.checkpoint_frames, prune_below=job.prune_below,
+        return train(task, reward, job.plan,
                      progress=lambda frames, score: report_progress(job.job_id, frames, score))
     finally:
         if hasattr(reward, "close"):  # the candidate's objects go now, not at some later GC

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import envs
 from rf_gym.executors.base import Executor, ExecutorWrapper, TrainJob
-from rf_gym.training import PPOConfig, TrainingResult, combine_seeds, jsonio
+from rf_gym.training import TrainingResult, combine_seeds, jsonio
 from rf_gym.version import __version__
 
 DB_NAME = "trainings.sqlite"
@@ -55,19 +55,22 @@ def canonical_code(code: str) -> str:
 
 
 def job_key(job: TrainJob, numerics: str = "native") -> str:
-    """A digest of everything that determines the job's result. The PPO settings are the
-    ones the training runs with, the task's own filled in (``TaskSpec.ppo_defaults``), so
-    leaving a setting to the task and naming the task's value are one key; a training with
+    """A digest of everything that determines the job's result: its reward and its resolved
+    plan (the frames and PPO settings the training runs with, the task's own filled in, so
+    leaving a setting to the task and naming the task's value are one key); a training with
     pinned float kernels (``numerics="pinned"``) is another key than this machine's own."""
     reward = canonical_code(job.code) if job.code is not None else job.reward_source
-    spec = envs.make_task(job.task)
-    config = dataclasses.asdict((job.config or PPOConfig()).for_task(spec.ppo_defaults))
-    record = {"reward": reward, "task": job.task_name, "frames": job.frames, "seed": job.seed,
-              **({"seeds": list(job.seeds)} if len(job.seeds) > 1 else {}),
-              "config": config, "device": job.device, "components": list(job.components),
-              **({"checkpoints": list(job.checkpoint_frames),
-                  "prune_below": [list(p) for p in job.prune_below]}
-                 if job.checkpoint_frames or job.prune_below else {}),
+    plan = job.plan
+    seeds = plan.seeds
+    stops = {k: getattr(plan, k) for k in ("eval_every", "stop_score", "max_train_seconds")
+             if getattr(plan, k) is not None}
+    record = {"reward": reward, "task": job.task_name, "frames": plan.frames, "seed": seeds[0],
+              **({"seeds": list(seeds)} if len(seeds) > 1 else {}),
+              "config": dataclasses.asdict(plan.ppo), "device": plan.device,
+              "components": list(job.components), **stops,
+              **({"checkpoints": list(plan.checkpoint_frames),
+                  "prune_below": [list(p) for p in plan.prune_below]}
+                 if plan.checkpoint_frames or plan.prune_below else {}),
               **({"numerics": numerics} if numerics != "native" else {}),
               "version": __version__}
     return hashlib.sha256(json.dumps(record, sort_keys=True, default=str).encode()).hexdigest()
@@ -154,7 +157,7 @@ def cache_units(job: TrainJob) -> list[TrainJob]:
     one-seed job with that seed, so either reuses the other), or the job itself when a pruner
     stops all its seeds together on their mean."""
     seeds = job.training_seeds
-    if len(seeds) == 1 or job.prune_below:
+    if len(seeds) == 1 or job.plan.prune_below:
         return [job]
     return [job.with_seeds([s]) for s in seeds]
 

@@ -31,7 +31,7 @@ from multiprocessing.connection import wait
 from rf_gym.executors import base as executors
 from rf_gym.executors.base import Executor, TrainFn, TrainJob, failed_result, run_job
 from rf_gym.reward.smoke import address_space
-from rf_gym.training import PPOConfig, TrainingLimits, TrainingResult, numerics
+from rf_gym.training import TrainingLimits, TrainingResult, numerics
 
 STARTUP_LIMIT_S = 300.0
 READY = "ready"
@@ -99,7 +99,7 @@ def _run_limited(job, train_fn: TrainFn) -> TrainingResult:
         return train_fn(job)
     except MemoryError:
         return failed_result(job, f"out of memory (limit {job.memory_limit_mb} MiB for a batch "
-                             f"of {(job.config or PPOConfig()).frames_per_batch:,} frames)",
+                             f"of {job.plan.frames_per_batch:,} frames)",
                              time.perf_counter() - start, failure="memory")
     except Exception as exc:  # noqa: BLE001 - reported to the parent as a failed result
         return failed_result(job, f"training crashed: {exc!r}", time.perf_counter() - start)
@@ -114,11 +114,12 @@ def _warm_up(job, train_fn: TrainFn) -> None:
     import envs
 
     task = envs.make_task(job.task)
-    cfg = (job.config or PPOConfig()).for_task(task.ppo_defaults)
+    plan = dataclasses.replace(job.plan, frames=job.plan.ppo.num_envs * WARM_UP_STEPS,
+                               seeds=job.plan.seeds[:1], checkpoint_frames=(), prune_below=(),
+                               task=None)
     warm = dataclasses.replace(
         job, code=None, reward_source="native" if task.has_native_reward else "sparse",
-        frames=cfg.num_envs * WARM_UP_STEPS, seeds=(), components=(), checkpoint_frames=(),
-        prune_below=())
+        plan=plan, components=())
     report, executors._progress = executors._progress, None
     try:  # no memory limit: an import must not stop half-way here
         train_fn(warm)
@@ -199,7 +200,7 @@ class ProcessExecutor(Executor):
 
     def run_iter(self, jobs: Sequence[TrainJob]) -> Iterator[tuple[int, TrainingResult]]:
         if self.limits is not None:
-            jobs = [dataclasses.replace(job, limits=self.limits) for job in jobs]
+            jobs = [job.with_limits(self.limits) for job in jobs]
         pending = list(range(len(jobs)))[::-1]
         while len(self._pool) < self.workers:
             self._pool.append(self._spawn())
@@ -252,7 +253,7 @@ class ProcessExecutor(Executor):
                 worker.index = -1
                 if not healthy:  # what it ran may have left it damaged: a fresh one
                     self._replace(worker)
-            elif elapsed > job.time_limit_s + job.limits.grace_s:
+            elif elapsed > job.time_limit_s + job.plan.limits.grace_s:
                 results[worker.index] = failed_result(
                     job, f"timed out: no result {elapsed:.0f} s after the start (the limit for "
                     f"{job.frames:,} frames is {job.time_limit_s:g} s); the worker was killed",

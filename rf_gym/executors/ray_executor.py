@@ -24,7 +24,6 @@ when an executor is built.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import socket
 import time
@@ -139,14 +138,14 @@ class RayExecutor(Executor):
     def run_iter(self, jobs: Sequence[TrainJob]) -> Iterator[tuple[int, TrainingResult]]:
         ray = self._ray
         if self.limits is not None:
-            jobs = [dataclasses.replace(job, limits=self.limits) for job in jobs]
+            jobs = [job.with_limits(self.limits) for job in jobs]
         queue = list(range(len(jobs)))[::-1]
         running: dict[Any, tuple[int, float]] = {}  # ref -> (job index, submitted at)
         while queue or running:
             while queue and len(running) < self.capacity():
                 index = queue.pop()
                 job = jobs[index]
-                gpus = 1 if str(job.device).startswith("cuda") else 0
+                gpus = 1 if str(job.plan.device).startswith("cuda") else 0
                 ref = self._remote.options(num_cpus=self.cpus_per_training,
                                            num_gpus=gpus).remote(self.train_fn, job)
                 running[ref] = (index, time.perf_counter())
@@ -158,7 +157,7 @@ class RayExecutor(Executor):
             for ref, (index, submitted) in list(running.items()):
                 job = jobs[index]
                 # the child's own kill comes first; this is for a Ray worker that hangs
-                if now - submitted > job.time_limit_s + 2 * job.limits.grace_s:
+                if now - submitted > job.time_limit_s + 2 * job.plan.limits.grace_s:
                     ray.cancel(ref, force=True)
                     del running[ref]
                     yield index, failed_result(

@@ -41,6 +41,7 @@ from rf_gym.lab.runs import Interrupted, RunConfig, load_config, run_search
 from rf_gym.lab.terminal import printable
 from rf_gym.lab.watch import VideoArgs, cmd_video
 from rf_gym.meta.config import ConfigError
+from rf_gym.search.schema import SchemaError
 from rf_gym.training import jsonio, numerics
 
 
@@ -57,7 +58,7 @@ def _load_reward(spec: str, task: envs.TaskSpec):
 
 def cmd_train(args: TrainArgs) -> int:
     from rf_gym.reward import RewardCodeError
-    from rf_gym.training import train
+    from rf_gym.training import TrainingPlan, train
 
     task = _task_or_error(args.task)
     try:
@@ -67,8 +68,9 @@ def cmd_train(args: TrainArgs) -> int:
               file=sys.stderr)
         return 2
     try:
-        result = train(task, reward, frames=args.frames_per_candidate, seed=args.seed,
-                       seeds=args.seeds, device=args.device)
+        seeds = tuple(range(args.seed, args.seed + args.seeds))
+        result = train(task, reward, TrainingPlan(args.frames_per_candidate, seeds,
+                                                  device=args.device))
     except ValueError as exc:
         raise ConfigError(f"{exc}") from None
     print(f"task: {task.name}  reward: {args.reward}  frames: {result.frames}  "
@@ -348,7 +350,7 @@ def main(argv: list[str] | None = None) -> int:
     handler = next(fn for cls, fn in COMMANDS.values() if isinstance(args, cls))
     try:
         return handler(args)
-    except ConfigError as exc:
+    except (ConfigError, SchemaError) as exc:  # a bad option, or a folder of a later rf_gym
         return _bad_option(exc)
     except Interrupted as exc:  # Ctrl-C in a run: what had finished is in its folder
         print(printable(exc), file=sys.stderr)
@@ -365,7 +367,7 @@ INTERRUPTED = 130
 """The exit status after Ctrl-C (128 + SIGINT, as a shell reports it)."""
 
 
-def _bad_option(exc: ConfigError) -> int:
+def _bad_option(exc: ConfigError | SchemaError) -> int:
     """A bad option's one line on stderr, and the usage-error exit status (2)."""
     print(f"error: {printable(exc)}", file=sys.stderr)
     return 2

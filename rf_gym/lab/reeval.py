@@ -23,10 +23,11 @@ import numpy as np
 import envs
 from rf_gym.executors.base import Executor, TrainJob
 from rf_gym.lab.folders import REEVAL_NAME
-from rf_gym.search.profiles import stored_profile
+from rf_gym.search.schema import upgrade_settings
 from rf_gym.search.scoring import rescore
 from rf_gym.search.tree import SearchTree
 from rf_gym.training import PPOConfig, jsonio
+from rf_gym.training.plan import TrainingPlan
 
 DEFAULT_SEEDS = 5
 
@@ -45,7 +46,7 @@ def final_frames(tree: SearchTree, task: envs.TaskSpec, search_frames: int,
     """
     if fixed is not None:
         return int(fixed)
-    rule = stored_profile(tree.settings.get("profile"))["reeval_frames"]
+    rule = upgrade_settings(tree.settings)["profile"]["reeval_frames"]
     return profile_frames(rule, task, search_frames)
 
 
@@ -116,8 +117,9 @@ def reevaluate(tree: SearchTree, task: envs.TaskSpec, node_id: int, frames: int,
     frames = final_frames(tree, task, frames, fixed_frames)
     groups = [g for g in (list(seeds)[i::max(executor.workers, 1)]
                           for i in range(max(executor.workers, 1))) if g]
-    jobs = [TrainJob(task, node.code, frames, g[0], config=ppo, job_id=i,
-                     seeds=tuple(g) if len(g) > 1 else ()) for i, g in enumerate(groups)]
+    plan = TrainingPlan(frames, ppo=ppo).for_task(task)
+    jobs = [TrainJob(task, node.code, plan.with_seeds(g), job_id=i)
+            for i, g in enumerate(groups)]
     if planned is not None:
         planned({i: (f"{i + 1}", ", ".join(map(str, g))) for i, g in enumerate(groups)})
     by_seed, kind = {}, kind or tree.settings.get("score", "final")

@@ -25,6 +25,7 @@ import envs
 from rf_gym.executors.base import Executor, TrainJob
 from rf_gym.search.scoring import rescore
 from rf_gym.training import PPOConfig, random_policy_scores
+from rf_gym.training.plan import TrainingPlan
 
 
 @dataclasses.dataclass
@@ -63,7 +64,8 @@ def reference_scores(task: str | envs.TaskSpec, frames: int, seeds: list[int],
     definition), as the runs' re-evaluations it is compared with are."""
     spec = envs.make_task(task)
     sources = ["sparse"] + (["native"] if spec.has_native_reward else [])
-    jobs = [TrainJob(spec, None, frames, s, reward_source=src, config=ppo)
+    plan = TrainingPlan(frames, ppo=ppo).for_task(spec)
+    jobs = [TrainJob(spec, None, plan.with_seeds([s]), reward_source=src)
             for src in sources for s in seeds]
     results = [rescore(r, kind, spec.scale_score) for r in executor.run(jobs)]
     by_source = {src: [r.score for r in results[i * len(seeds):(i + 1) * len(seeds)]]

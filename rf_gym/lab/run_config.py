@@ -18,6 +18,7 @@ from rf_gym.lab.folders import CONFIG_NAME
 from rf_gym.lab.reeval import DEFAULT_SEEDS
 from rf_gym.meta.config import ConfigError, SearchConfig
 from rf_gym.search.profiles import PAPER, PROFILES
+from rf_gym.search.schema import SCHEMA_KEY, SCHEMA_VERSION, upgrade_config
 from rf_gym.search.scoring import SCORES
 from rf_gym.training import jsonio
 
@@ -154,7 +155,7 @@ def save_config(cfg: RunConfig, agent: agents.Agent | None = None) -> None:
     path = cfg.folder()
     path.mkdir(parents=True, exist_ok=True)
     cls = type(agent) if agent is not None else agents.agent_class(cfg.agent)
-    record = {**cfg.to_dict(), AGENT_CLASS_KEY: agents.spec_of(cls)}
+    record = {SCHEMA_KEY: SCHEMA_VERSION, **cfg.to_dict(), AGENT_CLASS_KEY: agents.spec_of(cls)}
     (path / CONFIG_NAME).write_text(jsonio.dumps(record, indent=2))
 
 
@@ -163,14 +164,12 @@ def load_config(run_dir: str | Path) -> RunConfig:
     path = Path(run_dir) / CONFIG_NAME
     if not path.is_file():
         raise FileNotFoundError(f"{run_dir} is not an rf_gym run folder (no {CONFIG_NAME})")
-    record = json.loads(path.read_text())
+    record = upgrade_config(json.loads(path.read_text()))
+    record.pop(SCHEMA_KEY)
     _find_agent(record["agent"], record.pop(AGENT_CLASS_KEY, None))
     record["run_dir"] = str(run_dir)
     record["overwrite"] = False  # a resumed run continues its folder
     record["operators"] = tuple(record.get("operators", ()))
-    record.setdefault("profile", "controlled")  # written before profiles: their rules
-    if "llm" in record:
-        record["llm"] = {k: v for k, v in record["llm"].items() if k != "max_retries"}
     return RunConfig.from_dict(record)
 
 

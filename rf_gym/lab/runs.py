@@ -41,7 +41,7 @@ from rf_gym.meta.parts import default_workers, make_designer, make_executor
 from rf_gym.search.operators import operator
 from rf_gym.search.tree import Node, SearchTree
 from rf_gym.training import jsonio
-from rf_gym.training.trainer import trained_frames
+from rf_gym.training.plan import TrainingPlan
 
 __all__ = ["Interrupted", "LabConfig", "RunConfig", "check_designer", "executor_or_error",
            "load_config", "make_env", "reevaluate_run", "run_search", "save_config",
@@ -162,7 +162,7 @@ def _search(cfg: RunConfig, env: RewardDesignParallelEnv, agent: agents.Agent,
         if cfg.report else ""
     core = env.core
     view = LiveView(view_title(cfg.agent, cfg.task, core.executor), cfg.budget,
-                    trained_frames(core.task, core.frames_per_candidate, cfg.ppo), note=note,
+                    core.lifecycle.plan.frames, note=note,
                     enabled=progress)
     with view:
         view.watch(core.executor)
@@ -212,8 +212,8 @@ def _reevaluate_best(cfg: RunConfig, env: RewardDesignParallelEnv, summary: dict
     best, core = env.tree.best(), env.core
     if not cfg.reeval_seeds or best is None:
         return
-    frames = trained_frames(core.task, final_frames(
-        env.tree, core.task, core.frames_per_candidate, cfg.reeval_frames), cfg.ppo)
+    frames = TrainingPlan(final_frames(env.tree, core.task, core.frames_per_candidate,
+                                       cfg.reeval_frames), ppo=cfg.ppo).for_task(core.task).frames
     if progress:
         print(announce_reevaluation(best.id, cfg.reeval_seeds, frames, core.executor),
               flush=True)

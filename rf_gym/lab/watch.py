@@ -142,9 +142,9 @@ def _policy(run_dir: Path, node: Node, ppo, spec: envs.TaskSpec,
 
 
 def _train(spec: envs.TaskSpec, reward, frames: int, seed: int, ppo):
-    from rf_gym.training import train
+    from rf_gym.training import TrainingPlan, train
 
-    result = train(spec, reward, frames=frames, seed=seed, config=ppo)
+    result = train(spec, reward, TrainingPlan(frames=frames, seeds=(seed,), ppo=ppo))
     if not result.ok:
         raise ConfigError(f"the training to film failed: {result.error}")
     return result

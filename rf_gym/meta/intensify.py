@@ -23,27 +23,27 @@ trained) and each one is committed to the tree as it finishes.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from rf_gym.executors.base import TrainJob
-from rf_gym.search.scoring import rescore
-from rf_gym.search.tree import Node
-from rf_gym.training.result import standard_error
+from rf_gym.meta.lifecycle import Lifecycle
+from rf_gym.search.tree import Node, SearchTree
 
 
-def race_challengers(core: Any, nodes: Sequence[Node]) -> None:
-    """Races each new fully trained node that would become the best, in id order."""
+def race_challengers(tree: SearchTree, nodes: Sequence[Node], lifecycle: Lifecycle,
+                     seeds_for: Callable[[int], list[int]]) -> None:
+    """Races each new fully trained node that would become the best, in id order.
+    ``seeds_for(n)``: the run's first ``n`` training seeds."""
     for node in nodes:
         if node.ok and not node.pruned:
-            race(core, node)
+            race(tree, tree[node.id], lifecycle, seeds_for)
 
 
-def race(core: Any, challenger: Node) -> bool:
+def race(tree: SearchTree, challenger: Node, lifecycle: Lifecycle,
+         seeds_for: Callable[[int], list[int]]) -> bool:
     """One race (see the module docstring); True when the challenger became the incumbent."""
-    tree, cap = core.tree, core.config.intensify_max_seeds
+    cap = lifecycle.config.intensify_max_seeds
     incumbent = tree.best()
     if incumbent is None or incumbent.id == challenger.id:
         tree.set_incumbent(challenger.id)
@@ -51,7 +51,8 @@ def race(core: Any, challenger: Node) -> bool:
     if challenger.score <= incumbent.score:
         return False
     if len(incumbent.seeds) < cap:
-        add_seeds(core, incumbent, core.seeds_for(len(incumbent.seeds) + 1)[-1:])
+        incumbent = add_seeds(tree, incumbent, seeds_for(len(incumbent.seeds) + 1)[-1:],
+                              lifecycle)
     chunk = max(len(challenger.seeds), 1)
     while True:
         mine, theirs = paired_scores(challenger, incumbent)
@@ -61,7 +62,8 @@ def race(core: Any, challenger: Node) -> bool:
         if not missing or len(challenger.seeds) >= cap:
             tree.set_incumbent(challenger.id)
             return True
-        add_seeds(core, challenger, missing[:min(chunk, cap - len(challenger.seeds))])
+        challenger = add_seeds(tree, challenger,
+                               missing[:min(chunk, cap - len(challenger.seeds))], lifecycle)
         chunk *= 2
 
 
@@ -73,25 +75,9 @@ def paired_scores(a: Node, b: Node) -> tuple[list[float], list[float]]:
     return [p[0] for p in pairs], [p[1] for p in pairs]
 
 
-def add_seeds(core: Any, node: Node, seeds: Sequence[int]) -> bool:
-    """Trains ``node``'s reward on ``seeds`` too and folds their scores into its score
-    (committed to the tree); False, and the node unchanged, when the training failed."""
-    components = tuple(name.split("/", 1)[1] for name in node.curves
-                       if name.startswith("component/"))
-    seeds = [int(s) for s in seeds]
-    job = TrainJob(core.task, node.code, core.frames_per_candidate, seeds[0],
-                   config=core.config.ppo, job_id=node.id, components=components,
-                   seeds=tuple(seeds) if len(seeds) > 1 else ())
-    result = rescore(core.executor.run([job])[0], core.config.score_kind, core.task.scale_score)
-    if not result.ok:
-        return False
-    node.seeds = list(node.seeds) + [r.seed for r in result.per_seed()]
-    node.seed_scores = list(node.seed_scores) + [r.score for r in result.per_seed()]
-    node.score = float(np.mean(node.seed_scores))
-    node.scaled_score = core.task.scale_score(node.score)
-    node.score_se = standard_error(node.seed_scores)
-    node.wall_time += result.wall_time
-    tree = core.tree
-    tree.update(node)
-    return True
-
+def add_seeds(tree: SearchTree, node: Node, seeds: Sequence[int], lifecycle: Lifecycle
+              ) -> Node:
+    """``node`` trained on ``seeds`` too, put in the tree in its place (committed); the node
+    unchanged when the training failed."""
+    trained = lifecycle.train_more_seeds(node, seeds)
+    return node if trained is None else tree.replace(trained)

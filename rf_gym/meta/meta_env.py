@@ -7,7 +7,6 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from rf_gym.meta.actions import CheckedAction, IllegalActionError
 from rf_gym.meta.config import SearchConfig
 from rf_gym.meta.core import SearchCore
 from rf_gym.meta.spaces import action_space, observation_space
@@ -15,6 +14,8 @@ from rf_gym.search.tree import SearchTree
 
 ENV_ID = "rf_gym/RewardDesign-v0"
 """The Gymnasium id ``import rf_gym`` registers this environment under."""
+AGENT = "agent"
+"""The one slot's name in the core's step."""
 
 
 class RewardDesignEnv(gym.Env):
@@ -71,12 +72,9 @@ class RewardDesignEnv(gym.Env):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
         self.core = SearchCore.build(config, **options)
-        self.max_steps = self.core.config.steps_limit
-        self.strict = self.core.config.strict
         self.render_mode = render_mode
         self.observation_space = observation_space(self.core.capacity, self.core.budget)
         self.action_space = action_space(self.core.capacity)
-        self._steps = 0
 
     @property
     def tree(self) -> SearchTree:
@@ -88,36 +86,20 @@ class RewardDesignEnv(gym.Env):
         run_seed = int(self.np_random.integers(2**31)) if seed is None else int(seed)
         resume = self.core.config.resume or bool((options or {}).get("resume"))
         self.core.reset(run_seed, resume=resume)
-        self._steps = 0
         return self.core.observation(), self._info()
 
     def step(self, action: dict[str, Any]):
-        mask = self.core.action_mask()
-        self._steps += 1
-        try:
-            checked = self.core.check(action, mask)
-        except IllegalActionError as exc:
-            if self.strict:
-                raise ValueError(str(exc)) from None
-            return self._illegal(str(exc), mask)
-        return self._apply(checked)
+        outcome = self.core.step({AGENT: action}, name_slots=False)
+        info = self._info()
+        if AGENT in outcome.illegal:
+            info["illegal_action"] = outcome.illegal[AGENT]
+        else:
+            info["node"] = outcome.nodes[AGENT].record()
+        return (self.core.observation(), outcome.rewards.get(AGENT, 0.0), outcome.terminated,
+                outcome.truncated, info)
 
-    def _apply(self, action: CheckedAction):
-        before = self.core.tree.best_scaled_score()
-        (node,) = self.core.apply([action])
-        reward = self.core.tree.best_scaled_score() - before
-        terminated = self.core.budget_left <= 0
-        truncated = not terminated and self._steps >= self.max_steps
-        info = self._info(node=node.record())
-        return self.core.observation(), float(reward), terminated, truncated, info
-
-    def _illegal(self, reason: str, mask: np.ndarray):
-        truncated = self._steps >= self.max_steps
-        info = self._info(illegal_action=reason)
-        return self.core.observation(mask), 0.0, False, truncated, info
-
-    def _info(self, **extra: Any) -> dict[str, Any]:
-        return {**self.core.info(self._steps), **extra}
+    def _info(self) -> dict[str, Any]:
+        return self.core.info()
 
     def render(self) -> str | np.ndarray | None:
         if self.render_mode == "rgb_array":

@@ -13,7 +13,6 @@ from typing import Any
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from rf_gym.meta.actions import CheckedAction, IllegalActionError
 from rf_gym.meta.config import ConfigError, SearchConfig
 from rf_gym.meta.core import SearchCore
 from rf_gym.meta.parts import default_workers
@@ -53,10 +52,7 @@ class RewardDesignParallelEnv(ParallelEnv):
         self.core = SearchCore.build(config, default_workers=default_workers(slots), **options)
         self.possible_agents = [f"slot_{i}" for i in range(slots)]
         self.agents: list[str] = []
-        self.max_steps = self.core.config.steps_limit
-        self.strict = self.core.config.strict
         self.render_mode = render_mode
-        self._steps = 0
 
     @property
     def tree(self) -> SearchTree:
@@ -76,69 +72,26 @@ class RewardDesignParallelEnv(ParallelEnv):
         resume = self.core.config.resume or bool((options or {}).get("resume"))
         self.core.reset(int(run_seed), resume=resume)
         self.agents = list(self.possible_agents)
-        self._steps = 0
         obs = self.core.observation()
         return ({a: obs for a in self.agents},
                 {a: self._info() for a in self.agents})
 
-    def _race_rewards(self, rewards, accepted, nodes, before: float) -> None:
-        """With intensification the step's improvement is the change in the incumbent's
-        mean: it goes to the slot whose node became the incumbent, else (the incumbent
-        re-scored on a new seed) it is shared by the step's slots."""
-        change = self.core.tree.best_scaled_score() - before
-        winner = self.core.tree.incumbent
-        for (agent, _), node in zip(accepted, nodes, strict=True):
-            if node.id == winner:
-                rewards[agent] = change
-                return
-        for agent, _ in accepted:
-            rewards[agent] = change / len(accepted)
-
     def step(self, actions: dict[str, Any]):
-        self._steps += 1
-        mask = self.core.action_mask()
-        accepted, infos = self._check_all(actions, mask)
-        before = self.core.tree.best_scaled_score()
-        nodes = self.core.apply([checked for _, checked in accepted])
-        rewards = {a: 0.0 for a in self.agents}
-        best = before
-        for (agent, _), node in zip(accepted, nodes, strict=True):
-            if node.ok and node.scaled_score > best and not self.core.config.intensify:
-                rewards[agent], best = node.scaled_score - best, node.scaled_score
-            infos[agent]["node"] = node.record()
-        if self.core.config.intensify and accepted:
-            self._race_rewards(rewards, accepted, nodes, before)
-        terminated = self.core.budget_left <= 0
-        truncated = not terminated and self._steps >= self.max_steps
-        obs = self.core.observation()
-        agents = list(self.agents)
-        if terminated or truncated:
-            self.agents = []
-        return ({a: obs for a in agents}, rewards, {a: terminated for a in agents},
-                {a: truncated for a in agents}, infos)
-
-    def _check_all(self, actions: dict[str, Any], mask: np.ndarray):
-        accepted: list[tuple[str, CheckedAction]] = []
+        outcome = self.core.step({a: actions[a] for a in self.agents if a in actions})
         infos = {a: self._info() for a in self.agents}
-        room = self.core.budget_left
-        for agent in self.agents:
-            if agent not in actions:
-                continue
-            try:
-                checked = self.core.check(actions[agent], mask)
-                if len(accepted) >= room:
-                    raise IllegalActionError(f"the budget left ({room}) is used by earlier "
-                                             "slots this step")
-            except IllegalActionError as exc:
-                if self.strict:
-                    raise ValueError(f"{agent}: {exc}") from None
-                infos[agent]["illegal_action"] = str(exc)
-                continue
-            accepted.append((agent, checked))
-        return accepted, infos
+        for agent, reason in outcome.illegal.items():
+            infos[agent]["illegal_action"] = reason
+        for agent, node in outcome.nodes.items():
+            infos[agent]["node"] = node.record()
+        rewards = {a: outcome.rewards.get(a, 0.0) for a in self.agents}
+        obs, agents = self.core.observation(), list(self.agents)
+        if outcome.terminated or outcome.truncated:
+            self.agents = []
+        return ({a: obs for a in agents}, rewards, {a: outcome.terminated for a in agents},
+                {a: outcome.truncated for a in agents}, infos)
 
     def _info(self) -> dict[str, Any]:
-        return self.core.info(self._steps)
+        return self.core.info()
 
     def render(self) -> str | None:
         return self.core.render() if self.render_mode == "ansi" else None

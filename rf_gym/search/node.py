@@ -18,9 +18,10 @@ STATUS_EMPTY, STATUS_OK, STATUS_FAILED, STATUS_PRUNED = 0, 1, 2, 3
 STATUS_CODES = {"ok": STATUS_OK, "failed": STATUS_FAILED, "pruned": STATUS_PRUNED}
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True)
 class Node:
-    """One reward candidate (or the root).
+    """One reward candidate (or the root): immutable, a changed node is a new one
+    (``dataclasses.replace``) that the tree takes in its place (:meth:`SearchTree.replace`).
 
     Attributes:
         id: Position in the tree; the root is 0.
@@ -87,10 +88,10 @@ class Node:
 
     def __post_init__(self) -> None:
         """Clips the text a candidate or a model controls, whatever made the node."""
-        self.thought = clip(self.thought, MAX_THOUGHT_CHARS)
-        self.feedback = clip(self.feedback, MAX_FEEDBACK_CHARS)
+        object.__setattr__(self, "thought", clip(self.thought, MAX_THOUGHT_CHARS))
+        object.__setattr__(self, "feedback", clip(self.feedback, MAX_FEEDBACK_CHARS))
         if self.error is not None:
-            self.error = clip(self.error, MAX_ERROR_CHARS)
+            object.__setattr__(self, "error", clip(self.error, MAX_ERROR_CHARS))
 
     @property
     def ok(self) -> bool:
@@ -115,13 +116,16 @@ class Node:
 
     @classmethod
     def from_json(cls, text: str) -> Node:
-        record = json.loads(text)
+        return cls.from_record(json.loads(text))
+
+    @classmethod
+    def from_record(cls, record: dict[str, Any]) -> Node:
+        """The node of a record as :meth:`to_json` writes it (the current schema's:
+        :mod:`rf_gym.search.schema` upgrades an older one)."""
+        record = dict(record)
         for key in ("score", "score_se"):
             record[key] = jsonio.number(record.get(key))
         record["partners"] = tuple(record["partners"])
-        if "meta" in record:  # written before designer_data had its own name
-            record["designer_data"] = record.pop("meta")
-            record["variant"] = record["designer_data"].pop("variant", None)
         return cls(**record)
 
     def record(self) -> dict[str, Any]:

@@ -33,6 +33,9 @@ PAPER = "paper"
 """The profile name that means "the profile of the searcher's own paper"."""
 REEVAL_FRAMES = ("search", "task")
 """How long the final re-evaluation trains (:attr:`Profile.reeval_frames`)."""
+TRAINING_RETRIED = ("reward_runtime", "training", "memory", "worker")
+"""Failures of a training that a policy with ``retry_training`` designs again: whatever
+crashed it, as RF-Agent retries (a training past its time limit is not retried)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +56,15 @@ class RetryPolicy:
     retry_training: bool = False
     """A training that fails on the reward (an exception, NaN, the time limit) is a failed
     attempt too, and the candidate is designed again; False: it costs the candidate."""
+
+    def redesigns(self, used: int) -> bool:
+        """A candidate whose code was rejected after ``used`` replies is designed again."""
+        return used < self.attempts
+
+    def retrains(self, failure: str | None, used: int) -> bool:
+        """A candidate whose training failed with ``failure`` after ``used`` replies is
+        designed (and trained) again."""
+        return self.retry_training and failure in TRAINING_RETRIED and self.redesigns(used)
 
     def __post_init__(self) -> None:
         if self.feedback not in RETRY_FEEDBACK:
@@ -152,20 +164,6 @@ maximum. Their final trainings: RF-Agent's ``test_max_iterations`` is the benchm
 length (the search's ``max_iterations`` often half of it), Eureka's final runs drop the
 search's ``max_iterations`` and train for the task's default; REvolve's code has no final
 evaluation, and RF-Agent's re-run of it trains its best for ``test_max_iterations`` too."""
-
-LEGACY_PROFILE = {"score": "final", "reeval_frames": "search"}
-"""What a profile stored before it held these settings did: the run's ``score`` option
-alone decided the score, and the re-evaluation trained for the search's frames."""
-
-
-def stored_profile(record: dict | None) -> dict:
-    """A profile as a run folder stored it (:meth:`Profile.to_dict`), with what a record
-    written before a setting existed implied (:data:`LEGACY_PROFILE`); none stored: the
-    ``controlled`` profile (runs written before profiles)."""
-    if record is None:
-        return PROFILES["controlled"].to_dict()
-    return {**LEGACY_PROFILE, **record}
-
 
 def profile(name: str) -> Profile:
     """The profile ``name``; the message lists the choices if it is unknown."""

@@ -8,6 +8,8 @@ so a killed process loses at most the node in flight.
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -24,6 +26,13 @@ from rf_gym.search.node import (
     STATUS_PRUNED,
     Node,
     best_of,
+)
+from rf_gym.search.schema import (
+    SCHEMA_KEY,
+    SCHEMA_VERSION,
+    upgrade_node,
+    upgrade_settings,
+    version_of,
 )
 from rf_gym.search.tree_arrays import NODE_ARRAYS, NodeArray, TreeArrays
 from rf_gym.search.tree_store import DB_NAME, TreeStore, UnwrittenTree, read_tree, tree_file
@@ -49,11 +58,13 @@ class SearchTree:
                  settings: dict[str, Any] | None = None) -> None:
         self.task = task
         self.capacity = capacity
-        self.settings = dict(settings or {})
+        self.settings = {**(settings or {}), SCHEMA_KEY: SCHEMA_VERSION}
         self.nodes: list[Node] = []
         self._children: list[list[int]] = []
         self.revision = 0
-        """How many times a node already in the tree was rescored (:meth:`update`)."""
+        """How many times a node already in the tree was rescored (:meth:`replace`)."""
+        self.upgraded = False
+        """Read from a folder of an older schema and not written since (:meth:`rewrite`)."""
         self._derived()
         self._db = None if path is None else TreeStore(Path(path))
         if self._db is not None:
@@ -69,7 +80,7 @@ class SearchTree:
             raise ValueError(f"node {node.id}: parent {node.parent} is not in the tree")
         if len(self.nodes) >= self.capacity:
             raise ValueError(f"the tree is full ({self.capacity} slots)")
-        node.depth = self.nodes[node.parent].depth + 1
+        node = dataclasses.replace(node, depth=self.nodes[node.parent].depth + 1)
         self._append(node)
         return node
 
@@ -83,26 +94,38 @@ class SearchTree:
 
     def _derived(self) -> None:
         """Statistics kept up to date as nodes are appended (a node changes once in only
-        when a race gives it more seeds: :meth:`update` then refreshes its entries)."""
+        when a race gives it more seeds: :meth:`replace` then refreshes its entries)."""
         self._best: tuple[Node | None, int] = (None, 1)  # best so far, nodes scanned
         self._arrays: TreeArrays | None = None
 
-    def update(self, node: Node) -> None:
-        """Commits a node already in the tree whose seeds and score changed (a race)."""
-        if not 0 < node.id < len(self.nodes) or self.nodes[node.id] is not node:
+    def replace(self, node: Node) -> Node:
+        """Puts ``node`` in the place of the candidate with its id, whose seeds and score
+        changed (a race), and commits it."""
+        if not 0 < node.id < len(self.nodes):
             raise ValueError(f"node {node.id} is not a candidate of this tree")
+        node = dataclasses.replace(node, depth=self.nodes[node.id].depth)
+        self.nodes[node.id] = node
         if self._db is not None:
             self._db.write_node(node.id, node.to_json())
         self.revision += 1
         self._best = (None, 1)
         if self._arrays is not None:
             self._arrays.rescore(node)  # its other entries do not change
+        return node
 
     @property
     def incumbent(self) -> int | None:
         """With intensification, the id of the candidate the search believes best (the
         winner of the last race it won); None without."""
         return self.settings.get(INCUMBENT)
+
+    def rewrite(self) -> None:
+        """Commits the settings and every node again: a tree read from a folder of an older
+        schema (:attr:`upgraded`) is written in the current one before a run goes on."""
+        if self._db is not None:
+            self._db.rewrite(self.task, self.capacity, self.settings,
+                             [(node.id, node.to_json()) for node in self.nodes])
+        self.upgraded = False
 
     def set_incumbent(self, node_id: int) -> None:
         """Makes ``node_id`` the incumbent (committed with the tree's settings)."""
@@ -117,11 +140,13 @@ class SearchTree:
         task, capacity, settings, rows = read_tree(path)
         tree = cls.__new__(cls)
         tree.task, tree.capacity = task, capacity
-        tree.settings, tree.nodes, tree._children, tree._db = settings, [], [], None
-        tree.revision = 0
+        version = version_of(settings)
+        tree.settings, tree.nodes, tree._children, tree._db = upgrade_settings(settings), [], \
+            [], None
+        tree.revision, tree.upgraded = 0, version < SCHEMA_VERSION
         tree._derived()
         for text in rows:
-            tree._append(Node.from_json(text))
+            tree._append(Node.from_record(upgrade_node(json.loads(text), version)))
         tree._db = TreeStore(path)
         return tree
 
@@ -129,7 +154,7 @@ class SearchTree:
         """A read-only in-memory view of the first ``n`` nodes (sharing the node objects)."""
         view = SearchTree.__new__(SearchTree)
         view.task, view.capacity, view.settings = self.task, self.capacity, self.settings
-        view._db, view.revision = None, self.revision
+        view._db, view.revision, view.upgraded = None, self.revision, False
         view.nodes = self.nodes[:max(1, n)]
         keep = len(view.nodes)
         view._children = [[c for c in kids if c < keep] for kids in self._children[:keep]]

@@ -40,12 +40,25 @@ class TreeStore:
         with self._db:
             self._db.execute("INSERT OR REPLACE INTO nodes VALUES (?, ?)", (node_id, record))
 
+    def rewrite(self, task: str, capacity: int, settings: dict[str, Any],
+                records: list[tuple[int, str]]) -> None:
+        """Replaces the whole stored tree (settings, and ``(id, JSON)`` node records) in one
+        transaction, so a kill leaves the old tree or the new one, never a mix."""
+        with self._db:
+            self._db.execute("DELETE FROM settings")
+            self._db.execute("DELETE FROM nodes")
+            self._settings(task, capacity, settings)
+            self._db.executemany("INSERT INTO nodes VALUES (?, ?)", records)
+
     def write_settings(self, task: str, capacity: int, settings: dict[str, Any]) -> None:
         """Commits the tree's task, capacity and run settings."""
         with self._db:
-            rows = [("task", jsonio.dumps(task)), ("capacity", jsonio.dumps(capacity))]
-            rows += [(k, jsonio.dumps(v)) for k, v in settings.items()]
-            self._db.executemany("INSERT OR REPLACE INTO settings VALUES (?, ?)", rows)
+            self._settings(task, capacity, settings)
+
+    def _settings(self, task: str, capacity: int, settings: dict[str, Any]) -> None:
+        rows = [("task", jsonio.dumps(task)), ("capacity", jsonio.dumps(capacity))]
+        rows += [(k, jsonio.dumps(v)) for k, v in settings.items()]
+        self._db.executemany("INSERT OR REPLACE INTO settings VALUES (?, ?)", rows)
 
     def close(self) -> None:
         self._db.close()

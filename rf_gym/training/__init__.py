@@ -14,6 +14,7 @@ from rf_gym.training.feedback import (
     failure_feedback,
 )
 from rf_gym.training.limits import DEFAULT_LIMITS, TrainingLimits
+from rf_gym.training.plan import TrainingPlan
 from rf_gym.training.ppo import PPOConfig
 from rf_gym.training.result import SCORES, TrainingResult, combine_seeds, rescore, standard_error
 from rf_gym.training.trainer import train
@@ -26,6 +27,7 @@ __all__ = [
     "FeedbackOptions",
     "PPOConfig",
     "TrainingLimits",
+    "TrainingPlan",
     "TrainingResult",
     "build_feedback",
     "combine_seeds",

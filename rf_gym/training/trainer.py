@@ -18,6 +18,7 @@ from rf_gym.reward.text_limits import MAX_DETAIL_CHARS, clip
 from rf_gym.training.evaluation import evaluate_members
 from rf_gym.training.limits import DEFAULT_LIMITS, TrainingLimits, TrainingTimeLimit
 from rf_gym.training.normalize import ObservationNormalizer, ReturnScaler
+from rf_gym.training.plan import TrainingPlan
 from rf_gym.training.policy_io import Policy
 from rf_gym.training.ppo import PPOConfig, build_learner
 from rf_gym.training.pruning import CHECKPOINT_CURVE
@@ -32,56 +33,19 @@ from rf_gym.training.rollout import Episodes, Rollout
 from rf_gym.training.sampler import GaussianSampler
 
 
-def train(
-    task: str | TaskSpec,
-    reward="native",
-    *,
-    frames: int | None = None,
-    seed: int = 0,
-    seeds: int | Sequence[int] = 1,
-    config: PPOConfig | None = None,
-    device: str | torch.device = "cpu",
-    num_threads: int | None = 1,
-    eval_every: int | None = None,
-    stop_score: float | None = None,
-    max_train_seconds: float | None = None,
-    progress: Callable[[int, float | None], None] | None = None,
-    limits: TrainingLimits | None = None,
-    checkpoint_frames: Sequence[int] = (),
-    prune_below: Sequence[tuple[int, float]] = (),
-) -> TrainingResult:
-    """Trains a PPO policy on ``task`` with ``reward`` and measures the task's own score.
+def train(task: str | TaskSpec, reward="native", plan: TrainingPlan | None = None, *,
+          progress: Callable[[int, float | None], None] | None = None) -> TrainingResult:
+    """Trains a PPO policy on ``task`` with ``reward`` as ``plan`` says and measures the
+    task's own score.
 
     Args:
         task: A task name or spec.
         reward: ``"native"``, ``"sparse"`` or a :class:`~rf_gym.reward.RewardProgram`.
-        frames: Training frames (default: the task's ``frames_per_candidate``).
-        seed: Seeds the networks, the minibatch order and every simulator copy.
-        seeds: How many seeds to train together (``seed``, ``seed + 1``, ...), or the seeds
-            themselves (then ``seed`` must be 0 or the first of them). Each seed is its own
-            training (its own networks, data, optimizer, normalizer and reward scaler) and
-            gives exactly what a one-seed training with that seed gives; they share the
-            simulator calls, the evaluation and the process.
-        config: PPO hyperparameters; the fields it leaves to the task (None) take the
-            task's ``ppo_defaults``.
-        device: Where the networks live; physics always runs on the CPU.
-        num_threads: torch intra-op threads (1 keeps runs reproducible and leaves the other
-            cores to parallel candidates); None leaves torch's setting alone.
-        eval_every: Also evaluate every this many frames (``checkpoints``); None: only at
-            the end.
-        stop_score: With ``eval_every``, stop once a checkpoint's score reaches this.
-        max_train_seconds: Stop collecting once training (collection and updates, not
-            evaluation) has taken this long, whatever ``frames`` says: the score a reward
-            reaches in a given wall time.
+        plan: Frames, seeds, PPO settings, evaluations, limits and pruning
+            (:class:`~rf_gym.training.plan.TrainingPlan`, resolved here for ``task``;
+            default: the task's frames, seed 0).
         progress: Called after each batch with the frames so far and the mean task score
             of the episodes the batch finished (None if none did), for live views.
-        limits: Wall time of the whole training (checked after each batch), and the reward
-            code's share of it (see :class:`~rf_gym.training.limits.TrainingLimits`).
-        checkpoint_frames: Also evaluate when training reaches each of these frame counts
-            (kept in ``checkpoints`` and in the ``checkpoint_score`` curve), for a pruner.
-        prune_below: ``(frames, threshold)``: stop at that checkpoint if its score is below
-            the threshold (see :mod:`rf_gym.training.pruning`); the result is then
-            ``pruned``, with the checkpoint's score.
 
     Returns:
         A :class:`TrainingResult` (with several seeds, their mean score, its standard error
@@ -90,27 +54,19 @@ def train(
         several seeds it stops every seed, and the error names the seed it came from.
     """
     spec = make_task(task)
-    frames = spec.frames(frames)
-    if frames < 1:
-        raise ValueError(f"frames must be >= 1, got {frames}")
-    seed_list = resolve_seeds(seed, seeds)
-    cfg = fit_config((config or PPOConfig()).for_task(spec.ppo_defaults), frames)
+    plan = (plan or TrainingPlan()).for_task(spec)
     _check_reward(reward, spec)
-    if num_threads is not None:
-        torch.set_num_threads(num_threads)
+    if plan.num_threads is not None:
+        torch.set_num_threads(plan.num_threads)
     start = time.perf_counter()
     source = reward if isinstance(reward, str) else "program"
     try:
-        plan = _Plan(eval_every, stop_score, max_train_seconds, limits or DEFAULT_LIMITS,
-                     tuple(sorted(set(checkpoint_frames) | {f for f, _ in prune_below})),
-                     dict(prune_below))
-        members, job = _run(spec, reward, frames, seed_list, cfg, torch.device(device), plan,
-                            progress)
+        members, job = _run(spec, reward, plan, progress)
     except Exception as exc:  # noqa: BLE001 - a failed candidate is a result, not a crash
         kind, text = _describe(exc)
-        return TrainingResult.failed(spec.name, source, text, seed_list[0],
+        return TrainingResult.failed(spec.name, source, text, plan.seeds[0],
                                      time.perf_counter() - start, spec.score_name, kind,
-                                     seed_list)
+                                     list(plan.seeds))
     wall, k = time.perf_counter() - start, len(members)
     results = []
     for member in members:
@@ -122,40 +78,6 @@ def train(
             run.checkpoints, diverged_episodes=run.diverged, pruned=run.pruned,
             policy=run.policy))
     return combine_seeds(results, spec.scale_score, wall, job.train_time)
-
-
-def resolve_seeds(seed: int, seeds: int | Sequence[int]) -> list[int]:
-    """The seeds a training trains: ``seeds`` of them from ``seed`` on, or the ones named."""
-    if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
-        if seeds < 1:
-            raise ValueError(f"seeds must be >= 1 (how many to train) or a list of seeds, "
-                             f"got {seeds}")
-        return [int(seed) + i for i in range(int(seeds))]
-    named = [int(s) for s in seeds]
-    if not named:
-        raise ValueError("seeds must be >= 1 (how many to train) or a non-empty list of seeds, "
-                         "got an empty list")
-    if len(set(named)) != len(named):
-        raise ValueError(f"the seeds of a training must differ, got {named}")
-    if seed not in (0, named[0]):
-        raise ValueError(f"seed={seed} and seeds={named} disagree: name the seeds in one place")
-    return named
-
-
-def trained_frames(spec: TaskSpec, frames: int, config: PPOConfig | None = None) -> int:
-    """The frames a training asked for ``frames`` runs: whole batches, so up to one batch
-    more than asked."""
-    cfg = fit_config((config or PPOConfig()).for_task(spec.ppo_defaults), frames)
-    return math.ceil(frames / cfg.frames_per_batch) * cfg.frames_per_batch
-
-
-def fit_config(cfg: PPOConfig, frames: int) -> PPOConfig:
-    """Shrinks the batch (and minibatch) for trainings shorter than one batch."""
-    if frames >= cfg.frames_per_batch:
-        return cfg
-    batch = max(cfg.num_envs, math.ceil(frames / cfg.num_envs) * cfg.num_envs)
-    return dataclasses.replace(cfg, frames_per_batch=batch,
-                               minibatch_size=min(cfg.minibatch_size, batch))
 
 
 def _check_reward(reward, spec: TaskSpec) -> None:
@@ -217,18 +139,6 @@ class _Job:
     train_time: float = 0.0
 
 
-@dataclasses.dataclass(frozen=True)
-class _Plan:
-    """When a training evaluates, stops or gives up, besides its frames."""
-
-    eval_every: int | None
-    stop_score: float | None
-    max_train_seconds: float | None
-    limits: TrainingLimits
-    checkpoint_frames: tuple[int, ...] = ()
-    prune_below: dict[int, float] = dataclasses.field(default_factory=dict)
-
-
 def training_rollout(spec: TaskSpec, reward, cfg: PPOConfig, seed: int | Sequence[int],
                      device: torch.device | str = "cpu",
                      limits: TrainingLimits = DEFAULT_LIMITS) -> Rollout:
@@ -282,8 +192,9 @@ def _build_members(spec: TaskSpec, reward, seeds: list[int], cfg: PPOConfig,
     return members
 
 
-def _run(spec: TaskSpec, reward, frames: int, seeds: list[int], cfg: PPOConfig,
-         device: torch.device, plan: _Plan, progress=None) -> tuple[list[_Member], _Job]:
+def _run(spec: TaskSpec, reward, plan: TrainingPlan, progress=None
+         ) -> tuple[list[_Member], _Job]:
+    frames, seeds, cfg, device = plan.frames, list(plan.seeds), plan.ppo, torch.device(plan.device)
     limits, max_train_seconds, k = plan.limits, plan.max_train_seconds, len(seeds)
     start, time_limit = time.perf_counter(), limits.time_s(frames * k)
     reset_torch_state()  # whatever ran before in this process (another candidate's code)
@@ -297,7 +208,7 @@ def _run(spec: TaskSpec, reward, frames: int, seeds: list[int], cfg: PPOConfig,
     steps = cfg.frames_per_batch // cfg.num_envs
     job, next_eval = _Job(), plan.eval_every or math.inf
     checkpoints = set(plan.checkpoint_frames)
-    batches, done_frames = math.ceil(frames / cfg.frames_per_batch), 0
+    batches, done_frames, prune_below = plan.batches, 0, dict(plan.prune_below)
     try:
         for b in range(batches):
             tick = time.perf_counter()
@@ -336,7 +247,7 @@ def _run(spec: TaskSpec, reward, frames: int, seeds: list[int], cfg: PPOConfig,
                     if done_frames in checkpoints:
                         run.curves.setdefault(CHECKPOINT_CURVE, []).append(
                             (done_frames, float(np.mean(scores))))
-                threshold = plan.prune_below.get(done_frames)
+                threshold = prune_below.get(done_frames)
                 if done_frames in checkpoints and threshold is not None and score < threshold:
                     for member, scores in zip(members, per_seed, strict=True):
                         member.run.pruned, member.run.scores = (done_frames, threshold), scores
