@@ -289,7 +289,7 @@ def run_native(job: dict) -> dict:
     from rf_gym.executors.base import TrainJob
     from rf_gym.lab.reeval import eval_seeds
     from rf_gym.meta.config import SearchConfig
-    from rf_gym.meta.parts import make_executor
+    from rf_gym.meta.factories import make_executor
     from rf_gym.training import TrainingPlan
 
     torch.set_num_threads(1)

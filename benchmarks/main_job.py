@@ -35,7 +35,7 @@ def throughput(summary: dict, settings: dict) -> dict:
     """Candidates an hour of the search (its own wall time, re-evaluation and report left
     out) against the physics bound: every frame the search trained, stepped at the batched
     physics' rate alone (``docs/inner_loop.md``, one core a worker) on the run's workers."""
-    from rf_gym.meta.parts import default_workers
+    from rf_gym.meta.factories import default_workers
 
     workers = settings.get("workers") or default_workers(settings["slots"])
     physics_fps = json.loads(INNER_LOOP.read_text())["tasks"][summary["task"]]["physics_fps"]

@@ -37,11 +37,11 @@ import numpy as np
 
 import envs
 from rf_gym.lab import stats
-from rf_gym.lab.compare import KeepOpen
+from rf_gym.lab.compare import SharedExecutor
 from rf_gym.lab.reeval import eval_seeds
 from rf_gym.lab.references import References, random_normalized, reference_scores
 from rf_gym.lab.runs import RunConfig, run_search
-from rf_gym.meta.parts import make_executor
+from rf_gym.meta.factories import make_executor
 from rf_gym.search.tree import DB_NAME
 
 TASKS = ("cartpole-swingup", "cheetah-run")
@@ -224,7 +224,7 @@ def main() -> None:
 
     executor = make_executor(SearchConfig(task=args.tasks[0], workers=args.workers,
                                           cache_dir=args.work / "cache"))
-    shared = KeepOpen(executor)  # one executor and cache for every cell
+    shared = SharedExecutor(executor)  # one executor and cache for every cell
     if not args.summarize:
         record_sitting(args.cells, args)
     start, refs = time.perf_counter(), {}

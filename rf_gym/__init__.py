@@ -15,9 +15,9 @@ from rf_gym.executors.process_executor import ProcessExecutor
 from rf_gym.meta.actions import CheckedAction, IllegalActionError
 from rf_gym.meta.config import ConfigError, LLMOptions, SearchConfig
 from rf_gym.meta.core import SearchCore, derive_seed
+from rf_gym.meta.factories import make_designer, make_executor
 from rf_gym.meta.meta_env import ENV_ID, RewardDesignEnv
 from rf_gym.meta.parallel_env import RewardDesignParallelEnv, parallel_env
-from rf_gym.meta.parts import make_designer, make_executor
 from rf_gym.search.operators import (
     MUTATION_VARIANTS,
     OPERATOR_INDEX,

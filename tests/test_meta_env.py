@@ -215,6 +215,50 @@ def test_parallel_slots_share_one_step(fake_executor):
     assert all(terms.values()) and env.agents == []
 
 
+@pytest.mark.parametrize("intensify", [False, True], ids=["plain", "intensify"])
+def test_both_front_ends_deliver_the_cores_step_alike(fake_executor, intensify):
+    """The reward, the step limit and illegal actions are the core's: a one-slot parallel
+    env and the Gymnasium env, given the same actions, give the same step by step."""
+    options = dict(task="cartpole-swingup", budget=3, max_steps=6, intensify=intensify)
+    gym_env = make(fake_executor, **options).unwrapped
+    par_env = rf_gym.parallel_env(slots=1, executor=fake_executor, **options)
+    gym_env.reset(seed=3), par_env.reset(seed=3)
+    n = gym_env.core.capacity
+    for action in [act(1, 0, n), act(0, 0, n), act(2, 3, n), act(0, 0, n), act(1, 2, n)]:
+        _, reward, terminated, truncated, info = gym_env.step(action)
+        _, rewards, terms, truncs, infos = par_env.step({"slot_0": action})
+        assert (reward, terminated, truncated) == (
+            rewards["slot_0"], terms["slot_0"], truncs["slot_0"])
+        assert info.get("illegal_action") == infos["slot_0"].get("illegal_action")
+        assert info.get("node") == infos["slot_0"].get("node")
+    assert terminated and len(gym_env.tree) == 4
+    assert list(gym_env.tree) == list(par_env.tree)  # wall times aside
+    gym_env.close(), par_env.close()
+
+
+def test_a_pruned_node_that_scores_above_the_best_earns_nothing():
+    """A pruned node's partial score is not compared with finished trainings: it is not the
+    best (``SearchTree.best``), so its slot's reward is 0 in either front end."""
+    from doubles import fake_train
+
+    def pruned_after_the_first(job):
+        result = fake_train(job)
+        if job.job_id > 2:
+            result.pruned, result.scaled_score = (1024, 0.5), 0.99
+        return result
+
+    env = rf_gym.parallel_env(task="cartpole-swingup", slots=2, budget=6,
+                              executor=rf_gym.InlineExecutor(train_fn=pruned_after_the_first))
+    env.reset(seed=0)
+    n = env.core.capacity
+    env.step({a: act(0, 0, n) for a in env.agents})
+    before = env.tree.best_scaled_score()
+    _, rewards, _, _, infos = env.step({a: act(0, 0, n) for a in env.agents})
+    assert [infos[a]["node"]["status"] for a in rewards] == ["pruned", "pruned"]
+    assert rewards == {"slot_0": 0.0, "slot_1": 0.0} and env.tree.best_scaled_score() == before
+    env.close()
+
+
 def test_resume_of_a_run_killed_before_its_root_starts_afresh(tmp_path, fake_executor):
     """A run killed between creating its tree file and writing the root stored nothing:
     resuming it runs the search from the start. The soak test once killed a run there, and

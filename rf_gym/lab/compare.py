@@ -45,7 +45,7 @@ from rf_gym.lab.references import (
 )
 from rf_gym.lab.runs import LabConfig, RunConfig, check_designer, executor_or_error, run_search
 from rf_gym.meta.config import ConfigError
-from rf_gym.meta.parts import check_surrogate_tasks, default_workers
+from rf_gym.meta.factories import check_surrogate_tasks, default_workers
 from rf_gym.training import jsonio
 
 DEFAULT_FOLDER = Path("runs/compare")
@@ -128,7 +128,7 @@ def reeval_score(cfg: CompareConfig, arms: Sequence[Arm], task: str) -> str:
     return kinds.pop() if len(kinds) == 1 else "final"
 
 
-class KeepOpen(ExecutorWrapper):
+class SharedExecutor(ExecutorWrapper):
     """Shares one executor (and its cache) across the runs of a comparison: closing it
     leaves the inner one open."""
 
@@ -157,7 +157,7 @@ def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: boo
         cfg.search_config(arms[0].agent), default_workers(cfg.slots))
     if on_warning is not None and cfg.budget_warning():
         on_warning(cfg.budget_warning())
-    shared = KeepOpen(executor)
+    shared = SharedExecutor(executor)
     runs: list[dict[str, Any]] = []
     refs: dict[str, References] = {}
     frames = {task: reeval_frames(cfg, arms, task) for task in cfg.task_list()}

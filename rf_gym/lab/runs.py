@@ -36,8 +36,8 @@ from rf_gym.lab.reeval import (
 from rf_gym.lab.report import write_report
 from rf_gym.lab.run_config import LabConfig, RunConfig, load_config, save_config
 from rf_gym.meta.config import ConfigError, SearchConfig
+from rf_gym.meta.factories import default_workers, make_designer, make_executor
 from rf_gym.meta.parallel_env import RewardDesignParallelEnv
-from rf_gym.meta.parts import default_workers, make_designer, make_executor
 from rf_gym.search.operators import operator
 from rf_gym.search.tree import Node, SearchTree
 from rf_gym.training import jsonio

@@ -250,12 +250,12 @@ def _optional_positive_int(value: Any) -> bool:
 _CHECKS = (
     ("task", lambda v: isinstance(v, str) and bool(v), "a task name (see `rf-gym tasks`)"),
     ("designer", lambda v: isinstance(v, str) and bool(v), "a designer's name (see "
-     "rf_gym.meta.parts.DESIGNERS)"),
+     "rf_gym.meta.factories.DESIGNERS)"),
     ("budget", _positive_int, "an integer >= 1"),
     ("frames_per_candidate", _optional_positive_int, "an integer >= 1, or None for the "
      "task's default"),
     ("executor", lambda v: isinstance(v, str) and bool(v), "an executor's name (see "
-     "rf_gym.meta.parts.EXECUTORS)"),
+     "rf_gym.meta.factories.EXECUTORS)"),
     ("workers", _optional_positive_int, "an integer >= 1, or None for one per core"),
     ("seeds_per_candidate", _positive_int, "an integer >= 1"),
     ("intensify_max_seeds", _positive_int, "an integer >= 1"),

@@ -28,9 +28,9 @@ from rf_gym.designers import Designer, DesignRequest
 from rf_gym.executors.base import Executor
 from rf_gym.meta.actions import CheckedAction, IllegalActionError, check_action
 from rf_gym.meta.config import ConfigError, SearchConfig
+from rf_gym.meta.factories import check_picklable, make_designer, make_executor, make_task, name_of
 from rf_gym.meta.intensify import race_challengers
 from rf_gym.meta.lifecycle import Lifecycle
-from rf_gym.meta.parts import check_picklable, make_designer, make_executor, make_task, name_of
 from rf_gym.search import operators as ops
 from rf_gym.search.profiles import describe_difference
 from rf_gym.search.seeding import derive_seed, training_seeds

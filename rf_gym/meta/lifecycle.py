@@ -97,7 +97,7 @@ class Candidate:
         proposal: The designer's last proposal.
         compiled: Its code's compile and smoke test.
         job: Its training, or None when it failed before one.
-        context: The tree prefix it was designed from.
+        view: The tree prefix it was designed from.
         start: When its design began (``time.perf_counter``).
         usage: Tokens and cost of its earlier attempts and ratings.
     """
@@ -107,7 +107,7 @@ class Candidate:
     proposal: Proposal
     compiled: Compiled
     job: TrainJob | None
-    context: SearchTree
+    view: SearchTree
     start: float
     usage: Usage = dataclasses.field(default_factory=Usage)
 
@@ -125,7 +125,7 @@ class Lifecycle:
         """Every candidate's training, resolved once (its seeds are the node's)."""
 
     # ---------------------------------------------------------------- design
-    def design(self, request: DesignRequest, node: Node, context: SearchTree,
+    def design(self, request: DesignRequest, node: Node, view: SearchTree,
                history: Iterable[Node], usage: Usage | None = None,
                start: float | None = None) -> Candidate:
         """Designs ``node`` from ``request``, compiling and smoke-testing the code, and designs
@@ -134,13 +134,13 @@ class Lifecycle:
         start = time.perf_counter() if start is None else start
         spent, before = usage or Usage(), self.profile.self_verify == "before"
         while True:
-            proposal = self.designer.propose(request, context)
+            proposal = self.designer.propose(request, view)
             compilation = Compilation.start(proposal, self.task, self.executor)
             early = compilation.testing and before and self.designer.verify_is_local
             verify, rating = 0.0, Usage()
             try:
                 if early:  # while the smoke test runs in its child
-                    verify, rating = self.designer.verify(proposal, request, context)
+                    verify, rating = self.designer.verify(proposal, request, view)
             finally:
                 compiled = compilation.result()
             used = request.attempt + proposal.attempts
@@ -149,14 +149,14 @@ class Lifecycle:
             spent = spent + proposal.usage + rating
             request = request.after_failure(proposal, compiled.error)
         if compiled.error is None and before and not early:
-            verify, rating = self.designer.verify(proposal, request, context)
+            verify, rating = self.designer.verify(proposal, request, view)
         spent = spent + rating  # a rating of code that then failed is spent, and dropped
         node = dataclasses.replace(
             node, thought=proposal.thought, code=proposal.code,
             self_verify=0.0 if compiled.error else float(np.clip(verify, -1, 1)),
             designer_data={**proposal.designer_data, "attempts": used})
         job = None if compiled.error else self._job(node, compiled.components, history)
-        return Candidate(node, request, proposal, compiled, job, context, start, spent)
+        return Candidate(node, request, proposal, compiled, job, view, start, spent)
 
     def _job(self, node: Node, components: tuple[str, ...], history: Iterable[Node]
              ) -> TrainJob:
@@ -218,7 +218,7 @@ class Lifecycle:
         """The candidate designed again after its training failed with ``result``."""
         request = candidate.request.after_failure(candidate.proposal,
                                                   f"the training failed: {result.error}")
-        return self.design(request, candidate.node, candidate.context, history,
+        return self.design(request, candidate.node, candidate.view, history,
                            candidate.usage + candidate.proposal.usage, candidate.start)
 
     # ---------------------------------------------------------------- finish
@@ -232,12 +232,12 @@ class Lifecycle:
             node = self._trained(candidate, rescore(result, self.config.score_kind,
                                                     self.task.scale_score))
             if self.profile.thought_align:
-                thought, extra = self.designer.align(node, self.task, candidate.context,
+                thought, extra = self.designer.align(node, self.task, candidate.view,
                                                      candidate.request)
                 node, usage = dataclasses.replace(node, thought=thought), usage + extra
             if self.profile.self_verify == "after":  # RF-Agent: after training and align
                 verify, extra = self.designer.verify(candidate.proposal, candidate.request,
-                                                     candidate.context, trained=node)
+                                                     candidate.view, trained=node)
                 node = dataclasses.replace(node, self_verify=float(np.clip(verify, -1, 1)))
                 usage = usage + extra
         return dataclasses.replace(node, prompt_tokens=usage.prompt_tokens,

@@ -15,7 +15,7 @@ from pettingzoo import ParallelEnv
 
 from rf_gym.meta.config import ConfigError, SearchConfig
 from rf_gym.meta.core import SearchCore
-from rf_gym.meta.parts import default_workers
+from rf_gym.meta.factories import default_workers
 from rf_gym.meta.spaces import action_space, observation_space
 from rf_gym.search.tree import SearchTree
 

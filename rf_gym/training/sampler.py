@@ -58,7 +58,7 @@ class GaussianSampler:
         if generators is not None and len(generators) != len(actors):
             raise ValueError(f"GaussianSampler got {len(actors)} actors and "
                              f"{len(generators)} generators; it needs one generator each")
-        self.members = [_Member(a, numpy) for a in actors]
+        self.members = [_ActorPath(a, numpy) for a in actors]
         self.generators = list(generators) if generators is not None else [None]
         self.numpy = all(m.numpy for m in self.members)
         self.layers = self.members[0].layers
@@ -80,7 +80,7 @@ def blocks(rows: torch.Tensor, k: int) -> list[torch.Tensor]:
     return [rows[i * n:(i + 1) * n].clone() for i in range(k)]
 
 
-class _Member:
+class _ActorPath:
     """One actor's fast path: its network as numpy or torch ops, or the module itself."""
 
     def __init__(self, actor, numpy: bool | None) -> None:

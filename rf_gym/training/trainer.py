@@ -122,7 +122,7 @@ class _Run:
 
 
 @dataclasses.dataclass
-class _Member:
+class _SeedTraining:
     """One seed of a training: its networks, updater, noise stream and record."""
 
     seed: int
@@ -174,7 +174,7 @@ def _member_rewards(reward, k: int) -> list:
 
 def _build_members(spec: TaskSpec, reward, seeds: list[int], cfg: PPOConfig,
                    device: torch.device, limits: TrainingLimits, stop_at: float
-                   ) -> list[_Member]:
+                   ) -> list[_SeedTraining]:
     members = []
     for slot, (seed, program) in enumerate(zip(seeds, _member_rewards(reward, len(seeds)),
                                                strict=True)):
@@ -188,12 +188,12 @@ def _build_members(spec: TaskSpec, reward, seeds: list[int], cfg: PPOConfig,
                                                device, seed, slot)
         noise = torch.Generator()  # the stream torch's global generator goes on with
         noise.set_state(torch.get_rng_state())
-        members.append(_Member(seed, actor, critic, updater, noise, program))
+        members.append(_SeedTraining(seed, actor, critic, updater, noise, program))
     return members
 
 
 def _run(spec: TaskSpec, reward, plan: TrainingPlan, progress=None
-         ) -> tuple[list[_Member], _Job]:
+         ) -> tuple[list[_SeedTraining], _Job]:
     frames, seeds, cfg, device = plan.frames, list(plan.seeds), plan.ppo, torch.device(plan.device)
     limits, max_train_seconds, k = plan.limits, plan.max_train_seconds, len(seeds)
     start, time_limit = time.perf_counter(), limits.time_s(frames * k)
