@@ -5,15 +5,16 @@ how to confirm a searcher with a real model."""
 from __future__ import annotations
 
 from .common import header, page, table
+from .landscape import SOURCES, merged
 
 SUBJECT = "The offline designer"
-SOURCES = ("landscape",)
+__all__ = ["SOURCES", "SUBJECT", "render"]  # SOURCES: the landscape page's results
 
 OPERATORS = ("mutation", "crossover", "path_reasoning", "different_thought")
 
 
 def render(results: dict[str, dict]) -> str:
-    result = results["landscape"]
+    result = merged(results)
     lines = header(
         "The offline designer: a model of an LLM designer", results,
         "`--designer programmatic` (the default; `rf_gym.designers.ProgrammaticDesigner`) "

@@ -1,12 +1,17 @@
 """The page of ``benchmarks/landscape.py``: whether refining a reward carries information a
-searcher can use (from ``docs/results/landscape.json``)."""
+searcher can use (from ``docs/results/landscape.json``, and ``landscape_cheetah.json``: the
+same benchmark on cheetah-run, in a sitting of its own)."""
 
 from __future__ import annotations
 
-from .common import frames, header, num, page, table
+import importlib.util
+from pathlib import Path
+
+from .common import frames, header, num, page, provenance, table
 
 SUBJECT = "Search landscape"
-SOURCES = ("landscape",)
+SOURCES = ("landscape", "landscape_cheetah")
+BENCHMARK = Path(__file__).resolve().parents[2] / "benchmarks" / "landscape.py"
 GOALS = {"heritability_ge_0.5_each_task": "heritability ρ ≥ 0.5 on each task",
          "mutation_gains_over_init_on_2_tasks": "mutation gains over a fresh init (95% CI "
          "above 0) on 2 tasks",
@@ -53,7 +58,8 @@ def _task(task: str, r: dict) -> list[str]:
     lines = [f"## {task}", "", f"{frames(r['frames'])} frames a training; search seeds "
              f"complete: {', '.join(map(str, r['seeds_complete'])) or 'none yet'}; the native "
              f"reward on the fresh seeds: {num(r['native_mean'], 1)} "
-             f"({', '.join(num(s, 1) for s in r['native_scores'] or [])}).", ""]
+             f"({', '.join(num(s, 1) for s in r['native_scores'] or [])}).", "",
+             *([r["measured"], ""] if "measured" in r else [])]
     if "heritability" not in r:
         return lines + ["No search seed is complete for every arm yet.", ""]
     lines += table(["arm", "re-evaluated best (mean over search seeds)",
@@ -73,8 +79,29 @@ def _task(task: str, r: dict) -> list[str]:
     return lines
 
 
+def merged(results: dict[str, dict]) -> dict:
+    """``landscape`` with the tasks of every other sitting added, each task keeping where it
+    was measured (``measured``), and the aggregate and the goals computed again over all of
+    them by the benchmark's own functions."""
+    result = dict(results["landscape"])
+    others = [r for name, r in results.items() if name != "landscape"]
+    if not others:
+        return result
+    spec = importlib.util.spec_from_file_location("landscape_benchmark", BENCHMARK)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    tasks = {}
+    for r in (result, *others):
+        tasks.update({t: {**v, "measured": provenance(r)} for t, v in r["tasks"].items()})
+    aggregate = bench.aggregate_over_tasks(tasks)
+    for key in ("cells_done", "cells_total", "search_hours"):
+        result[key] = round(sum(r[key] for r in (result, *others)), 3)
+    return {**result, "tasks": tasks, "aggregate": aggregate,
+            "goals": bench.goals(tasks, aggregate)}
+
+
 def render(results: dict[str, dict]) -> str:
-    result = results["landscape"]
+    result = merged(results)
     lines = header("Search landscape: does refining a reward carry information?", results) + [
         "The calibration searchers (`agents/calibration.py`) with the default offline "
         "designer under the `controlled` profile: `best-first` and `worst-first` start with "

@@ -34,7 +34,7 @@ import envs
 from rf_gym.executors.base import ExecutorWrapper
 from rf_gym.lab import folders, stats
 from rf_gym.lab.plots import plot_curves
-from rf_gym.lab.reeval import DEFAULT_SEEDS, eval_seeds, profile_frames
+from rf_gym.lab.reeval import eval_seeds, profile_frames
 from rf_gym.lab.references import (
     HUMAN_NORMALIZED,
     RANDOM_NORMALIZED,
@@ -76,8 +76,6 @@ class CompareConfig(LabConfig):
     """Searchers to compare."""
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
     """Run seeds, the same for every searcher."""
-    reeval_seeds: int = DEFAULT_SEEDS
-    """Fresh seeds each run's best reward is retrained on (its score is their mean)."""
     references: bool = True
     """Train the native- and sparse-reward references and score a random policy (never with
     the surrogate executor: its references would be predictions too)."""
@@ -86,6 +84,9 @@ class CompareConfig(LabConfig):
         super().__post_init__()
         if any(not isinstance(s, int) or s < 0 for s in self.seeds) or not self.seeds:
             raise ConfigError(f"invalid option seeds={self.seeds!r}: must be integers >= 0")
+
+    def searchers(self) -> tuple[str, ...]:
+        return self.agents
 
     def folder(self) -> Path:
         """The comparison folder: ``run_dir``, or ``runs/compare``."""
@@ -100,7 +101,7 @@ class CompareConfig(LabConfig):
         ``reeval_frames`` and is scored by ``reeval_score``; None: as its profile says)."""
         shared = self.fields_of(LabConfig, task=task, run_dir=self.folder() / task /
                                 f"{arm.label}-s{seed}", **arm.overrides)
-        return RunConfig(**shared, agent=arm.agent, seed=seed, reeval_seeds=self.reeval_seeds,
+        return RunConfig(**shared, agent=arm.agent, seed=seed,
                          reeval_frames=reeval_frames, reeval_score=reeval_score)
 
 

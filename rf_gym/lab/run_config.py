@@ -40,16 +40,22 @@ class LabConfig(SearchConfig):
     overwrite: bool = False
     """Delete a run already in the folder (its tree and candidates/) and start anew; without
     it such a folder is refused (`rf-gym resume` continues it)."""
+    reeval_seeds: int = DEFAULT_SEEDS
+    """At the end of each run, retrain its best reward on this many fresh seeds (0: don't);
+    their mean ± std is the run's score."""
+
+    def searchers(self) -> tuple[str, ...]:
+        """The agents this config runs."""
+        raise NotImplementedError
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if not isinstance(self.slots, int) or self.slots < 1:
             raise ConfigError(f"invalid option slots={self.slots!r}: must be an integer >= 1")
-        if not isinstance(getattr(self, "reeval_seeds", 0), int) or \
-                getattr(self, "reeval_seeds", 0) < 0:
+        if not isinstance(self.reeval_seeds, int) or self.reeval_seeds < 0:
             raise ConfigError(f"invalid option reeval_seeds={self.reeval_seeds!r}: must be an "
                               "integer >= 0")
-        searchers = getattr(self, "agents", None) or (getattr(self, "agent", None),)
+        searchers = self.searchers()
         if self.agent_file is not None and "learned" not in searchers:
             raise ConfigError(f"invalid option agent_file={str(self.agent_file)!r}: it is the "
                               "learned agent's policy, and no learned agent is asked for "
@@ -96,7 +102,7 @@ class RunConfig(LabConfig):
 
     run_dir: Path | None = None
     """The run folder (default: runs/<task>-<agent>-s<seed>); one that already holds a run
-    is refused unless --overwrite or --resume is given."""
+    is refused (`rf-gym resume --run DIR` continues it, --overwrite starts it anew)."""
     agent: str = "mcts"
     """Searcher: a name (see `rf-gym agents`: built-in or an installed plugin's), or an
     import path, package.module:ClassName or file.py:ClassName."""
@@ -104,9 +110,6 @@ class RunConfig(LabConfig):
     """Run seed: the tree, every candidate's training seed and the agent's choices follow."""
     operators: tuple[str, ...] = ()
     """MCTS ablation: the operators its expansion may use (default: all)."""
-    reeval_seeds: int = DEFAULT_SEEDS
-    """At the end, retrain the best reward on this many fresh seeds (0: don't); their mean
-    ± std is the run's score."""
     reeval_frames: int | None = None
     """Frames of each re-evaluation training (default: as the profile says, the search's or,
     under a paper profile, the task's default; `rf-gym compare` sets one for all its runs)."""
@@ -127,6 +130,9 @@ class RunConfig(LabConfig):
         if self.reeval_score is not None and self.reeval_score not in SCORES:
             raise ConfigError(f"invalid option reeval_score={self.reeval_score!r}: must be "
                               f"one of {', '.join(SCORES)}, or None (as the search scores)")
+
+    def searchers(self) -> tuple[str, ...]:
+        return (self.agent,)
 
     def folder(self) -> Path:
         """The run folder: ``run_dir``, or ``runs/<task>-<agent>-s<seed>``."""
