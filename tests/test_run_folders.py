@@ -67,6 +67,18 @@ def test_a_comparison_is_refused_before_any_of_its_runs_starts(tmp_path, capsys)
     assert main([*argv, "--overwrite"]) == 0
 
 
+def test_resuming_a_finished_run_searches_nothing_and_gives_its_score_again(tmp_path, capsys):
+    """A finished run resumed: no slot acts (its budget is spent), the tree stays as it was,
+    and the run ends as it did, with its re-evaluation (from the cache) and summary."""
+    folder = tmp_path / "run"
+    assert run(folder, 2, "--agent", "random") == 0
+    before = list(SearchTree.load(folder))
+    capsys.readouterr()
+    assert main(["resume", "--run", str(folder), "--no-progress"]) == 0, capsys.readouterr()
+    assert list(SearchTree.load(folder)) == before
+    assert json.loads((folder / "summary.json").read_text())["candidates"] == 2
+
+
 # ------------------------------------------------------------------ the schema of a folder
 def _as_version_1(folder) -> None:
     """Rewrites a run folder's records as rf_gym wrote them before the schema had a number

@@ -29,7 +29,8 @@ class RewardDesignParallelEnv(ParallelEnv):
     improvement of the best scaled score its node brings, counted in slot order, so the
     rewards of a step add up to the step's improvement. Legal actions beyond the budget left
     are illegal for this step. All slots terminate when the budget is spent and truncate
-    after ``max_steps`` steps.
+    after ``max_steps`` steps; a reset onto a tree whose budget is spent (a finished run
+    resumed) has no agents.
 
     Args:
         config: The search's :class:`~rf_gym.meta.config.SearchConfig` (default: its defaults).
@@ -71,7 +72,7 @@ class RewardDesignParallelEnv(ParallelEnv):
         run_seed = int(np.random.default_rng(seed).integers(2**31)) if seed is None else seed
         resume = self.core.config.resume or bool((options or {}).get("resume"))
         self.core.reset(int(run_seed), resume=resume)
-        self.agents = list(self.possible_agents)
+        self.agents = list(self.possible_agents) if self.core.budget_left > 0 else []
         obs = self.core.observation()
         return ({a: obs for a in self.agents},
                 {a: self._info() for a in self.agents})
