@@ -62,10 +62,10 @@ def test_kept_evidence_rates_as_a_fresh_read(fake_executor):
     trees[5:5] = [two, two.prefix(10)]  # another tree in between
     for tree in trees:
         for terms in candidates:
-            kept = self_verify.surrogate_score(terms, tree, task)
-            assert kept == self_verify.surrogate_score(terms, tree, task)
+            kept = self_verify.self_verify_rating(terms, tree, task)
+            assert kept == self_verify.self_verify_rating(terms, tree, task)
             saved = dict(self_verify._EVIDENCE)
             self_verify._EVIDENCE.clear()
-            assert kept == self_verify.surrogate_score(terms, tree, task)
+            assert kept == self_verify.self_verify_rating(terms, tree, task)
             self_verify._EVIDENCE.update(saved)  # the kept evidence goes on growing
-    assert any(self_verify.surrogate_score(t, one, task) != 0 for t in candidates)
+    assert any(self_verify.self_verify_rating(t, one, task) != 0 for t in candidates)

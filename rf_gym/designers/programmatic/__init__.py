@@ -5,8 +5,8 @@ variables look like, turned into readable reward code. Modules, bottom up:
 
 - ``terms``: the :class:`Term` dataclass, its stored (JSON) form and the well-formedness check;
 - ``prose``: component names and the prose that describes terms in design thoughts;
-- ``profiles``: what each state variable is for, guessed from its name and description;
-- ``sampling``: seeded draws of new terms and fresh candidates from those profiles;
+- ``variables``: what each state variable is for, guessed from its name and description;
+- ``sampling``: seeded draws of new terms and fresh candidates from those readings;
 - ``feedback_reading``: a node's terms, and what its feedback (as data) says about each;
 - ``diagnosis``: what went wrong in a node's training, and the change that addresses it;
 - ``tuning``: seeded tweaks of a term's numbers;

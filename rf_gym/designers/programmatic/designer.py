@@ -30,7 +30,7 @@ from rf_gym.designers.programmatic import sampling as sp
 from rf_gym.designers.programmatic.codegen import generate_code
 from rf_gym.designers.programmatic.feedback_reading import Notes, node_terms
 from rf_gym.designers.programmatic.prose import describe_terms
-from rf_gym.designers.programmatic.self_verify import surrogate_score
+from rf_gym.designers.programmatic.self_verify import self_verify_rating
 from rf_gym.designers.programmatic.terms import Term, check_terms, load_terms
 from rf_gym.search.operators import MUTATION_VARIANTS
 from rf_gym.search.seeding import RETRY_STREAM, derive_seed
@@ -118,7 +118,7 @@ class ProgrammaticDesigner(Designer):
         """Surrogate self-verify in ``[-1, 1]`` from the tree's trained nodes (0 with none):
         a forecast from the code, before or after its own training alike."""
         terms = load_terms(proposal.designer_data.get("terms"), request.task)
-        return surrogate_score(terms, tree, request.task), Usage()
+        return self_verify_rating(terms, tree, request.task), Usage()
 
     def align(self, node: Node, task: TaskSpec, tree: SearchTree,
               request: DesignRequest | None = None) -> tuple[str, Usage]:

@@ -3,7 +3,7 @@
 General rules of reward engineering applied to the feedback's data (the
 :class:`~.feedback_reading.Signal` of each term and the task score's curve), the way a
 designer reading the feedback reasons about it. Nothing here knows a task: the rules read
-the terms' roles (from the variable table, :mod:`.profiles`), their curves and the score.
+the terms' roles (from the variable table, :mod:`.variables`), their curves and the score.
 
 Findings, most serious first:
 

@@ -30,7 +30,6 @@ from rf_gym.designers.programmatic.feedback_reading import (
     rescale_flat,
     signals_of,
 )
-from rf_gym.designers.programmatic.profiles import VarProfile, profile_task
 from rf_gym.designers.programmatic.prose import component_names, describe_term
 from rf_gym.designers.programmatic.terms import (
     Term,
@@ -39,6 +38,7 @@ from rf_gym.designers.programmatic.terms import (
     structure,
 )
 from rf_gym.designers.programmatic.tuning import changes, perturb_term, tune_parameters
+from rf_gym.designers.programmatic.variables import VariableReading, read_variables
 
 if TYPE_CHECKING:
     from envs import TaskSpec
@@ -67,12 +67,12 @@ def mutate_parameters(
 
 
 # ----------------------------------------------------------------------- mechanism
-def _profile(profiles: Mapping[str, VarProfile], task: TaskSpec, var: str) -> VarProfile:
-    if var in profiles:
-        return profiles[var]
+def _reading(readings: Mapping[str, VariableReading], task: TaskSpec, var: str) -> VariableReading:
+    if var in readings:
+        return readings[var]
     shape = tuple(task.state_variables[var].shape)
     reduces = ("norm", "mean", "index") if shape else ("value",)
-    return VarProfile(var, shape, "shaping", 0.5, {"maximize": 1.0, "minimize": 1.0}, reduces)
+    return VariableReading(var, shape, "shaping", 0.5, {"maximize": 1.0, "minimize": 1.0}, reduces)
 
 
 def _weighted_index(weights: list[float], rng: np.random.Generator) -> int:
@@ -83,7 +83,7 @@ def _weighted_index(weights: list[float], rng: np.random.Generator) -> int:
 @dataclasses.dataclass
 class _Ctx:
     terms: list[Term]
-    profiles: Mapping[str, VarProfile]
+    readings: Mapping[str, VariableReading]
     task: TaskSpec
     rng: np.random.Generator
     max_terms: int
@@ -117,7 +117,7 @@ def _swap_kind(c: _Ctx, at: int | None = None) -> str | None:
         return None
     i = int(c.rng.choice(slots)) if at is None else at
     old = c.terms[i]
-    p = _profile(c.profiles, c.task, old.var)
+    p = _reading(c.readings, c.task, old.var)
     kinds = [
         k
         for k in ("maximize", "minimize", "near", "band")
@@ -142,12 +142,12 @@ def _role(term: Term) -> str:
 
 def _add_term(c: _Ctx) -> str | None:
     used = {t.var or sp.ACTION for t in c.terms} | c.banned
-    pool = [o for o in sp.options(c.profiles) if o[0] not in used
+    pool = [o for o in sp.options(c.readings) if o[0] not in used
             and not (c.no_penalties and _cost(c, o[0], o[1]))]
     if len(c.terms) >= c.max_terms or not pool:
         return None
     var, kind = sp.pick(pool, c.rng)
-    term = sp.build(c.profiles, var, kind, c.rng)
+    term = sp.build(c.readings, var, kind, c.rng)
     c.terms.append(term)
     c.added.append(term)
     return f"added a term that {describe_term(term)}"
@@ -156,7 +156,7 @@ def _add_term(c: _Ctx) -> str | None:
 def _cost(c: _Ctx, var: str, kind: str) -> bool:
     """Whether a new (variable, kind) term would be a cost: a penalty, or a minimize term."""
     return var == sp.ACTION or kind == "minimize" or \
-        _profile(c.profiles, c.task, var).role == "penalty"
+        _reading(c.readings, c.task, var).role == "penalty"
 
 
 def _remove_term(c: _Ctx) -> str | None:
@@ -173,7 +173,7 @@ def _remove_term(c: _Ctx) -> str | None:
 def _change_variable(c: _Ctx) -> str | None:
     slots = c.var_terms()
     used = {t.var for t in c.terms} | c.banned
-    others = [p for p in c.profiles.values() if p.name not in used]
+    others = [p for p in c.readings.values() if p.name not in used]
     if not slots or not others:
         return None
     i = int(c.rng.choice(slots))
@@ -187,7 +187,7 @@ def _change_variable(c: _Ctx) -> str | None:
 
 
 def _add_gate(c: _Ctx) -> str | None:
-    return sp.add_gate(c.terms, c.profiles, c.rng)
+    return sp.add_gate(c.terms, c.readings, c.rng)
 
 
 def _remove_gate(c: _Ctx) -> str | None:
@@ -208,7 +208,7 @@ def _toggle_transform(c: _Ctx) -> str | None:
         t.transform, t.scale = "linear", None
         return f"made the {t.var} term linear instead of saturating"
     t.transform = "tanh"
-    t.scale = round_sig(_profile(c.profiles, c.task, t.var).scale * float(c.rng.uniform(0.5, 1.5)))
+    t.scale = round_sig(_reading(c.readings, c.task, t.var).scale * float(c.rng.uniform(0.5, 1.5)))
     return f"made the {t.var} term saturate (tanh, scale {t.scale:g})"
 
 
@@ -290,7 +290,7 @@ def mutate_mechanism(
     notes += more
     dropped = {t.var or sp.ACTION for t in terms} - {t.var or sp.ACTION for t in out}
     kept = [t for t in out if structure(t) in working or any(t is f for f in fixed)]
-    c = _Ctx(out, profile_task(task), task, rng, max_terms, frozenset(dropped), protected=kept,
+    c = _Ctx(out, read_variables(task), task, rng, max_terms, frozenset(dropped), protected=kept,
              no_penalties=unmet)
     if near_zero_score(parent) and (note := _change_variable(c) or _swap_kind(c)):
         notes.append(f"the score was near zero, so I rethought the main idea: {note}")
@@ -310,13 +310,13 @@ def _replace_term(c: _Ctx, at: int | None = None) -> str | None:
     old = c.terms[i]
     pool = [
         o
-        for o in sp.options(c.profiles, avoid=[pair(t) for t in c.terms])
+        for o in sp.options(c.readings, avoid=[pair(t) for t in c.terms])
         if (None if o[0] == sp.ACTION else o[0], o[1]) != pair(old) and o[0] not in c.banned
     ]
     if not pool:
         return None
     var, kind = sp.pick(pool, c.rng)
-    c.terms[i] = sp.build(c.profiles, var, kind, c.rng)
+    c.terms[i] = sp.build(c.readings, var, kind, c.rng)
     return f"replaced '{component_names([old])[0]}' by a term that {describe_term(c.terms[i])}"
 
 
@@ -354,6 +354,6 @@ def mutate_component(
         if out[i] == terms[i]:
             out[i].weight = round_sig(out[i].weight * 1.25)
         return out, [f"rescaled '{name}' ({changes(terms[i], out[i])})"]
-    c = _Ctx(out, profile_task(task), task, rng, len(out))
+    c = _Ctx(out, read_variables(task), task, rng, len(out))
     note = _swap_kind(c, at=i) or _replace_term(c, at=i)
     return c.terms, [f"rewrote '{name}': {note}"] if note else []

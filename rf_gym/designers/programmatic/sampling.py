@@ -1,8 +1,8 @@
-"""Drawing new terms and candidates from the variable profiles, seeded.
+"""Drawing new terms and candidates from the variable readings, seeded.
 
 Everything random in the programmatic designer's choice of *what* to reward happens here:
 which (variable, kind) options to pick, how to reduce a vector, and the starting weights,
-temperatures, scales, targets and margins (set from each variable's profile, so a spinner
+temperatures, scales, targets and margins (set from each variable's reading, so a spinner
 that should turn at -15 rad/s gets temperatures of a few rad/s, an uprightness cosine gets
 tenths).
 """
@@ -14,8 +14,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rf_gym.designers.programmatic.profiles import VarProfile, profile_task
 from rf_gym.designers.programmatic.terms import Pair, Term, round_sig
+from rf_gym.designers.programmatic.variables import VariableReading, read_variables
 
 if TYPE_CHECKING:
     from envs import TaskSpec
@@ -31,21 +31,21 @@ def _uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
     return round_sig(float(rng.uniform(lo, hi)))
 
 
-def _reduce(term: Term, profile: VarProfile, rng: np.random.Generator) -> None:
-    """Sets how ``term`` reduces the profiled variable (an element drawn for ``index``)."""
-    term.reduce = str(rng.choice(profile.reduces))
+def _reduce(term: Term, reading: VariableReading, rng: np.random.Generator) -> None:
+    """Sets how ``term`` reduces the variable read (an element drawn for ``index``)."""
+    term.reduce = str(rng.choice(reading.reduces))
     if term.reduce == "index":
-        term.index = int(rng.integers(int(np.prod(profile.shape))))
+        term.index = int(rng.integers(int(np.prod(reading.shape))))
 
 
-def _band_bounds(p: VarProfile, rng: np.random.Generator) -> tuple[float | None, float | None]:
+def _band_bounds(p: VariableReading, rng: np.random.Generator) -> tuple[float | None, float | None]:
     if p.lo is not None or p.hi is not None:
         return p.lo, p.hi
     centre, half = p.target or 0.0, _uniform(rng, 0.05, 0.3) * p.scale
     return round_sig(centre - half), round_sig(centre + half)
 
 
-def _near_target(p: VarProfile) -> float:
+def _near_target(p: VariableReading) -> float:
     """The stated target, else the middle of a two-sided band, else its one bound, else 0."""
     if p.target is not None:
         return float(p.target)
@@ -54,9 +54,9 @@ def _near_target(p: VarProfile) -> float:
     return float(next((b for b in (p.lo, p.hi) if b is not None), 0.0))
 
 
-def shape_term(term: Term, p: VarProfile, rng: np.random.Generator) -> None:
+def shape_term(term: Term, p: VariableReading, rng: np.random.Generator) -> None:
     """Sets the fields of ``term``'s kind (transform, scale, target, temperature, bounds,
-    margin) for the profiled variable, seeded."""
+    margin) for the variable read, seeded."""
     s = p.scale
     if term.kind == "maximize":
         term.sign, term.transform = p.sign, str(rng.choice(["linear", "tanh"]))
@@ -75,13 +75,13 @@ def shape_term(term: Term, p: VarProfile, rng: np.random.Generator) -> None:
 
 
 def make_term(
-    p: VarProfile,
+    p: VariableReading,
     kind: str,
     rng: np.random.Generator,
     role: str | None = None,
     weight: float | None = None,
 ) -> Term:
-    """A new term of ``kind`` over the profiled variable, with seeded parameters."""
+    """A new term of ``kind`` over the variable read, with seeded parameters."""
     role = role or p.role
     if weight is None:
         weight = _uniform(rng, *_WEIGHTS[role])
@@ -91,8 +91,8 @@ def make_term(
     return term
 
 
-def make_gate(p: VarProfile, rng: np.random.Generator) -> Term:
-    """A ``near`` or ``band`` factor (no weight) over the profiled variable."""
+def make_gate(p: VariableReading, rng: np.random.Generator) -> Term:
+    """A ``near`` or ``band`` factor (no weight) over the variable read."""
     kind = "band" if p.kinds.get("band") and rng.random() < 0.5 else "near"
     gate = Term(kind, p.name)
     _reduce(gate, p, rng)
@@ -109,13 +109,13 @@ def action_term(rng: np.random.Generator, weight: float | None = None) -> Term:
     )
 
 
-def options(profiles: Mapping[str, VarProfile], avoid: Collection[Pair] = ()) -> list[Option]:
+def options(readings: Mapping[str, VariableReading], avoid: Collection[Pair] = ()) -> list[Option]:
     """``(variable, kind, weight)`` choices for new terms, the action penalty included.
 
     Pairs in ``avoid`` are left out (all are kept if that would leave none).
     """
     out = [
-        (name, kind, p.priority * w) for name, p in profiles.items() for kind, w in p.kinds.items()
+        (name, kind, p.priority * w) for name, p in readings.items() for kind, w in p.kinds.items()
     ]
     out.append((ACTION, "action", 0.8))
     kept = [o for o in out if (None if o[0] == ACTION else o[0], o[1]) not in avoid]
@@ -130,10 +130,10 @@ def pick(choices: Sequence[Option], rng: np.random.Generator) -> tuple[str, str]
 
 
 def build(
-    profiles: Mapping[str, VarProfile], var: str, kind: str, rng: np.random.Generator
+    readings: Mapping[str, VariableReading], var: str, kind: str, rng: np.random.Generator
 ) -> Term:
     """A new term for the chosen ``(variable, kind)`` option."""
-    return action_term(rng) if var == ACTION else make_term(profiles[var], kind, rng)
+    return action_term(rng) if var == ACTION else make_term(readings[var], kind, rng)
 
 
 def fresh_terms(
@@ -154,29 +154,29 @@ def fresh_terms(
         avoid: ``(variable, kind)`` pairs to stay away from where possible.
         downweight: Variable -> factor multiplying its options' weights.
     """
-    profiles = profile_task(task)
-    choices = [(v, k, w * (downweight or {}).get(v, 1.0)) for v, k, w in options(profiles, avoid)]
+    readings = read_variables(task)
+    choices = [(v, k, w * (downweight or {}).get(v, 1.0)) for v, k, w in options(readings, avoid)]
     n = int(rng.choice([1, 2, 3, 4], p=[0.15, 0.35, 0.3, 0.2]))
     n = max(min(n, max_terms), min(min_terms, max_terms))
-    goals = [c for c in choices if c[0] != ACTION and profiles[c[0]].role == "goal"]
+    goals = [c for c in choices if c[0] != ACTION and readings[c[0]].role == "goal"]
     terms, used = [], set()
     for i in range(n):
         pool = [c for c in (goals if i == 0 and goals else choices) if c[0] not in used]
         if not pool:
             break
         var, kind = pick(pool, rng)
-        terms.append(build(profiles, var, kind, rng))
+        terms.append(build(readings, var, kind, rng))
         used.add(var)
     if rng.random() < 0.3:
-        add_gate(terms, profiles, rng)
+        add_gate(terms, readings, rng)
     return terms
 
 
-def gate_candidates(term: Term, profiles: Mapping[str, VarProfile]) -> list[VarProfile]:
+def gate_candidates(term: Term, readings: Mapping[str, VariableReading]) -> list[VariableReading]:
     """Goal variables other than the term's own that suit a gate (strongly near/band)."""
     return [
         p
-        for p in profiles.values()
+        for p in readings.values()
         if p.role == "goal"
         and p.name != term.var
         and (p.kinds.get("near", 0.0) >= 2.0 or p.kinds.get("band", 0.0) >= 3.0)
@@ -184,18 +184,18 @@ def gate_candidates(term: Term, profiles: Mapping[str, VarProfile]) -> list[VarP
 
 
 def add_gate(
-    terms: list[Term], profiles: Mapping[str, VarProfile], rng: np.random.Generator
+    terms: list[Term], readings: Mapping[str, VariableReading], rng: np.random.Generator
 ) -> str | None:
     """Gates one ungated goal term by another goal variable; returns a note or None."""
     slots = [
         i
         for i, t in enumerate(terms)
-        if t.kind in ("maximize", "near", "band") and not t.gate and gate_candidates(t, profiles)
+        if t.kind in ("maximize", "near", "band") and not t.gate and gate_candidates(t, readings)
     ]
     if not slots:
         return None
     i = int(rng.choice(slots))
-    cands = gate_candidates(terms[i], profiles)
-    gate_profile = cands[int(rng.integers(len(cands)))]
-    terms[i].gate = make_gate(gate_profile, rng)
-    return f"gated the {terms[i].var} term by {gate_profile.name}"
+    cands = gate_candidates(terms[i], readings)
+    gate_reading = cands[int(rng.integers(len(cands)))]
+    terms[i].gate = make_gate(gate_reading, rng)
+    return f"gated the {terms[i].var} term by {gate_reading.name}"

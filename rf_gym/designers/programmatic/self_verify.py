@@ -179,7 +179,7 @@ def _similarities_at(mine: np.ndarray, tree: np.ndarray, starts: np.ndarray,
     return (ab / mine.shape[1] + ba / sizes) / 2
 
 
-def surrogate_score(terms: Sequence[Term], tree: SearchTree, task: TaskSpec) -> float:
+def self_verify_rating(terms: Sequence[Term], tree: SearchTree, task: TaskSpec) -> float:
     """Self-verify rating of ``terms`` in ``[-1, 1]`` (0 when the tree has nothing to say).
 
     Args:

@@ -1,9 +1,10 @@
 """What the programmatic designer guesses about a task from its variable table alone.
 
-Each state variable gets a :class:`VarProfile`: a role (``goal``, ``shaping``, ``penalty`` or
-``skip``), a priority, the term kinds that suit it (with preference weights), the reductions
-that suit it if it is a vector, and targets or bounds read from its description ("between 0.6
-and 2", ">= 1.2", "about 1.3", "<= -15", "negative direction"). The rules look at words in the
+Each state variable gets a :class:`VariableReading`: a role (``goal``, ``shaping``,
+``penalty`` or ``skip``), a priority, the term kinds that suit it (with preference weights),
+the reductions that suit it if it is a vector, and targets or bounds read from its
+description ("between 0.6 and 2", ">= 1.2", "about 1.3", "<= -15", "negative direction").
+The rules look at words in the
 variable's name and description and in the task description only, never at task names, so
 they apply to any registered task, novel ones included.
 """
@@ -62,7 +63,7 @@ _GENERIC_TOKENS = frozenset(
 
 
 @dataclasses.dataclass(frozen=True)
-class VarProfile:
+class VariableReading:
     """The designer's reading of one state variable.
 
     Attributes:
@@ -131,7 +132,7 @@ class _Words:
 
 @dataclasses.dataclass(frozen=True)
 class Rule:
-    """What one rule concludes about a variable; :func:`profile_variable` makes it a profile.
+    """What one rule concludes about a variable; :func:`read_variable` makes it a reading.
 
     Attributes:
         role: ``"goal"``, ``"shaping"``, ``"penalty"`` or ``"skip"`` (leave it out).
@@ -323,18 +324,18 @@ def _rule(name: str, desc: str, task_desc: str) -> Rule:
     return next((r for rule in _RULES if (r := rule(words)) is not None), _FALLBACK)
 
 
-def profile_variable(var: StateVariable, task_description: str) -> VarProfile:
-    """Reads one :class:`~envs.StateVariable` into a :class:`VarProfile`."""
+def read_variable(var: StateVariable, task_description: str) -> VariableReading:
+    """Reads one :class:`~envs.StateVariable` into a :class:`VariableReading`."""
     desc = f"{var.description}".lower()
     rule = _rule(var.name, desc, task_description.lower())
     if rule.role == "skip":
-        return VarProfile(var.name, tuple(var.shape), "skip", 0.0, {})
+        return VariableReading(var.name, tuple(var.shape), "skip", 0.0, {})
     words = {t for t in var.name.lower().split("_") if len(t) >= 4} - _GENERIC_TOKENS
     priority = rule.priority * (1.5 if any(w in task_description.lower() for w in words) else 1.0)
     shape = tuple(var.shape)
     reduces = rule.reduces if shape else ("value",)
     hints = [abs(v) for v in (rule.target, rule.lo, rule.hi, rule.scale) if v is not None]
-    return VarProfile(
+    return VariableReading(
         var.name,
         shape,
         rule.role,
@@ -349,23 +350,23 @@ def profile_variable(var: StateVariable, task_description: str) -> VarProfile:
     )
 
 
-def profile_task(task: TaskSpec) -> dict[str, VarProfile]:
+def read_variables(task: TaskSpec) -> dict[str, VariableReading]:
     """Profiles of the task's usable state variables (``skip`` ones left out), in order."""
     variables = tuple(task.state_variables.values())
     try:
-        return dict(_profiles(task.description, variables))
+        return dict(_readings(task.description, variables))
     except TypeError:  # a variable that cannot be hashed (a shape given as a list)
-        return dict(_profiles.__wrapped__(task.description, variables))
+        return dict(_readings.__wrapped__(task.description, variables))
 
 
 @functools.lru_cache(maxsize=64)
-def _profiles(description: str, variables: tuple[StateVariable, ...]
-              ) -> dict[str, VarProfile]:
-    """:func:`profile_task` of a description and its variables (pure: kept; the designer
-    profiles its task at every proposal)."""
+def _readings(description: str, variables: tuple[StateVariable, ...]
+              ) -> dict[str, VariableReading]:
+    """:func:`read_variables` of a description and its variables (pure: kept; the designer
+    reads its task at every proposal)."""
     out = {}
     for var in variables:
-        profile = profile_variable(var, description)
-        if profile.role != "skip":
-            out[var.name] = profile
+        reading = read_variable(var, description)
+        if reading.role != "skip":
+            out[var.name] = reading
     return out
