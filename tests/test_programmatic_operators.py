@@ -6,7 +6,10 @@ import copy
 import dataclasses
 import math
 
+import pytest
 from designer_helpers import (
+    OPERATIONS,
+    TASKS,
     _add,
     _request,
     _tree,
@@ -38,6 +41,24 @@ def test_crossover_takes_terms_from_both_parents() -> None:
             pairs = {pair(t) for t in terms_of(parent)}
             assert got & mine or {pair(t) for t in terms_of(p)} & pairs
         assert f"from node {partner.id}" in p.thought
+
+
+@pytest.mark.parametrize("task_name", TASKS)
+def test_no_refinement_gives_back_a_parent_unchanged(task_name) -> None:
+    """A crossover of a node with itself (RF-Agent's partner draw allows it) and every other
+    refinement of it yield a reward other than the node's: a copy would train the same
+    reward again and teach the search nothing."""
+    task = envs.make_task(task_name)
+    designer = ProgrammaticDesigner()
+    tree = _tree(task, designer)
+    node = tree[1]
+    for seed in range(6):
+        for op, variant in OPERATIONS[1:]:
+            parents = [node, node] if op == "crossover" else [node]
+            p = designer.propose(_request(op, parents, task, seed, variant), tree)
+            assert p.code != node.code, (op, variant, seed)
+    same = designer.propose(_request("crossover", [node, node], task, 0), tree)
+    assert f"gave back node {node.id}'s reward unchanged" in same.thought
 
 
 def test_different_thought_avoids_pairs_of_given_nodes() -> None:

@@ -32,6 +32,7 @@ from rf_gym.designers.programmatic.feedback_reading import Notes, node_terms
 from rf_gym.designers.programmatic.prose import describe_terms
 from rf_gym.designers.programmatic.self_verify import self_verify_rating
 from rf_gym.designers.programmatic.terms import Term, check_terms, load_terms
+from rf_gym.designers.programmatic.tuning import tune_parameters
 from rf_gym.search.operators import MUTATION_VARIANTS
 from rf_gym.search.seeding import RETRY_STREAM, derive_seed
 
@@ -42,6 +43,9 @@ if TYPE_CHECKING:
 
 Plan = tuple[list[Term], str, Notes]
 """What an operator handler returns: terms, the thought's opening, and notes."""
+REDRAWS = 3
+"""Times a refinement identical to one of its parents (a crossover of a node with itself,
+say) has its numbers retuned, so that it differs."""
 INIT_TERMS = 4
 """Most terms of a fresh (init) candidate."""
 
@@ -104,10 +108,20 @@ class ProgrammaticDesigner(Designer):
         rng = np.random.default_rng(self._seed(request))
         terms, opening, notes = handler(request, tree, rng)
         terms = self._finish(terms, request.task, rng)
+        code = generate_code(terms, request.task)
+        for _ in range(REDRAWS):  # a refinement that gives back a parent teaches nothing
+            copied = next((p.id for p in request.parents if p.code == code), None)
+            if request.operator == "init" or copied is None:
+                break
+            terms, tuned = tune_parameters(terms, rng)
+            terms = self._finish(terms, request.task, rng)
+            code = generate_code(terms, request.task)
+            notes = [*notes, f"that gave back node {copied}'s reward unchanged, so I "
+                             f"{'; '.join(tuned)}"]
         stored = [term.to_dict() for term in terms]
         return Proposal(
             thought=_thought(opening, notes, terms),
-            code=generate_code(terms, request.task),
+            code=code,
             designer_data={"designer": self.name, "operator": request.operator, "terms": stored},
         )
 
