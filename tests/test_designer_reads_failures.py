@@ -87,13 +87,25 @@ def test_a_stalled_goal_gets_a_denser_or_stronger_signal(walker):
     assert "stayed low and did not rise" in p.thought
 
 
+def test_two_refinements_that_read_one_failure_change_it_by_different_amounts(walker):
+    """The same failure read twice (two mutations of one node, as a parallel expansion asks
+    for) gives two rewards, each addressing it, not one reward trained twice."""
+    lift = Term("maximize", "torso_height", "shaping", 1.0, "value", sign=1, transform="tanh",
+                scale=1.0)
+    tree, node = trained(walker, [upright(), lift], [ramp(0.7, 0.9), ramp(-0.2, 0.9)],
+                         ramp(300, 100))
+    children = [refine(tree, node, "parameters", seed) for seed in range(4)]
+    assert len({c.code for c in children}) == len(children)
+    assert all(terms_of(c)[1].weight < 1.0 for c in children)  # each one damps it
+
+
 def test_a_term_rising_while_the_score_falls_is_damped_or_removed(walker):
     lift = Term("maximize", "torso_height", "shaping", 1.0, "value", sign=1, transform="tanh",
                 scale=1.0)
     values = [ramp(0.7, 0.9), ramp(-0.2, 0.9)]
     tree, node = trained(walker, [upright(), lift], values, ramp(300, 100))
     damped = refine(tree, node, "parameters")
-    assert terms_of(damped)[1].weight == 0.5 and terms_of(damped)[0] == upright()
+    assert 0.25 < terms_of(damped)[1].weight < 0.95 and terms_of(damped)[0] == upright()
     assert "kept rising while the task score fell" in damped.thought
     removed = refine(tree, node, "mechanism")
     assert all(t.var != "torso_height" or t.kind != "maximize" for t in terms_of(removed))

@@ -211,7 +211,7 @@ def test_mechanism_mutation_widens_a_stalled_goal_and_drops_or_rescales_a_flat_s
         )
         assert "'forward_velocity_max' made up" in p.thought
         upright = [t for t in terms_of(p) if pair(t) == ("torso_upright", "near")]
-        assert upright and upright[0].temperature == 0.75  # the stalled goal: widened, kept
+        assert upright and 0.3 < upright[0].temperature < 1.2  # stalled: widened (0.3), kept
         height = [t for t in terms_of(p) if pair(t) == ("torso_height", "minimize")]
         dropped += not height
         if "'torso_height_min' stayed flat during training, so it was dropped" in p.thought:

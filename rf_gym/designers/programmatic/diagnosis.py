@@ -14,12 +14,16 @@ Findings, most serious first:
 - ``goal_outweighed``: the goal terms, not yet met, make up a small share of the reward:
   the shaping decides what is learned; the goals' weights grow.
 - ``opposes_goal``: a penalty grows as the task score improves and is a large share of the
-  reward while the goal is not reached: it taxes what the task needs; its weight is halved.
+  reward while the goal is not reached: it taxes what the task needs; its weight is cut to
+  about half.
 - ``exploited``: a shaping term keeps rising while the task score falls: the policy earns
-  it without doing the task; its weight is halved (a mechanism change removes it).
+  it without doing the task; its weight is cut to about half (a mechanism change removes
+  it).
 - ``plateaued``: the score stopped rising early while the goal terms are mostly met: the
   reward no longer tells good from better, so the goal is sharpened (narrower temperature
   or margin, or more weight).
+
+Each fix's factor is drawn (seeded) around its rule's, :data:`FIX_SPREAD`.
 """
 
 from __future__ import annotations
@@ -59,6 +63,10 @@ MET_PROGRESS = 0.6
 """Goal terms at or above this progress are mostly met."""
 WIDEN, SHARPEN, STRENGTHEN = 2.5, 0.6, 2.0
 """Factors for a stalled goal's temperature or margin, a plateaued goal's, and a weight."""
+FIX_SPREAD = 0.2
+"""The log-normal spread of a fix's factor (seeded): two refinements of one node that read
+the same failure change it by different amounts, as two samples of a model would, instead
+of writing the same reward twice. A fix never flips direction (a scaling down stays one)."""
 
 
 ORDER = ("penalties_dominate", "goal_stalled", "goal_outweighed", "opposes_goal",
@@ -174,40 +182,49 @@ def plateaued(node: Node, signals: Mapping[int, Signal]) -> bool:
 
 
 def address(terms: list[Term], findings: list[Finding], signals: Mapping[int, Signal],
-            skip: set[int] = frozenset()) -> tuple[Notes, set[int]]:
+            rng: np.random.Generator, skip: set[int] = frozenset()) -> tuple[Notes, set[int]]:
     """Changes ``terms`` (in place) as each finding calls for, each term at most once and
-    none in ``skip``. Returns notes and the indices it changed."""
+    none in ``skip``, each fix's factor drawn around its rule's (:data:`FIX_SPREAD`).
+    Returns notes and the indices it changed."""
     notes, touched = [], set()
     for finding in findings:
         changed = [i for i in finding.terms if i not in touched and i not in skip]
         if not changed:
             continue
-        what = [_FIXES[finding.kind](terms, i, finding) for i in changed]
+        what = [_FIXES[finding.kind](terms, i, finding, float(np.exp(rng.normal(0.0,
+                                                                                FIX_SPREAD))))
+                for i in changed]
         touched.update(changed)
         notes.append(f"{finding.why}, so I {'; '.join(what)}")
     return notes, touched
 
 
-def _scale(terms: list[Term], i: int, finding: Finding) -> str:
+def _spread(factor: float, spread: float) -> float:
+    """``factor`` times ``spread``, on the same side of 1."""
+    return min(factor * spread, 0.95) if factor < 1 else max(factor * spread, 1.05)
+
+
+def _scale(terms: list[Term], i: int, finding: Finding, spread: float) -> str:
     """Scales the term's weight by the finding's factor (below 1 for penalties, above 1
     for goals)."""
-    terms[i].weight = round_sig(terms[i].weight * finding.factor)
+    terms[i].weight = round_sig(terms[i].weight * _spread(finding.factor, spread))
     if finding.factor < 1:
         return f"scaled '{_name(terms, i)}' down to {terms[i].weight:g}"
     return f"raised the weight of '{_name(terms, i)}' to {terms[i].weight:g}"
 
 
-def _loosen_goal(terms: list[Term], i: int, finding: Finding) -> str:
-    return _reshape(terms, i, WIDEN, STRENGTHEN, "widened")
+def _loosen_goal(terms: list[Term], i: int, finding: Finding, spread: float) -> str:
+    return _reshape(terms, i, _spread(WIDEN, spread), _spread(STRENGTHEN, spread), "widened")
 
 
-def _damp(terms: list[Term], i: int, finding: Finding) -> str:
-    terms[i].weight = round_sig(terms[i].weight * 0.5)
-    return f"halved the weight of '{_name(terms, i)}' to {terms[i].weight:g}"
+def _damp(terms: list[Term], i: int, finding: Finding, spread: float) -> str:
+    terms[i].weight = round_sig(terms[i].weight * _spread(0.5, spread))
+    return f"cut the weight of '{_name(terms, i)}' to {terms[i].weight:g}"
 
 
-def _sharpen(terms: list[Term], i: int, finding: Finding) -> str:
-    return _reshape(terms, i, SHARPEN, 1 / SHARPEN, "narrowed")
+def _sharpen(terms: list[Term], i: int, finding: Finding, spread: float) -> str:
+    return _reshape(terms, i, _spread(SHARPEN, spread), _spread(1 / SHARPEN, spread),
+                    "narrowed")
 
 
 def _reshape(terms: list[Term], i: int, width: float, weight: float, verb: str) -> str:

@@ -56,7 +56,7 @@ def mutate_parameters(
     feedback does not tell)."""
     signals = signals_of(parent, terms, shown)
     out = [t.copy() for t in terms]
-    notes, touched = address(out, diagnose(terms, signals, parent), signals)
+    notes, touched = address(out, diagnose(terms, signals, parent), signals, rng)
     rest = {i: s for i, s in signals.items() if i not in touched}
     out, more, fixed = apply_feedback(out, rest, rng, allow_drop=False)
     if touched or fixed:
@@ -275,7 +275,7 @@ def mutate_mechanism(
     exploited = {i for f in findings if f.kind == "exploited" for i in f.terms}
     out = [t.copy() for t in terms]
     notes, touched = address(out, [f for f in findings if f.kind != "exploited"], signals,
-                             skip=exploited)
+                             rng, skip=exploited)
     if exploited and len(exploited) < len(out):
         names = component_names(terms)
         notes.append(f"{', '.join(repr(names[i]) for i in sorted(exploited))} kept rising "
@@ -337,7 +337,7 @@ def mutate_component(
     if findings:
         first = dataclasses.replace(findings[0], terms=findings[0].terms[:1])
         out = [t.copy() for t in terms]
-        return out, address(out, [first], signals)[0]
+        return out, address(out, [first], signals, rng)[0]
     flat = [i for i in sorted(signals) if signals[i].flat]
     i = int(rng.choice(flat)) if flat else int(rng.integers(len(terms)))
     name = component_names(terms)[i]
