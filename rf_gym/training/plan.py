@@ -94,9 +94,7 @@ class TrainingPlan:
         if self.task is not None and self.task != spec.name:
             raise ValueError(f"this training plan was resolved for {self.task!r}, not for "
                              f"{spec.name!r}")
-        asked = spec.frames(self.frames)
-        if asked < 1:
-            raise ValueError(f"frames must be >= 1, got {asked}")
+        asked = spec.frames(self.frames)  # >= 1: __post_init__ and TaskSpec check it
         ppo = fit_config(self.ppo.for_task(spec.ppo_defaults), asked)
         frames = math.ceil(asked / ppo.frames_per_batch) * ppo.frames_per_batch
         checkpoints = tuple(sorted(set(self.checkpoint_frames)
