@@ -155,13 +155,13 @@ def test_a_started_test_lets_the_caller_work_past_the_time_limit():
     caller collects it after the time limit, and the server is free for the next test."""
     server = SmokeServer(sandbox.build_in_child, MEMORY_MB)
     try:
-        wait = server.start(OK, TASK, lambda: sample_inputs(TASK, 8), 0.3, key=8)
+        test = server.start(OK, TASK, lambda: sample_inputs(TASK, 8), 0.3, key=8)
         time.sleep(0.6)
-        assert wait() == ("up",) and wait() == ("up",)
-        wait = server.start(body("return state['nope'], {}"), TASK,
+        assert test.result() == ("up",) and test.result() == ("up",)
+        test = server.start(body("return state['nope'], {}"), TASK,
                             lambda: sample_inputs(TASK, 8), 3.0, key=8)
         with pytest.raises(RewardCodeError, match="nope"):
-            wait()
+            test.result()
         assert run(server, OK) == ("up",) and server.forks == 1
     finally:
         server.close()
@@ -171,11 +171,11 @@ def test_start_compile_refuses_at_once_and_fails_at_the_wait():
     with pytest.raises(RewardCodeError) as info:
         sandbox.start_compile(body("import os", "return state['height'], {}"), TASK)
     assert info.value.kind == "forbidden"
-    finish = sandbox.start_compile(body("return state['gone'] * 2, {}"), TASK)
+    pending = sandbox.start_compile(body("return state['gone'] * 2, {}"), TASK)
     with pytest.raises(RewardCodeError, match="gone"):
-        finish()
-    finish = sandbox.start_compile(OK, TASK)
-    assert finish().component_names == ("up",)
+        pending.result()
+    pending = sandbox.start_compile(OK, TASK)
+    assert pending.result().component_names == ("up",)
 
 
 def test_a_second_start_first_reads_the_answer_in_flight():
@@ -184,9 +184,9 @@ def test_a_second_start_first_reads_the_answer_in_flight():
         bad = server.start(body("return state['nope'], {}"), TASK,
                            lambda: sample_inputs(TASK, 8), 3.0, key=8)
         good = server.start(OK, TASK, lambda: sample_inputs(TASK, 8), 3.0, key=8)
-        assert good() == ("up",)
+        assert good.result() == ("up",)
         with pytest.raises(RewardCodeError, match="nope"):
-            bad()
+            bad.result()
         assert run(server, OK) == ("up",) and server.forks == 1
     finally:
         server.close()

@@ -29,7 +29,7 @@ import envs
 from rf_gym.designers import Designer, DesignRequest, Proposal, Usage
 from rf_gym.executors.base import Executor, TrainJob
 from rf_gym.meta.config import SearchConfig
-from rf_gym.reward import RewardCodeError, start_compile
+from rf_gym.reward import PendingCompile, RewardCodeError, start_compile
 from rf_gym.search.scoring import rescore
 from rf_gym.search.tree import Node, SearchTree
 from rf_gym.training import TrainingResult, build_feedback, failure_feedback
@@ -53,8 +53,8 @@ class Compilation:
     child: a handle whose :meth:`result` waits for the test (and may be called again)."""
 
     def __init__(self, outcome: Compiled | None = None,
-                 wait: Callable[[], object] | None = None) -> None:
-        self._outcome, self._wait = outcome, wait
+                 pending: PendingCompile | None = None) -> None:
+        self._outcome, self._pending = outcome, pending
 
     @classmethod
     def start(cls, proposal: Proposal, task: envs.TaskSpec, executor: Executor) -> Compilation:
@@ -63,14 +63,14 @@ class Compilation:
         if proposal.error:
             return cls(Compiled(error=proposal.error, failure="designer"))
         try:
-            wait = start_compile(proposal.code, task)
+            pending = start_compile(proposal.code, task)
         except RewardCodeError as exc:
             return cls(Compiled(error=f"reward code rejected: {exc}", failure="reward_code"))
         except Exception as exc:  # noqa: BLE001 - the sandbox's own fault must not end a search
             return cls(Compiled(error=f"reward code rejected: the sandbox failed on it "
                                       f"({exc!r})", failure="reward_code"))
         executor.prepare(task.name, proposal.code)
-        return cls(wait=wait)
+        return cls(pending=pending)
 
     @property
     def testing(self) -> bool:
@@ -80,7 +80,7 @@ class Compilation:
     def result(self) -> Compiled:
         if self._outcome is None:
             try:
-                self._outcome = Compiled(self._wait().component_names)
+                self._outcome = Compiled(self._pending.result().component_names)
             except RewardCodeError as exc:
                 self._outcome = Compiled(error=f"reward code rejected: {exc}",
                                          failure="reward_code")

@@ -12,13 +12,14 @@ from rf_gym.reward.budget import LOOP_BUDGET
 from rf_gym.reward.errors import KINDS, RewardCodeError
 from rf_gym.reward.isolation import reset_torch_state
 from rf_gym.reward.limits import MAX_ELEMENTS
-from rf_gym.reward.sandbox import RewardProgram, compile_reward, start_compile
+from rf_gym.reward.sandbox import PendingCompile, RewardProgram, compile_reward, start_compile
 from rf_gym.reward.smoke import sample_inputs
 
 __all__ = [
     "KINDS",
     "LOOP_BUDGET",
     "MAX_ELEMENTS",
+    "PendingCompile",
     "RewardCodeError",
     "RewardProgram",
     "compile_reward",

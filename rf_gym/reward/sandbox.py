@@ -11,6 +11,7 @@ copies of the caller's tensors, under the guards of ``guards.py`` and the deadli
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import marshal
 import os
@@ -266,7 +267,7 @@ def compile_reward(
             proper ``compute_reward``, or fails the smoke test.
     """
     return start_compile(code, task, smoke_test=smoke_test, components=components, batch=batch,
-                         timeout_s=timeout_s, memory_mb=memory_mb)()
+                         timeout_s=timeout_s, memory_mb=memory_mb).result()
 
 
 def start_compile(
@@ -278,39 +279,65 @@ def start_compile(
     batch: int = 8,
     timeout_s: float = 5.0,
     memory_mb: int = 1024,
-) -> Callable[[], RewardProgram]:
+) -> PendingCompile:
     """:func:`compile_reward` in two halves, so the caller can work during the smoke test.
 
     Compiles now (raising :class:`RewardCodeError` for code that does not compile) and
-    starts the smoke test in the child; the returned function waits for the test and
-    returns the program or raises what :func:`compile_reward` would; it may be called again
-    and gives the same answer. One smoke test is in flight at a time: a later compile first
-    reads this one's answer, which the function then gives at once.
+    starts the smoke test in the child; the returned :class:`PendingCompile`'s ``result()``
+    waits for the test and returns the program or raises what :func:`compile_reward` would.
+    One smoke test is in flight at a time: a later compile first reads this one's answer.
     """
-    lines = code.splitlines()
     code_object = _compile_cached(code)  # compile errors need no child process
-
-    def build(components: tuple[str, ...] = (), instantiate: bool = False) -> RewardProgram:
-        return RewardProgram(code, task.name, tuple(task.state_variables), task.action_dim,
-                             components, instantiate)
-
+    pending = PendingCompile(code, task)
     if components:  # tested already: built with what the test found, run at its first call
-        return lambda: build(tuple(components))
-    if not smoke_test:  # no child: the code runs here, now
-        return lambda: build(instantiate=True)
-    key = (hashlib.sha256(code.encode()).digest(), task.name, _input_fingerprint(task),
-           task.action_dim, batch, timeout_s, memory_mb)
-    known = _smoke_outcomes.get(key)
-    outcome = (lambda: known) if known is not None else _start_smoke(
-        code, marshal.dumps(code_object), task, build, lines, batch, timeout_s, memory_mb, key)
+        pending.components = tuple(components)
+    elif not smoke_test:  # no child: the code runs here, at result()
+        pending.instantiate = True
+    else:
+        pending.key = (hashlib.sha256(code.encode()).digest(), task.name,
+                       _input_fingerprint(task), task.action_dim, batch, timeout_s, memory_mb)
+        pending.components = _smoke_outcomes.get(pending.key)
+        if pending.components is None:
+            pending.test = _start_smoke(code, marshal.dumps(code_object), task, pending.build,
+                                        batch, timeout_s, memory_mb)
+    return pending
 
-    def finish() -> RewardProgram:
-        components = outcome()
-        if isinstance(components, RewardCodeError):
-            raise RewardCodeError(*components.to_tuple())
-        return build(components)
 
-    return finish
+class PendingCompile:
+    """A reward code compiled here, its smoke test perhaps under way in the child:
+    :meth:`result` waits for the test and gives the program, or raises what it found (the
+    same on every call). A finished test's outcome is kept, by code hash and task, so the
+    same code compiles again without a test."""
+
+    def __init__(self, code: str, task: Any) -> None:
+        self.code, self.task = code, task
+        self.components: tuple[str, ...] | RewardCodeError | None = None
+        self.instantiate = False  # no smoke test: the code runs here, at result()
+        self.test: Any = None  # the smoke test in flight: its result() gives the components
+        self.key: tuple | None = None
+
+    def build(self, components: tuple[str, ...] = (), instantiate: bool = False
+              ) -> RewardProgram:
+        task = self.task
+        return RewardProgram(self.code, task.name, tuple(task.state_variables),
+                             task.action_dim, components, instantiate)
+
+    def result(self) -> RewardProgram:
+        if self.instantiate:
+            return self.build(instantiate=True)
+        if self.components is None:
+            try:
+                self.components = tuple(self.test.result())
+            except RewardCodeError as exc:
+                if exc.kind in ("timeout", "memory"):  # may depend on the load: not kept
+                    raise
+                self.components = exc
+            _smoke_outcomes[self.key] = self.components
+            if len(_smoke_outcomes) > SMOKE_CACHE_SIZE:
+                _smoke_outcomes.popitem(last=False)
+        if isinstance(self.components, RewardCodeError):
+            raise RewardCodeError(*self.components.to_tuple())
+        return self.build(self.components)
 
 
 def build_in_child(code: str, task_name: str, variables: tuple, action_dim: int,
@@ -340,29 +367,21 @@ def forget_smoke_outcomes() -> None:
 
 
 def _start_smoke(code: str, compiled: bytes, task: Any, build: Callable[[], Any],
-                 lines: list[str], batch: int, timeout_s: float, memory_mb: int, key: tuple
-                 ) -> Callable[[], tuple[str, ...] | RewardCodeError]:
-    """Starts a smoke test; the returned function waits for its outcome and keeps it."""
+                 batch: int, timeout_s: float, memory_mb: int) -> Any:
+    """Starts a smoke test: a handle whose ``result()`` gives the components or raises."""
     if hasattr(os, "fork"):
-        wait = shared_server(build_in_child, memory_mb).start(
+        return shared_server(build_in_child, memory_mb).start(
             code, task, lambda: sample_inputs(task, batch), timeout_s, compiled,
             key=(batch, _input_fingerprint(task)))
-    else:
-        def wait() -> tuple[str, ...]:
-            return run_smoke_test(build, lines, task, batch=batch, timeout_s=timeout_s,
-                                  memory_mb=memory_mb)
+    return _InProcessTest(lambda: run_smoke_test(build, code.splitlines(), task, batch=batch,
+                                                 timeout_s=timeout_s, memory_mb=memory_mb))
 
-    def outcome() -> tuple[str, ...] | RewardCodeError:
-        result: tuple[str, ...] | RewardCodeError
-        try:
-            result = wait()
-        except RewardCodeError as exc:
-            if exc.kind in ("timeout", "memory"):
-                raise
-            result = exc
-        _smoke_outcomes[key] = result
-        if len(_smoke_outcomes) > SMOKE_CACHE_SIZE:
-            _smoke_outcomes.popitem(last=False)
-        return result
 
-    return outcome
+@dataclasses.dataclass
+class _InProcessTest:
+    """Where there is no fork: the smoke test runs at ``result()``, in a child of its own."""
+
+    run: Callable[[], tuple[str, ...]]
+
+    def result(self) -> tuple[str, ...]:
+        return self.run()

@@ -68,7 +68,7 @@ class SmokeServer:
         self._crashes: int | None = None  # the child's faulthandler reports
         self._last_report = ""  # what the crash pipe held when the last child was stopped
         self._lock = threading.RLock()
-        self._in_flight: Callable[[], None] | None = None
+        self._in_flight: PendingTest | None = None
         self._sent: set = set()
 
     def test(self, code: str, task: Any, inputs: Callable[[], tuple[Mapping, torch.Tensor]],
@@ -88,44 +88,21 @@ class SmokeServer:
         Raises:
             RewardCodeError: Whatever failed, including kinds ``timeout`` and ``memory``.
         """
-        return self.start(code, task, inputs, timeout_s, compiled, key)()
+        return self.start(code, task, inputs, timeout_s, compiled, key).result()
 
     def start(self, code: str, task: Any, inputs: Callable[[], tuple[Mapping, torch.Tensor]],
               timeout_s: float, compiled: bytes | None = None, key: Any = None
-              ) -> Callable[[], tuple[str, ...]]:
+              ) -> PendingTest:
         """:meth:`test` in two halves: sends the test to the child and returns at once with
-        a function that waits for its answer (what :meth:`test` returns or raises), so the
-        caller can work while the child tests. One test is in flight at a time: starting
-        another first reads the answer of the one in flight (its function then gives it at
-        once). The function may be called again and repeats its answer."""
+        its :class:`PendingTest`, whose ``result()`` waits for the answer (what :meth:`test`
+        returns or raises), so the caller can work while the child tests. One test is in
+        flight at a time: starting another first reads the answer of the one in flight."""
         with self._lock:
             if self._in_flight is not None:
-                self._in_flight()
+                self._in_flight.collect()
             deadline = self._send_test(code, task, inputs, timeout_s, compiled, key)
-            answer: list = []
-
-            def collect() -> None:
-                with self._lock:
-                    if answer:
-                        return
-                    self._in_flight = None
-                    try:
-                        answer.append(self._answer(deadline, timeout_s, code.splitlines()))
-                    except RewardCodeError as exc:
-                        answer.append(exc)
-                    except BaseException as exc:  # interrupted: its reply would come late
-                        self._stop(kill=True)
-                        answer.append(exc)
-                        raise
-
-            def wait() -> tuple[str, ...]:
-                collect()
-                if isinstance(answer[0], BaseException):
-                    raise answer[0]
-                return tuple(answer[0])
-
-            self._in_flight = collect
-            return wait
+            self._in_flight = PendingTest(self, deadline, timeout_s, code.splitlines())
+            return self._in_flight
 
     def _send_test(self, code: str, task: Any,
                    inputs: Callable[[], tuple[Mapping, torch.Tensor]], timeout_s: float,
@@ -216,6 +193,41 @@ class SmokeServer:
 
 _servers: dict[int, SmokeServer] = {}
 _servers_owner = os.getpid()
+
+
+class PendingTest:
+    """A smoke test sent to a :class:`SmokeServer`'s child: :meth:`result` reads its answer
+    (the first call reads the pipe; later calls repeat the answer, or raise its error again)."""
+
+    def __init__(self, server: SmokeServer, deadline: float, timeout_s: float,
+                 lines: list[str]) -> None:
+        self._server, self._deadline, self._timeout_s, self._lines = \
+            server, deadline, timeout_s, lines
+        self._answer: tuple[str, ...] | BaseException | None = None
+
+    def collect(self) -> None:
+        """Reads the answer from the child, once (the server does so before the next test)."""
+        server = self._server
+        with server._lock:
+            if self._answer is not None:
+                return
+            server._in_flight = None
+            try:
+                self._answer = tuple(server._answer(self._deadline, self._timeout_s,
+                                                    self._lines))
+            except RewardCodeError as exc:
+                self._answer = exc
+            except BaseException as exc:  # interrupted: its reply would come late
+                server._stop(kill=True)
+                self._answer = exc
+                raise
+
+    def result(self) -> tuple[str, ...]:
+        """The component names the program returned; raises what the test found."""
+        self.collect()
+        if isinstance(self._answer, BaseException):
+            raise self._answer
+        return self._answer
 
 
 def shared_server(build: Build, memory_mb: int = 1024) -> SmokeServer:
