@@ -260,14 +260,14 @@ def run_cell(job: dict) -> dict:
     folder = work / "runs" / task / f"{arm}-s{seed}"
     hidden = {} if feedback else {"feedback": dict.fromkeys(("trajectories", "statistics",
                                                              "tips"), False)}
-    cfg = RunConfig(task=task, agent=agent, seed=seed, budget=job["budget"],
-                    frames_per_candidate=job["frames"], seeds_per_candidate=job["k"],
-                    profile="controlled", slots=2, workers=1, cache_dir=work / "cache",
-                    reeval_seeds=job["reeval_seeds"], run_dir=folder, report=False,
-                    resume=(folder / DB_NAME).exists(), **hidden)
+    cfg = RunConfig.of(task=task, agent=agent, seed=seed, budget=job["budget"],
+                          frames_per_candidate=job["frames"], seeds_per_candidate=job["k"],
+                          profile="controlled", slots=2, workers=1, cache_dir=work / "cache",
+                          reeval_seeds=job["reeval_seeds"], run_dir=folder, report=False,
+                          **hidden)
     parts = {} if feedback else {"designer": ProgrammaticDesigner(use_feedback=False)}
     start = time.perf_counter()
-    summary = run_search(cfg, progress=False, **parts)
+    summary = run_search(cfg, resume=(folder / DB_NAME).exists(), progress=False, **parts)
     nodes = [{"id": n.id, "parent": n.parent, "operator": n.operator, "ok": n.ok and not
               n.pruned, "score": n.score if n.ok else None, "seed_scores": n.seed_scores}
              for n in SearchTree.load(folder).candidates]
@@ -288,16 +288,17 @@ def run_native(job: dict) -> dict:
     import envs
     from rf_gym.executors.base import TrainJob
     from rf_gym.lab.reeval import eval_seeds
-    from rf_gym.meta.config import SearchConfig
+    from rf_gym.meta.config import RuntimeConfig, SearchConfig
     from rf_gym.meta.factories import make_executor
     from rf_gym.training import TrainingPlan
 
     torch.set_num_threads(1)
     spec, seeds = envs.make_task(job["task"]), eval_seeds(job["reeval_seeds"])
-    config = SearchConfig(task=spec.name, workers=1, cache_dir=Path(job["work"]) / "cache")
-    start, executor = time.perf_counter(), make_executor(config, 1)
+    runtime = RuntimeConfig(workers=1, cache_dir=Path(job["work"]) / "cache")
+    start, executor = time.perf_counter(), make_executor(runtime, spec.name, 1)
     try:
-        plan = TrainingPlan(spec.frames(job["frames"]), seeds=tuple(seeds), ppo=config.ppo)
+        plan = TrainingPlan(spec.frames(job["frames"]), seeds=tuple(seeds),
+                            ppo=SearchConfig().ppo)
         result = executor.run([TrainJob(spec, None, plan, reward_source="native")])[0]
     finally:
         executor.close()

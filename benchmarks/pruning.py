@@ -31,9 +31,9 @@ TASKS = ("cartpole-swingup", "pendulum-swingup")
 
 def one_run(task: str, agent: str, seed: int, budget: int, frames: int, pruner: str,
             reeval: int, folder: Path) -> dict:
-    cfg = RunConfig(task=task, agent=agent, seed=seed, budget=budget,
-                    frames_per_candidate=frames, pruner=pruner, cache=False, report=False,
-                    reeval_seeds=reeval, run_dir=folder, slots=2)
+    cfg = RunConfig.of(task=task, agent=agent, seed=seed, budget=budget,
+                       frames_per_candidate=frames, pruner=pruner, cache=False, report=False,
+                       reeval_seeds=reeval, run_dir=folder, slots=2)
     start = time.perf_counter()
     summary = run_search(cfg, progress=False)
     wall = time.perf_counter() - start

@@ -41,6 +41,7 @@ from rf_gym.lab.compare import SharedExecutor
 from rf_gym.lab.reeval import eval_seeds
 from rf_gym.lab.references import References, random_normalized, reference_scores
 from rf_gym.lab.runs import RunConfig, run_search
+from rf_gym.meta.config import RuntimeConfig, SearchConfig
 from rf_gym.meta.factories import make_executor
 from rf_gym.search.tree import DB_NAME
 
@@ -67,12 +68,13 @@ def cell_path(cells: Path, task: str, agent: str, seed: int) -> Path:
 def run_cell(cells: Path, task: str, agent: str, seed: int, args, executor) -> dict:
     """One search, re-evaluated; its JSON is written when it is done."""
     folder = args.work / "runs" / task / f"{agent}-s{seed}"
-    cfg = RunConfig(task=task, agent=agent, seed=seed, budget=args.budget,
-                    frames_per_candidate=args.frames, profile="paper", slots=8,
-                    reeval_seeds=args.reeval_seeds, run_dir=folder, report=False,
-                    resume=(folder / DB_NAME).exists(), workers=args.workers)
+    cfg = RunConfig.of(task=task, agent=agent, seed=seed, budget=args.budget,
+                          frames_per_candidate=args.frames, profile="paper", slots=8,
+                          reeval_seeds=args.reeval_seeds, run_dir=folder, report=False,
+                          workers=args.workers)
     start = time.perf_counter()
-    summary = run_search(cfg, progress=False, executor=executor)
+    summary = run_search(cfg, resume=(folder / DB_NAME).exists(), progress=False,
+                         executor=executor)
     reeval = summary.get("reevaluation") or {}
     cell = {"task": task, "agent": agent, "seed": seed, "profile": summary["profile"],
             "budget": args.budget, "frames": args.frames,
@@ -94,7 +96,7 @@ def references(cells: Path, task: str, args, executor) -> References:
         return References(**{k: record[k] for k in ("task", "frames", "seeds", "native",
                                                      "sparse", "random", "sparse_is_native")})
     refs = reference_scores(task, args.frames, eval_seeds(args.reeval_seeds),
-                            RunConfig().ppo, executor)
+                            SearchConfig().ppo, executor)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(refs.to_dict(), indent=1))
     return refs
@@ -220,10 +222,8 @@ def main() -> None:
         args.tasks, args.agents, args.seeds = ["cartpole-swingup"], ["mcts", "greedy"], [0, 1]
         args.budget, args.frames, args.reeval_seeds = 8, 16_384, 2
         args.cells = args.work = args.work.with_name(args.work.name + "-quick")
-    from rf_gym.meta.config import SearchConfig
-
-    executor = make_executor(SearchConfig(task=args.tasks[0], workers=args.workers,
-                                          cache_dir=args.work / "cache"))
+    executor = make_executor(RuntimeConfig(workers=args.workers, cache_dir=args.work / "cache"),
+                             args.tasks[0])
     shared = SharedExecutor(executor)  # one executor and cache for every cell
     if not args.summarize:
         record_sitting(args.cells, args)

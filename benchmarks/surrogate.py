@@ -112,10 +112,10 @@ def searcher_ranks(tasks: list[str], folder: Path) -> dict:
         real = real_all[task]
         seeds = sorted(int(s) for s in real["mcts"])
         budget = real["_config"]["budget"]
-        cfg = CompareConfig(tasks=(task,), agents=AGENTS, seeds=tuple(seeds), budget=budget,
-                            frames_per_candidate=fitted(envs.make_task(task)).frames,
-                            executor="surrogate", references=False, reeval_seeds=3,
-                            run_dir=folder / task, cache=False)
+        cfg = CompareConfig.of(tasks=(task,), agents=AGENTS, seeds=tuple(seeds), budget=budget,
+                               frames_per_candidate=fitted(envs.make_task(task)).frames,
+                               executor="surrogate", references=False, reeval_seeds=3,
+                               run_dir=folder / task, cache=False)
         result = compare(cfg, progress=False)
         low, high = envs.make_task(task).score_range
         sur = {a: float(np.mean([(run_score(r) - low) / (high - low) for r in result["runs"]

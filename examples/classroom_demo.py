@@ -49,9 +49,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="no live view (for logs)")
     args = parser.parse_args(argv)
     start = time.perf_counter()
-    cfg = RunConfig(task="cartpole-swingup", agent="mcts", budget=args.budget, seed=0,
-                    frames_per_candidate=args.frames, reeval_seeds=0, workers=2,
-                    run_dir=args.run_dir, overwrite=True)
+    cfg = RunConfig.of(task="cartpole-swingup", agent="mcts", budget=args.budget, seed=0,
+                       frames_per_candidate=args.frames, reeval_seeds=0, workers=2,
+                       run_dir=args.run_dir, overwrite=True)
     summary = run_search(cfg, agents.make("mcts", seed=0), progress=args.progress)
     if summary["best"] is None:
         print("no reward trained successfully; nothing to film")

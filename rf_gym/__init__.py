@@ -13,7 +13,13 @@ import gymnasium as _gym
 from rf_gym.executors.base import Executor, InlineExecutor, TrainJob, run_job
 from rf_gym.executors.process_executor import ProcessExecutor
 from rf_gym.meta.actions import CheckedAction, IllegalActionError
-from rf_gym.meta.config import ConfigError, LLMOptions, SearchConfig
+from rf_gym.meta.config import (
+    ConfigError,
+    EpisodeConfig,
+    LLMOptions,
+    RuntimeConfig,
+    SearchConfig,
+)
 from rf_gym.meta.core import SearchCore, derive_seed
 from rf_gym.meta.factories import make_designer, make_executor
 from rf_gym.meta.meta_env import ENV_ID, RewardDesignEnv
@@ -42,6 +48,7 @@ __all__ = [
     "ROOT",
     "CheckedAction",
     "ConfigError",
+    "EpisodeConfig",
     "Executor",
     "IllegalActionError",
     "InlineExecutor",
@@ -51,6 +58,7 @@ __all__ = [
     "ProcessExecutor",
     "RewardDesignEnv",
     "RewardDesignParallelEnv",
+    "RuntimeConfig",
     "SearchConfig",
     "SearchCore",
     "SearchTree",

@@ -2,7 +2,7 @@
 
 A reference run goes to its end uninterrupted. The same run (same seed and options) is then
 started in another folder, killed with SIGKILL (its whole process group: the search and its
-training workers) after a random delay, and resumed with ``--resume``, again and again,
+training workers) after a random delay, and resumed with ``rf-gym resume``, again and again,
 until ``--kills`` kills have landed; then it is left to finish. After every kill the stored
 tree is checked: every candidate finished before is still there, unchanged (none lost, none
 trained again: a retrained node would carry a new wall time). At the end the tree must equal
@@ -38,14 +38,16 @@ SMALL = ["--ppo.num-envs", "8", "--ppo.frames-per-batch", "512", "--ppo.minibatc
 
 
 def command(folder: Path, args) -> list[str]:
-    """The run's command line; ``--resume`` once the folder holds a tree."""
+    """The run's command line; ``rf-gym resume`` once the folder holds the run's settings."""
+    if (folder / "config.json").exists():
+        return [sys.executable, "-m", "rf_gym.lab.cli", "resume", "--run", str(folder),
+                "--no-progress"]
     budget, seed, agent = args.budget, args.seed, args.agent
-    resume = (folder / "tree.sqlite").exists()
     return [sys.executable, "-m", "rf_gym.lab.cli", "run", "--task", TASK, "--agent", agent,
             "--budget", str(budget), "--seed", str(seed), "--frames-per-candidate", "2048",
             "--run-dir", str(folder), "--no-cache", "--no-report", "--no-progress",
             "--reeval-seeds", "0", "--slots", "4", "--workers", "2", *SMALL,
-            *getattr(args, "extra", []), *(["--resume"] if resume else [])]
+            *getattr(args, "extra", [])]
 
 
 def snapshot(folder: Path) -> dict[int, tuple]:

@@ -84,9 +84,9 @@ def run(budget: int, seed: int, rate: float, folder: Path) -> dict:
     schedule = FaultySchedule(seed, rate)
     ppo = PPOConfig(num_envs=8, frames_per_batch=256, minibatch_size=128, epochs=1,
                     eval_episodes=2)
-    cfg = RunConfig(task="cartpole-balance", designer="llm", budget=budget,
-                    frames_per_candidate=512, ppo=ppo, cache=False, run_dir=folder,
-                    seed=seed, reeval_seeds=0, report=False, slots=4, profile="controlled")
+    cfg = RunConfig.of(task="cartpole-balance", designer="llm", budget=budget,
+                       frames_per_candidate=512, ppo=ppo, cache=False, run_dir=folder,
+                       seed=seed, reeval_seeds=0, report=False, slots=4, profile="controlled")
     start = time.perf_counter()
     with FakeLLMServer(schedule) as server:
         # 6 requests per call: a 429 storm (up to 4 in a row) must not exhaust them

@@ -78,8 +78,8 @@ def test_a_run_of_an_agent_registered_in_its_script_resumes_in_a_fresh_process(t
 
     agents.register("always-best", cli_agents.AlwaysBest, overwrite=True)
     folder = tmp_path / "run"
-    cfg = RunConfig(agent="always-best", budget=2, slots=1, executor="surrogate",
-                    reeval_seeds=0, report=False, run_dir=folder)
+    cfg = RunConfig.of(agent="always-best", budget=2, slots=1, executor="surrogate",
+                       reeval_seeds=0, report=False, run_dir=folder)
     run_search(cfg, progress=False)
     env = {**os.environ, "PYTHONPATH": str(TESTS)}
     done = subprocess.run([sys.executable, "-m", "rf_gym.lab.cli", "resume", "--run",

@@ -20,8 +20,7 @@ BAD: dict[str, list[str]] = {
     "--reproducible": ["maybe"], "--cache": ["maybe"],
     "--cache-dir": ["/dev/null/cache", "--executor", "process"],
     "--pruner": ["mean"], "--pruner-startup": ["0"], "--pruner-checkpoints": ["0"],
-    "--run-dir": ["/dev/null"], "--resume": ["maybe"], "--max-steps": ["0"],
-    "--strict": ["maybe"], "--profile": ["eurekaa"], "--score": ["best"],
+    "--run-dir": ["/dev/null"], "--profile": ["eurekaa"], "--score": ["best"],
     "--self-verify": ["maybe"], "--thought-align": ["maybe"],
     "--feedback.trajectories": ["maybe"], "--feedback.statistics": ["maybe"],
     "--feedback.tips": ["maybe"], "--ppo.num-envs": ["0"], "--ppo.frames-per-batch": ["0"],
@@ -64,7 +63,9 @@ CASES = [pytest.param(command, option, id=f"{command} {option}")
 
 
 def test_every_option_has_a_bad_value():
-    assert not {case.values[1] for case in CASES} - set(BAD)
+    flags = {case.values[1] for case in CASES}
+    assert not flags - set(BAD)
+    assert not set(BAD) - flags, "a bad value of an option no command takes"
 
 
 @pytest.fixture(scope="module")

@@ -36,10 +36,10 @@ class DiesAfter(agents.Agent):
 @pytest.mark.parametrize("name", agents.list_agents())
 def test_resumed_run_equals_an_uninterrupted_one(name, tmp_path, fake_executor):
     kw = dict(task="cartpole-swingup", agent=name, budget=14, seed=2, slots=3)
-    full = RunConfig(**kw, run_dir=tmp_path / "full")
+    full = RunConfig.of(**kw, run_dir=tmp_path / "full")
     run_search(full, agents.make(name, seed=2), progress=False,
                executor=fake_executor)
-    broken = RunConfig(**kw, run_dir=tmp_path / "broken")
+    broken = RunConfig.of(**kw, run_dir=tmp_path / "broken")
     with pytest.raises(Killed):
         run_search(broken, DiesAfter(agents.make(name, seed=2), 2), progress=False,
                    executor=fake_executor)
@@ -47,7 +47,7 @@ def test_resumed_run_equals_an_uninterrupted_one(name, tmp_path, fake_executor):
     assert 1 < len(partial) < 15
     resumed_cfg = load_config(broken.folder())
     assert resumed_cfg == broken
-    run_search(resumed_cfg.replace(resume=True), agents.make(name, seed=2), progress=False,
+    run_search(resumed_cfg, agents.make(name, seed=2), resume=True, progress=False,
                executor=fake_executor)
     resumed, reference = SearchTree.load(broken.folder()), SearchTree.load(full.folder())
     assert [n.code for n in resumed.nodes[:len(partial)]] == [n.code for n in partial.nodes]
@@ -56,11 +56,11 @@ def test_resumed_run_equals_an_uninterrupted_one(name, tmp_path, fake_executor):
 
 
 def test_resume_refuses_other_settings(tmp_path, fake_executor):
-    cfg = RunConfig(budget=3, run_dir=tmp_path / "r")
+    cfg = RunConfig.of(budget=3, run_dir=tmp_path / "r")
     run_search(cfg, agents.make("random"), progress=False, executor=fake_executor)
-    other = RunConfig(budget=5, run_dir=tmp_path / "r", resume=True)
+    other = RunConfig.of(budget=5, run_dir=tmp_path / "r")
     with pytest.raises(ValueError, match="it was run with budget=3, this run asks for budget=5"):
-        run_search(other, agents.make("random"), progress=False,
+        run_search(other, agents.make("random"), resume=True, progress=False,
                    executor=fake_executor)
 
 
@@ -68,8 +68,9 @@ def test_compare_writes_tables_statistics_and_plots(tmp_path):
     """Two agents, two tasks, three seeds, every run's best re-evaluated on two seeds: with
     a seed-dependent training double (search logic only) and real random-policy scores."""
     executor = InlineExecutor(train_fn=noisy_train)
-    cfg = CompareConfig(tasks=("cartpole-swingup", "pendulum-swingup"), agents=("mcts", "random"),
-                        budget=6, seeds=(0, 1, 2), reeval_seeds=2, run_dir=tmp_path)
+    cfg = CompareConfig.of(tasks=("cartpole-swingup", "pendulum-swingup"),
+                           agents=("mcts", "random"), budget=6, seeds=(0, 1, 2),
+                           reeval_seeds=2, run_dir=tmp_path)
     result = compare(cfg, progress=False, executor=executor)
     assert len(result["runs"]) == 12
     for run in result["runs"]:
@@ -103,8 +104,8 @@ def test_normalized_scores():
 
 
 def test_reevaluation_corrects_the_search_s_luck(tmp_path):
-    cfg = RunConfig(task="cartpole-swingup", agent="random", budget=8, reeval_seeds=4,
-                    run_dir=tmp_path / "r")
+    cfg = RunConfig.of(task="cartpole-swingup", agent="random", budget=8, reeval_seeds=4,
+                       run_dir=tmp_path / "r")
     summary = run_search(cfg, progress=False, executor=InlineExecutor(train_fn=noisy_train))
     reeval = summary["reevaluation"]
     assert reeval["node"] == summary["best"]["id"] and reeval["seeds"] == [0, 1, 2, 3]
@@ -119,9 +120,9 @@ def test_reevaluation_corrects_the_search_s_luck(tmp_path):
 
 
 def test_ablation_switches_reach_the_env_and_agent(tmp_path, fake_executor):
-    cfg = RunConfig(agent="mcts", budget=8, self_verify=False, thought_align=False,
-                    feedback={"tips": False}, operators=("init", "mutation"),
-                    run_dir=tmp_path / "a")
+    cfg = RunConfig.of(agent="mcts", budget=8, self_verify=False, thought_align=False,
+                       feedback={"tips": False}, operators=("init", "mutation"),
+                       run_dir=tmp_path / "a")
     agent = agents.make("mcts", **cfg.agent_kwargs())
     run_search(cfg, agent, progress=False, executor=fake_executor)
     tree = SearchTree.load(cfg.folder())

@@ -319,13 +319,13 @@ def test_an_agent_file_without_the_learned_agent_is_refused(tmp_path):
     from rf_gym.meta.config import ConfigError
 
     with pytest.raises(ConfigError, match="agent_file=.*no learned agent is asked for"):
-        RunConfig(agent="mcts", agent_file=tmp_path / "s.zip")
+        RunConfig.of(agent="mcts", agent_file=tmp_path / "s.zip")
     with pytest.raises(ConfigError, match="agents: mcts, greedy"):
-        CompareConfig(agents=("mcts", "greedy"), agent_file=tmp_path / "s.zip")
+        CompareConfig.of(agents=("mcts", "greedy"), agent_file=tmp_path / "s.zip")
     with pytest.raises(ConfigError, match="agent_file=.*no such file"):
-        RunConfig(agent="learned", agent_file=tmp_path / "s.zip")
+        RunConfig.of(agent="learned", agent_file=tmp_path / "s.zip")
     (tmp_path / "s.zip").write_bytes(b"")
-    assert RunConfig(agent="learned", agent_file=tmp_path / "s.zip").agent_kwargs() == {
+    assert RunConfig.of(agent="learned", agent_file=tmp_path / "s.zip").agent_kwargs() == {
         "path": tmp_path / "s.zip"}
 
 

@@ -87,8 +87,8 @@ def test_every_searcher_runs_its_paper_profile_with_the_llm(agent, tmp_path, mon
     with fake.FakeLLMServer() as server:
         designer = LLMDesigner(base_url=server.base_url, model="fake-model",
                                backoff_base=0.001, request_timeout=5.0)
-        cfg = RunConfig(task="cartpole-swingup", agent=agent, budget=PAPER_RUNS[agent],
-                        reeval_seeds=0, report=False, run_dir=tmp_path / agent)
+        cfg = RunConfig.of(task="cartpole-swingup", agent=agent, budget=PAPER_RUNS[agent],
+                           reeval_seeds=0, report=False, run_dir=tmp_path / agent)
         summary = run_search(cfg, progress=False, designer=designer,
                              executor=InlineExecutor(fake_train))
         requests = list(server.requests)

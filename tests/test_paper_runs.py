@@ -114,9 +114,9 @@ def test_the_final_reevaluation_trains_as_long_as_the_papers_did(tmp_path, agent
     frames a candidate; the re-evaluation of a paper profile trains for the task's default
     frames, a controlled run's for the search's."""
     seen = FramesSeen()
-    cfg = RunConfig(task="cartpole-swingup", agent=agent, profile=profile, budget=2,
-                    frames_per_candidate=2048, reeval_seeds=2, slots=2, report=False,
-                    run_dir=tmp_path / "run")
+    cfg = RunConfig.of(task="cartpole-swingup", agent=agent, profile=profile, budget=2,
+                       frames_per_candidate=2048, reeval_seeds=2, slots=2, report=False,
+                       run_dir=tmp_path / "run")
     summary = run_search(cfg, progress=False, executor=InlineExecutor(seen))
     want = envs.make_task("cartpole-swingup").frames() if final == "task" else 2048
     assert seen.frames[:2] == [2048, 2048]  # the search's candidates
@@ -189,9 +189,9 @@ def test_a_comparison_reevaluates_every_arm_and_its_references_at_one_length(tmp
     (no paper) at the search's; a comparison of the two trains every re-evaluation and the
     native and sparse references for the same frames, the longer, and its table says so."""
     seen = FramesSeen()
-    cfg = CompareConfig(tasks=("cartpole-swingup",), agents=("mcts", "random"), seeds=(0,),
-                        budget=2, slots=2, frames_per_candidate=2048, reeval_seeds=2,
-                        profile=profile, run_dir=tmp_path)
+    cfg = CompareConfig.of(tasks=("cartpole-swingup",), agents=("mcts", "random"), seeds=(0,),
+                           budget=2, slots=2, frames_per_candidate=2048, reeval_seeds=2,
+                           profile=profile, run_dir=tmp_path)
     result = compare(cfg, progress=False, executor=InlineExecutor(seen))
     want = envs.make_task("cartpole-swingup").frames() if final == "task" else 2048
     assert [run["reevaluation"]["frames"] for run in result["runs"]] == [want, want]
@@ -210,9 +210,9 @@ def test_a_comparison_scores_every_arm_and_its_references_by_one_definition(
     around it: arms that share a definition are re-evaluated by it, arms that do not by the
     final evaluation, and the references with them, so that one table compares like with
     like. Each run's search still scores as its paper did."""
-    cfg = CompareConfig(tasks=("cartpole-swingup",), agents=arms, seeds=(0,), budget=2,
-                        slots=2, frames_per_candidate=2048, reeval_seeds=2, profile="paper",
-                        run_dir=tmp_path)
+    cfg = CompareConfig.of(tasks=("cartpole-swingup",), agents=arms, seeds=(0,), budget=2,
+                           slots=2, frames_per_candidate=2048, reeval_seeds=2, profile="paper",
+                           run_dir=tmp_path)
     result = compare(cfg, progress=False, executor=InlineExecutor(FramesSeen()))
     assert [run["reevaluation"]["score"] for run in result["runs"]] == [want, want]
     assert {run["score_kind"] for run in result["runs"]} == searched

@@ -61,16 +61,29 @@ def user_texts(server):
 @pytest.mark.parametrize("agent", agents.list_agents())
 def test_every_searcher_runs_its_papers_profile_unless_controlled(agent):
     assert agent in PAPER, f"say which profile {agent} runs under --profile paper"
-    assert RunConfig(agent=agent).search_config().profile == PAPER[agent]
-    assert RunConfig(agent=agent, profile="controlled").search_config().profile == "controlled"
+    assert RunConfig.of(agent=agent).search_config().profile == PAPER[agent]
+    assert RunConfig.of(agent=agent, profile="controlled").search_config().profile == "controlled"
     assert agents.paper_profile(agent) == PAPER[agent]
 
 
+def test_paper_is_the_one_default_and_resolves_where_the_searcher_is_known():
+    """``profile`` is declared once, with one default: ``paper``. The lab resolves it to the
+    searcher's own; a meta-environment made without naming its searcher runs ``controlled``."""
+    assert SearchConfig().profile == RunConfig().search.profile == "paper"
+    assert SearchConfig().search_profile.name == "controlled"
+    env = gym.make(rf_gym.ENV_ID, budget=1, executor="inline")
+    try:
+        assert env.unwrapped.core.profile.name == "controlled"
+    finally:
+        env.close()
+    resolved = SearchConfig().for_searcher(lambda name: agents.resolve_profile("mcts", name))
+    assert resolved.profile == "rf-agent"
+
+
 def test_profile_errors_name_the_choices():
-    with pytest.raises(ConfigError, match="controlled, rf-agent, eureka, revolve"):
-        SearchConfig(profile="paper")  # the env alone cannot know the searcher
-    with pytest.raises(ConfigError, match="paper, controlled"):
-        RunConfig(profile="rfagent")
+    for bad in (lambda: SearchConfig(profile="rfagent"), lambda: RunConfig.of(profile="rfagent")):
+        with pytest.raises(ConfigError, match="paper, controlled, rf-agent, eureka, revolve"):
+            bad()
     with pytest.raises(ValueError, match="Did you mean 'rf-agent'"):
         profile("rfagent")
 
@@ -354,8 +367,8 @@ def one_seed_job(code, seed):
 def test_the_run_score_of_a_peak_search_is_the_peak_on_fresh_seeds_too(tmp_path):
     from rf_gym.lab.runs import RunConfig, run_search
 
-    cfg = RunConfig(task="cartpole-swingup", agent="random", budget=3, score="peak",
-                    reeval_seeds=2, report=False, run_dir=tmp_path / "run")
+    cfg = RunConfig.of(task="cartpole-swingup", agent="random", budget=3, score="peak",
+                       reeval_seeds=2, report=False, run_dir=tmp_path / "run")
     summary = run_search(cfg, progress=False, executor=InlineExecutor(peaky_train))
     reeval, best = summary["reevaluation"], summary["best"]
     code = (tmp_path / "run" / "candidates" / f"{best['id']:04d}" / "reward.py").read_text()

@@ -90,6 +90,7 @@ def test_search_with_the_median_pruner_stops_some_candidates_and_saves_frames():
     assert {int(obs_status[n.id]) for n in pruned} == {3}
 
 
+@pytest.mark.slow  # 21 s of real trainings: the default suite keeps the pruner's own decisions
 def test_pruning_decisions_do_not_depend_on_the_number_of_workers():
     one, two = run_search("median", workers=1, budget=6), run_search("median", workers=2,
                                                                        budget=6)

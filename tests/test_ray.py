@@ -77,6 +77,7 @@ def search_tree(executor, task="pendulum-swingup"):
     return nodes
 
 
+@pytest.mark.slow  # a 24-s real search twice; the default suite runs rf-gym on the cluster
 def test_ray_gives_the_same_tree_as_the_process_executor(executor):
     on_ray = search_tree(executor)
     on_processes = search_tree(ProcessExecutor(workers=2))
@@ -159,6 +160,7 @@ HUNGRY_LATER = ("import torch\ncalls = [0]\n"
 GOOD = "def compute_reward(state, action):\n    r = state['pole_angle_cos']\n    return r, {}\n"
 
 
+@pytest.mark.slow  # 26 s; the default suite tests the process executor's own limits
 def test_a_ray_training_keeps_the_call_deadline_and_the_memory_limit(executor):
     """Ray trains in a child of its worker: the call deadline holds there, the job's memory
     limit applies, and the next job on the same worker trains."""

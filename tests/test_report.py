@@ -43,8 +43,8 @@ def chromium(tmp_path, *args: str) -> str:
 
 @pytest.fixture
 def run_folder(tmp_path):
-    cfg = RunConfig(task="cartpole-swingup", agent="mcts", budget=14, reeval_seeds=0,
-                    run_dir=tmp_path / "run")
+    cfg = RunConfig.of(task="cartpole-swingup", agent="mcts", budget=14, reeval_seeds=0,
+                       run_dir=tmp_path / "run")
     run_search(cfg, agents.make("mcts"), progress=False,
                executor=InlineExecutor(train_fn=fake_train))
     return cfg.folder()
@@ -69,8 +69,8 @@ def test_the_page_renders_every_node_and_shows_a_diff(run_folder, tmp_path):
 def test_a_k_seed_node_shows_a_dot_per_seed_with_its_mean_and_standard_error(tmp_path):
     from doubles import noisy_train
 
-    cfg = RunConfig(task="cartpole-swingup", agent="mcts", budget=3, reeval_seeds=0,
-                    seeds_per_candidate=3, run_dir=tmp_path / "run")
+    cfg = RunConfig.of(task="cartpole-swingup", agent="mcts", budget=3, reeval_seeds=0,
+                       seeds_per_candidate=3, run_dir=tmp_path / "run")
     run_search(cfg, agents.make("mcts"), progress=False,
                executor=InlineExecutor(train_fn=noisy_train))
     page = write_report(cfg.folder())
@@ -96,8 +96,8 @@ def test_a_screenshot_of_the_page_is_not_blank(run_folder, tmp_path):
 
 @needs_chromium
 def test_a_comparison_page_links_every_run(tmp_path):
-    cfg = CompareConfig(agents=("greedy", "random"), budget=4, seeds=(0, 1), reeval_seeds=0,
-                        references=False, run_dir=tmp_path / "cmp")
+    cfg = CompareConfig.of(agents=("greedy", "random"), budget=4, seeds=(0, 1), reeval_seeds=0,
+                           references=False, run_dir=tmp_path / "cmp")
     compare(cfg, progress=False, executor=InlineExecutor(train_fn=fake_train))
     page = write_report(cfg.folder())
     text = page.read_text()
@@ -140,8 +140,8 @@ def test_the_report_and_the_comparison_name_each_runs_profile(run_folder, tmp_pa
     text = write_report(run_folder).read_text()
     assert "profile: rf-agent; 9 attempts a candidate (feedback: fix, trainings retried)" \
         in text and "score: peak" in text  # the rf-agent profile scores a curve's peak
-    cfg = CompareConfig(agents=("greedy", "random"), budget=4, seeds=(0,), reeval_seeds=0,
-                        references=False, run_dir=tmp_path / "cmp")
+    cfg = CompareConfig.of(agents=("greedy", "random"), budget=4, seeds=(0,), reeval_seeds=0,
+                           references=False, run_dir=tmp_path / "cmp")
     result = compare(cfg, progress=False, executor=InlineExecutor(train_fn=fake_train))
     assert {r["arm"]: r["profile"] for r in result["per_task"]} == {"greedy": "eureka",
                                                                    "random": "controlled"}

@@ -45,8 +45,8 @@ document.getElementById('page').onload = () => {
 
 
 def search(folder, budget: int):
-    cfg = RunConfig(task="cartpole-swingup", agent="mcts", budget=budget, reeval_seeds=0,
-                    run_dir=folder)
+    cfg = RunConfig.of(task="cartpole-swingup", agent="mcts", budget=budget, reeval_seeds=0,
+                       run_dir=folder)
     run_search(cfg, agents.make("mcts"), progress=False,
                executor=InlineExecutor(train_fn=fake_train))
     return cfg.folder()

@@ -80,9 +80,22 @@ def test_resuming_a_finished_run_searches_nothing_and_gives_its_score_again(tmp_
 
 
 # ------------------------------------------------------------------ the schema of a folder
+def _as_version_2(folder) -> None:
+    """Rewrites a run folder's records as rf_gym wrote them at schema version 2: its
+    config.json held the meta-environment's own options too."""
+    db = sqlite3.connect(folder / "tree.sqlite")
+    with db:
+        db.execute("UPDATE settings SET value = '2' WHERE key = ?", (SCHEMA_KEY,))
+    db.close()
+    config = json.loads((folder / "config.json").read_text())
+    config.update({SCHEMA_KEY: 2, "max_steps": None, "strict": False, "resume": True})
+    (folder / "config.json").write_text(json.dumps(config))
+
+
 def _as_version_1(folder) -> None:
     """Rewrites a run folder's records as rf_gym wrote them before the schema had a number
-    (version 1, :mod:`rf_gym.search.schema`): every change that version made, undone."""
+    (version 1, :mod:`rf_gym.search.schema`): every change since, undone."""
+    _as_version_2(folder)
     db = sqlite3.connect(folder / "tree.sqlite")
     with db:
         settings = {k: json.loads(v) for k, v in db.execute("SELECT key, value FROM settings")}
@@ -103,21 +116,22 @@ def _as_version_1(folder) -> None:
     (folder / "config.json").write_text(json.dumps(config))
 
 
-def test_a_folder_of_schema_version_1_reads_and_resumes_as_it_was_written(tmp_path):
-    """One migration step brings a version-1 folder to the current schema: its tree reads
-    back node for node, its settings as they are written now, and it resumes."""
+@pytest.mark.parametrize("version", [1, 2])
+def test_a_folder_of_an_older_schema_reads_and_resumes_as_it_was_written(tmp_path, version):
+    """The migration steps bring a version-1 or version-2 folder to the current schema: its
+    tree reads back node for node, its settings as they are written now, and it resumes."""
     folder = tmp_path / "run"
     assert run(folder, 4, "--profile", "controlled", "--slots", "1", "--agent", "random",
                "--seed", "1") == 0  # a mutation among its nodes; a profile as version 1 had
     now = SearchTree.load(folder)
     nodes, settings = list(now), dict(now.settings)
     now.close()
-    _as_version_1(folder)
+    (_as_version_1 if version == 1 else _as_version_2)(folder)
     old = SearchTree.load(folder)
     assert old.settings == settings and settings[SCHEMA_KEY] == SCHEMA_VERSION
     assert list(old) == nodes and any(n.variant for n in nodes[1:])
     old.close()
-    assert load_config(folder).profile == "controlled"
+    assert load_config(folder).search.profile == "controlled"
     db = sqlite3.connect(folder / "tree.sqlite")
     with db:  # killed before its last node: the resume designs and adds it again
         db.execute("DELETE FROM nodes WHERE id = ?", (len(nodes) - 1,))

@@ -172,8 +172,8 @@ def test_run_outputs_say_they_are_predictions(tmp_path):
 def test_compare_tables_say_so_and_train_no_references(tmp_path):
     """The surrogate implies no references (they are real trainings): the default
     ``references=True`` trains none, and the tables say the scores are predictions."""
-    cfg = CompareConfig(tasks=("cartpole-balance",), agents=("greedy", "random"), seeds=(0,),
-                        budget=4, executor="surrogate", reeval_seeds=1, run_dir=tmp_path)
+    cfg = CompareConfig.of(tasks=("cartpole-balance",), agents=("greedy", "random"), seeds=(0,),
+                           budget=4, executor="surrogate", reeval_seeds=1, run_dir=tmp_path)
     assert cfg.references
     result = compare(cfg, progress=False)
     assert result["simulated"] == FEEDBACK_NOTE

@@ -21,7 +21,8 @@ def render(results: dict[str, dict]) -> str:
         lines += ["## Killed and resumed", "",
                   f"`rf-gym run` (`{kill['agent']}`, budget {kill['budget']}, short real "
                   "trainings on cartpole-balance, two workers) is killed with SIGKILL (its whole "
-                  "process group) at random moments and resumed with `--resume` each time; a "
+                  "process group) at random moments and resumed each time (`rf-gym resume`, "
+                  "which does what `rf-gym run --resume` did at the measured commit); a "
                   "kill is `training` when a training worker used CPU just before it, else "
                   "`search` (start-up, the designer, the agent, a commit).", ""]
         lines += table(["kills (by phase)", "lives", "finished nodes lost", "trained twice",

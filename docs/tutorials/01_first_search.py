@@ -57,9 +57,9 @@ RUN_DIR = "runs/tutorials/first-search"
 # %%
 from rf_gym.lab import RunConfig, run_search
 
-cfg = RunConfig(task="cartpole-swingup", agent="mcts", budget=BUDGET, seed=0,
-                frames_per_candidate=FRAMES, reeval_seeds=REEVAL_SEEDS,
-                reeval_frames=FRAMES, run_dir=RUN_DIR, overwrite=True)
+cfg = RunConfig.of(task="cartpole-swingup", agent="mcts", budget=BUDGET, seed=0,
+                   frames_per_candidate=FRAMES, reeval_seeds=REEVAL_SEEDS,
+                   reeval_frames=FRAMES, run_dir=RUN_DIR, overwrite=True)
 summary = run_search(cfg, progress=False)
 
 best, reeval = summary["best"], summary["reevaluation"]

@@ -93,9 +93,9 @@ print(agents.make("hill-climber", seed=0))
 from rf_gym import SearchTree
 from rf_gym.lab import RunConfig, run_search
 
-cfg = RunConfig(task="cartpole-swingup", agent="hill-climber", budget=BUDGET, seed=0,
-                slots=2, frames_per_candidate=FRAMES, reeval_seeds=0,
-                run_dir=f"{RUN_DIR}/single", overwrite=True)
+cfg = RunConfig.of(task="cartpole-swingup", agent="hill-climber", budget=BUDGET, seed=0,
+                   slots=2, frames_per_candidate=FRAMES, reeval_seeds=0,
+                   run_dir=f"{RUN_DIR}/single", overwrite=True)
 summary = run_search(cfg, progress=False)
 tree = SearchTree.load(cfg.folder())
 print(tree.render())
@@ -126,10 +126,10 @@ tree.close()
 # %%
 from rf_gym.lab import CompareConfig, compare
 
-ccfg = CompareConfig(task="cartpole-swingup", agents=("hill-climber", "greedy"),
-                     seeds=SEEDS, budget=BUDGET, frames_per_candidate=FRAMES,
-                     reeval_seeds=REEVAL_SEEDS, profile="controlled", slots=2,
-                     run_dir=f"{RUN_DIR}/compare", overwrite=True)
+ccfg = CompareConfig.of(task="cartpole-swingup", agents=("hill-climber", "greedy"),
+                        seeds=SEEDS, budget=BUDGET, frames_per_candidate=FRAMES,
+                        reeval_seeds=REEVAL_SEEDS, profile="controlled", slots=2,
+                        run_dir=f"{RUN_DIR}/compare", overwrite=True)
 result = compare(ccfg, progress=False)
 print(open(f"{RUN_DIR}/compare/per_task.md").read())
 

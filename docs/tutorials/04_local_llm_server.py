@@ -90,11 +90,11 @@ print(reply.text[:300])
 # %%
 from rf_gym.lab import RunConfig, run_search
 
-cfg = RunConfig(task="cartpole-swingup", agent="greedy", budget=BUDGET, seed=0,
-                slots=2, designer="llm",
-                llm={"base_url": BASE_URL, "model": MODEL, "request_timeout": 600.0},
-                frames_per_candidate=FRAMES, reeval_seeds=REEVAL_SEEDS,
-                reeval_frames=FRAMES, run_dir=RUN_DIR, overwrite=True)
+cfg = RunConfig.of(task="cartpole-swingup", agent="greedy", budget=BUDGET, seed=0,
+                   slots=2, designer="llm",
+                   llm={"base_url": BASE_URL, "model": MODEL, "request_timeout": 600.0},
+                   frames_per_candidate=FRAMES, reeval_seeds=REEVAL_SEEDS,
+                   reeval_frames=FRAMES, run_dir=RUN_DIR, overwrite=True)
 summary = run_search(cfg, progress=False)
 print(f"{summary['candidates']} rewards, {summary['failed']} failed, "
       f"{summary['tokens']} tokens, cost {summary['cost']:.4f} USD")

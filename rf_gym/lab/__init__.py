@@ -11,13 +11,13 @@ from rf_gym.lab.compare import Arm, CompareConfig, compare
 from rf_gym.lab.experiments import EXPERIMENTS, run_experiment
 from rf_gym.lab.reeval import ReEvaluation, reevaluate
 from rf_gym.lab.references import References, human_normalized, random_normalized, reference_scores
-from rf_gym.lab.runs import LabConfig, RunConfig, load_config, reevaluate_run, run_search
+from rf_gym.lab.runs import LabOptions, RunConfig, load_config, reevaluate_run, run_search
 
 __all__ = [
     "EXPERIMENTS",
     "Arm",
     "CompareConfig",
-    "LabConfig",
+    "LabOptions",
     "ReEvaluation",
     "References",
     "RunConfig",

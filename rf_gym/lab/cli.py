@@ -4,7 +4,6 @@ with one ``error:`` line and exit status 2."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import sys
@@ -103,7 +102,7 @@ def _film(task: envs.TaskSpec, result, args: TrainArgs) -> None:
 
 
 def cmd_run(args: RunArgs) -> int:
-    return _run(_base_config(args, RunConfig), args.progress)
+    return _run(args.run, args.progress)
 
 
 def cmd_resume(args: ResumeArgs) -> int:
@@ -124,7 +123,7 @@ def cmd_resume(args: ResumeArgs) -> int:
                           "process does not know (the script that ran it registered it); "
                           "name its class with --agent package.module:ClassName or "
                           "file.py:ClassName") from None
-    return _run(dataclasses.replace(cfg, resume=True), args.progress)
+    return _run(cfg, args.progress, resume=True)
 
 
 def _warn(text: str) -> None:
@@ -132,11 +131,11 @@ def _warn(text: str) -> None:
     print(f"warning: {printable(text)}", file=sys.stderr, flush=True)
 
 
-def _run(cfg: RunConfig, progress: bool) -> int:
-    _task_or_error(cfg.task)
+def _run(cfg: RunConfig, progress: bool, resume: bool = False) -> int:
+    _task_or_error(cfg.search.task)
     try:
         agent = cfg.make_agent()
-        summary = run_search(cfg, agent, progress=progress, on_warning=_warn)
+        summary = run_search(cfg, agent, resume=resume, progress=progress, on_warning=_warn)
     except (KeyError, TypeError, ValueError) as exc:
         raise ConfigError(f"{exc.args[0]}") from None
     best, illegal = summary["best"], summary["illegal_actions_this_process"]
@@ -222,15 +221,16 @@ def cmd_report(args: ReportArgs) -> int:
     return 0
 
 
-def _compare_config(args) -> CompareConfig:
-
-    for task in args.tasks or (args.task,):
+def _compare_config(args: CompareArgs | ExperimentArgs) -> CompareConfig:
+    """The comparison ``args`` names, its tasks and agents known to this process."""
+    cfg = args.compare
+    for task in cfg.task_list():
         _task_or_error(task)
-    for agent in args.agents:
+    for agent in cfg.agents:
         _agent_or_error(agent, "--agents")
     if getattr(args, "agent", None):
         _agent_or_error(args.agent)
-    return _base_config(args, CompareConfig)
+    return cfg
 
 
 def _agent_or_error(name: str, flag: str = "--agent") -> None:
@@ -270,11 +270,6 @@ def cmd_show(args: ShowArgs) -> int:
     from rf_gym.lab.show import show
 
     return show(args.run, args.code)
-
-
-def _base_config(args, cls):
-    """The ``cls`` part of a subcommand's args (the subcommand adds CLI-only flags)."""
-    return cls(**args.fields_of(cls))
 
 
 def _task_or_error(name: str) -> envs.TaskSpec:
@@ -342,7 +337,7 @@ def main(argv: list[str] | None = None) -> int:
             args = tyro.extras.subcommand_cli_from_dict(commands, args=words, prog="rf-gym")
     except ConfigError as exc:
         return _bad_option(exc)
-    if argv is None and getattr(args, "reproducible", False) and not numerics.is_pinned():
+    if argv is None and _reproducible(args) and not numerics.is_pinned():
         # pinned kernels for this process too (the designer's and agents' floats): libraries
         # read their variables when a process starts, so start this command again with them
         os.execve(sys.executable, [sys.executable, "-m", "rf_gym.lab.cli", *sys.argv[1:]],
@@ -361,6 +356,15 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `rf-gym tasks | head`: the reader has gone
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
+
+
+def _reproducible(args: object) -> bool:
+    """Whether a command's arguments ask for pinned float kernels (``--reproducible``)."""
+    if isinstance(args, RunArgs):
+        return args.run.runtime.reproducible
+    if isinstance(args, (CompareArgs, ExperimentArgs)):
+        return args.compare.runtime.reproducible
+    return False
 
 
 INTERRUPTED = 130

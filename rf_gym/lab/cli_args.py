@@ -2,15 +2,19 @@
 field's docstring its ``--help``, each checked as it is made (a bad value is one
 :class:`~rf_gym.meta.config.ConfigError`).
 
-``run`` and ``compare`` take every :class:`~rf_gym.meta.config.SearchConfig` option as a flag
-(nested ones as ``--ppo.num-envs``, ``--feedback.no-tips``, ``--llm.model``), so the command
-line, the Python API and a run folder's ``config.json`` share one definition of each option.
+``run``, ``compare`` and ``experiment`` compose the lab's config of the run or comparison
+(:class:`~rf_gym.lab.run_config.RunConfig`, :class:`~rf_gym.lab.compare.CompareConfig`) with
+the command's own flags: every option is a flag by its own name (nested ones as
+``--ppo.num-envs``, ``--feedback.no-tips``, ``--llm.model``), in the help group of the part
+that declares it (search, runtime, lab), so the command line, the Python API and a run
+folder's ``config.json`` share one definition of each option.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import Annotated
 
 import tyro
 
@@ -84,10 +88,15 @@ def _folder_for(path: Path) -> bool:
     return path.is_dir()
 
 
+Merged = tyro.conf.arg(name="")
+"""A composed config whose own fields join the command's group (its parts keep theirs)."""
+
+
 @dataclasses.dataclass(frozen=True)
-class RunArgs(RunConfig):
+class RunArgs:
     """Run a reward-design search: an agent, a task, a budget of trained candidates."""
 
+    run: Annotated[RunConfig, Merged] = dataclasses.field(default_factory=RunConfig)
     progress: bool = True
     """Show the progress bar."""
 
@@ -108,15 +117,16 @@ class ResumeArgs:
 
 
 @dataclasses.dataclass(frozen=True)
-class CompareArgs(CompareConfig):
+class CompareArgs:
     """Compare searchers on one task: equal budget, designer and seeds; table and plot."""
 
+    compare: Annotated[CompareConfig, Merged] = dataclasses.field(default_factory=CompareConfig)
     progress: bool = True
     """Show the progress bars."""
 
 
 @dataclasses.dataclass(frozen=True)
-class ExperimentArgs(CompareConfig):
+class ExperimentArgs:
     """Run one of the reviewers' experiments: an ablation, the cost table, samples to a
     threshold, or the novel tasks (see `rf_gym.lab.experiments`)."""
 
@@ -130,9 +140,9 @@ class ExperimentArgs(CompareConfig):
     """costs: a JSON file, model -> [USD per 1M prompt tokens, per 1M completion tokens]."""
     progress: bool = True
     """Show the progress bars."""
+    compare: Annotated[CompareConfig, Merged] = dataclasses.field(default_factory=CompareConfig)
 
     def __post_init__(self) -> None:
-        super().__post_init__()
         if not 0 <= self.threshold <= 1:
             raise ConfigError(f"invalid option threshold={self.threshold!r}: a scaled score, "
                               "in [0, 1]")

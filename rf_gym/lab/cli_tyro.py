@@ -44,13 +44,15 @@ def nested_prefixes() -> dict[type, str]:
 
 
 def flags_of(cls: type) -> list[str]:
-    """Every flag a command's args class takes (nested groups included; a bool field's
-    ``--no-...`` form left out)."""
+    """Every flag a command's args class takes (nested groups with their prefix, the fields
+    of a composed part by their own names; a bool field's ``--no-...`` form left out)."""
     prefixes, out = nested_prefixes(), []
     for field in dataclasses.fields(cls):
         kind = field.default_factory
         if kind in prefixes:
             out += [flag(f.name, prefixes[kind]) for f in dataclasses.fields(kind)]
+        elif isinstance(kind, type) and dataclasses.is_dataclass(kind):
+            out += flags_of(kind)
         else:
             out.append(flag(field.name))
     return out

@@ -43,9 +43,16 @@ from rf_gym.lab.references import (
     random_normalized,
     reference_scores,
 )
-from rf_gym.lab.runs import LabConfig, RunConfig, check_designer, executor_or_error, run_search
-from rf_gym.meta.config import ConfigError
+from rf_gym.lab.runs import (
+    LabOptions,
+    RunConfig,
+    check_designer,
+    executor_or_error,
+    run_search,
+)
+from rf_gym.meta.config import ConfigError, RuntimeConfig, SearchConfig
 from rf_gym.meta.factories import check_surrogate_tasks, default_workers
+from rf_gym.meta.options import Composite, Flag
 from rf_gym.training import jsonio
 
 DEFAULT_FOLDER = Path("runs/compare")
@@ -63,46 +70,53 @@ class Arm:
 
 
 @dataclasses.dataclass(frozen=True)
-class CompareConfig(LabConfig):
+class CompareConfig(Composite):
     """Several searchers on several tasks, with equal budgets, designer and seeds; the search
     options apply to every run, and ``run_dir`` is the comparison's folder."""
 
-    run_dir: Path | None = None
-    """The comparison folder (default: runs/compare); each run goes to
-    <task>/<agent>-s<seed> in it, and a run already there is refused unless --overwrite."""
-    tasks: tuple[str, ...] = ()
+    tasks: Flag[tuple[str, ...]] = ()
     """Tasks to compare on (default: --task alone)."""
-    agents: tuple[str, ...] = ("mcts", "greedy", "evolutionary", "random")
+    agents: Flag[tuple[str, ...]] = ("mcts", "greedy", "evolutionary", "random")
     """Searchers to compare."""
-    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
+    seeds: Flag[tuple[int, ...]] = (0, 1, 2, 3, 4)
     """Run seeds, the same for every searcher."""
-    references: bool = True
+    references: Flag[bool] = True
     """Train the native- and sparse-reward references and score a random policy (never with
     the surrogate executor: its references would be predictions too)."""
+    search: SearchConfig = dataclasses.field(default_factory=SearchConfig)
+    """What each search is: it changes the result."""
+    runtime: RuntimeConfig = dataclasses.field(default_factory=RuntimeConfig)
+    """Where and how they run: it changes no result."""
+    lab: LabOptions = dataclasses.field(default_factory=LabOptions)
+    """The lab's: slots, the final re-evaluation, the run folders."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if any(not isinstance(s, int) or s < 0 for s in self.seeds) or not self.seeds:
             raise ConfigError(f"invalid option seeds={self.seeds!r}: must be integers >= 0")
+        self.lab.check_searchers(self.searchers())
 
     def searchers(self) -> tuple[str, ...]:
         return self.agents
 
     def folder(self) -> Path:
         """The comparison folder: ``run_dir``, or ``runs/compare``."""
-        return self.run_dir or DEFAULT_FOLDER
+        return self.runtime.run_dir or DEFAULT_FOLDER
 
     def task_list(self) -> tuple[str, ...]:
-        return self.tasks or (self.task,)
+        return self.tasks or (self.search.task,)
 
     def run_config(self, task: str, arm: Arm, seed: int, reeval_frames: int | None = None,
                    reeval_score: str | None = None) -> RunConfig:
         """The config of one of the comparison's runs (its re-evaluation trains for
         ``reeval_frames`` and is scored by ``reeval_score``; None: as its profile says)."""
-        shared = self.fields_of(LabConfig, task=task, run_dir=self.folder() / task /
-                                f"{arm.label}-s{seed}", **arm.overrides)
-        return RunConfig(**shared, agent=arm.agent, seed=seed,
-                         reeval_frames=reeval_frames, reeval_score=reeval_score)
+        return RunConfig.of(
+            search=self.search, runtime=self.runtime, lab=self.lab, agent=arm.agent,
+            seed=seed, reeval_frames=reeval_frames, reeval_score=reeval_score, task=task,
+            run_dir=self.folder() / task / f"{arm.label}-s{seed}", **arm.overrides)
+
+
+CompareConfig.NESTED = RunConfig.NESTED
 
 
 def reeval_frames(cfg: CompareConfig, arms: Sequence[Arm], task: str) -> int:
@@ -115,8 +129,9 @@ def reeval_frames(cfg: CompareConfig, arms: Sequence[Arm], task: str) -> int:
     spec, lengths = envs.make_task(task), []
     for arm in arms:
         run = cfg.run_config(task, arm, cfg.seeds[0])
-        rule = run.search_config().search_profile.reeval_frames if cfg.reeval_seeds else "search"
-        lengths.append(profile_frames(rule, spec, spec.frames(run.frames_per_candidate)))
+        rule = run.search_config().search_profile.reeval_frames if cfg.lab.reeval_seeds \
+            else "search"
+        lengths.append(profile_frames(rule, spec, spec.frames(run.search.frames_per_candidate)))
     return max(lengths)
 
 
@@ -141,23 +156,24 @@ def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: boo
             on_warning: Callable[[str], None] | None = None, **parts: Any) -> dict[str, Any]:
     """Runs every (task, arm, seed), the references, the statistics; writes the folder.
     ``on_warning`` is told, once the options are checked, of a budget that leaves the
-    searchers no part (:meth:`LabConfig.budget_warning`)."""
-    arms = list(arms or [Arm(agents.label(a), a, cfg.agent_kwargs(a)) for a in cfg.agents])
+    searchers no part (:meth:`LabOptions.budget_warning`)."""
+    arms = list(arms or [Arm(agents.label(a), a, cfg.lab.agent_kwargs(a)) for a in cfg.agents])
     if cfg.folder().exists() and not cfg.folder().is_dir():
         raise ConfigError(f"invalid option run_dir={str(cfg.folder())!r}: not a folder")
-    check_designer(cfg.search_config(arms[0].agent))
-    if not cfg.overwrite:  # refused before any run starts, not half-way through
+    check_designer(cfg.search)
+    if not cfg.lab.overwrite:  # refused before any run starts, not half-way through
         for task in cfg.task_list():
             for arm in arms:
                 for seed in cfg.seeds:
                     folders.claim(cfg.run_config(task, arm, seed).folder(), False, False)
-    if cfg.executor == "surrogate":  # references are real trainings: none here
+    if cfg.runtime.executor == "surrogate":  # references are real trainings: none here
         check_surrogate_tasks(list(cfg.task_list()))
         cfg = cfg.replace(references=False)
-    executor = parts.pop("executor", None) or executor_or_error(  # the profile plays no part
-        cfg.search_config(arms[0].agent), default_workers(cfg.slots))
-    if on_warning is not None and cfg.budget_warning():
-        on_warning(cfg.budget_warning())
+    executor = parts.pop("executor", None) or executor_or_error(
+        cfg.runtime, cfg.task_list()[0], default_workers(cfg.lab.slots))
+    warning = cfg.lab.budget_warning(cfg.search.budget)
+    if on_warning is not None and warning:
+        on_warning(warning)
     shared = SharedExecutor(executor)
     runs: list[dict[str, Any]] = []
     refs: dict[str, References] = {}
@@ -173,8 +189,9 @@ def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: boo
                                          **parts)
                     runs.append({**summary, "arm": arm.label})
             if cfg.references:
-                refs[task] = reference_scores(task, frames[task], eval_seeds(cfg.reeval_seeds),
-                                              cfg.ppo, shared, scored[task])
+                refs[task] = reference_scores(task, frames[task],
+                                              eval_seeds(cfg.lab.reeval_seeds),
+                                              cfg.search.ppo, shared, scored[task])
         result = {**summarize(cfg, arms, runs, refs), "reeval_frames": frames,
                   "reeval_score": scored}
         cache = getattr(executor, "cache", None)
@@ -211,7 +228,7 @@ def summarize(cfg: CompareConfig, arms: Sequence[Arm], runs: list[dict],
         if per_task and all(v is not None for col in per_task for v in col):
             matrix[label] = np.array(per_task, dtype=float).T  # [seeds, tasks]
     simulated = next((r["simulated"] for r in runs if r.get("simulated")), "")
-    out: dict[str, Any] = {"config": cfg.to_dict(), "arms": [dataclasses.asdict(a) for a in arms],
+    out: dict[str, Any] = {"config": cfg.to_flat(), "arms": [dataclasses.asdict(a) for a in arms],
                            "simulated": simulated, "runs": runs, "per_task": rows,
                            "references": {t: r.to_dict() for t, r in refs.items()}}
     if len(matrix) == len(labels) and matrix:

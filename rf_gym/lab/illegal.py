@@ -1,5 +1,6 @@
 """Illegal actions of a run, counted by kind: an agent whose actions the mask forbids is told
-so in the run's last lines and in ``summary.json``, not only under ``--strict``.
+so in the run's last lines and in ``summary.json`` (a meta-environment made with
+``strict=True`` raises at the first instead).
 
 An illegal action trains nothing (the meta-environment's rule); its message names the
 operator, the node and why. Two messages are of one kind when they differ only in numbers
@@ -50,7 +51,7 @@ def report_lines(record: Mapping[str, Any] | None) -> list[str]:
     if not record or not record.get("count"):
         return []
     lines = [f"illegal actions: {record['count']} of the {record['actions']} actions taken "
-             "trained nothing (--strict stops at the first):"]
+             "trained nothing:"]
     lines += [f"  {n:>5} x {message}" for message, n in record["kinds"].items()]
     return lines
 

@@ -1,9 +1,10 @@
 """The configuration of a search run by the lab, and its record in the run folder.
 
-``LabConfig`` adds to :class:`~rf_gym.meta.config.SearchConfig` what the lab decides (the
-profile of a paper, the expansion slots, the run folder's rule); ``RunConfig`` is one run:
-an agent, a seed, a folder. ``config.json`` holds it, with the import path of the agent's
-class, so a resumed run finds an agent that only the process that ran it had registered.
+``RunConfig`` is one run: an agent and a seed, composed with the meta-environment's
+:class:`~rf_gym.meta.config.SearchConfig` and :class:`~rf_gym.meta.config.RuntimeConfig`
+and the lab's :class:`LabOptions` (the expansion slots, the re-evaluation, the folder's
+rule). ``config.json`` holds it, with the import path of the agent's class, so a resumed run
+finds an agent that only the process that ran it had registered.
 """
 
 from __future__ import annotations
@@ -16,133 +17,119 @@ from typing import Any
 import agents
 from rf_gym.lab.folders import CONFIG_NAME
 from rf_gym.lab.reeval import DEFAULT_SEEDS
-from rf_gym.meta.config import ConfigError, SearchConfig
-from rf_gym.search.profiles import PAPER, PROFILES
+from rf_gym.meta.config import ConfigError, RuntimeConfig, SearchConfig
+from rf_gym.meta.options import Composite, Flag, Part
 from rf_gym.search.schema import SCHEMA_KEY, SCHEMA_VERSION, upgrade_config
 from rf_gym.search.scoring import SCORES
 from rf_gym.training import jsonio
 
 
 @dataclasses.dataclass(frozen=True)
-class LabConfig(SearchConfig):
-    """A search run by the lab: the search options, plus how many expansions act at once."""
+class LabOptions(Part):
+    """What the lab adds to a search: the expansion slots, the final re-evaluation, the run
+    folder's rule and the learned agent's file."""
 
-    profile: str = PAPER
-    """Retries, LLM features and prompts: `paper` (each searcher as its paper ran it:
-    mcts as RF-Agent, greedy as Eureka, evolutionary as REvolve; searchers without a paper
-    run `controlled`), `controlled` (the same for every searcher, to isolate the search
-    rule), or one profile by name for all (see `rf-gym profiles`)."""
-
-    slots: int = 8
+    slots: Flag[int] = 8
     """Expansion slots acting at once (MCTS sends its 8-child expansion together)."""
-    agent_file: Path | None = None
-    """The saved policy the `learned` agent acts with (see examples/train_searcher.py)."""
-    overwrite: bool = False
-    """Delete a run already in the folder (its tree and candidates/) and start anew; without
-    it such a folder is refused (`rf-gym resume` continues it)."""
-    reeval_seeds: int = DEFAULT_SEEDS
+    reeval_seeds: Flag[int] = DEFAULT_SEEDS
     """At the end of each run, retrain its best reward on this many fresh seeds (0: don't);
     their mean ± std is the run's score."""
+    overwrite: Flag[bool] = False
+    """Delete a run already in the folder (its tree and candidates/) and start anew; without
+    it such a folder is refused (`rf-gym resume` continues it)."""
+    agent_file: Flag[Path | None] = None
+    """The saved policy the `learned` agent acts with (see examples/train_searcher.py)."""
 
-    def searchers(self) -> tuple[str, ...]:
-        """The agents this config runs."""
-        raise NotImplementedError
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if not isinstance(self.slots, int) or self.slots < 1:
-            raise ConfigError(f"invalid option slots={self.slots!r}: must be an integer >= 1")
-        if not isinstance(self.reeval_seeds, int) or self.reeval_seeds < 0:
-            raise ConfigError(f"invalid option reeval_seeds={self.reeval_seeds!r}: must be an "
-                              "integer >= 0")
-        searchers = self.searchers()
-        if self.agent_file is not None and "learned" not in searchers:
+    def check_searchers(self, searchers: tuple[str, ...]) -> None:
+        """Refuses an agent file that no searcher of ``searchers`` reads, or that is not
+        there."""
+        if self.agent_file is None:
+            return
+        if "learned" not in searchers:
             raise ConfigError(f"invalid option agent_file={str(self.agent_file)!r}: it is the "
                               "learned agent's policy, and no learned agent is asked for "
                               f"(agents: {', '.join(map(str, searchers))})")
-        if self.agent_file is not None and not Path(self.agent_file).is_file():
+        if not self.agent_file.is_file():
             raise ConfigError(f"invalid option agent_file={str(self.agent_file)!r}: no such "
                               "file (examples/train_searcher.py saves one)")
 
-    def budget_warning(self) -> str | None:
+    def agent_kwargs(self, agent: str) -> dict[str, Any]:
+        """Arguments the lab gives the agent ``agent`` (the learned agent's file)."""
+        return {"path": self.agent_file} if agent == "learned" and self.agent_file else {}
+
+    def budget_warning(self, budget: int) -> str | None:
         """Why the searcher plays no part, when the budget cannot reach past the first
         step: on a tree of the root alone only init is legal, and the slots of that step
         spend the whole budget, so every searcher builds the same tree."""
-        if self.budget > self.slots:
+        if budget > self.slots:
             return None
-        return (f"--budget {self.budget} is not above --slots {self.slots}: the first step "
+        return (f"--budget {budget} is not above --slots {self.slots}: the first step "
                 f"spends the whole budget on init candidates of the root (the only legal "
                 "operator there), so every searcher builds the same tree; give a budget "
                 "above the slots, or fewer --slots, for the searcher to matter")
 
-    def agent_kwargs(self, agent: str) -> dict[str, Any]:
-        """Arguments this config gives the agent ``agent`` (the learned agent's file)."""
-        return {"path": self.agent_file} if agent == "learned" and self.agent_file else {}
 
-    @classmethod
-    def profile_choices(cls) -> tuple[str, ...]:
-        return (PAPER, *PROFILES)
-
-    def search_config(self, agent: str | None = None) -> SearchConfig:
-        """The :class:`SearchConfig` part (what the meta-environment takes), its profile
-        resolved for ``agent`` (``paper``: the agent's own)."""
-        values = self.fields_of(SearchConfig)
-        agent = agent or getattr(self, "agent", None)
-        if self.profile == PAPER:
-            if agent is None:
-                raise ConfigError("profile 'paper' needs the searcher to be known: name a "
-                                  f"profile ({', '.join(PROFILES)}) or an agent")
-            values["profile"] = agents.resolve_profile(agent, PAPER)
-        return SearchConfig(**values)
+LabOptions.CHECKS = (
+    ("slots", lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 1,
+     "an integer >= 1"),
+    ("reeval_seeds", lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
+     "an integer >= 0"),
+    ("overwrite", lambda v: isinstance(v, bool), "True or False"),
+    ("agent_file", lambda v: v is None or isinstance(v, (str, Path)), "a file path or None"),
+)
+LabOptions.PATHS = ("agent_file",)
 
 
 @dataclasses.dataclass(frozen=True)
-class RunConfig(LabConfig):
-    """One search run: an agent, a seed and a run folder, on top of the search options."""
+class RunConfig(Composite):
+    """One search run: an agent and a seed, the search it runs, where it runs, and the
+    lab's options. :meth:`of` takes every option by its own name, as the command line does:
+    ``RunConfig.of(agent="greedy", budget=8, workers=2)``."""
 
-    run_dir: Path | None = None
-    """The run folder (default: runs/<task>-<agent>-s<seed>); one that already holds a run
-    is refused (`rf-gym resume --run DIR` continues it, --overwrite starts it anew)."""
-    agent: str = "mcts"
+    agent: Flag[str] = "mcts"
     """Searcher: a name (see `rf-gym agents`: built-in or an installed plugin's), or an
     import path, package.module:ClassName or file.py:ClassName."""
-    seed: int = 0
+    seed: Flag[int] = 0
     """Run seed: the tree, every candidate's training seed and the agent's choices follow."""
-    operators: tuple[str, ...] = ()
+    operators: Flag[tuple[str, ...]] = ()
     """MCTS ablation: the operators its expansion may use (default: all)."""
-    reeval_frames: int | None = None
+    reeval_frames: Flag[int | None] = None
     """Frames of each re-evaluation training (default: as the profile says, the search's or,
     under a paper profile, the task's default; `rf-gym compare` sets one for all its runs)."""
-    reeval_score: str | None = None
+    reeval_score: Flag[str | None] = None
     """How each re-evaluation training is scored: final, peak or window (default: as the
     search scores; `rf-gym compare` sets one for all its runs)."""
-    report: bool = True
+    report: Flag[bool] = True
     """Keep the run folder's report.html (the tree, diffs, feedback, curves) up to date."""
+    search: SearchConfig = dataclasses.field(default_factory=SearchConfig)
+    """What the search is: it changes the result."""
+    runtime: RuntimeConfig = dataclasses.field(default_factory=RuntimeConfig)
+    """Where and how it runs: it changes no result."""
+    lab: LabOptions = dataclasses.field(default_factory=LabOptions)
+    """The lab's: slots, the final re-evaluation, the run folder."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not isinstance(self.seed, int) or self.seed < 0:
-            raise ConfigError(f"invalid option seed={self.seed!r}: must be an integer >= 0")
-        if self.reeval_frames is not None and (not isinstance(self.reeval_frames, int)
-                                               or self.reeval_frames < 1):
-            raise ConfigError(f"invalid option reeval_frames={self.reeval_frames!r}: must be "
-                              "an integer >= 1, or None (as the profile says)")
-        if self.reeval_score is not None and self.reeval_score not in SCORES:
-            raise ConfigError(f"invalid option reeval_score={self.reeval_score!r}: must be "
-                              f"one of {', '.join(SCORES)}, or None (as the search scores)")
+        self.lab.check_searchers(self.searchers())
 
     def searchers(self) -> tuple[str, ...]:
+        """The agents this config runs."""
         return (self.agent,)
 
     def folder(self) -> Path:
         """The run folder: ``run_dir``, or ``runs/<task>-<agent>-s<seed>``."""
-        return self.run_dir or Path("runs") / \
-            f"{self.task}-{agents.label(self.agent)}-s{self.seed}"
+        return self.runtime.run_dir or Path("runs") / \
+            f"{self.search.task}-{agents.label(self.agent)}-s{self.seed}"
 
-    def agent_kwargs(self, agent: str | None = None) -> dict[str, Any]:
+    def search_config(self) -> SearchConfig:
+        """What the meta-environment takes: ``search``, its profile ``paper`` resolved to
+        the agent's own."""
+        return resolve_paper(self.search, self.agent)
+
+    def agent_kwargs(self) -> dict[str, Any]:
         """Agent arguments this config sets (the MCTS operator subset, the learned agent's
         file)."""
-        kwargs = super().agent_kwargs(agent or self.agent)
+        kwargs = self.lab.agent_kwargs(self.agent)
         if self.operators:
             kwargs["operators"] = tuple(self.operators)
         return kwargs
@@ -152,16 +139,34 @@ class RunConfig(LabConfig):
         return agents.make(self.agent, seed=self.seed, **self.agent_kwargs())
 
 
+def resolve_paper(search: SearchConfig, agent: str) -> SearchConfig:
+    """``search`` with profile ``paper`` resolved to ``agent``'s paper's own."""
+    return search.for_searcher(lambda name: agents.resolve_profile(agent, name))
+
+
+RunConfig.NESTED = {"search": SearchConfig, "runtime": RuntimeConfig, "lab": LabOptions}
+RunConfig.CHECKS = (
+    ("seed", lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
+     "an integer >= 0"),
+    ("reeval_frames", lambda v: v is None or (isinstance(v, int) and v >= 1),
+     "an integer >= 1, or None (as the profile says)"),
+    ("reeval_score", lambda v: v is None or v in SCORES,
+     f"one of {', '.join(SCORES)}, or None (as the search scores)"),
+)
+
+
 AGENT_CLASS_KEY = "agent_class"
 """``config.json``'s import path of the agent's class, so a resumed run finds an agent that
 only the process that ran it had registered."""
 
 
 def save_config(cfg: RunConfig, agent: agents.Agent | None = None) -> None:
+    """Writes ``config.json``: every option by its own name, the schema version and the
+    agent's class."""
     path = cfg.folder()
     path.mkdir(parents=True, exist_ok=True)
     cls = type(agent) if agent is not None else agents.agent_class(cfg.agent)
-    record = {SCHEMA_KEY: SCHEMA_VERSION, **cfg.to_dict(), AGENT_CLASS_KEY: agents.spec_of(cls)}
+    record = {SCHEMA_KEY: SCHEMA_VERSION, **cfg.to_flat(), AGENT_CLASS_KEY: agents.spec_of(cls)}
     (path / CONFIG_NAME).write_text(jsonio.dumps(record, indent=2))
 
 
@@ -176,7 +181,7 @@ def load_config(run_dir: str | Path) -> RunConfig:
     record["run_dir"] = str(run_dir)
     record["overwrite"] = False  # a resumed run continues its folder
     record["operators"] = tuple(record.get("operators", ()))
-    return RunConfig.from_dict(record)
+    return RunConfig.of(**record)
 
 
 def _find_agent(name: str, spec: str | None) -> None:

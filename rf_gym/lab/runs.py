@@ -2,7 +2,8 @@
 
 The run folder holds ``tree.sqlite`` (every finished node, committed as it finishes),
 ``config.json``, ``candidates/<id>/`` (reward code, feedback, curves) and ``summary.json``.
-``resume=True`` continues a killed run from its tree without redoing finished candidates.
+``run_search(..., resume=True)`` continues a killed run from its tree without redoing
+finished candidates.
 """
 
 from __future__ import annotations
@@ -34,8 +35,8 @@ from rf_gym.lab.reeval import (
     reevaluate,
 )
 from rf_gym.lab.report import write_report
-from rf_gym.lab.run_config import LabConfig, RunConfig, load_config, save_config
-from rf_gym.meta.config import ConfigError, SearchConfig
+from rf_gym.lab.run_config import LabOptions, RunConfig, load_config, save_config
+from rf_gym.meta.config import ConfigError, EpisodeConfig, RuntimeConfig, SearchConfig
 from rf_gym.meta.factories import default_workers, make_designer, make_executor
 from rf_gym.meta.parallel_env import RewardDesignParallelEnv
 from rf_gym.search.operators import operator
@@ -43,16 +44,18 @@ from rf_gym.search.tree import Node, SearchTree
 from rf_gym.training import jsonio
 from rf_gym.training.plan import TrainingPlan
 
-__all__ = ["Interrupted", "LabConfig", "RunConfig", "check_designer", "executor_or_error",
+__all__ = ["Interrupted", "LabOptions", "RunConfig", "check_designer", "executor_or_error",
            "load_config", "make_env", "reevaluate_run", "run_search", "save_config",
            "write_outputs"]
 
 
-def make_env(cfg: RunConfig, **parts: Any) -> RewardDesignParallelEnv:
-    """The parallel front end for ``cfg`` (one slot is the Gymnasium case); ``parts`` may
-    give a designer or executor object instead of the configured one."""
-    search = cfg.search_config().replace(run_dir=cfg.folder())
-    return RewardDesignParallelEnv(search, slots=cfg.slots, **parts)
+def make_env(cfg: RunConfig, resume: bool = False, **parts: Any) -> RewardDesignParallelEnv:
+    """The parallel front end for ``cfg`` (one slot is the Gymnasium case), on the run
+    folder; ``parts`` may give a designer or executor object instead of the configured one."""
+    return RewardDesignParallelEnv(cfg.search_config(),
+                                   runtime=cfg.runtime.replace(run_dir=cfg.folder()),
+                                   episode=EpisodeConfig(resume=resume),
+                                   slots=cfg.lab.slots, **parts)
 
 
 class Interrupted(Exception):
@@ -64,35 +67,36 @@ class Interrupted(Exception):
         self.folder = folder
 
 
-def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, progress: bool = True,
-               on_warning: Callable[[str], None] | None = None, **parts: Any
-               ) -> dict[str, Any]:
+def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, resume: bool = False,
+               progress: bool = True, on_warning: Callable[[str], None] | None = None,
+               **parts: Any) -> dict[str, Any]:
     """Runs ``agent`` (default: the configured one) until the budget is spent, re-evaluates
-    the best reward (``cfg.reeval_seeds``), writes the run folder and returns its summary.
-    ``cfg.resume`` continues the folder's tree. ``on_warning`` is told, once the options are
+    the best reward (``reeval_seeds``), writes the run folder and returns its summary.
+    ``resume`` continues the folder's tree. ``on_warning`` is told, once the options are
     checked, of a budget that leaves the searcher no part.
 
     Raises:
         Interrupted: Ctrl-C; the run folder holds what had finished, for ``rf-gym resume``.
     """
     agent = agent or cfg.make_agent()
-    search = cfg.search_config()
     if parts.get("designer") is None:  # a bad designer option fails before the folder is used
-        check_designer(search)
-    inner = parts.pop("executor", None) or executor_or_error(search, default_workers(cfg.slots))
+        check_designer(cfg.search)
+    inner = parts.pop("executor", None) or executor_or_error(
+        cfg.runtime, cfg.search.task, default_workers(cfg.lab.slots))
     try:
-        if not cfg.resume:
-            folders.claim(cfg.folder(), cfg.overwrite)
+        if not resume:
+            folders.claim(cfg.folder(), cfg.lab.overwrite)
         save_config(cfg, agent)
     except BaseException:
         inner.close()
         raise
-    if on_warning is not None and cfg.budget_warning():
-        on_warning(cfg.budget_warning())
-    executor = keep_finished(keep_policies(inner, cfg.folder()), cfg.folder(), cfg.resume)
+    warning = cfg.lab.budget_warning(cfg.search.budget)
+    if on_warning is not None and warning:
+        on_warning(warning)
+    executor = keep_finished(keep_policies(inner, cfg.folder()), cfg.folder(), resume)
     env, tally, start = None, IllegalTally(), time.perf_counter()
     try:
-        env = make_env(cfg, executor=executor, **parts)
+        env = make_env(cfg, resume, executor=executor, **parts)
         _search(cfg, env, agent, tally, progress)
         summary = write_outputs(cfg, env.tree, time.perf_counter() - start,
                                 getattr(env.core.designer, "ledger", None), tally)
@@ -116,20 +120,20 @@ def check_designer(search: SearchConfig) -> None:
     """Builds the configured designer once, away from any folder, so that a bad designer
     option (an LLM without a model) is refused before a run starts."""
     try:
-        make_designer(search.replace(run_dir=None))
+        make_designer(search)
     except ConfigError:
         raise
     except ValueError as exc:
         raise ConfigError(f"invalid option designer={search.designer!r}: {exc}") from None
 
 
-def executor_or_error(search: SearchConfig, workers: int) -> Executor:
-    """The configured executor; a training cache folder that cannot be made is a bad
-    option."""
+def executor_or_error(runtime: RuntimeConfig, task: str, workers: int) -> Executor:
+    """The configured executor for a search on ``task``; a training cache folder that
+    cannot be made is a bad option."""
     try:
-        return make_executor(search, workers)
+        return make_executor(runtime, task, workers)
     except OSError as exc:
-        raise ConfigError(f"invalid option cache_dir={str(search.cache_dir)!r}: the training "
+        raise ConfigError(f"invalid option cache_dir={str(runtime.cache_dir)!r}: the training "
                           f"cache cannot be kept there ({exc.strerror or exc})") from None
 
 
@@ -161,7 +165,7 @@ def _search(cfg: RunConfig, env: RewardDesignParallelEnv, agent: agents.Agent,
     note = f"report: {cfg.folder() / REPORT_NAME} (rewritten after each step)" \
         if cfg.report else ""
     core = env.core
-    view = LiveView(view_title(cfg.agent, cfg.task, core.executor), cfg.budget,
+    view = LiveView(view_title(cfg.agent, cfg.search.task, core.executor), cfg.search.budget,
                     core.lifecycle.plan.frames, note=note,
                     enabled=progress)
     with view:
@@ -208,21 +212,22 @@ def announce_reevaluation(node: int, seeds: int, frames: int, executor: Executor
 
 def _reevaluate_best(cfg: RunConfig, env: RewardDesignParallelEnv, summary: dict[str, Any],
                      progress: bool) -> None:
-    """The best node retrained on fresh seeds (``cfg.reeval_seeds``), under its own view."""
+    """The best node retrained on fresh seeds (``reeval_seeds``), under its own view."""
     best, core = env.tree.best(), env.core
-    if not cfg.reeval_seeds or best is None:
+    seeds = cfg.lab.reeval_seeds
+    if not seeds or best is None:
         return
     frames = TrainingPlan(final_frames(env.tree, core.task, core.frames_per_candidate,
-                                       cfg.reeval_frames), ppo=cfg.ppo).for_task(core.task).frames
+                                       cfg.reeval_frames), ppo=cfg.search.ppo
+                          ).for_task(core.task).frames
     if progress:
-        print(announce_reevaluation(best.id, cfg.reeval_seeds, frames, core.executor),
-              flush=True)
-    view = LiveView(f"re-evaluating node {best.id}", cfg.reeval_seeds, frames, unit="seeds",
+        print(announce_reevaluation(best.id, seeds, frames, core.executor), flush=True)
+    view = LiveView(f"re-evaluating node {best.id}", seeds, frames, unit="seeds",
                     columns=("group", "seeds"), enabled=progress)
     with view:
         view.watch(core.executor)
-        result = reevaluate(env.tree, core.task, best.id, core.frames_per_candidate, cfg.ppo,
-                            eval_seeds(cfg.reeval_seeds), core.executor, view.planned,
+        result = reevaluate(env.tree, core.task, best.id, core.frames_per_candidate,
+                            cfg.search.ppo, eval_seeds(seeds), core.executor, view.planned,
                             cfg.reeval_frames, cfg.reeval_score)
     record(cfg.folder(), result, is_best=True)
     summary["reevaluation"] = result.to_dict()
@@ -241,8 +246,9 @@ def write_outputs(cfg: RunConfig, tree: SearchTree, wall_time: float,
         _write_candidate(root / "candidates" / f"{node.id:04d}", node)
     best = tree.best()
     summary = {
-        "task": cfg.task, "agent": cfg.agent, "seed": cfg.seed, "budget": cfg.budget,
-        "designer": cfg.designer, "executor": cfg.executor,
+        "task": cfg.search.task, "agent": cfg.agent, "seed": cfg.seed,
+        "budget": cfg.search.budget, "designer": cfg.search.designer,
+        "executor": cfg.runtime.executor,
         "simulated": tree.settings.get("simulated", ""), "candidates": len(tree) - 1,
         "failed": sum(1 for n in tree.candidates if not n.ok),
         "pruned": sum(1 for n in tree.candidates if n.pruned),
@@ -305,10 +311,10 @@ def reevaluate_run(run_dir: str | Path, executor: Executor, node: int | None = N
         if not 0 < node_id < len(tree):
             raise ValueError(f"{run_dir}: node {node_id} is not a candidate (the tree has "
                              f"nodes 1..{len(tree) - 1})")
-        task = envs.make_task(cfg.task)
-        frames = task.frames(cfg.frames_per_candidate)
-        result = reevaluate(tree, task, node_id, frames, cfg.ppo, eval_seeds(seeds), executor,
-                            fixed_frames=cfg.reeval_frames, kind=cfg.reeval_score)
+        task = envs.make_task(cfg.search.task)
+        frames = task.frames(cfg.search.frames_per_candidate)
+        result = reevaluate(tree, task, node_id, frames, cfg.search.ppo, eval_seeds(seeds),
+                            executor, fixed_frames=cfg.reeval_frames, kind=cfg.reeval_score)
     finally:
         tree.close()
     record(run_dir, result, is_best=best is not None and node_id == best.id)

@@ -91,15 +91,15 @@ def video_of_node(run_dir: str | Path, node_id: int | None = None, out: str | Pa
         node = _node(tree, node_id, run_dir)
     finally:
         tree.close()
-    spec = envs.make_task(cfg.task)
+    spec = envs.make_task(cfg.search.task)
     seed = (node.seeds or [node.seed])[0]
-    panels = [Panel(spec.name, _policy(run_dir, node, cfg.ppo, spec, say),
+    panels = [Panel(spec.name, _policy(run_dir, node, cfg.search.ppo, spec, say),
                     f"node {node.id} ({node.operator}), {spec.score_name} {node.score:.1f}",
                     node.code)]
     if beside is not None:
         say(f"training the {beside} reward as node {node.id} was trained ({node.frames:,} "
             f"frames, seed {seed}), to film beside it")
-        result = _train(spec, beside, node.frames, seed, cfg.ppo)
+        result = _train(spec, beside, node.frames, seed, cfg.search.ppo)
         panels.append(Panel(spec.name, result.policy,
                             f"{beside} reward, {spec.score_name} {result.score:.1f}"))
     folder = run_dir / CANDIDATES_NAME / f"{node.id:04d}"

@@ -27,7 +27,7 @@ import envs
 from rf_gym.designers import Designer, DesignRequest
 from rf_gym.executors.base import Executor
 from rf_gym.meta.actions import CheckedAction, IllegalActionError, check_action
-from rf_gym.meta.config import ConfigError, SearchConfig
+from rf_gym.meta.config import ConfigError, EpisodeConfig, RuntimeConfig, SearchConfig, parts_of
 from rf_gym.meta.factories import check_picklable, make_designer, make_executor, make_task, name_of
 from rf_gym.meta.intensify import race_challengers
 from rf_gym.meta.lifecycle import Lifecycle
@@ -58,20 +58,21 @@ OBJECT_OPTIONS: dict[str, type] = {"task": envs.TaskSpec, "designer": Designer,
 class SearchCore:
     """The meta-environment's state and transition, without any front-end API.
 
-    Build it with :meth:`build`, from a :class:`~rf_gym.meta.config.SearchConfig` and/or its
-    fields as keyword arguments.
+    Build it with :meth:`build`, from the option parts (:mod:`rf_gym.meta.config`) and/or
+    their fields as keyword arguments.
     """
 
-    def __init__(self, config: SearchConfig, task: envs.TaskSpec, designer: Designer,
-                 executor: Executor) -> None:
-        self.config, self.task, self.designer, self.executor = config, task, designer, executor
+    def __init__(self, config: SearchConfig, runtime: RuntimeConfig, episode: EpisodeConfig,
+                 task: envs.TaskSpec, designer: Designer, executor: Executor) -> None:
+        self.config, self.runtime, self.episode = config, runtime, episode
+        self.task, self.designer, self.executor = task, designer, executor
         self.lifecycle = Lifecycle(config, task, designer, executor)
         self.budget = config.budget
         self.capacity = config.budget + 1
         self.frames_per_candidate = self.lifecycle.frames_per_candidate
-        self.max_steps = config.steps_limit
+        self.max_steps = episode.steps_limit(config.budget)
         self.steps = 0
-        self.run_dir = config.run_dir
+        self.run_dir = runtime.run_dir
         self.seed = 0
         self.profile = config.search_profile
         self.tree = SearchTree(task.name, self.capacity)
@@ -80,10 +81,12 @@ class SearchCore:
             check_picklable(task)
 
     @classmethod
-    def build(cls, config: SearchConfig | None = None, *, default_workers: int = 1,
+    def build(cls, config: SearchConfig | None = None, *, runtime: RuntimeConfig | None = None,
+              episode: EpisodeConfig | None = None, default_workers: int = 1,
               **options: Any) -> SearchCore:
-        """A core from a config and/or options; ``task``, ``designer`` and ``executor`` may
-        be names or objects (a :class:`~envs.TaskSpec`, a Designer, an Executor).
+        """A core from the option parts and/or their fields as keyword arguments (each sent
+        to the part that declares it); ``task``, ``designer`` and ``executor`` may be names
+        or objects (a :class:`~envs.TaskSpec`, a Designer, an Executor).
 
         Raises:
             ConfigError: an unknown option, or a value that is not allowed.
@@ -98,13 +101,13 @@ class SearchCore:
                                   f"{kind.__name__}")
             objects[key] = value
             options[key] = name_of(value)
-        config = config or SearchConfig()
-        if options:
-            config = config.replace(**options)
+        config, runtime, episode = parts_of(
+            {SearchConfig: config, RuntimeConfig: runtime, EpisodeConfig: episode}, options)
         task = objects.get("task") or make_task(config.task)
-        designer = objects.get("designer") or make_designer(config)
-        executor = objects.get("executor") or make_executor(config, default_workers)
-        return cls(config, task, designer, executor)
+        designer = objects.get("designer") or make_designer(config, runtime)
+        executor = objects.get("executor") or make_executor(runtime, config.task,
+                                                            default_workers)
+        return cls(config, runtime, episode, task, designer, executor)
 
     # ---------------------------------------------------------------- state
     def reset(self, seed: int, resume: bool = False) -> None:
@@ -234,7 +237,7 @@ class SearchCore:
                     raise IllegalActionError(f"the budget left ({room}) is used by earlier "
                                              "slots this step")
             except IllegalActionError as exc:
-                if self.config.strict:
+                if self.episode.strict:
                     raise ValueError(f"{agent}: {exc}" if name_slots else str(exc)) from None
                 illegal[agent] = str(exc)
                 continue

@@ -1,7 +1,7 @@
 """The parts of a search named by a config: its task spec, its designer, its executor.
 
-Each ``make_*`` turns a :class:`~rf_gym.meta.config.SearchConfig` name into the object, or raises a
-:class:`~rf_gym.meta.config.ConfigError` naming the option and what is allowed.
+Each ``make_*`` turns a name the options give (:mod:`rf_gym.meta.config`) into the object, or
+raises a :class:`~rf_gym.meta.config.ConfigError` naming the option and what is allowed.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from rf_gym.designers import Designer, LLMDesigner, ProgrammaticDesigner
 from rf_gym.executors.base import Executor, InlineExecutor
 from rf_gym.executors.cache import CachedExecutor, TrainingCache
 from rf_gym.executors.process_executor import ProcessExecutor
-from rf_gym.meta.config import ConfigError, SearchConfig
+from rf_gym.meta.config import ConfigError, RuntimeConfig, SearchConfig
 from rf_gym.training import numerics
 
 LLM_CACHE_DIR = "llm_cache"
@@ -31,57 +31,59 @@ def make_task(name: str) -> envs.TaskSpec:
         raise ConfigError(f"invalid option task={name!r}: {exc.args[0]}") from None
 
 
-def _llm_designer(config: SearchConfig) -> Designer:
+def _llm_designer(config: SearchConfig, runtime: RuntimeConfig) -> Designer:
     llm = config.llm
-    cache = None if config.run_dir is None else config.run_dir / LLM_CACHE_DIR
+    cache = None if runtime.run_dir is None else runtime.run_dir / LLM_CACHE_DIR
     return LLMDesigner(base_url=llm.base_url, model=llm.model, temperature=llm.temperature,
                        request_timeout=llm.request_timeout, max_tokens=llm.max_tokens,
                        cache_dir=cache)
 
 
-DESIGNERS: dict[str, Callable[[SearchConfig], Designer]] = {
-    "programmatic": lambda config: ProgrammaticDesigner(), "llm": _llm_designer}
-"""Designer names a config may give, and how each is built from the config (a
+DESIGNERS: dict[str, Callable[[SearchConfig, RuntimeConfig], Designer]] = {
+    "programmatic": lambda config, runtime: ProgrammaticDesigner(), "llm": _llm_designer}
+"""Designer names a config may give, and how each is built from the search's options and
+the runtime's (the LLM response cache lives in the run folder; a
 :class:`~rf_gym.designers.Designer` instance may be passed to a front end instead)."""
 
 
-def _ray_executor(config: SearchConfig, workers: int) -> Executor:
+def _ray_executor(runtime: RuntimeConfig, task: str, workers: int) -> Executor:
     from rf_gym.executors.ray_executor import RayExecutor
 
-    return RayExecutor(config.ray_address)
+    return RayExecutor(runtime.ray_address)
 
 
-def _surrogate_executor(config: SearchConfig, workers: int) -> Executor:
+def _surrogate_executor(runtime: RuntimeConfig, task: str, workers: int) -> Executor:
     from rf_gym.surrogate import SurrogateExecutor
 
-    check_surrogate_tasks([config.task])
+    check_surrogate_tasks([task])
     return SurrogateExecutor()
 
 
-EXECUTORS: dict[str, Callable[[SearchConfig, int], Executor]] = {
-    "process": lambda config, workers: ProcessExecutor(workers=config.workers or workers,
-                                                       reproducible=config.reproducible),
-    "inline": lambda config, workers: InlineExecutor(),
+EXECUTORS: dict[str, Callable[[RuntimeConfig, str, int], Executor]] = {
+    "process": lambda runtime, task, workers: ProcessExecutor(
+        workers=runtime.workers or workers, reproducible=runtime.reproducible),
+    "inline": lambda runtime, task, workers: InlineExecutor(),
     "ray": _ray_executor,
     "surrogate": _surrogate_executor,
 }
-"""Executor names a config may give, and how each is built from the config and the default
-number of workers (or pass an :class:`~rf_gym.executors.base.Executor`)."""
+"""Executor names the runtime options may give, and how each is built from them, the task's
+name and the default number of workers (or pass an
+:class:`~rf_gym.executors.base.Executor`)."""
 
 
-def make_designer(config: SearchConfig) -> Designer:
+def make_designer(config: SearchConfig, runtime: RuntimeConfig | None = None) -> Designer:
     """The designer ``config.designer`` names, built from the config's designer options."""
     build = DESIGNERS.get(config.designer)
     if build is None:
         raise ConfigError(f"invalid option designer={config.designer!r}: must be one of "
                           f"{', '.join(DESIGNERS)}, or a Designer instance")
-    return build(config)
+    return build(config, runtime or RuntimeConfig())
 
 
-def make_executor(config: SearchConfig, default_workers: int = 1) -> Executor:
-    """The executor ``config.executor`` names (``workers`` defaults to
-    ``default_workers``), behind the training cache unless ``config.cache`` is off (the
-    surrogate never is: it trains nothing)."""
+def make_executor(config: RuntimeConfig, task: str, default_workers: int = 1) -> Executor:
+    """The executor ``config.executor`` names for a search on ``task`` (``workers``
+    defaults to ``default_workers``), behind the training cache unless ``config.cache`` is off
+    (the surrogate never is: it trains nothing)."""
     in_pinned_process = config.executor == "inline" and numerics.is_pinned()
     if config.reproducible and config.executor not in ("process", "surrogate") \
             and not in_pinned_process:
@@ -93,7 +95,7 @@ def make_executor(config: SearchConfig, default_workers: int = 1) -> Executor:
     if build is None:
         raise ConfigError(f"invalid option executor={config.executor!r}: must be one of "
                           f"{', '.join(EXECUTORS)}, or an Executor instance")
-    executor = build(config, default_workers)
+    executor = build(config, task, default_workers)
     if executor.simulated or not config.cache:
         return executor
     return CachedExecutor(executor, TrainingCache(config.cache_dir))

@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from rf_gym.meta.config import SearchConfig
+from rf_gym.meta.config import EpisodeConfig, RuntimeConfig, SearchConfig
 from rf_gym.meta.core import SearchCore
 from rf_gym.meta.spaces import action_space, observation_space
 from rf_gym.search.tree import SearchTree
@@ -52,11 +52,17 @@ class RewardDesignEnv(gym.Env):
     * v0: Initial version.
 
     Args:
-        config: The search's :class:`~rf_gym.meta.config.SearchConfig` (default: its defaults).
+        config: What the search is, a :class:`~rf_gym.meta.config.SearchConfig` (default:
+            its defaults; profile ``paper`` runs ``controlled`` here, as no searcher is
+            named to resolve it).
+        runtime: Where it runs, a :class:`~rf_gym.meta.config.RuntimeConfig` (executor,
+            workers, cache, run folder).
+        episode: The step limit, illegal actions and resuming, an
+            :class:`~rf_gym.meta.config.EpisodeConfig`.
         render_mode: ``"ansi"`` (the tree as text), ``"rgb_array"`` (the tree drawn: nodes
             coloured by score on the run's own range, an ``[400, 640, 3]`` uint8 image) or
             None.
-        **options: Any :class:`~rf_gym.meta.config.SearchConfig` field, overriding ``config``
+        **options: Any field of the three, overriding the part that declares it
             (``task``, ``designer`` and ``executor`` may also be a TaskSpec, a Designer and
             an Executor). An unknown option raises :class:`~rf_gym.meta.config.ConfigError`.
 
@@ -66,12 +72,13 @@ class RewardDesignEnv(gym.Env):
 
     metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 1}
 
-    def __init__(self, config: SearchConfig | None = None, *, render_mode: str | None = None,
-                 **options: Any) -> None:
+    def __init__(self, config: SearchConfig | None = None, *,
+                 runtime: RuntimeConfig | None = None, episode: EpisodeConfig | None = None,
+                 render_mode: str | None = None, **options: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
-        self.core = SearchCore.build(config, **options)
+        self.core = SearchCore.build(config, runtime=runtime, episode=episode, **options)
         self.render_mode = render_mode
         self.observation_space = observation_space(self.core.capacity, self.core.budget)
         self.action_space = action_space(self.core.capacity)
@@ -84,7 +91,7 @@ class RewardDesignEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         run_seed = int(self.np_random.integers(2**31)) if seed is None else int(seed)
-        resume = self.core.config.resume or bool((options or {}).get("resume"))
+        resume = self.core.episode.resume or bool((options or {}).get("resume"))
         self.core.reset(run_seed, resume=resume)
         return self.core.observation(), self._info()
 

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from rf_gym.meta.config import ConfigError, SearchConfig
+from rf_gym.meta.config import ConfigError, EpisodeConfig, RuntimeConfig, SearchConfig
 from rf_gym.meta.core import SearchCore
 from rf_gym.meta.factories import default_workers
 from rf_gym.meta.spaces import action_space, observation_space
@@ -33,11 +33,12 @@ class RewardDesignParallelEnv(ParallelEnv):
     resumed) has no agents.
 
     Args:
-        config: The search's :class:`~rf_gym.meta.config.SearchConfig` (default: its defaults).
+        config, runtime, episode: The option parts, as for
+            :class:`~rf_gym.meta.meta_env.RewardDesignEnv`.
         slots: Expansion slots acting at once; ``workers`` defaults to ``slots`` capped at
             the number of cores.
         render_mode: ``"ansi"`` or None.
-        **options: Any :class:`~rf_gym.meta.config.SearchConfig` field, as for
+        **options: Any field of the option parts, as for
             :class:`~rf_gym.meta.meta_env.RewardDesignEnv`.
 
     Example:
@@ -46,11 +47,13 @@ class RewardDesignParallelEnv(ParallelEnv):
 
     metadata = {"name": "rf_gym_reward_design_v0", "render_modes": ["ansi"]}
 
-    def __init__(self, config: SearchConfig | None = None, *, slots: int = 8,
-                 render_mode: str | None = None, **options: Any) -> None:
+    def __init__(self, config: SearchConfig | None = None, *,
+                 runtime: RuntimeConfig | None = None, episode: EpisodeConfig | None = None,
+                 slots: int = 8, render_mode: str | None = None, **options: Any) -> None:
         if not isinstance(slots, int) or slots < 1:
             raise ConfigError(f"invalid option slots={slots!r}: must be an integer >= 1")
-        self.core = SearchCore.build(config, default_workers=default_workers(slots), **options)
+        self.core = SearchCore.build(config, runtime=runtime, episode=episode,
+                                     default_workers=default_workers(slots), **options)
         self.possible_agents = [f"slot_{i}" for i in range(slots)]
         self.agents: list[str] = []
         self.render_mode = render_mode
@@ -70,7 +73,7 @@ class RewardDesignParallelEnv(ParallelEnv):
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
         run_seed = int(np.random.default_rng(seed).integers(2**31)) if seed is None else seed
-        resume = self.core.config.resume or bool((options or {}).get("resume"))
+        resume = self.core.episode.resume or bool((options or {}).get("resume"))
         self.core.reset(int(run_seed), resume=resume)
         self.agents = list(self.possible_agents) if self.core.budget_left > 0 else []
         obs = self.core.observation()

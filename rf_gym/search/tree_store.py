@@ -15,7 +15,7 @@ DB_NAME = "tree.sqlite"
 
 class UnwrittenTree(FileNotFoundError):
     """A tree file that its run created but stopped before writing the root node: it holds
-    no candidate (a run killed as it started). ``--resume`` starts such a tree afresh."""
+    no candidate (a run killed as it started). ``rf-gym resume`` starts such a tree afresh."""
 
 
 class TreeStore:
