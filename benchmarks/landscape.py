@@ -261,10 +261,9 @@ def run_cell(job: dict) -> dict:
     hidden = {} if feedback else {"feedback": dict.fromkeys(("trajectories", "statistics",
                                                              "tips"), False)}
     cfg = RunConfig.of(task=task, agent=agent, seed=seed, budget=job["budget"],
-                          frames_per_candidate=job["frames"], seeds_per_candidate=job["k"],
-                          profile="controlled", slots=2, workers=1, cache_dir=work / "cache",
-                          reeval_seeds=job["reeval_seeds"], run_dir=folder, report=False,
-                          **hidden)
+                       frames_per_candidate=job["frames"], seeds_per_candidate=job["k"],
+                       profile="controlled", slots=2, workers=1, cache_dir=work / "cache",
+                       reeval_seeds=job["reeval_seeds"], run_dir=folder, report=False, **hidden)
     parts = {} if feedback else {"designer": ProgrammaticDesigner(use_feedback=False)}
     start = time.perf_counter()
     summary = run_search(cfg, resume=(folder / DB_NAME).exists(), progress=False, **parts)

@@ -69,9 +69,9 @@ def run_cell(cells: Path, task: str, agent: str, seed: int, args, executor) -> d
     """One search, re-evaluated; its JSON is written when it is done."""
     folder = args.work / "runs" / task / f"{agent}-s{seed}"
     cfg = RunConfig.of(task=task, agent=agent, seed=seed, budget=args.budget,
-                          frames_per_candidate=args.frames, profile="paper", slots=8,
-                          reeval_seeds=args.reeval_seeds, run_dir=folder, report=False,
-                          workers=args.workers)
+                       frames_per_candidate=args.frames, profile="paper", slots=8,
+                       reeval_seeds=args.reeval_seeds, run_dir=folder, report=False,
+                       workers=args.workers)
     start = time.perf_counter()
     summary = run_search(cfg, resume=(folder / DB_NAME).exists(), progress=False,
                          executor=executor)
