@@ -87,6 +87,22 @@ def test_a_stalled_goal_gets_a_denser_or_stronger_signal(walker):
     assert "stayed low and did not rise" in p.thought
 
 
+def test_a_met_goal_that_outweighs_a_stalled_one_is_scaled_down(walker):
+    """A height held (met) that pays more than the speed that never rises is an alive bonus:
+    the policy learns to stand; the refinement scales the met goal down to the unmet one's
+    weight, and also strengthens the stalled one."""
+    height = Term("near", "torso_height", "goal", 2.0, "value", target=1.2, temperature=0.3)
+    speed = Term("maximize", "forward_velocity", "goal", 0.5, "value", sign=1,
+                 transform="tanh", scale=3.0)
+    for seed in range(4):
+        tree, node = trained(walker, [height, speed], [ramp(1.6, 1.8), ramp(-0.45, -0.43)],
+                             ramp(40, 45))
+        p = refine(tree, node, "parameters", seed)
+        held, run = terms_of(p)
+        assert held.weight < 2.0 * 0.7 and run.weight > 0.5
+        assert "already met" in p.thought and "stayed low and did not rise" in p.thought
+
+
 def test_two_refinements_that_read_one_failure_change_it_by_different_amounts(walker):
     """The same failure read twice (two mutations of one node, as a parallel expansion asks
     for) gives two rewards, each addressing it, not one reward trained twice."""

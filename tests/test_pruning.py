@@ -78,6 +78,7 @@ def run_search(pruner: str, workers: int | None = None, budget: int = 8):
     return tree
 
 
+@pytest.mark.slow  # 24 s of real trainings; the default suite tests a stop and its score
 def test_search_with_the_median_pruner_stops_some_candidates_and_saves_frames():
     off, on = run_search("none"), run_search("median")
     assert not any(n.pruned for n in off.candidates)

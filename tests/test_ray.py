@@ -93,6 +93,7 @@ def _dies_on_crash(job: TrainJob):
     return run_job(job)
 
 
+@pytest.mark.slow  # 24 s; the default suite runs rf-gym on the cluster
 def test_a_lost_worker_fails_its_node_and_the_others_go_on(head):
     code = ("def compute_reward(state, action):\n"
             "    r = state['pole_angle_cos']\n    return r, {}\n")

@@ -5,6 +5,7 @@ same benchmark on cheetah-run, in a sitting of its own)."""
 from __future__ import annotations
 
 import importlib.util
+import json
 from pathlib import Path
 
 from .common import frames, header, num, page, provenance, table
@@ -79,10 +80,22 @@ def _task(task: str, r: dict) -> list[str]:
     return lines
 
 
+_MERGED: dict[str, dict] = {}
+""":func:`merged`'s answers by their JSON, so the pages that read it (this one and the
+designer's) bootstrap the aggregate once."""
+
+
 def merged(results: dict[str, dict]) -> dict:
     """``landscape`` with the tasks of every other sitting added, each task keeping where it
     was measured (``measured``), and the aggregate and the goals computed again over all of
     them by the benchmark's own functions."""
+    key = json.dumps(results, sort_keys=True, default=str)
+    if key not in _MERGED:
+        _MERGED[key] = _merge(results)
+    return _MERGED[key]
+
+
+def _merge(results: dict[str, dict]) -> dict:
     result = dict(results["landscape"])
     others = [r for name, r in results.items() if name != "landscape"]
     if not others:

@@ -11,8 +11,12 @@ Findings, most serious first:
   far from reached, so the policy learns to stand still; they are scaled down.
 - ``goal_stalled``: a goal term stays low and does not rise: its signal is too sparse (a
   ``near`` or ``band`` term is widened) or too weak against the others (its weight grows).
-- ``goal_outweighed``: the goal terms, not yet met, make up a small share of the reward:
-  the shaping decides what is learned; the goals' weights grow.
+- ``met_goal_dominates``: a goal the policy already meets outweighs the goals it has not
+  met while one of those stalls: it pays for staying where the policy is, as an alive bonus
+  does, and the policy stops there (a height held while the speed never rises); the met
+  goal is scaled down until the unmet ones weigh as much.
+- ``goal_outweighed``: while a goal is not yet met, the goal terms make up a small share of
+  the reward: the shaping decides what is learned; the unmet goals' weights grow.
 - ``opposes_goal``: a penalty grows as the task score improves and is a large share of the
   reward while the goal is not reached: it taxes what the task needs; its weight is cut to
   about half.
@@ -69,8 +73,8 @@ the same failure change it by different amounts, as two samples of a model would
 of writing the same reward twice. A fix never flips direction (a scaling down stays one)."""
 
 
-ORDER = ("penalties_dominate", "goal_stalled", "goal_outweighed", "opposes_goal",
-         "exploited", "plateaued")
+ORDER = ("penalties_dominate", "goal_stalled", "met_goal_dominates", "goal_outweighed",
+         "opposes_goal", "exploited", "plateaued")
 """The findings, most serious first: a term is changed for the first that concerns it."""
 
 
@@ -82,8 +86,8 @@ class Finding:
         kind: One of the findings of the module's docstring.
         terms: Indices of the terms it concerns.
         why: What the feedback showed, in prose (for the design thought).
-        factor: The factor that brings the penalties' share to :data:`PENALTY_TARGET`, or
-            the goals' to :data:`GOAL_TARGET`.
+        factor: The factor that brings the penalties' share to :data:`PENALTY_TARGET`, the
+            goals' to :data:`GOAL_TARGET`, or a met goal's to the unmet goals'.
     """
 
     kind: str
@@ -143,6 +147,15 @@ def diagnose(terms: list[Term], signals: Mapping[int, Signal], node: Node) -> li
         names = ", ".join(f"'{signals[i].name}'" for i in stalled)
         found.append(Finding("goal_stalled", stalled,
                              f"the goal {names} stayed low and did not rise"))
+    met = [i for i in goals if (signals[i].progress or 0.0) >= MET_PROGRESS]
+    met_share, unmet_share = sum(shares[i] for i in met), sum(shares[i] for i in unmet)
+    if met and stalled and met_share > unmet_share:
+        names = ", ".join(f"'{signals[i].name}'" for i in met)
+        found.append(Finding("met_goal_dominates", tuple(met),
+                             f"{names}, already met, made up {met_share:.0%} of the reward "
+                             f"against {unmet_share:.0%} for the goals not reached: it paid "
+                             "for staying put",
+                             float(np.clip(unmet_share / max(met_share, 1e-3), 0.1, 0.7))))
     opposing = tuple(i for i, s in signals.items() if is_penalty(terms[i])
                      and s.alignment is not None and s.alignment < OPPOSING_ALIGNMENT
                      and s.rise is not None and s.rise < -EXPLOITED_RISE
@@ -159,7 +172,6 @@ def diagnose(terms: list[Term], signals: Mapping[int, Signal], node: Node) -> li
         names = ", ".join(f"'{signals[i].name}'" for i in exploited)
         found.append(Finding("exploited", exploited,
                              f"{names} kept rising while the task score fell"))
-    met = [i for i in goals if (signals[i].progress or 0.0) >= MET_PROGRESS]
     if met and not unmet and plateaued(node, signals):
         names = ", ".join(f"'{signals[i].name}'" for i in met)
         found.append(Finding("plateaued", tuple(met),
@@ -246,5 +258,5 @@ def _name(terms: list[Term], i: int) -> str:
 
 
 _FIXES = {"penalties_dominate": _scale, "goal_stalled": _loosen_goal,
-          "goal_outweighed": _scale, "opposes_goal": _damp, "exploited": _damp,
-          "plateaued": _sharpen}
+          "met_goal_dominates": _scale, "goal_outweighed": _scale, "opposes_goal": _damp,
+          "exploited": _damp, "plateaued": _sharpen}
