@@ -89,3 +89,23 @@ def test_the_count_moves_as_each_training_finishes_with_the_best_and_time_left()
     assert view.done == 1
     view.settle(2, 42.0)
     assert view.done == 2 and not view.running
+
+
+def test_a_finished_training_is_shown_as_the_run_scores_it():
+    """Under a peak score the view shows the curve's best point (as the tree and the
+    re-evaluation hold it), not the final evaluation's score."""
+    import envs
+    from rf_gym.executors.base import TrainJob
+    from rf_gym.lab.runs import scored_as
+    from rf_gym.training import TrainingPlan, TrainingResult
+
+    task = envs.make_task("cartpole-swingup")
+    job = TrainJob("cartpole-swingup", None, TrainingPlan(1024), job_id=1, reward_source="native")
+    result = TrainingResult("cartpole-swingup", "native", True, 1.7, 0.0017, [1.7],
+                            {"score": [(512, 158.7), (1024, 90.0)]}, 1024, 1.0, 0)
+    for kind, shown in (("peak", 158.7), ("final", 1.7)):
+        view = LiveView("test", 1, 1024, score=scored_as(kind, task), enabled=False)
+        view.planned({1: ("#1", "init")})
+        view.finished(job, result)
+        assert view.best == shown
+        assert view._cells(view.running[1])[-1] == f"done: {shown:.1f}"

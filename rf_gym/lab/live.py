@@ -12,6 +12,7 @@ their end through ``on_result`` (:class:`~rf_gym.lab.finished.FinishedTrainings`
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 from rf_gym.executors.base import Executor, TrainJob
@@ -37,13 +38,17 @@ class LiveView:
         done: Units already done (a resumed run has nodes already).
         note: A line always shown under the bar (where the report is).
         columns: The headers of a training's two first cells (as :meth:`planned` gives them).
+        score: Scores a finished training as the run scores it (its score definition,
+            :func:`~rf_gym.search.scoring.rescore`); None shows the final evaluation's.
         enabled: False shows nothing (the callbacks cost nothing then).
     """
 
     def __init__(self, title: str, total: int, frames: int, *, unit: str = "candidates",
                  done: int = 0, note: str = "", columns: tuple[str, str] = ("node", "operator"),
+                 score: Callable[[TrainingResult], TrainingResult] | None = None,
                  enabled: bool = True) -> None:
         self.title, self.total, self.frames, self.unit = title, total, frames, unit
+        self.score = score
         self.enabled, self.note, self.status_text = enabled, note, ""
         self.columns = columns
         self.done, self.done_here = done, 0
@@ -105,6 +110,8 @@ class LiveView:
         row = self.running.get(job.job_id)
         if row is None or row["result"] is not None:
             return  # a race's extra seed of a finished node, or a retry of a counted one
+        if self.score is not None:
+            result = self.score(result)
         row["result"] = result
         units = len(job.training_seeds) if self.unit == "seeds" else 1
         self.done, self.done_here = self.done + units, self.done_here + units

@@ -40,8 +40,9 @@ from rf_gym.meta.config import ConfigError, EpisodeConfig, RuntimeConfig, Search
 from rf_gym.meta.factories import default_workers, make_designer, make_executor
 from rf_gym.meta.parallel_env import RewardDesignParallelEnv
 from rf_gym.search.operators import operator
+from rf_gym.search.scoring import rescore
 from rf_gym.search.tree import Node, SearchTree
-from rf_gym.training import jsonio
+from rf_gym.training import TrainingResult, jsonio
 from rf_gym.training.plan import TrainingPlan
 
 __all__ = ["Interrupted", "LabOptions", "RunConfig", "check_designer", "executor_or_error",
@@ -167,7 +168,7 @@ def _search(cfg: RunConfig, env: RewardDesignParallelEnv, agent: agents.Agent,
     core = env.core
     view = LiveView(view_title(cfg.agent, cfg.search.task, core.executor), cfg.search.budget,
                     core.lifecycle.plan.frames, note=note,
-                    enabled=progress)
+                    score=scored_as(core.config.score_kind, core.task), enabled=progress)
     with view:
         view.watch(core.executor)
         obs, infos = env.reset(seed=cfg.seed)
@@ -198,6 +199,12 @@ def view_title(agent: str, task: str, executor: Executor) -> str:
     return f"{agent} on {task}{simulated}"
 
 
+def scored_as(kind: str, task: envs.TaskSpec) -> Callable[[TrainingResult], TrainingResult]:
+    """A finished training scored by definition ``kind`` on ``task``, as the live view
+    shows it (the tree and the re-evaluation score it so too)."""
+    return lambda result: rescore(result, kind, task.scale_score)
+
+
 def _best_score(tree: SearchTree) -> float | None:
     best = tree.best()
     return None if best is None else best.score
@@ -222,8 +229,10 @@ def _reevaluate_best(cfg: RunConfig, env: RewardDesignParallelEnv, summary: dict
                           ).for_task(core.task).frames
     if progress:
         print(announce_reevaluation(best.id, seeds, frames, core.executor), flush=True)
+    kind = cfg.reeval_score or env.tree.settings.get("score", "final")
     view = LiveView(f"re-evaluating node {best.id}", seeds, frames, unit="seeds",
-                    columns=("group", "seeds"), enabled=progress)
+                    columns=("group", "seeds"), score=scored_as(kind, core.task),
+                    enabled=progress)
     with view:
         view.watch(core.executor)
         result = reevaluate(env.tree, core.task, best.id, core.frames_per_candidate,
