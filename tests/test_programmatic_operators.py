@@ -87,11 +87,18 @@ def test_path_reasoning_continues_gains_and_reverts_losses() -> None:
         parent = nodes[-1].id if nodes else 0
         nodes.append(_add(tree, proposal, parent, "mutation", score))
     path = [nodes[2], nodes[1], nodes[0], tree[0]]
-    p = ProgrammaticDesigner().propose(_request("path_reasoning", path, task, 0), tree)
-    upright, forward = terms_of(p)
-    assert upright.weight == 2.25  # 1.0 -> 1.5 helped: pushed on by the same ratio
-    assert forward.scale == 2.0  # 2 -> 3 hurt: reverted
-    assert "#1 0.200 -> #2 0.500 -> #3 0.300" in p.thought
+    children = [ProgrammaticDesigner().propose(_request("path_reasoning", path, task, seed),
+                                               tree) for seed in range(6)]
+    for p in children:
+        upright, forward = terms_of(p)
+        # 1.0 -> 1.5 helped: pushed on by about the same ratio (drawn around 1.5x)
+        assert 1.5 * 1.05 <= upright.weight <= 1.5 * 1.5 * 1.8
+        assert forward.scale == 2.0  # 2 -> 3 hurt: reverted exactly
+        assert "#1 0.200 -> #2 0.500 -> #3 0.300" in p.thought
+    # two path reasonings over one path (a parallel expansion's) write two rewards
+    assert len({p.code for p in children}) == len(children)
+    assert ProgrammaticDesigner().propose(_request("path_reasoning", path, task, 2),
+                                          tree).code == children[2].code  # seeded
 
 
 # ------------------------------------------------------------------- verify and align

@@ -57,11 +57,12 @@ def render(results: dict[str, dict]) -> str:
         "reverts those that lowered it;",
         "- **different thought** builds a fresh candidate away from the (variable, kind) "
         "pairs of the nodes it is given and of their subtrees.", "",
-        "Each fix's size is drawn (seeded) around its rule's, so two refinements that read "
-        "one failure write two rewards, as two samples of a model would; a refinement that "
+        "Each fix's size, and each step path reasoning pushes on, is drawn (seeded) around "
+        "its rule's, so two refinements that read one failure, or one path, write two "
+        "rewards, as two samples of a model would; a refinement that "
         "would give back one of its parents unchanged (a crossover of a node with itself, "
         "which RF-Agent's partner draw allows) has its numbers retuned instead. The "
-        "figures below were measured before these two changes, at the commits named at the "
+        "figures below were measured before these changes, at the commits named at the "
         "top.",
     ]
     lines += _measured(result)

@@ -68,9 +68,10 @@ MET_PROGRESS = 0.6
 WIDEN, SHARPEN, STRENGTHEN = 2.5, 0.6, 2.0
 """Factors for a stalled goal's temperature or margin, a plateaued goal's, and a weight."""
 FIX_SPREAD = 0.2
-"""The log-normal spread of a fix's factor (seeded): two refinements of one node that read
-the same failure change it by different amounts, as two samples of a model would, instead
-of writing the same reward twice. A fix never flips direction (a scaling down stays one)."""
+"""The log-normal spread of a fix's factor, and of path reasoning's push (seeded): two
+refinements of one node that read the same failure, or the same path, change it by different
+amounts, as two samples of a model would, instead of writing the same reward twice. A fix
+never flips direction (a scaling down stays one)."""
 
 
 ORDER = ("penalties_dominate", "goal_stalled", "met_goal_dominates", "goal_outweighed",
@@ -203,15 +204,18 @@ def address(terms: list[Term], findings: list[Finding], signals: Mapping[int, Si
         changed = [i for i in finding.terms if i not in touched and i not in skip]
         if not changed:
             continue
-        what = [_FIXES[finding.kind](terms, i, finding, float(np.exp(rng.normal(0.0,
-                                                                                FIX_SPREAD))))
-                for i in changed]
+        what = [_FIXES[finding.kind](terms, i, finding, drawn_spread(rng)) for i in changed]
         touched.update(changed)
         notes.append(f"{finding.why}, so I {'; '.join(what)}")
     return notes, touched
 
 
-def _spread(factor: float, spread: float) -> float:
+def drawn_spread(rng: np.random.Generator) -> float:
+    """One draw of a refinement's spread around its rule's factor (:data:`FIX_SPREAD`)."""
+    return float(np.exp(rng.normal(0.0, FIX_SPREAD)))
+
+
+def spread_factor(factor: float, spread: float) -> float:
     """``factor`` times ``spread``, on the same side of 1."""
     return min(factor * spread, 0.95) if factor < 1 else max(factor * spread, 1.05)
 
@@ -219,23 +223,24 @@ def _spread(factor: float, spread: float) -> float:
 def _scale(terms: list[Term], i: int, finding: Finding, spread: float) -> str:
     """Scales the term's weight by the finding's factor (below 1 for penalties, above 1
     for goals)."""
-    terms[i].weight = round_sig(terms[i].weight * _spread(finding.factor, spread))
+    terms[i].weight = round_sig(terms[i].weight * spread_factor(finding.factor, spread))
     if finding.factor < 1:
         return f"scaled '{_name(terms, i)}' down to {terms[i].weight:g}"
     return f"raised the weight of '{_name(terms, i)}' to {terms[i].weight:g}"
 
 
 def _loosen_goal(terms: list[Term], i: int, finding: Finding, spread: float) -> str:
-    return _reshape(terms, i, _spread(WIDEN, spread), _spread(STRENGTHEN, spread), "widened")
+    return _reshape(terms, i, spread_factor(WIDEN, spread), spread_factor(STRENGTHEN, spread),
+                    "widened")
 
 
 def _damp(terms: list[Term], i: int, finding: Finding, spread: float) -> str:
-    terms[i].weight = round_sig(terms[i].weight * _spread(0.5, spread))
+    terms[i].weight = round_sig(terms[i].weight * spread_factor(0.5, spread))
     return f"cut the weight of '{_name(terms, i)}' to {terms[i].weight:g}"
 
 
 def _sharpen(terms: list[Term], i: int, finding: Finding, spread: float) -> str:
-    return _reshape(terms, i, _spread(SHARPEN, spread), _spread(1 / SHARPEN, spread),
+    return _reshape(terms, i, spread_factor(SHARPEN, spread), spread_factor(1 / SHARPEN, spread),
                     "narrowed")
 
 

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rf_gym.designers.programmatic import sampling as sp
-from rf_gym.designers.programmatic.diagnosis import credit
+from rf_gym.designers.programmatic.diagnosis import credit, drawn_spread, spread_factor
 from rf_gym.designers.programmatic.feedback_reading import (
     Notes,
     Signal,
@@ -176,10 +176,12 @@ def _changed_params(older: list[Term], newer: list[Term]) -> list[tuple[Term, st
     return out
 
 
-def _continue(value: float, key: str, old: float, new: float) -> float:
+def _continue(value: float, key: str, old: float, new: float, spread: float) -> float:
+    """``value`` moved on as ``old -> new`` moved it (by their ratio, or their difference),
+    by an amount drawn around that step's (``spread``, never turning it back)."""
     if key in POSITIVE_PARAMS and old > 0 and new > 0:
-        return round_sig(value * float(np.clip(new / old, 0.5, 2.0)))
-    return round_sig(value + (new - old))
+        return round_sig(value * spread_factor(float(np.clip(new / old, 0.5, 2.0)), spread))
+    return round_sig(value + (new - old) * spread)
 
 
 def _fix_band(term: Term) -> None:
@@ -189,10 +191,13 @@ def _fix_band(term: Term) -> None:
 
 
 class _PathEdit:
-    """Applies the lessons of one path step (``older`` -> ``newer``) to ``current``."""
+    """Applies the lessons of one path step (``older`` -> ``newer``) to ``current``; a change
+    that helped is pushed on by an amount drawn around the step's own, so two path reasonings
+    over one path write two rewards, as two samples of a model would."""
 
-    def __init__(self, current: list[Term], max_terms: int) -> None:
+    def __init__(self, current: list[Term], max_terms: int, rng: np.random.Generator) -> None:
         self.current = current
+        self.rng = rng
         self.max_terms = max_terms
         self.done: set[tuple[Structure, str]] = set()
         self.notes: Notes = []
@@ -205,7 +210,8 @@ class _PathEdit:
                 continue
             self.done.add(tag)
             cur, name = self.current[i], component_name(self.current[i])
-            cur.set_param(key, _continue(cur.param(key), key, old, new) if improved else old)
+            cur.set_param(key, _continue(cur.param(key), key, old, new, drawn_spread(self.rng))
+                          if improved else old)
             _fix_band(cur)
             verb = "pushed further" if improved else "reverted"
             why = "raised" if improved else "lowered"
@@ -255,7 +261,7 @@ def path_reasoning(
     path = [(n, t) for n, t in _with_terms(parents, task) if n.ok]
     if len(path) < 2 or path[0][0] is not parents[0]:
         return None, []
-    edit = _PathEdit([t.copy() for t in path[0][1]], max_terms)
+    edit = _PathEdit([t.copy() for t in path[0][1]], max_terms, rng)
     for (newer, new_terms), (older, old_terms) in zip(path, path[1:], strict=False):
         delta = newer.scaled_score - older.scaled_score
         if abs(delta) < TREND_EPS:
