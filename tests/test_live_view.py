@@ -109,3 +109,20 @@ def test_a_finished_training_is_shown_as_the_run_scores_it():
         view.finished(job, result)
         assert view.best == shown
         assert view._cells(view.running[1])[-1] == f"done: {shown:.1f}"
+
+
+def test_a_re_evaluation_shows_the_mean_over_seeds_not_over_groups():
+    """Two seeds trained in one job and one in another: the bar's mean is the three seeds'
+    (what the run score is), not the mean of the two groups."""
+    from rf_gym.executors.base import TrainJob
+    from rf_gym.training import TrainingPlan, TrainingResult
+
+    view = LiveView("re-evaluating", 3, 1024, unit="seeds", columns=("group", "seeds"),
+                    enabled=False)
+    view.planned({0: ("1", "0, 2"), 1: ("2", "1")})
+    for job_id, seeds, score in ((0, (0, 2), 530.0), (1, (1,), 500.0)):
+        job = TrainJob("cartpole-swingup", None, TrainingPlan(1024, seeds=seeds),
+                       job_id=job_id, reward_source="native")
+        view.finished(job, TrainingResult("cartpole-swingup", "native", True, score,
+                                          score / 1000, [score], {}, 1024, 1.0, 0))
+    assert view.done == 3 and view.best == (530.0 * 2 + 500.0) / 3

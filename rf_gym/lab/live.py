@@ -115,8 +115,8 @@ class LiveView:
         row["result"] = result
         units = len(job.training_seeds) if self.unit == "seeds" else 1
         self.done, self.done_here = self.done + units, self.done_here + units
-        if result.ok:
-            self.scores.append(result.score)
+        if result.ok:  # a group of seeds counts once per seed, so the mean is the seeds'
+            self.scores += [result.score] * units
             self.best = max(self.scores) if self.measure == "best" else \
                 sum(self.scores) / len(self.scores)
         self._bar()
