@@ -102,10 +102,10 @@ class SearchConfig(Part):
     `controlled` (the same for every searcher, to isolate the search rule), or one profile
     by name for all (see `rf-gym profiles`)."""
     score: Flag[str | None] = None
-    """A candidate's score (and its re-evaluation's): `final` (the evaluation at the end of
-    training), `peak` (the best point of the training's score curve, as RF-Agent and Eureka
-    score) or `window` (the curve's mean around that point, as REvolve does); default: the
-    profile's (`controlled`: final)."""
+    """A candidate's score (and its re-evaluation's): `final` (the deterministic policy's
+    evaluation at the end of training), `peak` (the best point of the score curve of the
+    training's own exploring episodes, as RF-Agent and Eureka score) or `window` (the curve's
+    mean around that point, as REvolve does); default: the profile's (`controlled`: final)."""
     self_verify: Flag[bool | None] = None
     """Ask the designer to rate each candidate (default: as the profile says)."""
     thought_align: Flag[bool | None] = None
