@@ -50,6 +50,14 @@ def final_frames(tree: SearchTree, task: envs.TaskSpec, search_frames: int,
     return profile_frames(rule, task, search_frames)
 
 
+def reeval_plan(tree: SearchTree, task: envs.TaskSpec, search_frames: int, ppo: PPOConfig,
+                fixed: int | None = None) -> tuple[int, TrainingPlan]:
+    """The frames a re-evaluation asks for (:func:`final_frames`) and the plan its trainings
+    run, resolved for ``task`` (whole batches: what the live view counts)."""
+    frames = final_frames(tree, task, search_frames, fixed)
+    return frames, TrainingPlan(frames, ppo=ppo).for_task(task)
+
+
 def profile_frames(rule: str, task: envs.TaskSpec, search_frames: int) -> int:
     """The frames a profile's re-evaluation rule (:data:`~rf_gym.search.profiles.REEVAL_FRAMES`)
     gives: the task's default for ``task``, ``search_frames`` for ``search``."""
@@ -114,10 +122,9 @@ def reevaluate(tree: SearchTree, task: envs.TaskSpec, node_id: int, frames: int,
     node = tree[node_id]
     if node_id == 0 or not node.code:
         raise ValueError(f"node {node_id} has no reward to re-evaluate (the root, or no code)")
-    frames = final_frames(tree, task, frames, fixed_frames)
+    frames, plan = reeval_plan(tree, task, frames, ppo, fixed_frames)
     groups = [g for g in (list(seeds)[i::max(executor.workers, 1)]
                           for i in range(max(executor.workers, 1))) if g]
-    plan = TrainingPlan(frames, ppo=ppo).for_task(task)
     jobs = [TrainJob(task, node.code, plan.with_seeds(g), job_id=i)
             for i, g in enumerate(groups)]
     if planned is not None:

@@ -30,8 +30,8 @@ from rf_gym.lab.reeval import (
     DEFAULT_SEEDS,
     ReEvaluation,
     eval_seeds,
-    final_frames,
     record,
+    reeval_plan,
     reevaluate,
 )
 from rf_gym.lab.report import write_report
@@ -43,7 +43,6 @@ from rf_gym.search.operators import operator
 from rf_gym.search.scoring import rescore
 from rf_gym.search.tree import Node, SearchTree
 from rf_gym.training import TrainingResult, jsonio
-from rf_gym.training.plan import TrainingPlan
 
 __all__ = ["Interrupted", "LabOptions", "RunConfig", "check_designer", "executor_or_error",
            "load_config", "make_env", "reevaluate_run", "run_search", "save_config",
@@ -224,9 +223,8 @@ def _reevaluate_best(cfg: RunConfig, env: RewardDesignParallelEnv, summary: dict
     seeds = cfg.lab.reeval_seeds
     if not seeds or best is None:
         return
-    frames = TrainingPlan(final_frames(env.tree, core.task, core.frames_per_candidate,
-                                       cfg.reeval_frames), ppo=cfg.search.ppo
-                          ).for_task(core.task).frames
+    frames = reeval_plan(env.tree, core.task, core.frames_per_candidate, cfg.search.ppo,
+                         cfg.reeval_frames)[1].frames
     if progress:
         print(announce_reevaluation(best.id, seeds, frames, core.executor), flush=True)
     kind = cfg.reeval_score or env.tree.settings.get("score", "final")
