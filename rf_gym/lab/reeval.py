@@ -58,6 +58,13 @@ def reeval_plan(tree: SearchTree, task: envs.TaskSpec, search_frames: int, ppo: 
     return frames, TrainingPlan(frames, ppo=ppo).for_task(task)
 
 
+def reeval_kind(tree: SearchTree, kind: str | None = None) -> str:
+    """The score definition a re-evaluation of ``tree``'s nodes uses: ``kind`` where the run
+    sets one (``reeval_score``), else the run's own ``score``, as the official codes score
+    their final runs as they scored the search's."""
+    return kind or tree.settings.get("score", "final")
+
+
 def profile_frames(rule: str, task: envs.TaskSpec, search_frames: int) -> int:
     """The frames a profile's re-evaluation rule (:data:`~rf_gym.search.profiles.REEVAL_FRAMES`)
     gives: the task's default for ``task``, ``search_frames`` for ``search``."""
@@ -129,7 +136,7 @@ def reevaluate(tree: SearchTree, task: envs.TaskSpec, node_id: int, frames: int,
             for i, g in enumerate(groups)]
     if planned is not None:
         planned({i: (f"{i + 1}", ", ".join(map(str, g))) for i, g in enumerate(groups)})
-    by_seed, kind = {}, kind or tree.settings.get("score", "final")
+    by_seed, kind = {}, reeval_kind(tree, kind)
     for group, result in zip(groups, executor.run(jobs), strict=True):
         result = rescore(result, kind, task.scale_score)
         parts = result.per_seed() if result.ok else [result] * len(group)

@@ -31,6 +31,7 @@ from rf_gym.lab.reeval import (
     ReEvaluation,
     eval_seeds,
     record,
+    reeval_kind,
     reeval_plan,
     reevaluate,
 )
@@ -227,9 +228,9 @@ def _reevaluate_best(cfg: RunConfig, env: RewardDesignParallelEnv, summary: dict
                          cfg.reeval_frames)[1].frames
     if progress:
         print(announce_reevaluation(best.id, seeds, frames, core.executor), flush=True)
-    kind = cfg.reeval_score or env.tree.settings.get("score", "final")
     view = LiveView(f"re-evaluating node {best.id}", seeds, frames, unit="seeds",
-                    columns=("group", "seeds"), score=scored_as(kind, core.task),
+                    columns=("group", "seeds"),
+                    score=scored_as(reeval_kind(env.tree, cfg.reeval_score), core.task),
                     enabled=progress)
     with view:
         view.watch(core.executor)
