@@ -327,3 +327,15 @@ def test_same_seed_same_tree_whatever_the_number_of_workers(tmp_path):
 def test_bad_construction_arguments_say_what_is_allowed(kwargs, message):
     with pytest.raises(rf_gym.ConfigError, match=re.escape(message)):
         gym.make(rf_gym.ENV_ID, **{"task": "cartpole-swingup", "executor": "inline", **kwargs})
+
+
+@pytest.mark.parametrize("slots", [0, -2, True, 2.0, "4"])
+def test_parallel_env_and_lab_refuse_the_same_slots(slots):
+    """The env and the lab's options read one rule for the slots, with one message."""
+    from rf_gym.lab.run_config import RunConfig
+
+    message = f"invalid option slots={slots!r}: must be an integer >= 1"
+    with pytest.raises(rf_gym.ConfigError, match=re.escape(message)):
+        rf_gym.parallel_env(task="cartpole-swingup", slots=slots, executor="inline")
+    with pytest.raises(rf_gym.ConfigError, match=re.escape(message)):
+        RunConfig.of(slots=slots)

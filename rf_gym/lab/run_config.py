@@ -19,6 +19,7 @@ from rf_gym.lab.folders import CONFIG_NAME
 from rf_gym.lab.reeval import DEFAULT_SEEDS
 from rf_gym.meta.config import ConfigError, RuntimeConfig, SearchConfig
 from rf_gym.meta.options import Composite, Flag, Part
+from rf_gym.meta.parallel_env import SLOTS_RULE
 from rf_gym.search.schema import SCHEMA_KEY, SCHEMA_VERSION, upgrade_config
 from rf_gym.search.scoring import SCORES
 from rf_gym.training import jsonio
@@ -70,8 +71,7 @@ class LabOptions(Part):
 
 
 LabOptions.CHECKS = (
-    ("slots", lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 1,
-     "an integer >= 1"),
+    SLOTS_RULE,
     ("reeval_seeds", lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
      "an integer >= 0"),
     ("overwrite", lambda v: isinstance(v, bool), "True or False"),

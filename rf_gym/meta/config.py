@@ -28,7 +28,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from rf_gym.meta.options import ConfigError, Flag, Part, compose, split_options
+from rf_gym.meta.options import ConfigError, Flag, Part, compose, positive_int, split_options
 from rf_gym.search.profiles import PAPER, PROFILES, Profile, profile
 from rf_gym.search.scoring import SCORES
 from rf_gym.training import FeedbackOptions, PPOConfig
@@ -220,12 +220,8 @@ PRUNERS: dict[str, Callable[[SearchConfig], MedianPruner | None]] = {
 """Pruner names, and how each is built from the config."""
 
 
-def _positive_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and value >= 1
-
-
 def _optional_positive_int(value: Any) -> bool:
-    return value is None or _positive_int(value)
+    return value is None or positive_int(value)
 
 
 def _flags(*names: str) -> tuple:
@@ -241,18 +237,18 @@ SearchConfig.CHECKS = (
     ("task", lambda v: isinstance(v, str) and bool(v), "a task name (see `rf-gym tasks`)"),
     ("designer", lambda v: isinstance(v, str) and bool(v), "a designer's name (see "
      "rf_gym.meta.factories.DESIGNERS)"),
-    ("budget", _positive_int, "an integer >= 1"),
+    ("budget", positive_int, "an integer >= 1"),
     ("frames_per_candidate", _optional_positive_int, "an integer >= 1, or None for the "
      "task's default"),
-    ("seeds_per_candidate", _positive_int, "an integer >= 1"),
-    ("intensify_max_seeds", _positive_int, "an integer >= 1"),
+    ("seeds_per_candidate", positive_int, "an integer >= 1"),
+    ("intensify_max_seeds", positive_int, "an integer >= 1"),
     ("pruner", lambda v: v in PRUNERS, f"one of {', '.join(PRUNERS)}"),
     ("score", lambda v: v is None or v in SCORES, f"one of {', '.join(SCORES)}, or None "
      "(the profile's)"),
     *((name, lambda v: v is None or isinstance(v, bool), "True, False or None (the "
        "profile's)") for name in ("self_verify", "thought_align")),
-    ("pruner_startup", _positive_int, "an integer >= 1"),
-    ("pruner_checkpoints", _positive_int, "an integer >= 1"),
+    ("pruner_startup", positive_int, "an integer >= 1"),
+    ("pruner_checkpoints", positive_int, "an integer >= 1"),
     *_flags("intensify"),
 )
 RuntimeConfig.CHECKS = (

@@ -27,11 +27,28 @@ class ConfigError(ValueError):
     """A search option with a bad value, or an option that does not exist."""
 
 
+Rule = tuple[str, Callable[[Any], bool], str]
+"""An option's check: its name, its test, and what is allowed, for the error."""
+
+
+def check_option(rule: Rule, value: Any) -> None:
+    """Raise :class:`ConfigError` naming the option, its value and what is allowed, unless
+    ``value`` passes the rule's test."""
+    name, test, allowed = rule
+    if not test(value):
+        raise ConfigError(f"invalid option {name}={value!r}: must be {allowed}")
+
+
+def positive_int(value: Any) -> bool:
+    """An integer >= 1 (a bool is refused)."""
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 1
+
+
 class Part:
     """What every options dataclass shares: building from plain values, checking each field
     against the class's ``CHECKS`` (name, test, what is allowed), and its JSON record."""
 
-    CHECKS: tuple[tuple[str, Callable[[Any], bool], str], ...] = ()
+    CHECKS: tuple[Rule, ...] = ()
     NESTED: dict[str, type] = {}
     PATHS: tuple[str, ...] = ()
 
@@ -43,10 +60,8 @@ class Part:
             elif not isinstance(value, kind):
                 raise ConfigError(f"invalid option {key}={value!r}: must be a "
                                   f"{kind.__name__} or a dict of its fields")
-        for name, check, allowed in self.CHECKS:
-            value = getattr(self, name)
-            if not check(value):
-                raise ConfigError(f"invalid option {name}={value!r}: must be {allowed}")
+        for rule in self.CHECKS:
+            check_option(rule, getattr(self, rule[0]))
         for name in self.PATHS:
             value = getattr(self, name)
             if value is not None and not isinstance(value, Path):

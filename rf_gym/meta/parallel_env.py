@@ -13,11 +13,15 @@ from typing import Any
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from rf_gym.meta.config import ConfigError, EpisodeConfig, RuntimeConfig, SearchConfig
+from rf_gym.meta.config import EpisodeConfig, RuntimeConfig, SearchConfig
 from rf_gym.meta.core import SearchCore
 from rf_gym.meta.factories import default_workers
+from rf_gym.meta.options import check_option, positive_int
 from rf_gym.meta.spaces import action_space, observation_space
 from rf_gym.search.tree import SearchTree
+
+SLOTS_RULE = ("slots", positive_int, "an integer >= 1")
+"""The slots' check, for the env and for the lab's options that build one."""
 
 
 class RewardDesignParallelEnv(ParallelEnv):
@@ -50,8 +54,7 @@ class RewardDesignParallelEnv(ParallelEnv):
     def __init__(self, config: SearchConfig | None = None, *,
                  runtime: RuntimeConfig | None = None, episode: EpisodeConfig | None = None,
                  slots: int = 8, render_mode: str | None = None, **options: Any) -> None:
-        if not isinstance(slots, int) or slots < 1:
-            raise ConfigError(f"invalid option slots={slots!r}: must be an integer >= 1")
+        check_option(SLOTS_RULE, slots)
         self.core = SearchCore.build(config, runtime=runtime, episode=episode,
                                      default_workers=default_workers(slots), **options)
         self.possible_agents = [f"slot_{i}" for i in range(slots)]
