@@ -62,7 +62,7 @@ def reeval_kind(tree: SearchTree, kind: str | None = None) -> str:
     """The score definition a re-evaluation of ``tree``'s nodes uses: ``kind`` where the run
     sets one (``reeval_score``), else the run's own ``score``, as the official codes score
     their final runs as they scored the search's."""
-    return kind or tree.settings.get("score", "final")
+    return kind or tree.score_kind
 
 
 def profile_frames(rule: str, task: envs.TaskSpec, search_frames: int) -> int:

@@ -26,7 +26,7 @@ from rf_gym.lab.report_page import render
 from rf_gym.lab.watch import node_video_path
 from rf_gym.meta.tree_image import layout
 from rf_gym.search.operators import OPERATOR_INDEX
-from rf_gym.search.tree import DB_NAME, ROOT, SearchTree
+from rf_gym.search.tree import DB_NAME, ROOT, SearchTree, settings_score_kind
 from rf_gym.training import jsonio
 
 LIVE_SECONDS = 120
@@ -116,7 +116,7 @@ def profile_line(settings: dict) -> str:
                      f"{', trainings retried' if retry.get('retry_training') else ''})")
         parts.append(f"self-verify: {prof['self_verify']}, thought-align: "
                      f"{'on' if prof['thought_align'] else 'off'}, prompts: {prof['prompts']}")
-    parts.append(f"score: {settings.get('score', 'final')}")
+    parts.append(f"score: {settings_score_kind(settings)}")
     return "; ".join(parts)
 
 

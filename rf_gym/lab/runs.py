@@ -264,7 +264,7 @@ def write_outputs(cfg: RunConfig, tree: SearchTree, wall_time: float,
         "seeds_per_candidate": tree.settings.get("seeds_per_candidate", 1),
         "intensify": tree.settings.get("intensify", False),
         "profile": tree.settings.get("profile", {}).get("name", "controlled"),
-        "score_kind": tree.settings.get("score", "final"),
+        "score_kind": tree.score_kind,
         "best": None if best is None else {
             "id": best.id, "score": best.score, "scaled_score": best.scaled_score,
             "seed_scores": best.seed_scores,

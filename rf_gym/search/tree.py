@@ -44,6 +44,12 @@ __all__ = ["DB_NAME", "NODE_ARRAYS", "NO_PARENT", "NodeArray", "ROOT", "STATUS_C
 """The node's names are re-exported: a tree and its nodes are one import."""
 
 
+def settings_score_kind(settings: dict[str, Any]) -> str:
+    """The score definition a run's settings name (``final``, ``peak`` or ``window``); a run
+    that names none scored ``final``, the only definition before the setting existed."""
+    return settings.get("score", "final")
+
+
 class SearchTree:
     """Nodes in id order (root first), with derived statistics and optional SQLite storage.
 
@@ -112,6 +118,11 @@ class SearchTree:
         if self._arrays is not None:
             self._arrays.rescore(node)  # its other entries do not change
         return node
+
+    @property
+    def score_kind(self) -> str:
+        """How the run scored its candidates (:func:`settings_score_kind`)."""
+        return settings_score_kind(self.settings)
 
     @property
     def incumbent(self) -> int | None:
