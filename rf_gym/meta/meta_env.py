@@ -93,20 +93,17 @@ class RewardDesignEnv(gym.Env):
         run_seed = int(self.np_random.integers(2**31)) if seed is None else int(seed)
         resume = self.core.episode.resume or bool((options or {}).get("resume"))
         self.core.reset(run_seed, resume=resume)
-        return self.core.observation(), self._info()
+        return self.core.observation(), self.core.info()
 
     def step(self, action: dict[str, Any]):
         outcome = self.core.step({AGENT: action}, name_slots=False)
-        info = self._info()
+        info = self.core.info()
         if AGENT in outcome.illegal:
             info["illegal_action"] = outcome.illegal[AGENT]
         else:
             info["node"] = outcome.nodes[AGENT].record()
         return (self.core.observation(), outcome.rewards.get(AGENT, 0.0), outcome.terminated,
                 outcome.truncated, info)
-
-    def _info(self) -> dict[str, Any]:
-        return self.core.info()
 
     def render(self) -> str | np.ndarray | None:
         if self.render_mode == "rgb_array":

@@ -81,11 +81,11 @@ class RewardDesignParallelEnv(ParallelEnv):
         self.agents = list(self.possible_agents) if self.core.budget_left > 0 else []
         obs = self.core.observation()
         return ({a: obs for a in self.agents},
-                {a: self._info() for a in self.agents})
+                {a: self.core.info() for a in self.agents})
 
     def step(self, actions: dict[str, Any]):
         outcome = self.core.step({a: actions[a] for a in self.agents if a in actions})
-        infos = {a: self._info() for a in self.agents}
+        infos = {a: self.core.info() for a in self.agents}
         for agent, reason in outcome.illegal.items():
             infos[agent]["illegal_action"] = reason
         for agent, node in outcome.nodes.items():
@@ -96,9 +96,6 @@ class RewardDesignParallelEnv(ParallelEnv):
             self.agents = []
         return ({a: obs for a in agents}, rewards, {a: outcome.terminated for a in agents},
                 {a: outcome.truncated for a in agents}, infos)
-
-    def _info(self) -> dict[str, Any]:
-        return self.core.info()
 
     def render(self) -> str | None:
         return self.core.render() if self.render_mode == "ansi" else None
