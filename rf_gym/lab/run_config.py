@@ -18,7 +18,7 @@ import agents
 from rf_gym.lab.folders import CONFIG_NAME
 from rf_gym.lab.reeval import DEFAULT_SEEDS
 from rf_gym.meta.config import ConfigError, RuntimeConfig, SearchConfig
-from rf_gym.meta.options import Composite, Flag, Part
+from rf_gym.meta.options import Composite, Flag, Part, nonnegative_int
 from rf_gym.meta.parallel_env import SLOTS_RULE
 from rf_gym.search.schema import SCHEMA_KEY, SCHEMA_VERSION, upgrade_config
 from rf_gym.search.scoring import SCORES
@@ -72,8 +72,7 @@ class LabOptions(Part):
 
 LabOptions.CHECKS = (
     SLOTS_RULE,
-    ("reeval_seeds", lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
-     "an integer >= 0"),
+    ("reeval_seeds", nonnegative_int, "an integer >= 0"),
     ("overwrite", lambda v: isinstance(v, bool), "True or False"),
     ("agent_file", lambda v: v is None or isinstance(v, (str, Path)), "a file path or None"),
 )
@@ -146,8 +145,7 @@ def resolve_paper(search: SearchConfig, agent: str) -> SearchConfig:
 
 RunConfig.NESTED = {"search": SearchConfig, "runtime": RuntimeConfig, "lab": LabOptions}
 RunConfig.CHECKS = (
-    ("seed", lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
-     "an integer >= 0"),
+    ("seed", nonnegative_int, "an integer >= 0"),
     ("reeval_frames", lambda v: v is None or (isinstance(v, int) and v >= 1),
      "an integer >= 1, or None (as the profile says)"),
     ("reeval_score", lambda v: v is None or v in SCORES,

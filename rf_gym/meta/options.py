@@ -39,9 +39,14 @@ def check_option(rule: Rule, value: Any) -> None:
         raise ConfigError(f"invalid option {name}={value!r}: must be {allowed}")
 
 
+def nonnegative_int(value: Any) -> bool:
+    """An integer >= 0 (a bool is refused)."""
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
 def positive_int(value: Any) -> bool:
     """An integer >= 1 (a bool is refused)."""
-    return isinstance(value, int) and not isinstance(value, bool) and value >= 1
+    return nonnegative_int(value) and value >= 1
 
 
 class Part:
