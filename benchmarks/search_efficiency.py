@@ -1,17 +1,23 @@
 """Searchers compared as their papers ran them, with enough seeds to separate them.
 
-Every searcher (``mcts``, ``greedy``, ``evolutionary``, ``random``, ``learned``) runs its
-paper profile (``--profile paper``) on each task, at equal budget, frames and run seeds,
-with the offline programmatic designer and real PPO trainings; each run's best reward is
-re-evaluated on 5 fresh seeds, and that mean is the run's score. The native reward trained
-on the same fresh seeds and a random policy are each task's references (scores are
-random-normalized: 0 a random policy, 1 the native reward at these frames).
+Every searcher (``mcts``, ``greedy``, ``evolutionary``, ``random``, ``learned``, and the three
+calibration searchers ``best-first``, ``worst-first``, ``init-only`` of ``agents/calibration.py``)
+runs its paper profile (``--profile paper``; the calibration searchers and ``random``,
+``learned`` have none, so they run ``controlled``) on each task, at equal budget, frames and
+run seeds, with the offline programmatic designer and real PPO trainings. Each run's best
+reward is re-evaluated on 5 fresh seeds, and that mean is the run's score. The design is
+``rf-gym compare``'s: every re-evaluation of a task, and its references (the native reward on
+the same fresh seeds, a random policy), trains for one length, the longest any searcher's
+profile asks (the task's default frames, as RF-Agent's, Eureka's and REvolve's final
+evaluations did), and is scored by one definition (``final`` where the profiles' own differ);
+scores are random-normalized (0 a random policy, 1 the native reward at those frames).
 
 It is resumable: each (task, searcher, seed) cell and each task's references is one JSON
 file under ``--cells`` (``docs/results/search_efficiency_cells/``, committed), written when
 the cell is done (an interrupted cell resumes from its tree under ``--work``), so the table
 can be filled over several sittings; seeds run outer-most, so a partial table has every
-searcher on the same seeds. The statistics use the seeds every searcher
+searcher on the same seeds. A cell records the design it ran (:func:`design`), and one of
+another design is refused, never mixed in. The statistics use the seeds every searcher
 finished on every task: rliable's IQM, mean and median with stratified-bootstrap 95% CIs,
 the probability of improvement of every pair, performance profiles, candidates to reach the
 native reward's score, tokens, and how many search seeds a 0.05 difference in scaled score
@@ -35,22 +41,30 @@ from pathlib import Path
 
 import numpy as np
 
+import agents
 import envs
 from rf_gym.lab import stats
-from rf_gym.lab.compare import SharedExecutor
+from rf_gym.lab.compare import Arm, CompareConfig, SharedExecutor, reeval_frames, reeval_score
 from rf_gym.lab.reeval import eval_seeds
 from rf_gym.lab.references import References, random_normalized, reference_scores
-from rf_gym.lab.runs import RunConfig, run_search
-from rf_gym.meta.config import RuntimeConfig, SearchConfig
+from rf_gym.lab.runs import run_search
+from rf_gym.meta.config import RuntimeConfig
 from rf_gym.meta.factories import make_executor
 from rf_gym.search.tree import DB_NAME
 
-TASKS = ("cartpole-swingup", "cheetah-run")
-AGENTS = ("mcts", "greedy", "evolutionary", "random", "learned")
-FRAMES = 40_000
-"""Frames per candidate: at this length the native reward scores well above a random policy
-on both tasks (the references in the JSON say by how much), and the whole table (2 tasks, 5
-searchers, 10 seeds, budget 48) fits in about 4 hours of a 2-core machine."""
+TASKS = ("cheetah-run", "pendulum-swingup")
+"""cheetah-run is the task where the landscape (``docs/landscape.md``) found the most for a
+searcher to use (heritability 0.65, mutation and path reasoning above a fresh init);
+pendulum-swingup is the landscape's shaping task (a sparse score)."""
+AGENTS = ("mcts", "greedy", "evolutionary", "random", "learned",
+          "best-first", "worst-first", "init-only")
+"""The five searchers, then the calibration rows: a best-first hill climber must beat a
+worst-first one where refinements carry information, so their gap tells how far the table
+can separate searchers at all."""
+FRAMES = 100_000
+"""Frames per candidate during a search: the tasks' defaults (700,000 and 200,000) would make
+the searches 7 and 2 times as long, beyond the sittings this table is meant to fit in; the
+final re-evaluations still train at the defaults (``design``)."""
 BUDGET = 48
 SEEDS = tuple(range(10))
 REEVAL_SEEDS = 5
@@ -59,25 +73,51 @@ CELLS = Path(__file__).resolve().parents[1] / "docs" / "results" / "search_effic
 DIFFERENCE = 0.05
 """The scaled-score difference whose required number of search seeds is reported."""
 Z_ALPHA, Z_POWER = 1.959964, 0.841621  # two-sided 5% test, 80% power
+CALIBRATION = ("best-first > worst-first", "best-first > init-only")
+"""The calibration pairs: the table separates searchers only where the first's probability of
+improvement has its 95% interval above 0.5."""
 
 
 def cell_path(cells: Path, task: str, agent: str, seed: int) -> Path:
     return cells / task / f"{agent}-s{seed}.json"
 
 
+def compare_config(args, task: str) -> CompareConfig:
+    """The comparison this table is: ``rf-gym compare`` with these searchers, seeds, budget
+    and frames under ``--profile paper``."""
+    return CompareConfig.of(tasks=(task,), agents=tuple(args.agents), seeds=tuple(args.seeds),
+                            budget=args.budget, frames_per_candidate=args.frames,
+                            profile="paper", slots=8, reeval_seeds=args.reeval_seeds,
+                            workers=args.workers)
+
+
+def arm(cfg: CompareConfig, agent: str) -> Arm:
+    return Arm(agents.label(agent), agent, cfg.lab.agent_kwargs(agent))
+
+
+def design(args, task: str) -> dict:
+    """What a cell of ``task`` must share with every other to enter one table: the search's
+    budget and frames, and the re-evaluation's seeds, frames and score."""
+    cfg = compare_config(args, task)
+    arms = [arm(cfg, a) for a in args.agents]
+    return {"budget": args.budget, "frames": args.frames, "reeval_seeds": args.reeval_seeds,
+            "reeval_frames": reeval_frames(cfg, arms, task),
+            "reeval_score": reeval_score(cfg, arms, task)}
+
+
 def run_cell(cells: Path, task: str, agent: str, seed: int, args, executor) -> dict:
-    """One search, re-evaluated; its JSON is written when it is done."""
-    folder = args.work / "runs" / task / f"{agent}-s{seed}"
-    cfg = RunConfig.of(task=task, agent=agent, seed=seed, budget=args.budget,
-                       frames_per_candidate=args.frames, profile="paper", slots=8,
-                       reeval_seeds=args.reeval_seeds, run_dir=folder, report=False,
-                       workers=args.workers)
+    """One search, re-evaluated as :func:`design` says; its JSON is written when it is done."""
+    cfg, plan = compare_config(args, task), design(args, task)
+    run = cfg.run_config(task, arm(cfg, agent), seed, plan["reeval_frames"],
+                         plan["reeval_score"]).replace(
+        run_dir=args.work / "runs" / task / f"{agent}-s{seed}", report=False)
+    folder = run.folder()
     start = time.perf_counter()
-    summary = run_search(cfg, resume=(folder / DB_NAME).exists(), progress=False,
-                         executor=executor)
+    summary = run_search(run, agents.make(agent, seed=seed, **cfg.lab.agent_kwargs(agent)),
+                         resume=(folder / DB_NAME).exists(), progress=False, executor=executor)
     reeval = summary.get("reevaluation") or {}
     cell = {"task": task, "agent": agent, "seed": seed, "profile": summary["profile"],
-            "budget": args.budget, "frames": args.frames,
+            **plan,
             "score": reeval.get("mean", math.nan), "reeval_scores": reeval.get("scores", []),
             "search_best": (summary["best"] or {}).get("score", math.nan),
             "best_scaled_score_curve": summary["best_scaled_score_curve"],
@@ -89,16 +129,29 @@ def run_cell(cells: Path, task: str, agent: str, seed: int, args, executor) -> d
     return cell
 
 
+def check_design(record: dict, plan: dict, path: Path) -> None:
+    """Refuses a finished cell or reference of another design than this table's."""
+    other = {k: (record.get(k), v) for k, v in plan.items() if record.get(k) != v}
+    if other:
+        raise SystemExit(f"{path} was run with another design than this table "
+                         f"({', '.join(f'{k}={a!r}, here {b!r}' for k, (a, b) in other.items())});"
+                         f" give another --cells folder, or move it away to run it again")
+
+
 def references(cells: Path, task: str, args, executor) -> References:
+    """The native reward and a random policy at the re-evaluations' frames, seeds and score."""
+    plan = design(args, task)
     path = cells / f"references-{task}.json"
     if path.exists():
         record = json.loads(path.read_text())
+        check_design(record.get("design", {}), plan, path)
         return References(**{k: record[k] for k in ("task", "frames", "seeds", "native",
                                                      "sparse", "random", "sparse_is_native")})
-    refs = reference_scores(task, args.frames, eval_seeds(args.reeval_seeds),
-                            SearchConfig().ppo, executor)
+    cfg = compare_config(args, task)
+    refs = reference_scores(task, plan["reeval_frames"], eval_seeds(args.reeval_seeds),
+                            cfg.search.ppo, executor, plan["reeval_score"])
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(refs.to_dict(), indent=1))
+    path.write_text(json.dumps({**refs.to_dict(), "design": plan}, indent=1))
     return refs
 
 
@@ -130,14 +183,22 @@ def candidates_to(curve: list[float], threshold: float) -> int | None:
 
 def summarize(cells: Path, args, refs: dict[str, References]) -> dict:
     """The statistics of the finished cells (seeds every searcher finished on every task)."""
-    found = {(t, a, s): json.loads(cell_path(cells, t, a, s).read_text())
-             for t in args.tasks for a in args.agents for s in args.seeds
-             if cell_path(cells, t, a, s).exists()}
+    found = {}
+    for t in args.tasks:
+        plan = design(args, t)
+        for a in args.agents:
+            for s in args.seeds:
+                path = cell_path(cells, t, a, s)
+                if path.exists():
+                    found[(t, a, s)] = json.loads(path.read_text())
+                    check_design(found[(t, a, s)], plan, path)
     complete = [s for s in args.seeds
                 if all((t, a, s) in found for t in args.tasks for a in args.agents)]
     out: dict = {"tasks": list(args.tasks), "agents": list(args.agents),
                  "frames": args.frames, "budget": args.budget,
                  "reeval_seeds": args.reeval_seeds, "seeds_planned": list(args.seeds),
+                 "reeval_frames": {t: design(args, t)["reeval_frames"] for t in args.tasks},
+                 "reeval_score": {t: design(args, t)["reeval_score"] for t in args.tasks},
                  "seeds_complete": complete, "cells_done": len(found),
                  "cells_total": len(args.tasks) * len(args.agents) * len(args.seeds),
                  "profiles": sorted({c["profile"] for c in found.values()}),
@@ -179,6 +240,9 @@ def summarize(cells: Path, args, refs: dict[str, References]) -> dict:
     out["normalized"] = {a: m.tolist() for a, m in matrix.items()}
     out["aggregate"] = stats.aggregates(matrix)
     out["improvement"] = {f"{a} > {b}": v for (a, b), v in stats.improvement(matrix).items()}
+    out["ranking"] = sorted(out["aggregate"], key=lambda a: -out["aggregate"][a]["IQM"][0])
+    out["calibration"] = {pair: {"p": v[0], "lo": v[1], "hi": v[2], "separates": v[1] > 0.5}
+                          for pair in CALIBRATION if (v := out["improvement"].get(pair))}
     out["seeds_for_difference"] = {}
     for task, values in sigmas.items():
         sigma = float(np.sqrt(np.mean(np.square(values)))) if values else math.nan
@@ -219,7 +283,7 @@ def main() -> None:
                         "budget 8, 16,384 frames")
     args = parser.parse_args()
     if args.quick:
-        args.tasks, args.agents, args.seeds = ["cartpole-swingup"], ["mcts", "greedy"], [0, 1]
+        args.tasks, args.agents, args.seeds = ["pendulum-swingup"], ["mcts", "greedy"], [0, 1]
         args.budget, args.frames, args.reeval_seeds = 8, 16_384, 2
         args.cells = args.work = args.work.with_name(args.work.name + "-quick")
     executor = make_executor(RuntimeConfig(workers=args.workers, cache_dir=args.work / "cache"),

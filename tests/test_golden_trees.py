@@ -144,7 +144,12 @@ def test_a_native_tree_is_the_same_twice_on_this_machine():
 
 
 def record(which: str) -> None:
-    """Re-records ``fake`` (in this process, as the test runs them) or ``real`` (pinned)."""
+    """Re-records ``fake`` (in this process, as the test runs them) or ``real`` (pinned),
+    with a fresh training cache, as the tests run (the cache's key holds rf_gym's version,
+    not its code, so the user's cache may hold trainings of the code before a change)."""
+    import tempfile
+
+    os.environ["RF_GYM_CACHE_DIR"] = tempfile.mkdtemp(prefix="rf_gym_record_cache_")
     GOLDEN.mkdir(parents=True, exist_ok=True)
     if which == "fake":
         fake = {key: run_fake(key) for key in sorted(fake_cases())}

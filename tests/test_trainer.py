@@ -347,3 +347,24 @@ def test_the_loss_refuses_a_config_that_leaves_fields_to_its_task():
     loss = make_loss(actor, critic, resolved)
     assert loss.clip_epsilon.item() == pytest.approx(0.1)
     assert loss.value_estimator.gamma.item() == pytest.approx(0.995)
+
+
+def test_the_tanh_layer_is_torch_tanh_to_float32_rounding():
+    """The actor's and critic's tanh (``rf_gym.training.activations``) gives torch.tanh's
+    values and gradients to float32 rounding, from tiny to saturating inputs, and the same
+    floats on every call."""
+    from rf_gym.training.activations import ACTIVATIONS, Tanh
+
+    assert ACTIVATIONS["tanh"] is Tanh
+    gen = torch.Generator().manual_seed(0)
+    x = torch.cat([torch.randn(4096, generator=gen) * scale for scale in (1e-6, 0.1, 1, 4, 30)]
+                  + [torch.tensor([0.0, -0.0, 1e-30, 88.0, -88.0, 100.0, -100.0])])
+    ours, ref = x.clone().requires_grad_(), x.clone().requires_grad_()
+    y, y_ref = Tanh()(ours), torch.tanh(ref)
+    torch.testing.assert_close(y, y_ref, rtol=0, atol=4e-7)
+    upstream = torch.randn(x.shape, generator=gen)
+    y.backward(upstream)
+    y_ref.backward(upstream)
+    torch.testing.assert_close(ours.grad, ref.grad, rtol=0, atol=4e-7 * upstream.abs().max())
+    assert torch.equal(Tanh()(x), y.detach())
+    assert torch.autograd.gradcheck(Tanh(), torch.randn(8, dtype=torch.float64).requires_grad_())

@@ -27,11 +27,22 @@ def render(results: dict[str, dict]) -> str:
     lines = header("Searcher comparison: each searcher as its paper ran it", results) + [
         f"Searchers {', '.join(f'`{a}`' for a in result['agents'])} under `--profile paper` "
         f"(profiles: {', '.join(result['profiles'])}), the offline programmatic designer, "
-        f"budget {result['budget']}, {result['frames']:,} frames per candidate, one PPO seed a "
-        f"candidate; each run's best reward re-evaluated on {result['reeval_seeds']} fresh "
-        "seeds (that mean is the run's score). Scores are random-normalized per task: 0 is a "
-        "random policy, 1 the native reward trained at the same frames on the same fresh "
-        "seeds.",
+        f"budget {result['budget']}, {result['frames']:,} frames per candidate during a "
+        "search, one PPO seed a candidate. Each run's best reward is re-evaluated on "
+        f"{result['reeval_seeds']} fresh seeds at one length per task, the longest any "
+        "searcher's profile asks (" + ", ".join(
+            f"{task}: {n:,} frames, score `{result['reeval_score'][task]}`"
+            for task, n in result["reeval_frames"].items()) + "); that mean is the run's score. "
+        "Scores are random-normalized per task: 0 is a random policy, 1 the native reward "
+        "trained at the re-evaluation's frames on the same fresh seeds.",
+        "",
+        "What was cut: the searches' trainings. At the re-evaluation's length a candidate "
+        "would train " + ", ".join(
+            f"{n / result['frames']:.0f}x as long on {task}"
+            for task, n in result["reeval_frames"].items()) + " (and the table cost as many "
+        f"times more); at {result['frames']:,} frames a search ranks its candidates on the "
+        "start of their trainings, while the score that ranks the searchers is their best "
+        "reward trained at the full length.",
         "",
         f"**Cells done: {done} of {total}** (task × searcher × seed); the statistics use the "
         f"{len(seeds)} seed(s) every searcher finished on every task: "
@@ -52,7 +63,17 @@ def render(results: dict[str, dict]) -> str:
                      f"| {ref['native_over_random']:.1f} |")
     if "aggregate" not in result:
         return "\n".join(lines + ["", "No seed is complete for every searcher yet."]) + "\n"
-    lines += ["", "## Aggregate (rliable, stratified bootstrap, 95% CIs)", "",
+    lines += ["", "## Ranking and calibration", "",
+              "By IQM: " + " > ".join(f"`{a}`" for a in result["ranking"]) + ".", ""]
+    for pair, v in result.get("calibration", {}).items():
+        lines.append(f"- {pair}: probability of improvement {v['p']:.2f} [{v['lo']:.2f}, "
+                     f"{v['hi']:.2f}]: " + ("separated (interval above 0.5)" if v["separates"]
+                                           else "not separated (the interval holds 0.5)"))
+    lines += ["", "The calibration pair is the test of the table's power: a best-first hill "
+              "climber can beat a worst-first one only where refinements carry information "
+              "and the scores see it; where it is not separated, neither is any pair of "
+              "searchers whose difference is smaller.",
+              "", "## Aggregate (rliable, stratified bootstrap, 95% CIs)", "",
               "| searcher | IQM | mean | median |", "|---|---|---|---|"]
     for agent, m in result["aggregate"].items():
         lines.append(f"| {agent} | {_ci(m['IQM'])} | {_ci(m['Mean'])} | {_ci(m['Median'])} |")

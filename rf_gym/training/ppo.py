@@ -21,8 +21,8 @@ from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 
 from envs.spec import PPO_TUNABLE
+from rf_gym.training.activations import ACTIVATIONS
 
-ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
 CRITIC_LOSSES = ("smooth_l1", "l2", "l1")
 """The value losses ClipPPOLoss takes (``loss_critic_type``)."""
 TASK_TUNED: dict[str, float] = {name: t.usual for name, t in PPO_TUNABLE.items()}

@@ -23,9 +23,13 @@ from tensordict.nn import AddStateIndependentNormalScale
 from torch import nn
 from torch.distributions import Normal
 
+from rf_gym.training import activations
+
 HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
-TORCH_ACTIVATIONS = {nn.Tanh: torch.tanh, nn.ReLU: torch.relu, nn.ELU: nn.functional.elu}
+TORCH_ACTIVATIONS = {activations.Tanh: activations.tanh, nn.Tanh: torch.tanh,
+                     nn.ReLU: torch.relu, nn.ELU: nn.functional.elu}
 NUMPY_ACTIVATIONS = {
+    activations.Tanh: lambda x: np.tanh(x, out=x),
     nn.Tanh: lambda x: np.tanh(x, out=x),
     nn.ReLU: lambda x: np.maximum(x, 0.0, out=x),
     nn.ELU: lambda x: np.where(x > 0, x, np.expm1(x)),  # nn.ELU's alpha of 1
