@@ -168,7 +168,7 @@ def record_sitting(cells: Path, args) -> None:
     with (cells / "sittings.jsonl").open("a") as f:
         f.write(json.dumps({"commit": commit, "started": datetime.datetime.now(
             datetime.UTC).isoformat(timespec="seconds"), "machine": machine(),
-            "workers": args.workers}) + "\n")
+            "workers": args.workers, "processes": args.processes}) + "\n")
 
 
 def sittings(cells: Path) -> list[dict]:
@@ -261,6 +261,58 @@ def _median_reach(reach: list[int | None], budget: int) -> float | None:
     return None if median > budget else median
 
 
+def pending(args) -> list[tuple[str, str, int]]:
+    """The cells not done yet, seeds outer-most (a partial table has every searcher on the
+    same seeds)."""
+    return [(task, agent, seed) for seed in args.seeds for task in args.tasks
+            for agent in args.agents if not cell_path(args.cells, task, agent, seed).exists()]
+
+
+def _report(cell: dict) -> None:
+    print(f"{cell['task']} {cell['agent']} s{cell['seed']}: {cell['score']:.1f} "
+          f"({cell['wall_s']:.0f} s)", flush=True)
+
+
+def run_cells(cells: list[tuple[str, str, int]], args, executor) -> None:
+    """The cells one after another in this process, none started past ``--hours``."""
+    deadline = time.monotonic() + (args.hours or math.inf) * 3600
+    for task, agent, seed in cells:
+        if time.monotonic() > deadline:
+            break
+        _report(run_cell(args.cells, task, agent, seed, args, executor))
+
+
+def _cell_in_process(task: str, agent: str, seed: int, args) -> dict:
+    executor = make_executor(RuntimeConfig(workers=args.workers or 1,
+                                           cache_dir=args.work / "cache"), task)
+    try:
+        return run_cell(args.cells, task, agent, seed, args, SharedExecutor(executor))
+    finally:
+        executor.close()
+
+
+def run_cells_in_processes(cells: list[tuple[str, str, int]], args) -> None:
+    """The cells ``--processes`` at a time, each in a fresh process with its own executor
+    (``--workers`` trainings, default 1) over the one training cache; none started past
+    ``--hours``. A climber trains one candidate at a time, so one search alone leaves a core
+    idle."""
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    deadline, todo, running = time.monotonic() + (args.hours or math.inf) * 3600, \
+        list(cells), set()
+    with ProcessPoolExecutor(args.processes, mp.get_context("spawn"),
+                             max_tasks_per_child=1) as pool:  # its workers may fork
+        while todo or running:
+            while todo and len(running) < args.processes and time.monotonic() < deadline:
+                running.add(pool.submit(_cell_in_process, *todo.pop(0), args))
+            if not running:
+                break
+            done, running = wait(running, return_when=FIRST_COMPLETED)
+            for future in done:
+                _report(future.result())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cells", type=Path, default=CELLS,
@@ -273,8 +325,11 @@ def main() -> None:
     parser.add_argument("--budget", type=int, default=BUDGET)
     parser.add_argument("--frames", type=int, default=FRAMES)
     parser.add_argument("--reeval-seeds", type=int, default=REEVAL_SEEDS)
+    parser.add_argument("--processes", type=int, default=2,
+                        help="cells at a time, each in its own process (1: in this one)")
     parser.add_argument("--workers", type=int, default=None,
-                        help="parallel trainings (default: one per core)")
+                        help="parallel trainings of a cell (default: one per core with "
+                        "--processes 1, else 1)")
     parser.add_argument("--hours", type=float, default=None,
                         help="start no new cell after this many hours (the sitting ends)")
     parser.add_argument("--summarize", action="store_true",
@@ -288,26 +343,17 @@ def main() -> None:
         args.cells = args.work = args.work.with_name(args.work.name + "-quick")
     executor = make_executor(RuntimeConfig(workers=args.workers, cache_dir=args.work / "cache"),
                              args.tasks[0])
-    shared = SharedExecutor(executor)  # one executor and cache for every cell
+    shared = SharedExecutor(executor)  # one executor and cache for the references
     if not args.summarize:
         record_sitting(args.cells, args)
-    start, refs = time.perf_counter(), {}
     try:
-        for task in args.tasks:
-            refs[task] = references(args.cells, task, args, shared)
-        for seed in args.seeds:
-            for task in args.tasks:
-                for agent in args.agents:
-                    if cell_path(args.cells, task, agent, seed).exists() or args.summarize:
-                        continue
-                    if args.hours is not None and time.perf_counter() - start > \
-                            args.hours * 3600:
-                        break
-                    cell = run_cell(args.cells, task, agent, seed, args, shared)
-                    print(f"{task} {agent} s{seed}: {cell['score']:.1f} "
-                          f"({cell['wall_s']:.0f} s)", flush=True)
+        refs = {task: references(args.cells, task, args, shared) for task in args.tasks}
+        if args.processes == 1 and not args.summarize:
+            run_cells(pending(args), args, shared)
     finally:
         executor.close()
+    if args.processes > 1 and not args.summarize:
+        run_cells_in_processes(pending(args), args)
     result = summarize(args.cells, args, refs)
     from numerics import machine
 

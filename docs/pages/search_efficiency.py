@@ -17,7 +17,7 @@ def _ci(value) -> str:
 
 
 SUBJECT = "Searcher comparison"
-SOURCES = ("search_efficiency",)
+SOURCES = ("search_efficiency", "landscape_search_length")
 
 
 def render(results: dict[str, dict]) -> str:
@@ -50,9 +50,13 @@ def render(results: dict[str, dict]) -> str:
         f"{result['cell_hours']}.",
         "",
     ]
+    lines += _search_length(results.get("landscape_search_length"))
     for s in result.get("sittings", []):
         m = s.get("machine", {})
         workers = f"{s['workers']} workers" if s.get("workers") else "one worker per core"
+        if s.get("processes", 1) > 1:
+            workers = (f"{s['processes']} cells at a time, {s.get('workers') or 1} "
+                       "worker(s) each")
         lines.append(f"- a sitting started {s['started']} at commit `{s['commit']}` on "
                      f"{m.get('cpu', '?')} ({m.get('cores', '?')} cores), {workers}")
     lines += ["", "## References at this length", "",
@@ -114,6 +118,37 @@ def render(results: dict[str, dict]) -> str:
     for task, v in result["seeds_for_difference"].items():
         lines.append(f"| {task} | {v['pooled_std_scaled']:.3f} | {v['seeds_per_searcher']} |")
     return page(lines)
+
+
+def _gain(g: dict) -> str:
+    return f"{g['mean']:+.0f} [{g['lo']:+.0f}, {g['hi']:+.0f}]"
+
+
+def _search_length(land: dict | None) -> list[str]:
+    """The landscape measured at the table's search length: what a searcher can use there."""
+    if not land:
+        return []
+    ops = land["refinements"]
+    lines = ["## The search length, checked with the landscape", "",
+             f"`benchmarks/landscape.py` at {land['tasks'][next(iter(land['tasks']))]['frames']:,} "
+             f"frames a candidate, {land['seeds_per_candidate']} seed a candidate, search seeds "
+             f"{', '.join(map(str, land['search_seeds']))}, budget {land['budget']} (the "
+             "calibration searchers and the feedback ablation; every score re-evaluated on "
+             f"{land['reeval_seeds']} fresh seeds at that length). The same figures at the "
+             "tasks' default frames are in [the landscape page](landscape.md).", "",
+             "| task | heritability ρ | " + " | ".join(f"{op} over a fresh init" for op in ops)
+             + " | best-first > worst-first | best-first > init-only |",
+             "|---|---|" + "---|" * len(ops) + "---|---|"]
+    for task, t in land["tasks"].items():
+        p = t["p_improvement"]
+        lines.append(f"| {task} | {t['heritability']['all']:.2f} | "
+                     + " | ".join(_gain(t["gain_over_init"][op]) for op in ops) + " | "
+                     + " | ".join(f"{p[k]['p']:.2f} [{p[k]['lo']:.2f}, {p[k]['hi']:.2f}]"
+                                  for k in ("best_first>worst_first", "best_first>init_only"))
+                     + " |")
+    return lines + ["", "Over 3 search seeds the calibration pair's interval is as wide as the "
+                    "whole range at this length as at the default one; the 10 seeds and budget "
+                    "48 of this table are its test.", ""]
 
 
 def plots(results: dict[str, dict], folder: Path) -> None:
