@@ -1,11 +1,13 @@
 """``benchmarks/search_efficiency.py``: the comparison table is ``rf-gym compare``'s design
 (one re-evaluation length and score per task for every searcher), and a cell of another
-design is refused rather than mixed into the statistics."""
+design is refused rather than mixed into the statistics; its ``--quick`` run end to end
+(slow)."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 import sys
 from pathlib import Path
 
@@ -66,3 +68,20 @@ def test_a_cell_of_another_design_is_refused(tmp_path):
     refs.write_text(json.dumps({"task": "pendulum-swingup", "frames": 40_000}))
     with pytest.raises(SystemExit, match="another design"):
         se.references(tmp_path, "pendulum-swingup", args, executor=None)
+
+
+@pytest.mark.slow
+def test_the_quick_table_runs_end_to_end_two_cells_at_a_time(tmp_path):
+    """``--quick`` (2 searchers, 2 seeds) in two processes: every cell is done, re-evaluated
+    at the task's default frames with one score, and a second call reruns nothing."""
+    command = [sys.executable, str(BENCHMARKS / "search_efficiency.py"), "--quick",
+               "--work", str(tmp_path / "table")]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=1500)
+    assert done.returncode == 0, done.stderr[-3000:]
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert result["cells_done"] == result["cells_total"] == 4
+    assert result["seeds_complete"] == [0, 1] and set(result["ranking"]) == {"mcts", "greedy"}
+    assert result["reeval_frames"] == {"pendulum-swingup": 200_000}
+    assert result["sittings"][-1]["processes"] == 2
+    again = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert json.loads(again.stdout.strip().splitlines()[-1])["per_task"] == result["per_task"]

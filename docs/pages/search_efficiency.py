@@ -28,7 +28,9 @@ def render(results: dict[str, dict]) -> str:
         f"Searchers {', '.join(f'`{a}`' for a in result['agents'])} under `--profile paper` "
         f"(profiles: {', '.join(result['profiles'])}), the offline programmatic designer, "
         f"budget {result['budget']}, {result['frames']:,} frames per candidate during a "
-        "search, one PPO seed a candidate. Each run's best reward is re-evaluated on "
+        "search, one PPO seed a candidate (at a budget counted in candidates, k seeds a "
+        "candidate cost k times the trainings; [the seeds page](seeds.md) compares k seeds "
+        "and racing at equal wall time). Each run's best reward is re-evaluated on "
         f"{result['reeval_seeds']} fresh seeds at one length per task, the longest any "
         "searcher's profile asks (" + ", ".join(
             f"{task}: {n:,} frames, score `{result['reeval_score'][task]}`"
@@ -50,16 +52,16 @@ def render(results: dict[str, dict]) -> str:
         f"{result['cell_hours']}.",
         "",
     ]
-    lines += _search_length(results.get("landscape_search_length"))
     for s in result.get("sittings", []):
         m = s.get("machine", {})
-        workers = f"{s['workers']} workers" if s.get("workers") else "one worker per core"
+        workers = f"{s['workers']} worker(s)" if s.get("workers") else "one worker per core"
         if s.get("processes", 1) > 1:
             workers = (f"{s['processes']} cells at a time, {s.get('workers') or 1} "
                        "worker(s) each")
         lines.append(f"- a sitting started {s['started']} at commit `{s['commit']}` on "
                      f"{m.get('cpu', '?')} ({m.get('cores', '?')} cores), {workers}")
-    lines += ["", "## References at this length", "",
+    lines += ["", *_search_length(results.get("landscape_search_length")),
+              "## References at the re-evaluation's length", "",
               "| task | native reward | random policy | native − random |", "|---|---|---|---|"]
     for task, ref in result["references"].items():
         spread = f" ± {ref['native_std']:.1f}" if ref.get("native_std") else ""
@@ -84,23 +86,29 @@ def render(results: dict[str, dict]) -> str:
     if len(result["tasks"]) == 2:
         lines += ["", "rliable's median is the median of the per-task means, so with two tasks it "
                   "equals the mean."]
+    same = all(n == result["frames"] for n in result["reeval_frames"].values())
+    reach_head = (" reached the native reward's score | candidates to it (median) |"
+                  if same else "")
     lines += ["", f"![intervals]({INTERVALS_PNG}) ![performance profiles]({PROFILES_PNG})", "",
               "## Per task", "",
-              "| task | searcher | runs | re-evaluated score | search's own best | normalized | "
-              "reached the native reward's score | candidates to it (median) | tokens |",
-              "|---|---|---|---|---|---|---|---|---|"]
+              "| task | searcher | runs | re-evaluated score | search's own best | normalized |"
+              + reach_head + " tokens |", "|---|---|---|---|---|---|" + "---|" * (3 if same
+                                                                                   else 1)]
     for r in result["per_task"]:
         reach = r["candidates_to_native_median"]
+        reached = (f" {r['reached_native']} of {r['runs']} | "
+                   f"{'not reached by half' if reach is None else f'{reach:g}'} |"
+                   if same else "")
         lines.append(f"| {r['task']} | {r['agent']} | {r['runs']} | {r['score_mean']:.1f} ± "
                      f"{r['score_std']:.1f} | {r['search_best_mean']:.1f} | "
-                     f"{r['normalized_mean']:.3f} | {r['reached_native']} of {r['runs']} | "
-                     f"{'not reached by half' if reach is None else f'{reach:g}'} | "
-                     f"{r['tokens']} |")
-    lines += ["", "The search's own best and the candidates to the native reward's score are on "
-              "the search's own scores (one training seed a candidate, the run's common seed), the "
-              "numbers a search acts on; the gap between the search's own best and the "
-              "re-evaluated score is the selection bias of picking the best of 48 single-seed "
-              "trainings. Tokens are 0: the programmatic designer calls no model.", "",
+                     f"{r['normalized_mean']:.3f} |{reached} {r['tokens']} |")
+    lines += ["", "The search's own best is its best node's score (one training seed a candidate, "
+              f"the run's common seed, {result['frames']:,} frames), the number a search acts "
+              "on" + ("" if same else ", on shorter trainings than the re-evaluation's, so "
+                      "the two do not compare") + "; " + ("the gap between it and the "
+              "re-evaluated score is the selection bias of picking the best of "
+              f"{result['budget']} single-seed trainings; " if same else "")
+              + "tokens are 0: the programmatic designer calls no model.", "",
               "## Probability of improvement (row over column)", ""]
     agents = result["agents"]
     lines += ["| | " + " | ".join(agents) + " |", "|---|" + "---|" * len(agents)]
