@@ -76,6 +76,9 @@ Z_ALPHA, Z_POWER = 1.959964, 0.841621  # two-sided 5% test, 80% power
 CALIBRATION = ("best-first > worst-first", "best-first > init-only")
 """The calibration pairs: the table separates searchers only where the first's probability of
 improvement has its 95% interval above 0.5."""
+MIN_SEEDS = 3
+"""Fewer complete seeds leave the bootstrap no spread to resample (one seed: an interval of
+one point), so no pair is called separated."""
 
 
 def cell_path(cells: Path, task: str, agent: str, seed: int) -> Path:
@@ -241,15 +244,17 @@ def summarize(cells: Path, args, refs: dict[str, References]) -> dict:
     out["aggregate"] = stats.aggregates(matrix)
     out["improvement"] = {f"{a} > {b}": v for (a, b), v in stats.improvement(matrix).items()}
     out["ranking"] = sorted(out["aggregate"], key=lambda a: -out["aggregate"][a]["IQM"][0])
-    out["calibration"] = {pair: {"p": v[0], "lo": v[1], "hi": v[2], "separates": v[1] > 0.5}
+    out["calibration"] = {pair: {"p": v[0], "lo": v[1], "hi": v[2], "seeds": len(complete),
+                                 "separates": v[1] > 0.5 if len(complete) >= MIN_SEEDS else None}
                           for pair in CALIBRATION if (v := out["improvement"].get(pair))}
     out["seeds_for_difference"] = {}
     for task, values in sigmas.items():
         sigma = float(np.sqrt(np.mean(np.square(values)))) if values else math.nan
         n = 2 * (Z_ALPHA + Z_POWER) ** 2 * sigma ** 2 / DIFFERENCE ** 2
         out["seeds_for_difference"][task] = {"difference": DIFFERENCE,
-                                             "pooled_std_scaled": sigma,
-                                             "seeds_per_searcher": math.ceil(n)}
+                                             "pooled_std_scaled": sigma if values else None,
+                                             "seeds_per_searcher": math.ceil(n)
+                                             if math.isfinite(n) else None}
     return out
 
 

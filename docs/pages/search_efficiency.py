@@ -72,9 +72,11 @@ def render(results: dict[str, dict]) -> str:
     lines += ["", "## Ranking and calibration", "",
               "By IQM: " + " > ".join(f"`{a}`" for a in result["ranking"]) + ".", ""]
     for pair, v in result.get("calibration", {}).items():
+        verdict = {True: "separated (interval above 0.5)",
+                   False: "not separated (the interval holds 0.5)",
+                   None: f"not yet judged: {v['seeds']} seed(s) leave the bootstrap no spread"}
         lines.append(f"- {pair}: probability of improvement {v['p']:.2f} [{v['lo']:.2f}, "
-                     f"{v['hi']:.2f}]: " + ("separated (interval above 0.5)" if v["separates"]
-                                           else "not separated (the interval holds 0.5)"))
+                     f"{v['hi']:.2f}]: " + verdict[v["separates"]])
     lines += ["", "The calibration pair is the test of the table's power: a best-first hill "
               "climber can beat a worst-first one only where refinements carry information "
               "and the scores see it; where it is not separated, neither is any pair of "
@@ -124,7 +126,11 @@ def render(results: dict[str, dict]) -> str:
               "many search seeds per searcher to detect a difference of 0.05 in scaled score:",
               "", "| task | pooled std (scaled) | seeds per searcher |", "|---|---|---|"]
     for task, v in result["seeds_for_difference"].items():
-        lines.append(f"| {task} | {v['pooled_std_scaled']:.3f} | {v['seeds_per_searcher']} |")
+        if v["seeds_per_searcher"] is None:
+            lines.append(f"| {task} | not measured (one seed) | — |")
+        else:
+            lines.append(f"| {task} | {v['pooled_std_scaled']:.3f} | "
+                         f"{v['seeds_per_searcher']} |")
     return page(lines)
 
 
@@ -181,6 +187,7 @@ def headline(results: dict[str, dict]) -> str:
     iqm = ", ".join(f"{a} {m['IQM'][0]:.2f}" for a, m in sorted(
         result["aggregate"].items(), key=lambda item: -item[1]["IQM"][0]))
     need = ", ".join(f"{v['seeds_per_searcher']} on {task}"
-                     for task, v in result["seeds_for_difference"].items())
+                     for task, v in result["seeds_for_difference"].items()
+                     if v["seeds_per_searcher"] is not None) or "more than one seed to tell"
     return (f"random-normalized IQM over {len(result['seeds_complete'])} search seeds: {iqm}; "
             f"a 0.05 difference needs {need} search seeds per searcher")
