@@ -70,7 +70,8 @@ def render(results: dict[str, dict]) -> str:
     if "aggregate" not in result:
         return "\n".join(lines + ["", "No seed is complete for every searcher yet."]) + "\n"
     lines += ["", "## Ranking and calibration", "",
-              "By IQM: " + " > ".join(f"`{a}`" for a in result["ranking"]) + ".", ""]
+              f"By IQM over {len(seeds)} search seed(s): "
+              + " > ".join(f"`{a}`" for a in result["ranking"]) + ".", ""]
     for pair, v in result.get("calibration", {}).items():
         verdict = {True: "separated (interval above 0.5)",
                    False: "not separated (the interval holds 0.5)",
@@ -182,12 +183,14 @@ def plots(results: dict[str, dict], folder: Path) -> None:
 
 def headline(results: dict[str, dict]) -> str:
     result = results["search_efficiency"]
+    done = f"{result['cells_done']} of {result['cells_total']} cells done"
     if "aggregate" not in result:
-        return f"{result['cells_done']} of {result['cells_total']} cells done"
+        return done
     iqm = ", ".join(f"{a} {m['IQM'][0]:.2f}" for a, m in sorted(
         result["aggregate"].items(), key=lambda item: -item[1]["IQM"][0]))
     need = ", ".join(f"{v['seeds_per_searcher']} on {task}"
                      for task, v in result["seeds_for_difference"].items()
-                     if v["seeds_per_searcher"] is not None) or "more than one seed to tell"
-    return (f"random-normalized IQM over {len(result['seeds_complete'])} search seeds: {iqm}; "
-            f"a 0.05 difference needs {need} search seeds per searcher")
+                     if v["seeds_per_searcher"] is not None)
+    return (f"{done}; random-normalized IQM over {len(result['seeds_complete'])} search "
+            f"seed(s): {iqm}" + (f"; a 0.05 difference needs {need} search seeds per searcher"
+                                 if need else ""))
