@@ -65,6 +65,12 @@ FRAMES = 100_000
 """Frames per candidate during a search: the tasks' defaults (700,000 and 200,000) would make
 the searches 7 and 2 times as long, beyond the sittings this table is meant to fit in; the
 final re-evaluations still train at the defaults (``design``)."""
+SCORE = "final"
+"""How a search scores its candidates, for every searcher (``--score``, over the paper
+profiles' ``peak`` and ``window``): at :data:`FRAMES` a training's ``score`` curve has one
+point, the episodes every copy ends together at frame 64,000 of a policy barely trained, the
+same for nearly every reward (0.6 for every pendulum-swingup candidate), so ``peak`` and
+``window`` would search blind."""
 BUDGET = 48
 SEEDS = tuple(range(10))
 REEVAL_SEEDS = 5
@@ -90,7 +96,8 @@ def compare_config(args, task: str) -> CompareConfig:
     and frames under ``--profile paper``."""
     return CompareConfig.of(tasks=(task,), agents=tuple(args.agents), seeds=tuple(args.seeds),
                             budget=args.budget, frames_per_candidate=args.frames,
-                            profile="paper", slots=8, reeval_seeds=args.reeval_seeds,
+                            profile="paper", score=SCORE, slots=8,
+                            reeval_seeds=args.reeval_seeds,
                             workers=args.workers)
 
 
@@ -103,7 +110,8 @@ def design(args, task: str) -> dict:
     budget and frames, and the re-evaluation's seeds, frames and score."""
     cfg = compare_config(args, task)
     arms = [arm(cfg, a) for a in args.agents]
-    return {"budget": args.budget, "frames": args.frames, "reeval_seeds": args.reeval_seeds,
+    return {"budget": args.budget, "frames": args.frames, "score": SCORE,
+            "reeval_seeds": args.reeval_seeds,
             "reeval_frames": reeval_frames(cfg, arms, task),
             "reeval_score": reeval_score(cfg, arms, task)}
 
@@ -198,7 +206,7 @@ def summarize(cells: Path, args, refs: dict[str, References]) -> dict:
     complete = [s for s in args.seeds
                 if all((t, a, s) in found for t in args.tasks for a in args.agents)]
     out: dict = {"tasks": list(args.tasks), "agents": list(args.agents),
-                 "frames": args.frames, "budget": args.budget,
+                 "frames": args.frames, "budget": args.budget, "score": SCORE,
                  "reeval_seeds": args.reeval_seeds, "seeds_planned": list(args.seeds),
                  "reeval_frames": {t: design(args, t)["reeval_frames"] for t in args.tasks},
                  "reeval_score": {t: design(args, t)["reeval_score"] for t in args.tasks},

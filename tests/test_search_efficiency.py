@@ -47,6 +47,7 @@ def test_every_searcher_is_re_evaluated_at_one_length_and_score(task):
         run = cfg.run_config(task, se.arm(cfg, agent), 0, plan["reeval_frames"],
                              plan["reeval_score"])
         assert (run.reeval_frames, run.reeval_score) == (plan["reeval_frames"], "final")
+        assert run.search_config().score_kind == plan["score"] == "final"  # not peak, window
         assert run.search.frames_per_candidate == args.frames
 
 

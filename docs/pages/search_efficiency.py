@@ -26,7 +26,11 @@ def render(results: dict[str, dict]) -> str:
     seeds = result["seeds_complete"]
     lines = header("Searcher comparison: each searcher as its paper ran it", results) + [
         f"Searchers {', '.join(f'`{a}`' for a in result['agents'])} under `--profile paper` "
-        f"(profiles: {', '.join(result['profiles'])}), the offline programmatic designer, "
+        f"(profiles: {', '.join(result['profiles'])}), every search scoring its candidates "
+        f"by `{result.get('score', 'its profile')}` (`--score`; at the search's length a "
+        "training's score curve has one point, the first episodes of a barely trained policy, "
+        "so the paper profiles' `peak` and `window` would search blind), the offline "
+        "programmatic designer, "
         f"budget {result['budget']}, {result['frames']:,} frames per candidate during a "
         "search, one PPO seed a candidate (at a budget counted in candidates, k seeds a "
         "candidate cost k times the trainings; [the seeds page](seeds.md) compares k seeds "
