@@ -151,7 +151,7 @@ def check_design(record: dict, plan: dict, path: Path) -> None:
 
 def references(cells: Path, task: str, args, executor) -> References:
     """The native reward and a random policy at the re-evaluations' frames, seeds and score."""
-    plan = design(args, task)
+    plan = {k: v for k, v in design(args, task).items() if k.startswith("reeval_")}
     path = cells / f"references-{task}.json"
     if path.exists():
         record = json.loads(path.read_text())
