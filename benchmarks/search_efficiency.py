@@ -110,7 +110,7 @@ def design(args, task: str) -> dict:
     budget and frames, and the re-evaluation's seeds, frames and score."""
     cfg = compare_config(args, task)
     arms = [arm(cfg, a) for a in args.agents]
-    return {"budget": args.budget, "frames": args.frames, "score": SCORE,
+    return {"budget": args.budget, "frames": args.frames, "search_score": SCORE,
             "reeval_seeds": args.reeval_seeds,
             "reeval_frames": reeval_frames(cfg, arms, task),
             "reeval_score": reeval_score(cfg, arms, task)}
@@ -127,13 +127,16 @@ def run_cell(cells: Path, task: str, agent: str, seed: int, args, executor) -> d
     summary = run_search(run, agents.make(agent, seed=seed, **cfg.lab.agent_kwargs(agent)),
                          resume=(folder / DB_NAME).exists(), progress=False, executor=executor)
     reeval = summary.get("reevaluation") or {}
-    cell = {"task": task, "agent": agent, "seed": seed, "profile": summary["profile"],
-            **plan,
-            "score": reeval.get("mean", math.nan), "reeval_scores": reeval.get("scores", []),
-            "search_best": (summary["best"] or {}).get("score", math.nan),
-            "best_scaled_score_curve": summary["best_scaled_score_curve"],
-            "candidates": summary["candidates"], "failed": summary["failed"],
-            "tokens": summary["tokens"], "wall_s": time.perf_counter() - start}
+    measured = {"task": task, "agent": agent, "seed": seed, "profile": summary["profile"],
+                "score": reeval.get("mean", math.nan),
+                "reeval_scores": reeval.get("scores", []),
+                "search_best": (summary["best"] or {}).get("score", math.nan),
+                "best_scaled_score_curve": summary["best_scaled_score_curve"],
+                "candidates": summary["candidates"], "failed": summary["failed"],
+                "tokens": summary["tokens"], "wall_s": time.perf_counter() - start}
+    cell = {**plan, **measured}
+    if len(cell) != len(plan) + len(measured):  # a design key must never hide a measured one
+        raise RuntimeError(f"design keys {sorted(plan.keys() & measured.keys())} collide")
     path = cell_path(cells, task, agent, seed)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(cell, indent=1))
@@ -206,7 +209,7 @@ def summarize(cells: Path, args, refs: dict[str, References]) -> dict:
     complete = [s for s in args.seeds
                 if all((t, a, s) in found for t in args.tasks for a in args.agents)]
     out: dict = {"tasks": list(args.tasks), "agents": list(args.agents),
-                 "frames": args.frames, "budget": args.budget, "score": SCORE,
+                 "frames": args.frames, "budget": args.budget, "search_score": SCORE,
                  "reeval_seeds": args.reeval_seeds, "seeds_planned": list(args.seeds),
                  "reeval_frames": {t: design(args, t)["reeval_frames"] for t in args.tasks},
                  "reeval_score": {t: design(args, t)["reeval_score"] for t in args.tasks},

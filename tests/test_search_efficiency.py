@@ -47,7 +47,7 @@ def test_every_searcher_is_re_evaluated_at_one_length_and_score(task):
         run = cfg.run_config(task, se.arm(cfg, agent), 0, plan["reeval_frames"],
                              plan["reeval_score"])
         assert (run.reeval_frames, run.reeval_score) == (plan["reeval_frames"], "final")
-        assert run.search_config().score_kind == plan["score"] == "final"  # not peak, window
+        assert run.search_config().score_kind == plan["search_score"] == "final"  # not peak
         assert run.search.frames_per_candidate == args.frames
 
 
@@ -55,6 +55,15 @@ def test_controlled_searchers_alone_are_re_evaluated_at_the_search_length():
     args = table_args(agents=["random", "init-only"])
     plan = se.design(args, "pendulum-swingup")
     assert plan["reeval_frames"] == args.frames and plan["reeval_score"] == "final"
+
+
+def test_a_cell_keeps_its_design_beside_what_it_measured():
+    """The design's keys are none of the measured ones (a design key named ``score`` would
+    hide the re-evaluated score)."""
+    plan = se.design(table_args(), "pendulum-swingup")
+    assert not set(plan) & {"task", "agent", "seed", "profile", "score", "reeval_scores",
+                            "search_best", "best_scaled_score_curve", "candidates", "failed",
+                            "tokens", "wall_s"}
 
 
 def test_a_cell_of_another_design_is_refused(tmp_path):

@@ -27,7 +27,8 @@ def render(results: dict[str, dict]) -> str:
     lines = header("Searcher comparison: each searcher as its paper ran it", results) + [
         f"Searchers {', '.join(f'`{a}`' for a in result['agents'])} under `--profile paper` "
         f"(profiles: {', '.join(result['profiles'])}), every search scoring its candidates "
-        f"by `{result.get('score', 'its profile')}` (`--score`; at the search's length a "
+        f"by `{result.get('search_score', 'its profile')}` (`--score`; at the search's "
+        "length a "
         "training's score curve has one point, the first episodes of a barely trained policy, "
         "so the paper profiles' `peak` and `window` would search blind), the offline "
         "programmatic designer, "
