@@ -46,3 +46,8 @@ class Tanh(nn.Module):
 
 ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": Tanh, "relu": nn.ReLU, "elu": nn.ELU}
 """The ``PPOConfig.activation`` names and their layers."""
+
+BATCH_INVARIANT: dict[type[nn.Module], type[nn.Module]] = {Tanh: nn.Tanh}
+"""The layer a policy acting outside training uses instead (``policy_io.Policy``): torch's
+vectorized sigmoid rounds a row by 1 ulp differently in a batch than alone, and a deployed
+policy must act on a row the same alone or batched."""

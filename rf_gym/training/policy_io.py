@@ -20,8 +20,9 @@ import numpy as np
 import torch
 from torch import nn
 
+from rf_gym.training.activations import ACTIVATIONS, BATCH_INVARIANT
 from rf_gym.training.normalize import EPSILON, ObservationNormalizer
-from rf_gym.training.ppo import ACTIVATIONS, PPOConfig
+from rf_gym.training.ppo import PPOConfig
 
 FORMAT = 1
 """The version of the stored form (:meth:`Policy.to_dict`)."""
@@ -71,7 +72,8 @@ class Policy:
         layers: list[nn.Module] = []
         n_in = self.obs_dim
         for width in self.hidden_sizes:
-            layers += [nn.Linear(n_in, width), ACTIVATIONS[self.activation]()]
+            act = ACTIVATIONS[self.activation]
+            layers += [nn.Linear(n_in, width), BATCH_INVARIANT.get(act, act)()]
             n_in = width
         layers.append(nn.Linear(n_in, self.act_dim))
         net = nn.Sequential(*layers)
