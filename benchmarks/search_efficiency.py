@@ -197,9 +197,8 @@ def candidates_to(curve: list[float], threshold: float) -> int | None:
 
 def summarize(cells: Path, args, refs: dict[str, References]) -> dict:
     """The statistics of the finished cells (seeds every searcher finished on every task)."""
-    found = {}
-    for t in args.tasks:
-        plan = design(args, t)
+    found, plans = {}, {t: design(args, t) for t in args.tasks}
+    for t, plan in plans.items():
         for a in args.agents:
             for s in args.seeds:
                 path = cell_path(cells, t, a, s)
@@ -211,8 +210,8 @@ def summarize(cells: Path, args, refs: dict[str, References]) -> dict:
     out: dict = {"tasks": list(args.tasks), "agents": list(args.agents),
                  "frames": args.frames, "budget": args.budget, "search_score": SCORE,
                  "reeval_seeds": args.reeval_seeds, "seeds_planned": list(args.seeds),
-                 "reeval_frames": {t: design(args, t)["reeval_frames"] for t in args.tasks},
-                 "reeval_score": {t: design(args, t)["reeval_score"] for t in args.tasks},
+                 "reeval_frames": {t: plan["reeval_frames"] for t, plan in plans.items()},
+                 "reeval_score": {t: plan["reeval_score"] for t, plan in plans.items()},
                  "seeds_complete": complete, "cells_done": len(found),
                  "cells_total": len(args.tasks) * len(args.agents) * len(args.seeds),
                  "profiles": sorted({c["profile"] for c in found.values()}),
