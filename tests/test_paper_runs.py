@@ -218,3 +218,61 @@ def test_a_comparison_scores_every_arm_and_its_references_by_one_definition(
     assert {run["score_kind"] for run in result["runs"]} == searched
     assert result["reeval_score"] == {"cartpole-swingup": want}
     assert f"scored {want}" in (tmp_path / "per_task.md").read_text()
+
+
+# ------------------------------------------------------------------ curve length
+def test_the_score_curve_has_the_points_that_curve_points_counts():
+    """A real training: the copies start together, so their 1,000-step episodes end in the
+    same batch and each time limit adds one point to the ``score`` curve."""
+    from rf_gym.search.scoring import curve_points
+    from rf_gym.training import PPOConfig, train
+
+    ppo = PPOConfig(num_envs=4, frames_per_batch=512, minibatch_size=256, epochs=1,
+                    eval_episodes=1)
+    spec = envs.make_task("cartpole-balance")
+    for frames in (3584, 8192):
+        got = train(spec, "native", TrainingPlan(frames, ppo=ppo)).curves.get("score", [])
+        assert len(got) == curve_points(frames, 4, spec.episode_length) == frames // 4000
+
+
+@pytest.mark.parametrize("agent", agents.list_agents())
+def test_a_run_whose_score_curve_is_too_short_for_its_score_is_warned_of(agent):
+    """At 100,000 frames a pendulum-swingup training's curve has one point: a search scored
+    from the curve (a paper profile's ``peak`` or ``window``) is warned of, with the frames
+    that give it three points; a search scored ``final`` is not."""
+    from rf_gym.lab.run_config import RunConfig
+    from rf_gym.search.scoring import CURVE_SCORES
+
+    short = RunConfig.of(agent=agent, task="pendulum-swingup", frames_per_candidate=100_000)
+    warning = short.score_warning()
+    if short.search_config().score_kind in CURVE_SCORES:
+        assert warning.startswith(f"pendulum-swingup, agent {agent}: candidates are scored")
+        assert "the curve has 1 point" in warning and "--frames-per-candidate 192,000" in warning
+    else:
+        assert warning is None
+    assert short.replace(search=short.search.replace(score="final")).score_warning() is None
+    assert RunConfig.of(agent=agent, task="pendulum-swingup",
+                        frames_per_candidate=192_000).score_warning() is None
+
+
+@pytest.mark.parametrize("task", envs.list_tasks())
+def test_a_paper_run_at_a_tasks_default_frames_is_warned_of_only_when_its_curve_is_short(task):
+    from rf_gym.lab.run_config import RunConfig
+    from rf_gym.search.scoring import MIN_CURVE_POINTS, curve_points
+
+    spec = envs.make_task(task)
+    points = curve_points(spec.frames(), 64, spec.episode_length)
+    warning = RunConfig.of(agent="mcts", task=task).score_warning()
+    assert (warning is not None) == (points < MIN_CURVE_POINTS), (task, points, warning)
+
+
+def test_a_comparison_warns_once_of_each_arm_whose_score_curve_is_too_short(tmp_path):
+    cfg = CompareConfig.of(tasks=("cartpole-swingup",), agents=("mcts", "random", "greedy"),
+                           seeds=(0, 1), budget=3, slots=2, frames_per_candidate=2048,
+                           reeval_seeds=0, run_dir=tmp_path)
+    told = []
+    compare(cfg, progress=False, executor=InlineExecutor(FramesSeen()), on_warning=told.append)
+    assert [w.split(":")[0] for w in told] == ["cartpole-swingup, agent mcts",
+                                               "cartpole-swingup, agent greedy"]
+    assert all("the curve has 0 points" in w and "scored 'final', not as asked" in w
+               for w in told)

@@ -156,7 +156,8 @@ def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: boo
             on_warning: Callable[[str], None] | None = None, **parts: Any) -> dict[str, Any]:
     """Runs every (task, arm, seed), the references, the statistics; writes the folder.
     ``on_warning`` is told, once the options are checked, of a budget that leaves the
-    searchers no part (:meth:`LabOptions.budget_warning`)."""
+    searchers no part (:meth:`LabOptions.budget_warning`) and of each run's score that
+    cannot tell candidates apart (:meth:`RunConfig.score_warning`)."""
     arms = list(arms or [Arm(agents.label(a), a, cfg.lab.agent_kwargs(a)) for a in cfg.agents])
     if cfg.folder().exists() and not cfg.folder().is_dir():
         raise ConfigError(f"invalid option run_dir={str(cfg.folder())!r}: not a folder")
@@ -171,9 +172,12 @@ def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: boo
         cfg = cfg.replace(references=False)
     executor = parts.pop("executor", None) or executor_or_error(
         cfg.runtime, cfg.task_list()[0], default_workers(cfg.lab.slots))
-    warning = cfg.lab.budget_warning(cfg.search.budget)
-    if on_warning is not None and warning:
-        on_warning(warning)
+    warnings = [cfg.lab.budget_warning(cfg.search.budget)] + [
+        cfg.run_config(task, arm, cfg.seeds[0]).score_warning()
+        for task in cfg.task_list() for arm in arms]
+    for warning in dict.fromkeys(w for w in warnings if w):
+        if on_warning is not None:
+            on_warning(warning)
     shared = SharedExecutor(executor)
     runs: list[dict[str, Any]] = []
     refs: dict[str, References] = {}

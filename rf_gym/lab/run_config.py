@@ -15,13 +15,14 @@ from pathlib import Path
 from typing import Any
 
 import agents
+import envs
 from rf_gym.lab.folders import CONFIG_NAME
 from rf_gym.lab.reeval import DEFAULT_SEEDS
 from rf_gym.meta.config import ConfigError, RuntimeConfig, SearchConfig
 from rf_gym.meta.options import Composite, Flag, Part, nonnegative_int
 from rf_gym.meta.parallel_env import SLOTS_RULE
 from rf_gym.search.schema import SCHEMA_KEY, SCHEMA_VERSION, upgrade_config
-from rf_gym.search.scoring import SCORES
+from rf_gym.search.scoring import SCORES, curve_warning
 from rf_gym.training import jsonio
 
 
@@ -124,6 +125,16 @@ class RunConfig(Composite):
         """What the meta-environment takes: ``search``, its profile ``paper`` resolved to
         the agent's own."""
         return resolve_paper(self.search, self.agent)
+
+    def score_warning(self) -> str | None:
+        """Why this search's score cannot tell its candidates apart, or None: a score read
+        from the training curve (``peak``, ``window``: a paper profile's) at frames too few
+        for the curve to have points (:func:`~rf_gym.search.scoring.curve_warning`)."""
+        search = self.search_config()
+        spec = envs.make_task(search.task)
+        text = curve_warning(search.score_kind, spec.frames(search.frames_per_candidate),
+                             search.ppo.num_envs, spec.episode_length)
+        return text and f"{search.task}, agent {self.agent}: {text}"
 
     def agent_kwargs(self) -> dict[str, Any]:
         """Agent arguments this config sets (the MCTS operator subset, the learned agent's

@@ -18,6 +18,8 @@ finished) falls back to the final evaluation.
 ('final', 'peak', 'window')
 >>> window_mean([1.0, 5.0, 3.0, 2.0])
 3.0
+>>> curve_points(frames=100_000, copies=64, episode_length=1000)
+1
 """
 
 from __future__ import annotations
@@ -40,6 +42,42 @@ its per-step log over 1,000 steps either side of the maximum, about one 1,000-st
 each way; a point of the ``score`` curve is already a mean over the episodes that ended in
 one batch, and the copies of a dm-control task end their episodes together, so the point
 next to the peak is one episode of training away."""
+
+
+CURVE_SCORES = ("peak", "window")
+"""The definitions that read the training's ``score`` curve rather than a final evaluation."""
+
+MIN_CURVE_POINTS = 3
+"""Score-curve points below which ``peak`` and ``window`` read the first finished episodes
+of a barely trained policy: the best of one or two points tells rewards apart no better
+than the start of training does."""
+
+
+def curve_points(frames: int, copies: int, episode_length: int) -> int:
+    """Points of a training's ``score`` curve when no episode ends before the time limit.
+    The ``copies`` start together, so their episodes end in the same batch, once every
+    ``episode_length`` steps of each copy; an episode that ends early only adds points."""
+    return frames // (copies * episode_length)
+
+
+def curve_warning(kind: str, frames: int, copies: int, episode_length: int) -> str | None:
+    """Why a ``kind`` score cannot tell candidates apart at ``frames``, or None: a curve
+    definition (:data:`CURVE_SCORES`) with fewer than :data:`MIN_CURVE_POINTS` points."""
+    points = curve_points(frames, copies, episode_length)
+    if kind not in CURVE_SCORES or points >= MIN_CURVE_POINTS:
+        return None
+    need = MIN_CURVE_POINTS * copies * episode_length
+    shape = (f"at {frames:,} frames with {copies} copies and {episode_length:,}-step "
+             f"episodes the curve has {points} point{'s' * (points != 1)}")
+    if points == 0:
+        what = ("no episode ends before the last frame, so every candidate falls back to "
+                "the final evaluation: the search is scored 'final', not as asked")
+    else:
+        what = ("the best of them is the score of the first episodes of a barely trained "
+                "policy, which tells rewards apart no better than early training does")
+    return (f"candidates are scored {kind!r} (read from the training's score curve), but "
+            f"{shape}: {what}; give --frames-per-candidate {need:,} or more "
+            f"({MIN_CURVE_POINTS} points), or --score final")
 
 
 def window_mean(points: Sequence[float], half: int = WINDOW_POINTS) -> float:
