@@ -76,8 +76,11 @@ SEEDS = tuple(range(10))
 REEVAL_SEEDS = 5
 CELLS = Path(__file__).resolve().parents[1] / "docs" / "results" / "search_efficiency_cells"
 """The finished cells, kept with the repository so a later sitting goes on from them."""
-DIFFERENCE = 0.05
-"""The scaled-score difference whose required number of search seeds is reported."""
+DIFFERENCE = 0.1
+"""The random-normalized difference (a tenth of what the native reward gains over a random
+policy) whose required number of search seeds is reported: the scale the aggregates use, so
+that a task whose scores fill little of its range is not held to a difference larger than its
+native reward's whole gain."""
 Z_ALPHA, Z_POWER = 1.959964, 0.841621  # two-sided 5% test, 80% power
 CALIBRATION = ("best-first > worst-first", "best-first > init-only")
 """The calibration pairs: the table separates searchers only where the first's probability of
@@ -234,9 +237,8 @@ def summarize(cells: Path, args, refs: dict[str, References]) -> dict:
         for task in args.tasks:
             runs = [found[(task, agent, s)] for s in complete]
             columns.append([random_normalized(c["score"], refs[task]) for c in runs])
-            scaled = [scale[task](c["score"]) for c in runs]
-            if len(scaled) > 1:
-                sigmas[task].append(float(np.std(scaled, ddof=1)))
+            if len(runs) > 1:
+                sigmas[task].append(float(np.std(columns[-1], ddof=1)))
             native_scaled = scale[task](refs[task].mean("native"))
             reach = [candidates_to(c["best_scaled_score_curve"], native_scaled) for c in runs]
             out["per_task"].append({
@@ -262,7 +264,7 @@ def summarize(cells: Path, args, refs: dict[str, References]) -> dict:
         sigma = float(np.sqrt(np.mean(np.square(values)))) if values else math.nan
         n = 2 * (Z_ALPHA + Z_POWER) ** 2 * sigma ** 2 / DIFFERENCE ** 2
         out["seeds_for_difference"][task] = {"difference": DIFFERENCE,
-                                             "pooled_std_scaled": sigma if values else None,
+                                             "pooled_std_normalized": sigma if values else None,
                                              "seeds_per_searcher": math.ceil(n)
                                              if math.isfinite(n) else None}
     return out

@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import envs
@@ -78,6 +79,39 @@ def test_a_cell_of_another_design_is_refused(tmp_path):
     refs.write_text(json.dumps({"task": "pendulum-swingup", "frames": 40_000}))
     with pytest.raises(SystemExit, match="another design"):
         se.references(tmp_path, "pendulum-swingup", args, executor=None)
+
+
+def test_the_power_statement_is_on_the_random_normalized_scale(tmp_path):
+    """Constructed cells (made-up search results, for the statistics alone): pendulum-swingup
+    scores fill a twentieth of its 0-1000 range, so its difference and spread are read
+    relative to the native reward's gain over a random policy, as the aggregates are."""
+    from rf_gym.lab.references import References
+
+    args = table_args(agents=["random", "init-only"], seeds=[0, 1, 2],
+                      tasks=["pendulum-swingup"])
+    plan = se.design(args, "pendulum-swingup")
+    scores = {"random": [40.0, 50.0, 60.0], "init-only": [30.0, 30.0, 45.0]}
+    for agent, values in scores.items():
+        for seed, score in enumerate(values):
+            path = se.cell_path(tmp_path, "pendulum-swingup", agent, seed)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps({**plan, "task": "pendulum-swingup", "agent": agent,
+                                        "seed": seed, "profile": "controlled", "score": score,
+                                        "search_best": score, "best_scaled_score_curve": [0.05],
+                                        "tokens": 0, "failed": 0, "wall_s": 1.0}))
+    refs = {"pendulum-swingup": References("pendulum-swingup", 200_000, [0, 1], [30.0, 40.0],
+                                           [0.0, 0.0], [0.0, 10.0])}
+    out = se.summarize(tmp_path, args, refs)
+    gap = 35.0 - 5.0  # native mean over random mean
+    spread = [np.std(np.array(v) / gap, ddof=1) for v in scores.values()]
+    power = out["seeds_for_difference"]["pendulum-swingup"]
+    assert power["difference"] == se.DIFFERENCE
+    assert power["pooled_std_normalized"] == pytest.approx(np.sqrt(np.mean(np.square(spread))))
+    want = 2 * (se.Z_ALPHA + se.Z_POWER) ** 2 * power["pooled_std_normalized"] ** 2 / 0.1 ** 2
+    assert power["seeds_per_searcher"] == int(np.ceil(want)) > 10
+    assert out["ranking"] == ["random", "init-only"]
+    assert out["calibration"] == {}  # the calibration pairs need best-first
+    assert out["per_task"][0]["normalized_mean"] == pytest.approx((50.0 - 5.0) / gap)
 
 
 @pytest.mark.slow

@@ -126,18 +126,27 @@ def render(results: dict[str, dict]) -> str:
             v = result["improvement"].get(f"{a} > {b}")
             cells.append("—" if v is None else f"{v[0]:.2f} [{v[1]:.2f}, {v[2]:.2f}]")
         lines.append(f"| {a} | " + " | ".join(cells) + " |")
-    lines += ["", "## Search seeds a 0.05 difference needs", "",
-              "At the measured spread of a run's scaled score (standard deviation over search "
-              "seeds, pooled over searchers), a two-sided 5% test with 80% power needs this "
-              "many search seeds per searcher to detect a difference of 0.05 in scaled score:",
-              "", "| task | pooled std (scaled) | seeds per searcher |", "|---|---|---|"]
+    difference = _difference(result)
+    lines += ["", f"## Search seeds a {difference:g} difference needs", "",
+              "At the measured spread of a run's random-normalized score (standard deviation "
+              "over search seeds, pooled over searchers), a two-sided 5% test with 80% power "
+              "needs this many search seeds per searcher to detect a difference of "
+              f"{difference:g} (that share of what the native reward gains over a random "
+              "policy) on one task:",
+              "", "| task | pooled std (random-normalized) | seeds per searcher |",
+              "|---|---|---|"]
     for task, v in result["seeds_for_difference"].items():
         if v["seeds_per_searcher"] is None:
             lines.append(f"| {task} | not measured (one seed) | — |")
         else:
-            lines.append(f"| {task} | {v['pooled_std_scaled']:.3f} | "
+            lines.append(f"| {task} | {v['pooled_std_normalized']:.3f} | "
                          f"{v['seeds_per_searcher']} |")
     return page(lines)
+
+
+def _difference(result: dict) -> float:
+    """The difference the recorded power statement is for (the same for every task)."""
+    return next(iter(result["seeds_for_difference"].values()))["difference"]
 
 
 def _gain(g: dict) -> str:
@@ -197,5 +206,5 @@ def headline(results: dict[str, dict]) -> str:
                      for task, v in result["seeds_for_difference"].items()
                      if v["seeds_per_searcher"] is not None)
     return (f"{done}; random-normalized IQM over {len(result['seeds_complete'])} search "
-            f"seed(s): {iqm}" + (f"; a 0.05 difference needs {need} search seeds per searcher"
-                                 if need else ""))
+            f"seed(s): {iqm}" + (f"; a {_difference(result):g} difference needs {need} "
+                                 "search seeds per searcher" if need else ""))
