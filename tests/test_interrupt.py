@@ -47,7 +47,9 @@ def test_ctrl_c_mid_batch_keeps_what_finished_and_resume_does_not_train_it_again
     os.killpg(proc.pid, signal.SIGINT)  # one training done, the batch's others still running
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
-    assert err == f"interrupted \N{EM DASH} rf-gym resume --run {folder} continues it\n", err
+    *told, last = err.splitlines()  # the warnings of the start, then the interruption
+    assert last == f"interrupted \N{EM DASH} rf-gym resume --run {folder} continues it", err
+    assert told == [line for line in told if line.startswith("warning: ")], err
     before, nodes = kept(folder), len(SearchTree.load(folder)) - 1
     assert before and nodes < 3
     assert main(["resume", "--run", str(folder), "--no-progress"]) == 0
