@@ -155,9 +155,9 @@ class SharedExecutor(ExecutorWrapper):
 def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: bool = True,
             on_warning: Callable[[str], None] | None = None, **parts: Any) -> dict[str, Any]:
     """Runs every (task, arm, seed), the references, the statistics; writes the folder.
-    ``on_warning`` is told, once the options are checked, of a budget that leaves the
-    searchers no part (:meth:`LabOptions.budget_warning`) and of each run's score that
-    cannot tell candidates apart (:meth:`RunConfig.score_warning`)."""
+    ``on_warning`` is told, once the options are checked, of what each run's
+    :meth:`RunConfig.warnings` finds (a budget that leaves the searchers no part, a score
+    that cannot tell candidates apart), each warning once."""
     arms = list(arms or [Arm(agents.label(a), a, cfg.lab.agent_kwargs(a)) for a in cfg.agents])
     if cfg.folder().exists() and not cfg.folder().is_dir():
         raise ConfigError(f"invalid option run_dir={str(cfg.folder())!r}: not a folder")
@@ -172,11 +172,9 @@ def compare(cfg: CompareConfig, arms: Sequence[Arm] | None = None, progress: boo
         cfg = cfg.replace(references=False)
     executor = parts.pop("executor", None) or executor_or_error(
         cfg.runtime, cfg.task_list()[0], default_workers(cfg.lab.slots))
-    warnings = [cfg.lab.budget_warning(cfg.search.budget)] + [
-        cfg.run_config(task, arm, cfg.seeds[0]).score_warning()
-        for task in cfg.task_list() for arm in arms]
-    for warning in dict.fromkeys(w for w in warnings if w):
-        if on_warning is not None:
+    if on_warning is not None:  # each run's (RunConfig.warnings), each told once
+        for warning in dict.fromkeys(w for task in cfg.task_list() for arm in arms
+                                     for w in cfg.run_config(task, arm, cfg.seeds[0]).warnings()):
             on_warning(warning)
     shared = SharedExecutor(executor)
     runs: list[dict[str, Any]] = []

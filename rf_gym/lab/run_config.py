@@ -22,7 +22,7 @@ from rf_gym.meta.config import ConfigError, RuntimeConfig, SearchConfig
 from rf_gym.meta.options import Composite, Flag, Part, nonnegative_int
 from rf_gym.meta.parallel_env import SLOTS_RULE
 from rf_gym.search.schema import SCHEMA_KEY, SCHEMA_VERSION, upgrade_config
-from rf_gym.search.scoring import SCORES, curve_warning
+from rf_gym.search.scoring import CURVE_SCORES, MIN_CURVE_POINTS, SCORES, curve_points
 from rf_gym.training import jsonio
 
 
@@ -126,15 +126,37 @@ class RunConfig(Composite):
         the agent's own."""
         return resolve_paper(self.search, self.agent)
 
+    def warnings(self) -> list[str]:
+        """What to tell the user before the search starts: a budget that leaves the searcher
+        no part (:meth:`LabOptions.budget_warning`), a score that cannot tell candidates
+        apart (:meth:`score_warning`)."""
+        return [w for w in (self.lab.budget_warning(self.search.budget), self.score_warning())
+                if w]
+
     def score_warning(self) -> str | None:
         """Why this search's score cannot tell its candidates apart, or None: a score read
-        from the training curve (``peak``, ``window``: a paper profile's) at frames too few
-        for the curve to have points (:func:`~rf_gym.search.scoring.curve_warning`)."""
+        from the training curve (:data:`~rf_gym.search.scoring.CURVE_SCORES`, a paper
+        profile's) at frames that give the curve fewer than
+        :data:`~rf_gym.search.scoring.MIN_CURVE_POINTS` points."""
         search = self.search_config()
         spec = envs.make_task(search.task)
-        text = curve_warning(search.score_kind, spec.frames(search.frames_per_candidate),
-                             search.ppo.num_envs, spec.episode_length)
-        return text and f"{search.task}, agent {self.agent}: {text}"
+        kind, frames = search.score_kind, spec.frames(search.frames_per_candidate)
+        copies, length = search.ppo.num_envs, spec.episode_length
+        points = curve_points(frames, copies, length)
+        if kind not in CURVE_SCORES or points >= MIN_CURVE_POINTS:
+            return None
+        if points == 0:
+            what = ("no episode ends before the last frame, so every candidate falls back to "
+                    "the final evaluation: the search is scored 'final', not as asked")
+        else:
+            what = ("the best of them is the score of the first episodes of a barely trained "
+                    "policy, which tells rewards apart no better than early training does")
+        return (f"{search.task}, agent {self.agent}: candidates are scored {kind!r} (read "
+                f"from the training's score curve), but at {frames:,} frames with {copies} "
+                f"copies and {length:,}-step episodes the curve has {points} "
+                f"point{'s' * (points != 1)}: {what}; give --frames-per-candidate "
+                f"{MIN_CURVE_POINTS * copies * length:,} or more ({MIN_CURVE_POINTS} points), "
+                "or --score final")
 
     def agent_kwargs(self) -> dict[str, Any]:
         """Agent arguments this config sets (the MCTS operator subset, the learned agent's

@@ -74,8 +74,8 @@ def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, resume: boo
     """Runs ``agent`` (default: the configured one) until the budget is spent, re-evaluates
     the best reward (``reeval_seeds``), writes the run folder and returns its summary.
     ``resume`` continues the folder's tree. ``on_warning`` is told, once the options are
-    checked, of a budget that leaves the searcher no part and of a score that cannot tell
-    candidates apart (:meth:`RunConfig.score_warning`).
+    checked, of what :meth:`RunConfig.warnings` finds (a budget that leaves the searcher
+    no part, a score that cannot tell candidates apart).
 
     Raises:
         Interrupted: Ctrl-C; the run folder holds what had finished, for ``rf-gym resume``.
@@ -92,9 +92,8 @@ def run_search(cfg: RunConfig, agent: agents.Agent | None = None, *, resume: boo
     except BaseException:
         inner.close()
         raise
-    for warning in (cfg.lab.budget_warning(cfg.search.budget), cfg.score_warning()):
-        if on_warning is not None and warning:
-            on_warning(warning)
+    for warning in cfg.warnings() if on_warning is not None else ():
+        on_warning(warning)
     executor = keep_finished(keep_policies(inner, cfg.folder()), cfg.folder(), resume)
     env, tally, start = None, IllegalTally(), time.perf_counter()
     try:

@@ -60,26 +60,6 @@ def curve_points(frames: int, copies: int, episode_length: int) -> int:
     return frames // (copies * episode_length)
 
 
-def curve_warning(kind: str, frames: int, copies: int, episode_length: int) -> str | None:
-    """Why a ``kind`` score cannot tell candidates apart at ``frames``, or None: a curve
-    definition (:data:`CURVE_SCORES`) with fewer than :data:`MIN_CURVE_POINTS` points."""
-    points = curve_points(frames, copies, episode_length)
-    if kind not in CURVE_SCORES or points >= MIN_CURVE_POINTS:
-        return None
-    need = MIN_CURVE_POINTS * copies * episode_length
-    shape = (f"at {frames:,} frames with {copies} copies and {episode_length:,}-step "
-             f"episodes the curve has {points} point{'s' * (points != 1)}")
-    if points == 0:
-        what = ("no episode ends before the last frame, so every candidate falls back to "
-                "the final evaluation: the search is scored 'final', not as asked")
-    else:
-        what = ("the best of them is the score of the first episodes of a barely trained "
-                "policy, which tells rewards apart no better than early training does")
-    return (f"candidates are scored {kind!r} (read from the training's score curve), but "
-            f"{shape}: {what}; give --frames-per-candidate {need:,} or more "
-            f"({MIN_CURVE_POINTS} points), or --score final")
-
-
 def window_mean(points: Sequence[float], half: int = WINDOW_POINTS) -> float:
     """The mean of ``points`` over the ``half`` points either side of the first maximum
     (clipped at the ends of the curve)."""
